@@ -1,0 +1,150 @@
+//! Finite differences of a path along theta in [0, 1], term for term as in
+//! the paper's code (PAPER.md, "Algorithm 1").
+
+use super::{LapMode, LaptimeError};
+use crate::geometry::Point;
+
+/// S' and S'' on every segment of a path, and the quantities derived from them.
+#[derive(Clone, Debug)]
+pub struct PathDerivatives {
+    /// d theta between points: 1/(N-1) for an open path, 1/N for a closed one.
+    d: f64,
+    /// S'_j on every segment.
+    pub d1: Vec<Point>,
+    /// S''_j on every segment (at the segment midpoint).
+    pub d2: Vec<Point>,
+    /// |S'_j|: metres per unit theta.
+    pub speed_scale: Vec<f64>,
+    /// Unit tangent of every segment.
+    pub tangent: Vec<Point>,
+    /// Whether the path is a closed loop (point N is point 0).
+    pub closed: bool,
+}
+
+fn lin(terms: &[(f64, Point)], scale: f64) -> Point {
+    let mut out = [0.0, 0.0];
+    for (c, p) in terms {
+        out[0] += c * p[0];
+        out[1] += c * p[1];
+    }
+    [out[0] * scale, out[1] * scale]
+}
+
+impl PathDerivatives {
+    /// The derivatives of the path; an open path for a standing start, a
+    /// closed loop (point N = point 0) for a flying lap.
+    pub fn new(path: &[Point], mode: LapMode) -> Result<PathDerivatives, LaptimeError> {
+        let n = path.len();
+        let needed = match mode {
+            LapMode::Standing => 4,
+            LapMode::Flying => 6,
+        };
+        if n < needed {
+            return Err(LaptimeError::TooFewPoints { needed, got: n });
+        }
+        if let Some(i) = path
+            .iter()
+            .position(|p| !(p[0].is_finite() && p[1].is_finite()))
+        {
+            return Err(LaptimeError::NonFinite(i));
+        }
+        let (nseg, d) = match mode {
+            LapMode::Standing => (n - 1, 1.0 / (n - 1) as f64),
+            LapMode::Flying => (n, 1.0 / n as f64),
+        };
+        let p = |j: isize| path[j.rem_euclid(n as isize) as usize];
+        let inv_d2 = 1.0 / (d * d);
+        let mut d1 = Vec::with_capacity(nseg);
+        let mut d2 = Vec::with_capacity(nseg);
+        for j in 0..nseg {
+            let ji = j as isize;
+            d1.push(lin(&[(-1.0, p(ji)), (1.0, p(ji + 1))], 1.0 / d));
+            let centred = || {
+                lin(
+                    &[
+                        (-5.0 / 48.0, p(ji - 2)),
+                        (13.0 / 16.0, p(ji - 1)),
+                        (-17.0 / 24.0, p(ji)),
+                        (-17.0 / 24.0, p(ji + 1)),
+                        (13.0 / 16.0, p(ji + 2)),
+                        (-5.0 / 48.0, p(ji + 3)),
+                    ],
+                    inv_d2,
+                )
+            };
+            let dd = match mode {
+                LapMode::Flying => centred(),
+                LapMode::Standing if j == 0 => {
+                    lin(&[(0.5, p(0)), (-1.0, p(1)), (0.5, p(2))], inv_d2)
+                }
+                LapMode::Standing if j == nseg - 1 => {
+                    lin(&[(0.5, p(ji - 1)), (-1.0, p(ji)), (0.5, p(ji + 1))], inv_d2)
+                }
+                LapMode::Standing if j == 1 || j == n - 3 => lin(
+                    &[
+                        (1.0, p(ji - 1)),
+                        (-1.0, p(ji)),
+                        (-1.0, p(ji + 1)),
+                        (1.0, p(ji + 2)),
+                    ],
+                    0.5 * inv_d2,
+                ),
+                LapMode::Standing => centred(),
+            };
+            d2.push(dd);
+        }
+        let mut speed_scale = Vec::with_capacity(nseg);
+        let mut tangent = Vec::with_capacity(nseg);
+        for (j, v) in d1.iter().enumerate() {
+            let len = v[0].hypot(v[1]);
+            if len * d <= 1e-12 {
+                return Err(LaptimeError::ZeroLengthSegment(j, (j + 1) % n));
+            }
+            speed_scale.push(len);
+            tangent.push([v[0] / len, v[1] / len]);
+        }
+        Ok(PathDerivatives {
+            d,
+            d1,
+            d2,
+            speed_scale,
+            tangent,
+            closed: mode == LapMode::Flying,
+        })
+    }
+
+    /// The theta step d.
+    pub fn step(&self) -> f64 {
+        self.d
+    }
+
+    /// Number of segments.
+    pub fn segments(&self) -> usize {
+        self.d1.len()
+    }
+
+    /// Coefficients of (F_long, F_lat) on segment j in b_j and b_{j+1}:
+    /// `u_j = R(phi_j)^T m (S'_j (b_{j+1} - b_j) / (2 d) + S''_j (b_j + b_{j+1}) / 2)`.
+    /// Returns ((long_j, long_j1), (lat_j, lat_j1)) per unit mass.
+    pub fn force_coefficients(&self, j: usize) -> ((f64, f64), (f64, f64)) {
+        let t = self.tangent[j];
+        let dd = self.d2[j];
+        let tang = t[0] * dd[0] + t[1] * dd[1];
+        let norm = -t[1] * dd[0] + t[0] * dd[1];
+        let v = self.speed_scale[j] / (2.0 * self.d);
+        ((0.5 * tang - v, 0.5 * tang + v), (0.5 * norm, 0.5 * norm))
+    }
+
+    /// (F_long, F_lat) on segment j for mass m and squared path speeds b_j, b_{j+1} (N).
+    pub fn force(&self, j: usize, m: f64, b0: f64, b1: f64) -> (f64, f64) {
+        let ((l0, l1), (a0, a1)) = self.force_coefficients(j);
+        (m * (l0 * b0 + l1 * b1), m * (a0 * b0 + a1 * b1))
+    }
+
+    /// Signed curvature of segment j, (S' x S'') / |S'|^3 (1/m).
+    pub fn curvature(&self, j: usize) -> f64 {
+        let [dx, dy] = self.d1[j];
+        let [ddx, ddy] = self.d2[j];
+        (dx * ddy - dy * ddx) / self.speed_scale[j].powi(3)
+    }
+}

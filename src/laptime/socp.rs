@@ -1,0 +1,235 @@
+//! Algorithm 1 as one sparse second-order cone program for Clarabel.
+//!
+//! Exact reformulation of the Lipp & Boyd program (PAPER.md): a_j and u_j are
+//! linear in b and are substituted; for a standing start b_0 = 0 is a constant,
+//! not a variable. What is left: b~_k = b_k / beta at every free point, c~_k
+//! with c~_k^2 <= b~_k (c = sqrt(beta) c~ is sqrt(b)), and e~_j with
+//! e~_j (c~_j + c~_{j+1}) >= 1 on every segment, so that the lap time is
+//! (2 d / sqrt(beta)) sum_j e~_j. beta is a rough estimate of the typical b
+//! (from the friction-limited cornering speed and the straight-line bound), so
+//! every variable is of order 1 on tracks of any size. Force rows are divided
+//! by mu m g, so the friction circle is the unit disc.
+//!
+//! Reference: T. Lipp and S. Boyd, "Minimum-time speed optimisation over a
+//! fixed path", International Journal of Control 87(6), 2014, section 3.
+
+use super::{LaptimeError, PathDerivatives, SolveStatus};
+use crate::vehicle::Vehicle;
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+
+/// Settings of the conic solve.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SolverSettings {
+    /// Iteration limit (default 200).
+    pub max_iter: u32,
+    /// Relative and absolute gap and feasibility tolerance (default 1e-8).
+    pub tolerance: f64,
+    /// Clarabel's iterative refinement of the KKT solves (default off: the
+    /// scaled program does not need it, and it costs about a third of the time).
+    pub iterative_refinement: bool,
+    /// Scale b to order 1 (default on).
+    pub scale_variables: bool,
+}
+
+impl Default for SolverSettings {
+    fn default() -> Self {
+        SolverSettings {
+            max_iter: 200,
+            tolerance: 1e-8,
+            iterative_refinement: false,
+            scale_variables: true,
+        }
+    }
+}
+
+/// The solver's answer: b at every path point (b_0 = 0 for a standing start).
+pub(super) struct Solution {
+    pub b: Vec<f64>,
+    pub status: SolveStatus,
+    pub iterations: u32,
+}
+
+/// Triplets of a sparse matrix under construction.
+struct Triplets {
+    rows: Vec<usize>,
+    cols: Vec<usize>,
+    vals: Vec<f64>,
+}
+
+impl Triplets {
+    fn push(&mut self, row: usize, col: Option<usize>, val: f64) {
+        if let Some(c) = col {
+            self.rows.push(row);
+            self.cols.push(c);
+            self.vals.push(val);
+        }
+    }
+}
+
+/// A rough typical value of b along the path, for scaling.
+fn typical_b(der: &PathDerivatives, vehicle: &Vehicle) -> f64 {
+    let nseg = der.segments();
+    let length: f64 = der.speed_scale.iter().sum::<f64>() * der.step();
+    let mut est: Vec<f64> = (0..nseg)
+        .map(|j| {
+            let s2 = der.speed_scale[j].powi(2);
+            let straight = 2.0 * vehicle.max_acceleration() * length / s2;
+            let k = der.curvature(j).abs();
+            if k > 0.0 {
+                (vehicle.mu * vehicle.g / (k * s2)).min(straight)
+            } else {
+                straight
+            }
+        })
+        .collect();
+    est.sort_by(f64::total_cmp);
+    let beta = est[nseg / 2];
+    if beta.is_finite() && beta > 0.0 {
+        beta
+    } else {
+        1.0
+    }
+}
+
+pub(super) fn solve(
+    der: &PathDerivatives,
+    vehicle: &Vehicle,
+    settings: &SolverSettings,
+) -> Result<Solution, LaptimeError> {
+    let nseg = der.segments();
+    let closed = der.closed;
+    let npts = if closed { nseg } else { nseg + 1 };
+    // Variable index of b at point p (None: the fixed b_0 = 0 of a standing start).
+    let first_free = if closed { 0 } else { 1 };
+    let nb = npts - first_free;
+    let bv = |p: usize| -> Option<usize> {
+        let p = p % npts;
+        (p >= first_free).then(|| p - first_free)
+    };
+    let cv = |p: usize| bv(p).map(|i| nb + i);
+    let ev = |j: usize| 2 * nb + j;
+    let nvar = 2 * nb + nseg;
+
+    let beta = if settings.scale_variables {
+        typical_b(der, vehicle)
+    } else {
+        1.0
+    };
+    let fmax = vehicle.max_force();
+    let drive_cap = vehicle.max_drive_force() / fmax;
+    let fscale = beta * vehicle.mass / fmax;
+
+    let nrows = nseg + 3 * nseg + 3 * nb + 3 * nseg;
+    let mut a = Triplets {
+        rows: Vec::with_capacity(12 * nseg + 3 * nb),
+        cols: Vec::with_capacity(12 * nseg + 3 * nb),
+        vals: Vec::with_capacity(12 * nseg + 3 * nb),
+    };
+    let mut rhs = vec![0.0; nrows];
+    let mut cones: Vec<SupportedConeT<f64>> = Vec::with_capacity(1 + 2 * nseg + nb);
+
+    // Rear drive: F_long <= lf/(lf+lr) mu m g.
+    cones.push(SupportedConeT::NonnegativeConeT(nseg));
+    for (j, row) in rhs.iter_mut().enumerate().take(nseg) {
+        let ((l0, l1), _) = der.force_coefficients(j);
+        a.push(j, bv(j), fscale * l0);
+        a.push(j, bv(j + 1), fscale * l1);
+        *row = drive_cap;
+    }
+    let mut r = nseg;
+    // Friction circle: ||u_j|| <= mu m g.
+    for j in 0..nseg {
+        let ((l0, l1), (a0, a1)) = der.force_coefficients(j);
+        rhs[r] = 1.0;
+        a.push(r + 1, bv(j), -fscale * l0);
+        a.push(r + 1, bv(j + 1), -fscale * l1);
+        a.push(r + 2, bv(j), -fscale * a0);
+        a.push(r + 2, bv(j + 1), -fscale * a1);
+        cones.push(SupportedConeT::SecondOrderConeT(3));
+        r += 3;
+    }
+    // c~^2 <= b~ as ||(2 c~, b~ - 1)|| <= b~ + 1.
+    for p in first_free..npts {
+        a.push(r, bv(p), -1.0);
+        rhs[r] = 1.0;
+        a.push(r + 1, cv(p), -2.0);
+        a.push(r + 2, bv(p), -1.0);
+        rhs[r + 2] = -1.0;
+        cones.push(SupportedConeT::SecondOrderConeT(3));
+        r += 3;
+    }
+    // e~ (c~_j + c~_{j+1}) >= 1 as ||(2, e~ - sigma)|| <= e~ + sigma.
+    for j in 0..nseg {
+        a.push(r, Some(ev(j)), -1.0);
+        a.push(r, cv(j), -1.0);
+        a.push(r, cv(j + 1), -1.0);
+        rhs[r + 1] = 2.0;
+        a.push(r + 2, Some(ev(j)), -1.0);
+        a.push(r + 2, cv(j), 1.0);
+        a.push(r + 2, cv(j + 1), 1.0);
+        cones.push(SupportedConeT::SecondOrderConeT(3));
+        r += 3;
+    }
+    debug_assert_eq!(r, nrows);
+
+    let amat = CscMatrix::new_from_triplets(nrows, nvar, a.rows, a.cols, a.vals);
+    let pmat = CscMatrix::zeros((nvar, nvar));
+    let mut q = vec![0.0; nvar];
+    for j in 0..nseg {
+        q[ev(j)] = 1.0;
+    }
+    let cl_settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .max_iter(settings.max_iter)
+        .tol_gap_abs(settings.tolerance)
+        .tol_gap_rel(settings.tolerance)
+        .tol_feas(settings.tolerance)
+        .iterative_refinement_enable(settings.iterative_refinement)
+        .presolve_enable(false)
+        .build()
+        .map_err(|e| LaptimeError::Solver(format!("{e:?}")))?;
+    let mut solver = DefaultSolver::new(&pmat, &q, &amat, &rhs, &cones, cl_settings)
+        .map_err(|e| LaptimeError::Solver(format!("{e:?}")))?;
+    solver.solve();
+    let sol = &solver.solution;
+    let status = match sol.status {
+        SolverStatus::Solved => SolveStatus::Optimal,
+        SolverStatus::AlmostSolved => SolveStatus::OptimalInaccurate,
+        SolverStatus::MaxIterations => SolveStatus::MaxIterations,
+        SolverStatus::MaxTime => SolveStatus::MaxTime,
+        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+            return Err(LaptimeError::Infeasible(
+                "the speed program is primal infeasible".into(),
+            ))
+        }
+        SolverStatus::DualInfeasible | SolverStatus::AlmostDualInfeasible => {
+            return Err(LaptimeError::Infeasible(
+                "the speed program is unbounded".into(),
+            ))
+        }
+        _ => SolveStatus::NumericalError,
+    };
+    let mut b = vec![0.0; npts];
+    for (p, bp) in b.iter_mut().enumerate() {
+        if let Some(i) = bv(p) {
+            *bp = (beta * sol.x[i]).max(0.0);
+        }
+    }
+    if b.iter()
+        .skip(first_free)
+        .any(|&x| !(x.is_finite() && x > 0.0))
+    {
+        return Err(LaptimeError::Infeasible(format!(
+            "the solver ended with status {:?} and no positive speed profile",
+            sol.status
+        )));
+    }
+    Ok(Solution {
+        b,
+        status,
+        iterations: sol.iterations,
+    })
+}

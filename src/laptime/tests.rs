@@ -1,0 +1,48 @@
+use super::*;
+
+fn straight(len: f64, n: usize) -> Vec<Point> {
+    (0..n)
+        .map(|i| [len * i as f64 / (n - 1) as f64, 0.0])
+        .collect()
+}
+
+#[test]
+fn straight_from_standstill_takes_the_constant_acceleration_time() {
+    for veh in [Vehicle::orca(), Vehicle::f110()] {
+        for len in [1.0, 25.0, 1000.0] {
+            let p = min_lap_time(&straight(len, 100), &veh, LapMode::Standing).unwrap();
+            let exact = (2.0 * len / veh.max_acceleration()).sqrt();
+            assert!(p.status.is_optimal());
+            assert!(
+                (p.lap_time_s - exact).abs() < 1e-3 * exact,
+                "{} vs {exact}",
+                p.lap_time_s
+            );
+        }
+    }
+}
+
+#[test]
+fn circle_flying_lap_runs_at_friction_limit_speed() {
+    for r in [0.5, 3.0, 200.0] {
+        let n = 100;
+        let path: Vec<Point> = (0..n)
+            .map(|i| {
+                let a = std::f64::consts::TAU * i as f64 / n as f64;
+                [r * a.cos(), r * a.sin()]
+            })
+            .collect();
+        let veh = Vehicle::f110();
+        let p = min_lap_time(&path, &veh, LapMode::Flying).unwrap();
+        let v = (veh.mu * veh.g * r).sqrt();
+        for s in &p.speed_mps {
+            assert!((s - v).abs() < 1e-3 * v, "speed {s} vs {v}");
+        }
+        let t = std::f64::consts::TAU * r / v;
+        assert!(
+            (p.lap_time_s - t).abs() < 1e-3 * t,
+            "{} vs {t}",
+            p.lap_time_s
+        );
+    }
+}
