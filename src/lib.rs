@@ -23,5 +23,6 @@
 pub mod candidate;
 pub mod geometry;
 pub mod laptime;
+pub mod optimize;
 pub mod track;
 pub mod vehicle;

@@ -1,0 +1,371 @@
+//! Command-line interface: argument parsing and the subcommands.
+
+use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use raceline::candidate::{containment, CandidateSpace, DEFAULT_POINTS};
+use raceline::geometry::Point;
+use raceline::laptime::{min_lap_time, LapMode};
+use raceline::optimize::{optimize, run_trials, Acquisition, OptimizeOptions};
+use raceline::track::Track;
+use raceline::vehicle::Vehicle;
+use serde_json::json;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+
+/// Racing lines by Bayesian optimisation (Jain & Morari, CDC 2020).
+#[derive(Parser, Debug)]
+#[command(name = "raceline", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Minimum lap time of one fixed path (Algorithm 1), as JSON on stdout.
+    Laptime(LaptimeArgs),
+    /// Search the racing line (Algorithm 2).
+    Optimize(OptimizeArgs),
+    /// List the built-in tracks.
+    Tracks,
+}
+
+#[derive(Args, Debug)]
+struct LaptimeArgs {
+    /// Built-in track name (case-insensitive) or a track file (.json or .csv).
+    #[arg(long)]
+    track: String,
+    /// Built-in vehicle (`orca`, `f110`) or a vehicle JSON file.
+    #[arg(long)]
+    vehicle: String,
+    /// JSON array of node offsets (m), one per node, positive to the left.
+    #[arg(long, conflicts_with = "path")]
+    offsets: Option<PathBuf>,
+    /// CSV of path points `x_m,y_m` (a `#` header or comments allowed).
+    #[arg(long)]
+    path: Option<PathBuf>,
+    /// Re-sampled points of a candidate line.
+    #[arg(long, default_value_t = DEFAULT_POINTS)]
+    points: usize,
+    /// `standing` (from standstill, the paper's) or `flying` (closed loop).
+    #[arg(long, default_value = "standing")]
+    lap: LapMode,
+    /// Number of nodes to place (default: the track's own, or placed by curvature).
+    #[arg(long)]
+    nodes: Option<usize>,
+}
+
+#[derive(Args, Debug)]
+struct OptimizeArgs {
+    /// Built-in track name (case-insensitive) or a track file (.json or .csv).
+    #[arg(long)]
+    track: String,
+    /// Built-in vehicle (`orca`, `f110`) or a vehicle JSON file.
+    #[arg(long)]
+    vehicle: String,
+    /// `ei`, `nei` or `random`; with --trials a comma-separated list.
+    #[arg(long, default_value = "ei")]
+    acquisition: String,
+    /// Random initial candidates.
+    #[arg(long, default_value_t = 10)]
+    initial: usize,
+    /// Candidates after the initial ones.
+    #[arg(long, default_value_t = 100)]
+    iterations: usize,
+    /// Seed of the random number generator.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Independent runs (seeds seed, seed+1, ...): prints the convergence table.
+    #[arg(long)]
+    trials: Option<usize>,
+    /// Number of nodes to place (default: the track's own, or placed by curvature).
+    #[arg(long)]
+    nodes: Option<usize>,
+    /// Re-sampled points per evaluation.
+    #[arg(long, default_value_t = DEFAULT_POINTS)]
+    points: usize,
+    /// Points of the final re-evaluation and of the returned line.
+    #[arg(long, default_value_t = 1000)]
+    fine_points: usize,
+    /// `standing` or `flying`.
+    #[arg(long, default_value = "standing")]
+    lap: LapMode,
+    /// Safety margin to the edges (m): half the car's width plus a buffer.
+    #[arg(long, default_value_t = 0.0)]
+    margin: f64,
+    /// Bound only the nodes, as the paper does (for parity runs).
+    #[arg(long)]
+    no_containment: bool,
+    /// Stop when the best lap has not improved by --tolerance for this many evaluations.
+    #[arg(long)]
+    patience: Option<usize>,
+    /// Improvement that counts for --patience (s).
+    #[arg(long, default_value_t = 1e-4)]
+    tolerance: f64,
+    /// Write the full result (or trials report) as JSON here.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Write the racing line as CSV (`s_m;x_m;y_m;psi_rad;kappa_radpm;vx_mps;ax_mps2`) here.
+    #[arg(long)]
+    csv: Option<PathBuf>,
+}
+
+/// Runs a parsed command.
+pub fn run(cli: Cli) -> Result<(), String> {
+    match cli.command {
+        Command::Laptime(a) => laptime(a),
+        Command::Optimize(a) => optimize_cmd(a),
+        Command::Tracks => {
+            println!(
+                "{:<12} {:>10} {:>6} {:>6}  source",
+                "name", "length_m", "points", "nodes"
+            );
+            for t in Track::builtins() {
+                let nodes = t.nodes_or_placed(None).len();
+                let mark = if t.nodes.is_empty() { "*" } else { " " };
+                println!(
+                    "{:<12} {:>10.2} {:>6} {:>5}{mark}  {}",
+                    t.name,
+                    t.length(),
+                    t.center_line.len(),
+                    nodes,
+                    t.source
+                );
+            }
+            println!("* nodes placed by curvature (the track comes without nodes)");
+            Ok(())
+        }
+    }
+}
+
+fn load_vehicle(spec: &str) -> Result<Vehicle, String> {
+    if let Some(v) = Vehicle::preset(spec) {
+        return Ok(v);
+    }
+    let path = Path::new(spec);
+    if !path.exists() {
+        return Err(format!(
+            "unknown vehicle `{spec}` (built-in: orca, f110; or a JSON file)"
+        ));
+    }
+    let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {spec}: {e}"))?;
+    let v: Vehicle =
+        serde_json::from_str(&text).map_err(|e| format!("vehicle file {spec}: {e}"))?;
+    v.validate()
+        .map_err(|e| format!("vehicle file {spec}: {e}"))?;
+    Ok(v)
+}
+
+fn load_track(spec: &str) -> Result<Track, String> {
+    Track::resolve(spec).map_err(|e| format!("track `{spec}`: {e}"))
+}
+
+/// Reads `x_m,y_m` rows (comma or semicolon separated; `#` lines are comments).
+fn read_path_csv(path: &Path) -> Result<Vec<Point>, String> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let mut pts = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let cols: Vec<&str> = line.split([',', ';']).map(str::trim).collect();
+        let parse = |c: Option<&&str>| -> Result<f64, String> {
+            c.and_then(|c| c.parse::<f64>().ok()).ok_or_else(|| {
+                format!(
+                    "{} line {}: expected numbers x_m,y_m",
+                    path.display(),
+                    i + 1
+                )
+            })
+        };
+        if i == 0 && cols.first().is_some_and(|c| c.parse::<f64>().is_err()) {
+            continue; // a header line without '#'
+        }
+        pts.push([parse(cols.first())?, parse(cols.get(1))?]);
+    }
+    Ok(pts)
+}
+
+fn laptime(a: LaptimeArgs) -> Result<(), String> {
+    let track = load_track(&a.track)?;
+    let vehicle = load_vehicle(&a.vehicle)?;
+    let (path, w) = match (&a.path, &a.offsets) {
+        (Some(p), _) => (read_path_csv(p)?, None),
+        (None, offsets) => {
+            let nodes = track.nodes_or_placed(a.nodes);
+            let space = CandidateSpace::new(&track, &nodes).map_err(|e| e.to_string())?;
+            let w: Vec<f64> = match offsets {
+                Some(f) => {
+                    let text = std::fs::read_to_string(f)
+                        .map_err(|e| format!("cannot read {}: {e}", f.display()))?;
+                    serde_json::from_str(&text).map_err(|e| {
+                        format!(
+                            "offsets file {}: expected a JSON array of numbers: {e}",
+                            f.display()
+                        )
+                    })?
+                }
+                None => vec![0.0; space.dim()],
+            };
+            let line = space
+                .line(&w, a.points, a.lap)
+                .map_err(|e| format!("offsets: {e}"))?;
+            (line.path(), Some(w))
+        }
+    };
+    let profile = min_lap_time(&path, &vehicle, a.lap).map_err(|e| e.to_string())?;
+    let inside = containment(&track, &track.center_polyline(), &path, 0.0);
+    let mut out = serde_json::to_value(&profile).map_err(|e| e.to_string())?;
+    let obj = out
+        .as_object_mut()
+        .expect("a profile serialises to an object");
+    obj.insert("track".into(), json!(track.name));
+    obj.insert("vehicle".into(), json!(vehicle));
+    obj.insert("w".into(), json!(w));
+    obj.insert(
+        "x_m".into(),
+        json!(path.iter().map(|p| p[0]).collect::<Vec<_>>()),
+    );
+    obj.insert(
+        "y_m".into(),
+        json!(path.iter().map(|p| p[1]).collect::<Vec<_>>()),
+    );
+    obj.insert("containment".into(), json!(inside));
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&out).map_err(|e| e.to_string())?
+    );
+    Ok(())
+}
+
+fn parse_acquisitions(s: &str) -> Result<Vec<Acquisition>, String> {
+    s.split(',')
+        .map(|a| match a.trim().to_ascii_lowercase().as_str() {
+            "ei" => Ok(Acquisition::Ei),
+            "nei" => Ok(Acquisition::Nei),
+            "random" => Ok(Acquisition::Random),
+            other => Err(format!(
+                "--acquisition: `{other}` is not one of ei, nei, random"
+            )),
+        })
+        .collect()
+}
+
+fn write_file(path: &Path, text: &str) -> Result<(), String> {
+    std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))
+}
+
+fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
+    let track = load_track(&a.track)?;
+    let vehicle = load_vehicle(&a.vehicle)?;
+    let acquisitions = parse_acquisitions(&a.acquisition)?;
+    let options = OptimizeOptions {
+        acquisition: acquisitions[0],
+        initial: a.initial,
+        iterations: a.iterations,
+        seed: a.seed,
+        nodes: a.nodes,
+        points: a.points,
+        fine_points: a.fine_points,
+        lap: a.lap,
+        margin_m: a.margin,
+        containment: !a.no_containment,
+        patience: a.patience,
+        tolerance_s: a.tolerance,
+    };
+    options.validate().map_err(|e| e.to_string())?;
+    if let Some(k) = a.trials {
+        if k == 0 {
+            return Err("--trials must be at least 1".into());
+        }
+        let bar = ProgressBar::new((k * acquisitions.len()) as u64);
+        bar.set_style(
+            ProgressStyle::with_template("{bar:30} {pos}/{len} runs {msg}").expect("template"),
+        );
+        let report = run_trials(&track, &vehicle, &options, &acquisitions, k, &|acq, run| {
+            bar.inc(1);
+            bar.set_message(format!(
+                "{acq:?} seed {}: {:.4} s",
+                run.seed, run.lap_time_s
+            ));
+        })
+        .map_err(|e| e.to_string())?;
+        bar.finish_and_clear();
+        println!(
+            "{:<10} {:<7} {:>6} {:>12} {:>10} {:>12} {:>12}",
+            "track", "method", "trials", "mean_best_s", "ci95_s", "fine_mean_s", "wall_s/run"
+        );
+        for b in &report.bands {
+            println!(
+                "{:<10} {:<7} {:>6} {:>12.4} {:>10.4} {:>12.4} {:>12.3}",
+                report.track,
+                format!("{:?}", b.acquisition).to_lowercase(),
+                k,
+                b.final_mean_s,
+                b.final_ci95_s,
+                b.final_fine_mean_s,
+                b.mean_wall_time_s
+            );
+        }
+        if let Some(out) = &a.out {
+            write_file(
+                out,
+                &serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?,
+            )?;
+        }
+        return Ok(());
+    }
+    let total = (options.initial + options.iterations) as u64;
+    let bar = ProgressBar::new(total);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{bar:30} {pos}/{len} evaluations  best {msg}  {per_sec}  eta {eta}",
+        )
+        .expect("template"),
+    );
+    let cancel = AtomicBool::new(false);
+    let result = optimize(
+        &track,
+        &vehicle,
+        &options,
+        &mut |e| {
+            bar.set_position(e.index as u64 + 1);
+            if let Some(b) = e.best_lap_time_s {
+                bar.set_message(format!("{b:.4} s"));
+            }
+        },
+        &cancel,
+        &[],
+    )
+    .map_err(|e| e.to_string())?;
+    bar.finish_and_clear();
+    println!(
+        "{}: best lap {:.4} s ({:.4} s at {} points) after {} evaluations, {:.3} m to the nearest edge, {:.2} s",
+        track.name,
+        result.lap_time_s,
+        result.lap_time_fine_s,
+        options.fine_points,
+        result.history.len(),
+        result.containment.min_edge_distance_m,
+        result.wall_time_s
+    );
+    if let Some(out) = &a.out {
+        let mut v = serde_json::to_value(&result).map_err(|e| e.to_string())?;
+        v.as_object_mut()
+            .expect("object")
+            .insert("track".into(), json!(track.name));
+        v.as_object_mut()
+            .expect("object")
+            .insert("vehicle".into(), json!(vehicle));
+        write_file(
+            out,
+            &serde_json::to_string_pretty(&v).map_err(|e| e.to_string())?,
+        )?;
+    }
+    if let Some(csv) = &a.csv {
+        write_file(csv, &result.raceline.to_csv())?;
+    }
+    Ok(())
+}

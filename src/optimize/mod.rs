@@ -1,0 +1,150 @@
+//! Algorithm 2: the racing line by Bayesian optimisation over the node
+//! offsets w, with uniform random search as the baseline.
+//!
+//! The split follows argmin's: the *problem* ([`search::Evaluator`]: w ->
+//! lap time with Algorithm 1 and the containment check), the *solver*
+//! ([`acquisition`]: which w to try next), the *executor* ([`search::optimize`]:
+//! initial design, loop, termination, replay of stored evaluations) and the
+//! *observer* (a callback that receives every evaluation).
+//!
+//! Reference: A. Jain and M. Morari, "Computing the racing line using Bayesian
+//! optimization", IEEE CDC 2020, section IV-C.
+
+pub mod acquisition;
+pub mod gp;
+mod line;
+pub mod search;
+mod trials;
+
+pub use acquisition::Acquisition;
+pub use line::{RacingLine, RacingLinePoint, CSV_HEADER};
+pub use search::{
+    optimize, EvalStatus, Evaluation, Evaluator, NodeMarker, OptimizeResult, StopReason,
+};
+pub use trials::{run_trials, ConvergenceBand, TrialsReport};
+
+use crate::laptime::LapMode;
+use serde::{Deserialize, Serialize};
+
+/// Options of one optimisation run (the CLI's and the HTTP API's `options`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OptimizeOptions {
+    /// How the next candidate is chosen.
+    pub acquisition: Acquisition,
+    /// Random initial candidates (the paper's 10).
+    pub initial: usize,
+    /// Candidates after the initial ones (the paper's 100).
+    pub iterations: usize,
+    /// Seed of the random number generator: the same seed, the same result.
+    pub seed: u64,
+    /// Number of nodes to place; `None`: the track's own nodes, or a default
+    /// count placed by curvature for tracks without them.
+    pub nodes: Option<usize>,
+    /// Re-sampled path points per evaluation (the paper's 100).
+    pub points: usize,
+    /// Points of the final re-evaluation of the best line (`lap_time_fine_s`).
+    pub fine_points: usize,
+    /// Standing start (the paper's) or flying lap.
+    pub lap: LapMode,
+    /// Safety margin to the track edges (m): half the car's width plus a buffer.
+    pub margin_m: f64,
+    /// Keep lines inside the edges; `false` only for parity with the paper,
+    /// which bounds only the nodes.
+    pub containment: bool,
+    /// Stop early when the best lap time has not improved by more than
+    /// `tolerance_s` for this many evaluations after the initial ones.
+    pub patience: Option<usize>,
+    /// Improvement that counts for `patience` (s).
+    pub tolerance_s: f64,
+}
+
+impl Default for OptimizeOptions {
+    fn default() -> Self {
+        OptimizeOptions {
+            acquisition: Acquisition::Ei,
+            initial: 10,
+            iterations: 100,
+            seed: 0,
+            nodes: None,
+            points: crate::candidate::DEFAULT_POINTS,
+            fine_points: 1000,
+            lap: LapMode::Standing,
+            margin_m: 0.0,
+            containment: true,
+            patience: None,
+            tolerance_s: 1e-4,
+        }
+    }
+}
+
+/// Options that make no sense.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("option `{field}`: {message}")]
+pub struct OptionsError {
+    /// The option.
+    pub field: &'static str,
+    /// What is wrong with it.
+    pub message: String,
+}
+
+impl OptimizeOptions {
+    /// Checks ranges; `field` names the option at fault.
+    pub fn validate(&self) -> Result<(), OptionsError> {
+        let err = |field, message: &str| {
+            Err(OptionsError {
+                field,
+                message: message.to_string(),
+            })
+        };
+        if self.initial < 1 || self.initial > 1000 {
+            return err("initial", "must be between 1 and 1000");
+        }
+        if self.iterations > 10_000 {
+            return err("iterations", "must be at most 10000");
+        }
+        if let Some(n) = self.nodes {
+            if !(3..=crate::track::MAX_AUTO_NODES).contains(&n) {
+                return err("nodes", "must be between 3 and 40");
+            }
+        }
+        if !(10..=5000).contains(&self.points) {
+            return err("points", "must be between 10 and 5000");
+        }
+        if !(10..=20_000).contains(&self.fine_points) {
+            return err("fine_points", "must be between 10 and 20000");
+        }
+        if !(self.margin_m.is_finite() && self.margin_m >= 0.0) {
+            return err("margin_m", "must be a non-negative number of metres");
+        }
+        if !(self.tolerance_s.is_finite() && self.tolerance_s >= 0.0) {
+            return err("tolerance_s", "must be a non-negative number of seconds");
+        }
+        if self.patience == Some(0) {
+            return err("patience", "must be at least 1");
+        }
+        Ok(())
+    }
+}
+
+/// Why an optimisation could not run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum OptimizeError {
+    /// Bad options.
+    #[error(transparent)]
+    Options(#[from] OptionsError),
+    /// The candidate space could not be built.
+    #[error(transparent)]
+    Candidate(#[from] crate::candidate::CandidateError),
+    /// The vehicle is invalid.
+    #[error(transparent)]
+    Vehicle(#[from] crate::vehicle::VehicleError),
+    /// Not one candidate was feasible: no racing line to report.
+    #[error(
+        "no feasible line found in {0} evaluations (every candidate left the track or failed)"
+    )]
+    NoFeasibleLine(usize),
+    /// Cancelled before any feasible line was found.
+    #[error("cancelled")]
+    Cancelled,
+}

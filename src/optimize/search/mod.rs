@@ -1,0 +1,451 @@
+//! The search loop: a random initial design, then one candidate per
+//! iteration from the acquisition, until the budget is spent, the best lap
+//! time stops improving or the run is cancelled.
+
+use super::acquisition::{self, Acquisition, MaximizeSettings};
+use super::gp::{Gp, GpSettings, Hyperparameters};
+use super::line::RacingLine;
+use super::{OptimizeError, OptimizeOptions};
+use crate::candidate::{containment, CandidateSpace, Containment};
+use crate::geometry::Polyline;
+use crate::laptime::{min_lap_time_with, SolveStatus, SolverSettings, SpeedProfile};
+use crate::track::Track;
+use crate::vehicle::Vehicle;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+/// Growth of the GP's target with the excursion past the edge: a line
+/// `e` metres outside counts as `T * (1 + OFF_TRACK_PENALTY * e / h)`, h the
+/// mean half-range of the node offsets. Continuous at e = 0, so the GP sees a
+/// smooth rise towards infeasibility instead of a cliff.
+const OFF_TRACK_PENALTY: f64 = 2.0;
+
+/// Evaluations after the initial ones at which the best w is recorded (the
+/// paper's node markers).
+const MARKERS: [usize; 5] = [0, 10, 20, 30, 40];
+
+/// How one evaluation ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EvalStatus {
+    /// Optimal lap time on a line inside the track.
+    Ok,
+    /// The line leaves the track (edges less the margin).
+    OffTrack,
+    /// The conic solver did not reach an optimal status.
+    SolverNotOptimal,
+    /// The line could not be built or timed.
+    Failed,
+}
+
+/// One evaluation of a candidate.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Evaluation {
+    /// 0-based count of the evaluation in the run.
+    pub index: usize,
+    /// Node offsets (m).
+    pub w: Vec<f64>,
+    /// Lap time (s) where Algorithm 1 gave one.
+    pub lap_time_s: Option<f64>,
+    /// How it ended.
+    pub status: EvalStatus,
+    /// The solver's status, where it ran.
+    pub solver_status: Option<SolveStatus>,
+    /// Distance past the edges less the margin (m), 0 inside.
+    pub excursion_m: f64,
+    /// Best feasible lap time so far, this evaluation included (s).
+    pub best_lap_time_s: Option<f64>,
+    /// Acquisition value that chose this candidate (EI in s; None for random).
+    pub acquisition_value: Option<f64>,
+    /// Seconds since the run started when the evaluation finished.
+    pub wall_time_s: f64,
+    /// Why it failed, for `failed`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub message: Option<String>,
+}
+
+impl Evaluation {
+    /// Whether this evaluation may be the racing line.
+    pub fn is_feasible(&self) -> bool {
+        self.status == EvalStatus::Ok
+    }
+}
+
+/// Why the run stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    /// The evaluation budget is spent.
+    Budget,
+    /// The best lap time stopped improving (`patience`).
+    Converged,
+    /// Cancelled from outside.
+    Cancelled,
+}
+
+/// The best w after a number of evaluations beyond the initial ones.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NodeMarker {
+    /// Evaluations after the initial ones.
+    pub after: usize,
+    /// Best feasible offsets at that point (m).
+    pub w: Vec<f64>,
+    /// Their lap time (s).
+    pub lap_time_s: f64,
+}
+
+/// The outcome of an optimisation run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OptimizeResult {
+    /// Best lap time found, at `options.points` points (s).
+    pub lap_time_s: f64,
+    /// The same line re-evaluated at `options.fine_points` points (s).
+    pub lap_time_fine_s: f64,
+    /// Solver status of the fine re-evaluation.
+    pub fine_status: SolveStatus,
+    /// Best offsets (m).
+    pub w: Vec<f64>,
+    /// Node indices the offsets belong to.
+    pub nodes: Vec<usize>,
+    /// Lower and upper offset bounds at the nodes (m).
+    pub bounds: [Vec<f64>; 2],
+    /// Index of the best evaluation.
+    pub best_index: usize,
+    /// The racing line at `fine_points` points.
+    pub raceline: RacingLine,
+    /// How far the fine line stays inside the edges.
+    pub containment: Containment,
+    /// Every evaluation, in order.
+    pub history: Vec<Evaluation>,
+    /// Best w after 0, 10, 20, 30, 40 evaluations beyond the initial ones.
+    pub node_markers: Vec<NodeMarker>,
+    /// Why the run stopped.
+    pub stop_reason: StopReason,
+    /// Wall time of the run (s), replayed evaluations included.
+    pub wall_time_s: f64,
+    /// The options of the run.
+    pub options: OptimizeOptions,
+}
+
+/// Lap time of one candidate with the containment check: the problem that
+/// the search solves.
+pub struct Evaluator<'a> {
+    track: &'a Track,
+    vehicle: &'a Vehicle,
+    center: Polyline,
+    space: CandidateSpace,
+    options: OptimizeOptions,
+    solver: SolverSettings,
+}
+
+/// What an evaluation of w found.
+struct Outcome {
+    lap_time_s: Option<f64>,
+    status: EvalStatus,
+    solver_status: Option<SolveStatus>,
+    excursion_m: f64,
+    message: Option<String>,
+}
+
+impl<'a> Evaluator<'a> {
+    /// The evaluator of a track, vehicle and options.
+    pub fn new(
+        track: &'a Track,
+        vehicle: &'a Vehicle,
+        options: &OptimizeOptions,
+    ) -> Result<Evaluator<'a>, OptimizeError> {
+        options.validate()?;
+        vehicle.validate()?;
+        let nodes = track.nodes_or_placed(options.nodes);
+        let space = CandidateSpace::new(track, &nodes)?;
+        Ok(Evaluator {
+            track,
+            vehicle,
+            center: track.center_polyline(),
+            space,
+            options: options.clone(),
+            solver: SolverSettings::default(),
+        })
+    }
+
+    /// The candidate space (nodes, normals, bounds).
+    pub fn space(&self) -> &CandidateSpace {
+        &self.space
+    }
+
+    /// Offsets from a point of the unit box.
+    pub fn from_unit(&self, x: &[f64]) -> Vec<f64> {
+        let (lo, hi) = (self.space.lower(), self.space.upper());
+        x.iter()
+            .enumerate()
+            .map(|(i, xi)| lo[i] + xi.clamp(0.0, 1.0) * (hi[i] - lo[i]))
+            .collect()
+    }
+
+    /// A point of the unit box from offsets.
+    pub fn to_unit(&self, w: &[f64]) -> Vec<f64> {
+        let (lo, hi) = (self.space.lower(), self.space.upper());
+        w.iter()
+            .enumerate()
+            .map(|(i, wi)| ((wi - lo[i]) / (hi[i] - lo[i])).clamp(0.0, 1.0))
+            .collect()
+    }
+
+    fn evaluate(&self, w: &[f64]) -> Outcome {
+        let failed = |message: String| Outcome {
+            lap_time_s: None,
+            status: EvalStatus::Failed,
+            solver_status: None,
+            excursion_m: 0.0,
+            message: Some(message),
+        };
+        let line = match self.space.line(w, self.options.points, self.options.lap) {
+            Ok(l) => l,
+            Err(e) => return failed(e.to_string()),
+        };
+        let path = line.path();
+        let profile = match min_lap_time_with(&path, self.vehicle, self.options.lap, &self.solver) {
+            Ok(p) => p,
+            Err(e) => return failed(e.to_string()),
+        };
+        let excursion_m = if self.options.containment {
+            containment(self.track, &self.center, &path, self.options.margin_m).excursion_m
+        } else {
+            0.0
+        };
+        let status = if !profile.status.is_optimal() {
+            EvalStatus::SolverNotOptimal
+        } else if excursion_m > 0.0 {
+            EvalStatus::OffTrack
+        } else {
+            EvalStatus::Ok
+        };
+        Outcome {
+            lap_time_s: Some(profile.lap_time_s),
+            status,
+            solver_status: Some(profile.status),
+            excursion_m,
+            message: None,
+        }
+    }
+
+    /// The racing line of w at `points` points, its profile and containment.
+    pub fn racing_line(
+        &self,
+        w: &[f64],
+        points: usize,
+    ) -> Result<(RacingLine, SpeedProfile, Containment), String> {
+        let line = self
+            .space
+            .line(w, points, self.options.lap)
+            .map_err(|e| e.to_string())?;
+        let path = line.path();
+        let profile = min_lap_time_with(&path, self.vehicle, self.options.lap, &self.solver)
+            .map_err(|e| e.to_string())?;
+        let c = containment(self.track, &self.center, &path, self.options.margin_m);
+        Ok((RacingLine::new(&line, &profile), profile, c))
+    }
+
+    /// Mean half-range of the offsets (m), the length scale of the penalty.
+    fn half_range(&self) -> f64 {
+        let (lo, hi) = (self.space.lower(), self.space.upper());
+        lo.iter().zip(hi).map(|(l, h)| 0.5 * (h - l)).sum::<f64>() / lo.len() as f64
+    }
+}
+
+/// GP targets of the history: lap times, a continuous penalty for lines off
+/// the track, and the worst target so far for failed or inaccurate solves
+/// (so they repel the search without distorting the model's scale).
+fn gp_targets(history: &[Evaluation], half_range: f64) -> Vec<f64> {
+    let value = |e: &Evaluation| match (e.status, e.lap_time_s) {
+        (EvalStatus::Ok, Some(t)) => Some(t),
+        (EvalStatus::OffTrack, Some(t)) => {
+            Some(t * (1.0 + OFF_TRACK_PENALTY * e.excursion_m / half_range))
+        }
+        _ => None,
+    };
+    let worst = history.iter().filter_map(value).fold(f64::NAN, f64::max);
+    history
+        .iter()
+        .map(|e| value(e).unwrap_or(if worst.is_nan() { 1.0 } else { worst }))
+        .collect()
+}
+
+/// Runs the search. `observer` receives every new evaluation; `cancel` is
+/// checked between evaluations; `replay` holds evaluations of an earlier,
+/// interrupted run with the same options, which are taken instead of being
+/// computed again for as long as they match the candidates this run proposes
+/// (the run is deterministic, so they all do), and are not passed to the
+/// observer again.
+pub fn optimize(
+    track: &Track,
+    vehicle: &Vehicle,
+    options: &OptimizeOptions,
+    observer: &mut dyn FnMut(&Evaluation),
+    cancel: &AtomicBool,
+    replay: &[Evaluation],
+) -> Result<OptimizeResult, OptimizeError> {
+    let start = Instant::now();
+    let eval = Evaluator::new(track, vehicle, options)?;
+    let dim = eval.space().dim();
+    let half_range = eval.half_range();
+    let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
+    let gp_settings = GpSettings::default();
+    let max_settings = MaximizeSettings::default();
+    let mut warm: Option<Hyperparameters> = None;
+    let mut history: Vec<Evaluation> = Vec::new();
+    let mut xs: Vec<Vec<f64>> = Vec::new();
+    let mut best: Option<(usize, f64)> = None;
+    let mut replaying = true;
+    let mut time_offset = 0.0;
+    let mut last_improvement = 0usize;
+    let mut stop_reason = StopReason::Budget;
+    let total = options.initial + options.iterations;
+
+    for index in 0..total {
+        if cancel.load(Ordering::Relaxed) {
+            stop_reason = StopReason::Cancelled;
+            break;
+        }
+        // Propose.
+        let (x, acquisition_value) =
+            if index < options.initial || options.acquisition == Acquisition::Random {
+                (
+                    (0..dim).map(|_| rng.random::<f64>()).collect::<Vec<f64>>(),
+                    None,
+                )
+            } else {
+                let ys = gp_targets(&history, half_range);
+                match Gp::fit(&xs, &ys, &gp_settings, warm.as_ref()) {
+                    Ok(gp) => {
+                        warm = Some(gp.hyperparameters().clone());
+                        let incumbent = best
+                            .map(|b| b.1)
+                            .unwrap_or_else(|| ys.iter().copied().fold(f64::INFINITY, f64::min));
+                        let p = acquisition::maximize(
+                            &gp,
+                            options.acquisition,
+                            incumbent,
+                            dim,
+                            &mut rng,
+                            &max_settings,
+                        );
+                        (p.x, Some(p.value))
+                    }
+                    // A GP that cannot be fitted falls back to a random candidate
+                    // rather than ending the run.
+                    Err(_) => ((0..dim).map(|_| rng.random::<f64>()).collect(), None),
+                }
+            };
+        let w = eval.from_unit(&x);
+        // Evaluate, or take the stored evaluation of an interrupted run.
+        let stored = replay.get(index).filter(|r| {
+            replaying
+                && r.w.len() == w.len()
+                && r.w
+                    .iter()
+                    .zip(&w)
+                    .all(|(a, b)| (a - b).abs() <= 1e-9 * (1.0 + b.abs()))
+        });
+        let mut e = match stored {
+            Some(r) => {
+                time_offset = r.wall_time_s;
+                r.clone()
+            }
+            None => {
+                replaying = false;
+                let out = eval.evaluate(&w);
+                Evaluation {
+                    index,
+                    w: w.clone(),
+                    lap_time_s: out.lap_time_s,
+                    status: out.status,
+                    solver_status: out.solver_status,
+                    excursion_m: out.excursion_m,
+                    best_lap_time_s: None,
+                    acquisition_value,
+                    wall_time_s: time_offset + start.elapsed().as_secs_f64(),
+                    message: out.message,
+                }
+            }
+        };
+        if let (true, Some(t)) = (e.is_feasible(), e.lap_time_s) {
+            let improves = best.is_none_or(|(_, b)| t < b);
+            if best.is_none_or(|(_, b)| t < b - options.tolerance_s) {
+                last_improvement = index;
+            }
+            if improves {
+                best = Some((index, t));
+            }
+        }
+        e.best_lap_time_s = best.map(|b| b.1);
+        if replaying && stored.is_some() {
+            // Stored evaluations keep what they recorded.
+        } else {
+            observer(&e);
+        }
+        xs.push(eval.to_unit(&w));
+        history.push(e);
+        if let Some(p) = options.patience {
+            if index >= options.initial && index - last_improvement.max(options.initial - 1) >= p {
+                stop_reason = StopReason::Converged;
+                break;
+            }
+        }
+    }
+
+    let Some((best_index, lap_time_s)) = best else {
+        return Err(if stop_reason == StopReason::Cancelled {
+            OptimizeError::Cancelled
+        } else {
+            OptimizeError::NoFeasibleLine(history.len())
+        });
+    };
+    let w = history[best_index].w.clone();
+    let (raceline, fine, containment) = eval
+        .racing_line(&w, options.fine_points)
+        .map_err(|_| OptimizeError::NoFeasibleLine(history.len()))?;
+    let node_markers = node_markers(&history, options.initial);
+    Ok(OptimizeResult {
+        lap_time_s,
+        lap_time_fine_s: fine.lap_time_s,
+        fine_status: fine.status,
+        w,
+        nodes: eval.space().nodes().to_vec(),
+        bounds: [eval.space().lower().to_vec(), eval.space().upper().to_vec()],
+        best_index,
+        raceline,
+        containment,
+        history,
+        node_markers,
+        stop_reason,
+        wall_time_s: time_offset.max(0.0) + start.elapsed().as_secs_f64(),
+        options: options.clone(),
+    })
+}
+
+/// Best feasible w after 0, 10, 20, 30 and 40 evaluations beyond the initial ones.
+fn node_markers(history: &[Evaluation], initial: usize) -> Vec<NodeMarker> {
+    MARKERS
+        .iter()
+        .filter(|&&k| initial + k <= history.len())
+        .filter_map(|&k| {
+            history[..initial + k]
+                .iter()
+                .filter(|e| e.is_feasible())
+                .filter_map(|e| e.lap_time_s.map(|t| (t, e)))
+                .min_by(|a, b| a.0.total_cmp(&b.0))
+                .map(|(t, e)| NodeMarker {
+                    after: k,
+                    w: e.w.clone(),
+                    lap_time_s: t,
+                })
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,161 @@
+use super::*;
+use crate::laptime::LapMode;
+
+fn quick(acq: Acquisition, seed: u64) -> OptimizeOptions {
+    OptimizeOptions {
+        acquisition: acq,
+        initial: 5,
+        iterations: 10,
+        seed,
+        ..OptimizeOptions::default()
+    }
+}
+
+fn run(track: &Track, vehicle: &Vehicle, opts: &OptimizeOptions) -> OptimizeResult {
+    optimize(
+        track,
+        vehicle,
+        opts,
+        &mut |_| {},
+        &AtomicBool::new(false),
+        &[],
+    )
+    .unwrap()
+}
+
+#[test]
+fn same_seed_gives_the_same_result_and_another_seed_does_not() {
+    let t = Track::builtin("UCB").unwrap();
+    let v = Vehicle::f110();
+    let a = run(&t, &v, &quick(Acquisition::Random, 3));
+    let b = run(&t, &v, &quick(Acquisition::Random, 3));
+    let c = run(&t, &v, &quick(Acquisition::Random, 4));
+    assert_eq!(a.w, b.w);
+    assert_eq!(a.lap_time_s, b.lap_time_s);
+    assert_ne!(a.history[0].w, c.history[0].w);
+}
+
+#[test]
+fn best_so_far_never_increases_and_is_the_minimum_of_feasible_times() {
+    let t = Track::builtin("ETHZ").unwrap();
+    let r = run(&t, &Vehicle::orca(), &quick(Acquisition::Random, 1));
+    let mut best = f64::INFINITY;
+    for e in &r.history {
+        if e.is_feasible() {
+            best = best.min(e.lap_time_s.unwrap());
+        }
+        if best.is_finite() {
+            assert_eq!(e.best_lap_time_s, Some(best));
+        }
+    }
+    assert_eq!(r.lap_time_s, best);
+    assert!(r.history[r.best_index].is_feasible());
+}
+
+#[test]
+fn returned_lines_stay_inside_the_edges_less_the_margin() {
+    let t = Track::builtin("ETHZMobil").unwrap();
+    let orca = Vehicle::orca();
+    for margin in [0.0, 0.03] {
+        let opts = OptimizeOptions {
+            margin_m: margin,
+            ..quick(Acquisition::Random, 7)
+        };
+        let r = run(&t, &orca, &opts);
+        // Check independently with a brute-force projection of every 100-point sample.
+        let eval = Evaluator::new(&t, &orca, &opts).unwrap();
+        let line = eval
+            .space()
+            .line(&r.w, opts.points, LapMode::Standing)
+            .unwrap();
+        let center = t.center_polyline();
+        for p in line.path() {
+            let proj = center.project_closed(p);
+            let (wl, wr) = t.widths_at(proj.segment, proj.fraction);
+            assert!(proj.lateral <= wl - margin + 1e-12 && proj.lateral >= -wr + margin - 1e-12);
+        }
+        // Off-track candidates never become the incumbent.
+        for e in &r.history {
+            if e.status == EvalStatus::OffTrack {
+                assert!(e.excursion_m > 0.0);
+                assert_ne!(e.index, r.best_index);
+            }
+        }
+    }
+}
+
+#[test]
+fn cancellation_stops_between_evaluations() {
+    let t = Track::builtin("UCB").unwrap();
+    let cancel = AtomicBool::new(false);
+    let mut seen = 0;
+    let r = optimize(
+        &t,
+        &Vehicle::f110(),
+        &quick(Acquisition::Random, 2),
+        &mut |e| {
+            seen += 1;
+            if e.index == 7 {
+                cancel.store(true, Ordering::Relaxed);
+            }
+        },
+        &cancel,
+        &[],
+    )
+    .unwrap();
+    assert_eq!(seen, 8);
+    assert_eq!(r.history.len(), 8);
+    assert_eq!(r.stop_reason, StopReason::Cancelled);
+}
+
+#[test]
+fn a_resumed_run_ends_with_the_result_of_an_uninterrupted_one() {
+    let t = Track::builtin("ETHZ").unwrap();
+    let v = Vehicle::orca();
+    let opts = quick(Acquisition::Ei, 5);
+    let full = run(&t, &v, &opts);
+    let stored: Vec<Evaluation> = full.history[..9].to_vec();
+    let mut new = Vec::new();
+    let resumed = optimize(
+        &t,
+        &v,
+        &opts,
+        &mut |e| new.push(e.index),
+        &AtomicBool::new(false),
+        &stored,
+    )
+    .unwrap();
+    assert_eq!(resumed.w, full.w);
+    assert_eq!(resumed.lap_time_s, full.lap_time_s);
+    assert_eq!(new, (9..15).collect::<Vec<_>>());
+    for (a, b) in resumed.history.iter().zip(&full.history) {
+        assert_eq!(a.w, b.w);
+        assert_eq!(a.lap_time_s, b.lap_time_s);
+    }
+}
+
+#[test]
+fn patience_stops_a_run_that_no_longer_improves() {
+    let t = Track::builtin("UCB").unwrap();
+    let opts = OptimizeOptions {
+        iterations: 200,
+        patience: Some(5),
+        tolerance_s: 10.0,
+        ..quick(Acquisition::Random, 1)
+    };
+    let r = run(&t, &Vehicle::f110(), &opts);
+    // Nothing improves by 10 s: the run stops 5 evaluations after the initial ones.
+    assert_eq!(r.stop_reason, StopReason::Converged);
+    assert_eq!(r.history.len(), opts.initial + 5);
+}
+
+#[test]
+fn fine_lap_time_is_the_same_line_at_more_points() {
+    let t = Track::builtin("UCB").unwrap();
+    let r = run(&t, &Vehicle::f110(), &quick(Acquisition::Random, 9));
+    assert_eq!(r.raceline.points.len(), 1000);
+    assert!((r.raceline.lap_time_s - r.lap_time_fine_s).abs() < 1e-12);
+    // The two resolutions agree to a few percent (PAPER.md: up to 3.5 % in hairpins).
+    assert!((r.lap_time_fine_s - r.lap_time_s).abs() < 0.05 * r.lap_time_s);
+    assert_eq!(r.node_markers[0].after, 0);
+}
