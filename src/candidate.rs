@@ -298,13 +298,8 @@ pub fn containment(track: &Track, center: &Polyline, path: &[Point], margin: f64
         min_edge_distance_m: f64::INFINITY,
         worst_point: 0,
     };
-    let mut hint = None;
     for (i, &p) in path.iter().enumerate() {
-        let proj = match hint {
-            None => center.project_closed(p),
-            Some(h) => center.project_closed_near(p, h, 8),
-        };
-        hint = Some(proj.segment);
+        let proj = center.project_closed(p);
         let (wl, wr) = track.widths_at(proj.segment, proj.fraction);
         let to_edge = (wl - proj.lateral).min(wr + proj.lateral);
         if to_edge < result.min_edge_distance_m {

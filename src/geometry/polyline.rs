@@ -68,27 +68,6 @@ impl Polyline {
         self.project_segments(p, 0, self.points.len())
     }
 
-    /// Like [`Polyline::project_closed`], but looks first at the `window`
-    /// segments either side of `hint` (the previous point's segment when
-    /// walking along a path) and only searches the whole loop when the nearest
-    /// point there lies on the window's edge.
-    pub fn project_closed_near(&self, p: Point, hint: usize, window: usize) -> Projection {
-        let n = self.points.len();
-        if 2 * window + 1 >= n {
-            return self.project_closed(p);
-        }
-        let start = (hint + n - window) % n;
-        let near = self.project_segments(p, start, 2 * window + 1);
-        let offset = (near.segment + n - start) % n;
-        let on_edge =
-            (offset == 0 && near.fraction == 0.0) || (offset == 2 * window && near.fraction == 1.0);
-        if on_edge {
-            self.project_closed(p)
-        } else {
-            near
-        }
-    }
-
     /// The nearest point over `count` segments starting at segment `start`.
     fn project_segments(&self, p: Point, start: usize, count: usize) -> Projection {
         let n = self.points.len();
@@ -151,35 +130,5 @@ mod tests {
         let q = sq.project_closed([-0.5, 1.0]);
         assert_eq!(q.segment, 3);
         assert!((q.lateral + 0.5).abs() < 1e-12);
-    }
-
-    #[test]
-    fn windowed_projection_agrees_with_the_full_search() {
-        let pts: Vec<Point> = (0..200)
-            .map(|i| {
-                let a = std::f64::consts::TAU * i as f64 / 200.0;
-                [3.0 * a.cos(), 2.0 * a.sin()]
-            })
-            .collect();
-        let pl = Polyline::new(&pts);
-        let mut hint = 0;
-        for k in 0..500 {
-            let a = std::f64::consts::TAU * k as f64 / 500.0;
-            let p = [3.2 * a.cos(), 1.9 * a.sin()];
-            let full = pl.project_closed(p);
-            let near = pl.project_closed_near(p, hint, 5);
-            // Ties at a shared vertex may name either segment: compare distances.
-            assert!(
-                (full.lateral - near.lateral).abs() < 1e-12,
-                "{full:?} vs {near:?}"
-            );
-            hint = near.segment;
-        }
-        // A far-off hint falls back to the whole loop.
-        let p = [3.0, 0.1];
-        assert!(
-            (pl.project_closed_near(p, 100, 5).lateral - pl.project_closed(p).lateral).abs()
-                < 1e-12
-        );
     }
 }

@@ -1,24 +1,1242 @@
-//! TEMPORARY interface placeholder: replaced by the Gaussian process module.
-#[derive(Debug, Clone, thiserror::Error)]
-#[error("gp not available")]
-pub struct GpError;
-#[derive(Clone, Debug, Default)]
-pub struct GpSettings {
-    pub noise_floor: f64,
+//! Gaussian-process regression of lap time over node offsets (the surrogate of
+//! Jain & Morari's Algorithm 2).
+//!
+//! Inputs are points `x` in the unit box `[0, 1]^d` (the caller scales the
+//! offsets); outputs `y` are lap times in seconds. The outputs are
+//! standardised, `z = (y - ȳ) / s_y` (sample standard deviation, replaced by 1
+//! when all `y` are equal or there is one point), and the model in that space is
+//!
+//! ```text
+//! f ~ GP(c, k),   z_i = f(x_i) + ε_i,   ε_i ~ N(0, σ_n²),
+//! k(x, x') = σ_f² (1 + √5 r + 5 r² / 3) exp(-√5 r),
+//! r² = Σ_j (x_j - x'_j)² / ℓ_j²          (ARD Matérn-5/2, one ℓ_j per input)
+//! ```
+//!
+//! with a constant mean `c` that is fitted as a hyperparameter (as BoTorch's
+//! `ConstantMean`), and `σ_n² ≥ noise_floor`. Predictions are of the latent
+//! `f`, mapped back to seconds: mean `ȳ + s_y μ_z`, variance `s_y² σ_z²`.
+//!
+//! Hyperparameters `θ = (ln ℓ_1..ln ℓ_d, ln σ_f², ln σ_n², c)` maximise the
+//! log marginal likelihood plus log priors (MAP, as BoTorch's `SingleTaskGP`
+//! with its classic priors):
+//!
+//! ```text
+//! L(θ) = -½ (z - c)ᵀ K⁻¹ (z - c) - ½ ln|K| - n/2 ln 2π,   K = K_f + σ_n² I,
+//! ∂L/∂θ_k = ½ tr((α αᵀ - K⁻¹) ∂K/∂θ_k),   ∂L/∂c = 1ᵀ α,   α = K⁻¹ (z - c),
+//! ℓ_j ~ Gamma(3, 6),  σ_f² ~ Gamma(2, 0.15),  σ_n² ~ Gamma(1.1, 0.05)   (rate form),
+//! ```
+//!
+//! the priors taken on the parameter value (no Jacobian of the log map, as
+//! GPyTorch does) and dropped of their normalising constants. The search is a
+//! projected L-BFGS ([`minimize_box`]) in a box of log-parameters
+//! (ℓ ∈ [1e-3, 1e3], σ_f² ∈ [1e-4, 1e4], σ_n² ∈ [floor, 10], |c| ≤ 10 by
+//! default), from the warm start alone (the search loop refits every
+//! iteration) or, cold, from a default plus a deterministic restart.
+//!
+//! Every factorisation adds jitter `(0, 1e-9, …, 1e-3) × mean diag(K)` until
+//! the Cholesky factor exists with pivots above `1e-13 × mean diag(K)`; the
+//! jitter is recorded and treated as extra noise.
+//!
+//! Reference: C. E. Rasmussen and C. K. I. Williams, *Gaussian Processes for
+//! Machine Learning*, MIT Press 2006, ch. 2 and 5 (alg. 2.1, eq. 5.9);
+//! M. Balandat et al., *BoTorch*, NeurIPS 2020 (SingleTaskGP defaults).
+
+use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+
+const SQRT5: f64 = 2.236_067_977_499_79;
+const LN_2PI: f64 = 1.837_877_066_409_345_5;
+/// Relative jitters tried, in order, when a kernel matrix is factorised.
+const JITTERS: [f64; 8] = [0.0, 1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3];
+/// Smallest accepted squared Cholesky pivot, relative to the mean diagonal.
+const MIN_PIVOT: f64 = 1e-13;
+
+/// Why a Gaussian process could not be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GpError {
+    /// The data or hyperparameters are unusable (empty, ragged, non-finite).
+    #[error("Bad input data: {0}")]
+    BadInput(String),
+    /// The kernel matrix stayed numerically singular with the largest jitter.
+    #[error("kernel matrix is not positive definite even with jitter {jitter:e}")]
+    NotPositiveDefinite {
+        /// Largest absolute jitter that was tried (standardised units).
+        jitter: f64,
+    },
 }
-#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
-pub struct Hyperparameters;
-pub struct Gp;
-impl Gp {
-    pub fn fit(
-        _x: &[Vec<f64>],
-        _y: &[f64],
-        _s: &GpSettings,
-        _w: Option<&Hyperparameters>,
-    ) -> Result<Gp, GpError> {
-        Err(GpError)
+
+/// Settings of a fit; the defaults follow BoTorch's `SingleTaskGP`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct GpSettings {
+    /// Lower bound on the noise variance σ_n², standardised units (default 1e-6).
+    pub noise_floor: f64,
+    /// Upper bound on the noise variance σ_n², standardised units (default 10).
+    pub noise_ceiling: f64,
+    /// Iteration limit of the L-BFGS search, per start (default 60).
+    pub max_iters: usize,
+    /// Extra deterministic starts of a cold fit, besides the default (default 1).
+    pub restarts: usize,
+    /// Extra starts of a warm-started fit, besides the warm start (default 0):
+    /// the search loop refits every iteration from the previous optimum.
+    pub warm_restarts: usize,
+    /// Bounds of every length scale ℓ_j, unit-box units (default [1e-3, 1e3]).
+    pub lengthscale_bounds: (f64, f64),
+    /// Bounds of the output scale σ_f², standardised units (default [1e-4, 1e4]).
+    pub outputscale_bounds: (f64, f64),
+    /// Bound on |c|, the constant mean, standardised units (default 10).
+    pub mean_bound: f64,
+    /// Add the Gamma log priors to the objective (default true).
+    pub use_priors: bool,
+    /// Seed of the restart points, so a fit is deterministic (default 0).
+    pub seed: u64,
+}
+
+impl Default for GpSettings {
+    fn default() -> Self {
+        Self {
+            noise_floor: 1e-6,
+            noise_ceiling: 10.0,
+            max_iters: 60,
+            restarts: 1,
+            warm_restarts: 0,
+            lengthscale_bounds: (1e-3, 1e3),
+            outputscale_bounds: (1e-4, 1e4),
+            mean_bound: 10.0,
+            use_priors: true,
+            seed: 0,
+        }
     }
+}
+
+/// Kernel and likelihood parameters, in log space where they are positive.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Hyperparameters {
+    /// ln ℓ_j, one per input dimension (unit-box units).
+    pub log_lengthscales: Vec<f64>,
+    /// ln σ_f², the kernel variance in standardised units.
+    pub log_outputscale: f64,
+    /// ln σ_n², the noise variance in standardised units.
+    pub log_noise: f64,
+    /// Constant prior mean c in standardised units.
+    pub mean: f64,
+}
+
+impl Hyperparameters {
+    /// The starting point used when no warm start is given: ℓ = ln 2 (GPyTorch's
+    /// initial softplus(0)), σ_f² = 1, σ_n² = 1e-2, c = 0.
+    pub fn default_for_dim(dim: usize) -> Self {
+        Self {
+            log_lengthscales: vec![std::f64::consts::LN_2.ln(); dim],
+            log_outputscale: 0.0,
+            log_noise: (1e-2f64).ln(),
+            mean: 0.0,
+        }
+    }
+
+    /// Flat parameter vector `(ln ℓ, ln σ_f², ln σ_n², c)`, the order of gradients.
+    pub fn to_vec(&self) -> Vec<f64> {
+        let mut v = self.log_lengthscales.clone();
+        v.extend([self.log_outputscale, self.log_noise, self.mean]);
+        v
+    }
+
+    /// Inverse of [`Hyperparameters::to_vec`] for `dim` inputs; `v.len()` must
+    /// be `dim + 3` (internal use only).
+    fn from_vec(v: &[f64], dim: usize) -> Self {
+        Self {
+            log_lengthscales: v[..dim].to_vec(),
+            log_outputscale: v[dim],
+            log_noise: v[dim + 1],
+            mean: v[dim + 2],
+        }
+    }
+}
+
+/// A Gaussian process conditioned on training data with fixed hyperparameters.
+#[derive(Clone, Debug)]
+pub struct Gp {
+    x: Vec<Vec<f64>>,
+    y: Vec<f64>,
+    hyper: Hyperparameters,
+    y_mean: f64,
+    y_std: f64,
+    inv_ell2: Vec<f64>,
+    outputscale: f64,
+    /// σ_n² plus jitter, standardised units.
+    effective_noise: f64,
+    jitter: f64,
+    l: DMatrix<f64>,
+    /// `L⁻¹ K_f` (noise-free kernel of the training points), standardised units.
+    v_train: DMatrix<f64>,
+    alpha: DVector<f64>,
+    lml: f64,
+    log_posterior: f64,
+}
+
+/// Standardised training data and the hyperparameter-independent pair
+/// distances, shared by all evaluations of one fit.
+struct Data {
+    n: usize,
+    d: usize,
+    z: DVector<f64>,
+    /// `(x_a,j - x_b,j)²` for pairs a < b, pair-major (`pair * d + j`).
+    sq_diff: Vec<f64>,
+}
+
+impl Data {
+    fn new(x: &[Vec<f64>], y: &[f64]) -> Result<(Self, f64, f64), GpError> {
+        let n = x.len();
+        if n == 0 {
+            return Err(GpError::BadInput("no training points".into()));
+        }
+        if y.len() != n {
+            return Err(GpError::BadInput(format!(
+                "{} inputs but {} outputs",
+                n,
+                y.len()
+            )));
+        }
+        let d = x[0].len();
+        if d == 0 {
+            return Err(GpError::BadInput("inputs have zero dimensions".into()));
+        }
+        for (i, xi) in x.iter().enumerate() {
+            if xi.len() != d {
+                return Err(GpError::BadInput(format!(
+                    "input {i} has {} dimensions, expected {d}",
+                    xi.len()
+                )));
+            }
+            if xi.iter().any(|v| !v.is_finite()) {
+                return Err(GpError::BadInput(format!("input {i} is not finite")));
+            }
+        }
+        if let Some(i) = y.iter().position(|v| !v.is_finite()) {
+            return Err(GpError::BadInput(format!("output {i} is not finite")));
+        }
+        let (y_mean, y_std) = standardisation(y);
+        let z = DVector::from_iterator(n, y.iter().map(|v| (v - y_mean) / y_std));
+        let mut sq_diff = Vec::with_capacity(n * (n.saturating_sub(1)) / 2 * d);
+        for a in 0..n {
+            for b in (a + 1)..n {
+                sq_diff.extend(x[a].iter().zip(&x[b]).map(|(p, q)| (p - q) * (p - q)));
+            }
+        }
+        Ok((Self { n, d, z, sq_diff }, y_mean, y_std))
+    }
+}
+
+/// Mean and sample standard deviation of `y`, the latter replaced by 1 when it
+/// is not usable (one point, or all equal up to rounding).
+fn standardisation(y: &[f64]) -> (f64, f64) {
+    let n = y.len() as f64;
+    let mean = y.iter().sum::<f64>() / n;
+    if y.len() < 2 {
+        return (mean, 1.0);
+    }
+    let var = y.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / (n - 1.0);
+    let std = var.sqrt();
+    if std > 1e-12 * mean.abs().max(1.0) {
+        (mean, std)
+    } else {
+        (mean, 1.0)
+    }
+}
+
+/// Matérn-5/2 value and `-(1/r) dk/dr` (finite at r = 0) for unit variance.
+#[inline]
+fn matern52(r: f64) -> (f64, f64) {
+    let e = (-SQRT5 * r).exp();
+    let k = (1.0 + SQRT5 * r + 5.0 / 3.0 * r * r) * e;
+    let dk = 5.0 / 3.0 * (1.0 + SQRT5 * r) * e;
+    (k, dk)
+}
+
+/// Cholesky factor of a symmetric matrix with the smallest jitter
+/// `(0, 1e-9, …, 1e-3) × mean diagonal` that gives pivots above `1e-13 × mean
+/// diagonal`; returns the factor and the absolute jitter added.
+pub fn cholesky_with_jitter(k: &DMatrix<f64>) -> Result<(Cholesky<f64, Dyn>, f64), GpError> {
+    let n = k.nrows();
+    let scale = (k.trace() / n as f64).abs().max(f64::MIN_POSITIVE);
+    if !k.iter().all(|v| v.is_finite()) {
+        return Err(GpError::BadInput("kernel matrix is not finite".into()));
+    }
+    for rel in JITTERS {
+        let jitter = rel * scale;
+        let mut m = k.clone();
+        for i in 0..n {
+            m[(i, i)] += jitter;
+        }
+        if let Some(chol) = Cholesky::new(m) {
+            let l = chol.l_dirty();
+            if (0..n).all(|i| l[(i, i)] * l[(i, i)] > MIN_PIVOT * scale) {
+                return Ok((chol, jitter));
+            }
+        }
+    }
+    Err(GpError::NotPositiveDefinite {
+        jitter: JITTERS[JITTERS.len() - 1] * scale,
+    })
+}
+
+/// Inverse of the lower triangle of `l` (upper triangle ignored), by
+/// column-oriented forward substitution that skips the known zeros (n³/6 flops).
+fn lower_triangular_inverse(l: &DMatrix<f64>) -> DMatrix<f64> {
+    let n = l.nrows();
+    let mut inv = DMatrix::zeros(n, n);
+    let mut x = vec![0.0; n];
+    for j in 0..n {
+        x[j..].iter_mut().for_each(|v| *v = 0.0);
+        x[j] = 1.0;
+        for k in j..n {
+            let xk = x[k] / l[(k, k)];
+            x[k] = xk;
+            if xk != 0.0 {
+                let col = &l.as_slice()[k * n + k + 1..(k + 1) * n];
+                for (xi, lik) in x[k + 1..].iter_mut().zip(col) {
+                    *xi -= xk * lik;
+                }
+            }
+        }
+        inv.view_mut((j, j), (n - j, 1)).copy_from_slice(&x[j..]);
+    }
+    inv
+}
+
+/// One evaluation of the fit objective.
+struct Evaluation {
+    lml: f64,
+    log_prior: f64,
+    /// Gradient of `lml` (+ `log_prior` when priors are on) w.r.t. θ.
+    grad: Vec<f64>,
+}
+
+/// Gamma(shape, rate) log density of `exp(t)` up to a constant, and its
+/// derivative with respect to `t`.
+#[inline]
+fn gamma_log_prior(t: f64, shape: f64, rate: f64) -> (f64, f64) {
+    let v = t.exp();
+    ((shape - 1.0) * t - rate * v, (shape - 1.0) - rate * v)
+}
+
+fn check_hyper(h: &Hyperparameters, d: usize) -> Result<(), GpError> {
+    if h.log_lengthscales.len() != d {
+        return Err(GpError::BadInput(format!(
+            "{} length scales for {d} input dimensions",
+            h.log_lengthscales.len()
+        )));
+    }
+    if !h.to_vec().iter().all(|v| v.is_finite()) {
+        return Err(GpError::BadInput("hyperparameters are not finite".into()));
+    }
+    Ok(())
+}
+
+/// Log marginal likelihood, log prior and their gradient at θ.
+fn evaluate(
+    data: &Data,
+    theta: &[f64],
+    noise_floor: f64,
+    with_prior: bool,
+) -> Result<Evaluation, GpError> {
+    let (n, d) = (data.n, data.d);
+    let inv_ell2: Vec<f64> = theta[..d].iter().map(|t| (-2.0 * t).exp()).collect();
+    let sf2 = theta[d].exp();
+    let sn2 = theta[d + 1].exp().max(noise_floor);
+    let c = theta[d + 2];
+
+    let npairs = n * (n - 1) / 2;
+    let mut dk_pairs = Vec::with_capacity(npairs);
+    let mut k = DMatrix::zeros(n, n);
+    let mut p = 0;
+    for a in 0..n {
+        k[(a, a)] = sf2 + sn2;
+        for b in (a + 1)..n {
+            let sq = &data.sq_diff[p * d..(p + 1) * d];
+            let r2: f64 = sq.iter().zip(&inv_ell2).map(|(s, w)| s * w).sum();
+            let (kv, dk) = matern52(r2.sqrt());
+            k[(a, b)] = sf2 * kv;
+            k[(b, a)] = sf2 * kv;
+            dk_pairs.push(sf2 * dk);
+            p += 1;
+        }
+    }
+    let (chol, _jitter) = cholesky_with_jitter(&k)?;
+    let resid = data.z.add_scalar(-c);
+    let alpha = chol.solve(&resid);
+    let log_det: f64 = 2.0
+        * chol
+            .l_dirty()
+            .diagonal()
+            .iter()
+            .map(|v| v.ln())
+            .sum::<f64>();
+    let lml = -0.5 * resid.dot(&alpha) - 0.5 * log_det - 0.5 * n as f64 * LN_2PI;
+
+    // W = α αᵀ − K⁻¹; ∂L/∂θ = ½ tr(W ∂K/∂θ), Rasmussen & Williams eq. 5.9.
+    // K⁻¹ = L⁻ᵀ L⁻¹: a triangular inverse and one (fast) matrix product.
+    let l_inv = lower_triangular_inverse(chol.l_dirty());
+    let k_inv = l_inv.transpose() * &l_inv;
+    let w = |a: usize, b: usize| alpha[a] * alpha[b] - k_inv[(a, b)];
+    let mut grad = vec![0.0; d + 3];
+    let mut tr_w_kf = 0.0;
+    let mut p = 0;
+    for a in 0..n {
+        let waa = w(a, a);
+        tr_w_kf += waa * sf2;
+        for b in (a + 1)..n {
+            let wab = w(a, b);
+            tr_w_kf += 2.0 * wab * k[(a, b)];
+            // ∂k/∂ln ℓ_j = σ_f² (5/3)(1 + √5 r) e^{−√5 r} Δ_j² / ℓ_j²; the pair
+            // appears twice in the trace, cancelling the ½.
+            let coef = wab * dk_pairs[p];
+            let sq = &data.sq_diff[p * d..(p + 1) * d];
+            for (g, s) in grad[..d].iter_mut().zip(sq) {
+                *g += coef * s;
+            }
+            p += 1;
+        }
+    }
+    for (g, w) in grad[..d].iter_mut().zip(&inv_ell2) {
+        *g *= w;
+    }
+    let tr_w: f64 = (0..n).map(|a| w(a, a)).sum();
+    grad[d] = 0.5 * tr_w_kf;
+    grad[d + 1] = if theta[d + 1].exp() >= noise_floor {
+        0.5 * sn2 * tr_w
+    } else {
+        0.0
+    };
+    grad[d + 2] = alpha.sum();
+
+    let mut log_prior = 0.0;
+    if with_prior {
+        for j in 0..d {
+            let (lp, g) = gamma_log_prior(theta[j], 3.0, 6.0);
+            log_prior += lp;
+            grad[j] += g;
+        }
+        let (lp, g) = gamma_log_prior(theta[d], 2.0, 0.15);
+        log_prior += lp;
+        grad[d] += g;
+        let (lp, g) = gamma_log_prior(theta[d + 1], 1.1, 0.05);
+        log_prior += lp;
+        grad[d + 1] += g;
+    }
+    Ok(Evaluation {
+        lml,
+        log_prior,
+        grad,
+    })
+}
+
+/// Log marginal likelihood of the standardised outputs and its gradient with
+/// respect to [`Hyperparameters::to_vec`] (no priors; for testing and
+/// diagnostics).
+pub fn lml_and_gradient(
+    x: &[Vec<f64>],
+    y: &[f64],
+    hyper: &Hyperparameters,
+    settings: &GpSettings,
+) -> Result<(f64, Vec<f64>), GpError> {
+    let (data, _, _) = Data::new(x, y)?;
+    check_hyper(hyper, data.d)?;
+    let e = evaluate(&data, &hyper.to_vec(), settings.noise_floor, false)?;
+    Ok((e.lml, e.grad))
+}
+
+/// The fit objective, log marginal likelihood plus log priors (up to a
+/// constant), and its gradient with respect to [`Hyperparameters::to_vec`].
+pub fn log_posterior_and_gradient(
+    x: &[Vec<f64>],
+    y: &[f64],
+    hyper: &Hyperparameters,
+    settings: &GpSettings,
+) -> Result<(f64, Vec<f64>), GpError> {
+    let (data, _, _) = Data::new(x, y)?;
+    check_hyper(hyper, data.d)?;
+    let e = evaluate(
+        &data,
+        &hyper.to_vec(),
+        settings.noise_floor,
+        settings.use_priors,
+    )?;
+    Ok((e.lml + e.log_prior, e.grad))
+}
+
+/// Box of log-parameters searched by [`Gp::fit`].
+fn parameter_box(d: usize, s: &GpSettings) -> (Vec<f64>, Vec<f64>) {
+    let mut lo = vec![s.lengthscale_bounds.0.ln(); d];
+    let mut hi = vec![s.lengthscale_bounds.1.ln(); d];
+    lo.extend([
+        s.outputscale_bounds.0.ln(),
+        s.noise_floor.max(f64::MIN_POSITIVE).ln(),
+        -s.mean_bound,
+    ]);
+    hi.extend([
+        s.outputscale_bounds.1.ln(),
+        s.noise_ceiling.max(s.noise_floor).ln(),
+        s.mean_bound,
+    ]);
+    (lo, hi)
+}
+
+impl Gp {
+    /// Fits hyperparameters by MAP (see module docs) from `warm` plus
+    /// `settings.warm_restarts` restarts, or without `warm` from the default plus
+    /// `settings.restarts` deterministic restarts; then conditions on the data.
+    pub fn fit(
+        x: &[Vec<f64>],
+        y: &[f64],
+        settings: &GpSettings,
+        warm: Option<&Hyperparameters>,
+    ) -> Result<Gp, GpError> {
+        let (data, _, _) = Data::new(x, y)?;
+        let d = data.d;
+        if let Some(w) = warm {
+            check_hyper(w, d)?;
+        }
+        let (lo, hi) = parameter_box(d, settings);
+        let first = warm
+            .cloned()
+            .unwrap_or_else(|| Hyperparameters::default_for_dim(d))
+            .to_vec();
+        let mut starts = vec![first];
+        let mut rng = ChaCha8Rng::seed_from_u64(settings.seed);
+        let base = Hyperparameters::default_for_dim(d).to_vec();
+        let extra = if warm.is_some() {
+            settings.warm_restarts
+        } else {
+            settings.restarts
+        };
+        for _ in 0..extra {
+            let mut s = base.clone();
+            for v in s[..d].iter_mut() {
+                *v += rng.random_range(-1.5..1.5);
+            }
+            s[d] += rng.random_range(-1.0..1.0);
+            s[d + 1] = rng.random_range(-9.0..-1.0);
+            starts.push(s);
+        }
+
+        let mut best: Option<(f64, Vec<f64>)> = None;
+        for start in &starts {
+            let objective = |t: &[f64]| {
+                evaluate(&data, t, settings.noise_floor, settings.use_priors)
+                    .ok()
+                    .map(|e| (-(e.lml + e.log_prior), e.grad.iter().map(|g| -g).collect()))
+            };
+            let m = minimize_box(objective, start, &lo, &hi, settings.max_iters);
+            if m.value.is_finite() && best.as_ref().is_none_or(|(v, _)| m.value < *v) {
+                best = Some((m.value, m.x));
+            }
+        }
+        let theta = match best {
+            Some((_, t)) => t,
+            None => {
+                // Every start failed to factorise; fall back to the start itself
+                // so the caller gets the precise error from conditioning.
+                starts.swap_remove(0)
+            }
+        };
+        Gp::condition(x, y, Hyperparameters::from_vec(&theta, d), settings)
+    }
+
+    /// Conditions on the data with the given hyperparameters (no optimisation);
+    /// a noise below the floor is raised to it.
+    pub fn fit_fixed(
+        x: &[Vec<f64>],
+        y: &[f64],
+        hyper: Hyperparameters,
+        settings: &GpSettings,
+    ) -> Result<Gp, GpError> {
+        Gp::condition(x, y, hyper, settings)
+    }
+
+    fn condition(
+        x: &[Vec<f64>],
+        y: &[f64],
+        mut hyper: Hyperparameters,
+        settings: &GpSettings,
+    ) -> Result<Gp, GpError> {
+        let (data, y_mean, y_std) = Data::new(x, y)?;
+        check_hyper(&hyper, data.d)?;
+        let floor = settings.noise_floor.max(0.0);
+        if floor > 0.0 && hyper.log_noise < floor.ln() {
+            hyper.log_noise = floor.ln();
+        }
+        let theta = hyper.to_vec();
+        let e = evaluate(&data, &theta, floor, settings.use_priors)?;
+        let n = data.n;
+        let inv_ell2: Vec<f64> = hyper
+            .log_lengthscales
+            .iter()
+            .map(|t| (-2.0 * t).exp())
+            .collect();
+        let outputscale = hyper.log_outputscale.exp();
+        let noise = hyper.log_noise.exp().max(floor);
+        let mut k = DMatrix::zeros(n, n);
+        for a in 0..n {
+            for b in 0..n {
+                k[(a, b)] = outputscale * kernel_unit(&x[a], &x[b], &inv_ell2);
+            }
+            k[(a, a)] += noise;
+        }
+        let (chol, jitter) = cholesky_with_jitter(&k)?;
+        let alpha = chol.solve(&data.z.add_scalar(-hyper.mean));
+        let l = chol.l();
+        let mut v_train = k;
+        for i in 0..n {
+            v_train[(i, i)] -= noise;
+        }
+        l.solve_lower_triangular_unchecked_mut(&mut v_train);
+        Ok(Gp {
+            x: x.to_vec(),
+            y: y.to_vec(),
+            hyper,
+            y_mean,
+            y_std,
+            inv_ell2,
+            outputscale,
+            effective_noise: noise + jitter,
+            jitter,
+            l,
+            v_train,
+            alpha,
+            lml: e.lml,
+            log_posterior: e.lml + e.log_prior,
+        })
+    }
+
+    /// The hyperparameters the model is conditioned with.
     pub fn hyperparameters(&self) -> &Hyperparameters {
-        &Hyperparameters
+        &self.hyper
+    }
+
+    /// Log marginal likelihood of the standardised outputs (without priors).
+    pub fn log_marginal_likelihood(&self) -> f64 {
+        self.lml
+    }
+
+    /// The fit objective at these hyperparameters: log marginal likelihood plus
+    /// log priors (up to a constant) when the settings use priors.
+    pub fn log_posterior(&self) -> f64 {
+        self.log_posterior
+    }
+
+    /// Absolute jitter (standardised units) added to the kernel diagonal.
+    pub fn jitter(&self) -> f64 {
+        self.jitter
+    }
+
+    /// Noise variance of an observation, in seconds².
+    pub fn noise_variance(&self) -> f64 {
+        self.effective_noise * self.y_std * self.y_std
+    }
+
+    /// Input dimension d.
+    pub fn dim(&self) -> usize {
+        self.inv_ell2.len()
+    }
+
+    /// Training inputs (unit box).
+    pub fn train_x(&self) -> &[Vec<f64>] {
+        &self.x
+    }
+
+    /// Training outputs (seconds).
+    pub fn train_y(&self) -> &[f64] {
+        &self.y
+    }
+
+    /// Posterior covariance `Cov[f(X_train), f(x) | data]` in seconds², computed
+    /// as `k − Vᵀ L⁻¹ k` with `V = L⁻¹ K_f`, which stays accurate when the noise
+    /// is tiny (no explicit `K⁻¹`).
+    pub fn train_cross_covariance(&self, x: &[f64]) -> DVector<f64> {
+        let mut v = self.kernel_std(x);
+        let k = v.clone();
+        self.l.solve_lower_triangular_unchecked_mut(&mut v);
+        (k - self.v_train.tr_mul(&v)) * (self.y_std * self.y_std)
+    }
+
+    /// [`Gp::train_cross_covariance`] and its Jacobian with respect to x (n × d).
+    pub fn train_cross_covariance_with_jacobian(&self, x: &[f64]) -> (DVector<f64>, DMatrix<f64>) {
+        let (k, jac) = self.kernel_std_with_jacobian(x);
+        let mut v = k.clone();
+        self.l.solve_lower_triangular_unchecked_mut(&mut v);
+        let mut vj = jac.clone();
+        self.l.solve_lower_triangular_unchecked_mut(&mut vj);
+        let s2 = self.y_std * self.y_std;
+        (
+            (k - self.v_train.tr_mul(&v)) * s2,
+            (jac - self.v_train.tr_mul(&vj)) * s2,
+        )
+    }
+
+    /// Posterior mean and variance of the latent f at `x`, seconds and seconds².
+    pub fn predict(&self, x: &[f64]) -> (f64, f64) {
+        let k = self.kernel_std(x);
+        let mean = self.hyper.mean + k.dot(&self.alpha);
+        let mut v = k;
+        self.l.solve_lower_triangular_unchecked_mut(&mut v);
+        let var = (self.outputscale - v.dot(&v)).max(0.0);
+        (
+            self.y_mean + self.y_std * mean,
+            self.y_std * self.y_std * var,
+        )
+    }
+
+    /// [`Gp::predict`] plus the gradients of mean and variance with respect to x.
+    pub fn predict_with_gradient(&self, x: &[f64]) -> (f64, f64, Vec<f64>, Vec<f64>) {
+        let (k, jac) = self.kernel_std_with_jacobian(x);
+        let mean = self.hyper.mean + k.dot(&self.alpha);
+        let mut v = k;
+        self.l.solve_lower_triangular_unchecked_mut(&mut v);
+        let raw_var = self.outputscale - v.dot(&v);
+        // w = K⁻¹ k; ∂var/∂x = −2 Jᵀ w.
+        let mut w = v;
+        self.l.tr_solve_lower_triangular_unchecked_mut(&mut w);
+        let s = self.y_std;
+        let dmean: Vec<f64> = (jac.tr_mul(&self.alpha) * s).iter().copied().collect();
+        let dvar: Vec<f64> = if raw_var > 0.0 {
+            (jac.tr_mul(&w) * (-2.0 * s * s)).iter().copied().collect()
+        } else {
+            vec![0.0; x.len()]
+        };
+        (
+            self.y_mean + s * mean,
+            s * s * raw_var.max(0.0),
+            dmean,
+            dvar,
+        )
+    }
+
+    /// Joint posterior of the latent f at `xs`: mean (seconds) and covariance
+    /// (seconds²).
+    pub fn joint_posterior(&self, xs: &[Vec<f64>]) -> (DVector<f64>, DMatrix<f64>) {
+        let n = self.x.len();
+        let m = xs.len();
+        let mut ks = DMatrix::zeros(n, m);
+        for (c, xc) in xs.iter().enumerate() {
+            ks.set_column(c, &self.kernel_std(xc));
+        }
+        let mean = (ks.tr_mul(&self.alpha)).add_scalar(self.hyper.mean);
+        let mut v = ks;
+        self.l.solve_lower_triangular_unchecked_mut(&mut v);
+        let mut cov = DMatrix::zeros(m, m);
+        for a in 0..m {
+            for b in 0..m {
+                cov[(a, b)] = self.outputscale * kernel_unit(&xs[a], &xs[b], &self.inv_ell2);
+            }
+        }
+        cov -= v.tr_mul(&v);
+        let cov = (&cov + cov.transpose()) * 0.5;
+        let s = self.y_std;
+        (mean.map(|v| self.y_mean + s * v), cov * (s * s))
+    }
+
+    fn kernel_std(&self, x: &[f64]) -> DVector<f64> {
+        DVector::from_iterator(
+            self.x.len(),
+            self.x
+                .iter()
+                .map(|xi| self.outputscale * kernel_unit(x, xi, &self.inv_ell2)),
+        )
+    }
+
+    fn kernel_std_with_jacobian(&self, x: &[f64]) -> (DVector<f64>, DMatrix<f64>) {
+        let n = self.x.len();
+        let d = self.dim();
+        let mut k = DVector::zeros(n);
+        let mut jac = DMatrix::zeros(n, d);
+        for (i, xi) in self.x.iter().enumerate() {
+            let r2: f64 = x
+                .iter()
+                .zip(xi)
+                .zip(&self.inv_ell2)
+                .map(|((a, b), w)| (a - b) * (a - b) * w)
+                .sum();
+            let (kv, dk) = matern52(r2.sqrt());
+            k[i] = self.outputscale * kv;
+            for (j, ((a, b), w)) in x.iter().zip(xi).zip(&self.inv_ell2).enumerate() {
+                jac[(i, j)] = -self.outputscale * dk * (a - b) * w;
+            }
+        }
+        (k, jac)
+    }
+}
+
+/// Unit-variance Matérn-5/2 kernel between two points.
+fn kernel_unit(a: &[f64], b: &[f64], inv_ell2: &[f64]) -> f64 {
+    let r2: f64 = a
+        .iter()
+        .zip(b)
+        .zip(inv_ell2)
+        .map(|((p, q), w)| (p - q) * (p - q) * w)
+        .sum();
+    matern52(r2.sqrt()).0
+}
+
+/// Result of [`minimize_box`].
+#[derive(Clone, Debug)]
+pub struct BoxMinimum {
+    /// Best point found, inside the box.
+    pub x: Vec<f64>,
+    /// Objective at `x` (`+∞` if the start could not be evaluated).
+    pub value: f64,
+    /// Iterations taken.
+    pub iterations: usize,
+}
+
+/// Minimises a smooth `f` (returning value and gradient, or `None` where it is
+/// undefined) over the box `[lower, upper]` by projected L-BFGS (memory 8) with
+/// an Armijo backtracking search along the projected path. Monotone: the
+/// result is never worse than the projected start.
+///
+/// Reference: R. H. Byrd, P. Lu, J. Nocedal and C. Zhu, "A limited memory
+/// algorithm for bound constrained optimization", SIAM J. Sci. Comput. 1995
+/// (simplified: free-variable two-loop recursion instead of the Cauchy point).
+pub fn minimize_box<F>(
+    mut f: F,
+    x0: &[f64],
+    lower: &[f64],
+    upper: &[f64],
+    max_iters: usize,
+) -> BoxMinimum
+where
+    F: FnMut(&[f64]) -> Option<(f64, Vec<f64>)>,
+{
+    const MEMORY: usize = 8;
+    let project = |x: &mut [f64]| {
+        for ((v, lo), hi) in x.iter_mut().zip(lower).zip(upper) {
+            *v = v.clamp(*lo, *hi);
+        }
+    };
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(p, q)| p * q).sum::<f64>();
+    let mut eval = |x: &[f64]| match f(x) {
+        Some((v, g)) if v.is_finite() && g.iter().all(|g| g.is_finite()) => Some((v, g)),
+        _ => None,
+    };
+
+    let mut x = x0.to_vec();
+    project(&mut x);
+    let Some((mut fx, mut g)) = eval(&x) else {
+        return BoxMinimum {
+            x,
+            value: f64::INFINITY,
+            iterations: 0,
+        };
+    };
+    let mut hist: VecDeque<(Vec<f64>, Vec<f64>, f64)> = VecDeque::new();
+    let mut iterations = 0;
+    while iterations < max_iters {
+        iterations += 1;
+        let free: Vec<bool> = (0..x.len())
+            .map(|i| !((x[i] <= lower[i] && g[i] > 0.0) || (x[i] >= upper[i] && g[i] < 0.0)))
+            .collect();
+        let pg = (0..x.len())
+            .map(|i| ((x[i] - g[i]).clamp(lower[i], upper[i]) - x[i]).abs())
+            .fold(0.0, f64::max);
+        if pg <= 1e-9 * (1.0 + fx.abs()) {
+            break;
+        }
+        let gf: Vec<f64> = g
+            .iter()
+            .zip(&free)
+            .map(|(g, &fr)| if fr { *g } else { 0.0 })
+            .collect();
+        // L-BFGS two-loop recursion (Nocedal & Wright, alg. 7.4).
+        let mut q = gf.clone();
+        let mut alphas = Vec::with_capacity(hist.len());
+        for (s, y, rho) in hist.iter().rev() {
+            let a = rho * dot(s, &q);
+            for (qi, yi) in q.iter_mut().zip(y) {
+                *qi -= a * yi;
+            }
+            alphas.push(a);
+        }
+        if let Some((s, y, _)) = hist.back() {
+            let gamma = dot(s, y) / dot(y, y);
+            q.iter_mut().for_each(|v| *v *= gamma);
+        }
+        for ((s, y, rho), a) in hist.iter().zip(alphas.iter().rev()) {
+            let b = rho * dot(y, &q);
+            for (qi, si) in q.iter_mut().zip(s) {
+                *qi += (a - b) * si;
+            }
+        }
+        let mut dir: Vec<f64> = q
+            .iter()
+            .zip(&free)
+            .map(|(v, &fr)| if fr { -v } else { 0.0 })
+            .collect();
+        if dot(&dir, &g) >= 0.0 {
+            hist.clear();
+            dir = gf.iter().map(|v| -v).collect();
+        }
+        if hist.is_empty() {
+            let big = dir.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            if big > 1.0 {
+                dir.iter_mut().for_each(|v| *v /= big);
+            }
+        }
+        let mut t = 1.0;
+        let mut accepted = None;
+        for _ in 0..40 {
+            let mut xn: Vec<f64> = x.iter().zip(&dir).map(|(a, b)| a + t * b).collect();
+            project(&mut xn);
+            let step: Vec<f64> = xn.iter().zip(&x).map(|(a, b)| a - b).collect();
+            let decrease = dot(&g, &step);
+            if decrease >= 0.0 {
+                break;
+            }
+            if let Some((fnew, gnew)) = eval(&xn) {
+                if fnew <= fx + 1e-4 * decrease {
+                    accepted = Some((xn, fnew, gnew, step));
+                    break;
+                }
+            }
+            t *= 0.5;
+        }
+        let Some((xn, fnew, gnew, s)) = accepted else {
+            if hist.is_empty() {
+                break;
+            }
+            hist.clear();
+            continue;
+        };
+        let yv: Vec<f64> = gnew.iter().zip(&g).map(|(a, b)| a - b).collect();
+        let sy = dot(&s, &yv);
+        if sy > 1e-12 * dot(&s, &s).sqrt() * dot(&yv, &yv).sqrt() && sy > 0.0 {
+            if hist.len() == MEMORY {
+                hist.pop_front();
+            }
+            hist.push_back((s, yv, 1.0 / sy));
+        }
+        let df = fx - fnew;
+        x = xn;
+        fx = fnew;
+        g = gnew;
+        if df <= 1e-12 * (1.0 + fx.abs()) {
+            break;
+        }
+    }
+    BoxMinimum {
+        x,
+        value: fx,
+        iterations,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn settings_without_priors() -> GpSettings {
+        GpSettings {
+            use_priors: false,
+            ..GpSettings::default()
+        }
+    }
+
+    fn random_data(n: usize, d: usize, seed: u64) -> (Vec<Vec<f64>>, Vec<f64>) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let x: Vec<Vec<f64>> = (0..n)
+            .map(|_| (0..d).map(|_| rng.random::<f64>()).collect())
+            .collect();
+        let y = x
+            .iter()
+            .map(|p| {
+                10.0 + p
+                    .iter()
+                    .enumerate()
+                    .map(|(j, v)| ((j + 1) as f64 * v).sin())
+                    .sum::<f64>()
+                    + 0.01 * rng.random::<f64>()
+            })
+            .collect();
+        (x, y)
+    }
+
+    fn some_hyper(d: usize) -> Hyperparameters {
+        Hyperparameters {
+            log_lengthscales: (0..d).map(|j| (0.3 + 0.2 * j as f64).ln()).collect(),
+            log_outputscale: 0.4,
+            log_noise: (1e-3f64).ln(),
+            mean: 0.2,
+        }
+    }
+
+    #[test]
+    fn posterior_matches_a_dense_textbook_computation() {
+        let (x, y) = random_data(7, 2, 1);
+        let hyper = some_hyper(2);
+        let gp = Gp::fit_fixed(&x, &y, hyper.clone(), &GpSettings::default()).expect("fit");
+
+        // Independent computation in original units with an explicit inverse.
+        let n = x.len();
+        let (ym, ys) = {
+            let m = y.iter().sum::<f64>() / n as f64;
+            let v = y.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (n as f64 - 1.0);
+            (m, v.sqrt())
+        };
+        let ell: Vec<f64> = hyper.log_lengthscales.iter().map(|v| v.exp()).collect();
+        let sf2 = hyper.log_outputscale.exp() * ys * ys;
+        let sn2 = hyper.log_noise.exp() * ys * ys;
+        let kern = |a: &[f64], b: &[f64]| {
+            let r = a
+                .iter()
+                .zip(b)
+                .zip(&ell)
+                .map(|((p, q), l)| ((p - q) / l).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            sf2 * (1.0 + 5f64.sqrt() * r + 5.0 * r * r / 3.0) * (-(5f64.sqrt()) * r).exp()
+        };
+        let k = DMatrix::from_fn(n, n, |a, b| {
+            kern(&x[a], &x[b]) + if a == b { sn2 } else { 0.0 }
+        });
+        let k_inv = k.clone().try_inverse().expect("invertible");
+        let m0 = ym + ys * hyper.mean;
+        let resid = DVector::from_iterator(n, y.iter().map(|v| v - m0));
+        let tests = [vec![0.1, 0.9], vec![0.5, 0.5], x[3].clone()];
+        for t in &tests {
+            let ks = DVector::from_iterator(n, x.iter().map(|xi| kern(t, xi)));
+            let mean = m0 + (ks.transpose() * &k_inv * &resid)[0];
+            let var = sf2 - (ks.transpose() * &k_inv * &ks)[0];
+            let (pm, pv) = gp.predict(t);
+            assert!((pm - mean).abs() < 1e-9 * mean.abs(), "{pm} vs {mean}");
+            assert!((pv - var).abs() < 1e-9 * sf2, "{pv} vs {var}");
+        }
+        let (jm, jc) = gp.joint_posterior(&tests);
+        for a in 0..tests.len() {
+            let (pm, pv) = gp.predict(&tests[a]);
+            assert!((jm[a] - pm).abs() < 1e-10 * pm.abs());
+            assert!((jc[(a, a)] - pv).abs() < 1e-9 * sf2);
+            for b in 0..tests.len() {
+                let ka = DVector::from_iterator(n, x.iter().map(|xi| kern(&tests[a], xi)));
+                let kb = DVector::from_iterator(n, x.iter().map(|xi| kern(&tests[b], xi)));
+                let c = kern(&tests[a], &tests[b]) - (ka.transpose() * &k_inv * &kb)[0];
+                assert!((jc[(a, b)] - c).abs() < 1e-9 * sf2);
+            }
+        }
+    }
+
+    #[test]
+    fn log_marginal_likelihood_gradient_matches_finite_differences() {
+        let (x, y) = random_data(15, 3, 2);
+        let hyper = some_hyper(3);
+        for settings in [settings_without_priors(), GpSettings::default()] {
+            let f = |h: &Hyperparameters| {
+                if settings.use_priors {
+                    log_posterior_and_gradient(&x, &y, h, &settings).expect("eval")
+                } else {
+                    lml_and_gradient(&x, &y, h, &settings).expect("eval")
+                }
+            };
+            let (_, grad) = f(&hyper);
+            let theta = hyper.to_vec();
+            for k in 0..theta.len() {
+                let h = 1e-5;
+                let mut tp = theta.clone();
+                tp[k] += h;
+                let mut tm = theta.clone();
+                tm[k] -= h;
+                let fd = (f(&Hyperparameters::from_vec(&tp, 3)).0
+                    - f(&Hyperparameters::from_vec(&tm, 3)).0)
+                    / (2.0 * h);
+                let tol = 1e-5 * grad[k].abs().max(1e-2);
+                assert!(
+                    (fd - grad[k]).abs() < tol,
+                    "component {k}: analytic {} vs fd {fd}",
+                    grad[k]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn gp_fitted_to_sine_samples_interpolates_and_is_unsure_between_samples() {
+        let truth = |x: f64| (6.0 * x).sin();
+        let x: Vec<Vec<f64>> = (0..12).map(|i| vec![i as f64 / 11.0]).collect();
+        let y: Vec<f64> = x.iter().map(|p| truth(p[0])).collect();
+        let gp = Gp::fit(&x, &y, &GpSettings::default(), None).expect("fit");
+        for i in 0..11 {
+            let t = (i as f64 + 0.5) / 11.0;
+            let (m, _) = gp.predict(&[t]);
+            assert!((m - truth(t)).abs() < 0.02, "at {t}: {m} vs {}", truth(t));
+        }
+        let noise = gp.noise_variance();
+        let (_, v_train) = gp.predict(&x[5]);
+        let (_, v_mid) = gp.predict(&[5.5 / 11.0]);
+        assert!(v_train <= 1.01 * noise, "{v_train} vs noise {noise}");
+        assert!(v_mid > 2.0 * v_train, "{v_mid} vs {v_train}");
+    }
+
+    #[test]
+    fn warm_started_fit_is_at_least_as_good_as_its_start() {
+        let (x, y) = random_data(30, 4, 3);
+        for settings in [settings_without_priors(), GpSettings::default()] {
+            let start = some_hyper(4);
+            let at_start = Gp::fit_fixed(&x, &y, start.clone(), &settings).expect("fixed");
+            let fitted = Gp::fit(&x, &y, &settings, Some(&start)).expect("fit");
+            assert!(fitted.log_posterior() >= at_start.log_posterior());
+            if !settings.use_priors {
+                assert!(fitted.log_marginal_likelihood() >= at_start.log_marginal_likelihood());
+            }
+            assert!(fitted.log_posterior() > at_start.log_posterior() + 1e-3);
+            // A refit from the optimum stays there (up to the line search).
+            let again = Gp::fit(&x, &y, &settings, Some(fitted.hyperparameters())).expect("refit");
+            assert!(again.log_posterior() >= fitted.log_posterior() - 1e-9);
+        }
+    }
+
+    #[test]
+    fn duplicated_points_without_noise_factorise_with_jitter() {
+        let x = vec![vec![0.2], vec![0.2], vec![0.7], vec![0.7], vec![0.9]];
+        let y = vec![1.0, 1.2, 2.0, 2.0, 1.5];
+        let settings = GpSettings {
+            noise_floor: 0.0,
+            ..GpSettings::default()
+        };
+        let hyper = Hyperparameters {
+            log_lengthscales: vec![(0.3f64).ln()],
+            log_outputscale: 0.0,
+            log_noise: -700.0,
+            mean: 0.0,
+        };
+        let gp = Gp::fit_fixed(&x, &y, hyper, &settings).expect("jitter rescues");
+        assert!(gp.jitter() > 0.0);
+        let (m, v) = gp.predict(&[0.2]);
+        assert!((m - 1.1).abs() < 1e-3, "mean of duplicates {m}");
+        assert!(v.is_finite() && v >= 0.0);
+    }
+
+    #[test]
+    fn non_finite_inputs_are_errors_not_panics() {
+        let (mut x, mut y) = random_data(5, 2, 4);
+        let s = GpSettings::default();
+        y[2] = f64::NAN;
+        assert!(matches!(
+            Gp::fit(&x, &y, &s, None),
+            Err(GpError::BadInput(_))
+        ));
+        y[2] = 1.0;
+        x[1][0] = f64::NAN;
+        assert!(matches!(
+            Gp::fit(&x, &y, &s, None),
+            Err(GpError::BadInput(_))
+        ));
+        assert!(matches!(
+            Gp::fit_fixed(&x, &y, some_hyper(2), &s),
+            Err(GpError::BadInput(_))
+        ));
+        x[1][0] = 0.5;
+        let mut h = some_hyper(2);
+        h.mean = f64::NAN;
+        assert!(matches!(
+            Gp::fit_fixed(&x, &y, h, &s),
+            Err(GpError::BadInput(_))
+        ));
+        assert!(Gp::fit(&x, &y[..4], &s, None).is_err());
+        assert!(Gp::fit(&[], &[], &s, None).is_err());
+    }
+
+    #[test]
+    fn constant_outputs_fit_and_predict_the_constant() {
+        let x: Vec<Vec<f64>> = (0..6).map(|i| vec![i as f64 / 5.0, 0.3]).collect();
+        let y = vec![4.2; 6];
+        let gp = Gp::fit(&x, &y, &GpSettings::default(), None).expect("fit");
+        let (m, v) = gp.predict(&[0.45, 0.3]);
+        assert!((m - 4.2).abs() < 1e-6);
+        assert!(v.is_finite());
+    }
+
+    #[test]
+    fn prediction_gradients_match_finite_differences() {
+        let (x, y) = random_data(12, 3, 5);
+        let gp = Gp::fit_fixed(&x, &y, some_hyper(3), &GpSettings::default()).expect("fit");
+        let p = vec![0.3, 0.6, 0.45];
+        let (_, _, dm, dv) = gp.predict_with_gradient(&p);
+        for j in 0..3 {
+            let h = 1e-6;
+            let mut a = p.clone();
+            a[j] += h;
+            let mut b = p.clone();
+            b[j] -= h;
+            let (ma, va) = gp.predict(&a);
+            let (mb, vb) = gp.predict(&b);
+            assert!(((ma - mb) / (2.0 * h) - dm[j]).abs() < 1e-5 * dm[j].abs().max(1.0));
+            assert!(((va - vb) / (2.0 * h) - dv[j]).abs() < 1e-5 * dv[j].abs().max(1e-2));
+        }
+    }
+
+    #[test]
+    fn triangular_inverse_times_factor_is_identity() {
+        let (x, y) = random_data(9, 2, 7);
+        let gp = Gp::fit_fixed(&x, &y, some_hyper(2), &GpSettings::default()).expect("fit");
+        let inv = lower_triangular_inverse(&gp.l);
+        let err = (&inv * &gp.l - DMatrix::<f64>::identity(9, 9)).abs().max();
+        assert!(err < 1e-10, "{err}");
+    }
+
+    #[test]
+    fn box_minimiser_solves_a_bounded_rosenbrock() {
+        let f = |x: &[f64]| {
+            let (a, b) = (x[0], x[1]);
+            Some((
+                (1.0 - a).powi(2) + 100.0 * (b - a * a).powi(2),
+                vec![
+                    -2.0 * (1.0 - a) - 400.0 * a * (b - a * a),
+                    200.0 * (b - a * a),
+                ],
+            ))
+        };
+        let m = minimize_box(f, &[-1.2, 1.0], &[-2.0, -2.0], &[2.0, 2.0], 500);
+        assert!(
+            (m.x[0] - 1.0).abs() < 1e-4 && (m.x[1] - 1.0).abs() < 1e-4,
+            "{:?}",
+            m.x
+        );
+        // With the optimum cut off by the box the answer sits on the bound.
+        let m = minimize_box(f, &[-1.2, 1.0], &[-2.0, -2.0], &[0.5, 2.0], 500);
+        assert!(
+            (m.x[0] - 0.5).abs() < 1e-6 && (m.x[1] - 0.25).abs() < 1e-4,
+            "{:?}",
+            m.x
+        );
+    }
+
+    #[test]
+    #[ignore = "timing report, run with --ignored --nocapture"]
+    fn timing_of_one_fit_at_paper_scale() {
+        let (x, y) = random_data(110, 21, 6);
+        let s = GpSettings::default();
+        let t = std::time::Instant::now();
+        let gp = Gp::fit(&x, &y, &s, None).expect("fit");
+        let cold = t.elapsed();
+        let t = std::time::Instant::now();
+        let _ = Gp::fit(&x, &y, &s, Some(gp.hyperparameters())).expect("fit");
+        println!("fit n=110 d=21: cold {cold:?}, warm {:?}", t.elapsed());
+        let t = std::time::Instant::now();
+        for _ in 0..20 {
+            let _ = log_posterior_and_gradient(&x, &y, gp.hyperparameters(), &s).expect("eval");
+        }
+        println!("one objective evaluation: {:?}", t.elapsed() / 20);
+        let one = GpSettings {
+            restarts: 0,
+            ..GpSettings::default()
+        };
+        let t = std::time::Instant::now();
+        let _ = Gp::fit(&x, &y, &one, Some(gp.hyperparameters())).expect("fit");
+        println!("warm fit without restarts: {:?}", t.elapsed());
+        // The search loop's case: warm start from the fit before the last point.
+        let before = Gp::fit(&x[..109], &y[..109], &s, None).expect("fit");
+        let t = std::time::Instant::now();
+        let _ = Gp::fit(&x, &y, &s, Some(before.hyperparameters())).expect("fit");
+        println!("warm fit after one new point: {:?}", t.elapsed());
     }
 }

@@ -2,7 +2,7 @@
 //! iteration from the acquisition, until the budget is spent, the best lap
 //! time stops improving or the run is cancelled.
 
-use super::acquisition::{self, Acquisition, MaximizeSettings};
+use super::acquisition::{self, Acquisition, Feasibility, MaximizeSettings};
 use super::gp::{Gp, GpSettings, Hyperparameters};
 use super::line::RacingLine;
 use super::{OptimizeError, OptimizeOptions};
@@ -16,12 +16,6 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
-
-/// Growth of the GP's target with the excursion past the edge: a line
-/// `e` metres outside counts as `T * (1 + OFF_TRACK_PENALTY * e / h)`, h the
-/// mean half-range of the node offsets. Continuous at e = 0, so the GP sees a
-/// smooth rise towards infeasibility instead of a cliff.
-const OFF_TRACK_PENALTY: f64 = 2.0;
 
 /// Evaluations after the initial ones at which the best w is recorded (the
 /// paper's node markers).
@@ -56,6 +50,10 @@ pub struct Evaluation {
     pub solver_status: Option<SolveStatus>,
     /// Distance past the edges less the margin (m), 0 inside.
     pub excursion_m: f64,
+    /// Smallest distance of the line to either edge (m, negative: outside),
+    /// where the line was built and containment is checked.
+    #[serde(default)]
+    pub min_edge_distance_m: Option<f64>,
     /// Best feasible lap time so far, this evaluation included (s).
     pub best_lap_time_s: Option<f64>,
     /// Acquisition value that chose this candidate (EI in s; None for random).
@@ -147,6 +145,7 @@ struct Outcome {
     status: EvalStatus,
     solver_status: Option<SolveStatus>,
     excursion_m: f64,
+    min_edge_distance_m: Option<f64>,
     message: Option<String>,
 }
 
@@ -200,6 +199,7 @@ impl<'a> Evaluator<'a> {
             status: EvalStatus::Failed,
             solver_status: None,
             excursion_m: 0.0,
+            min_edge_distance_m: None,
             message: Some(message),
         };
         let line = match self.space.line(w, self.options.points, self.options.lap) {
@@ -211,11 +211,11 @@ impl<'a> Evaluator<'a> {
             Ok(p) => p,
             Err(e) => return failed(e.to_string()),
         };
-        let excursion_m = if self.options.containment {
-            containment(self.track, &self.center, &path, self.options.margin_m).excursion_m
-        } else {
-            0.0
-        };
+        let inside = self
+            .options
+            .containment
+            .then(|| containment(self.track, &self.center, &path, self.options.margin_m));
+        let excursion_m = inside.map_or(0.0, |c| c.excursion_m);
         let status = if !profile.status.is_optimal() {
             EvalStatus::SolverNotOptimal
         } else if excursion_m > 0.0 {
@@ -228,6 +228,7 @@ impl<'a> Evaluator<'a> {
             status,
             solver_status: Some(profile.status),
             excursion_m,
+            min_edge_distance_m: inside.map(|c| c.min_edge_distance_m),
             message: None,
         }
     }
@@ -256,22 +257,79 @@ impl<'a> Evaluator<'a> {
     }
 }
 
-/// GP targets of the history: lap times, a continuous penalty for lines off
-/// the track, and the worst target so far for failed or inaccurate solves
-/// (so they repel the search without distorting the model's scale).
-fn gp_targets(history: &[Evaluation], half_range: f64) -> Vec<f64> {
-    let value = |e: &Evaluation| match (e.status, e.lap_time_s) {
-        (EvalStatus::Ok, Some(t)) => Some(t),
-        (EvalStatus::OffTrack, Some(t)) => {
-            Some(t * (1.0 + OFF_TRACK_PENALTY * e.excursion_m / half_range))
-        }
+/// GP targets of the history: the lap time of every line that was timed
+/// (on the track or not; failed or inaccurate solves take the worst lap time
+/// so far, so they repel the search without distorting the model's scale),
+/// and where lines are kept on the track the constraint value `margin -
+/// min_edge_distance` (feasible where <= 0, clipped to +-h so that a wild
+/// line does not dominate the model).
+fn gp_targets(history: &[Evaluation], margin: f64, half_range: f64) -> (Vec<f64>, Vec<f64>) {
+    let timed = |e: &Evaluation| match (e.status, e.lap_time_s) {
+        (EvalStatus::Ok | EvalStatus::OffTrack, Some(t)) => Some(t),
         _ => None,
     };
-    let worst = history.iter().filter_map(value).fold(f64::NAN, f64::max);
-    history
-        .iter()
-        .map(|e| value(e).unwrap_or(if worst.is_nan() { 1.0 } else { worst }))
-        .collect()
+    let constraint = |e: &Evaluation| e.min_edge_distance_m.map(|d| (margin - d).clamp(-half_range, half_range));
+    let worst_t = history.iter().filter_map(timed).fold(f64::NAN, f64::max);
+    let worst_c = history.iter().filter_map(constraint).fold(f64::NAN, f64::max);
+    let or = |v: Option<f64>, fallback: f64| v.unwrap_or(if fallback.is_nan() { 1.0 } else { fallback });
+    let ys = history.iter().map(|e| or(timed(e), worst_t)).collect();
+    let cs = history.iter().map(|e| or(constraint(e), worst_c)).collect();
+    (ys, cs)
+}
+
+/// Chooses candidates: uniform draws, or the maximiser of the acquisition
+/// over GP models of the lap time and (where lines are kept on the track) of
+/// the containment constraint, refitted each iteration from the last
+/// iteration's hyperparameters.
+struct Proposer<'o> {
+    rng: ChaCha8Rng,
+    dim: usize,
+    options: &'o OptimizeOptions,
+    half_range: f64,
+    gp: GpSettings,
+    maximize: MaximizeSettings,
+    warm: Option<Hyperparameters>,
+    warm_c: Option<Hyperparameters>,
+}
+
+impl Proposer<'_> {
+    fn uniform(&mut self) -> Vec<f64> {
+        (0..self.dim).map(|_| self.rng.random::<f64>()).collect()
+    }
+
+    /// The next candidate in the unit box and its acquisition value.
+    fn next(&mut self, xs: &[Vec<f64>], history: &[Evaluation], best: Option<f64>) -> (Vec<f64>, Option<f64>) {
+        let (ys, cs) = gp_targets(history, self.options.margin_m, self.half_range);
+        let gp = match Gp::fit(xs, &ys, &self.gp, self.warm.as_ref()) {
+            Ok(gp) => gp,
+            // A GP that cannot be fitted gives a random candidate rather than
+            // ending the run.
+            Err(_) => return (self.uniform(), None),
+        };
+        self.warm = Some(gp.hyperparameters().clone());
+        // A constraint GP that cannot be fitted leaves plain EI.
+        let gp_c = if self.options.containment {
+            Gp::fit(xs, &cs, &self.gp, self.warm_c.as_ref()).ok()
+        } else {
+            None
+        };
+        self.warm_c = gp_c.as_ref().map(|g| g.hyperparameters().clone());
+        let feasibility = gp_c.as_ref().map(|g| Feasibility {
+            gp: g,
+            feasible: history.iter().map(Evaluation::is_feasible).collect(),
+        });
+        let incumbent = best.unwrap_or_else(|| ys.iter().copied().fold(f64::INFINITY, f64::min));
+        let p = acquisition::maximize_constrained(
+            &gp,
+            feasibility.as_ref(),
+            self.options.acquisition,
+            incumbent,
+            self.dim,
+            &mut self.rng,
+            &self.maximize,
+        );
+        (p.x, Some(p.value))
+    }
 }
 
 /// Runs the search. `observer` receives every new evaluation; `cancel` is
@@ -291,11 +349,16 @@ pub fn optimize(
     let start = Instant::now();
     let eval = Evaluator::new(track, vehicle, options)?;
     let dim = eval.space().dim();
-    let half_range = eval.half_range();
-    let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
-    let gp_settings = GpSettings::default();
-    let max_settings = MaximizeSettings::default();
-    let mut warm: Option<Hyperparameters> = None;
+    let mut proposer = Proposer {
+        rng: ChaCha8Rng::seed_from_u64(options.seed),
+        dim,
+        options,
+        half_range: eval.half_range(),
+        gp: GpSettings::default(),
+        maximize: MaximizeSettings::default(),
+        warm: None,
+        warm_c: None,
+    };
     let mut history: Vec<Evaluation> = Vec::new();
     let mut xs: Vec<Vec<f64>> = Vec::new();
     let mut best: Option<(usize, f64)> = None;
@@ -311,35 +374,11 @@ pub fn optimize(
             break;
         }
         // Propose.
-        let (x, acquisition_value) =
-            if index < options.initial || options.acquisition == Acquisition::Random {
-                (
-                    (0..dim).map(|_| rng.random::<f64>()).collect::<Vec<f64>>(),
-                    None,
-                )
-            } else {
-                let ys = gp_targets(&history, half_range);
-                match Gp::fit(&xs, &ys, &gp_settings, warm.as_ref()) {
-                    Ok(gp) => {
-                        warm = Some(gp.hyperparameters().clone());
-                        let incumbent = best
-                            .map(|b| b.1)
-                            .unwrap_or_else(|| ys.iter().copied().fold(f64::INFINITY, f64::min));
-                        let p = acquisition::maximize(
-                            &gp,
-                            options.acquisition,
-                            incumbent,
-                            dim,
-                            &mut rng,
-                            &max_settings,
-                        );
-                        (p.x, Some(p.value))
-                    }
-                    // A GP that cannot be fitted falls back to a random candidate
-                    // rather than ending the run.
-                    Err(_) => ((0..dim).map(|_| rng.random::<f64>()).collect(), None),
-                }
-            };
+        let (x, acquisition_value) = if index < options.initial || options.acquisition == Acquisition::Random {
+            (proposer.uniform(), None)
+        } else {
+            proposer.next(&xs, &history, best.map(|b| b.1))
+        };
         let w = eval.from_unit(&x);
         // Evaluate, or take the stored evaluation of an interrupted run.
         let stored = replay.get(index).filter(|r| {
@@ -365,6 +404,7 @@ pub fn optimize(
                     status: out.status,
                     solver_status: out.solver_status,
                     excursion_m: out.excursion_m,
+                    min_edge_distance_m: out.min_edge_distance_m,
                     best_lap_time_s: None,
                     acquisition_value,
                     wall_time_s: time_offset + start.elapsed().as_secs_f64(),
