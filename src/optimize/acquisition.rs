@@ -537,6 +537,9 @@ struct Scorer<'a> {
 enum ScorerKind<'a> {
     Ei { gp: &'a Gp, best: f64 },
     Nei(NoisyEi<'a>),
+    /// No feasible point yet: the probability of feasibility alone
+    /// (Gelbart et al. 2014, section 3).
+    FeasibilityOnly,
 }
 
 impl Scorer<'_> {
@@ -574,6 +577,7 @@ impl ScorerKind<'_> {
                 expected_improvement(m, v.sqrt().max(MIN_STD), *best)
             }
             ScorerKind::Nei(nei) => nei.value(x),
+            ScorerKind::FeasibilityOnly => 1.0,
         }
     }
 
@@ -585,6 +589,7 @@ impl ScorerKind<'_> {
                 log_expected_improvement(m, v.sqrt().max(MIN_STD), *best)
             }
             ScorerKind::Nei(nei) => nei.value(x).ln(),
+            ScorerKind::FeasibilityOnly => 0.0,
         }
     }
 
@@ -614,6 +619,7 @@ impl ScorerKind<'_> {
                 let (v, g) = nei.value_with_gradient(x);
                 (v > 0.0).then(|| (v.ln(), g.iter().map(|g| g / v).collect()))
             }
+            ScorerKind::FeasibilityOnly => Some((0.0, vec![0.0; x.len()])),
         }
     }
 }
@@ -697,7 +703,9 @@ pub fn maximize_constrained(
 
     let mut used = Acquisition::Ei;
     let mut scorer = wrap(ScorerKind::Ei { gp, best });
-    if acq == Acquisition::Nei {
+    if feasibility.is_some() && !best.is_finite() {
+        scorer = wrap(ScorerKind::FeasibilityOnly);
+    } else if acq == Acquisition::Nei {
         let baseline = feasibility.map(|f| f.feasible.as_slice());
         if let Ok(nei) = NoisyEi::with_baseline(gp, settings.nei_samples, settings.nei_seed, baseline) {
             scorer = wrap(ScorerKind::Nei(nei));

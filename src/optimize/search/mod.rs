@@ -318,7 +318,13 @@ impl Proposer<'_> {
             gp: g,
             feasible: history.iter().map(Evaluation::is_feasible).collect(),
         });
-        let incumbent = best.unwrap_or_else(|| ys.iter().copied().fold(f64::INFINITY, f64::min));
+        // Without a feasible line yet, the constrained search looks for one
+        // (an infinite incumbent: probability of feasibility alone).
+        let incumbent = match (best, &feasibility) {
+            (Some(b), _) => b,
+            (None, Some(_)) => f64::INFINITY,
+            (None, None) => ys.iter().copied().fold(f64::INFINITY, f64::min),
+        };
         let p = acquisition::maximize_constrained(
             &gp,
             feasibility.as_ref(),
