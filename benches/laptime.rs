@@ -23,10 +23,15 @@ fn algorithm1(c: &mut Criterion) {
         for n in [100usize, 200, 400, 1000] {
             let path = space.line(&w, n, mode).expect("line").path();
             let p = min_lap_time(&path, &vehicle, mode).expect("solve");
-            eprintln!("{mode:?} N={n}: lap {:.4} s, {} iterations, {:?}", p.lap_time_s, p.iterations, p.status);
-            group.bench_with_input(BenchmarkId::new(format!("{mode:?}").to_lowercase(), n), &path, |b, path| {
-                b.iter(|| min_lap_time(black_box(path), &vehicle, mode).expect("solve"))
-            });
+            eprintln!(
+                "{mode:?} N={n}: lap {:.4} s, {} iterations, {:?}",
+                p.lap_time_s, p.iterations, p.status
+            );
+            group.bench_with_input(
+                BenchmarkId::new(format!("{mode:?}").to_lowercase(), n),
+                &path,
+                |b, path| b.iter(|| min_lap_time(black_box(path), &vehicle, mode).expect("solve")),
+            );
         }
     }
     group.finish();

@@ -333,7 +333,12 @@ impl<'a> NoisyEi<'a> {
     /// observed points with `baseline[i]` true only (the feasible ones, for
     /// constrained problems; Letham et al. 2019, section 4). All points when
     /// `None` or when no point is marked.
-    pub fn with_baseline(gp: &'a Gp, samples: usize, seed: u64, baseline: Option<&[bool]>) -> Result<Self, GpError> {
+    pub fn with_baseline(
+        gp: &'a Gp,
+        samples: usize,
+        seed: u64,
+        baseline: Option<&[bool]>,
+    ) -> Result<Self, GpError> {
         let n = gp.train_x().len();
         let in_base = |i: usize| match baseline {
             Some(b) if b.iter().any(|&x| x) => b.get(i).copied().unwrap_or(false),
@@ -519,7 +524,11 @@ impl Feasibility<'_> {
             .iter()
             .zip(&dv)
             .map(|(a, b)| {
-                let dstd = if raw_std > MIN_STD { b / (2.0 * raw_std) } else { 0.0 };
+                let dstd = if raw_std > MIN_STD {
+                    b / (2.0 * raw_std)
+                } else {
+                    0.0
+                };
                 ratio * (-a / std + m * dstd / (std * std))
             })
             .collect();
@@ -535,7 +544,10 @@ struct Scorer<'a> {
 }
 
 enum ScorerKind<'a> {
-    Ei { gp: &'a Gp, best: f64 },
+    Ei {
+        gp: &'a Gp,
+        best: f64,
+    },
     Nei(NoisyEi<'a>),
     /// No feasible point yet: the probability of feasibility alone
     /// (Gelbart et al. 2014, section 3).
@@ -679,7 +691,8 @@ pub fn maximize_constrained(
         .map(|_| (0..d).map(|_| rng.random::<f64>()).collect())
         .collect();
     let mut order: Vec<usize> = (0..gp.train_y().len()).collect();
-    let infeasible = |i: usize| feasibility.is_some_and(|f| !f.feasible.get(i).copied().unwrap_or(false));
+    let infeasible =
+        |i: usize| feasibility.is_some_and(|f| !f.feasible.get(i).copied().unwrap_or(false));
     order.sort_by(|&a, &b| {
         infeasible(a)
             .cmp(&infeasible(b))
@@ -707,7 +720,9 @@ pub fn maximize_constrained(
         scorer = wrap(ScorerKind::FeasibilityOnly);
     } else if acq == Acquisition::Nei {
         let baseline = feasibility.map(|f| f.feasible.as_slice());
-        if let Ok(nei) = NoisyEi::with_baseline(gp, settings.nei_samples, settings.nei_seed, baseline) {
+        if let Ok(nei) =
+            NoisyEi::with_baseline(gp, settings.nei_samples, settings.nei_seed, baseline)
+        {
             scorer = wrap(ScorerKind::Nei(nei));
             used = Acquisition::Nei;
         }

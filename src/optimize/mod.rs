@@ -19,7 +19,8 @@ mod trials;
 pub use acquisition::Acquisition;
 pub use line::{RacingLine, RacingLinePoint, CSV_HEADER};
 pub use search::{
-    optimize, EvalStatus, Evaluation, Evaluator, NodeMarker, OptimizeResult, StopReason,
+    optimize, search, EvalStatus, Evaluation, Evaluator, NodeMarker, OptimizeResult, Outcome,
+    Problem, SearchRecord, StopReason,
 };
 pub use trials::{run_trials, ConvergenceBand, TrialsReport};
 

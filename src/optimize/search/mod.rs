@@ -140,13 +140,51 @@ pub struct Evaluator<'a> {
 }
 
 /// What an evaluation of w found.
-struct Outcome {
-    lap_time_s: Option<f64>,
-    status: EvalStatus,
-    solver_status: Option<SolveStatus>,
-    excursion_m: f64,
-    min_edge_distance_m: Option<f64>,
-    message: Option<String>,
+#[derive(Clone, Debug, PartialEq)]
+pub struct Outcome {
+    /// Objective value (lap time, s) where there is one.
+    pub lap_time_s: Option<f64>,
+    /// How it ended.
+    pub status: EvalStatus,
+    /// The conic solver's status, where it ran.
+    pub solver_status: Option<SolveStatus>,
+    /// Distance past the edges less the margin (m), 0 inside.
+    pub excursion_m: f64,
+    /// Smallest distance to an edge (m), where containment is checked.
+    pub min_edge_distance_m: Option<f64>,
+    /// Why it failed.
+    pub message: Option<String>,
+}
+
+/// What the search minimises over the unit box (the argmin "problem").
+pub trait Problem {
+    /// Number of parameters.
+    fn dim(&self) -> usize;
+    /// Parameters (offsets, m) of a point of the unit box.
+    fn params_of_unit(&self, x: &[f64]) -> Vec<f64>;
+    /// Unit-box point of parameters.
+    fn unit_of_params(&self, w: &[f64]) -> Vec<f64>;
+    /// Evaluates parameters.
+    fn evaluate(&self, w: &[f64]) -> Outcome;
+    /// Whether outcomes carry a constraint (`min_edge_distance_m` against `margin`).
+    fn constrained(&self) -> bool;
+    /// The margin the constraint is measured against (m).
+    fn margin(&self) -> f64;
+    /// A length scale of the constraint, to clip wild values (m).
+    fn constraint_scale(&self) -> f64;
+}
+
+/// The record of a search: every evaluation, the best feasible one, why it stopped.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SearchRecord {
+    /// Every evaluation, in order.
+    pub history: Vec<Evaluation>,
+    /// Index and value of the best feasible evaluation.
+    pub best: Option<(usize, f64)>,
+    /// Why the search stopped.
+    pub stop_reason: StopReason,
+    /// Wall time, replayed evaluations included (s).
+    pub wall_time_s: f64,
 }
 
 impl<'a> Evaluator<'a> {
@@ -175,8 +213,31 @@ impl<'a> Evaluator<'a> {
         &self.space
     }
 
+    /// The racing line of w at `points` points, its profile and containment.
+    pub fn racing_line(
+        &self,
+        w: &[f64],
+        points: usize,
+    ) -> Result<(RacingLine, SpeedProfile, Containment), String> {
+        let line = self
+            .space
+            .line(w, points, self.options.lap)
+            .map_err(|e| e.to_string())?;
+        let path = line.path();
+        let profile = min_lap_time_with(&path, self.vehicle, self.options.lap, &self.solver)
+            .map_err(|e| e.to_string())?;
+        let c = containment(self.track, &self.center, &path, self.options.margin_m);
+        Ok((RacingLine::new(&line, &profile), profile, c))
+    }
+}
+
+impl Problem for Evaluator<'_> {
+    fn dim(&self) -> usize {
+        self.space.dim()
+    }
+
     /// Offsets from a point of the unit box.
-    pub fn from_unit(&self, x: &[f64]) -> Vec<f64> {
+    fn params_of_unit(&self, x: &[f64]) -> Vec<f64> {
         let (lo, hi) = (self.space.lower(), self.space.upper());
         x.iter()
             .enumerate()
@@ -185,7 +246,7 @@ impl<'a> Evaluator<'a> {
     }
 
     /// A point of the unit box from offsets.
-    pub fn to_unit(&self, w: &[f64]) -> Vec<f64> {
+    fn unit_of_params(&self, w: &[f64]) -> Vec<f64> {
         let (lo, hi) = (self.space.lower(), self.space.upper());
         w.iter()
             .enumerate()
@@ -233,25 +294,16 @@ impl<'a> Evaluator<'a> {
         }
     }
 
-    /// The racing line of w at `points` points, its profile and containment.
-    pub fn racing_line(
-        &self,
-        w: &[f64],
-        points: usize,
-    ) -> Result<(RacingLine, SpeedProfile, Containment), String> {
-        let line = self
-            .space
-            .line(w, points, self.options.lap)
-            .map_err(|e| e.to_string())?;
-        let path = line.path();
-        let profile = min_lap_time_with(&path, self.vehicle, self.options.lap, &self.solver)
-            .map_err(|e| e.to_string())?;
-        let c = containment(self.track, &self.center, &path, self.options.margin_m);
-        Ok((RacingLine::new(&line, &profile), profile, c))
+    fn constrained(&self) -> bool {
+        self.options.containment
     }
 
-    /// Mean half-range of the offsets (m), the length scale of the penalty.
-    fn half_range(&self) -> f64 {
+    fn margin(&self) -> f64 {
+        self.options.margin_m
+    }
+
+    /// Mean half-range of the offsets (m).
+    fn constraint_scale(&self) -> f64 {
         let (lo, hi) = (self.space.lower(), self.space.upper());
         lo.iter().zip(hi).map(|(l, h)| 0.5 * (h - l)).sum::<f64>() / lo.len() as f64
     }
@@ -268,10 +320,17 @@ fn gp_targets(history: &[Evaluation], margin: f64, half_range: f64) -> (Vec<f64>
         (EvalStatus::Ok | EvalStatus::OffTrack, Some(t)) => Some(t),
         _ => None,
     };
-    let constraint = |e: &Evaluation| e.min_edge_distance_m.map(|d| (margin - d).clamp(-half_range, half_range));
+    let constraint = |e: &Evaluation| {
+        e.min_edge_distance_m
+            .map(|d| (margin - d).clamp(-half_range, half_range))
+    };
     let worst_t = history.iter().filter_map(timed).fold(f64::NAN, f64::max);
-    let worst_c = history.iter().filter_map(constraint).fold(f64::NAN, f64::max);
-    let or = |v: Option<f64>, fallback: f64| v.unwrap_or(if fallback.is_nan() { 1.0 } else { fallback });
+    let worst_c = history
+        .iter()
+        .filter_map(constraint)
+        .fold(f64::NAN, f64::max);
+    let or =
+        |v: Option<f64>, fallback: f64| v.unwrap_or(if fallback.is_nan() { 1.0 } else { fallback });
     let ys = history.iter().map(|e| or(timed(e), worst_t)).collect();
     let cs = history.iter().map(|e| or(constraint(e), worst_c)).collect();
     (ys, cs)
@@ -281,25 +340,32 @@ fn gp_targets(history: &[Evaluation], margin: f64, half_range: f64) -> (Vec<f64>
 /// over GP models of the lap time and (where lines are kept on the track) of
 /// the containment constraint, refitted each iteration from the last
 /// iteration's hyperparameters.
-struct Proposer<'o> {
+struct Proposer {
     rng: ChaCha8Rng,
     dim: usize,
-    options: &'o OptimizeOptions,
-    half_range: f64,
+    acquisition: Acquisition,
+    constrained: bool,
+    margin: f64,
+    constraint_scale: f64,
     gp: GpSettings,
     maximize: MaximizeSettings,
     warm: Option<Hyperparameters>,
     warm_c: Option<Hyperparameters>,
 }
 
-impl Proposer<'_> {
+impl Proposer {
     fn uniform(&mut self) -> Vec<f64> {
         (0..self.dim).map(|_| self.rng.random::<f64>()).collect()
     }
 
     /// The next candidate in the unit box and its acquisition value.
-    fn next(&mut self, xs: &[Vec<f64>], history: &[Evaluation], best: Option<f64>) -> (Vec<f64>, Option<f64>) {
-        let (ys, cs) = gp_targets(history, self.options.margin_m, self.half_range);
+    fn next(
+        &mut self,
+        xs: &[Vec<f64>],
+        history: &[Evaluation],
+        best: Option<f64>,
+    ) -> (Vec<f64>, Option<f64>) {
+        let (ys, cs) = gp_targets(history, self.margin, self.constraint_scale);
         let gp = match Gp::fit(xs, &ys, &self.gp, self.warm.as_ref()) {
             Ok(gp) => gp,
             // A GP that cannot be fitted gives a random candidate rather than
@@ -308,7 +374,7 @@ impl Proposer<'_> {
         };
         self.warm = Some(gp.hyperparameters().clone());
         // A constraint GP that cannot be fitted leaves plain EI.
-        let gp_c = if self.options.containment {
+        let gp_c = if self.constrained {
             Gp::fit(xs, &cs, &self.gp, self.warm_c.as_ref()).ok()
         } else {
             None
@@ -328,7 +394,7 @@ impl Proposer<'_> {
         let p = acquisition::maximize_constrained(
             &gp,
             feasibility.as_ref(),
-            self.options.acquisition,
+            self.acquisition,
             incumbent,
             self.dim,
             &mut self.rng,
@@ -352,14 +418,89 @@ pub fn optimize(
     cancel: &AtomicBool,
     replay: &[Evaluation],
 ) -> Result<OptimizeResult, OptimizeError> {
-    let start = Instant::now();
     let eval = Evaluator::new(track, vehicle, options)?;
-    let dim = eval.space().dim();
+    let record = search(&eval, options, observer, cancel, replay);
+    let start = Instant::now();
+    let SearchRecord {
+        history,
+        best,
+        stop_reason,
+        wall_time_s,
+    } = record;
+    let Some((best_index, lap_time_s)) = best else {
+        return Err(if stop_reason == StopReason::Cancelled {
+            OptimizeError::Cancelled
+        } else {
+            OptimizeError::NoFeasibleLine(history.len())
+        });
+    };
+    let w = history[best_index].w.clone();
+    let (raceline, fine, containment) = eval
+        .racing_line(&w, options.fine_points)
+        .map_err(|_| OptimizeError::NoFeasibleLine(history.len()))?;
+    let node_markers = node_markers(&history, options.initial);
+    Ok(OptimizeResult {
+        lap_time_s,
+        lap_time_fine_s: fine.lap_time_s,
+        fine_status: fine.status,
+        w,
+        nodes: eval.space().nodes().to_vec(),
+        bounds: [eval.space().lower().to_vec(), eval.space().upper().to_vec()],
+        best_index,
+        raceline,
+        containment,
+        history,
+        node_markers,
+        stop_reason,
+        wall_time_s: wall_time_s + start.elapsed().as_secs_f64(),
+        options: options.clone(),
+    })
+}
+
+/// Best feasible w after 0, 10, 20, 30 and 40 evaluations beyond the initial ones.
+fn node_markers(history: &[Evaluation], initial: usize) -> Vec<NodeMarker> {
+    MARKERS
+        .iter()
+        .filter(|&&k| initial + k <= history.len())
+        .filter_map(|&k| {
+            history[..initial + k]
+                .iter()
+                .filter(|e| e.is_feasible())
+                .filter_map(|e| e.lap_time_s.map(|t| (t, e)))
+                .min_by(|a, b| a.0.total_cmp(&b.0))
+                .map(|(t, e)| NodeMarker {
+                    after: k,
+                    w: e.w.clone(),
+                    lap_time_s: t,
+                })
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests;
+
+/// The search loop over any [`Problem`]: `options.initial` uniform draws,
+/// then one candidate per iteration from the acquisition, until the budget
+/// is spent, `patience` runs out or `cancel` is set. Only `initial`,
+/// `iterations`, `seed`, `acquisition`, `patience` and `tolerance_s` of the
+/// options are used here. See [`optimize`] for `observer` and `replay`.
+pub fn search(
+    problem: &dyn Problem,
+    options: &OptimizeOptions,
+    observer: &mut dyn FnMut(&Evaluation),
+    cancel: &AtomicBool,
+    replay: &[Evaluation],
+) -> SearchRecord {
+    let start = Instant::now();
+    let dim = problem.dim();
     let mut proposer = Proposer {
         rng: ChaCha8Rng::seed_from_u64(options.seed),
         dim,
-        options,
-        half_range: eval.half_range(),
+        acquisition: options.acquisition,
+        constrained: problem.constrained(),
+        margin: problem.margin(),
+        constraint_scale: problem.constraint_scale(),
         gp: GpSettings::default(),
         maximize: MaximizeSettings::default(),
         warm: None,
@@ -380,12 +521,13 @@ pub fn optimize(
             break;
         }
         // Propose.
-        let (x, acquisition_value) = if index < options.initial || options.acquisition == Acquisition::Random {
-            (proposer.uniform(), None)
-        } else {
-            proposer.next(&xs, &history, best.map(|b| b.1))
-        };
-        let w = eval.from_unit(&x);
+        let (x, acquisition_value) =
+            if index < options.initial || options.acquisition == Acquisition::Random {
+                (proposer.uniform(), None)
+            } else {
+                proposer.next(&xs, &history, best.map(|b| b.1))
+            };
+        let w = problem.params_of_unit(&x);
         // Evaluate, or take the stored evaluation of an interrupted run.
         let stored = replay.get(index).filter(|r| {
             replaying
@@ -402,7 +544,7 @@ pub fn optimize(
             }
             None => {
                 replaying = false;
-                let out = eval.evaluate(&w);
+                let out = problem.evaluate(&w);
                 Evaluation {
                     index,
                     w: w.clone(),
@@ -433,7 +575,7 @@ pub fn optimize(
         } else {
             observer(&e);
         }
-        xs.push(eval.to_unit(&w));
+        xs.push(problem.unit_of_params(&w));
         history.push(e);
         if let Some(p) = options.patience {
             if index >= options.initial && index - last_improvement.max(options.initial - 1) >= p {
@@ -442,56 +584,10 @@ pub fn optimize(
             }
         }
     }
-
-    let Some((best_index, lap_time_s)) = best else {
-        return Err(if stop_reason == StopReason::Cancelled {
-            OptimizeError::Cancelled
-        } else {
-            OptimizeError::NoFeasibleLine(history.len())
-        });
-    };
-    let w = history[best_index].w.clone();
-    let (raceline, fine, containment) = eval
-        .racing_line(&w, options.fine_points)
-        .map_err(|_| OptimizeError::NoFeasibleLine(history.len()))?;
-    let node_markers = node_markers(&history, options.initial);
-    Ok(OptimizeResult {
-        lap_time_s,
-        lap_time_fine_s: fine.lap_time_s,
-        fine_status: fine.status,
-        w,
-        nodes: eval.space().nodes().to_vec(),
-        bounds: [eval.space().lower().to_vec(), eval.space().upper().to_vec()],
-        best_index,
-        raceline,
-        containment,
+    SearchRecord {
         history,
-        node_markers,
+        best,
         stop_reason,
         wall_time_s: time_offset.max(0.0) + start.elapsed().as_secs_f64(),
-        options: options.clone(),
-    })
+    }
 }
-
-/// Best feasible w after 0, 10, 20, 30 and 40 evaluations beyond the initial ones.
-fn node_markers(history: &[Evaluation], initial: usize) -> Vec<NodeMarker> {
-    MARKERS
-        .iter()
-        .filter(|&&k| initial + k <= history.len())
-        .filter_map(|&k| {
-            history[..initial + k]
-                .iter()
-                .filter(|e| e.is_feasible())
-                .filter_map(|e| e.lap_time_s.map(|t| (t, e)))
-                .min_by(|a, b| a.0.total_cmp(&b.0))
-                .map(|(t, e)| NodeMarker {
-                    after: k,
-                    w: e.w.clone(),
-                    lap_time_s: t,
-                })
-        })
-        .collect()
-}
-
-#[cfg(test)]
-mod tests;

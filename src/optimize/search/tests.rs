@@ -159,3 +159,72 @@ fn fine_lap_time_is_the_same_line_at_more_points() {
     assert!((r.lap_time_fine_s - r.lap_time_s).abs() < 0.05 * r.lap_time_s);
     assert_eq!(r.node_markers[0].after, 0);
 }
+
+/// A smooth 10-dimensional test function on the unit box with its minimum 0
+/// at x* (a rotated, anisotropic bowl plus a ripple), no constraint.
+struct Synthetic;
+
+impl Problem for Synthetic {
+    fn dim(&self) -> usize {
+        10
+    }
+    fn params_of_unit(&self, x: &[f64]) -> Vec<f64> {
+        x.to_vec()
+    }
+    fn unit_of_params(&self, w: &[f64]) -> Vec<f64> {
+        w.to_vec()
+    }
+    fn evaluate(&self, w: &[f64]) -> Outcome {
+        let f: f64 = w
+            .iter()
+            .enumerate()
+            .map(|(i, &x)| {
+                let d = x - (0.2 + 0.06 * i as f64);
+                (1.0 + i as f64 / 3.0) * d * d + 0.05 * (1.0 - (6.0 * d).cos())
+            })
+            .sum();
+        Outcome {
+            lap_time_s: Some(f),
+            status: EvalStatus::Ok,
+            solver_status: None,
+            excursion_m: 0.0,
+            min_edge_distance_m: None,
+            message: None,
+        }
+    }
+    fn constrained(&self) -> bool {
+        false
+    }
+    fn margin(&self) -> f64 {
+        0.0
+    }
+    fn constraint_scale(&self) -> f64 {
+        1.0
+    }
+}
+
+#[test]
+fn bayesian_optimisation_beats_random_search_on_a_10d_function() {
+    let budget = |acq, seed| OptimizeOptions {
+        acquisition: acq,
+        initial: 10,
+        iterations: 40,
+        seed,
+        ..OptimizeOptions::default()
+    };
+    let best = |acq, seed| {
+        let r = search(
+            &Synthetic,
+            &budget(acq, seed),
+            &mut |_| {},
+            &AtomicBool::new(false),
+            &[],
+        );
+        r.best.unwrap().1
+    };
+    for seed in 0..3 {
+        let (bo, rs) = (best(Acquisition::Ei, seed), best(Acquisition::Random, seed));
+        // Same seed, same 10 initial points: BO must do better with its 40 picks.
+        assert!(bo < 0.5 * rs, "seed {seed}: EI {bo} vs random {rs}");
+    }
+}
