@@ -19,6 +19,8 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
+use std::cell::RefCell;
+use std::collections::HashMap;
 
 /// Settings of the conic solve.
 #[derive(Clone, Debug, PartialEq)]
@@ -32,6 +34,9 @@ pub struct SolverSettings {
     pub iterative_refinement: bool,
     /// Scale b to order 1 (default on).
     pub scale_variables: bool,
+    /// Keep the solver of a program size for the next program of that size
+    /// on this thread, replacing only its data (default on).
+    pub reuse_solver: bool,
 }
 
 impl Default for SolverSettings {
@@ -41,6 +46,7 @@ impl Default for SolverSettings {
             tolerance: 1e-8,
             iterative_refinement: false,
             scale_variables: true,
+            reuse_solver: true,
         }
     }
 }
@@ -181,21 +187,16 @@ pub(super) fn solve(
     for j in 0..nseg {
         q[ev(j)] = 1.0;
     }
-    let cl_settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .max_iter(settings.max_iter)
-        .tol_gap_abs(settings.tolerance)
-        .tol_gap_rel(settings.tolerance)
-        .tol_feas(settings.tolerance)
-        .iterative_refinement_enable(settings.iterative_refinement)
-        .presolve_enable(false)
-        .build()
-        .map_err(|e| LaptimeError::Solver(format!("{e:?}")))?;
-    let mut solver = DefaultSolver::new(&pmat, &q, &amat, &rhs, &cones, cl_settings)
-        .map_err(|e| LaptimeError::Solver(format!("{e:?}")))?;
-    solver.solve();
-    let sol = &solver.solution;
-    let status = match sol.status {
+    let key = SolverKey {
+        nvar,
+        nrows,
+        closed,
+        max_iter: settings.max_iter,
+        tolerance: settings.tolerance.to_bits(),
+        refine: settings.iterative_refinement,
+    };
+    let (x, status, iterations) = with_solver(key, settings, &pmat, &q, &amat, &rhs, &cones)?;
+    let status = match status {
         SolverStatus::Solved => SolveStatus::Optimal,
         SolverStatus::AlmostSolved => SolveStatus::OptimalInaccurate,
         SolverStatus::MaxIterations => SolveStatus::MaxIterations,
@@ -215,7 +216,7 @@ pub(super) fn solve(
     let mut b = vec![0.0; npts];
     for (p, bp) in b.iter_mut().enumerate() {
         if let Some(i) = bv(p) {
-            *bp = (beta * sol.x[i]).max(0.0);
+            *bp = (beta * x[i]).max(0.0);
         }
     }
     if b.iter()
@@ -223,13 +224,85 @@ pub(super) fn solve(
         .any(|&x| !(x.is_finite() && x > 0.0))
     {
         return Err(LaptimeError::Infeasible(format!(
-            "the solver ended with status {:?} and no positive speed profile",
-            sol.status
+            "the solver ended with status {status:?} and no positive speed profile"
         )));
     }
     Ok(Solution {
         b,
         status,
-        iterations: sol.iterations,
+        iterations,
+    })
+}
+
+/// What makes two programs share a solver: the same sparsity (sizes and
+/// path kind) and the same settings.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+struct SolverKey {
+    nvar: usize,
+    nrows: usize,
+    closed: bool,
+    max_iter: u32,
+    tolerance: u64,
+    refine: bool,
+}
+
+/// Solvers kept per thread: the sparsity of the program depends only on the
+/// number of points and the path kind, so a later solve of the same size
+/// only replaces the values of A and b (Clarabel's data update), skipping
+/// the setup (ordering, symbolic factorisation, allocation), about a fifth
+/// of a solve at N = 100.
+const MAX_CACHED_SOLVERS: usize = 8;
+
+thread_local! {
+    static SOLVERS: RefCell<HashMap<SolverKey, DefaultSolver<f64>>> = RefCell::new(HashMap::new());
+}
+
+/// Solves with a cached solver of the same structure, or a new one.
+/// Returns the primal solution, Clarabel's status and its iterations.
+#[allow(clippy::too_many_arguments)]
+fn with_solver(
+    key: SolverKey,
+    settings: &SolverSettings,
+    pmat: &CscMatrix<f64>,
+    q: &[f64],
+    amat: &CscMatrix<f64>,
+    rhs: &[f64],
+    cones: &[SupportedConeT<f64>],
+) -> Result<(Vec<f64>, SolverStatus, u32), LaptimeError> {
+    SOLVERS.with(|cell| {
+        let mut cache = cell.borrow_mut();
+        if settings.reuse_solver {
+            if let Some(solver) = cache.get_mut(&key) {
+                if solver.update_A(&amat.nzval).is_ok() && solver.update_b(&rhs.to_vec()).is_ok() {
+                    solver.solve();
+                    let sol = &solver.solution;
+                    return Ok((sol.x.clone(), sol.status, sol.iterations));
+                }
+                cache.remove(&key);
+            }
+        }
+        let cl_settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .max_iter(settings.max_iter)
+            .tol_gap_abs(settings.tolerance)
+            .tol_gap_rel(settings.tolerance)
+            .tol_feas(settings.tolerance)
+            .iterative_refinement_enable(settings.iterative_refinement)
+            .presolve_enable(false)
+            .input_sparse_dropzeros(false)
+            .build()
+            .map_err(|e| LaptimeError::Solver(format!("{e:?}")))?;
+        let mut solver = DefaultSolver::new(pmat, q, amat, rhs, cones, cl_settings)
+            .map_err(|e| LaptimeError::Solver(format!("{e:?}")))?;
+        solver.solve();
+        let sol = &solver.solution;
+        let out = (sol.x.clone(), sol.status, sol.iterations);
+        if settings.reuse_solver {
+            if cache.len() >= MAX_CACHED_SOLVERS {
+                cache.clear();
+            }
+            cache.insert(key, solver);
+        }
+        Ok(out)
     })
 }

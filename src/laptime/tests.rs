@@ -46,3 +46,36 @@ fn circle_flying_lap_runs_at_friction_limit_speed() {
         );
     }
 }
+
+#[test]
+fn a_reused_solver_gives_the_same_profile_as_a_fresh_one() {
+    use crate::candidate::CandidateSpace;
+    use crate::track::Track;
+    let fresh = SolverSettings {
+        reuse_solver: false,
+        ..SolverSettings::default()
+    };
+    // Alternate tracks and vehicles of the same size so that each solve
+    // reuses a solver set up for different data.
+    for _ in 0..2 {
+        for (name, veh) in [
+            ("ETHZ", Vehicle::orca()),
+            ("UCB", Vehicle::f110()),
+            ("ETHZMobil", Vehicle::orca()),
+        ] {
+            let t = Track::builtin(name).unwrap();
+            let cs = CandidateSpace::for_track(&t).unwrap();
+            let path = cs
+                .line(&vec![0.0; cs.dim()], 100, LapMode::Standing)
+                .unwrap()
+                .path();
+            let a = min_lap_time(&path, &veh, LapMode::Standing).unwrap();
+            let b = min_lap_time_with(&path, &veh, LapMode::Standing, &fresh).unwrap();
+            assert!(
+                (a.lap_time_s - b.lap_time_s).abs() < 1e-9 * b.lap_time_s,
+                "{name}"
+            );
+            assert_eq!(a.status, b.status);
+        }
+    }
+}

@@ -1,0 +1,277 @@
+//! The `raceline` command as a user runs it: real binary, real files.
+
+use serde_json::Value;
+use std::process::Command;
+
+fn raceline(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_raceline"))
+        .args(args)
+        .output()
+        .expect("run raceline");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn reference(id: &str) -> Value {
+    let text =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/alg1.json"))
+            .unwrap();
+    let v: Value = serde_json::from_str(&text).unwrap();
+    v["cases"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["id"] == id)
+        .unwrap()
+        .clone()
+}
+
+fn tmp(name: &str, text: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("raceline-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn laptime_of_the_center_candidate_matches_the_papers_code() {
+    let (code, out, _) = raceline(&["laptime", "--track", "ethz", "--vehicle", "orca"]);
+    assert_eq!(code, 0);
+    let v: Value = serde_json::from_str(&out).unwrap();
+    let want = reference("ETHZ-nodes-zero")["lap_time_s"].as_f64().unwrap();
+    let got = v["lap_time_s"].as_f64().unwrap();
+    assert!((got - want).abs() < 5e-4 * want, "{got} vs {want}");
+    assert_eq!(v["status"], "optimal");
+    assert_eq!(v["speed_mps"].as_array().unwrap().len(), 100);
+}
+
+#[test]
+fn laptime_of_given_offsets_and_of_a_given_path_match_the_papers_code() {
+    let case = reference("UCB-random-1");
+    let want = case["lap_time_s"].as_f64().unwrap();
+    let w = tmp("w.json", &case["w"].to_string());
+    let (code, out, err) = raceline(&[
+        "laptime",
+        "--track",
+        "UCB",
+        "--vehicle",
+        "f110",
+        "--offsets",
+        w.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let got = serde_json::from_str::<Value>(&out).unwrap()["lap_time_s"]
+        .as_f64()
+        .unwrap();
+    assert!((got - want).abs() < 5e-4 * want);
+    let xs = case["path_x"].as_array().unwrap();
+    let ys = case["path_y"].as_array().unwrap();
+    let mut csv = String::from("# x_m,y_m\n");
+    for (x, y) in xs.iter().zip(ys) {
+        csv.push_str(&format!("{x},{y}\n"));
+    }
+    let p = tmp("path.csv", &csv);
+    let (code, out, err) = raceline(&[
+        "laptime",
+        "--track",
+        "UCB",
+        "--vehicle",
+        "f110",
+        "--path",
+        p.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let got = serde_json::from_str::<Value>(&out).unwrap()["lap_time_s"]
+        .as_f64()
+        .unwrap();
+    assert!((got - want).abs() < 5e-4 * want);
+}
+
+#[test]
+fn bad_input_gives_a_message_and_a_non_zero_exit() {
+    let bad_w = tmp("bad_w.json", "[0.0, 0.1]");
+    let oob_w = tmp(
+        "oob_w.json",
+        &serde_json::to_string(&vec![0.5; 12]).unwrap(),
+    );
+    let not_json = tmp("nj.json", "[0.0, oops]");
+    let bad_track = tmp(
+        "bad_track.json",
+        r#"{"center_line": [[0,0],[1,0],[1,1]], "width": 1}"#,
+    );
+    let bad_vehicle = tmp("bad_vehicle.json", r#"{"mass": -2, "lf": 0.1, "lr": 0.1}"#);
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (
+            vec!["laptime", "--track", "nowhere", "--vehicle", "orca"],
+            "unknown track",
+        ),
+        (
+            vec!["laptime", "--track", "ethz", "--vehicle", "bus"],
+            "unknown vehicle",
+        ),
+        (
+            vec![
+                "laptime",
+                "--track",
+                "ethz",
+                "--vehicle",
+                "orca",
+                "--offsets",
+                bad_w.to_str().unwrap(),
+            ],
+            "expected 21 offsets",
+        ),
+        (
+            vec![
+                "laptime",
+                "--track",
+                "ucb",
+                "--vehicle",
+                "f110",
+                "--offsets",
+                oob_w.to_str().unwrap(),
+            ],
+            "outside its bounds",
+        ),
+        (
+            vec![
+                "laptime",
+                "--track",
+                "ucb",
+                "--vehicle",
+                "f110",
+                "--offsets",
+                not_json.to_str().unwrap(),
+            ],
+            "JSON array",
+        ),
+        (
+            vec![
+                "laptime",
+                "--track",
+                bad_track.to_str().unwrap(),
+                "--vehicle",
+                "orca",
+            ],
+            "at least 4",
+        ),
+        (
+            vec![
+                "laptime",
+                "--track",
+                "ucb",
+                "--vehicle",
+                bad_vehicle.to_str().unwrap(),
+            ],
+            "mass",
+        ),
+        (
+            vec![
+                "laptime",
+                "--track",
+                "ucb",
+                "--vehicle",
+                "f110",
+                "--lap",
+                "rolling",
+            ],
+            "standing",
+        ),
+        (
+            vec![
+                "optimize",
+                "--track",
+                "ucb",
+                "--vehicle",
+                "f110",
+                "--points",
+                "3",
+            ],
+            "points",
+        ),
+        (
+            vec![
+                "optimize",
+                "--track",
+                "ucb",
+                "--vehicle",
+                "f110",
+                "--acquisition",
+                "pi",
+            ],
+            "ei, nei, random",
+        ),
+    ];
+    for (args, needle) in cases {
+        let (code, _, err) = raceline(&args);
+        assert_ne!(code, 0, "{args:?}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn tracks_lists_every_built_in_track() {
+    let (code, out, _) = raceline(&["tracks"]);
+    assert_eq!(code, 0);
+    for name in [
+        "ETHZ",
+        "ETHZMobil",
+        "UCB",
+        "Monza",
+        "Silverstone",
+        "Spielberg",
+        "Hockenheim",
+        "Norisring",
+        "BrandsHatch",
+    ] {
+        assert!(out.lines().any(|l| l.starts_with(name)), "{name}");
+    }
+    // The paper's table: ETHZ 17.84 m, 21 nodes.
+    let ethz = out.lines().find(|l| l.starts_with("ETHZ ")).unwrap();
+    assert!(ethz.contains("17.84") && ethz.contains(" 21 "), "{ethz}");
+}
+
+#[test]
+fn optimize_writes_a_result_and_a_csv_line_inside_the_track() {
+    let out = tmp("r.json", "");
+    let csv = tmp("r.csv", "");
+    let (code, stdout, err) = raceline(&[
+        "optimize",
+        "--track",
+        "ucb",
+        "--vehicle",
+        "f110",
+        "--initial",
+        "5",
+        "--iterations",
+        "5",
+        "--seed",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+        "--csv",
+        csv.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(stdout.contains("best lap"));
+    let r: Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(r["history"].as_array().unwrap().len(), 10);
+    assert!(r["containment"]["min_edge_distance_m"].as_f64().unwrap() >= 0.0);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert!(text.starts_with("# s_m;x_m;y_m;psi_rad;kappa_radpm;vx_mps;ax_mps2"));
+    assert_eq!(text.lines().count(), 1001);
+    // The best lap in the file is the minimum over its feasible history.
+    let best = r["history"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["status"] == "ok")
+        .map(|e| e["lap_time_s"].as_f64().unwrap())
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(r["lap_time_s"].as_f64().unwrap(), best);
+}

@@ -1,0 +1,187 @@
+//! Properties every speed profile must have, on paths of every kind: the
+//! paper's tracks with random offsets, a full-size circuit, sharp polylines
+//! and long straights.
+
+use raceline::candidate::CandidateSpace;
+use raceline::geometry::Point;
+use raceline::laptime::{min_lap_time, LapMode, LaptimeError, SpeedProfile};
+use raceline::track::Track;
+use raceline::vehicle::Vehicle;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn paths() -> Vec<(String, Vec<Point>, Vehicle, LapMode)> {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let mut out = Vec::new();
+    for (name, veh) in [
+        ("ETHZ", Vehicle::orca()),
+        ("ETHZMobil", Vehicle::orca()),
+        ("UCB", Vehicle::f110()),
+    ] {
+        let t = Track::builtin(name).unwrap();
+        let cs = CandidateSpace::for_track(&t).unwrap();
+        for k in 0..3 {
+            let w: Vec<f64> = (0..cs.dim())
+                .map(|i| rng.random_range(cs.lower()[i]..cs.upper()[i]))
+                .collect();
+            for mode in [LapMode::Standing, LapMode::Flying] {
+                let n = [100, 250, 60][k];
+                out.push((
+                    format!("{name}-{k}-{mode:?}"),
+                    cs.line(&w, n, mode).unwrap().path(),
+                    veh.clone(),
+                    mode,
+                ));
+            }
+        }
+    }
+    let monza = Track::builtin("Monza").unwrap();
+    let racecar = Vehicle::new("car", 750.0, 1.6, 1.4).unwrap();
+    out.push((
+        "Monza-center".into(),
+        monza.center_line.clone(),
+        racecar.clone(),
+        LapMode::Standing,
+    ));
+    let cs = CandidateSpace::for_track(&monza).unwrap();
+    out.push((
+        "Monza-flying".into(),
+        cs.line(&vec![0.0; cs.dim()], 300, LapMode::Flying)
+            .unwrap()
+            .path(),
+        racecar.clone(),
+        LapMode::Flying,
+    ));
+    // A square polyline with sharp corners, 1 km straight, then a tight turn.
+    let mut square = Vec::new();
+    for c in 0..4 {
+        for k in 0..25 {
+            let f = k as f64 / 25.0;
+            square.push(match c {
+                0 => [10.0 * f, 0.0],
+                1 => [10.0, 10.0 * f],
+                2 => [10.0 - 10.0 * f, 10.0],
+                _ => [0.0, 10.0 - 10.0 * f],
+            });
+        }
+    }
+    out.push((
+        "square-standing".into(),
+        square.clone(),
+        Vehicle::f110(),
+        LapMode::Standing,
+    ));
+    out.push((
+        "square-flying".into(),
+        square,
+        Vehicle::f110(),
+        LapMode::Flying,
+    ));
+    let mut long: Vec<Point> = (0..90).map(|i| [1000.0 * i as f64 / 89.0, 0.0]).collect();
+    long.extend((1..=10).map(|i| {
+        let a = std::f64::consts::PI * i as f64 / 10.0;
+        [1000.0 + 20.0 * a.sin(), 20.0 - 20.0 * a.cos()]
+    }));
+    out.push(("straight-hairpin".into(), long, racecar, LapMode::Standing));
+    out
+}
+
+fn check(name: &str, p: &SpeedProfile, v: &Vehicle) {
+    assert!(p.status.is_optimal(), "{name}: {:?}", p.status);
+    let fmax = v.max_force();
+    let tol = 1e-5;
+    for j in 0..p.segment_time_s.len() {
+        // Friction limit: v^2 |kappa| <= mu g at every segment midpoint.
+        let lat = p.segment_speed_mps[j].powi(2) * p.segment_curvature_radpm[j].abs();
+        assert!(
+            lat <= v.mu * v.g * (1.0 + tol) + 1e-9,
+            "{name} segment {j}: {lat} m/s^2"
+        );
+        // Friction circle and drive cap.
+        let f = p.force_long_n[j].hypot(p.force_lat_n[j]);
+        assert!(
+            f <= fmax * (1.0 + tol),
+            "{name} segment {j}: |F| = {f} > {fmax}"
+        );
+        assert!(
+            p.force_long_n[j] <= v.max_drive_force() * (1.0 + tol),
+            "{name} segment {j}"
+        );
+        assert!(p.segment_time_s[j] > 0.0);
+    }
+    // The lap time is the sum of the segment times, and the last time stamp.
+    let sum: f64 = p.segment_time_s.iter().sum();
+    assert!((sum - p.lap_time_s).abs() < 1e-9 * p.lap_time_s, "{name}");
+    assert!((p.time_s.last().unwrap() - p.lap_time_s).abs() < 1e-9 * p.lap_time_s);
+    assert!(p.speed_mps.iter().all(|s| s.is_finite() && *s >= 0.0));
+    if p.mode == LapMode::Standing {
+        assert_eq!(p.speed_mps[0], 0.0, "{name}: standing start");
+    } else {
+        // Flying: the lap ends at the speed it started with.
+        assert!(p.speed_mps[0] > 0.0);
+    }
+}
+
+#[test]
+fn profiles_respect_the_friction_circle_the_drive_cap_and_add_up() {
+    for (name, path, v, mode) in paths() {
+        let p = min_lap_time(&path, &v, mode).unwrap();
+        check(&name, &p, &v);
+    }
+}
+
+#[test]
+fn more_grip_never_makes_a_lap_slower() {
+    for (name, path, v, mode) in paths().into_iter().step_by(3) {
+        let base = min_lap_time(&path, &v, mode).unwrap().lap_time_s;
+        let grippy = Vehicle {
+            mu: 1.3,
+            ..v.clone()
+        };
+        let faster = min_lap_time(&path, &grippy, mode).unwrap().lap_time_s;
+        assert!(faster <= base * (1.0 + 1e-7), "{name}: {faster} > {base}");
+        // Scaling mu by k scales every force limit, so all speeds by sqrt(k):
+        // the lap time by 1/sqrt(k) exactly (a similarity of the program).
+        assert!(
+            (faster - base / 1.3f64.sqrt()).abs() < 1e-5 * base,
+            "{name}"
+        );
+    }
+}
+
+#[test]
+fn flying_lap_beats_a_standing_lap_on_the_same_closed_line() {
+    // A flying lap never starts from zero: on the same closed line it is faster
+    // than a standing lap on that line opened at its first point.
+    let t = Track::builtin("ETHZ").unwrap();
+    let cs = CandidateSpace::for_track(&t).unwrap();
+    let line = cs.line(&vec![0.0; cs.dim()], 200, LapMode::Flying).unwrap();
+    let mut open = line.path();
+    open.push(open[0]);
+    let flying = min_lap_time(&line.path(), &Vehicle::orca(), LapMode::Flying).unwrap();
+    let standing = min_lap_time(&open, &Vehicle::orca(), LapMode::Standing).unwrap();
+    assert!(flying.lap_time_s < standing.lap_time_s);
+}
+
+#[test]
+fn bad_paths_are_errors_with_a_reason() {
+    let v = Vehicle::orca();
+    let e = min_lap_time(&[[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]], &v, LapMode::Standing).unwrap_err();
+    assert_eq!(e, LaptimeError::TooFewPoints { needed: 4, got: 3 });
+    let mut p: Vec<Point> = (0..10).map(|i| [i as f64, 0.0]).collect();
+    p[4][1] = f64::NAN;
+    assert_eq!(
+        min_lap_time(&p, &v, LapMode::Standing).unwrap_err(),
+        LaptimeError::NonFinite(4)
+    );
+    p[4] = p[3];
+    let e = min_lap_time(&p, &v, LapMode::Standing).unwrap_err();
+    assert_eq!(e, LaptimeError::ZeroLengthSegment(3, 4));
+    assert!(e.to_string().contains("coincide"));
+    let bad = Vehicle { mass: -1.0, ..v };
+    let q: Vec<Point> = (0..10).map(|i| [i as f64, 0.0]).collect();
+    assert!(matches!(
+        min_lap_time(&q, &bad, LapMode::Standing),
+        Err(LaptimeError::Vehicle(_))
+    ));
+}
