@@ -28,6 +28,8 @@ enum Command {
     Optimize(OptimizeArgs),
     /// List the built-in tracks.
     Tracks,
+    /// Run the HTTP service.
+    Serve(raceline::service::ServeArgs),
 }
 
 #[derive(Args, Debug)]
@@ -115,6 +117,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
     match cli.command {
         Command::Laptime(a) => laptime(a),
         Command::Optimize(a) => optimize_cmd(a),
+        Command::Serve(a) => raceline::service::serve(a),
         Command::Tracks => {
             println!(
                 "{:<12} {:>10} {:>6} {:>6}  source",

@@ -24,5 +24,6 @@ pub mod candidate;
 pub mod geometry;
 pub mod laptime;
 pub mod optimize;
+pub mod service;
 pub mod track;
 pub mod vehicle;

@@ -1,0 +1,79 @@
+//! `GET /healthz` and `GET /metrics` (Prometheus text format).
+
+use super::blocking;
+use crate::service::error::ApiError;
+use crate::service::jobs::LATENCY_BUCKETS_S;
+use crate::service::AppState;
+use axum::extract::State;
+use axum::http::header;
+use axum::response::IntoResponse;
+use axum::Json;
+use serde_json::{json, Value};
+use std::fmt::Write;
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+
+/// Liveness and readiness: the database answers.
+pub async fn healthz(State(st): State<Arc<AppState>>) -> Result<Json<Value>, ApiError> {
+    let engine = Arc::clone(&st.engine);
+    blocking(move || {
+        engine
+            .store()
+            .ping()
+            .map_err(|e| ApiError::Unavailable(format!("database unavailable: {e}")))
+    })
+    .await?;
+    Ok(Json(json!({
+        "status": if st.engine.is_stopping() { "stopping" } else { "ok" },
+        "version": env!("CARGO_PKG_VERSION"),
+        "uptime_s": st.started.elapsed().as_secs_f64(),
+        "workers": st.engine.workers(),
+        "running": st.engine.running(),
+        "queue_depth": st.engine.queue_depth(),
+    })))
+}
+
+/// Counters and gauges in the Prometheus text exposition format.
+pub async fn metrics(State(st): State<Arc<AppState>>) -> Result<impl IntoResponse, ApiError> {
+    let engine = Arc::clone(&st.engine);
+    let counts =
+        blocking(move || engine.store().count_by_status().map_err(ApiError::Internal)).await?;
+    let m = &st.engine.metrics;
+    let mut out = String::new();
+    let _ = writeln!(out, "# HELP raceline_jobs Jobs in the database by status.");
+    let _ = writeln!(out, "# TYPE raceline_jobs gauge");
+    for (status, n) in counts {
+        let _ = writeln!(out, "raceline_jobs{{status=\"{}\"}} {n}", status.as_str());
+    }
+    let gauges = [
+        ("raceline_queue_depth", "Jobs waiting for a worker.", st.engine.queue_depth() as u64),
+        ("raceline_jobs_running", "Jobs being run.", st.engine.running() as u64),
+        ("raceline_workers", "Worker threads.", st.engine.workers() as u64),
+    ];
+    for (name, help, v) in gauges {
+        let _ = writeln!(out, "# HELP {name} {help}\n# TYPE {name} gauge\n{name} {v}");
+    }
+    let counters = [
+        ("raceline_evaluations_total", "Candidate evaluations made by this process.", m.evaluations.load(Ordering::Relaxed)),
+        ("raceline_jobs_submitted_total", "Jobs accepted by this process.", m.jobs_submitted.load(Ordering::Relaxed)),
+        ("raceline_jobs_rejected_total", "Submissions refused because the queue was full.", m.jobs_rejected.load(Ordering::Relaxed)),
+    ];
+    for (name, help, v) in counters {
+        let _ = writeln!(out, "# HELP {name} {help}\n# TYPE {name} counter\n{name} {v}");
+    }
+    let name = "raceline_evaluation_seconds";
+    let _ = writeln!(out, "# HELP {name} Wall time of one candidate evaluation.");
+    let _ = writeln!(out, "# TYPE {name} histogram");
+    for (i, b) in LATENCY_BUCKETS_S.iter().enumerate() {
+        let n = m.latency_buckets[i].load(Ordering::Relaxed);
+        let _ = writeln!(out, "{name}_bucket{{le=\"{b}\"}} {n}");
+    }
+    let count = m.evaluations.load(Ordering::Relaxed);
+    let _ = writeln!(out, "{name}_bucket{{le=\"+Inf\"}} {count}");
+    let sum = m.latency_sum_us.load(Ordering::Relaxed) as f64 / 1e6;
+    let _ = writeln!(out, "{name}_sum {sum}\n{name}_count {count}");
+    Ok((
+        [(header::CONTENT_TYPE, "text/plain; version=0.0.4; charset=utf-8")],
+        out,
+    ))
+}

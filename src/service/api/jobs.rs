@@ -1,0 +1,399 @@
+//! `/v1/jobs`: submit, list, poll, cancel, follow the events, fetch the line.
+
+use super::{blocking, job_id, rfc3339};
+use crate::optimize::RacingLine;
+use crate::service::error::ApiError;
+use crate::service::input::{JobSpec, JsonBody};
+use crate::service::jobs::Signal;
+use crate::service::store::{JobRow, JobStatus};
+use crate::service::AppState;
+use axum::extract::{Path, Query, State};
+use axum::http::{header, HeaderMap, StatusCode};
+use axum::response::sse::{Event, KeepAlive, Sse};
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use serde_json::{json, Value};
+use std::collections::HashMap;
+use std::convert::Infallible;
+use std::sync::Arc;
+use tokio::sync::{broadcast, mpsc};
+use tokio_stream::wrappers::ReceiverStream;
+use uuid::Uuid;
+
+fn links(id: Uuid) -> Value {
+    json!({
+        "self": format!("/v1/jobs/{id}"),
+        "events": format!("/v1/jobs/{id}/events"),
+        "raceline": format!("/v1/jobs/{id}/raceline"),
+    })
+}
+
+/// The JSON of a job; `detail` adds the options and the result summary.
+fn job_json(row: &JobRow, detail: Option<Option<Value>>) -> Value {
+    let end = row.finished_at;
+    let mut v = json!({
+        "id": row.id,
+        "status": row.status.as_str(),
+        "track": row.track,
+        "vehicle": row.vehicle,
+        "progress": {
+            "evaluations": row.evaluations,
+            "total": row.total,
+            "best_lap_time_s": row.best_lap_time_s,
+        },
+        "timings": {
+            "created_at": rfc3339(row.created_at),
+            "started_at": row.started_at.map(rfc3339),
+            "finished_at": end.map(rfc3339),
+            "queued_s": row.started_at.map(|s| (s - row.created_at).max(0.0)),
+            "run_s": row.started_at.map(|s| (end.unwrap_or_else(crate::service::store::now_unix) - s).max(0.0)),
+        },
+        "attempts": row.attempts,
+        "error": row.error_code.as_ref().map(|c| json!({
+            "code": c,
+            "message": row.error_message.clone().unwrap_or_default(),
+        })),
+        "links": links(row.id),
+    });
+    if let Some(result) = detail {
+        let options = serde_json::from_str::<Value>(&row.request)
+            .ok()
+            .and_then(|r| r.get("options").cloned())
+            .unwrap_or(Value::Null);
+        v["options"] = options;
+        v["result"] = result.unwrap_or(Value::Null);
+    }
+    v
+}
+
+/// The result without the bulky parts served elsewhere (history: the events;
+/// raceline: its own route).
+fn result_summary(text: &str) -> Result<Value, ApiError> {
+    let mut r: Value = serde_json::from_str(text).map_err(ApiError::internal)?;
+    if let Some(obj) = r.as_object_mut() {
+        obj.remove("history");
+        obj.remove("raceline");
+    }
+    Ok(r)
+}
+
+/// `POST /v1/jobs`.
+pub async fn submit(
+    State(st): State<Arc<AppState>>,
+    JsonBody(body): JsonBody,
+) -> Result<Response, ApiError> {
+    let engine = Arc::clone(&st.engine);
+    let id = blocking(move || {
+        let spec = JobSpec::from_body(body, engine.limits.max_evaluations)?;
+        engine.submit(&spec)
+    })
+    .await?;
+    let location = format!("/v1/jobs/{id}");
+    Ok((
+        StatusCode::ACCEPTED,
+        [(header::LOCATION, location)],
+        Json(json!({"id": id, "status": "queued", "links": links(id)})),
+    )
+        .into_response())
+}
+
+/// `GET /v1/jobs/{id}`.
+pub async fn get(
+    State(st): State<Arc<AppState>>,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    let id = job_id(&id)?;
+    let engine = Arc::clone(&st.engine);
+    blocking(move || {
+        let store = engine.store();
+        let row = store
+            .job(id)
+            .map_err(ApiError::Internal)?
+            .ok_or_else(|| ApiError::NotFound(format!("no job {id}")))?;
+        let result = if row.has_result {
+            match store.result(id).map_err(ApiError::Internal)? {
+                Some(text) => Some(result_summary(&text)?),
+                None => None,
+            }
+        } else {
+            None
+        };
+        Ok(Json(job_json(&row, Some(result))))
+    })
+    .await
+}
+
+/// `DELETE /v1/jobs/{id}`: 202 with the job; it is `cancelled` at once when it
+/// was queued, and within one evaluation when it was running.
+pub async fn cancel(
+    State(st): State<Arc<AppState>>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let id = job_id(&id)?;
+    let engine = Arc::clone(&st.engine);
+    blocking(move || {
+        engine.cancel(id)?;
+        let row = engine
+            .store()
+            .job(id)
+            .map_err(ApiError::Internal)?
+            .ok_or_else(|| ApiError::NotFound(format!("no job {id}")))?;
+        Ok((StatusCode::ACCEPTED, Json(job_json(&row, None))).into_response())
+    })
+    .await
+}
+
+fn bad_param(field: &str, message: impl Into<String>) -> ApiError {
+    ApiError::BadRequest {
+        field: field.into(),
+        message: message.into(),
+    }
+}
+
+/// `GET /v1/jobs?status=&limit=&offset=`: newest first.
+pub async fn list(
+    State(st): State<Arc<AppState>>,
+    Query(q): Query<HashMap<String, String>>,
+) -> Result<Json<Value>, ApiError> {
+    if let Some(k) = q
+        .keys()
+        .find(|k| !["status", "limit", "offset"].contains(&k.as_str()))
+    {
+        return Err(bad_param(k, format!("unknown query parameter `{k}` (status, limit, offset)")));
+    }
+    let status = match q.get("status") {
+        None => None,
+        Some(s) => Some(JobStatus::parse(s).ok_or_else(|| {
+            bad_param("status", "must be one of queued, running, done, failed, cancelled")
+        })?),
+    };
+    let number = |name: &str, default: u64, max: u64| -> Result<u64, ApiError> {
+        match q.get(name) {
+            None => Ok(default),
+            Some(s) => s
+                .parse::<u64>()
+                .ok()
+                .filter(|n| *n <= max)
+                .ok_or_else(|| bad_param(name, format!("must be an integer from 0 to {max}"))),
+        }
+    };
+    let limit = number("limit", 20, 100)?.max(1);
+    let offset = number("offset", 0, i64::MAX as u64 / 2)?;
+    let engine = Arc::clone(&st.engine);
+    let (rows, total) = blocking(move || {
+        engine
+            .store()
+            .list(status, limit, offset)
+            .map_err(ApiError::Internal)
+    })
+    .await?;
+    let next = (offset + (rows.len() as u64) < total).then(|| {
+        let mut url = format!("/v1/jobs?limit={limit}&offset={}", offset + limit);
+        if let Some(s) = status {
+            url.push_str(&format!("&status={}", s.as_str()));
+        }
+        url
+    });
+    Ok(Json(json!({
+        "jobs": rows.iter().map(|r| job_json(r, None)).collect::<Vec<_>>(),
+        "total": total,
+        "limit": limit,
+        "offset": offset,
+        "next": next,
+    })))
+}
+
+/// `GET /v1/jobs/{id}/raceline`: JSON, or CSV with `Accept: text/csv` or `?format=csv`.
+pub async fn raceline(
+    State(st): State<Arc<AppState>>,
+    Path(id): Path<String>,
+    Query(q): Query<HashMap<String, String>>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    let id = job_id(&id)?;
+    let csv = match q.get("format").map(String::as_str) {
+        Some("csv") => true,
+        Some("json") => false,
+        Some(_) => return Err(bad_param("format", "must be `json` or `csv`")),
+        None => {
+            let accept = headers
+                .get(header::ACCEPT)
+                .and_then(|v| v.to_str().ok())
+                .unwrap_or("");
+            accept.contains("text/csv")
+        }
+    };
+    let engine = Arc::clone(&st.engine);
+    let line: Value = blocking(move || {
+        let store = engine.store();
+        let row = store
+            .job(id)
+            .map_err(ApiError::Internal)?
+            .ok_or_else(|| ApiError::NotFound(format!("no job {id}")))?;
+        let text = match store.result(id).map_err(ApiError::Internal)? {
+            Some(t) => t,
+            None if row.status.is_terminal() => {
+                return Err(ApiError::Conflict(format!(
+                    "job {id} ended ({}) without a racing line",
+                    row.status.as_str()
+                )))
+            }
+            None => {
+                return Err(ApiError::Conflict(format!(
+                    "job {id} is {}; the racing line is ready when it is done",
+                    row.status.as_str()
+                )))
+            }
+        };
+        let mut r: Value = serde_json::from_str(&text).map_err(ApiError::internal)?;
+        Ok(r["raceline"].take())
+    })
+    .await?;
+    if csv {
+        let line: RacingLine = serde_json::from_value(line).map_err(ApiError::internal)?;
+        Ok((
+            [
+                (header::CONTENT_TYPE, "text/csv; charset=utf-8".to_string()),
+                (
+                    header::CONTENT_DISPOSITION,
+                    format!("attachment; filename=\"raceline-{id}.csv\""),
+                ),
+            ],
+            line.to_csv(),
+        )
+            .into_response())
+    } else {
+        Ok(Json(line).into_response())
+    }
+}
+
+type SseTx = mpsc::Sender<Result<Event, Infallible>>;
+
+/// `GET /v1/jobs/{id}/events`: the stored events, then the live ones, then a
+/// final `done`, `failed` or `cancelled` event; `Last-Event-ID` resumes.
+pub async fn events(
+    State(st): State<Arc<AppState>>,
+    Path(id): Path<String>,
+    headers: HeaderMap,
+) -> Result<impl IntoResponse, ApiError> {
+    let id = job_id(&id)?;
+    let last = match headers.get("last-event-id") {
+        None => None,
+        Some(v) => Some(
+            v.to_str()
+                .ok()
+                .and_then(|s| s.trim().parse::<u64>().ok())
+                .ok_or_else(|| bad_param("Last-Event-ID", "must be an event id (an integer)"))?,
+        ),
+    };
+    // Subscribe before reading the history, so that nothing falls between.
+    let live = st.engine.subscribe(id);
+    let engine = Arc::clone(&st.engine);
+    blocking(move || {
+        engine
+            .store()
+            .job(id)
+            .map_err(ApiError::Internal)?
+            .ok_or_else(|| ApiError::NotFound(format!("no job {id}")))
+    })
+    .await?;
+    let (tx, rx) = mpsc::channel(64);
+    tokio::spawn(stream_job(Arc::clone(&st), id, last, live, tx));
+    Ok(Sse::new(ReceiverStream::new(rx)).keep_alive(KeepAlive::new().interval(st.config.keep_alive)))
+}
+
+/// Sends stored events after `last`; returns the new last id, or None when
+/// the client is gone.
+async fn catch_up(
+    st: &Arc<AppState>,
+    id: Uuid,
+    mut last: Option<u64>,
+    tx: &SseTx,
+) -> Option<Option<u64>> {
+    loop {
+        let engine = Arc::clone(&st.engine);
+        let batch = blocking(move || {
+            engine
+                .store()
+                .events_after(id, last, 500)
+                .map_err(ApiError::Internal)
+        })
+        .await
+        .ok()?;
+        let n = batch.len();
+        for (seq, data) in batch {
+            let ev = Event::default().id(seq.to_string()).event("evaluation").data(data);
+            tx.send(Ok(ev)).await.ok()?;
+            last = Some(seq);
+        }
+        if n < 500 {
+            return Some(last);
+        }
+    }
+}
+
+async fn stream_job(
+    st: Arc<AppState>,
+    id: Uuid,
+    last: Option<u64>,
+    live: Option<broadcast::Receiver<Signal>>,
+    tx: SseTx,
+) {
+    let mut shutdown = st.shutdown.clone();
+    let Some(mut last) = catch_up(&st, id, last, &tx).await else {
+        return;
+    };
+    if let Some(mut rx) = live {
+        loop {
+            tokio::select! {
+                _ = tx.closed() => return,
+                _ = shutdown.changed() => return,
+                msg = rx.recv() => match msg {
+                    Ok(Signal::Event { seq, data }) => {
+                        if last.is_none_or(|l| seq > l) {
+                            let ev = Event::default().id(seq.to_string()).event("evaluation").data(&*data);
+                            if tx.send(Ok(ev)).await.is_err() {
+                                return;
+                            }
+                            last = Some(seq);
+                        }
+                    }
+                    Ok(Signal::End(_)) | Err(broadcast::error::RecvError::Closed) => break,
+                    Err(broadcast::error::RecvError::Lagged(_)) => {
+                        match catch_up(&st, id, last, &tx).await {
+                            Some(l) => last = l,
+                            None => return,
+                        }
+                    }
+                }
+            }
+        }
+    }
+    if catch_up(&st, id, last, &tx).await.is_none() {
+        return;
+    }
+    let engine = Arc::clone(&st.engine);
+    let Ok(Some(row)) = blocking(move || engine.store().job(id).map_err(ApiError::Internal)).await
+    else {
+        return;
+    };
+    if !row.status.is_terminal() {
+        // Interrupted by a shutdown: the client reconnects with Last-Event-ID.
+        return;
+    }
+    let data = json!({
+        "status": row.status.as_str(),
+        "evaluations": row.evaluations,
+        "best_lap_time_s": row.best_lap_time_s,
+        "error": row.error_code.as_ref().map(|c| json!({
+            "code": c,
+            "message": row.error_message.clone().unwrap_or_default(),
+        })),
+        "links": links(id),
+    });
+    let _ = tx
+        .send(Ok(Event::default()
+            .event(row.status.as_str())
+            .data(data.to_string())))
+        .await;
+}

@@ -1,0 +1,119 @@
+//! `POST /v1/laptime`: Algorithm 1 on one fixed path, synchronously.
+
+use super::blocking;
+use crate::candidate::{containment, CandidateError, CandidateSpace, DEFAULT_POINTS};
+use crate::geometry::Point;
+use crate::laptime::{min_lap_time, LapMode, LaptimeError};
+use crate::service::error::ApiError;
+use crate::service::input::{only_keys, parse_at, resolve_track, resolve_vehicle, JsonBody};
+use crate::service::AppState;
+use axum::extract::State;
+use axum::Json;
+use serde_json::{json, Value};
+use std::sync::Arc;
+
+/// Largest path (points) or re-sampling accepted.
+pub const MAX_PATH_POINTS: usize = 5000;
+
+/// Lap time of a path given as points (`path`) or as node offsets of a track
+/// (`offsets`; none: the center line).
+pub async fn laptime(
+    State(st): State<Arc<AppState>>,
+    JsonBody(body): JsonBody,
+) -> Result<Json<Value>, ApiError> {
+    let _permit = st
+        .laptime_permits
+        .acquire()
+        .await
+        .map_err(ApiError::internal)?;
+    blocking(move || compute(body)).await.map(Json)
+}
+
+fn compute(body: Value) -> Result<Value, ApiError> {
+    let Value::Object(obj) = &body else {
+        return Err(ApiError::invalid("", "the body must be a JSON object"));
+    };
+    only_keys(
+        obj,
+        &["track", "vehicle", "offsets", "path", "points", "lap", "nodes"],
+        "",
+    )?;
+    let vehicle = resolve_vehicle(
+        obj.get("vehicle")
+            .ok_or_else(|| ApiError::invalid("vehicle", "missing field `vehicle`"))?,
+        "vehicle",
+    )?;
+    let track = match obj.get("track") {
+        None | Some(Value::Null) => None,
+        Some(v) => Some(resolve_track(v, "track")?.0),
+    };
+    let get = |k: &str| obj.get(k).filter(|v| !v.is_null()).cloned();
+    let lap: LapMode = get("lap").map(|v| parse_at(v, "lap")).transpose()?.unwrap_or_default();
+    let points: usize = get("points")
+        .map(|v| parse_at(v, "points"))
+        .transpose()?
+        .unwrap_or(DEFAULT_POINTS);
+    if !(10..=MAX_PATH_POINTS).contains(&points) {
+        return Err(ApiError::invalid("points", format!("must be between 10 and {MAX_PATH_POINTS}")));
+    }
+    let nodes: Option<usize> = get("nodes").map(|v| parse_at(v, "nodes")).transpose()?;
+    if nodes.is_some_and(|n| !(3..=crate::track::MAX_AUTO_NODES).contains(&n)) {
+        return Err(ApiError::invalid("nodes", "must be between 3 and 40"));
+    }
+    let offsets: Option<Vec<f64>> = get("offsets").map(|v| parse_at(v, "offsets")).transpose()?;
+    let path_in: Option<Vec<Point>> = get("path").map(|v| parse_at(v, "path")).transpose()?;
+    let (path, w): (Vec<Point>, Option<Vec<f64>>) = match (path_in, offsets) {
+        (Some(_), Some(_)) => {
+            return Err(ApiError::invalid("path", "give `path` or `offsets`, not both"))
+        }
+        (Some(p), None) => {
+            if p.len() > MAX_PATH_POINTS {
+                return Err(ApiError::invalid(
+                    "path",
+                    format!("at most {MAX_PATH_POINTS} points, got {}", p.len()),
+                ));
+            }
+            (p, None)
+        }
+        (None, offsets) => {
+            let track = track.as_ref().ok_or_else(|| {
+                ApiError::invalid("track", "a track is needed unless a `path` is given")
+            })?;
+            let space = CandidateSpace::new(track, &track.nodes_or_placed(nodes))
+                .map_err(|e| ApiError::invalid("track.nodes", e.to_string()))?;
+            let w = offsets.unwrap_or_else(|| vec![0.0; space.dim()]);
+            let line = space.line(&w, points, lap).map_err(|e| {
+                let field = match e {
+                    CandidateError::NonFinite { index } | CandidateError::OutOfBounds { index, .. } => {
+                        format!("offsets[{index}]")
+                    }
+                    _ => "offsets".into(),
+                };
+                ApiError::invalid(field, e.to_string())
+            })?;
+            (line.path(), Some(w))
+        }
+    };
+    let profile = min_lap_time(&path, &vehicle, lap).map_err(|e| {
+        let field = match e {
+            LaptimeError::NonFinite(i) | LaptimeError::ZeroLengthSegment(i, _) => format!("path[{i}]"),
+            LaptimeError::Vehicle(ref v) => format!("vehicle.{}", v.field),
+            _ => "path".into(),
+        };
+        ApiError::invalid(field, e.to_string())
+    })?;
+    let inside = track
+        .as_ref()
+        .map(|t| containment(t, &t.center_polyline(), &path, 0.0));
+    let mut out = serde_json::to_value(&profile).map_err(ApiError::internal)?;
+    let o = out
+        .as_object_mut()
+        .ok_or_else(|| ApiError::internal("a profile serialises to an object"))?;
+    o.insert("track".into(), json!(track.as_ref().map(|t| &t.name)));
+    o.insert("vehicle".into(), json!(vehicle));
+    o.insert("w".into(), json!(w));
+    o.insert("x_m".into(), json!(path.iter().map(|p| p[0]).collect::<Vec<_>>()));
+    o.insert("y_m".into(), json!(path.iter().map(|p| p[1]).collect::<Vec<_>>()));
+    o.insert("containment".into(), json!(inside));
+    Ok(out)
+}

@@ -1,0 +1,271 @@
+//! Reading request bodies: a size-limited JSON extractor and the parsing of
+//! tracks, vehicles and options with errors that name the field at fault.
+
+use super::error::ApiError;
+use super::AppState;
+use axum::extract::{FromRequest, Request};
+use futures::StreamExt;
+use crate::candidate::CandidateSpace;
+use crate::optimize::OptimizeOptions;
+use crate::track::{Track, TrackError, TrackSpec};
+use crate::vehicle::Vehicle;
+use serde::de::DeserializeOwned;
+use serde_json::{json, Map, Value};
+use std::sync::Arc;
+
+/// A JSON body of at most the server's `--max-body-bytes`, parsed as a
+/// `serde_json::Value` (400 when it is not JSON, 413 when it is too large).
+pub struct JsonBody(pub Value);
+
+impl FromRequest<Arc<AppState>> for JsonBody {
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &Arc<AppState>) -> Result<Self, ApiError> {
+        let limit = state.config.max_body_bytes;
+        let declared = req
+            .headers()
+            .get(axum::http::header::CONTENT_LENGTH)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.parse::<u64>().ok());
+        if declared.is_some_and(|n| n > limit as u64) {
+            return Err(ApiError::PayloadTooLarge(limit));
+        }
+        let mut stream = req.into_body().into_data_stream();
+        let mut bytes = Vec::new();
+        while let Some(chunk) = stream.next().await {
+            let chunk = chunk.map_err(|e| ApiError::MalformedJson(e.to_string()))?;
+            if bytes.len() + chunk.len() > limit {
+                return Err(ApiError::PayloadTooLarge(limit));
+            }
+            bytes.extend_from_slice(&chunk);
+        }
+        serde_json::from_slice(&bytes)
+            .map(JsonBody)
+            .map_err(|e| ApiError::MalformedJson(e.to_string()))
+    }
+}
+
+/// Joins a field prefix and a sub-path: `track` + `center_line[2]`.
+fn join(prefix: &str, path: &str) -> String {
+    match (prefix, path) {
+        (p, "" | ".") => p.to_string(),
+        ("", q) => q.to_string(),
+        (p, q) if q.starts_with('[') => format!("{p}{q}"),
+        (p, q) => format!("{p}.{q}"),
+    }
+}
+
+/// The name between the first pair of backticks of a serde message
+/// (`unknown field `foo``, `missing field `bar``).
+fn quoted(message: &str) -> Option<&str> {
+    let start = message.find('`')? + 1;
+    let len = message[start..].find('`')?;
+    Some(&message[start..start + len])
+}
+
+/// Deserialises `value` into `T`; an error names the field by its JSON path
+/// below `prefix`.
+pub fn parse_at<T: DeserializeOwned>(value: Value, prefix: &str) -> Result<T, ApiError> {
+    serde_path_to_error::deserialize(value).map_err(|e| {
+        let message = e.inner().to_string();
+        let mut field = join(prefix, &e.path().to_string());
+        if message.starts_with("unknown field") || message.starts_with("missing field") {
+            // serde_path_to_error puts an unknown key in the path already,
+            // a missing one not.
+            if let Some(name) = quoted(&message) {
+                if !field.ends_with(name) {
+                    field = join(&field, name);
+                }
+            }
+        }
+        ApiError::invalid(field, message)
+    })
+}
+
+/// Checks that `obj` has only the `allowed` keys (unknown ones are a 422 naming the key).
+pub fn only_keys(obj: &Map<String, Value>, allowed: &[&str], prefix: &str) -> Result<(), ApiError> {
+    match obj.keys().find(|k| !allowed.contains(&k.as_str())) {
+        Some(k) => Err(ApiError::invalid(
+            join(prefix, k),
+            format!("unknown field `{k}`, expected one of {}", allowed.join(", ")),
+        )),
+        None => Ok(()),
+    }
+}
+
+/// A track given as a built-in name or an inline object at `field`; returns
+/// it with the form to store (the canonical name, or the object).
+pub fn resolve_track(value: &Value, field: &str) -> Result<(Track, Value), ApiError> {
+    match value {
+        Value::String(name) => Track::builtin(name)
+            .map(|t| {
+                let name = t.name.clone();
+                (t, Value::String(name))
+            })
+            .ok_or_else(|| ApiError::invalid(field, TrackError::Unknown(name.clone()).to_string())),
+        Value::Object(_) => {
+            let spec: TrackSpec = parse_at(value.clone(), field)?;
+            let stored = serde_json::to_value(&spec).map_err(ApiError::internal)?;
+            let track = Track::try_from(spec).map_err(|e| {
+                ApiError::invalid(join(field, &e.field()), format!("invalid track: {e}"))
+            })?;
+            Ok((track, stored))
+        }
+        _ => Err(ApiError::invalid(
+            field,
+            "expected a built-in track name or a track object",
+        )),
+    }
+}
+
+/// A vehicle given as a preset name or an inline object at `field`.
+pub fn resolve_vehicle(value: &Value, field: &str) -> Result<Vehicle, ApiError> {
+    match value {
+        Value::String(name) => Vehicle::preset(name).ok_or_else(|| {
+            ApiError::invalid(
+                field,
+                format!("unknown vehicle `{name}` (built-in: orca, f110)"),
+            )
+        }),
+        Value::Object(_) => {
+            let v: Vehicle = parse_at(value.clone(), field)?;
+            v.validate()
+                .map_err(|e| ApiError::invalid(join(field, e.field), e.to_string()))?;
+            Ok(v)
+        }
+        _ => Err(ApiError::invalid(
+            field,
+            "expected a built-in vehicle name or a vehicle object",
+        )),
+    }
+}
+
+/// A validated job: what a worker needs to run it.
+#[derive(Clone, Debug)]
+pub struct JobSpec {
+    /// The track.
+    pub track: Track,
+    /// The track as stored: its built-in name or the inline object.
+    pub track_ref: Value,
+    /// The vehicle.
+    pub vehicle: Vehicle,
+    /// The options.
+    pub options: OptimizeOptions,
+}
+
+impl JobSpec {
+    /// Parses and validates a `POST /v1/jobs` body against the server's limit
+    /// on evaluations per job.
+    pub fn from_body(body: Value, max_evaluations: usize) -> Result<JobSpec, ApiError> {
+        let Value::Object(obj) = body else {
+            return Err(ApiError::invalid(
+                "",
+                "the body must be a JSON object {track, vehicle, options}",
+            ));
+        };
+        only_keys(&obj, &["track", "vehicle", "options"], "")?;
+        let missing = |f: &str| ApiError::invalid(f, format!("missing field `{f}`"));
+        let (track, track_ref) = resolve_track(obj.get("track").ok_or_else(|| missing("track"))?, "track")?;
+        let vehicle = resolve_vehicle(obj.get("vehicle").ok_or_else(|| missing("vehicle"))?, "vehicle")?;
+        let options: OptimizeOptions = match obj.get("options") {
+            None | Some(Value::Null) => OptimizeOptions::default(),
+            Some(v @ Value::Object(_)) => parse_at(v.clone(), "options")?,
+            Some(_) => return Err(ApiError::invalid("options", "expected an object")),
+        };
+        options
+            .validate()
+            .map_err(|e| ApiError::invalid(join("options", e.field), e.to_string()))?;
+        let total = options.initial + options.iterations;
+        if total > max_evaluations {
+            return Err(ApiError::invalid(
+                "options.iterations",
+                format!(
+                    "initial + iterations = {total} exceeds this server's limit of {max_evaluations} evaluations per job"
+                ),
+            ));
+        }
+        let nodes = track.nodes_or_placed(options.nodes);
+        CandidateSpace::new(&track, &nodes).map_err(|e| {
+            let field = if options.nodes.is_some() {
+                "options.nodes"
+            } else {
+                "track.nodes"
+            };
+            ApiError::invalid(field, e.to_string())
+        })?;
+        Ok(JobSpec {
+            track,
+            track_ref,
+            vehicle,
+            options,
+        })
+    }
+
+    /// The form stored in the database.
+    pub fn to_stored(&self) -> String {
+        json!({"track": self.track_ref, "vehicle": self.vehicle, "options": self.options})
+            .to_string()
+    }
+
+    /// Reads the stored form back.
+    pub fn from_stored(text: &str) -> Result<JobSpec, String> {
+        let v: Value = serde_json::from_str(text).map_err(|e| e.to_string())?;
+        let (track, track_ref) = resolve_track(&v["track"], "track").map_err(|e| format!("{e:?}"))?;
+        let vehicle = resolve_vehicle(&v["vehicle"], "vehicle").map_err(|e| format!("{e:?}"))?;
+        let options: OptimizeOptions =
+            serde_json::from_value(v["options"].clone()).map_err(|e| e.to_string())?;
+        Ok(JobSpec {
+            track,
+            track_ref,
+            vehicle,
+            options,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn field_of(body: Value) -> String {
+        match JobSpec::from_body(body, 1000) {
+            Err(ApiError::Invalid { field, .. }) => field,
+            other => panic!("expected a 422, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn errors_name_the_field_by_its_json_path() {
+        assert_eq!(
+            field_of(json!({"track": "UCB", "vehicle": "f110", "options": {"initial": "x"}})),
+            "options.initial"
+        );
+        assert_eq!(
+            field_of(json!({"track": "UCB", "vehicle": "f110", "options": {"bogus": 1}})),
+            "options.bogus"
+        );
+        assert_eq!(
+            field_of(json!({"track": "UCB", "vehicle": {"mass": 1, "lf": 0.1}})),
+            "vehicle.lr"
+        );
+        assert_eq!(
+            field_of(json!({"track": {"center_line": [[0, 0], [1, 0], [1, "a"], [0, 1]], "width": 1},
+                "vehicle": "f110"})),
+            "track.center_line[2][1]"
+        );
+        assert_eq!(field_of(json!({"vehicle": "f110"})), "track");
+    }
+
+    #[test]
+    fn a_stored_job_reads_back_the_same() {
+        let spec = JobSpec::from_body(
+            json!({"track": "ucb", "vehicle": "F110", "options": {"seed": 7, "initial": 3}}),
+            1000,
+        )
+        .expect("valid");
+        let back = JobSpec::from_stored(&spec.to_stored()).expect("stored");
+        assert_eq!(back.track, spec.track);
+        assert_eq!(back.options, spec.options);
+        assert_eq!(back.vehicle, spec.vehicle);
+    }
+}

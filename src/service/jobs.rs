@@ -1,0 +1,520 @@
+//! The job engine: a bounded queue, worker threads that run the optimiser
+//! off the async runtime, cancellation flags, and the broadcast of progress
+//! events to live subscribers.
+
+use super::error::ApiError;
+use super::input::JobSpec;
+use super::store::{JobStatus, NewJob, Store};
+use crate::optimize::{optimize, Evaluation, OptimizeError, OptimizeResult};
+use serde_json::json;
+use std::collections::{HashMap, VecDeque};
+use std::panic::AssertUnwindSafe;
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, AtomicUsize, Ordering};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+use tokio::sync::broadcast;
+use uuid::Uuid;
+
+/// What a live subscriber of a job receives.
+#[derive(Clone, Debug)]
+pub enum Signal {
+    /// A new progress event, as stored.
+    Event {
+        /// Sequence number (the evaluation's index).
+        seq: u64,
+        /// The event JSON.
+        data: Arc<str>,
+    },
+    /// The job ended with this status.
+    End(JobStatus),
+}
+
+/// Why a job's cancel flag was raised.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u8)]
+enum Interrupt {
+    None = 0,
+    Cancel = 1,
+    TimeLimit = 2,
+    Shutdown = 3,
+    Storage = 4,
+}
+
+/// The live side of a queued or running job.
+pub struct JobHandle {
+    cancel: AtomicBool,
+    reason: AtomicU8,
+    events: broadcast::Sender<Signal>,
+}
+
+impl JobHandle {
+    fn new() -> JobHandle {
+        JobHandle {
+            cancel: AtomicBool::new(false),
+            reason: AtomicU8::new(Interrupt::None as u8),
+            events: broadcast::channel(1024).0,
+        }
+    }
+
+    /// Raises the cancel flag, keeping the first reason given.
+    fn interrupt(&self, reason: Interrupt) {
+        let _ = self.reason.compare_exchange(
+            Interrupt::None as u8,
+            reason as u8,
+            Ordering::SeqCst,
+            Ordering::SeqCst,
+        );
+        self.cancel.store(true, Ordering::SeqCst);
+    }
+
+    fn reason(&self) -> Interrupt {
+        match self.reason.load(Ordering::SeqCst) {
+            1 => Interrupt::Cancel,
+            2 => Interrupt::TimeLimit,
+            3 => Interrupt::Shutdown,
+            4 => Interrupt::Storage,
+            _ => Interrupt::None,
+        }
+    }
+}
+
+/// Upper bounds of the evaluation latency histogram (s).
+pub const LATENCY_BUCKETS_S: [f64; 12] = [
+    0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0,
+];
+
+/// Counters for `/metrics`, since the process started.
+#[derive(Default)]
+pub struct Metrics {
+    /// Evaluations made (replayed ones not counted).
+    pub evaluations: AtomicU64,
+    /// Cumulative histogram counts per bucket of [`LATENCY_BUCKETS_S`].
+    pub latency_buckets: [AtomicU64; 12],
+    /// Sum of evaluation latencies (microseconds).
+    pub latency_sum_us: AtomicU64,
+    /// Jobs accepted.
+    pub jobs_submitted: AtomicU64,
+    /// Submissions refused because the queue was full.
+    pub jobs_rejected: AtomicU64,
+}
+
+impl Metrics {
+    fn observe_latency(&self, seconds: f64) {
+        self.evaluations.fetch_add(1, Ordering::Relaxed);
+        self.latency_sum_us
+            .fetch_add((seconds * 1e6) as u64, Ordering::Relaxed);
+        for (i, b) in LATENCY_BUCKETS_S.iter().enumerate() {
+            if seconds <= *b {
+                self.latency_buckets[i].fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
+}
+
+/// Server-side bounds on every job.
+#[derive(Clone, Copy, Debug)]
+pub struct Limits {
+    /// Largest `initial + iterations`.
+    pub max_evaluations: usize,
+    /// Wall time after which a job is stopped (s).
+    pub max_job_seconds: f64,
+}
+
+#[derive(Default)]
+struct Queue {
+    ids: VecDeque<Uuid>,
+    /// Slots taken by submissions that are being stored.
+    reserved: usize,
+}
+
+/// Queue, workers and live jobs.
+pub struct Engine {
+    store: Arc<Store>,
+    queue: Mutex<Queue>,
+    available: Condvar,
+    capacity: usize,
+    handles: Mutex<HashMap<Uuid, Arc<JobHandle>>>,
+    stopping: AtomicBool,
+    running: AtomicUsize,
+    workers: usize,
+    /// Bounds on every job.
+    pub limits: Limits,
+    /// Counters for `/metrics`.
+    pub metrics: Metrics,
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+impl Engine {
+    /// An engine over `store` with a queue of `capacity` jobs.
+    pub fn new(store: Arc<Store>, capacity: usize, workers: usize, limits: Limits) -> Engine {
+        Engine {
+            store,
+            queue: Mutex::new(Queue::default()),
+            available: Condvar::new(),
+            capacity,
+            handles: Mutex::new(HashMap::new()),
+            stopping: AtomicBool::new(false),
+            running: AtomicUsize::new(0),
+            workers,
+            limits,
+            metrics: Metrics::default(),
+        }
+    }
+
+    /// The database.
+    pub fn store(&self) -> &Store {
+        &self.store
+    }
+
+    /// Jobs waiting in the queue.
+    pub fn queue_depth(&self) -> usize {
+        lock(&self.queue).ids.len()
+    }
+
+    /// Jobs being run right now.
+    pub fn running(&self) -> usize {
+        self.running.load(Ordering::SeqCst)
+    }
+
+    /// Worker threads.
+    pub fn workers(&self) -> usize {
+        self.workers
+    }
+
+    /// Whether a shutdown has begun.
+    pub fn is_stopping(&self) -> bool {
+        self.stopping.load(Ordering::SeqCst)
+    }
+
+    /// Starts the worker threads.
+    pub fn start_workers(self: &Arc<Self>) -> Vec<std::thread::JoinHandle<()>> {
+        (0..self.workers)
+            .map(|i| {
+                let engine = Arc::clone(self);
+                std::thread::Builder::new()
+                    .name(format!("raceline-worker-{i}"))
+                    .spawn(move || {
+                        while let Some(id) = engine.next_job() {
+                            engine.run(id);
+                        }
+                    })
+                    .expect("spawning a worker thread")
+            })
+            .collect()
+    }
+
+    /// Re-queues the jobs a previous process left queued or running.
+    pub fn recover(&self) -> Result<usize, String> {
+        let ids = self.store.recover()?;
+        let mut q = lock(&self.queue);
+        let mut handles = lock(&self.handles);
+        for id in &ids {
+            handles.insert(*id, Arc::new(JobHandle::new()));
+            q.ids.push_back(*id);
+        }
+        drop(handles);
+        drop(q);
+        self.available.notify_all();
+        Ok(ids.len())
+    }
+
+    /// Stores and enqueues a validated job (blocking: call off the async threads).
+    pub fn submit(&self, spec: &JobSpec) -> Result<Uuid, ApiError> {
+        if self.is_stopping() {
+            return Err(ApiError::Unavailable("the server is shutting down".into()));
+        }
+        {
+            let mut q = lock(&self.queue);
+            if q.ids.len() + q.reserved >= self.capacity {
+                self.metrics.jobs_rejected.fetch_add(1, Ordering::Relaxed);
+                // A rough wait: one job's turn per worker.
+                return Err(ApiError::QueueFull(
+                    (2 * q.ids.len() / self.workers.max(1)).clamp(1, 60) as u64,
+                ));
+            }
+            q.reserved += 1;
+        }
+        let id = Uuid::new_v4();
+        lock(&self.handles).insert(id, Arc::new(JobHandle::new()));
+        let request = spec.to_stored();
+        let inserted = self.store.insert_job(&NewJob {
+            id,
+            track: &spec.track.name,
+            vehicle: &spec.vehicle.name,
+            request: &request,
+            total: (spec.options.initial + spec.options.iterations) as u64,
+        });
+        let mut q = lock(&self.queue);
+        q.reserved -= 1;
+        if let Err(e) = inserted {
+            lock(&self.handles).remove(&id);
+            return Err(ApiError::Internal(e));
+        }
+        q.ids.push_back(id);
+        drop(q);
+        self.metrics.jobs_submitted.fetch_add(1, Ordering::Relaxed);
+        self.available.notify_one();
+        Ok(id)
+    }
+
+    /// Cancels a queued job at once, or raises a running job's cancel flag
+    /// (it stops before its next evaluation). Returns the status after the call.
+    pub fn cancel(&self, id: Uuid) -> Result<JobStatus, ApiError> {
+        let row = self
+            .store
+            .job(id)
+            .map_err(ApiError::Internal)?
+            .ok_or_else(|| ApiError::NotFound(format!("no job {id}")))?;
+        if row.status.is_terminal() {
+            return Err(ApiError::Conflict(format!(
+                "job {id} has already ended ({})",
+                row.status.as_str()
+            )));
+        }
+        if self.store.cancel_queued(id).map_err(ApiError::Internal)? {
+            lock(&self.queue).ids.retain(|j| *j != id);
+            if let Some(h) = lock(&self.handles).remove(&id) {
+                let _ = h.events.send(Signal::End(JobStatus::Cancelled));
+            }
+            return Ok(JobStatus::Cancelled);
+        }
+        if let Some(h) = lock(&self.handles).get(&id) {
+            h.interrupt(Interrupt::Cancel);
+        }
+        Ok(JobStatus::Running)
+    }
+
+    /// A receiver of the job's live signals; None when the job is not live
+    /// (ended, or unknown).
+    pub fn subscribe(&self, id: Uuid) -> Option<broadcast::Receiver<Signal>> {
+        lock(&self.handles).get(&id).map(|h| h.events.subscribe())
+    }
+
+    /// Stops handing out queued jobs; running ones go on.
+    pub fn begin_shutdown(&self) {
+        self.stopping.store(true, Ordering::SeqCst);
+        self.available.notify_all();
+    }
+
+    /// Interrupts every running job; they go back to the queue in the
+    /// database and resume from their stored evaluations at the next start.
+    pub fn interrupt_running(&self) {
+        for h in lock(&self.handles).values() {
+            h.interrupt(Interrupt::Shutdown);
+        }
+    }
+
+    fn next_job(&self) -> Option<Uuid> {
+        let mut q = lock(&self.queue);
+        loop {
+            if self.is_stopping() {
+                return None;
+            }
+            if let Some(id) = q.ids.pop_front() {
+                return Some(id);
+            }
+            q = self
+                .available
+                .wait_timeout(q, Duration::from_secs(1))
+                .unwrap_or_else(|e| e.into_inner())
+                .0;
+        }
+    }
+
+    fn handle(&self, id: Uuid) -> Arc<JobHandle> {
+        Arc::clone(
+            lock(&self.handles)
+                .entry(id)
+                .or_insert_with(|| Arc::new(JobHandle::new())),
+        )
+    }
+
+    fn end(&self, id: Uuid, handle: &JobHandle, status: JobStatus) {
+        let _ = handle.events.send(Signal::End(status));
+        lock(&self.handles).remove(&id);
+    }
+
+    /// Runs one job to its end on the calling (worker) thread.
+    fn run(&self, id: Uuid) {
+        match self.store.claim(id) {
+            Ok(true) => {}
+            Ok(false) => return, // cancelled while queued
+            Err(e) => {
+                tracing::error!(%id, error = %e, "cannot claim job");
+                return;
+            }
+        }
+        self.running.fetch_add(1, Ordering::SeqCst);
+        let handle = self.handle(id);
+        let outcome = std::panic::catch_unwind(AssertUnwindSafe(|| self.execute(id, &handle)));
+        let (status, result, error) = match outcome {
+            Ok(Ok(Finished::Requeue)) => {
+                if let Err(e) = self.store.requeue(id) {
+                    tracing::error!(%id, error = %e, "cannot requeue job");
+                }
+                tracing::info!(%id, "job interrupted by shutdown; it resumes at the next start");
+                // Dropping the handle closes live streams without a final event.
+                lock(&self.handles).remove(&id);
+                self.running.fetch_sub(1, Ordering::SeqCst);
+                return;
+            }
+            Ok(Ok(Finished::Ended {
+                status,
+                result,
+                error,
+            })) => (status, result, error),
+            Ok(Err(message)) => (
+                JobStatus::Failed,
+                None,
+                Some(("internal".to_string(), message)),
+            ),
+            Err(_) => (
+                JobStatus::Failed,
+                None,
+                Some(("internal".to_string(), "the job panicked".to_string())),
+            ),
+        };
+        let result_json = result.and_then(|r| serde_json::to_string(&r).ok());
+        let error_ref = error.as_ref().map(|(c, m)| (c.as_str(), m.as_str()));
+        if let Err(e) = self
+            .store
+            .finish(id, status, result_json.as_deref(), error_ref)
+        {
+            tracing::error!(%id, error = %e, "cannot store the end of a job");
+        }
+        tracing::info!(%id, status = status.as_str(), "job ended");
+        self.end(id, &handle, status);
+        self.running.fetch_sub(1, Ordering::SeqCst);
+    }
+
+    fn execute(&self, id: Uuid, handle: &JobHandle) -> Result<Finished, String> {
+        let row = self
+            .store
+            .job(id)?
+            .ok_or_else(|| format!("job {id} vanished"))?;
+        let spec = JobSpec::from_stored(&row.request)?;
+        let replay: Vec<Evaluation> = self
+            .store
+            .events_after(id, None, u64::MAX >> 1)?
+            .into_iter()
+            .filter_map(|(_, data)| {
+                let v: serde_json::Value = serde_json::from_str(&data).ok()?;
+                serde_json::from_value(v.get("evaluation")?.clone()).ok()
+            })
+            .collect();
+        if !replay.is_empty() {
+            tracing::info!(%id, evaluations = replay.len(), "resuming job from stored evaluations");
+        }
+        let max_seconds = self.limits.max_job_seconds;
+        let mut last = Instant::now();
+        let mut observer = |e: &Evaluation| {
+            let now = Instant::now();
+            self.metrics
+                .observe_latency(now.duration_since(last).as_secs_f64());
+            last = now;
+            let seq = e.index as u64;
+            let data: Arc<str> = event_json(e).into();
+            match self.store.append_event(id, seq, &data, e.best_lap_time_s) {
+                Ok(()) => {
+                    let _ = handle.events.send(Signal::Event { seq, data });
+                }
+                Err(err) => {
+                    tracing::error!(%id, error = %err, "cannot store an event; stopping the job");
+                    handle.interrupt(Interrupt::Storage);
+                }
+            }
+            if e.wall_time_s > max_seconds {
+                handle.interrupt(Interrupt::TimeLimit);
+            }
+        };
+        let outcome = optimize(
+            &spec.track,
+            &spec.vehicle,
+            &spec.options,
+            &mut observer,
+            &handle.cancel,
+            &replay,
+        );
+        let reason = handle.reason();
+        if reason == Interrupt::Shutdown {
+            return Ok(Finished::Requeue);
+        }
+        let limit_error = || {
+            (
+                "time_limit".to_string(),
+                format!("the job ran longer than this server's limit of {max_seconds} s"),
+            )
+        };
+        let storage_error = || ("storage".to_string(), "events could not be stored".to_string());
+        Ok(match (outcome, reason) {
+            (Ok(r), Interrupt::None) => Finished::done(r),
+            (Ok(r), Interrupt::Cancel) => Finished::ended(JobStatus::Cancelled, Some(r), None),
+            (Ok(r), Interrupt::TimeLimit) => {
+                Finished::ended(JobStatus::Failed, Some(r), Some(limit_error()))
+            }
+            (Ok(r), _) => Finished::ended(JobStatus::Failed, Some(r), Some(storage_error())),
+            (Err(OptimizeError::Cancelled), Interrupt::TimeLimit) => {
+                Finished::ended(JobStatus::Failed, None, Some(limit_error()))
+            }
+            (Err(OptimizeError::Cancelled), Interrupt::Storage) => {
+                Finished::ended(JobStatus::Failed, None, Some(storage_error()))
+            }
+            (Err(OptimizeError::Cancelled), _) => {
+                Finished::ended(JobStatus::Cancelled, None, None)
+            }
+            (Err(e @ OptimizeError::NoFeasibleLine(_)), _) => Finished::ended(
+                JobStatus::Failed,
+                None,
+                Some(("no_feasible_line".into(), e.to_string())),
+            ),
+            (Err(e), _) => Finished::ended(
+                JobStatus::Failed,
+                None,
+                Some(("invalid_job".into(), e.to_string())),
+            ),
+        })
+    }
+}
+
+/// How a run ended, for the worker to record.
+enum Finished {
+    Ended {
+        status: JobStatus,
+        result: Option<OptimizeResult>,
+        error: Option<(String, String)>,
+    },
+    Requeue,
+}
+
+impl Finished {
+    fn done(r: OptimizeResult) -> Finished {
+        Finished::ended(JobStatus::Done, Some(r), None)
+    }
+
+    fn ended(
+        status: JobStatus,
+        result: Option<OptimizeResult>,
+        error: Option<(String, String)>,
+    ) -> Finished {
+        Finished::Ended {
+            status,
+            result,
+            error,
+        }
+    }
+}
+
+/// The progress event of one evaluation, as stored and streamed.
+pub fn event_json(e: &Evaluation) -> String {
+    json!({
+        "seq": e.index,
+        "evaluation": e,
+        "lap_time_s": e.lap_time_s,
+        "best_lap_time_s": e.best_lap_time_s,
+        "elapsed_s": e.wall_time_s,
+    })
+    .to_string()
+}

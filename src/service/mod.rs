@@ -1,0 +1,237 @@
+//! The HTTP service: `raceline serve`. Teams submit a track and a vehicle,
+//! workers run the optimiser off the async runtime, progress is stored in an
+//! embedded SQLite file and streamed as Server-Sent Events.
+//!
+//! - [`api`]: the axum router, one module per resource.
+//! - [`jobs`]: queue, workers, cancellation, progress broadcast.
+//! - [`store`]: jobs, events and results in SQLite.
+//! - [`input`]: size-limited JSON bodies and field-naming validation.
+//! - [`error`]: the one HTTP error type.
+
+pub mod api;
+pub mod error;
+pub mod input;
+pub mod jobs;
+pub mod store;
+
+pub use error::ApiError;
+pub use jobs::{Engine, Limits};
+pub use store::{JobStatus, Store};
+
+use clap::Args;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Options of `raceline serve`.
+#[derive(Args, Debug, Clone)]
+pub struct ServeArgs {
+    /// Address to listen on (port 0: any free port, printed at start).
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    pub addr: SocketAddr,
+    /// Worker threads running jobs (default: the number of cores).
+    #[arg(long)]
+    pub workers: Option<usize>,
+    /// Jobs that may wait in the queue; more are refused with 429.
+    #[arg(long, default_value_t = 64)]
+    pub queue: usize,
+    /// SQLite database file (created if missing).
+    #[arg(long, default_value = "raceline.db")]
+    pub db: PathBuf,
+    /// Largest `initial + iterations` a job may ask for.
+    #[arg(long, default_value_t = 1000)]
+    pub max_evaluations: usize,
+    /// Wall time after which a job is stopped and marked failed (s).
+    #[arg(long, default_value_t = 600.0)]
+    pub max_job_seconds: f64,
+    /// Largest request body (bytes).
+    #[arg(long, default_value_t = 1 << 20)]
+    pub max_body_bytes: usize,
+    /// Origin allowed by CORS (repeatable; `*` for any).
+    #[arg(long = "cors-origin")]
+    pub cors_origins: Vec<String>,
+    /// Bearer token required for submitting, cancelling and laptime calls
+    /// (default: the RACELINE_TOKEN environment variable; none: open).
+    #[arg(long)]
+    pub token: Option<String>,
+    /// With a token: require it for reads too (all but /healthz).
+    #[arg(long)]
+    pub private: bool,
+    /// On SIGTERM, time to let running jobs finish before they are
+    /// interrupted (they resume at the next start) (s).
+    #[arg(long, default_value_t = 10.0)]
+    pub drain_seconds: f64,
+    /// Interval of SSE keep-alive comments (s).
+    #[arg(long, default_value_t = 15.0)]
+    pub keep_alive_seconds: f64,
+}
+
+/// Settings the handlers read.
+#[derive(Clone, Debug)]
+pub struct Config {
+    /// Largest request body (bytes).
+    pub max_body_bytes: usize,
+    /// The bearer token, if any.
+    pub token: Option<String>,
+    /// Whether reads need the token too.
+    pub private: bool,
+    /// SSE keep-alive interval.
+    pub keep_alive: Duration,
+    /// CORS origins.
+    pub cors_origins: Vec<String>,
+}
+
+/// Shared state of every handler.
+pub struct AppState {
+    /// The job engine.
+    pub engine: Arc<Engine>,
+    /// Settings.
+    pub config: Config,
+    /// Turns true when the server shuts down (live streams close).
+    pub shutdown: tokio::sync::watch::Receiver<bool>,
+    /// Process start.
+    pub started: Instant,
+    /// Bounds concurrent synchronous laptime computations.
+    pub laptime_permits: tokio::sync::Semaphore,
+}
+
+fn positive_secs(s: f64, flag: &str) -> Result<Duration, String> {
+    if s.is_finite() && s > 0.0 {
+        Ok(Duration::from_secs_f64(s))
+    } else {
+        Err(format!("{flag} must be a positive number of seconds"))
+    }
+}
+
+/// Runs the server until SIGTERM or Ctrl-C.
+pub fn serve(args: ServeArgs) -> Result<(), String> {
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .try_init();
+    tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| format!("cannot start the async runtime: {e}"))?
+        .block_on(run(args))
+}
+
+async fn run(args: ServeArgs) -> Result<(), String> {
+    let workers = args
+        .workers
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    if workers == 0 || args.queue == 0 {
+        return Err("--workers and --queue must be at least 1".into());
+    }
+    if args.max_evaluations == 0 {
+        return Err("--max-evaluations must be at least 1".into());
+    }
+    positive_secs(args.max_job_seconds, "--max-job-seconds")?;
+    let keep_alive = positive_secs(args.keep_alive_seconds, "--keep-alive-seconds")?;
+    let drain = Duration::from_secs_f64(args.drain_seconds.clamp(0.0, 3600.0));
+    let token = args
+        .token
+        .clone()
+        .or_else(|| std::env::var("RACELINE_TOKEN").ok())
+        .filter(|t| !t.is_empty());
+    if args.private && token.is_none() {
+        return Err("--private needs a token (--token or RACELINE_TOKEN)".into());
+    }
+    let store = Arc::new(Store::open(&args.db)?);
+    let engine = Arc::new(Engine::new(
+        store,
+        args.queue,
+        workers,
+        Limits {
+            max_evaluations: args.max_evaluations,
+            max_job_seconds: args.max_job_seconds,
+        },
+    ));
+    let recovered = engine.recover()?;
+    let worker_threads = engine.start_workers();
+    let (shutdown_tx, shutdown_rx) = tokio::sync::watch::channel(false);
+    let state = Arc::new(AppState {
+        engine: Arc::clone(&engine),
+        config: Config {
+            max_body_bytes: args.max_body_bytes,
+            token,
+            private: args.private,
+            keep_alive,
+            cors_origins: args.cors_origins.clone(),
+        },
+        shutdown: shutdown_rx,
+        started: Instant::now(),
+        laptime_permits: tokio::sync::Semaphore::new(workers),
+    });
+    let app = api::router(Arc::clone(&state))?;
+    let listener = tokio::net::TcpListener::bind(args.addr)
+        .await
+        .map_err(|e| format!("cannot listen on {}: {e}", args.addr))?;
+    let local = listener.local_addr().map_err(|e| e.to_string())?;
+    // The first line on stdout is the address, for scripts and tests.
+    println!("raceline listening on http://{local}");
+    tracing::info!(%local, workers, queue = args.queue, db = %args.db.display(), recovered,
+        auth = state.config.token.is_some(), "serving");
+
+    let drain_engine = Arc::clone(&engine);
+    let shutdown = async move {
+        shutdown_signal().await;
+        tracing::info!("shutting down: no new jobs, draining running ones");
+        drain_engine.begin_shutdown();
+        let deadline = Instant::now() + drain;
+        while drain_engine.running() > 0 && Instant::now() < deadline {
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        if drain_engine.running() > 0 {
+            tracing::info!(
+                running = drain_engine.running(),
+                "interrupting running jobs; they resume at the next start"
+            );
+            drain_engine.interrupt_running();
+        }
+        let _ = shutdown_tx.send(true);
+        // Keep the sender alive until streams have seen the change.
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    axum::serve(listener, app)
+        .with_graceful_shutdown(shutdown)
+        .await
+        .map_err(|e| format!("server error: {e}"))?;
+    engine.begin_shutdown();
+    engine.interrupt_running();
+    tokio::task::spawn_blocking(move || {
+        for w in worker_threads {
+            let _ = w.join();
+        }
+    })
+    .await
+    .map_err(|e| e.to_string())?;
+    tracing::info!("stopped");
+    Ok(())
+}
+
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {},
+        _ = term => {},
+    }
+}
