@@ -1,0 +1,735 @@
+openapi: 3.0.3
+info:
+  title: raceline
+  version: 0.1.0
+  description: |
+    Racing lines by Bayesian optimisation (Jain & Morari, "Computing the racing
+    line using Bayesian optimization", CDC 2020) as an HTTP service. Submit a
+    track and a vehicle as a job; follow its progress as Server-Sent Events or
+    poll it; fetch the racing line as JSON or CSV.
+
+    Access: when the server has a token (`--token` or `RACELINE_TOKEN`),
+    `POST` and `DELETE` need `Authorization: Bearer <token>`; with `--private`
+    every route but `/healthz` does.
+
+    Errors are `{"error": {"code", "message", "field"}}`; `field` is the JSON
+    path of the offending field (`options.initial`, `track.center_line[3]`) or
+    null.
+  license:
+    name: MIT
+servers:
+  - url: http://127.0.0.1:8080
+security:
+  - {}
+  - bearer: []
+paths:
+  /healthz:
+    get:
+      summary: Liveness and readiness (the database answers). Never needs the token.
+      operationId: healthz
+      security: [{}]
+      responses:
+        "200":
+          description: Healthy.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Health"}
+              example: {status: ok, version: 0.1.0, uptime_s: 12.5, workers: 2, running: 1, queue_depth: 0}
+        "503":
+          $ref: "#/components/responses/Unavailable"
+  /metrics:
+    get:
+      summary: Prometheus metrics (jobs by status, queue depth, evaluations, evaluation latency histogram).
+      operationId: metrics
+      responses:
+        "200":
+          description: Prometheus text exposition format 0.0.4.
+          content:
+            text/plain:
+              schema: {type: string}
+              example: |
+                raceline_jobs{status="done"} 3
+                raceline_queue_depth 0
+                raceline_evaluations_total 240
+                raceline_evaluation_seconds_bucket{le="0.005"} 236
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+  /v1/jobs:
+    get:
+      summary: Jobs, newest first, paged, optionally of one status.
+      operationId: listJobs
+      parameters:
+        - name: status
+          in: query
+          schema: {$ref: "#/components/schemas/JobStatus"}
+        - name: limit
+          in: query
+          description: Jobs per page (1 to 100).
+          schema: {type: integer, minimum: 1, maximum: 100, default: 20}
+        - name: offset
+          in: query
+          description: Jobs to skip.
+          schema: {type: integer, minimum: 0, default: 0}
+      responses:
+        "200":
+          description: One page of jobs.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/JobList"}
+        "400":
+          $ref: "#/components/responses/BadRequest"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+    post:
+      summary: Submit a job.
+      description: |
+        `track` and `vehicle` are built-in names (see `/v1/tracks`,
+        `/v1/vehicles`) or inline objects; `options` are those of
+        `raceline optimize`, every field optional. The job is queued; the
+        answer is immediate.
+      operationId: submitJob
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: {$ref: "#/components/schemas/JobRequest"}
+            examples:
+              builtin:
+                value: {track: UCB, vehicle: f110, options: {acquisition: ei, initial: 10, iterations: 100, seed: 0}}
+              inline:
+                value:
+                  track: {name: square, center_line: [[0, 0], [10, 0], [10, 10], [0, 10]], width: 2}
+                  vehicle: {name: kart, mass: 150, lf: 0.5, lr: 0.5, mu: 1.1}
+                  options: {acquisition: random, initial: 5, iterations: 20}
+      responses:
+        "202":
+          description: Accepted and queued.
+          headers:
+            Location:
+              description: The job's URL.
+              schema: {type: string}
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/JobAccepted"}
+              example:
+                id: 0b6f8a1e-3c1d-4d8e-9a55-2f0c7b1e9d42
+                status: queued
+                links:
+                  self: /v1/jobs/0b6f8a1e-3c1d-4d8e-9a55-2f0c7b1e9d42
+                  events: /v1/jobs/0b6f8a1e-3c1d-4d8e-9a55-2f0c7b1e9d42/events
+                  raceline: /v1/jobs/0b6f8a1e-3c1d-4d8e-9a55-2f0c7b1e9d42/raceline
+        "400":
+          $ref: "#/components/responses/MalformedJson"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "413":
+          $ref: "#/components/responses/PayloadTooLarge"
+        "422":
+          $ref: "#/components/responses/Invalid"
+        "429":
+          $ref: "#/components/responses/QueueFull"
+        "503":
+          $ref: "#/components/responses/Unavailable"
+  /v1/jobs/{id}:
+    parameters:
+      - $ref: "#/components/parameters/JobId"
+    get:
+      summary: One job for pollers; its status, progress, timings, and the result when it has one.
+      operationId: getJob
+      responses:
+        "200":
+          description: The job.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Job"}
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+    delete:
+      summary: Cancel a queued or running job.
+      description: A queued job is `cancelled` at once; a running one stops before its next evaluation.
+      operationId: cancelJob
+      responses:
+        "202":
+          description: Cancelled, or cancellation requested.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/JobSummary"}
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+        "409":
+          $ref: "#/components/responses/Conflict"
+  /v1/jobs/{id}/events:
+    parameters:
+      - $ref: "#/components/parameters/JobId"
+    get:
+      summary: Progress as Server-Sent Events.
+      description: |
+        Past events first, then live ones, then one final event named `done`,
+        `failed` or `cancelled` (data: `FinalEvent`), after which the stream
+        closes. Every evaluation is an event named `evaluation` with `id` its
+        sequence number and data a `ProgressEvent`. Reconnect with
+        `Last-Event-ID` to get only later events. Comments keep the connection
+        alive. A stream that ends without a final event was closed by a server
+        shutdown: reconnect.
+      operationId: jobEvents
+      parameters:
+        - name: Last-Event-ID
+          in: header
+          description: The last event id received; only later events are sent.
+          schema: {type: integer, minimum: 0}
+      responses:
+        "200":
+          description: An event stream.
+          content:
+            text/event-stream:
+              schema: {type: string}
+              example: |
+                id: 0
+                event: evaluation
+                data: {"seq":0,"lap_time_s":5.50,"best_lap_time_s":5.50,"elapsed_s":0.003,"evaluation":{...}}
+
+                event: done
+                data: {"status":"done","evaluations":8,"best_lap_time_s":4.89,"error":null,"links":{...}}
+        "400":
+          $ref: "#/components/responses/BadRequest"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+  /v1/jobs/{id}/raceline:
+    parameters:
+      - $ref: "#/components/parameters/JobId"
+    get:
+      summary: The job's racing line as JSON, or as CSV (`Accept text/csv` or `format=csv`).
+      description: |
+        CSV: the TUM global trajectory format, header
+        `# s_m;x_m;y_m;psi_rad;kappa_radpm;vx_mps;ax_mps2`, `;`-separated, psi
+        0 = north.
+      operationId: getRaceline
+      parameters:
+        - name: format
+          in: query
+          schema: {type: string, enum: [json, csv]}
+      responses:
+        "200":
+          description: The racing line.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/RacingLine"}
+            text/csv:
+              schema: {type: string}
+              example: |
+                # s_m;x_m;y_m;psi_rad;kappa_radpm;vx_mps;ax_mps2
+                0.000000;0.000000;0.000000;-1.799827;0.000000;0.000000;4.716346
+        "400":
+          $ref: "#/components/responses/BadRequest"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+        "409":
+          $ref: "#/components/responses/Conflict"
+  /v1/laptime:
+    post:
+      summary: Algorithm 1 on one fixed path, synchronously.
+      description: |
+        The path is given as points (`path`, at most 5000) or as node offsets
+        of a track (`offsets`, one per node, m, positive to the left; neither:
+        the center line).
+      operationId: laptime
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: {$ref: "#/components/schemas/LaptimeRequest"}
+            example: {track: ETHZ, vehicle: orca, points: 100, lap: standing}
+      responses:
+        "200":
+          description: The speed profile.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/LaptimeResponse"}
+        "400":
+          $ref: "#/components/responses/MalformedJson"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "413":
+          $ref: "#/components/responses/PayloadTooLarge"
+        "422":
+          $ref: "#/components/responses/Invalid"
+  /v1/tracks:
+    get:
+      summary: The built-in tracks.
+      operationId: listTracks
+      responses:
+        "200":
+          description: Track summaries.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/TrackList"}
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+  /v1/tracks/{name}:
+    get:
+      summary: One built-in track, in the inline track format (it can be posted back).
+      operationId: getTrack
+      parameters:
+        - name: name
+          in: path
+          required: true
+          description: Track name, case-insensitive.
+          schema: {type: string}
+          example: UCB
+      responses:
+        "200":
+          description: The track.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Track"}
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+  /v1/vehicles:
+    get:
+      summary: The built-in vehicles.
+      operationId: listVehicles
+      responses:
+        "200":
+          description: Vehicles.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/VehicleList"}
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+components:
+  securitySchemes:
+    bearer:
+      type: http
+      scheme: bearer
+  parameters:
+    JobId:
+      name: id
+      in: path
+      required: true
+      description: The job's uuid (anything else is 404).
+      schema: {type: string, format: uuid}
+  responses:
+    MalformedJson:
+      description: The body is not JSON.
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/Error"}
+          example: {error: {code: malformed_json, message: "the body is not valid JSON: EOF while parsing a value at line 1 column 9", field: null}}
+    BadRequest:
+      description: A query parameter or header cannot be read.
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/Error"}
+          example: {error: {code: bad_request, message: "must be one of queued, running, done, failed, cancelled", field: status}}
+    Invalid:
+      description: Well-formed JSON, but a field is missing, unknown, of the wrong type or out of range, or the track or vehicle is invalid.
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/Error"}
+          example: {error: {code: invalid, message: "invalid type: string \"x\", expected usize", field: options.initial}}
+    Unauthorized:
+      description: The bearer token is missing or wrong.
+      headers:
+        WWW-Authenticate:
+          schema: {type: string}
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/Error"}
+    NotFound:
+      description: No such job or track.
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/Error"}
+    Conflict:
+      description: The job is not in a state that allows this.
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/Error"}
+    PayloadTooLarge:
+      description: The body is larger than `--max-body-bytes`.
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/Error"}
+    QueueFull:
+      description: The queue is full.
+      headers:
+        Retry-After:
+          description: Seconds to wait.
+          schema: {type: integer}
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/Error"}
+    Unavailable:
+      description: Shutting down, or the database does not answer.
+      headers:
+        Retry-After:
+          schema: {type: integer}
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/Error"}
+  schemas:
+    Error:
+      type: object
+      additionalProperties: false
+      required: [error]
+      properties:
+        error:
+          type: object
+          additionalProperties: false
+          required: [code, message, field]
+          properties:
+            code:
+              type: string
+              enum: [malformed_json, bad_request, invalid, unauthorized, not_found, no_route, method_not_allowed, conflict, payload_too_large, not_acceptable, queue_full, unavailable, internal]
+            message: {type: string}
+            field: {type: string, nullable: true, description: "JSON path of the field at fault (`options.initial`, `track.center_line[3]`), or the query parameter or header."}
+    Health:
+      type: object
+      additionalProperties: false
+      required: [status, version, uptime_s, workers, running, queue_depth]
+      properties:
+        status: {type: string, enum: [ok, stopping]}
+        version: {type: string}
+        uptime_s: {type: number}
+        workers: {type: integer}
+        running: {type: integer}
+        queue_depth: {type: integer}
+    JobStatus:
+      type: string
+      enum: [queued, running, done, failed, cancelled]
+    Point:
+      type: array
+      description: "[x, y] (m)."
+      items: {type: number}
+      minItems: 2
+      maxItems: 2
+    TrackSpec:
+      type: object
+      description: An inline track. Give exactly one of `width` and `widths`.
+      additionalProperties: false
+      required: [center_line]
+      properties:
+        name: {type: string}
+        closed: {type: boolean, nullable: true, description: Must be true if given.}
+        center_line: {type: array, items: {$ref: "#/components/schemas/Point"}, description: "At least 4 points, race order; the loop closes implicitly."}
+        width: {type: number, description: Constant total width (m).}
+        widths: {type: array, items: {$ref: "#/components/schemas/Point"}, description: "[left, right] distance to the edges at every point (m)."}
+        nodes: {type: array, items: {type: integer}, description: Node indices into the center line, increasing; empty or absent to place them by curvature.}
+        scale: {type: number, description: "Fraction of the half-width a node may move, in (0, 1]; default 0.95."}
+        source: {type: string}
+        vehicle: {type: string}
+    Track:
+      type: object
+      additionalProperties: false
+      required: [name, closed, center_line, widths, nodes, scale, source]
+      properties:
+        name: {type: string}
+        closed: {type: boolean}
+        center_line: {type: array, items: {$ref: "#/components/schemas/Point"}}
+        widths: {type: array, items: {$ref: "#/components/schemas/Point"}}
+        nodes: {type: array, items: {type: integer}}
+        scale: {type: number}
+        source: {type: string}
+    TrackSummary:
+      type: object
+      additionalProperties: false
+      required: [name, length_m, points, nodes, nodes_placed, source, links]
+      properties:
+        name: {type: string}
+        length_m: {type: number}
+        points: {type: integer}
+        nodes: {type: integer}
+        nodes_placed: {type: boolean, description: The track has no nodes of its own; they are placed by curvature.}
+        source: {type: string}
+        links:
+          type: object
+          required: [self]
+          properties:
+            self: {type: string}
+    TrackList:
+      type: object
+      additionalProperties: false
+      required: [tracks]
+      properties:
+        tracks: {type: array, items: {$ref: "#/components/schemas/TrackSummary"}}
+    Vehicle:
+      type: object
+      additionalProperties: false
+      required: [mass, lf, lr]
+      properties:
+        name: {type: string}
+        mass: {type: number, description: kg, positive.}
+        lf: {type: number, description: Centre of gravity to front axle (m).}
+        lr: {type: number, description: Centre of gravity to rear axle (m).}
+        mu: {type: number, description: Friction coefficient, default 1.}
+        g: {type: number, description: "Gravity (m/s^2), default 9.81."}
+    VehicleList:
+      type: object
+      additionalProperties: false
+      required: [vehicles]
+      properties:
+        vehicles: {type: array, items: {$ref: "#/components/schemas/Vehicle"}}
+    OptimizeOptions:
+      type: object
+      additionalProperties: false
+      description: Every field optional; defaults as `raceline optimize`.
+      properties:
+        acquisition: {type: string, enum: [ei, nei, random], default: ei}
+        initial: {type: integer, minimum: 1, maximum: 1000, default: 10}
+        iterations: {type: integer, minimum: 0, maximum: 10000, default: 100, description: "initial + iterations is bounded by the server's --max-evaluations."}
+        seed: {type: integer, minimum: 0, default: 0}
+        nodes: {type: integer, nullable: true, minimum: 3, maximum: 40}
+        points: {type: integer, minimum: 10, maximum: 5000, default: 100}
+        fine_points: {type: integer, minimum: 10, maximum: 20000, default: 1000}
+        lap: {type: string, enum: [standing, flying], default: standing}
+        margin_m: {type: number, minimum: 0, default: 0}
+        containment: {type: boolean, default: true}
+        patience: {type: integer, nullable: true, minimum: 1}
+        tolerance_s: {type: number, minimum: 0, default: 0.0001}
+    JobRequest:
+      type: object
+      additionalProperties: false
+      required: [track, vehicle]
+      properties:
+        track:
+          oneOf:
+            - {type: string, description: A built-in track name.}
+            - {$ref: "#/components/schemas/TrackSpec"}
+        vehicle:
+          oneOf:
+            - {type: string, description: "A built-in vehicle name: orca, f110."}
+            - {$ref: "#/components/schemas/Vehicle"}
+        options: {$ref: "#/components/schemas/OptimizeOptions"}
+    Links:
+      type: object
+      additionalProperties: false
+      required: [self, events, raceline]
+      properties:
+        self: {type: string}
+        events: {type: string}
+        raceline: {type: string}
+    JobAccepted:
+      type: object
+      additionalProperties: false
+      required: [id, status, links]
+      properties:
+        id: {type: string, format: uuid}
+        status: {type: string, enum: [queued]}
+        links: {$ref: "#/components/schemas/Links"}
+    Progress:
+      type: object
+      additionalProperties: false
+      required: [evaluations, total, best_lap_time_s]
+      properties:
+        evaluations: {type: integer}
+        total: {type: integer}
+        best_lap_time_s: {type: number, nullable: true}
+    Timings:
+      type: object
+      additionalProperties: false
+      required: [created_at, started_at, finished_at, queued_s, run_s]
+      properties:
+        created_at: {type: string, format: date-time}
+        started_at: {type: string, format: date-time, nullable: true}
+        finished_at: {type: string, format: date-time, nullable: true}
+        queued_s: {type: number, nullable: true}
+        run_s: {type: number, nullable: true}
+    JobError:
+      type: object
+      nullable: true
+      additionalProperties: false
+      required: [code, message]
+      properties:
+        code: {type: string, enum: [time_limit, no_feasible_line, invalid_job, storage, internal]}
+        message: {type: string}
+    JobSummary:
+      type: object
+      additionalProperties: false
+      required: [id, status, track, vehicle, progress, timings, attempts, error, links]
+      properties:
+        id: {type: string, format: uuid}
+        status: {$ref: "#/components/schemas/JobStatus"}
+        track: {type: string}
+        vehicle: {type: string}
+        progress: {$ref: "#/components/schemas/Progress"}
+        timings: {$ref: "#/components/schemas/Timings"}
+        attempts: {type: integer, description: Times a worker started the job (more than 1 after a restart).}
+        error: {$ref: "#/components/schemas/JobError"}
+        links: {$ref: "#/components/schemas/Links"}
+    Job:
+      type: object
+      additionalProperties: false
+      required: [id, status, track, vehicle, progress, timings, attempts, error, links, options, result]
+      properties:
+        id: {type: string, format: uuid}
+        status: {$ref: "#/components/schemas/JobStatus"}
+        track: {type: string}
+        vehicle: {type: string}
+        progress: {$ref: "#/components/schemas/Progress"}
+        timings: {$ref: "#/components/schemas/Timings"}
+        attempts: {type: integer}
+        error: {$ref: "#/components/schemas/JobError"}
+        links: {$ref: "#/components/schemas/Links"}
+        options: {$ref: "#/components/schemas/OptimizeOptions"}
+        result: {$ref: "#/components/schemas/JobResult"}
+    JobList:
+      type: object
+      additionalProperties: false
+      required: [jobs, total, limit, offset, next]
+      properties:
+        jobs: {type: array, items: {$ref: "#/components/schemas/JobSummary"}}
+        total: {type: integer}
+        limit: {type: integer}
+        offset: {type: integer}
+        next: {type: string, nullable: true, description: The next page, null on the last.}
+    Containment:
+      type: object
+      required: [excursion_m, min_edge_distance_m, worst_point]
+      properties:
+        excursion_m: {type: number}
+        min_edge_distance_m: {type: number}
+        worst_point: {type: integer}
+    SolveStatus:
+      type: string
+      enum: [optimal, optimal_inaccurate, max_iterations, max_time, numerical_error]
+    JobResult:
+      type: object
+      nullable: true
+      description: The optimiser's result without `history` (the events) and `raceline` (its own route); present when done, and for cancelled or timed-out jobs that had found a line.
+      required: [lap_time_s, lap_time_fine_s, fine_status, w, nodes, bounds, best_index, containment, node_markers, stop_reason, wall_time_s, options]
+      properties:
+        lap_time_s: {type: number}
+        lap_time_fine_s: {type: number}
+        fine_status: {$ref: "#/components/schemas/SolveStatus"}
+        w: {type: array, items: {type: number}}
+        nodes: {type: array, items: {type: integer}}
+        bounds: {type: array, items: {type: array, items: {type: number}}}
+        best_index: {type: integer}
+        containment: {$ref: "#/components/schemas/Containment"}
+        node_markers:
+          type: array
+          items:
+            type: object
+            required: [after, w, lap_time_s]
+            properties:
+              after: {type: integer}
+              w: {type: array, items: {type: number}}
+              lap_time_s: {type: number}
+        stop_reason: {type: string, enum: [budget, converged, cancelled]}
+        wall_time_s: {type: number}
+        options: {$ref: "#/components/schemas/OptimizeOptions"}
+    Evaluation:
+      type: object
+      required: [index, w, lap_time_s, status, solver_status, excursion_m, best_lap_time_s, acquisition_value, wall_time_s]
+      properties:
+        index: {type: integer}
+        w: {type: array, items: {type: number}}
+        lap_time_s: {type: number, nullable: true}
+        status: {type: string, enum: [ok, off_track, solver_not_optimal, failed]}
+        solver_status:
+          nullable: true
+          oneOf:
+            - {$ref: "#/components/schemas/SolveStatus"}
+        excursion_m: {type: number}
+        best_lap_time_s: {type: number, nullable: true}
+        acquisition_value: {type: number, nullable: true}
+        wall_time_s: {type: number}
+        message: {type: string}
+    ProgressEvent:
+      type: object
+      description: Data of an `evaluation` event.
+      additionalProperties: false
+      required: [seq, evaluation, lap_time_s, best_lap_time_s, elapsed_s]
+      properties:
+        seq: {type: integer, description: Sequence number, the SSE id; the evaluation's index.}
+        evaluation: {$ref: "#/components/schemas/Evaluation"}
+        lap_time_s: {type: number, nullable: true}
+        best_lap_time_s: {type: number, nullable: true}
+        elapsed_s: {type: number, description: Seconds since the job started (earlier runs of a resumed job included).}
+    FinalEvent:
+      type: object
+      description: Data of the final `done`, `failed` or `cancelled` event.
+      additionalProperties: false
+      required: [status, evaluations, best_lap_time_s, error, links]
+      properties:
+        status: {type: string, enum: [done, failed, cancelled]}
+        evaluations: {type: integer}
+        best_lap_time_s: {type: number, nullable: true}
+        error: {$ref: "#/components/schemas/JobError"}
+        links: {$ref: "#/components/schemas/Links"}
+    RacingLinePoint:
+      type: object
+      required: [s_m, x_m, y_m, heading_rad, curvature_radpm, speed_mps, time_s, accel_long_mps2, accel_lat_mps2]
+      properties:
+        s_m: {type: number}
+        x_m: {type: number}
+        y_m: {type: number}
+        heading_rad: {type: number}
+        curvature_radpm: {type: number}
+        speed_mps: {type: number}
+        time_s: {type: number}
+        accel_long_mps2: {type: number}
+        accel_lat_mps2: {type: number}
+    RacingLine:
+      type: object
+      required: [mode, lap_time_s, points]
+      properties:
+        mode: {type: string, enum: [standing, flying]}
+        lap_time_s: {type: number}
+        points: {type: array, items: {$ref: "#/components/schemas/RacingLinePoint"}}
+    LaptimeRequest:
+      type: object
+      additionalProperties: false
+      required: [vehicle]
+      properties:
+        track:
+          description: Needed unless `path` is given; with `path`, used for the containment check.
+          oneOf:
+            - {type: string}
+            - {$ref: "#/components/schemas/TrackSpec"}
+        vehicle:
+          oneOf:
+            - {type: string}
+            - {$ref: "#/components/schemas/Vehicle"}
+        offsets: {type: array, items: {type: number}, description: One offset per node (m).}
+        path: {type: array, items: {$ref: "#/components/schemas/Point"}, maxItems: 5000}
+        points: {type: integer, minimum: 10, maximum: 5000, default: 100}
+        lap: {type: string, enum: [standing, flying], default: standing}
+        nodes: {type: integer, minimum: 3, maximum: 40}
+    LaptimeResponse:
+      type: object
+      required: [lap_time_s, status, iterations, mode, s_m, speed_mps, time_s, force_long_n, force_lat_n, accel_long_mps2, accel_lat_mps2, segment_time_s, segment_speed_mps, segment_curvature_radpm, track, vehicle, w, x_m, y_m, containment]
+      properties:
+        lap_time_s: {type: number}
+        status: {$ref: "#/components/schemas/SolveStatus"}
+        iterations: {type: integer}
+        mode: {type: string, enum: [standing, flying]}
+        s_m: {type: array, items: {type: number}}
+        speed_mps: {type: array, items: {type: number}}
+        time_s: {type: array, items: {type: number}}
+        force_long_n: {type: array, items: {type: number}}
+        force_lat_n: {type: array, items: {type: number}}
+        accel_long_mps2: {type: array, items: {type: number}}
+        accel_lat_mps2: {type: array, items: {type: number}}
+        segment_time_s: {type: array, items: {type: number}}
+        segment_speed_mps: {type: array, items: {type: number}}
+        segment_curvature_radpm: {type: array, items: {type: number}}
+        track: {type: string, nullable: true}
+        vehicle: {$ref: "#/components/schemas/Vehicle"}
+        w: {type: array, items: {type: number}, nullable: true}
+        x_m: {type: array, items: {type: number}}
+        y_m: {type: array, items: {type: number}}
+        containment:
+          nullable: true
+          oneOf:
+            - {$ref: "#/components/schemas/Containment"}
