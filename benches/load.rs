@@ -29,7 +29,15 @@ fn start_server() -> (String, Option<Child>, Option<std::path::PathBuf>) {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("temp dir");
     let mut child = Command::new(env!("CARGO_BIN_EXE_raceline"))
-        .args(["serve", "--addr", "127.0.0.1:0", "--workers", "2", "--queue", "256"])
+        .args([
+            "serve",
+            "--addr",
+            "127.0.0.1:0",
+            "--workers",
+            "2",
+            "--queue",
+            "256",
+        ])
         .arg("--db")
         .arg(dir.join("raceline.db"))
         .env("RUST_LOG", "warn")

@@ -33,7 +33,10 @@ fn library_result(track: &str, vehicle: Vehicle, options: &Value) -> OptimizeRes
 fn assert_same_result(served: &Value, expected: &OptimizeResult) {
     let r = &served["result"];
     assert_eq!(r["lap_time_s"].as_f64(), Some(expected.lap_time_s), "{r}");
-    assert_eq!(r["lap_time_fine_s"].as_f64(), Some(expected.lap_time_fine_s));
+    assert_eq!(
+        r["lap_time_fine_s"].as_f64(),
+        Some(expected.lap_time_fine_s)
+    );
     assert_eq!(r["best_index"].as_u64(), Some(expected.best_index as u64));
     let w: Vec<f64> = serde_json::from_value(r["w"].clone()).expect("w");
     assert_eq!(w, expected.w);
@@ -70,9 +73,16 @@ fn a_job_streams_its_progress_and_serves_its_line_as_json_and_csv() {
     let spec = spec();
     let options = small_options(11);
     let body = json!({"track": "UCB", "vehicle": "f110", "options": options});
-    let r = client().post(s.at("/v1/jobs")).json(&body).send().expect("post");
+    let r = client()
+        .post(s.at("/v1/jobs"))
+        .json(&body)
+        .send()
+        .expect("post");
     assert_eq!(r.status().as_u16(), 202);
-    let location = r.headers()["location"].to_str().expect("location").to_string();
+    let location = r.headers()["location"]
+        .to_str()
+        .expect("location")
+        .to_string();
     let accepted: Value = r.json().expect("json");
     check_response(&spec, "/v1/jobs", "post", 202, &accepted);
     let id = accepted["id"].as_str().expect("id").to_string();
@@ -132,11 +142,17 @@ fn a_job_streams_its_progress_and_serves_its_line_as_json_and_csv() {
     let late = follow(&s, &id, None);
     assert_eq!(late, evs);
     let resumed = follow(&s, &id, Some(4));
-    assert_eq!(resumed.first().and_then(|e| e.id.clone()).as_deref(), Some("5"));
+    assert_eq!(
+        resumed.first().and_then(|e| e.id.clone()).as_deref(),
+        Some("5")
+    );
     assert_eq!(&resumed[..], &evs[5..]);
 
     // Listed, newest first, filterable by status, paged.
-    let other = submit(&s, &json!({"track": "UCB", "vehicle": "f110", "options": small_options(12)}));
+    let other = submit(
+        &s,
+        &json!({"track": "UCB", "vehicle": "f110", "options": small_options(12)}),
+    );
     wait_terminal(&s, &other, Duration::from_secs(30));
     let list = get_json(&s, "/v1/jobs?status=done&limit=1", 200);
     check_response(&spec, "/v1/jobs", "get", 200, &list);
@@ -181,7 +197,10 @@ fn eight_jobs_on_two_workers_all_finish_with_the_librarys_results() {
         assert_eq!(events_of(&evs).len(), 8);
         let job = wait_terminal(&s, id, Duration::from_secs(60));
         assert_eq!(job["status"], "done");
-        assert_same_result(&job, &library_result("UCB", Vehicle::f110(), &small_options(*seed)));
+        assert_same_result(
+            &job,
+            &library_result("UCB", Vehicle::f110(), &small_options(*seed)),
+        );
     }
 }
 
@@ -211,7 +230,11 @@ fn cancelling_stops_a_running_job_within_an_evaluation_and_a_queued_one_at_once(
         .expect("delete");
     assert_eq!(r.status().as_u16(), 202);
     let job = wait_terminal(&s, &running, Duration::from_secs(5));
-    assert!(t0.elapsed() < Duration::from_secs(2), "took {:?}", t0.elapsed());
+    assert!(
+        t0.elapsed() < Duration::from_secs(2),
+        "took {:?}",
+        t0.elapsed()
+    );
     assert_eq!(job["status"], "cancelled");
     let n = job["progress"]["evaluations"].as_u64().expect("n");
     assert!(n < 903, "it stopped early: {n}");
@@ -330,7 +353,10 @@ fn bad_input_is_rejected_naming_the_field_while_a_good_job_finishes_unharmed() {
         status,
         field,
     };
-    let huge = format!("{{\"track\": \"UCB\", \"vehicle\": \"f110\", \"pad\": \"{}\"}}", "x".repeat(2 << 20));
+    let huge = format!(
+        "{{\"track\": \"UCB\", \"vehicle\": \"f110\", \"pad\": \"{}\"}}",
+        "x".repeat(2 << 20)
+    );
     let cases = vec![
         raw(400, None, "{\"track\":"),
         raw(400, None, "hello"),
@@ -339,50 +365,158 @@ fn bad_input_is_rejected_naming_the_field_while_a_good_job_finishes_unharmed() {
         bad(422, None, json!([1, 2])),
         bad(422, Some("track"), json!({"vehicle": "f110"})),
         bad(422, Some("vehicle"), json!({"track": "UCB"})),
-        bad(422, Some("extra"), json!({"track": "UCB", "vehicle": "f110", "extra": 1})),
-        bad(422, Some("track"), json!({"track": "Nürburgring", "vehicle": "f110"})),
+        bad(
+            422,
+            Some("extra"),
+            json!({"track": "UCB", "vehicle": "f110", "extra": 1}),
+        ),
+        bad(
+            422,
+            Some("track"),
+            json!({"track": "Nürburgring", "vehicle": "f110"}),
+        ),
         bad(422, Some("track"), json!({"track": 42, "vehicle": "f110"})),
-        bad(422, Some("vehicle"), json!({"track": "UCB", "vehicle": "bus"})),
-        bad(422, Some("vehicle.mass"), json!({"track": "UCB", "vehicle": {"mass": -1, "lf": 0.1, "lr": 0.1}})),
-        bad(422, Some("vehicle.mass"), json!({"track": "UCB", "vehicle": {"mass": "heavy", "lf": 0.1, "lr": 0.1}})),
-        bad(422, Some("vehicle.lr"), json!({"track": "UCB", "vehicle": {"mass": 1, "lf": 0.1}})),
-        bad(422, Some("vehicle.wheels"), json!({"track": "UCB", "vehicle": {"mass": 1, "lf": 0.1, "lr": 0.1, "wheels": 4}})),
-        bad(422, Some("options.initial"), job_with(json!({"initial": "x"}))),
-        bad(422, Some("options.initial"), job_with(json!({"initial": 0}))),
-        bad(422, Some("options.iterations"), job_with(json!({"iterations": -1}))),
-        bad(422, Some("options.iterations"), job_with(json!({"initial": 500, "iterations": 5000}))),
+        bad(
+            422,
+            Some("vehicle"),
+            json!({"track": "UCB", "vehicle": "bus"}),
+        ),
+        bad(
+            422,
+            Some("vehicle.mass"),
+            json!({"track": "UCB", "vehicle": {"mass": -1, "lf": 0.1, "lr": 0.1}}),
+        ),
+        bad(
+            422,
+            Some("vehicle.mass"),
+            json!({"track": "UCB", "vehicle": {"mass": "heavy", "lf": 0.1, "lr": 0.1}}),
+        ),
+        bad(
+            422,
+            Some("vehicle.lr"),
+            json!({"track": "UCB", "vehicle": {"mass": 1, "lf": 0.1}}),
+        ),
+        bad(
+            422,
+            Some("vehicle.wheels"),
+            json!({"track": "UCB", "vehicle": {"mass": 1, "lf": 0.1, "lr": 0.1, "wheels": 4}}),
+        ),
+        bad(
+            422,
+            Some("options.initial"),
+            job_with(json!({"initial": "x"})),
+        ),
+        bad(
+            422,
+            Some("options.initial"),
+            job_with(json!({"initial": 0})),
+        ),
+        bad(
+            422,
+            Some("options.iterations"),
+            job_with(json!({"iterations": -1})),
+        ),
+        bad(
+            422,
+            Some("options.iterations"),
+            job_with(json!({"initial": 500, "iterations": 5000})),
+        ),
         bad(422, Some("options.seed"), job_with(json!({"seed": 1.5}))),
-        bad(422, Some("options.acquisition"), job_with(json!({"acquisition": "magic"}))),
+        bad(
+            422,
+            Some("options.acquisition"),
+            job_with(json!({"acquisition": "magic"})),
+        ),
         bad(422, Some("options.points"), job_with(json!({"points": 3}))),
-        bad(422, Some("options.margin_m"), job_with(json!({"margin_m": -0.1}))),
-        bad(422, Some("options.lap"), job_with(json!({"lap": "sideways"}))),
+        bad(
+            422,
+            Some("options.margin_m"),
+            job_with(json!({"margin_m": -0.1})),
+        ),
+        bad(
+            422,
+            Some("options.lap"),
+            job_with(json!({"lap": "sideways"})),
+        ),
         bad(422, Some("options.nodes"), job_with(json!({"nodes": 2}))),
-        bad(422, Some("options.patience"), job_with(json!({"patience": 0}))),
+        bad(
+            422,
+            Some("options.patience"),
+            job_with(json!({"patience": 0})),
+        ),
         bad(422, Some("options.bogus"), job_with(json!({"bogus": true}))),
         bad(422, Some("options"), job_with(json!([1]))),
-        bad(422, Some("track.center_line"), square(json!({"center_line": [[0, 0], [1, 0], [1, 1]]}))),
-        bad(422, Some("track.center_line[0]"), square(json!({"center_line": [[0, 0], [0, 0], [10, 10], [0, 10]]}))),
-        bad(422, Some("track.center_line[2][1]"), square(json!({"center_line": [[0, 0], [10, 0], [10, "a"], [0, 10]]}))),
-        bad(422, Some("track.widths[2]"), square(json!({"width": null, "widths": [[1, 1], [1, 1], [1, -1], [1, 1]]}))),
+        bad(
+            422,
+            Some("track.center_line"),
+            square(json!({"center_line": [[0, 0], [1, 0], [1, 1]]})),
+        ),
+        bad(
+            422,
+            Some("track.center_line[0]"),
+            square(json!({"center_line": [[0, 0], [0, 0], [10, 10], [0, 10]]})),
+        ),
+        bad(
+            422,
+            Some("track.center_line[2][1]"),
+            square(json!({"center_line": [[0, 0], [10, 0], [10, "a"], [0, 10]]})),
+        ),
+        bad(
+            422,
+            Some("track.widths[2]"),
+            square(json!({"width": null, "widths": [[1, 1], [1, 1], [1, -1], [1, 1]]})),
+        ),
         bad(422, Some("track.width"), square(json!({"width": null}))),
-        bad(422, Some("track.nodes[1]"), square(json!({"nodes": [0, 9]}))),
+        bad(
+            422,
+            Some("track.nodes[1]"),
+            square(json!({"nodes": [0, 9]})),
+        ),
         bad(422, Some("track.scale"), square(json!({"scale": 2}))),
         bad(422, Some("track.corners"), square(json!({"corners": 4}))),
         get("/v1/jobs/not-a-uuid".into(), 404, None),
         get(format!("/v1/jobs/{}", uuid::Uuid::new_v4()), 404, None),
-        get(format!("/v1/jobs/{}/raceline", uuid::Uuid::new_v4()), 404, None),
+        get(
+            format!("/v1/jobs/{}/raceline", uuid::Uuid::new_v4()),
+            404,
+            None,
+        ),
         get("/v1/jobs?status=bogus".into(), 400, Some("status")),
         get("/v1/jobs?limit=abc".into(), 400, Some("limit")),
         get("/v1/jobs?sort=asc".into(), 400, Some("sort")),
-        get(format!("/v1/jobs/{good}/raceline?format=xml"), 400, Some("format")),
+        get(
+            format!("/v1/jobs/{good}/raceline?format=xml"),
+            400,
+            Some("format"),
+        ),
         get("/v1/tracks/Atlantis".into(), 404, None),
         get("/v1/nowhere".into(), 404, None),
         laptime(422, Some("vehicle"), json!({"track": "ETHZ"})),
-        laptime(422, Some("offsets"), json!({"track": "ETHZ", "vehicle": "orca", "offsets": [0.0]})),
-        laptime(422, Some("path"), json!({"vehicle": "orca", "path": [[0, 0], [1, 0]]})),
-        laptime(422, Some("path"), json!({"track": "ETHZ", "vehicle": "orca", "path": [[0, 0], [1, 0], [2, 0], [3, 0], [4, 0]], "offsets": []})),
-        laptime(422, Some("path[0]"), json!({"vehicle": "orca", "path": [[0, 0], [0, 0], [2, 0], [3, 1], [4, 0]]})),
-        laptime(422, Some("points"), json!({"track": "ETHZ", "vehicle": "orca", "points": 100000})),
+        laptime(
+            422,
+            Some("offsets"),
+            json!({"track": "ETHZ", "vehicle": "orca", "offsets": [0.0]}),
+        ),
+        laptime(
+            422,
+            Some("path"),
+            json!({"vehicle": "orca", "path": [[0, 0], [1, 0]]}),
+        ),
+        laptime(
+            422,
+            Some("path"),
+            json!({"track": "ETHZ", "vehicle": "orca", "path": [[0, 0], [1, 0], [2, 0], [3, 0], [4, 0]], "offsets": []}),
+        ),
+        laptime(
+            422,
+            Some("path[0]"),
+            json!({"vehicle": "orca", "path": [[0, 0], [0, 0], [2, 0], [3, 1], [4, 0]]}),
+        ),
+        laptime(
+            422,
+            Some("points"),
+            json!({"track": "ETHZ", "vehicle": "orca", "points": 100000}),
+        ),
         laptime(422, Some("track"), json!({"vehicle": "orca"})),
     ];
     assert!(cases.len() >= 20);
@@ -399,14 +533,20 @@ fn bad_input_is_rejected_naming_the_field_while_a_good_job_finishes_unharmed() {
         let r = req.send().expect("request");
         let what = format!("{} {} {:.80}", case.method, case.path, case.body);
         assert_eq!(r.status().as_u16(), case.status, "{what}");
-        let v: Value = r.json().unwrap_or_else(|_| panic!("{what}: error body is JSON"));
+        let v: Value = r
+            .json()
+            .unwrap_or_else(|_| panic!("{what}: error body is JSON"));
         check_schema(&spec, "Error", &v);
         assert_eq!(v["error"]["field"].as_str(), case.field, "{what}: {v}");
         let message = v["error"]["message"].as_str().unwrap_or("");
         assert!(!message.is_empty(), "{what}");
         if let Some(f) = case.field {
             // The message or the field names what is wrong.
-            let leaf = f.rsplit(['.', '[']).next().unwrap_or(f).trim_end_matches(']');
+            let leaf = f
+                .rsplit(['.', '['])
+                .next()
+                .unwrap_or(f)
+                .trim_end_matches(']');
             assert!(
                 message.contains(leaf) || f.contains(leaf),
                 "{what}: {message}"
@@ -424,7 +564,10 @@ fn bad_input_is_rejected_naming_the_field_while_a_good_job_finishes_unharmed() {
 fn the_routers_routes_are_the_specs_paths() {
     let s = Server::shared();
     let spec = spec();
-    let id = submit(&s, &json!({"track": "UCB", "vehicle": "f110", "options": small_options(1)}));
+    let id = submit(
+        &s,
+        &json!({"track": "UCB", "vehicle": "f110", "options": small_options(1)}),
+    );
     wait_terminal(&s, &id, Duration::from_secs(30));
     let paths = spec["paths"].as_object().expect("paths");
     assert!(paths.len() >= 10);
@@ -474,15 +617,24 @@ fn catalog_health_metrics_and_laptime_answer_as_the_spec_says() {
         .iter()
         .filter_map(|t| t["name"].as_str())
         .collect();
-    assert!(names.contains(&"UCB") && names.contains(&"ETHZ"), "{names:?}");
+    assert!(
+        names.contains(&"UCB") && names.contains(&"ETHZ"),
+        "{names:?}"
+    );
     let ucb = get_json(&s, "/v1/tracks/ucb", 200);
     check_response(&spec, "/v1/tracks/{name}", "get", 200, &ucb);
     // A served track can be posted back inline.
     let mut inline = ucb.clone();
     inline["name"] = json!("UCB copy");
-    let id = submit(&s, &json!({"track": inline, "vehicle": "f110", "options": small_options(4)}));
+    let id = submit(
+        &s,
+        &json!({"track": inline, "vehicle": "f110", "options": small_options(4)}),
+    );
     let job = wait_terminal(&s, &id, Duration::from_secs(30));
-    assert_same_result(&job, &library_result("UCB", Vehicle::f110(), &small_options(4)));
+    assert_same_result(
+        &job,
+        &library_result("UCB", Vehicle::f110(), &small_options(4)),
+    );
 
     let vehicles = get_json(&s, "/v1/vehicles", 200);
     check_response(&spec, "/v1/vehicles", "get", 200, &vehicles);
@@ -566,7 +718,15 @@ fn with_a_token_writes_need_it_and_reads_stay_open_unless_private() {
     // Reads are open.
     wait_terminal(&s, &id, Duration::from_secs(30));
     let lap = json!({"track": "ETHZ", "vehicle": "orca"});
-    assert_eq!(c.post(s.at("/v1/laptime")).json(&lap).send().expect("post").status().as_u16(), 401);
+    assert_eq!(
+        c.post(s.at("/v1/laptime"))
+            .json(&lap)
+            .send()
+            .expect("post")
+            .status()
+            .as_u16(),
+        401
+    );
     let authed = c
         .post(s.at("/v1/laptime"))
         .bearer_auth("s3cret-token")
@@ -574,30 +734,67 @@ fn with_a_token_writes_need_it_and_reads_stay_open_unless_private() {
         .send()
         .expect("post");
     assert_eq!(authed.status().as_u16(), 200);
-    let del = c.delete(s.at(&format!("/v1/jobs/{id}"))).send().expect("delete");
+    let del = c
+        .delete(s.at(&format!("/v1/jobs/{id}")))
+        .send()
+        .expect("delete");
     assert_eq!(del.status().as_u16(), 401);
     let del = c
         .delete(s.at(&format!("/v1/jobs/{id}")))
         .bearer_auth("s3cret-token")
         .send()
         .expect("delete");
-    assert_eq!(del.status().as_u16(), 409, "authorised, but the job is done");
+    assert_eq!(
+        del.status().as_u16(),
+        409,
+        "authorised, but the job is done"
+    );
     assert!(!s.log().contains("s3cret"), "the token must not be logged");
 
     let Some(p) = Server::own(&["--token", "tok", "--private"], &[]) else {
         return;
     };
-    assert_eq!(c.get(p.at("/v1/jobs")).send().expect("get").status().as_u16(), 401);
-    assert_eq!(c.get(p.at("/metrics")).send().expect("get").status().as_u16(), 401);
-    assert_eq!(c.get(p.at("/healthz")).send().expect("get").status().as_u16(), 200);
-    let r = c.get(p.at("/v1/jobs")).bearer_auth("tok").send().expect("get");
+    assert_eq!(
+        c.get(p.at("/v1/jobs"))
+            .send()
+            .expect("get")
+            .status()
+            .as_u16(),
+        401
+    );
+    assert_eq!(
+        c.get(p.at("/metrics"))
+            .send()
+            .expect("get")
+            .status()
+            .as_u16(),
+        401
+    );
+    assert_eq!(
+        c.get(p.at("/healthz"))
+            .send()
+            .expect("get")
+            .status()
+            .as_u16(),
+        200
+    );
+    let r = c
+        .get(p.at("/v1/jobs"))
+        .bearer_auth("tok")
+        .send()
+        .expect("get");
     assert_eq!(r.status().as_u16(), 200);
 }
 
 #[test]
 fn a_preflight_from_an_allowed_origin_gets_the_cors_headers() {
     let Some(s) = Server::own(
-        &["--cors-origin", "http://dash.example:3000", "--cors-origin", "https://team.example"],
+        &[
+            "--cors-origin",
+            "http://dash.example:3000",
+            "--cors-origin",
+            "https://team.example",
+        ],
         &[],
     ) else {
         return;
@@ -607,15 +804,24 @@ fn a_preflight_from_an_allowed_origin_gets_the_cors_headers() {
         .request(reqwest::Method::OPTIONS, s.at("/v1/jobs"))
         .header("Origin", "http://dash.example:3000")
         .header("Access-Control-Request-Method", "POST")
-        .header("Access-Control-Request-Headers", "authorization, content-type")
+        .header(
+            "Access-Control-Request-Headers",
+            "authorization, content-type",
+        )
         .send()
         .expect("preflight");
     assert!(pre.status().is_success(), "{}", pre.status());
     let h = pre.headers();
     assert_eq!(h["access-control-allow-origin"], "http://dash.example:3000");
     let methods = h["access-control-allow-methods"].to_str().expect("methods");
-    assert!(methods.contains("POST") && methods.contains("DELETE"), "{methods}");
-    let headers = h["access-control-allow-headers"].to_str().expect("headers").to_lowercase();
+    assert!(
+        methods.contains("POST") && methods.contains("DELETE"),
+        "{methods}"
+    );
+    let headers = h["access-control-allow-headers"]
+        .to_str()
+        .expect("headers")
+        .to_lowercase();
     assert!(headers.contains("authorization") && headers.contains("content-type"));
 
     let get = c
@@ -623,7 +829,10 @@ fn a_preflight_from_an_allowed_origin_gets_the_cors_headers() {
         .header("Origin", "https://team.example")
         .send()
         .expect("get");
-    assert_eq!(get.headers()["access-control-allow-origin"], "https://team.example");
+    assert_eq!(
+        get.headers()["access-control-allow-origin"],
+        "https://team.example"
+    );
     let other = c
         .get(s.at("/v1/tracks"))
         .header("Origin", "https://evil.example")
@@ -641,7 +850,10 @@ fn a_killed_server_resumes_its_job_on_restart_without_duplicates() {
     let dir = temp_dir();
     let mut first = Server::spawn(&dir, &["--workers", "1"], &[]);
     first.dir = None; // the second server owns the directory
-    let early = submit(&first, &json!({"track": "UCB", "vehicle": "f110", "options": small_options(7)}));
+    let early = submit(
+        &first,
+        &json!({"track": "UCB", "vehicle": "f110", "options": small_options(7)}),
+    );
     let early_job = wait_terminal(&first, &early, Duration::from_secs(30));
     let early_csv = client()
         .get(first.at(&format!("/v1/jobs/{early}/raceline?format=csv")))
@@ -650,7 +862,10 @@ fn a_killed_server_resumes_its_job_on_restart_without_duplicates() {
         .text()
         .expect("text");
     let options = json!({"acquisition": "random", "initial": 3, "iterations": 300, "seed": 9, "fine_points": 200});
-    let id = submit(&first, &json!({"track": "UCB", "vehicle": "f110", "options": options}));
+    let id = submit(
+        &first,
+        &json!({"track": "UCB", "vehicle": "f110", "options": options}),
+    );
     wait_evaluations(&first, &id, 40, Duration::from_secs(30));
     first.kill();
 
@@ -665,7 +880,11 @@ fn a_killed_server_resumes_its_job_on_restart_without_duplicates() {
         .iter()
         .map(|e| e["seq"].as_u64().expect("seq"))
         .collect();
-    assert_eq!(seqs, (0..303).collect::<Vec<u64>>(), "every event exactly once");
+    assert_eq!(
+        seqs,
+        (0..303).collect::<Vec<u64>>(),
+        "every event exactly once"
+    );
     assert_eq!(evs.last().map(|e| e.event.as_str()), Some("done"));
 
     // Earlier results are served as before.
@@ -690,7 +909,10 @@ fn sigterm_drains_and_an_interrupted_job_resumes_at_the_next_start() {
     let mut first = Server::spawn(&dir, &["--workers", "1", "--drain-seconds", "0.2"], &[]);
     first.dir = None;
     let options = json!({"acquisition": "random", "initial": 3, "iterations": 400, "seed": 21, "fine_points": 200});
-    let id = submit(&first, &json!({"track": "UCB", "vehicle": "f110", "options": options}));
+    let id = submit(
+        &first,
+        &json!({"track": "UCB", "vehicle": "f110", "options": options}),
+    );
     wait_evaluations(&first, &id, 20, Duration::from_secs(30));
     // A follower sees the stream close without a final event.
     let (url, job_id) = (first.url.clone(), id.clone());
@@ -703,7 +925,10 @@ fn sigterm_drains_and_an_interrupted_job_resumes_at_the_next_start() {
         )
     });
     std::thread::sleep(Duration::from_millis(50));
-    assert!(first.terminate(Duration::from_secs(10)), "clean exit on SIGTERM");
+    assert!(
+        first.terminate(Duration::from_secs(10)),
+        "clean exit on SIGTERM"
+    );
     let seen = follower.join().expect("follower");
     assert!(seen.iter().all(|e| e.event == "evaluation"));
 
@@ -712,7 +937,10 @@ fn sigterm_drains_and_an_interrupted_job_resumes_at_the_next_start() {
     assert_eq!(job["status"], "done");
     assert_eq!(job["attempts"], 2, "interrupted once, resumed once");
     assert_same_result(&job, &library_result("UCB", Vehicle::f110(), &options));
-    let last = seen.last().and_then(|e| e.id.clone()).and_then(|s| s.parse::<u64>().ok());
+    let last = seen
+        .last()
+        .and_then(|e| e.id.clone())
+        .and_then(|s| s.parse::<u64>().ok());
     let rest = follow(&second, &id, last);
     assert_eq!(
         (seen.iter().filter(|e| e.event == "evaluation").count() + events_of(&rest).len()) as u64,

@@ -3,12 +3,12 @@
 
 use super::error::ApiError;
 use super::AppState;
-use axum::extract::{FromRequest, Request};
-use futures::StreamExt;
 use crate::candidate::CandidateSpace;
 use crate::optimize::OptimizeOptions;
 use crate::track::{Track, TrackError, TrackSpec};
 use crate::vehicle::Vehicle;
+use axum::extract::{FromRequest, Request};
+use futures::StreamExt;
 use serde::de::DeserializeOwned;
 use serde_json::{json, Map, Value};
 use std::sync::Arc;
@@ -87,7 +87,10 @@ pub fn only_keys(obj: &Map<String, Value>, allowed: &[&str], prefix: &str) -> Re
     match obj.keys().find(|k| !allowed.contains(&k.as_str())) {
         Some(k) => Err(ApiError::invalid(
             join(prefix, k),
-            format!("unknown field `{k}`, expected one of {}", allowed.join(", ")),
+            format!(
+                "unknown field `{k}`, expected one of {}",
+                allowed.join(", ")
+            ),
         )),
         None => Ok(()),
     }
@@ -165,8 +168,12 @@ impl JobSpec {
         };
         only_keys(&obj, &["track", "vehicle", "options"], "")?;
         let missing = |f: &str| ApiError::invalid(f, format!("missing field `{f}`"));
-        let (track, track_ref) = resolve_track(obj.get("track").ok_or_else(|| missing("track"))?, "track")?;
-        let vehicle = resolve_vehicle(obj.get("vehicle").ok_or_else(|| missing("vehicle"))?, "vehicle")?;
+        let (track, track_ref) =
+            resolve_track(obj.get("track").ok_or_else(|| missing("track"))?, "track")?;
+        let vehicle = resolve_vehicle(
+            obj.get("vehicle").ok_or_else(|| missing("vehicle"))?,
+            "vehicle",
+        )?;
         let options: OptimizeOptions = match obj.get("options") {
             None | Some(Value::Null) => OptimizeOptions::default(),
             Some(v @ Value::Object(_)) => parse_at(v.clone(), "options")?,
@@ -210,7 +217,8 @@ impl JobSpec {
     /// Reads the stored form back.
     pub fn from_stored(text: &str) -> Result<JobSpec, String> {
         let v: Value = serde_json::from_str(text).map_err(|e| e.to_string())?;
-        let (track, track_ref) = resolve_track(&v["track"], "track").map_err(|e| format!("{e:?}"))?;
+        let (track, track_ref) =
+            resolve_track(&v["track"], "track").map_err(|e| format!("{e:?}"))?;
         let vehicle = resolve_vehicle(&v["vehicle"], "vehicle").map_err(|e| format!("{e:?}"))?;
         let options: OptimizeOptions =
             serde_json::from_value(v["options"].clone()).map_err(|e| e.to_string())?;
@@ -249,8 +257,10 @@ mod tests {
             "vehicle.lr"
         );
         assert_eq!(
-            field_of(json!({"track": {"center_line": [[0, 0], [1, 0], [1, "a"], [0, 1]], "width": 1},
-                "vehicle": "f110"})),
+            field_of(
+                json!({"track": {"center_line": [[0, 0], [1, 0], [1, "a"], [0, 1]], "width": 1},
+                "vehicle": "f110"})
+            ),
             "track.center_line[2][1]"
         );
         assert_eq!(field_of(json!({"vehicle": "f110"})), "track");

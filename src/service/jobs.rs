@@ -448,7 +448,12 @@ impl Engine {
                 format!("the job ran longer than this server's limit of {max_seconds} s"),
             )
         };
-        let storage_error = || ("storage".to_string(), "events could not be stored".to_string());
+        let storage_error = || {
+            (
+                "storage".to_string(),
+                "events could not be stored".to_string(),
+            )
+        };
         Ok(match (outcome, reason) {
             (Ok(r), Interrupt::None) => Finished::done(r),
             (Ok(r), Interrupt::Cancel) => Finished::ended(JobStatus::Cancelled, Some(r), None),
@@ -462,9 +467,7 @@ impl Engine {
             (Err(OptimizeError::Cancelled), Interrupt::Storage) => {
                 Finished::ended(JobStatus::Failed, None, Some(storage_error()))
             }
-            (Err(OptimizeError::Cancelled), _) => {
-                Finished::ended(JobStatus::Cancelled, None, None)
-            }
+            (Err(OptimizeError::Cancelled), _) => Finished::ended(JobStatus::Cancelled, None, None),
             (Err(e @ OptimizeError::NoFeasibleLine(_)), _) => Finished::ended(
                 JobStatus::Failed,
                 None,
@@ -483,7 +486,7 @@ impl Engine {
 enum Finished {
     Ended {
         status: JobStatus,
-        result: Option<OptimizeResult>,
+        result: Option<Box<OptimizeResult>>,
         error: Option<(String, String)>,
     },
     Requeue,
@@ -501,7 +504,7 @@ impl Finished {
     ) -> Finished {
         Finished::Ended {
             status,
-            result,
+            result: result.map(Box::new),
             error,
         }
     }

@@ -381,16 +381,14 @@ impl Store {
         let ids = db(stmt
             .query_map([], |r| r.get::<_, String>(0))
             .and_then(|r| r.collect::<rusqlite::Result<Vec<_>>>()))?;
-        Ok(ids
-            .iter()
-            .filter_map(|s| Uuid::parse_str(s).ok())
-            .collect())
+        Ok(ids.iter().filter_map(|s| Uuid::parse_str(s).ok()).collect())
     }
 
     /// Number of jobs in every status.
     pub fn count_by_status(&self) -> DbResult<Vec<(JobStatus, u64)>> {
         let conn = self.conn();
-        let mut stmt = db(conn.prepare_cached("SELECT status, COUNT(*) FROM jobs GROUP BY status"))?;
+        let mut stmt =
+            db(conn.prepare_cached("SELECT status, COUNT(*) FROM jobs GROUP BY status"))?;
         let rows = db(stmt
             .query_map([], |r| Ok((r.get::<_, String>(0)?, r.get::<_, i64>(1)?)))
             .and_then(|r| r.collect::<rusqlite::Result<Vec<_>>>()))?;
@@ -445,7 +443,10 @@ mod tests {
             all,
             vec![(0, "e0".into()), (1, "e1".into()), (2, "e2".into())]
         );
-        assert_eq!(store.events_after(id, Some(1), 100).expect("events").len(), 1);
+        assert_eq!(
+            store.events_after(id, Some(1), 100).expect("events").len(),
+            1
+        );
         assert_eq!(store.job(id).expect("job").expect("row").evaluations, 3);
     }
 

@@ -280,7 +280,11 @@ fn resolve<'a>(root: &'a Value, schema: &'a Value) -> &'a Value {
     match schema.get("$ref").and_then(Value::as_str) {
         Some(r) => {
             let ptr = r.strip_prefix('#').expect("local $ref");
-            resolve(root, root.pointer(ptr).unwrap_or_else(|| panic!("dangling $ref {r}")))
+            resolve(
+                root,
+                root.pointer(ptr)
+                    .unwrap_or_else(|| panic!("dangling $ref {r}")),
+            )
         }
         None => schema,
     }
@@ -299,7 +303,9 @@ pub fn validate(root: &Value, schema: &Value, value: &Value, at: &str) -> Result
             .filter(|s| validate(root, s, value, at).is_ok())
             .count();
         if ok != 1 {
-            return Err(format!("{at}: matches {ok} of the oneOf alternatives: {value}"));
+            return Err(format!(
+                "{at}: matches {ok} of the oneOf alternatives: {value}"
+            ));
         }
     }
     if let Some(t) = schema.get("type").and_then(Value::as_str) {
@@ -359,7 +365,10 @@ pub fn check_response(spec: &Value, path: &str, method: &str, status: u16, body:
         "{method} {path} has no {status} response in openapi.yaml"
     );
     let schema = &resp["content"]["application/json"]["schema"];
-    assert!(schema.is_object(), "{method} {path} {status}: no JSON schema");
+    assert!(
+        schema.is_object(),
+        "{method} {path} {status}: no JSON schema"
+    );
     if let Err(e) = validate(spec, schema, body, "$") {
         panic!("{method} {path} {status} does not match openapi.yaml: {e}");
     }

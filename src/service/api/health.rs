@@ -46,20 +46,47 @@ pub async fn metrics(State(st): State<Arc<AppState>>) -> Result<impl IntoRespons
         let _ = writeln!(out, "raceline_jobs{{status=\"{}\"}} {n}", status.as_str());
     }
     let gauges = [
-        ("raceline_queue_depth", "Jobs waiting for a worker.", st.engine.queue_depth() as u64),
-        ("raceline_jobs_running", "Jobs being run.", st.engine.running() as u64),
-        ("raceline_workers", "Worker threads.", st.engine.workers() as u64),
+        (
+            "raceline_queue_depth",
+            "Jobs waiting for a worker.",
+            st.engine.queue_depth() as u64,
+        ),
+        (
+            "raceline_jobs_running",
+            "Jobs being run.",
+            st.engine.running() as u64,
+        ),
+        (
+            "raceline_workers",
+            "Worker threads.",
+            st.engine.workers() as u64,
+        ),
     ];
     for (name, help, v) in gauges {
         let _ = writeln!(out, "# HELP {name} {help}\n# TYPE {name} gauge\n{name} {v}");
     }
     let counters = [
-        ("raceline_evaluations_total", "Candidate evaluations made by this process.", m.evaluations.load(Ordering::Relaxed)),
-        ("raceline_jobs_submitted_total", "Jobs accepted by this process.", m.jobs_submitted.load(Ordering::Relaxed)),
-        ("raceline_jobs_rejected_total", "Submissions refused because the queue was full.", m.jobs_rejected.load(Ordering::Relaxed)),
+        (
+            "raceline_evaluations_total",
+            "Candidate evaluations made by this process.",
+            m.evaluations.load(Ordering::Relaxed),
+        ),
+        (
+            "raceline_jobs_submitted_total",
+            "Jobs accepted by this process.",
+            m.jobs_submitted.load(Ordering::Relaxed),
+        ),
+        (
+            "raceline_jobs_rejected_total",
+            "Submissions refused because the queue was full.",
+            m.jobs_rejected.load(Ordering::Relaxed),
+        ),
     ];
     for (name, help, v) in counters {
-        let _ = writeln!(out, "# HELP {name} {help}\n# TYPE {name} counter\n{name} {v}");
+        let _ = writeln!(
+            out,
+            "# HELP {name} {help}\n# TYPE {name} counter\n{name} {v}"
+        );
     }
     let name = "raceline_evaluation_seconds";
     let _ = writeln!(out, "# HELP {name} Wall time of one candidate evaluation.");
@@ -73,7 +100,10 @@ pub async fn metrics(State(st): State<Arc<AppState>>) -> Result<impl IntoRespons
     let sum = m.latency_sum_us.load(Ordering::Relaxed) as f64 / 1e6;
     let _ = writeln!(out, "{name}_sum {sum}\n{name}_count {count}");
     Ok((
-        [(header::CONTENT_TYPE, "text/plain; version=0.0.4; charset=utf-8")],
+        [(
+            header::CONTENT_TYPE,
+            "text/plain; version=0.0.4; charset=utf-8",
+        )],
         out,
     ))
 }

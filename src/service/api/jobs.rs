@@ -159,12 +159,18 @@ pub async fn list(
         .keys()
         .find(|k| !["status", "limit", "offset"].contains(&k.as_str()))
     {
-        return Err(bad_param(k, format!("unknown query parameter `{k}` (status, limit, offset)")));
+        return Err(bad_param(
+            k,
+            format!("unknown query parameter `{k}` (status, limit, offset)"),
+        ));
     }
     let status = match q.get("status") {
         None => None,
         Some(s) => Some(JobStatus::parse(s).ok_or_else(|| {
-            bad_param("status", "must be one of queued, running, done, failed, cancelled")
+            bad_param(
+                "status",
+                "must be one of queued, running, done, failed, cancelled",
+            )
         })?),
     };
     let number = |name: &str, default: u64, max: u64| -> Result<u64, ApiError> {
@@ -299,7 +305,8 @@ pub async fn events(
     .await?;
     let (tx, rx) = mpsc::channel(64);
     tokio::spawn(stream_job(Arc::clone(&st), id, last, live, tx));
-    Ok(Sse::new(ReceiverStream::new(rx)).keep_alive(KeepAlive::new().interval(st.config.keep_alive)))
+    Ok(Sse::new(ReceiverStream::new(rx))
+        .keep_alive(KeepAlive::new().interval(st.config.keep_alive)))
 }
 
 /// Sends stored events after `last`; returns the new last id, or None when
@@ -322,7 +329,10 @@ async fn catch_up(
         .ok()?;
         let n = batch.len();
         for (seq, data) in batch {
-            let ev = Event::default().id(seq.to_string()).event("evaluation").data(data);
+            let ev = Event::default()
+                .id(seq.to_string())
+                .event("evaluation")
+                .data(data);
             tx.send(Ok(ev)).await.ok()?;
             last = Some(seq);
         }

@@ -35,7 +35,9 @@ fn compute(body: Value) -> Result<Value, ApiError> {
     };
     only_keys(
         obj,
-        &["track", "vehicle", "offsets", "path", "points", "lap", "nodes"],
+        &[
+            "track", "vehicle", "offsets", "path", "points", "lap", "nodes",
+        ],
         "",
     )?;
     let vehicle = resolve_vehicle(
@@ -48,13 +50,19 @@ fn compute(body: Value) -> Result<Value, ApiError> {
         Some(v) => Some(resolve_track(v, "track")?.0),
     };
     let get = |k: &str| obj.get(k).filter(|v| !v.is_null()).cloned();
-    let lap: LapMode = get("lap").map(|v| parse_at(v, "lap")).transpose()?.unwrap_or_default();
+    let lap: LapMode = get("lap")
+        .map(|v| parse_at(v, "lap"))
+        .transpose()?
+        .unwrap_or_default();
     let points: usize = get("points")
         .map(|v| parse_at(v, "points"))
         .transpose()?
         .unwrap_or(DEFAULT_POINTS);
     if !(10..=MAX_PATH_POINTS).contains(&points) {
-        return Err(ApiError::invalid("points", format!("must be between 10 and {MAX_PATH_POINTS}")));
+        return Err(ApiError::invalid(
+            "points",
+            format!("must be between 10 and {MAX_PATH_POINTS}"),
+        ));
     }
     let nodes: Option<usize> = get("nodes").map(|v| parse_at(v, "nodes")).transpose()?;
     if nodes.is_some_and(|n| !(3..=crate::track::MAX_AUTO_NODES).contains(&n)) {
@@ -64,7 +72,10 @@ fn compute(body: Value) -> Result<Value, ApiError> {
     let path_in: Option<Vec<Point>> = get("path").map(|v| parse_at(v, "path")).transpose()?;
     let (path, w): (Vec<Point>, Option<Vec<f64>>) = match (path_in, offsets) {
         (Some(_), Some(_)) => {
-            return Err(ApiError::invalid("path", "give `path` or `offsets`, not both"))
+            return Err(ApiError::invalid(
+                "path",
+                "give `path` or `offsets`, not both",
+            ))
         }
         (Some(p), None) => {
             if p.len() > MAX_PATH_POINTS {
@@ -84,7 +95,8 @@ fn compute(body: Value) -> Result<Value, ApiError> {
             let w = offsets.unwrap_or_else(|| vec![0.0; space.dim()]);
             let line = space.line(&w, points, lap).map_err(|e| {
                 let field = match e {
-                    CandidateError::NonFinite { index } | CandidateError::OutOfBounds { index, .. } => {
+                    CandidateError::NonFinite { index }
+                    | CandidateError::OutOfBounds { index, .. } => {
                         format!("offsets[{index}]")
                     }
                     _ => "offsets".into(),
@@ -96,7 +108,9 @@ fn compute(body: Value) -> Result<Value, ApiError> {
     };
     let profile = min_lap_time(&path, &vehicle, lap).map_err(|e| {
         let field = match e {
-            LaptimeError::NonFinite(i) | LaptimeError::ZeroLengthSegment(i, _) => format!("path[{i}]"),
+            LaptimeError::NonFinite(i) | LaptimeError::ZeroLengthSegment(i, _) => {
+                format!("path[{i}]")
+            }
             LaptimeError::Vehicle(ref v) => format!("vehicle.{}", v.field),
             _ => "path".into(),
         };
@@ -112,8 +126,14 @@ fn compute(body: Value) -> Result<Value, ApiError> {
     o.insert("track".into(), json!(track.as_ref().map(|t| &t.name)));
     o.insert("vehicle".into(), json!(vehicle));
     o.insert("w".into(), json!(w));
-    o.insert("x_m".into(), json!(path.iter().map(|p| p[0]).collect::<Vec<_>>()));
-    o.insert("y_m".into(), json!(path.iter().map(|p| p[1]).collect::<Vec<_>>()));
+    o.insert(
+        "x_m".into(),
+        json!(path.iter().map(|p| p[0]).collect::<Vec<_>>()),
+    );
+    o.insert(
+        "y_m".into(),
+        json!(path.iter().map(|p| p[1]).collect::<Vec<_>>()),
+    );
     o.insert("containment".into(), json!(inside));
     Ok(out)
 }

@@ -35,7 +35,10 @@ pub fn router(state: Arc<AppState>) -> Result<Router, String> {
         .route("/v1/vehicles", get(catalog::vehicles))
         .fallback(|| async { ApiError::NoRoute })
         .method_not_allowed_fallback(|| async { ApiError::MethodNotAllowed })
-        .layer(middleware::from_fn_with_state(Arc::clone(&state), authorize))
+        .layer(middleware::from_fn_with_state(
+            Arc::clone(&state),
+            authorize,
+        ))
         .with_state(state);
     Ok(match cors {
         Some(c) => app.layer(c),
