@@ -290,6 +290,7 @@ fn with_solver(
             .iterative_refinement_enable(settings.iterative_refinement)
             .presolve_enable(false)
             .input_sparse_dropzeros(false)
+            .equilibrate_enable(false)
             .build()
             .map_err(|e| LaptimeError::Solver(format!("{e:?}")))?;
         let mut solver = DefaultSolver::new(pmat, q, amat, rhs, cones, cl_settings)

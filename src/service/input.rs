@@ -13,6 +13,9 @@ use serde::de::DeserializeOwned;
 use serde_json::{json, Map, Value};
 use std::sync::Arc;
 
+/// How many times the body limit an oversized body is read before the 413.
+const DRAIN_FACTOR: usize = 4;
+
 /// A JSON body of at most the server's `--max-body-bytes`, parsed as a
 /// `serde_json::Value` (400 when it is not JSON, 413 when it is too large).
 pub struct JsonBody(pub Value);
@@ -27,14 +30,28 @@ impl FromRequest<Arc<AppState>> for JsonBody {
             .get(axum::http::header::CONTENT_LENGTH)
             .and_then(|v| v.to_str().ok())
             .and_then(|v| v.parse::<u64>().ok());
+        let mut stream = req.into_body().into_data_stream();
+        // An oversized body is read on (and dropped) up to a bound before the
+        // 413 goes out: a client still writing its body would otherwise see
+        // the connection reset instead of the answer.
+        let drain_bound = limit.saturating_mul(DRAIN_FACTOR) as u64;
         if declared.is_some_and(|n| n > limit as u64) {
+            if declared.is_some_and(|n| n <= drain_bound) {
+                while let Some(Ok(_)) = stream.next().await {}
+            }
             return Err(ApiError::PayloadTooLarge(limit));
         }
-        let mut stream = req.into_body().into_data_stream();
         let mut bytes = Vec::new();
         while let Some(chunk) = stream.next().await {
             let chunk = chunk.map_err(|e| ApiError::MalformedJson(e.to_string()))?;
             if bytes.len() + chunk.len() > limit {
+                let mut seen = (bytes.len() + chunk.len()) as u64;
+                while let Some(Ok(c)) = stream.next().await {
+                    seen += c.len() as u64;
+                    if seen > drain_bound {
+                        break;
+                    }
+                }
                 return Err(ApiError::PayloadTooLarge(limit));
             }
             bytes.extend_from_slice(&chunk);
