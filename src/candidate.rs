@@ -2,7 +2,7 @@
 //! cubic spline -> path re-sampled at N points (PAPER.md, "Parameterisation";
 //! the paper, section IV-A).
 
-use crate::geometry::{distance, Point, Polyline, Spline2, SplinePoint};
+use crate::geometry::{distance, Point, SegmentGrid, Spline2, SplinePoint};
 use crate::laptime::LapMode;
 use crate::track::Track;
 
@@ -290,25 +290,57 @@ impl Containment {
     }
 }
 
-/// Checks every point of `path` against the track edges with a safety margin
-/// (m): the edges are the center line offset by the width to either side.
-pub fn containment(track: &Track, center: &Polyline, path: &[Point], margin: f64) -> Containment {
-    let mut result = Containment {
-        excursion_m: 0.0,
-        min_edge_distance_m: f64::INFINITY,
-        worst_point: 0,
-    };
-    for (i, &p) in path.iter().enumerate() {
-        let proj = center.project_closed(p);
-        let (wl, wr) = track.widths_at(proj.segment, proj.fraction);
-        let to_edge = (wl - proj.lateral).min(wr + proj.lateral);
-        if to_edge < result.min_edge_distance_m {
-            result.min_edge_distance_m = to_edge;
-            result.worst_point = i;
+/// The edges of a track, indexed for fast containment checks of many paths.
+#[derive(Clone, Debug)]
+pub struct TrackEdges {
+    grid: SegmentGrid,
+    width_left: Vec<f64>,
+    width_right: Vec<f64>,
+}
+
+impl TrackEdges {
+    /// The edges of `track`: its center line offset by the width to either side.
+    pub fn new(track: &Track) -> TrackEdges {
+        let widest = track
+            .width_left
+            .iter()
+            .chain(&track.width_right)
+            .fold(0.0f64, |a, &b| a.max(b));
+        TrackEdges {
+            grid: SegmentGrid::new(&track.center_polyline(), 2.0 * widest),
+            width_left: track.width_left.clone(),
+            width_right: track.width_right.clone(),
         }
-        result.excursion_m = result.excursion_m.max(margin - to_edge);
     }
-    result
+
+    /// Checks every point of `path` against the edges with a safety margin (m).
+    pub fn containment(&self, path: &[Point], margin: f64) -> Containment {
+        let n = self.width_left.len();
+        let mut result = Containment {
+            excursion_m: 0.0,
+            min_edge_distance_m: f64::INFINITY,
+            worst_point: 0,
+        };
+        for (i, &p) in path.iter().enumerate() {
+            let proj = self.grid.project(p);
+            let (s, j, f) = (proj.segment, (proj.segment + 1) % n, proj.fraction);
+            let wl = self.width_left[s] + f * (self.width_left[j] - self.width_left[s]);
+            let wr = self.width_right[s] + f * (self.width_right[j] - self.width_right[s]);
+            let to_edge = (wl - proj.lateral).min(wr + proj.lateral);
+            if to_edge < result.min_edge_distance_m {
+                result.min_edge_distance_m = to_edge;
+                result.worst_point = i;
+            }
+            result.excursion_m = result.excursion_m.max(margin - to_edge);
+        }
+        result
+    }
+}
+
+/// Checks every point of `path` against the edges of `track` with a safety
+/// margin (m); for many paths on one track, build [`TrackEdges`] once.
+pub fn containment(track: &Track, path: &[Point], margin: f64) -> Containment {
+    TrackEdges::new(track).containment(path, margin)
 }
 
 #[cfg(test)]
@@ -390,15 +422,15 @@ mod tests {
         let line = cs
             .line(&vec![0.0; cs.dim()], 100, LapMode::Standing)
             .unwrap();
-        let c = containment(&t, &t.center_polyline(), &line.path(), 0.0);
+        let c = containment(&t, &line.path(), 0.0);
         assert!(!c.inside());
         assert!(c.excursion_m > 1.0, "{c:?}");
         // The center line itself is inside with 1 m to either edge.
-        let c0 = containment(&t, &t.center_polyline(), &t.center_line, 0.0);
+        let c0 = containment(&t, &t.center_line, 0.0);
         assert!(c0.inside());
         assert!((c0.min_edge_distance_m - 1.0).abs() < 1e-9);
         // A margin larger than the half width puts even the center line outside.
-        let c1 = containment(&t, &t.center_polyline(), &t.center_line, 1.2);
+        let c1 = containment(&t, &t.center_line, 1.2);
         assert!((c1.excursion_m - 0.2).abs() < 1e-9);
     }
 }

@@ -219,7 +219,7 @@ fn laptime(a: LaptimeArgs) -> Result<(), String> {
         }
     };
     let profile = min_lap_time(&path, &vehicle, a.lap).map_err(|e| e.to_string())?;
-    let inside = containment(&track, &track.center_polyline(), &path, 0.0);
+    let inside = containment(&track, &path, 0.0);
     let mut out = serde_json::to_value(&profile).map_err(|e| e.to_string())?;
     let obj = out
         .as_object_mut()
@@ -287,28 +287,48 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
         bar.set_style(
             ProgressStyle::with_template("{bar:30} {pos}/{len} runs {msg}").expect("template"),
         );
-        let report = run_trials(&track, &vehicle, &options, &acquisitions, k, &|acq, run| {
-            bar.inc(1);
-            bar.set_message(format!(
-                "{acq:?} seed {}: {:.4} s",
-                run.seed, run.lap_time_s
-            ));
-        })
+        let report = run_trials(
+            &track,
+            &vehicle,
+            &options,
+            &acquisitions,
+            k,
+            None,
+            &|acq, run| {
+                bar.inc(1);
+                bar.set_message(format!(
+                    "{acq:?} seed {}: {:.4} s",
+                    run.seed, run.lap_time_s
+                ));
+            },
+        )
         .map_err(|e| e.to_string())?;
         bar.finish_and_clear();
         println!(
-            "{:<10} {:<7} {:>6} {:>12} {:>10} {:>12} {:>12}",
-            "track", "method", "trials", "mean_best_s", "ci95_s", "fine_mean_s", "wall_s/run"
+            "{:<10} {:<7} {:>6} {:>12} {:>10} {:>12} {:>12} {:>12}",
+            "track",
+            "method",
+            "trials",
+            "mean_best_s",
+            "ci95_s",
+            "fine_mean_s",
+            "min_edge_mm",
+            "wall_s/run"
         );
         for b in &report.bands {
             println!(
-                "{:<10} {:<7} {:>6} {:>12.4} {:>10.4} {:>12.4} {:>12.3}",
+                "{:<10} {:<7} {:>6} {:>12.4} {:>10.4} {:>12.4} {:>12.1} {:>12.3}",
                 report.track,
                 format!("{:?}", b.acquisition).to_lowercase(),
                 k,
                 b.final_mean_s,
                 b.final_ci95_s,
                 b.final_fine_mean_s,
+                1e3 * b
+                    .runs
+                    .iter()
+                    .map(|r| r.min_edge_distance_m)
+                    .fold(f64::INFINITY, f64::min),
                 b.mean_wall_time_s
             );
         }

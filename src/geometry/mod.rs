@@ -3,7 +3,7 @@
 mod polyline;
 mod spline;
 
-pub use polyline::{Polyline, Projection};
+pub use polyline::{Polyline, Projection, SegmentGrid};
 pub use spline::{chord_lengths, Spline2, SplinePoint};
 
 /// A point or vector in the plane, metres.

@@ -78,25 +78,118 @@ impl Polyline {
         };
         let mut best_d2 = f64::INFINITY;
         for k in 0..count {
-            let i = (start + k) % n;
-            let a = self.points[i];
-            let b = self.points[(i + 1) % n];
-            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
-            let len2 = dx * dx + dy * dy;
-            let f = (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0);
-            let q = [a[0] + f * dx, a[1] + f * dy];
-            let d2 = (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2);
+            let (d2, proj) = self.segment_projection(p, (start + k) % n);
             if d2 < best_d2 {
                 best_d2 = d2;
-                let cross = dx * (p[1] - a[1]) - dy * (p[0] - a[0]);
-                best = Projection {
-                    segment: i,
-                    fraction: f,
-                    lateral: d2.sqrt().copysign(cross),
-                };
+                best = proj;
             }
         }
         best
+    }
+
+    /// Squared distance from p to segment i (to point i + 1, cyclically) and
+    /// the projection onto it.
+    fn segment_projection(&self, p: Point, i: usize) -> (f64, Projection) {
+        let n = self.points.len();
+        let a = self.points[i];
+        let b = self.points[(i + 1) % n];
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let len2 = dx * dx + dy * dy;
+        let f = (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0);
+        let q = [a[0] + f * dx, a[1] + f * dy];
+        let d2 = (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2);
+        let cross = dx * (p[1] - a[1]) - dy * (p[0] - a[0]);
+        let proj = Projection {
+            segment: i,
+            fraction: f,
+            lateral: d2.sqrt().copysign(cross),
+        };
+        (d2, proj)
+    }
+}
+
+/// A uniform grid over a closed polyline that finds the nearest segment to a
+/// point by looking only at the segments that pass within `reach` of the
+/// point's cell; exact: when no segment lies within `reach`, it searches them
+/// all.
+#[derive(Clone, Debug)]
+pub struct SegmentGrid {
+    line: Polyline,
+    origin: Point,
+    reach: f64,
+    cell: f64,
+    nx: usize,
+    ny: usize,
+    cells: Vec<Vec<u32>>,
+}
+
+impl SegmentGrid {
+    /// Indexes the segments of `line` taken as a closed loop for queries
+    /// whose nearest segment lies within `reach` (m).
+    pub fn new(line: &Polyline, reach: f64) -> SegmentGrid {
+        let pts = &line.points;
+        let n = pts.len();
+        let reach = reach.max(1e-9);
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for p in pts {
+            for k in 0..2 {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+            }
+        }
+        let origin = [lo[0] - reach, lo[1] - reach];
+        // Cells of about `reach`, at most 512 to a side.
+        let span = (hi[0] - lo[0]).max(hi[1] - lo[1]) + 2.0 * reach;
+        let cell = reach.max(span / 512.0);
+        let nx = ((hi[0] - lo[0] + 2.0 * reach) / cell).ceil() as usize + 1;
+        let ny = ((hi[1] - lo[1] + 2.0 * reach) / cell).ceil() as usize + 1;
+        let mut cells = vec![Vec::new(); nx * ny];
+        for i in 0..n {
+            let (a, b) = (pts[i], pts[(i + 1) % n]);
+            let cx = |x: f64| (((x - origin[0]) / cell).floor().max(0.0) as usize).min(nx - 1);
+            let cy = |y: f64| (((y - origin[1]) / cell).floor().max(0.0) as usize).min(ny - 1);
+            let (x0, x1) = (cx(a[0].min(b[0]) - reach), cx(a[0].max(b[0]) + reach));
+            let (y0, y1) = (cy(a[1].min(b[1]) - reach), cy(a[1].max(b[1]) + reach));
+            for gx in x0..=x1 {
+                for gy in y0..=y1 {
+                    cells[gy * nx + gx].push(i as u32);
+                }
+            }
+        }
+        SegmentGrid {
+            line: line.clone(),
+            origin,
+            reach,
+            cell,
+            nx,
+            ny,
+            cells,
+        }
+    }
+
+    /// The same answer as [`Polyline::project_closed`], faster.
+    pub fn project(&self, p: Point) -> Projection {
+        let gx = ((p[0] - self.origin[0]) / self.cell).floor();
+        let gy = ((p[1] - self.origin[1]) / self.cell).floor();
+        if gx >= 0.0 && gy >= 0.0 && (gx as usize) < self.nx && (gy as usize) < self.ny {
+            let list = &self.cells[gy as usize * self.nx + gx as usize];
+            let mut best: Option<(f64, Projection)> = None;
+            for &i in list {
+                let (d2, proj) = self.line.segment_projection(p, i as usize);
+                if best.is_none_or(|(b, _)| d2 < b) {
+                    best = Some((d2, proj));
+                }
+            }
+            // Every segment within `reach` of p is listed in p's cell (its box
+            // grown by `reach` covers p), so a listed one within reach is the
+            // nearest of all.
+            if let Some((d2, proj)) = best {
+                if d2.sqrt() <= self.reach {
+                    return proj;
+                }
+            }
+        }
+        self.line.project_closed(p)
     }
 }
 
@@ -130,5 +223,35 @@ mod tests {
         let q = sq.project_closed([-0.5, 1.0]);
         assert_eq!(q.segment, 3);
         assert!((q.lateral + 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn grid_projection_agrees_with_the_full_search_near_and_far() {
+        let pts: Vec<Point> = (0..300)
+            .map(|i| {
+                let a = std::f64::consts::TAU * i as f64 / 300.0;
+                // A wavy loop that comes close to itself.
+                let r = 3.0 + 1.5 * (5.0 * a).sin();
+                [r * a.cos(), r * a.sin()]
+            })
+            .collect();
+        let pl = Polyline::new(&pts);
+        let grid = SegmentGrid::new(&pl, 0.3);
+        let mut k = 0u64;
+        for i in 0..4000 {
+            // A deterministic scatter over and around the loop.
+            k = k
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let u = (k >> 11) as f64 / (1u64 << 53) as f64;
+            let v = ((k >> 7) % 10007) as f64 / 10007.0;
+            let p = [12.0 * u - 6.0, 12.0 * v - 6.0 + 1e-3 * i as f64];
+            let a = pl.project_closed(p);
+            let b = grid.project(p);
+            assert!(
+                (a.lateral - b.lateral).abs() < 1e-12,
+                "{p:?}: {a:?} vs {b:?}"
+            );
+        }
     }
 }

@@ -22,7 +22,7 @@ pub use search::{
     optimize, search, EvalStatus, Evaluation, Evaluator, NodeMarker, OptimizeResult, Outcome,
     Problem, SearchRecord, StopReason,
 };
-pub use trials::{run_trials, ConvergenceBand, TrialsReport};
+pub use trials::{mean_ci95, run_trials, ConvergenceBand, TrialRun, TrialsReport};
 
 use crate::laptime::LapMode;
 use serde::{Deserialize, Serialize};

@@ -97,19 +97,20 @@ fn best_curve(r: &OptimizeResult) -> Vec<Option<f64>> {
 }
 
 /// Runs `trials` seeds (options.seed, options.seed + 1, ...) for each
-/// acquisition, two runs at a time on separate threads.
+/// acquisition, `threads` runs at a time (None: one per core).
 pub fn run_trials(
     track: &Track,
     vehicle: &Vehicle,
     options: &OptimizeOptions,
     acquisitions: &[Acquisition],
     trials: usize,
+    threads: Option<usize>,
     on_run: &(dyn Fn(Acquisition, &TrialRun) + Sync),
 ) -> Result<TrialsReport, OptimizeError> {
     let cancel = AtomicBool::new(false);
-    let threads = std::thread::available_parallelism()
-        .map_or(1, |n| n.get())
-        .min(trials.max(1));
+    let threads = threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .clamp(1, trials.max(1));
     let mut bands = Vec::new();
     for &acq in acquisitions {
         let seeds: Vec<u64> = (0..trials as u64)

@@ -6,8 +6,7 @@ use super::acquisition::{self, Acquisition, Feasibility, MaximizeSettings};
 use super::gp::{Gp, GpSettings, Hyperparameters};
 use super::line::RacingLine;
 use super::{OptimizeError, OptimizeOptions};
-use crate::candidate::{containment, CandidateSpace, Containment};
-use crate::geometry::Polyline;
+use crate::candidate::{CandidateSpace, Containment, TrackEdges};
 use crate::laptime::{min_lap_time_with, SolveStatus, SolverSettings, SpeedProfile};
 use crate::track::Track;
 use crate::vehicle::Vehicle;
@@ -131,9 +130,8 @@ pub struct OptimizeResult {
 /// Lap time of one candidate with the containment check: the problem that
 /// the search solves.
 pub struct Evaluator<'a> {
-    track: &'a Track,
     vehicle: &'a Vehicle,
-    center: Polyline,
+    edges: TrackEdges,
     space: CandidateSpace,
     options: OptimizeOptions,
     solver: SolverSettings,
@@ -199,9 +197,8 @@ impl<'a> Evaluator<'a> {
         let nodes = track.nodes_or_placed(options.nodes);
         let space = CandidateSpace::new(track, &nodes)?;
         Ok(Evaluator {
-            track,
             vehicle,
-            center: track.center_polyline(),
+            edges: TrackEdges::new(track),
             space,
             options: options.clone(),
             solver: SolverSettings::default(),
@@ -226,7 +223,7 @@ impl<'a> Evaluator<'a> {
         let path = line.path();
         let profile = min_lap_time_with(&path, self.vehicle, self.options.lap, &self.solver)
             .map_err(|e| e.to_string())?;
-        let c = containment(self.track, &self.center, &path, self.options.margin_m);
+        let c = self.edges.containment(&path, self.options.margin_m);
         Ok((RacingLine::new(&line, &profile), profile, c))
     }
 }
@@ -272,10 +269,13 @@ impl Problem for Evaluator<'_> {
             Ok(p) => p,
             Err(e) => return failed(e.to_string()),
         };
-        let inside = self
-            .options
-            .containment
-            .then(|| containment(self.track, &self.center, &path, self.options.margin_m));
+        // The line is checked as it is returned: at the fine resolution, so
+        // that the spline cannot leave the track between the coarse points.
+        let inside = self.options.containment.then(|| {
+            let fine =
+                CandidateSpace::resample(&line, self.options.fine_points.max(self.options.points));
+            self.edges.containment(&fine.path(), self.options.margin_m)
+        });
         let excursion_m = inside.map_or(0.0, |c| c.excursion_m);
         let status = if !profile.status.is_optimal() {
             EvalStatus::SolverNotOptimal

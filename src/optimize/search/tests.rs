@@ -62,18 +62,22 @@ fn returned_lines_stay_inside_the_edges_less_the_margin() {
             ..quick(Acquisition::Random, 7)
         };
         let r = run(&t, &orca, &opts);
-        // Check independently with a brute-force projection of every 100-point sample.
+        // Check independently, by brute-force projection, both the line at the
+        // evaluation's resolution and the returned (fine) racing line.
         let eval = Evaluator::new(&t, &orca, &opts).unwrap();
         let line = eval
             .space()
             .line(&r.w, opts.points, LapMode::Standing)
             .unwrap();
+        let fine: Vec<[f64; 2]> = r.raceline.points.iter().map(|p| [p.x_m, p.y_m]).collect();
+        assert_eq!(fine.len(), opts.fine_points);
         let center = t.center_polyline();
-        for p in line.path() {
+        for p in line.path().into_iter().chain(fine) {
             let proj = center.project_closed(p);
             let (wl, wr) = t.widths_at(proj.segment, proj.fraction);
             assert!(proj.lateral <= wl - margin + 1e-12 && proj.lateral >= -wr + margin - 1e-12);
         }
+        assert!(r.containment.min_edge_distance_m >= margin);
         // Off-track candidates never become the incumbent.
         for e in &r.history {
             if e.status == EvalStatus::OffTrack {

@@ -116,9 +116,7 @@ fn compute(body: Value) -> Result<Value, ApiError> {
         };
         ApiError::invalid(field, e.to_string())
     })?;
-    let inside = track
-        .as_ref()
-        .map(|t| containment(t, &t.center_polyline(), &path, 0.0));
+    let inside = track.as_ref().map(|t| containment(t, &path, 0.0));
     let mut out = serde_json::to_value(&profile).map_err(ApiError::internal)?;
     let o = out
         .as_object_mut()
