@@ -56,7 +56,7 @@ fn convergence_svg(track: &str, bands: &[ConvergenceBand], paper: &Value) -> Str
     let mut s = String::new();
     let _ = write!(
         s,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12"><rect width="100%" height="100%" fill="white"/><text x="{}" y="18" text-anchor="middle" font-size="14">{track}: best lap time against evaluations after the 10 initial ones (5 seeds; dashed: the paper's, 3 trials)</text>"#,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12"><rect width="100%" height="100%" fill="white"/><text x="{}" y="18" text-anchor="middle" font-size="14">{track}: best lap vs evaluations after the 10 initial (solid: ours, 5 seeds, 95 % band; dashed: paper)</text>"#,
         w / 2.0
     );
     for k in 0..=5 {
@@ -284,7 +284,7 @@ fn main() {
             )
             .expect("run");
             let title = format!(
-                "ETHZ, ORCA 1:43: EI racing line, {:.3} s ({:.3} s at 1000 points), kept {:.1} mm inside the edges",
+                "ETHZ, ORCA 1:43, EI seed 0: {:.3} s ({:.3} s at 1000 points), {:.1} mm to the edge",
                 best.lap_time_s,
                 best.lap_time_fine_s,
                 1e3 * best.containment.min_edge_distance_m
