@@ -27,7 +27,9 @@ use std::collections::HashMap;
 pub struct SolverSettings {
     /// Iteration limit (default 200).
     pub max_iter: u32,
-    /// Relative and absolute gap and feasibility tolerance (default 1e-8).
+    /// Relative and absolute gap and feasibility tolerance (default 1e-7: lap
+    /// times within ~1e-8 relative of a 1e-10 solve, half an iteration less
+    /// than Clarabel's 1e-8 on the paper's tracks).
     pub tolerance: f64,
     /// Clarabel's iterative refinement of the KKT solves (default off: the
     /// scaled program does not need it, and it costs about a third of the time).
@@ -43,7 +45,7 @@ impl Default for SolverSettings {
     fn default() -> Self {
         SolverSettings {
             max_iter: 200,
-            tolerance: 1e-8,
+            tolerance: 1e-7,
             iterative_refinement: false,
             scale_variables: true,
             reuse_solver: true,
