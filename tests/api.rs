@@ -948,3 +948,39 @@ fn sigterm_drains_and_an_interrupted_job_resumes_at_the_next_start() {
         "resuming with Last-Event-ID after the restart completes the history"
     );
 }
+
+#[test]
+fn a_killed_bayesian_optimisation_job_resumes_to_the_result_its_seed_gives() {
+    if external().is_some() {
+        eprintln!("skipped: restarts its own server");
+        return;
+    }
+    // EI proposals depend on every stored lap time through the GP fits, so
+    // this checks that a resumed job re-proposes exactly what it stored.
+    let dir = temp_dir();
+    let mut first = Server::spawn(&dir, &["--workers", "1"], &[]);
+    first.dir = None;
+    let options =
+        json!({"acquisition": "ei", "initial": 5, "iterations": 60, "seed": 4, "fine_points": 200});
+    let id = submit(
+        &first,
+        &json!({"track": "UCB", "vehicle": "f110", "options": options}),
+    );
+    wait_evaluations(&first, &id, 15, Duration::from_secs(30));
+    first.kill();
+    let second = Server::spawn(&dir, &["--workers", "1"], &[]);
+    let job = wait_terminal(&second, &id, Duration::from_secs(120));
+    assert_eq!(job["status"], "done", "{job}");
+    assert_eq!(job["attempts"], 2, "killed mid-job, resumed once");
+    assert_same_result(&job, &library_result("UCB", Vehicle::f110(), &options));
+    let evs = follow(&second, &id, None);
+    let seqs: Vec<u64> = events_of(&evs)
+        .iter()
+        .map(|e| e["seq"].as_u64().expect("seq"))
+        .collect();
+    assert_eq!(
+        seqs,
+        (0..65).collect::<Vec<u64>>(),
+        "every event exactly once"
+    );
+}

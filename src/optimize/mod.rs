@@ -115,6 +115,12 @@ impl OptimizeOptions {
         if !(10..=20_000).contains(&self.fine_points) {
             return err("fine_points", "must be between 10 and 20000");
         }
+        if self.fine_points < self.points {
+            return err(
+                "fine_points",
+                "must be at least `points` (the returned line is checked at fine_points)",
+            );
+        }
         if !(self.margin_m.is_finite() && self.margin_m >= 0.0) {
             return err("margin_m", "must be a non-negative number of metres");
         }

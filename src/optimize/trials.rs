@@ -47,6 +47,9 @@ pub struct ConvergenceBand {
     pub mean_wall_time_s: f64,
     /// The runs.
     pub runs: Vec<TrialRun>,
+    /// Runs that found no feasible line (left out of the statistics).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub failures: Vec<String>,
 }
 
 /// Trials of several acquisitions.
@@ -143,8 +146,23 @@ pub fn run_trials(
                 results.push(r);
             }
         }
-        let results: Vec<OptimizeResult> = results.into_iter().collect::<Result<_, _>>()?;
-        bands.push(band(acq, &results));
+        // A run without a feasible line is reported, not allowed to sink the others.
+        let mut failures = Vec::new();
+        let mut ok = Vec::new();
+        for (seed, r) in seeds.iter().zip(results) {
+            match r {
+                Ok(res) => ok.push(res),
+                Err(e) => failures.push(format!("seed {seed}: {e}")),
+            }
+        }
+        if ok.is_empty() {
+            return Err(OptimizeError::NoFeasibleLine(
+                options.initial + options.iterations,
+            ));
+        }
+        let mut b = band(acq, &ok);
+        b.failures = failures;
+        bands.push(b);
     }
     Ok(TrialsReport {
         track: track.name.clone(),
@@ -201,6 +219,7 @@ fn band(acquisition: Acquisition, results: &[OptimizeResult]) -> ConvergenceBand
         final_fine_mean_s: results.iter().map(|r| r.lap_time_fine_s).sum::<f64>() / k,
         mean_wall_time_s: results.iter().map(|r| r.wall_time_s).sum::<f64>() / k,
         runs: results.iter().map(run_summary).collect(),
+        failures: Vec::new(),
     }
 }
 

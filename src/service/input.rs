@@ -3,8 +3,7 @@
 
 use super::error::ApiError;
 use super::AppState;
-use crate::candidate::CandidateSpace;
-use crate::optimize::OptimizeOptions;
+use crate::optimize::{Evaluator, OptimizeError, OptimizeOptions};
 use crate::track::{Track, TrackError, TrackSpec};
 use crate::vehicle::Vehicle;
 use axum::extract::{FromRequest, Request};
@@ -208,14 +207,18 @@ impl JobSpec {
                 ),
             ));
         }
-        let nodes = track.nodes_or_placed(options.nodes);
-        CandidateSpace::new(&track, &nodes).map_err(|e| {
-            let field = if options.nodes.is_some() {
-                "options.nodes"
-            } else {
-                "track.nodes"
-            };
-            ApiError::invalid(field, e.to_string())
+        // Everything the search itself checks, before the job is queued.
+        Evaluator::new(&track, &vehicle, &options).map_err(|e| match e {
+            OptimizeError::Options(o) => ApiError::invalid(join("options", o.field), o.to_string()),
+            OptimizeError::Vehicle(v) => ApiError::invalid(join("vehicle", v.field), v.to_string()),
+            other => {
+                let field = if options.nodes.is_some() {
+                    "options.nodes"
+                } else {
+                    "track.nodes"
+                };
+                ApiError::invalid(field, other.to_string())
+            }
         })?;
         Ok(JobSpec {
             track,

@@ -343,7 +343,17 @@ impl Engine {
             Ok(true) => {}
             Ok(false) => return, // cancelled while queued
             Err(e) => {
+                // End the job rather than leave it and its followers waiting.
                 tracing::error!(%id, error = %e, "cannot claim job");
+                let message = format!("cannot claim the job: {e}");
+                if let Err(e) =
+                    self.store
+                        .finish(id, JobStatus::Failed, None, Some(("internal", &message)))
+                {
+                    tracing::error!(%id, error = %e, "cannot store the end of a job");
+                }
+                let handle = self.handle(id);
+                self.end(id, &handle, JobStatus::Failed);
                 return;
             }
         }

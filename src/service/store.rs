@@ -307,7 +307,8 @@ impl Store {
         let mut conn = self.conn();
         let tx = db(conn.transaction())?;
         db(tx.execute(
-            "INSERT OR IGNORE INTO events (job_id, seq, data) VALUES (?1, ?2, ?3)",
+            "INSERT INTO events (job_id, seq, data) VALUES (?1, ?2, ?3) \
+             ON CONFLICT (job_id, seq) DO UPDATE SET data = excluded.data",
             params![id.to_string(), seq as i64, data],
         ))?;
         db(tx.execute(
@@ -328,7 +329,7 @@ impl Store {
         let mut stmt = db(conn.prepare_cached(
             "SELECT seq, data FROM events WHERE job_id = ?1 AND seq > ?2 ORDER BY seq LIMIT ?3",
         ))?;
-        let after = after.map(|a| a as i64).unwrap_or(-1);
+        let after = after.map_or(-1, |a| i64::try_from(a).unwrap_or(i64::MAX));
         db(stmt
             .query_map(params![id.to_string(), after, limit as i64], |r| {
                 Ok((r.get::<_, i64>(0)? as u64, r.get::<_, String>(1)?))
@@ -448,6 +449,13 @@ mod tests {
             1
         );
         assert_eq!(store.job(id).expect("job").expect("row").evaluations, 3);
+        // A recomputed evaluation (a replay that diverged) replaces the stored one.
+        store
+            .append_event(id, 1, "e1-new", Some(1.0))
+            .expect("append");
+        let all = store.events_after(id, None, 100).expect("events");
+        assert_eq!(all.len(), 3);
+        assert_eq!(all[1], (1, "e1-new".into()));
     }
 
     #[test]

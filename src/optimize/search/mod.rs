@@ -6,9 +6,10 @@ use super::acquisition::{self, Acquisition, Feasibility, MaximizeSettings};
 use super::gp::{Gp, GpSettings, Hyperparameters};
 use super::line::RacingLine;
 use super::{OptimizeError, OptimizeOptions};
-use crate::candidate::{CandidateSpace, Containment, TrackEdges};
+use crate::candidate::{CandidateError, CandidateSpace, Containment, TrackEdges};
 use crate::laptime::{min_lap_time_with, SolveStatus, SolverSettings, SpeedProfile};
 use crate::track::Track;
+use crate::track::MAX_AUTO_NODES;
 use crate::vehicle::Vehicle;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -195,7 +196,18 @@ impl<'a> Evaluator<'a> {
         options.validate()?;
         vehicle.validate()?;
         let nodes = track.nodes_or_placed(options.nodes);
+        // One GP dimension per node: the search is sized for the paper's < 30.
+        if nodes.len() > MAX_AUTO_NODES {
+            return Err(CandidateError::Nodes(format!(
+                "{} nodes; the search takes at most {MAX_AUTO_NODES}",
+                nodes.len()
+            ))
+            .into());
+        }
         let space = CandidateSpace::new(track, &nodes)?;
+        // The center candidate must be buildable in this lap mode (a flying lap
+        // needs 3 nodes), or every evaluation would fail.
+        space.waypoints(&vec![0.0; space.dim()], options.lap)?;
         Ok(Evaluator {
             vehicle,
             edges: TrackEdges::new(track),
@@ -492,7 +504,6 @@ pub fn search(
     cancel: &AtomicBool,
     replay: &[Evaluation],
 ) -> SearchRecord {
-    let start = Instant::now();
     let dim = problem.dim();
     let mut proposer = Proposer {
         rng: ChaCha8Rng::seed_from_u64(options.seed),
@@ -506,12 +517,19 @@ pub fn search(
         warm: None,
         warm_c: None,
     };
+    let stored_by_index: std::collections::HashMap<usize, &Evaluation> =
+        replay.iter().map(|e| (e.index, e)).collect();
     let mut history: Vec<Evaluation> = Vec::new();
     let mut xs: Vec<Vec<f64>> = Vec::new();
     let mut best: Option<(usize, f64)> = None;
-    let mut replaying = true;
+    let mut replaying = !replay.is_empty();
+    // Wall time: what the replayed evaluations recorded, plus the time since
+    // the replay ended (re-proposing them is not counted twice).
     let mut time_offset = 0.0;
-    let mut last_improvement = 0usize;
+    let mut clock = Instant::now();
+    // Patience: the value at the last improvement by more than the tolerance.
+    let mut reference: Option<f64> = None;
+    let mut last_improvement = options.initial.saturating_sub(1);
     let mut stop_reason = StopReason::Budget;
     let total = options.initial + options.iterations;
 
@@ -520,7 +538,6 @@ pub fn search(
             stop_reason = StopReason::Cancelled;
             break;
         }
-        // Propose.
         let (x, acquisition_value) =
             if index < options.initial || options.acquisition == Acquisition::Random {
                 (proposer.uniform(), None)
@@ -528,8 +545,9 @@ pub fn search(
                 proposer.next(&xs, &history, best.map(|b| b.1))
             };
         let w = problem.params_of_unit(&x);
-        // Evaluate, or take the stored evaluation of an interrupted run.
-        let stored = replay.get(index).filter(|r| {
+        // Take the stored evaluation of an interrupted run while it matches
+        // the candidate proposed now (it does, the run being deterministic).
+        let stored = stored_by_index.get(&index).copied().filter(|r| {
             replaying
                 && r.w.len() == w.len()
                 && r.w
@@ -543,7 +561,10 @@ pub fn search(
                 r.clone()
             }
             None => {
-                replaying = false;
+                if replaying {
+                    replaying = false;
+                    clock = Instant::now();
+                }
                 let out = problem.evaluate(&w);
                 Evaluation {
                     index,
@@ -555,30 +576,29 @@ pub fn search(
                     min_edge_distance_m: out.min_edge_distance_m,
                     best_lap_time_s: None,
                     acquisition_value,
-                    wall_time_s: time_offset + start.elapsed().as_secs_f64(),
+                    wall_time_s: time_offset + clock.elapsed().as_secs_f64(),
                     message: out.message,
                 }
             }
         };
         if let (true, Some(t)) = (e.is_feasible(), e.lap_time_s) {
-            let improves = best.is_none_or(|(_, b)| t < b);
-            if best.is_none_or(|(_, b)| t < b - options.tolerance_s) {
-                last_improvement = index;
-            }
-            if improves {
+            if best.is_none_or(|(_, b)| t < b) {
                 best = Some((index, t));
+            }
+            if reference.is_none_or(|r| t < r - options.tolerance_s) {
+                reference = Some(t);
+                last_improvement = last_improvement.max(index);
             }
         }
         e.best_lap_time_s = best.map(|b| b.1);
-        if replaying && stored.is_some() {
-            // Stored evaluations keep what they recorded.
-        } else {
+        if stored.is_none() {
             observer(&e);
         }
         xs.push(problem.unit_of_params(&w));
         history.push(e);
-        if let Some(p) = options.patience {
-            if index >= options.initial && index - last_improvement.max(options.initial - 1) >= p {
+        // Patience counts only once there is a line to improve on.
+        if let (Some(p), Some(_)) = (options.patience, best) {
+            if index >= options.initial && index - last_improvement >= p {
                 stop_reason = StopReason::Converged;
                 break;
             }
@@ -588,6 +608,6 @@ pub fn search(
         history,
         best,
         stop_reason,
-        wall_time_s: time_offset.max(0.0) + start.elapsed().as_secs_f64(),
+        wall_time_s: time_offset + clock.elapsed().as_secs_f64(),
     }
 }

@@ -232,3 +232,114 @@ fn bayesian_optimisation_beats_random_search_on_a_10d_function() {
         assert!(bo < 0.5 * rs, "seed {seed}: EI {bo} vs random {rs}");
     }
 }
+
+/// Feasible only where x_0 > 0.9 (a narrow band of the box); objective sum x_i^2.
+struct NarrowFeasible;
+
+impl Problem for NarrowFeasible {
+    fn dim(&self) -> usize {
+        3
+    }
+    fn params_of_unit(&self, x: &[f64]) -> Vec<f64> {
+        x.to_vec()
+    }
+    fn unit_of_params(&self, w: &[f64]) -> Vec<f64> {
+        w.to_vec()
+    }
+    fn evaluate(&self, w: &[f64]) -> Outcome {
+        let edge = w[0] - 0.9;
+        Outcome {
+            lap_time_s: Some(w.iter().map(|x| x * x).sum()),
+            status: if edge >= 0.0 {
+                EvalStatus::Ok
+            } else {
+                EvalStatus::OffTrack
+            },
+            solver_status: None,
+            excursion_m: (-edge).max(0.0),
+            min_edge_distance_m: Some(edge),
+            message: None,
+        }
+    }
+    fn constrained(&self) -> bool {
+        true
+    }
+    fn margin(&self) -> f64 {
+        0.0
+    }
+    fn constraint_scale(&self) -> f64 {
+        1.0
+    }
+}
+
+#[test]
+fn patience_waits_for_a_feasible_line_and_the_constrained_search_finds_one() {
+    let opts = |seed| OptimizeOptions {
+        initial: 3,
+        iterations: 30,
+        patience: Some(2),
+        seed,
+        ..OptimizeOptions::default()
+    };
+    // A seed whose initial draws all miss the feasible band.
+    let seed = (0..100)
+        .find(|&s| {
+            let o = OptimizeOptions {
+                iterations: 0,
+                ..opts(s)
+            };
+            search(
+                &NarrowFeasible,
+                &o,
+                &mut |_| {},
+                &AtomicBool::new(false),
+                &[],
+            )
+            .best
+            .is_none()
+        })
+        .expect("a seed with an infeasible initial design");
+    let r = search(
+        &NarrowFeasible,
+        &opts(seed),
+        &mut |_| {},
+        &AtomicBool::new(false),
+        &[],
+    );
+    // Counting patience from the initial design would have stopped after 5
+    // evaluations with nothing to show; the search goes on and finds the band.
+    let (best, _) = r.best.expect("the constrained search finds the band");
+    assert!(r.history[best].is_feasible());
+    let first_feasible = r.history.iter().position(Evaluation::is_feasible).unwrap();
+    assert!(first_feasible >= 3);
+    if r.stop_reason == StopReason::Converged {
+        assert!(r.history.len() >= first_feasible + 1 + 2);
+    }
+}
+
+#[test]
+fn replay_is_matched_by_evaluation_index_not_position() {
+    let t = Track::builtin("UCB").unwrap();
+    let v = Vehicle::f110();
+    let opts = quick(Acquisition::Ei, 8);
+    let full = run(&t, &v, &opts);
+    // Stored events with a gap (event 4 lost): 0..4 are replayed, the rest recomputed.
+    let stored: Vec<Evaluation> = full.history[..9]
+        .iter()
+        .filter(|e| e.index != 4)
+        .cloned()
+        .collect();
+    let mut new = Vec::new();
+    let resumed = optimize(
+        &t,
+        &v,
+        &opts,
+        &mut |e| new.push(e.index),
+        &AtomicBool::new(false),
+        &stored,
+    )
+    .unwrap();
+    assert_eq!(new, (4..15).collect::<Vec<_>>());
+    assert_eq!(resumed.w, full.w);
+    assert_eq!(resumed.lap_time_s, full.lap_time_s);
+}

@@ -289,6 +289,7 @@ pub async fn events(
             v.to_str()
                 .ok()
                 .and_then(|s| s.trim().parse::<u64>().ok())
+                .filter(|&n| i64::try_from(n).is_ok())
                 .ok_or_else(|| bad_param("Last-Event-ID", "must be an event id (an integer)"))?,
         ),
     };
