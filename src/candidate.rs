@@ -4,7 +4,7 @@
 
 use crate::geometry::{distance, Point, SegmentGrid, Spline2, SplinePoint};
 use crate::laptime::LapMode;
-use crate::track::Track;
+use crate::track::{Track, MAX_AUTO_NODES};
 
 /// Default number of re-sampled path points (the paper's 100).
 pub const DEFAULT_POINTS: usize = 100;
@@ -132,9 +132,9 @@ impl CandidateSpace {
         })
     }
 
-    /// The candidate space of a track with its default (or placed) nodes.
+    /// The candidate space of a track with its default nodes (see [`default_nodes`]).
     pub fn for_track(track: &Track) -> Result<CandidateSpace, CandidateError> {
-        CandidateSpace::new(track, &track.nodes_or_placed(None))
+        CandidateSpace::new(track, &default_nodes(track, None, LapMode::Standing))
     }
 
     /// Number of nodes, the dimension of w.
@@ -271,6 +271,75 @@ impl CandidateSpace {
     }
 }
 
+/// Curvature-placed nodes before [`default_nodes`] refines them.
+const AUTO_NODES_BEFORE_REFINEMENT: usize = 25;
+
+/// The nodes of a track: `count` placed by curvature when a count is asked
+/// for; else the track's own; else (tracks that come without nodes) placed by
+/// curvature and then refined: while the zero-offset line of `mode` leaves the
+/// track, a node is added at the center point nearest to its worst point, up
+/// to [`MAX_AUTO_NODES`]. On a full-size circuit the curvature rule alone puts
+/// too few nodes in the chicanes for the spline to follow them.
+pub fn default_nodes(track: &Track, count: Option<usize>, mode: LapMode) -> Vec<usize> {
+    if count.is_some() || !track.nodes.is_empty() {
+        return track.nodes_or_placed(count);
+    }
+    // Start from at most 25 curvature-placed nodes, leaving the rest of the
+    // budget to the refinement (on the TUM circuits this ends closest to the
+    // track: Spielberg inside, Brands Hatch 0.26 m, Monza 1.3 m off).
+    let mut nodes = track.place_nodes(track.default_node_count().min(AUTO_NODES_BEFORE_REFINEMENT));
+    let edges = TrackEdges::new(track);
+    while nodes.len() < MAX_AUTO_NODES {
+        let Ok(space) = CandidateSpace::new(track, &nodes) else {
+            break;
+        };
+        let Ok(line) = space.line(&vec![0.0; nodes.len()], 1000, mode) else {
+            break;
+        };
+        let path = line.path();
+        let c = edges.containment(&path, 0.0);
+        if c.inside() {
+            break;
+        }
+        let proj = edges.grid.project(path[c.worst_point]);
+        let k = track.center_line.len();
+        let idx = if proj.fraction > 0.5 {
+            (proj.segment + 1) % k
+        } else {
+            proj.segment
+        };
+        match nodes.binary_search(&idx) {
+            Err(pos) if idx > 0 => nodes.insert(pos, idx),
+            // The worst point sits at a node (or the start): split the longer
+            // interval next to it instead.
+            found => {
+                let pos = found.unwrap_or(0);
+                let before = if pos == 0 {
+                    (0, nodes[0])
+                } else {
+                    (nodes[pos - 1], nodes[pos])
+                };
+                let after = if pos + 1 < nodes.len() {
+                    (nodes[pos], nodes[pos + 1])
+                } else {
+                    before
+                };
+                let (a, b) = if after.1 - after.0 > before.1 - before.0 {
+                    after
+                } else {
+                    before
+                };
+                let mid = (a + b) / 2;
+                match nodes.binary_search(&mid) {
+                    Err(p) if mid > 0 => nodes.insert(p, mid),
+                    _ => break,
+                }
+            }
+        }
+    }
+    nodes
+}
+
 /// How far a path stays inside a track's edges.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Containment {
@@ -362,6 +431,30 @@ mod tests {
         );
         // Bounds are +-scale * width / 2 = 0.17575 m.
         assert!((cs.upper()[3] - 0.17575).abs() < 1e-12 && (cs.lower()[3] + 0.17575).abs() < 1e-12);
+    }
+
+    #[test]
+    fn default_nodes_are_refined_until_the_center_candidate_stays_on_the_track() {
+        // Norisring comes without nodes; curvature placement alone lets the
+        // zero-offset spline cut its hairpin.
+        let t = Track::builtin("Norisring").unwrap();
+        let plain = t.place_nodes(t.default_node_count().min(AUTO_NODES_BEFORE_REFINEMENT));
+        let edges = TrackEdges::new(&t);
+        let line = |nodes: &[usize]| {
+            let cs = CandidateSpace::new(&t, nodes).unwrap();
+            cs.line(&vec![0.0; nodes.len()], 1000, LapMode::Standing)
+                .unwrap()
+                .path()
+        };
+        assert!(!edges.containment(&line(&plain), 0.0).inside());
+        let refined = default_nodes(&t, None, LapMode::Standing);
+        assert!(refined.len() > plain.len() && refined.len() <= MAX_AUTO_NODES);
+        assert!(refined.windows(2).all(|w| w[0] < w[1]));
+        assert!(edges.containment(&line(&refined), 0.0).inside());
+        // Tracks with their own nodes, and an explicit count, are left alone.
+        let ethz = Track::builtin("ETHZ").unwrap();
+        assert_eq!(default_nodes(&ethz, None, LapMode::Standing), ethz.nodes);
+        assert_eq!(default_nodes(&t, Some(12), LapMode::Standing).len(), 12);
     }
 
     #[test]

@@ -2,7 +2,7 @@
 
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use raceline::candidate::{containment, CandidateSpace, DEFAULT_POINTS};
+use raceline::candidate::{containment, default_nodes, CandidateSpace, DEFAULT_POINTS};
 use raceline::geometry::Point;
 use raceline::laptime::{min_lap_time, LapMode};
 use raceline::optimize::{optimize, run_trials, Acquisition, OptimizeOptions};
@@ -124,7 +124,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
                 "name", "length_m", "points", "nodes"
             );
             for t in Track::builtins() {
-                let nodes = t.nodes_or_placed(None).len();
+                let nodes = default_nodes(&t, None, LapMode::Standing).len();
                 let mark = if t.nodes.is_empty() { "*" } else { " " };
                 println!(
                     "{:<12} {:>10.2} {:>6} {:>5}{mark}  {}",
@@ -197,7 +197,7 @@ fn laptime(a: LaptimeArgs) -> Result<(), String> {
     let (path, w) = match (&a.path, &a.offsets) {
         (Some(p), _) => (read_path_csv(p)?, None),
         (None, offsets) => {
-            let nodes = track.nodes_or_placed(a.nodes);
+            let nodes = default_nodes(&track, a.nodes, a.lap);
             let space = CandidateSpace::new(&track, &nodes).map_err(|e| e.to_string())?;
             let w: Vec<f64> = match offsets {
                 Some(f) => {

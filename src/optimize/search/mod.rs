@@ -6,7 +6,7 @@ use super::acquisition::{self, Acquisition, Feasibility, MaximizeSettings};
 use super::gp::{Gp, GpSettings, Hyperparameters};
 use super::line::RacingLine;
 use super::{OptimizeError, OptimizeOptions};
-use crate::candidate::{CandidateError, CandidateSpace, Containment, TrackEdges};
+use crate::candidate::{default_nodes, CandidateError, CandidateSpace, Containment, TrackEdges};
 use crate::laptime::{min_lap_time_with, SolveStatus, SolverSettings, SpeedProfile};
 use crate::track::Track;
 use crate::track::MAX_AUTO_NODES;
@@ -195,7 +195,7 @@ impl<'a> Evaluator<'a> {
     ) -> Result<Evaluator<'a>, OptimizeError> {
         options.validate()?;
         vehicle.validate()?;
-        let nodes = track.nodes_or_placed(options.nodes);
+        let nodes = default_nodes(track, options.nodes, options.lap);
         // One GP dimension per node: the search is sized for the paper's < 30.
         if nodes.len() > MAX_AUTO_NODES {
             return Err(CandidateError::Nodes(format!(

@@ -1,6 +1,8 @@
 //! `GET /v1/tracks`, `GET /v1/tracks/{name}`, `GET /v1/vehicles`: the built-in
 //! tracks and vehicles.
 
+use crate::candidate::default_nodes;
+use crate::laptime::LapMode;
 use crate::service::error::ApiError;
 use crate::track::Track;
 use crate::vehicle::Vehicle;
@@ -8,8 +10,21 @@ use axum::extract::Path;
 use axum::Json;
 use serde_json::{json, Value};
 
-/// Summaries of the built-in tracks.
+/// Summaries of the built-in tracks, computed once (placing the nodes of the
+/// tracks that come without them takes a few tens of milliseconds each), off
+/// the async threads.
 pub async fn tracks() -> Json<Value> {
+    static SUMMARIES: std::sync::OnceLock<Value> = std::sync::OnceLock::new();
+    if let Some(v) = SUMMARIES.get() {
+        return Json(v.clone());
+    }
+    let v = tokio::task::spawn_blocking(track_summaries)
+        .await
+        .unwrap_or_else(|_| json!({"tracks": []}));
+    Json(SUMMARIES.get_or_init(|| v).clone())
+}
+
+fn track_summaries() -> Value {
     let list: Vec<Value> = Track::builtins()
         .iter()
         .map(|t| {
@@ -17,14 +32,14 @@ pub async fn tracks() -> Json<Value> {
                 "name": t.name,
                 "length_m": t.length(),
                 "points": t.center_line.len(),
-                "nodes": t.nodes_or_placed(None).len(),
+                "nodes": default_nodes(t, None, LapMode::Standing).len(),
                 "nodes_placed": t.nodes.is_empty(),
                 "source": t.source,
                 "links": {"self": format!("/v1/tracks/{}", t.name)},
             })
         })
         .collect();
-    Json(json!({ "tracks": list }))
+    json!({ "tracks": list })
 }
 
 /// One built-in track in the inline track format (it can be posted back).

@@ -90,8 +90,9 @@ fn compute(body: Value) -> Result<Value, ApiError> {
             let track = track.as_ref().ok_or_else(|| {
                 ApiError::invalid("track", "a track is needed unless a `path` is given")
             })?;
-            let space = CandidateSpace::new(track, &track.nodes_or_placed(nodes))
-                .map_err(|e| ApiError::invalid("track.nodes", e.to_string()))?;
+            let space =
+                CandidateSpace::new(track, &crate::candidate::default_nodes(track, nodes, lap))
+                    .map_err(|e| ApiError::invalid("track.nodes", e.to_string()))?;
             let w = offsets.unwrap_or_else(|| vec![0.0; space.dim()]);
             let line = space.line(&w, points, lap).map_err(|e| {
                 let field = match e {
