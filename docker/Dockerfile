@@ -12,6 +12,7 @@ RUN mkdir -p src benches \
     && touch src/lib.rs \
     && echo 'fn main() {}' > benches/laptime.rs \
     && echo 'fn main() {}' > benches/load.rs \
+    && echo 'fn main() {}' > benches/paper_bo.rs \
     && cargo build --release --locked --bin raceline \
     && rm -rf src benches
 COPY src src
