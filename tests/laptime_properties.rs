@@ -185,3 +185,47 @@ fn bad_paths_are_errors_with_a_reason() {
         Err(LaptimeError::Vehicle(_))
     ));
 }
+
+#[test]
+fn speeds_converge_to_the_friction_limit_of_the_splines_own_curvature() {
+    // An independent curvature: the candidate spline's analytic one at each
+    // point (the program only sees finite differences of the points). The
+    // discretisation lets a coarse profile exceed it in tight corners (up to
+    // 4x at the paper's 100 points on random ETHZ lines); with the points
+    // refined it must converge to the friction limit.
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    for (name, veh) in [
+        ("ETHZ", Vehicle::orca()),
+        ("ETHZMobil", Vehicle::orca()),
+        ("UCB", Vehicle::f110()),
+    ] {
+        let t = Track::builtin(name).unwrap();
+        let cs = CandidateSpace::for_track(&t).unwrap();
+        for _ in 0..3 {
+            let w: Vec<f64> = (0..cs.dim())
+                .map(|i| rng.random_range(cs.lower()[i]..cs.upper()[i]))
+                .collect();
+            let worst = |n: usize| {
+                let line = cs.line(&w, n, LapMode::Standing).unwrap();
+                let p = min_lap_time(&line.path(), &veh, LapMode::Standing).unwrap();
+                (1..n - 1)
+                    .map(|j| {
+                        p.speed_mps[j].powi(2) * line.samples[j].curvature().abs()
+                            / (veh.mu * veh.g)
+                    })
+                    .fold(0.0, f64::max)
+            };
+            let (coarse, fine) = (worst(100), worst(2000));
+            assert!(
+                fine <= 1.01,
+                "{name}: v^2 kappa reaches {fine} of mu g at 2000 points"
+            );
+            assert!(
+                fine <= coarse + 1e-9,
+                "{name}: {fine} at 2000 points vs {coarse} at 100"
+            );
+            // And the profile does use the grip: some point is near the limit.
+            assert!(fine > 0.95, "{name}: {fine}");
+        }
+    }
+}

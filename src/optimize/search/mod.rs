@@ -544,6 +544,11 @@ pub fn search(
             } else {
                 proposer.next(&xs, &history, best.map(|b| b.1))
             };
+        // A proposal can take longer than an evaluation: look again.
+        if cancel.load(Ordering::Relaxed) {
+            stop_reason = StopReason::Cancelled;
+            break;
+        }
         let w = problem.params_of_unit(&x);
         // Take the stored evaluation of an interrupted run while it matches
         // the candidate proposed now (it does, the run being deterministic).
