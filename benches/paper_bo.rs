@@ -56,7 +56,7 @@ fn convergence_svg(track: &str, bands: &[ConvergenceBand], paper: &Value) -> Str
     let mut s = String::new();
     let _ = write!(
         s,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12"><rect width="100%" height="100%" fill="white"/><text x="{}" y="18" text-anchor="middle" font-size="14">{track}: best lap vs evaluations after the 10 initial (solid: ours, 5 seeds, 95 % band; dashed: paper)</text>"#,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12"><rect width="100%" height="100%" fill="white"/><text x="{}" y="18" text-anchor="middle" font-size="13">{track}: best lap vs evaluations (solid: ours, 5 seeds, 95 % band; dashed: paper)</text>"#,
         w / 2.0
     );
     for k in 0..=5 {
