@@ -3,8 +3,9 @@
 //! the paper, section IV-A).
 
 use crate::geometry::{distance, Point, SegmentGrid, Spline2, SplinePoint};
-use crate::laptime::LapMode;
+use crate::laptime::{LapMode, SpeedProfile};
 use crate::track::{Track, MAX_AUTO_NODES};
+use crate::vehicle::Vehicle;
 
 /// Default number of re-sampled path points (the paper's 100).
 pub const DEFAULT_POINTS: usize = 100;
@@ -410,6 +411,49 @@ impl TrackEdges {
 /// margin (m); for many paths on one track, build [`TrackEdges`] once.
 pub fn containment(track: &Track, path: &[Point], margin: f64) -> Containment {
     TrackEdges::new(track).containment(path, margin)
+}
+
+/// Algorithm 1's answer on one path as the CLI and the HTTP API report it:
+/// the speed profile, what it was computed for, the path and how far it
+/// stays inside the track.
+#[derive(Debug, serde::Serialize)]
+pub struct LaptimeReport<'a> {
+    /// The speed profile (its fields at the top level).
+    #[serde(flatten)]
+    pub profile: &'a SpeedProfile,
+    /// The track's name, where a track was given.
+    pub track: Option<&'a str>,
+    /// The vehicle.
+    pub vehicle: &'a Vehicle,
+    /// The node offsets the path was built from, if it was.
+    pub w: Option<&'a [f64]>,
+    /// Path x coordinates (m).
+    pub x_m: Vec<f64>,
+    /// Path y coordinates (m).
+    pub y_m: Vec<f64>,
+    /// Containment in the track's edges (margin 0), where a track was given.
+    pub containment: Option<Containment>,
+}
+
+impl<'a> LaptimeReport<'a> {
+    /// The report of `profile` on `path`.
+    pub fn new(
+        profile: &'a SpeedProfile,
+        path: &[Point],
+        track: Option<&'a Track>,
+        vehicle: &'a Vehicle,
+        w: Option<&'a [f64]>,
+    ) -> LaptimeReport<'a> {
+        LaptimeReport {
+            profile,
+            track: track.map(|t| t.name.as_str()),
+            vehicle,
+            w,
+            x_m: path.iter().map(|p| p[0]).collect(),
+            y_m: path.iter().map(|p| p[1]).collect(),
+            containment: track.map(|t| containment(t, path, 0.0)),
+        }
+    }
 }
 
 #[cfg(test)]

@@ -2,7 +2,7 @@
 
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use raceline::candidate::{containment, default_nodes, CandidateSpace, DEFAULT_POINTS};
+use raceline::candidate::{default_nodes, CandidateSpace, LaptimeReport, DEFAULT_POINTS};
 use raceline::geometry::Point;
 use raceline::laptime::{min_lap_time, LapMode};
 use raceline::optimize::{optimize, run_trials, Acquisition, OptimizeOptions};
@@ -219,23 +219,7 @@ fn laptime(a: LaptimeArgs) -> Result<(), String> {
         }
     };
     let profile = min_lap_time(&path, &vehicle, a.lap).map_err(|e| e.to_string())?;
-    let inside = containment(&track, &path, 0.0);
-    let mut out = serde_json::to_value(&profile).map_err(|e| e.to_string())?;
-    let obj = out
-        .as_object_mut()
-        .expect("a profile serialises to an object");
-    obj.insert("track".into(), json!(track.name));
-    obj.insert("vehicle".into(), json!(vehicle));
-    obj.insert("w".into(), json!(w));
-    obj.insert(
-        "x_m".into(),
-        json!(path.iter().map(|p| p[0]).collect::<Vec<_>>()),
-    );
-    obj.insert(
-        "y_m".into(),
-        json!(path.iter().map(|p| p[1]).collect::<Vec<_>>()),
-    );
-    obj.insert("containment".into(), json!(inside));
+    let out = LaptimeReport::new(&profile, &path, Some(&track), &vehicle, w.as_deref());
     println!(
         "{}",
         serde_json::to_string_pretty(&out).map_err(|e| e.to_string())?

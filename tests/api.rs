@@ -862,31 +862,7 @@ fn a_killed_server_resumes_its_job_on_restart_without_duplicates() {
         .text()
         .expect("text");
     let options = json!({"acquisition": "random", "initial": 3, "iterations": 300, "seed": 9, "fine_points": 200});
-    let id = submit(
-        &first,
-        &json!({"track": "UCB", "vehicle": "f110", "options": options}),
-    );
-    wait_evaluations(&first, &id, 40, Duration::from_secs(30));
-    first.kill();
-
-    let second = Server::spawn(&dir, &["--workers", "1"], &[]);
-    let job = wait_terminal(&second, &id, Duration::from_secs(60));
-    assert_eq!(job["status"], "done", "{job}");
-    assert_eq!(job["attempts"], 2);
-    assert!(second.log().contains("resuming job"), "{}", second.log());
-    assert_same_result(&job, &library_result("UCB", Vehicle::f110(), &options));
-    let evs = follow(&second, &id, None);
-    let seqs: Vec<u64> = events_of(&evs)
-        .iter()
-        .map(|e| e["seq"].as_u64().expect("seq"))
-        .collect();
-    assert_eq!(
-        seqs,
-        (0..303).collect::<Vec<u64>>(),
-        "every event exactly once"
-    );
-    assert_eq!(evs.last().map(|e| e.event.as_str()), Some("done"));
-
+    let (second, _) = kill_mid_job_and_resume(first, &dir, &options, 40, 303);
     // Earlier results are served as before.
     let early_again = get_json(&second, &format!("/v1/jobs/{early}"), 200);
     assert_eq!(early_again["result"], early_job["result"]);
@@ -962,17 +938,33 @@ fn a_killed_bayesian_optimisation_job_resumes_to_the_result_its_seed_gives() {
     first.dir = None;
     let options =
         json!({"acquisition": "ei", "initial": 5, "iterations": 60, "seed": 4, "fine_points": 200});
+    kill_mid_job_and_resume(first, &dir, &options, 15, 65);
+}
+
+/// Submits a UCB job with `options` to `first`, SIGKILLs the server after
+/// `kill_after` evaluations, starts a new server on the same database and
+/// checks that the job ends `done` on its second attempt with the library's
+/// result for its seed and every one of its `total` events exactly once.
+/// Returns the new server and the job id.
+fn kill_mid_job_and_resume(
+    mut first: Server,
+    dir: &std::path::Path,
+    options: &Value,
+    kill_after: u64,
+    total: u64,
+) -> (Server, String) {
     let id = submit(
         &first,
         &json!({"track": "UCB", "vehicle": "f110", "options": options}),
     );
-    wait_evaluations(&first, &id, 15, Duration::from_secs(30));
+    wait_evaluations(&first, &id, kill_after, Duration::from_secs(30));
     first.kill();
-    let second = Server::spawn(&dir, &["--workers", "1"], &[]);
+    let second = Server::spawn(dir, &["--workers", "1"], &[]);
     let job = wait_terminal(&second, &id, Duration::from_secs(120));
     assert_eq!(job["status"], "done", "{job}");
     assert_eq!(job["attempts"], 2, "killed mid-job, resumed once");
-    assert_same_result(&job, &library_result("UCB", Vehicle::f110(), &options));
+    assert!(second.log().contains("resuming job"), "{}", second.log());
+    assert_same_result(&job, &library_result("UCB", Vehicle::f110(), options));
     let evs = follow(&second, &id, None);
     let seqs: Vec<u64> = events_of(&evs)
         .iter()
@@ -980,7 +972,9 @@ fn a_killed_bayesian_optimisation_job_resumes_to_the_result_its_seed_gives() {
         .collect();
     assert_eq!(
         seqs,
-        (0..65).collect::<Vec<u64>>(),
+        (0..total).collect::<Vec<u64>>(),
         "every event exactly once"
     );
+    assert_eq!(evs.last().map(|e| e.event.as_str()), Some("done"));
+    (second, id)
 }

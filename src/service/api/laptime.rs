@@ -1,7 +1,7 @@
 //! `POST /v1/laptime`: Algorithm 1 on one fixed path, synchronously.
 
 use super::blocking;
-use crate::candidate::{containment, CandidateError, CandidateSpace, DEFAULT_POINTS};
+use crate::candidate::{CandidateError, CandidateSpace, LaptimeReport, DEFAULT_POINTS};
 use crate::geometry::Point;
 use crate::laptime::{min_lap_time, LapMode, LaptimeError};
 use crate::service::error::ApiError;
@@ -9,7 +9,7 @@ use crate::service::input::{only_keys, parse_at, resolve_track, resolve_vehicle,
 use crate::service::AppState;
 use axum::extract::State;
 use axum::Json;
-use serde_json::{json, Value};
+use serde_json::Value;
 use std::sync::Arc;
 
 /// Largest path (points) or re-sampling accepted.
@@ -117,22 +117,7 @@ fn compute(body: Value) -> Result<Value, ApiError> {
         };
         ApiError::invalid(field, e.to_string())
     })?;
-    let inside = track.as_ref().map(|t| containment(t, &path, 0.0));
-    let mut out = serde_json::to_value(&profile).map_err(ApiError::internal)?;
-    let o = out
-        .as_object_mut()
-        .ok_or_else(|| ApiError::internal("a profile serialises to an object"))?;
-    o.insert("track".into(), json!(track.as_ref().map(|t| &t.name)));
-    o.insert("vehicle".into(), json!(vehicle));
-    o.insert("w".into(), json!(w));
-    o.insert(
-        "x_m".into(),
-        json!(path.iter().map(|p| p[0]).collect::<Vec<_>>()),
-    );
-    o.insert(
-        "y_m".into(),
-        json!(path.iter().map(|p| p[1]).collect::<Vec<_>>()),
-    );
-    o.insert("containment".into(), json!(inside));
+    let report = LaptimeReport::new(&profile, &path, track.as_ref(), &vehicle, w.as_deref());
+    let out = serde_json::to_value(&report).map_err(ApiError::internal)?;
     Ok(out)
 }
