@@ -488,7 +488,7 @@ components:
         initial: {type: integer, minimum: 1, maximum: 1000, default: 10}
         iterations: {type: integer, minimum: 0, maximum: 10000, default: 100, description: "initial + iterations is bounded by the server's --max-evaluations."}
         seed: {type: integer, minimum: 0, default: 0}
-        nodes: {type: integer, nullable: true, minimum: 3, maximum: 40}
+        nodes: {type: integer, nullable: true, minimum: 3, maximum: 60}
         points: {type: integer, minimum: 10, maximum: 5000, default: 100}
         fine_points: {type: integer, minimum: 10, maximum: 20000, default: 1000}
         lap: {type: string, enum: [standing, flying], default: standing}
@@ -705,7 +705,7 @@ components:
         path: {type: array, items: {$ref: "#/components/schemas/Point"}, maxItems: 5000}
         points: {type: integer, minimum: 10, maximum: 5000, default: 100}
         lap: {type: string, enum: [standing, flying], default: standing}
-        nodes: {type: integer, minimum: 3, maximum: 40}
+        nodes: {type: integer, minimum: 3, maximum: 60}
     LaptimeResponse:
       type: object
       required: [lap_time_s, status, iterations, mode, s_m, speed_mps, time_s, force_long_n, force_lat_n, accel_long_mps2, accel_lat_mps2, segment_time_s, segment_speed_mps, segment_curvature_radpm, track, vehicle, w, x_m, y_m, containment]

@@ -275,22 +275,23 @@ impl CandidateSpace {
 /// Curvature-placed nodes before [`default_nodes`] refines them.
 const AUTO_NODES_BEFORE_REFINEMENT: usize = 25;
 
-/// The nodes of a track: `count` placed by curvature when a count is asked
-/// for; else the track's own; else (tracks that come without nodes) placed by
-/// curvature and then refined: while the zero-offset line of `mode` leaves the
-/// track, a node is added at the center point nearest to its worst point, up
-/// to [`MAX_AUTO_NODES`]. On a full-size circuit the curvature rule alone puts
-/// too few nodes in the chicanes for the spline to follow them.
+/// The nodes of a track. A track with nodes of its own: those, or `count`
+/// placed by curvature when a count is asked for. A track without (the real
+/// circuits): placed by curvature (at most 25), then refined while the
+/// zero-offset line of `mode` leaves the track, by a node at the center point
+/// nearest to its worst point, up to `count` nodes in all (default
+/// [`MAX_AUTO_NODES`]); a count of 25 or fewer is placed exactly. On a
+/// full-size circuit the curvature rule alone puts too few nodes in the
+/// chicanes for the spline to follow them.
 pub fn default_nodes(track: &Track, count: Option<usize>, mode: LapMode) -> Vec<usize> {
-    if count.is_some() || !track.nodes.is_empty() {
+    if !track.nodes.is_empty() {
         return track.nodes_or_placed(count);
     }
-    // Start from at most 25 curvature-placed nodes, leaving the rest of the
-    // budget to the refinement (on the TUM circuits this ends closest to the
-    // track: Spielberg inside, Brands Hatch 0.26 m, Monza 1.3 m off).
-    let mut nodes = track.place_nodes(track.default_node_count().min(AUTO_NODES_BEFORE_REFINEMENT));
+    let cap = count.unwrap_or(MAX_AUTO_NODES);
+    let first = count.unwrap_or_else(|| track.default_node_count());
+    let mut nodes = track.place_nodes(first.min(AUTO_NODES_BEFORE_REFINEMENT));
     let edges = TrackEdges::new(track);
-    while nodes.len() < MAX_AUTO_NODES {
+    while nodes.len() < cap {
         let Ok(space) = CandidateSpace::new(track, &nodes) else {
             break;
         };

@@ -52,7 +52,7 @@ struct LaptimeArgs {
     /// `standing` (from standstill, the paper's) or `flying` (closed loop).
     #[arg(long, default_value = "standing")]
     lap: LapMode,
-    /// Number of nodes to place (default: the track's own, or placed by curvature).
+    /// Nodes, 3 to 60 (default: the track's own; on tracks without, placed by curvature and refined to stay on the track, at most this many, default 40).
     #[arg(long)]
     nodes: Option<usize>,
 }
@@ -80,7 +80,7 @@ struct OptimizeArgs {
     /// Independent runs (seeds seed, seed+1, ...): prints the convergence table.
     #[arg(long)]
     trials: Option<usize>,
-    /// Number of nodes to place (default: the track's own, or placed by curvature).
+    /// Nodes, 3 to 60 (default: the track's own; on tracks without, placed by curvature and refined to stay on the track, at most this many, default 40).
     #[arg(long)]
     nodes: Option<usize>,
     /// Re-sampled points per evaluation.

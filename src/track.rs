@@ -16,6 +16,11 @@ pub const DEFAULT_SCALE: f64 = 0.95;
 /// Largest number of nodes placed automatically.
 pub const MAX_AUTO_NODES: usize = 40;
 
+/// Largest number of nodes (dimensions) a search takes, when asked for: a
+/// full-size circuit of 5-6 km needs about 50 for its center line to be a
+/// candidate that stays on the track.
+pub const MAX_NODES: usize = 60;
+
 /// A validated race track.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Track {

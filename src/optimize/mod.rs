@@ -105,8 +105,8 @@ impl OptimizeOptions {
             return err("iterations", "must be at most 10000");
         }
         if let Some(n) = self.nodes {
-            if !(3..=crate::track::MAX_AUTO_NODES).contains(&n) {
-                return err("nodes", "must be between 3 and 40");
+            if !(3..=crate::track::MAX_NODES).contains(&n) {
+                return err("nodes", "must be between 3 and 60");
             }
         }
         if !(10..=5000).contains(&self.points) {

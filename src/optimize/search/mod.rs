@@ -9,7 +9,7 @@ use super::{OptimizeError, OptimizeOptions};
 use crate::candidate::{default_nodes, CandidateError, CandidateSpace, Containment, TrackEdges};
 use crate::laptime::{min_lap_time_with, SolveStatus, SolverSettings, SpeedProfile};
 use crate::track::Track;
-use crate::track::MAX_AUTO_NODES;
+use crate::track::MAX_NODES;
 use crate::vehicle::Vehicle;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -171,6 +171,11 @@ pub trait Problem {
     fn margin(&self) -> f64;
     /// A length scale of the constraint, to clip wild values (m).
     fn constraint_scale(&self) -> f64;
+    /// A unit-box point likely to be feasible, tried once right after the
+    /// initial design when none of it was (default: none).
+    fn fallback(&self) -> Option<Vec<f64>> {
+        None
+    }
 }
 
 /// The record of a search: every evaluation, the best feasible one, why it stopped.
@@ -197,9 +202,9 @@ impl<'a> Evaluator<'a> {
         vehicle.validate()?;
         let nodes = default_nodes(track, options.nodes, options.lap);
         // One GP dimension per node: the search is sized for the paper's < 30.
-        if nodes.len() > MAX_AUTO_NODES {
+        if nodes.len() > MAX_NODES {
             return Err(CandidateError::Nodes(format!(
-                "{} nodes; the search takes at most {MAX_AUTO_NODES}",
+                "{} nodes; the search takes at most {MAX_NODES}",
                 nodes.len()
             ))
             .into());
@@ -312,6 +317,14 @@ impl Problem for Evaluator<'_> {
 
     fn margin(&self) -> f64 {
         self.options.margin_m
+    }
+
+    /// The center candidate (zero offsets): the nodes are placed so that it
+    /// stays on the track where it can.
+    fn fallback(&self) -> Option<Vec<f64>> {
+        self.options
+            .containment
+            .then(|| self.unit_of_params(&vec![0.0; self.space.dim()]))
     }
 
     /// Mean half-range of the offsets (m).
@@ -538,12 +551,19 @@ pub fn search(
             stop_reason = StopReason::Cancelled;
             break;
         }
-        let (x, acquisition_value) =
-            if index < options.initial || options.acquisition == Acquisition::Random {
-                (proposer.uniform(), None)
-            } else {
-                proposer.next(&xs, &history, best.map(|b| b.1))
-            };
+        // No line of the initial design stayed on the track: try the
+        // problem's likely-feasible point once, so that the constrained search
+        // has a line to improve on.
+        let fallback = (index == options.initial && best.is_none())
+            .then(|| problem.fallback())
+            .flatten();
+        let (x, acquisition_value) = if let Some(x) = fallback {
+            (x, None)
+        } else if index < options.initial || options.acquisition == Acquisition::Random {
+            (proposer.uniform(), None)
+        } else {
+            proposer.next(&xs, &history, best.map(|b| b.1))
+        };
         // A proposal can take longer than an evaluation: look again.
         if cancel.load(Ordering::Relaxed) {
             stop_reason = StopReason::Cancelled;

@@ -343,3 +343,28 @@ fn replay_is_matched_by_evaluation_index_not_position() {
     assert_eq!(resumed.w, full.w);
     assert_eq!(resumed.lap_time_s, full.lap_time_s);
 }
+
+#[test]
+fn without_a_feasible_initial_line_the_center_candidate_is_tried_next() {
+    // Monza with enough nodes for its center candidate to stay on the track;
+    // random offsets in 47 dimensions all leave it.
+    let t = Track::builtin("Monza").unwrap();
+    let car = Vehicle::new("car", 750.0, 1.6, 1.4).unwrap();
+    let opts = OptimizeOptions {
+        initial: 4,
+        iterations: 2,
+        nodes: Some(60),
+        acquisition: Acquisition::Random,
+        ..OptimizeOptions::default()
+    };
+    let r = run(&t, &car, &opts);
+    assert!(r.history[..4].iter().all(|e| !e.is_feasible()));
+    assert!(
+        r.history[4].w.iter().all(|&w| w.abs() < 1e-12),
+        "{:?}",
+        r.history[4].w
+    );
+    assert!(r.history[4].is_feasible());
+    assert_eq!(r.best_index, 4);
+    assert!(r.containment.inside());
+}

@@ -65,8 +65,8 @@ fn compute(body: Value) -> Result<Value, ApiError> {
         ));
     }
     let nodes: Option<usize> = get("nodes").map(|v| parse_at(v, "nodes")).transpose()?;
-    if nodes.is_some_and(|n| !(3..=crate::track::MAX_AUTO_NODES).contains(&n)) {
-        return Err(ApiError::invalid("nodes", "must be between 3 and 40"));
+    if nodes.is_some_and(|n| !(3..=crate::track::MAX_NODES).contains(&n)) {
+        return Err(ApiError::invalid("nodes", "must be between 3 and 60"));
     }
     let offsets: Option<Vec<f64>> = get("offsets").map(|v| parse_at(v, "offsets")).transpose()?;
     let path_in: Option<Vec<Point>> = get("path").map(|v| parse_at(v, "path")).transpose()?;
