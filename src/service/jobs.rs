@@ -56,8 +56,18 @@ impl JobHandle {
         }
     }
 
-    /// Raises the cancel flag, keeping the first reason given.
+    /// Raises the cancel flag, keeping the first reason given; except that a
+    /// client's cancel wins over a shutdown, so that a job cancelled while the
+    /// server drains is not resumed at the next start.
     fn interrupt(&self, reason: Interrupt) {
+        if reason == Interrupt::Cancel {
+            let _ = self.reason.compare_exchange(
+                Interrupt::Shutdown as u8,
+                reason as u8,
+                Ordering::SeqCst,
+                Ordering::SeqCst,
+            );
+        }
         let _ = self.reason.compare_exchange(
             Interrupt::None as u8,
             reason as u8,
@@ -530,4 +540,26 @@ pub fn event_json(e: &Evaluation) -> String {
         "elapsed_s": e.wall_time_s,
     })
     .to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_clients_cancel_wins_over_a_shutdown_but_not_over_a_time_limit() {
+        let h = JobHandle::new();
+        h.interrupt(Interrupt::Shutdown);
+        h.interrupt(Interrupt::Cancel);
+        assert_eq!(h.reason(), Interrupt::Cancel);
+        assert!(h.cancel.load(Ordering::SeqCst));
+        let h = JobHandle::new();
+        h.interrupt(Interrupt::Cancel);
+        h.interrupt(Interrupt::Shutdown);
+        assert_eq!(h.reason(), Interrupt::Cancel);
+        let h = JobHandle::new();
+        h.interrupt(Interrupt::TimeLimit);
+        h.interrupt(Interrupt::Cancel);
+        assert_eq!(h.reason(), Interrupt::TimeLimit);
+    }
 }
