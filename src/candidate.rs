@@ -279,10 +279,10 @@ const AUTO_NODES_BEFORE_REFINEMENT: usize = 25;
 /// placed by curvature when a count is asked for. A track without (the real
 /// circuits): placed by curvature (at most 25), then refined while the
 /// zero-offset line of `mode` leaves the track, by a node at the center point
-/// nearest to its worst point, up to `count` nodes in all (default
-/// [`MAX_AUTO_NODES`]); a count of 25 or fewer is placed exactly. On a
-/// full-size circuit the curvature rule alone puts too few nodes in the
-/// chicanes for the spline to follow them.
+/// nearest to its worst point; without a count up to [`MAX_AUTO_NODES`], with
+/// one until exactly `count` nodes (the longest gaps are split once the line
+/// stays on the track). On a full-size circuit the curvature rule alone puts
+/// too few nodes in the chicanes for the spline to follow them.
 pub fn default_nodes(track: &Track, count: Option<usize>, mode: LapMode) -> Vec<usize> {
     if !track.nodes.is_empty() {
         return track.nodes_or_placed(count);
@@ -339,7 +339,31 @@ pub fn default_nodes(track: &Track, count: Option<usize>, mode: LapMode) -> Vec<
             }
         }
     }
+    if let Some(c) = count {
+        fill_to(&mut nodes, c.min(track.center_line.len() - 1));
+    }
     nodes
+}
+
+/// Splits the longest gaps between nodes (in center-line points) until there
+/// are `count`.
+fn fill_to(nodes: &mut Vec<usize>, count: usize) {
+    while nodes.len() < count {
+        let mut widest = (0, 0usize);
+        let mut prev = 0;
+        for (k, &n) in nodes.iter().enumerate() {
+            if n - prev > widest.1 {
+                widest = (k, n - prev);
+            }
+            prev = n;
+        }
+        if widest.1 < 2 {
+            break;
+        }
+        let k = widest.0;
+        let before = if k == 0 { 0 } else { nodes[k - 1] };
+        nodes.insert(k, before + widest.1 / 2);
+    }
 }
 
 /// How far a path stays inside a track's edges.
@@ -500,6 +524,12 @@ mod tests {
         let ethz = Track::builtin("ETHZ").unwrap();
         assert_eq!(default_nodes(&ethz, None, LapMode::Standing), ethz.nodes);
         assert_eq!(default_nodes(&t, Some(12), LapMode::Standing).len(), 12);
+        // A count asked for is met exactly, also past the refinement's needs.
+        for c in [30, 45] {
+            let nodes = default_nodes(&t, Some(c), LapMode::Standing);
+            assert_eq!(nodes.len(), c);
+            assert!(nodes.windows(2).all(|w| w[0] < w[1]) && nodes[0] > 0);
+        }
     }
 
     #[test]

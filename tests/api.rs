@@ -957,8 +957,20 @@ fn kill_mid_job_and_resume(
         &first,
         &json!({"track": "UCB", "vehicle": "f110", "options": options}),
     );
+    // A follower records what the first server streamed before it died.
+    let (url, job_id) = (first.url.clone(), id.clone());
+    let follower = std::thread::spawn(move || {
+        read_sse(
+            client()
+                .get(format!("{url}/v1/jobs/{job_id}/events"))
+                .send()
+                .expect("events"),
+        )
+    });
     wait_evaluations(&first, &id, kill_after, Duration::from_secs(30));
     first.kill();
+    let before = events_of(&follower.join().expect("follower"));
+    assert!(!before.is_empty(), "streamed before the kill");
     let second = Server::spawn(dir, &["--workers", "1"], &[]);
     let job = wait_terminal(&second, &id, Duration::from_secs(120));
     assert_eq!(job["status"], "done", "{job}");
@@ -976,5 +988,12 @@ fn kill_mid_job_and_resume(
         "every event exactly once"
     );
     assert_eq!(evs.last().map(|e| e.event.as_str()), Some("done"));
+    // Stored evaluations were replayed, not recomputed: what was streamed
+    // before the kill (elapsed times included) is what is served now.
+    let after = events_of(&evs);
+    for e in &before {
+        let seq = e["seq"].as_u64().expect("seq") as usize;
+        assert_eq!(e, &after[seq], "event {seq} changed across the restart");
+    }
     (second, id)
 }

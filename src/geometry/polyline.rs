@@ -108,6 +108,9 @@ impl Polyline {
     }
 }
 
+/// Most segment entries a [`SegmentGrid`] holds (32 MiB of indices).
+const MAX_GRID_ENTRIES: usize = 8 << 20;
+
 /// A uniform grid over a closed polyline that finds the nearest segment to a
 /// point by looking only at the segments that pass within `reach` of the
 /// point's cell; exact: when no segment lies within `reach`, it searches them
@@ -143,16 +146,47 @@ impl SegmentGrid {
         let cell = reach.max(span / 512.0);
         let nx = ((hi[0] - lo[0] + 2.0 * reach) / cell).ceil() as usize + 1;
         let ny = ((hi[1] - lo[1] + 2.0 * reach) / cell).ceil() as usize + 1;
+        // A segment is listed in the cells whose centre lies within
+        // reach + half a cell diagonal of it: every point within `reach` of
+        // the segment is then in a listing cell, and a long diagonal segment
+        // costs cells along it, not its whole bounding box.
         let mut cells = vec![Vec::new(); nx * ny];
-        for i in 0..n {
+        let grow = reach + cell * std::f64::consts::FRAC_1_SQRT_2;
+        let mut entries = 0usize;
+        let r = (grow / cell).ceil() as isize + 1;
+        'segments: for i in 0..n {
             let (a, b) = (pts[i], pts[(i + 1) % n]);
-            let cx = |x: f64| (((x - origin[0]) / cell).floor().max(0.0) as usize).min(nx - 1);
-            let cy = |y: f64| (((y - origin[1]) / cell).floor().max(0.0) as usize).min(ny - 1);
-            let (x0, x1) = (cx(a[0].min(b[0]) - reach), cx(a[0].max(b[0]) + reach));
-            let (y0, y1) = (cy(a[1].min(b[1]) - reach), cy(a[1].max(b[1]) + reach));
-            for gx in x0..=x1 {
-                for gy in y0..=y1 {
-                    cells[gy * nx + gx].push(i as u32);
+            // Walk along the segment in steps of half a cell and look at the
+            // cells around each step.
+            let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+            let steps = (2.0 * len / cell).ceil().max(1.0) as usize;
+            for k in 0..=steps {
+                let f = k as f64 / steps as f64;
+                let q = [a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])];
+                let qx = ((q[0] - origin[0]) / cell).floor() as isize;
+                let qy = ((q[1] - origin[1]) / cell).floor() as isize;
+                for gx in (qx - r).max(0)..=(qx + r).min(nx as isize - 1) {
+                    for gy in (qy - r).max(0)..=(qy + r).min(ny as isize - 1) {
+                        let c = gy as usize * nx + gx as usize;
+                        // Segments go in in order: one already listed here is last.
+                        if cells[c].last() == Some(&(i as u32)) {
+                            continue;
+                        }
+                        let centre = [
+                            origin[0] + (gx as f64 + 0.5) * cell,
+                            origin[1] + (gy as f64 + 0.5) * cell,
+                        ];
+                        if line.segment_projection(centre, i).0.sqrt() <= grow {
+                            cells[c].push(i as u32);
+                            entries += 1;
+                            if entries > MAX_GRID_ENTRIES {
+                                // A pathological line (long segments criss-crossing
+                                // the box): no index, every query searches all.
+                                cells = Vec::new();
+                                break 'segments;
+                            }
+                        }
+                    }
                 }
             }
         }
@@ -171,7 +205,8 @@ impl SegmentGrid {
     pub fn project(&self, p: Point) -> Projection {
         let gx = ((p[0] - self.origin[0]) / self.cell).floor();
         let gy = ((p[1] - self.origin[1]) / self.cell).floor();
-        if gx >= 0.0 && gy >= 0.0 && (gx as usize) < self.nx && (gy as usize) < self.ny {
+        let indexed = !self.cells.is_empty();
+        if indexed && gx >= 0.0 && gy >= 0.0 && (gx as usize) < self.nx && (gy as usize) < self.ny {
             let list = &self.cells[gy as usize * self.nx + gx as usize];
             let mut best: Option<(f64, Projection)> = None;
             for &i in list {
@@ -223,6 +258,27 @@ mod tests {
         let q = sq.project_closed([-0.5, 1.0]);
         assert_eq!(q.segment, 3);
         assert!((q.lateral + 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_criss_crossing_line_gets_a_bounded_index_and_still_exact_answers() {
+        // Long diagonals back and forth across a 1 km square.
+        let pts: Vec<Point> = (0..400)
+            .map(|i| {
+                if i % 2 == 0 {
+                    [0.01 * i as f64, 0.0]
+                } else {
+                    [1000.0 + 0.01 * i as f64, 1000.0]
+                }
+            })
+            .collect();
+        let pl = Polyline::new(&pts);
+        let grid = SegmentGrid::new(&pl, 2.0);
+        let entries: usize = grid.cells.iter().map(Vec::len).sum();
+        assert!(entries <= MAX_GRID_ENTRIES);
+        for p in [[500.0, 500.0], [10.0, 900.0], [999.0, 3.0]] {
+            assert!((grid.project(p).lateral - pl.project_closed(p).lateral).abs() < 1e-12);
+        }
     }
 
     #[test]

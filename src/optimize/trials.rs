@@ -1,7 +1,7 @@
 //! Repeated runs with independent seeds: the mean best lap time against
 //! evaluations and its 95 % confidence band (the paper's convergence figures).
 
-use super::search::{optimize, OptimizeResult};
+use super::search::{optimize, Evaluator, OptimizeResult};
 use super::{Acquisition, OptimizeError, OptimizeOptions};
 use crate::track::Track;
 use crate::vehicle::Vehicle;
@@ -110,6 +110,8 @@ pub fn run_trials(
     threads: Option<usize>,
     on_run: &(dyn Fn(Acquisition, &TrialRun) + Sync),
 ) -> Result<TrialsReport, OptimizeError> {
+    // Errors of the setup are the same for every seed: report them once.
+    Evaluator::new(track, vehicle, options)?;
     let cancel = AtomicBool::new(false);
     let threads = threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
@@ -152,7 +154,10 @@ pub fn run_trials(
         for (seed, r) in seeds.iter().zip(results) {
             match r {
                 Ok(res) => ok.push(res),
-                Err(e) => failures.push(format!("seed {seed}: {e}")),
+                Err(e @ OptimizeError::NoFeasibleLine(_)) => {
+                    failures.push(format!("seed {seed}: {e}"))
+                }
+                Err(e) => return Err(e),
             }
         }
         if ok.is_empty() {

@@ -293,6 +293,12 @@ impl Engine {
         }
         if let Some(h) = lock(&self.handles).get(&id) {
             h.interrupt(Interrupt::Cancel);
+            return Ok(JobStatus::Running);
+        }
+        // No live handle: the job was requeued by a shutdown in the meantime.
+        if self.store.cancel_queued(id).map_err(ApiError::Internal)? {
+            lock(&self.queue).ids.retain(|j| *j != id);
+            return Ok(JobStatus::Cancelled);
         }
         Ok(JobStatus::Running)
     }
@@ -372,9 +378,6 @@ impl Engine {
         let outcome = std::panic::catch_unwind(AssertUnwindSafe(|| self.execute(id, &handle)));
         let (status, result, error) = match outcome {
             Ok(Ok(Finished::Requeue)) => {
-                if let Err(e) = self.store.requeue(id) {
-                    tracing::error!(%id, error = %e, "cannot requeue job");
-                }
                 tracing::info!(%id, "job interrupted by shutdown; it resumes at the next start");
                 // Dropping the handle closes live streams without a final event.
                 lock(&self.handles).remove(&id);
@@ -430,7 +433,15 @@ impl Engine {
         }
         let max_seconds = self.limits.max_job_seconds;
         let mut last = Instant::now();
+        let mut first_new = true;
         let mut observer = |e: &Evaluation| {
+            if std::mem::take(&mut first_new) {
+                // Events past the first recomputed one are from an earlier
+                // attempt whose replay diverged (or that ran further): drop them.
+                if let Err(err) = self.store.truncate_events(id, e.index as u64) {
+                    tracing::error!(%id, error = %err, "cannot drop stale events");
+                }
+            }
             let now = Instant::now();
             self.metrics
                 .observe_latency(now.duration_since(last).as_secs_f64());
@@ -458,10 +469,20 @@ impl Engine {
             &handle.cancel,
             &replay,
         );
-        let reason = handle.reason();
-        if reason == Interrupt::Shutdown {
-            return Ok(Finished::Requeue);
-        }
+        let reason = {
+            // Requeued under the handles lock: a client's cancel either gets
+            // the lock first (and wins over the shutdown) or finds the job
+            // queued in the database afterwards (and cancels it there).
+            let _handles = lock(&self.handles);
+            let reason = handle.reason();
+            if reason == Interrupt::Shutdown {
+                if let Err(e) = self.store.requeue(id) {
+                    tracing::error!(%id, error = %e, "cannot requeue job");
+                }
+                return Ok(Finished::Requeue);
+            }
+            reason
+        };
         let limit_error = || {
             (
                 "time_limit".to_string(),

@@ -318,6 +318,22 @@ impl Store {
         db(tx.commit())
     }
 
+    /// Drops the events from `from` on and sets the evaluation count to it.
+    pub fn truncate_events(&self, id: Uuid, from: u64) -> DbResult<()> {
+        let mut conn = self.conn();
+        let tx = db(conn.transaction())?;
+        let from = i64::try_from(from).unwrap_or(i64::MAX);
+        db(tx.execute(
+            "DELETE FROM events WHERE job_id = ?1 AND seq >= ?2",
+            params![id.to_string(), from],
+        ))?;
+        db(tx.execute(
+            "UPDATE jobs SET evaluations = MIN(evaluations, ?2) WHERE id = ?1",
+            params![id.to_string(), from],
+        ))?;
+        db(tx.commit())
+    }
+
     /// Events with sequence numbers above `after` (all when None), in order, at most `limit`.
     pub fn events_after(
         &self,
@@ -456,6 +472,13 @@ mod tests {
         let all = store.events_after(id, None, 100).expect("events");
         assert_eq!(all.len(), 3);
         assert_eq!(all[1], (1, "e1-new".into()));
+        // A resumed attempt that recomputes from event 1 drops what came after.
+        store.truncate_events(id, 1).expect("truncate");
+        assert_eq!(
+            store.events_after(id, None, 100).expect("events"),
+            vec![(0, "e0".into())]
+        );
+        assert_eq!(store.job(id).expect("job").expect("row").evaluations, 1);
     }
 
     #[test]

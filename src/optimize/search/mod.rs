@@ -582,14 +582,13 @@ pub fn search(
         });
         let mut e = match stored {
             Some(r) => {
+                // The recorded time stands; the clock counts from here on.
                 time_offset = r.wall_time_s;
+                clock = Instant::now();
                 r.clone()
             }
             None => {
-                if replaying {
-                    replaying = false;
-                    clock = Instant::now();
-                }
+                replaying = false;
                 let out = problem.evaluate(&w);
                 Evaluation {
                     index,

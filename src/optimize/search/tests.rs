@@ -323,12 +323,14 @@ fn replay_is_matched_by_evaluation_index_not_position() {
     let v = Vehicle::f110();
     let opts = quick(Acquisition::Ei, 8);
     let full = run(&t, &v, &opts);
-    // Stored events with a gap (event 4 lost): 0..4 are replayed, the rest recomputed.
-    let stored: Vec<Evaluation> = full.history[..9]
+    // Stored events out of order and with a gap (event 4 lost): 0..4 are
+    // replayed, the rest recomputed. Matching by position would replay none.
+    let mut stored: Vec<Evaluation> = full.history[..9]
         .iter()
         .filter(|e| e.index != 4)
         .cloned()
         .collect();
+    stored.reverse();
     let mut new = Vec::new();
     let resumed = optimize(
         &t,

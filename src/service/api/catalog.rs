@@ -18,10 +18,11 @@ pub async fn tracks() -> Json<Value> {
     if let Some(v) = SUMMARIES.get() {
         return Json(v.clone());
     }
-    let v = tokio::task::spawn_blocking(track_summaries)
-        .await
-        .unwrap_or_else(|_| json!({"tracks": []}));
-    Json(SUMMARIES.get_or_init(|| v).clone())
+    match tokio::task::spawn_blocking(track_summaries).await {
+        Ok(v) => Json(SUMMARIES.get_or_init(|| v).clone()),
+        // Not cached: the next request tries again.
+        Err(_) => Json(json!({"tracks": []})),
+    }
 }
 
 fn track_summaries() -> Value {
