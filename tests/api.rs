@@ -891,15 +891,7 @@ fn sigterm_drains_and_an_interrupted_job_resumes_at_the_next_start() {
     );
     wait_evaluations(&first, &id, 20, Duration::from_secs(30));
     // A follower sees the stream close without a final event.
-    let (url, job_id) = (first.url.clone(), id.clone());
-    let follower = std::thread::spawn(move || {
-        read_sse(
-            client()
-                .get(format!("{url}/v1/jobs/{job_id}/events"))
-                .send()
-                .expect("events"),
-        )
-    });
+    let follower = follow_in_background(&first, &id);
     std::thread::sleep(Duration::from_millis(50));
     assert!(
         first.terminate(Duration::from_secs(10)),
@@ -958,15 +950,7 @@ fn kill_mid_job_and_resume(
         &json!({"track": "UCB", "vehicle": "f110", "options": options}),
     );
     // A follower records what the first server streamed before it died.
-    let (url, job_id) = (first.url.clone(), id.clone());
-    let follower = std::thread::spawn(move || {
-        read_sse(
-            client()
-                .get(format!("{url}/v1/jobs/{job_id}/events"))
-                .send()
-                .expect("events"),
-        )
-    });
+    let follower = follow_in_background(&first, &id);
     wait_evaluations(&first, &id, kill_after, Duration::from_secs(30));
     first.kill();
     let before = events_of(&follower.join().expect("follower"));

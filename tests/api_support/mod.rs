@@ -250,6 +250,13 @@ pub fn read_sse(reader: impl std::io::Read) -> Vec<SseEvent> {
     out
 }
 
+/// Follows a job's event stream on a thread until the stream closes (the
+/// job ends or the server goes away).
+pub fn follow_in_background(s: &Server, id: &str) -> std::thread::JoinHandle<Vec<SseEvent>> {
+    let url = s.at(&format!("/v1/jobs/{id}/events"));
+    std::thread::spawn(move || read_sse(client().get(url).send().expect("events")))
+}
+
 /// Follows a job's event stream to its end.
 pub fn follow(s: &Server, id: &str, last_event_id: Option<u64>) -> Vec<SseEvent> {
     let mut req = client()
