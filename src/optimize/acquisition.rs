@@ -491,6 +491,24 @@ pub struct Proposal {
     pub acquisition: Acquisition,
 }
 
+/// Posterior mean and standard deviation (floored at `MIN_STD`, where its
+/// gradient is zero) with their gradients in x.
+fn mean_std_with_gradient(gp: &Gp, x: &[f64]) -> (f64, f64, Vec<f64>, Vec<f64>) {
+    let (m, v, dm, dv) = gp.predict_with_gradient(x);
+    let raw_std = v.sqrt();
+    let dstd = dv
+        .iter()
+        .map(|b| {
+            if raw_std > MIN_STD {
+                b / (2.0 * raw_std)
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    (m, raw_std.max(MIN_STD), dm, dstd)
+}
+
 /// A constraint c(x) <= 0 modelled by its own GP, and which training points
 /// satisfy it. The acquisition is multiplied by the probability of
 /// feasibility Phi(-mu_c / sigma_c) (constrained EI).
@@ -513,24 +531,15 @@ impl Feasibility<'_> {
 
     /// ln P(c(x) <= 0) and its gradient in x.
     pub fn log_probability_with_gradient(&self, x: &[f64]) -> (f64, Vec<f64>) {
-        let (m, v, dm, dv) = self.gp.predict_with_gradient(x);
-        let raw_std = v.sqrt();
-        let std = raw_std.max(MIN_STD);
+        let (m, std, dm, dstd) = mean_std_with_gradient(self.gp, x);
         let z = -m / std;
         let lp = log_normal_cdf(z);
         // d ln Phi(z) / dz = phi(z) / Phi(z), formed in log space for large -z.
         let ratio = (-0.5 * z * z - 0.5 * (2.0 * std::f64::consts::PI).ln() - lp).exp();
         let grad = dm
             .iter()
-            .zip(&dv)
-            .map(|(a, b)| {
-                let dstd = if raw_std > MIN_STD {
-                    b / (2.0 * raw_std)
-                } else {
-                    0.0
-                };
-                ratio * (-a / std + m * dstd / (std * std))
-            })
+            .zip(&dstd)
+            .map(|(a, b)| ratio * (-a / std + m * b / (std * std)))
             .collect();
         (lp, grad)
     }
@@ -609,21 +618,12 @@ impl ScorerKind<'_> {
     fn log_value_with_gradient(&self, x: &[f64]) -> Option<(f64, Vec<f64>)> {
         match self {
             ScorerKind::Ei { gp, best } => {
-                let (m, v, dm, dv) = gp.predict_with_gradient(x);
-                let raw_std = v.sqrt();
-                let std = raw_std.max(MIN_STD);
+                let (m, std, dm, dstd) = mean_std_with_gradient(gp, x);
                 let (lv, d_mean, d_std) = log_expected_improvement_with_gradient(m, std, *best);
                 let grad = dm
                     .iter()
-                    .zip(&dv)
-                    .map(|(a, b)| {
-                        let dstd = if raw_std > MIN_STD {
-                            b / (2.0 * raw_std)
-                        } else {
-                            0.0
-                        };
-                        d_mean * a + d_std * dstd
-                    })
+                    .zip(&dstd)
+                    .map(|(a, b)| d_mean * a + d_std * b)
                     .collect();
                 Some((lv, grad))
             }
