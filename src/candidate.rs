@@ -285,7 +285,7 @@ const AUTO_NODES_BEFORE_REFINEMENT: usize = 25;
 /// too few nodes in the chicanes for the spline to follow them.
 pub fn default_nodes(track: &Track, count: Option<usize>, mode: LapMode) -> Vec<usize> {
     if !track.nodes.is_empty() {
-        return track.nodes_or_placed(count);
+        return count.map_or_else(|| track.nodes.clone(), |c| track.place_nodes(c));
     }
     let cap = count.unwrap_or(MAX_AUTO_NODES);
     let first = count.unwrap_or_else(|| track.default_node_count());
@@ -389,8 +389,7 @@ impl Containment {
 #[derive(Clone, Debug)]
 pub struct TrackEdges {
     grid: SegmentGrid,
-    width_left: Vec<f64>,
-    width_right: Vec<f64>,
+    track: Track,
 }
 
 impl TrackEdges {
@@ -403,14 +402,12 @@ impl TrackEdges {
             .fold(0.0f64, |a, &b| a.max(b));
         TrackEdges {
             grid: SegmentGrid::new(&track.center_polyline(), 2.0 * widest),
-            width_left: track.width_left.clone(),
-            width_right: track.width_right.clone(),
+            track: track.clone(),
         }
     }
 
     /// Checks every point of `path` against the edges with a safety margin (m).
     pub fn containment(&self, path: &[Point], margin: f64) -> Containment {
-        let n = self.width_left.len();
         let mut result = Containment {
             excursion_m: 0.0,
             min_edge_distance_m: f64::INFINITY,
@@ -418,9 +415,7 @@ impl TrackEdges {
         };
         for (i, &p) in path.iter().enumerate() {
             let proj = self.grid.project(p);
-            let (s, j, f) = (proj.segment, (proj.segment + 1) % n, proj.fraction);
-            let wl = self.width_left[s] + f * (self.width_left[j] - self.width_left[s]);
-            let wr = self.width_right[s] + f * (self.width_right[j] - self.width_right[s]);
+            let (wl, wr) = self.track.widths_at(proj.segment, proj.fraction);
             let to_edge = (wl - proj.lateral).min(wr + proj.lateral);
             if to_edge < result.min_edge_distance_m {
                 result.min_edge_distance_m = to_edge;

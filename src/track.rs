@@ -542,16 +542,6 @@ impl Track {
         }
         nodes
     }
-
-    /// The track's node indices, or `count` (or a default number of) placed
-    /// nodes when it has none or when a count is asked for.
-    pub fn nodes_or_placed(&self, count: Option<usize>) -> Vec<usize> {
-        match count {
-            Some(c) => self.place_nodes(c),
-            None if self.nodes.is_empty() => self.place_nodes(self.default_node_count()),
-            None => self.nodes.clone(),
-        }
-    }
 }
 
 #[cfg(test)]

@@ -10,6 +10,13 @@ use raceline::vehicle::Vehicle;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+/// Uniform offsets within the bounds of every node.
+fn random_offsets(cs: &CandidateSpace, rng: &mut ChaCha8Rng) -> Vec<f64> {
+    (0..cs.dim())
+        .map(|i| rng.random_range(cs.lower()[i]..cs.upper()[i]))
+        .collect()
+}
+
 fn paths() -> Vec<(String, Vec<Point>, Vehicle, LapMode)> {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let mut out = Vec::new();
@@ -21,9 +28,7 @@ fn paths() -> Vec<(String, Vec<Point>, Vehicle, LapMode)> {
         let t = Track::builtin(name).unwrap();
         let cs = CandidateSpace::for_track(&t).unwrap();
         for k in 0..3 {
-            let w: Vec<f64> = (0..cs.dim())
-                .map(|i| rng.random_range(cs.lower()[i]..cs.upper()[i]))
-                .collect();
+            let w = random_offsets(&cs, &mut rng);
             for mode in [LapMode::Standing, LapMode::Flying] {
                 let n = [100, 250, 60][k];
                 out.push((
@@ -202,9 +207,7 @@ fn speeds_converge_to_the_friction_limit_of_the_splines_own_curvature() {
         let t = Track::builtin(name).unwrap();
         let cs = CandidateSpace::for_track(&t).unwrap();
         for _ in 0..3 {
-            let w: Vec<f64> = (0..cs.dim())
-                .map(|i| rng.random_range(cs.lower()[i]..cs.upper()[i]))
-                .collect();
+            let w = random_offsets(&cs, &mut rng);
             let worst = |n: usize| {
                 let line = cs.line(&w, n, LapMode::Standing).unwrap();
                 let p = min_lap_time(&line.path(), &veh, LapMode::Standing).unwrap();

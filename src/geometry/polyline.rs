@@ -65,20 +65,14 @@ impl Polyline {
     /// Projects p onto the polyline taken as a closed loop (the last point
     /// joined to the first): the nearest point over all segments.
     pub fn project_closed(&self, p: Point) -> Projection {
-        self.project_segments(p, 0, self.points.len())
-    }
-
-    /// The nearest point over `count` segments starting at segment `start`.
-    fn project_segments(&self, p: Point, start: usize, count: usize) -> Projection {
-        let n = self.points.len();
         let mut best = Projection {
             segment: 0,
             fraction: 0.0,
             lateral: 0.0,
         };
         let mut best_d2 = f64::INFINITY;
-        for k in 0..count {
-            let (d2, proj) = self.segment_projection(p, (start + k) % n);
+        for i in 0..self.points.len() {
+            let (d2, proj) = self.segment_projection(p, i);
             if d2 < best_d2 {
                 best_d2 = d2;
                 best = proj;

@@ -228,11 +228,6 @@ impl Spline2 {
         *self.x.t.last().expect("a spline has knots")
     }
 
-    /// Whether the spline is a closed loop.
-    pub fn is_periodic(&self) -> bool {
-        self.periodic
-    }
-
     /// The point at parameter s (wrapped into range for a periodic spline).
     pub fn eval(&self, s: f64) -> SplinePoint {
         let s = if self.periodic {
