@@ -30,6 +30,39 @@ fn lin(terms: &[(f64, Point)], scale: f64) -> Point {
     [out[0] * scale, out[1] * scale]
 }
 
+/// The stencil of S''_j: point offsets from j, their coefficients and a
+/// factor, so that `S''_j = factor / d^2 * sum_k coeff_k P_{j + offset_k}`.
+/// The paper's stencils: a centred six-point one on a closed path and inside
+/// an open one, shorter ones at the ends of an open path.
+pub(super) fn second_difference_stencil(
+    j: usize,
+    n: usize,
+    mode: LapMode,
+) -> (&'static [isize], &'static [f64], f64) {
+    const CENTRED: ([isize; 6], [f64; 6]) = (
+        [-2, -1, 0, 1, 2, 3],
+        [
+            -5.0 / 48.0,
+            13.0 / 16.0,
+            -17.0 / 24.0,
+            -17.0 / 24.0,
+            13.0 / 16.0,
+            -5.0 / 48.0,
+        ],
+    );
+    const END_FIRST: ([isize; 3], [f64; 3]) = ([0, 1, 2], [0.5, -1.0, 0.5]);
+    const END_LAST: ([isize; 3], [f64; 3]) = ([-1, 0, 1], [0.5, -1.0, 0.5]);
+    const NEAR_END: ([isize; 4], [f64; 4]) = ([-1, 0, 1, 2], [1.0, -1.0, -1.0, 1.0]);
+    let nseg = n - 1;
+    match mode {
+        LapMode::Flying => (&CENTRED.0, &CENTRED.1, 1.0),
+        LapMode::Standing if j == 0 => (&END_FIRST.0, &END_FIRST.1, 1.0),
+        LapMode::Standing if j == nseg - 1 => (&END_LAST.0, &END_LAST.1, 1.0),
+        LapMode::Standing if j == 1 || j == n - 3 => (&NEAR_END.0, &NEAR_END.1, 0.5),
+        LapMode::Standing => (&CENTRED.0, &CENTRED.1, 1.0),
+    }
+}
+
 impl PathDerivatives {
     /// The derivatives of the path; an open path for a standing start, a
     /// closed loop (point N = point 0) for a flying lap.
@@ -59,39 +92,13 @@ impl PathDerivatives {
         for j in 0..nseg {
             let ji = j as isize;
             d1.push(lin(&[(-1.0, p(ji)), (1.0, p(ji + 1))], 1.0 / d));
-            let centred = || {
-                lin(
-                    &[
-                        (-5.0 / 48.0, p(ji - 2)),
-                        (13.0 / 16.0, p(ji - 1)),
-                        (-17.0 / 24.0, p(ji)),
-                        (-17.0 / 24.0, p(ji + 1)),
-                        (13.0 / 16.0, p(ji + 2)),
-                        (-5.0 / 48.0, p(ji + 3)),
-                    ],
-                    inv_d2,
-                )
-            };
-            let dd = match mode {
-                LapMode::Flying => centred(),
-                LapMode::Standing if j == 0 => {
-                    lin(&[(0.5, p(0)), (-1.0, p(1)), (0.5, p(2))], inv_d2)
-                }
-                LapMode::Standing if j == nseg - 1 => {
-                    lin(&[(0.5, p(ji - 1)), (-1.0, p(ji)), (0.5, p(ji + 1))], inv_d2)
-                }
-                LapMode::Standing if j == 1 || j == n - 3 => lin(
-                    &[
-                        (1.0, p(ji - 1)),
-                        (-1.0, p(ji)),
-                        (-1.0, p(ji + 1)),
-                        (1.0, p(ji + 2)),
-                    ],
-                    0.5 * inv_d2,
-                ),
-                LapMode::Standing => centred(),
-            };
-            d2.push(dd);
+            let (offsets, coeffs, scale) = second_difference_stencil(j, n, mode);
+            let terms: Vec<(f64, Point)> = offsets
+                .iter()
+                .zip(coeffs)
+                .map(|(&o, &c)| (c, p(ji + o)))
+                .collect();
+            d2.push(lin(&terms, scale * inv_d2));
         }
         let mut speed_scale = Vec::with_capacity(nseg);
         let mut tangent = Vec::with_capacity(nseg);

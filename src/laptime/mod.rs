@@ -13,6 +13,7 @@
 //! fixed path", International Journal of Control 87(6), 2014.
 
 mod derivatives;
+mod sensitivity;
 mod socp;
 
 use crate::geometry::Point;
@@ -20,6 +21,7 @@ use crate::vehicle::Vehicle;
 use serde::{Deserialize, Serialize};
 
 pub use derivatives::PathDerivatives;
+pub use sensitivity::min_lap_time_with_gradient;
 pub use socp::SolverSettings;
 
 /// How a lap starts and ends.

@@ -58,6 +58,12 @@ pub(super) struct Solution {
     pub b: Vec<f64>,
     pub status: SolveStatus,
     pub iterations: u32,
+    /// The dual solution (Clarabel's z), row by row: the drive rows of the
+    /// segments first, then three friction-circle rows per segment.
+    pub z: Vec<f64>,
+    /// The scale of b (b = beta b~): the lap time is 2 d / sqrt(beta) times
+    /// the program's optimal value.
+    pub beta: f64,
 }
 
 /// Triplets of a sparse matrix under construction.
@@ -197,7 +203,7 @@ pub(super) fn solve(
         tolerance: settings.tolerance.to_bits(),
         refine: settings.iterative_refinement,
     };
-    let (x, status, iterations) = with_solver(key, settings, &pmat, &q, &amat, &rhs, &cones)?;
+    let (x, z, status, iterations) = with_solver(key, settings, &pmat, &q, &amat, &rhs, &cones)?;
     let status = match status {
         SolverStatus::Solved => SolveStatus::Optimal,
         SolverStatus::AlmostSolved => SolveStatus::OptimalInaccurate,
@@ -233,6 +239,8 @@ pub(super) fn solve(
         b,
         status,
         iterations,
+        z,
+        beta,
     })
 }
 
@@ -260,7 +268,7 @@ thread_local! {
 }
 
 /// Solves with a cached solver of the same structure, or a new one.
-/// Returns the primal solution, Clarabel's status and its iterations.
+/// Returns the primal and dual solutions, Clarabel's status and its iterations.
 #[allow(clippy::too_many_arguments)]
 fn with_solver(
     key: SolverKey,
@@ -270,7 +278,7 @@ fn with_solver(
     amat: &CscMatrix<f64>,
     rhs: &[f64],
     cones: &[SupportedConeT<f64>],
-) -> Result<(Vec<f64>, SolverStatus, u32), LaptimeError> {
+) -> Result<(Vec<f64>, Vec<f64>, SolverStatus, u32), LaptimeError> {
     SOLVERS.with(|cell| {
         let mut cache = cell.borrow_mut();
         if settings.reuse_solver {
@@ -278,7 +286,7 @@ fn with_solver(
                 if solver.update_A(&amat.nzval).is_ok() && solver.update_b(&rhs.to_vec()).is_ok() {
                     solver.solve();
                     let sol = &solver.solution;
-                    return Ok((sol.x.clone(), sol.status, sol.iterations));
+                    return Ok((sol.x.clone(), sol.z.clone(), sol.status, sol.iterations));
                 }
                 cache.remove(&key);
             }
@@ -299,7 +307,7 @@ fn with_solver(
             .map_err(|e| LaptimeError::Solver(format!("{e:?}")))?;
         solver.solve();
         let sol = &solver.solution;
-        let out = (sol.x.clone(), sol.status, sol.iterations);
+        let out = (sol.x.clone(), sol.z.clone(), sol.status, sol.iterations);
         if settings.reuse_solver {
             if cache.len() >= MAX_CACHED_SOLVERS {
                 cache.clear();
