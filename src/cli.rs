@@ -5,7 +5,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use raceline::candidate::{default_nodes, CandidateSpace, LaptimeReport, DEFAULT_POINTS};
 use raceline::geometry::Point;
 use raceline::laptime::{min_lap_time, LapMode};
-use raceline::optimize::{optimize, run_trials, Acquisition, OptimizeOptions};
+use raceline::optimize::{optimize, run_trials, Acquisition, Method, OptimizeOptions};
 use raceline::track::Track;
 use raceline::vehicle::Vehicle;
 use serde_json::json;
@@ -65,6 +65,10 @@ struct OptimizeArgs {
     /// Built-in vehicle (`orca`, `f110`) or a vehicle JSON file.
     #[arg(long)]
     vehicle: String,
+    /// `bo` (the paper's Bayesian optimisation), `mincurv`, `mintime` or
+    /// `auto` (minimum curvature, then minimum time) on offset lines.
+    #[arg(long, default_value = "bo")]
+    method: Method,
     /// `ei`, `nei` or `random`; with --trials a comma-separated list.
     #[arg(long, default_value = "ei")]
     acquisition: String,
@@ -89,9 +93,9 @@ struct OptimizeArgs {
     /// Points of the final re-evaluation and of the returned line.
     #[arg(long, default_value_t = 1000)]
     fine_points: usize,
-    /// `standing` or `flying`.
-    #[arg(long, default_value = "standing")]
-    lap: LapMode,
+    /// `standing` or `flying` (default: standing for `bo`, flying otherwise).
+    #[arg(long)]
+    lap: Option<LapMode>,
     /// Safety margin to the edges (m): half the car's width plus a buffer.
     #[arg(long, default_value_t = 0.0)]
     margin: f64,
@@ -248,7 +252,12 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
     let track = load_track(&a.track)?;
     let vehicle = load_vehicle(&a.vehicle)?;
     let acquisitions = parse_acquisitions(&a.acquisition)?;
+    let lap = a.lap.unwrap_or(match a.method {
+        Method::Bo => LapMode::Standing,
+        _ => LapMode::Flying,
+    });
     let options = OptimizeOptions {
+        method: a.method,
         acquisition: acquisitions[0],
         initial: a.initial,
         iterations: a.iterations,
@@ -256,7 +265,7 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
         nodes: a.nodes,
         points: a.points,
         fine_points: a.fine_points,
-        lap: a.lap,
+        lap,
         margin_m: a.margin,
         containment: !a.no_containment,
         patience: a.patience,

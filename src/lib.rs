@@ -23,6 +23,7 @@
 pub mod candidate;
 pub mod geometry;
 pub mod laptime;
+pub mod offset;
 pub mod optimize;
 pub mod service;
 pub mod track;

@@ -139,12 +139,11 @@ mod tests {
         assert!(scale > 0.0);
         let n = path.len();
         for i in [1, 2, n / 5, n / 3, n / 2, 2 * n / 3, n - 3, n - 2] {
-            for c in 0..2 {
+            for (c, exact) in grad[i].iter().enumerate() {
                 let fd = finite_difference(path, veh, mode, i, c, h);
                 assert!(
-                    (fd - grad[i][c]).abs() <= 2e-4 * scale + 1e-3 * fd.abs(),
-                    "point {i} coord {c}: exact {} vs finite difference {fd} (scale {scale})",
-                    grad[i][c]
+                    (fd - exact).abs() <= 2e-4 * scale + 1e-3 * fd.abs(),
+                    "point {i} coord {c}: exact {exact} vs finite difference {fd} (scale {scale})"
                 );
             }
         }

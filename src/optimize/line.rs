@@ -2,6 +2,7 @@
 //! and as the 7-column CSV of the TUM trajectory format.
 
 use crate::candidate::CandidateLine;
+use crate::geometry::SplinePoint;
 use crate::laptime::{LapMode, SpeedProfile};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
@@ -39,6 +40,9 @@ pub struct RacingLine {
     pub mode: LapMode,
     /// Lap time along these points (s).
     pub lap_time_s: f64,
+    /// Length of the line (m): for a flying lap the closed loop's.
+    #[serde(default)]
+    pub length_m: f64,
     /// The points.
     pub points: Vec<RacingLinePoint>,
 }
@@ -51,7 +55,12 @@ fn wrap(a: f64) -> f64 {
 impl RacingLine {
     /// The racing line of a candidate and its speed profile (same points).
     pub fn new(line: &CandidateLine, profile: &SpeedProfile) -> RacingLine {
-        let n = line.samples.len();
+        RacingLine::from_samples(&line.samples, profile)
+    }
+
+    /// The racing line of path samples and their speed profile (same points).
+    pub fn from_samples(samples: &[SplinePoint], profile: &SpeedProfile) -> RacingLine {
+        let n = samples.len();
         let nseg = profile.force_long_n.len();
         // Per point acceleration: mean of the segments either side.
         let at_point = |v: &[f64], j: usize| -> f64 {
@@ -64,7 +73,7 @@ impl RacingLine {
         };
         let points = (0..n)
             .map(|j| {
-                let sp = &line.samples[j];
+                let sp = &samples[j];
                 RacingLinePoint {
                     s_m: profile.s_m[j],
                     x_m: sp.pos[0],
@@ -81,6 +90,7 @@ impl RacingLine {
         RacingLine {
             mode: profile.mode,
             lap_time_s: profile.lap_time_s,
+            length_m: profile.s_m.last().copied().unwrap_or(0.0),
             points,
         }
     }
@@ -102,6 +112,20 @@ impl RacingLine {
                 p.curvature_radpm,
                 p.speed_mps,
                 p.accel_long_mps2
+            ));
+        }
+        // A flying lap closes the loop as TUM's traj_race_cl does: the first
+        // point again at s = lap length.
+        if let (LapMode::Flying, Some(first)) = (self.mode, self.points.first()) {
+            out.push_str(&format!(
+                "{:.6};{:.6};{:.6};{:.6};{:.6};{:.6};{:.6}\n",
+                self.length_m,
+                first.x_m,
+                first.y_m,
+                wrap(first.heading_rad - FRAC_PI_2),
+                first.curvature_radpm,
+                first.speed_mps,
+                first.accel_long_mps2
             ));
         }
         out

@@ -11,13 +11,18 @@
 //! optimization", IEEE CDC 2020, section IV-C.
 
 pub mod acquisition;
+pub mod bounded;
 pub mod gp;
 mod line;
+pub mod methods;
+pub mod mincurv;
+pub mod mintime;
 pub mod search;
 mod trials;
 
 pub use acquisition::Acquisition;
 pub use line::{RacingLine, RacingLinePoint, CSV_HEADER};
+pub use methods::Method;
 pub use search::{
     optimize, search, EvalStatus, Evaluation, Evaluator, NodeMarker, OptimizeResult, Outcome,
     Problem, SearchRecord, StopReason,
@@ -31,7 +36,10 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OptimizeOptions {
-    /// How the next candidate is chosen.
+    /// How the line is found: `bo` (the paper's Bayesian optimisation over
+    /// node offsets), or on offset lines `mincurv`, `mintime`, `auto`.
+    pub method: Method,
+    /// How the next candidate is chosen (`bo`).
     pub acquisition: Acquisition,
     /// Random initial candidates (the paper's 10).
     pub initial: usize,
@@ -63,6 +71,7 @@ pub struct OptimizeOptions {
 impl Default for OptimizeOptions {
     fn default() -> Self {
         OptimizeOptions {
+            method: Method::Bo,
             acquisition: Acquisition::Ei,
             initial: 10,
             iterations: 100,
@@ -105,8 +114,15 @@ impl OptimizeOptions {
             return err("iterations", "must be at most 10000");
         }
         if let Some(n) = self.nodes {
-            if !(3..=crate::track::MAX_NODES).contains(&n) {
-                return err("nodes", "must be between 3 and 60");
+            let max = crate::offset::MAX_CONTROLS;
+            if self.method == Method::Bo && !(3..=crate::track::MAX_NODES).contains(&n) {
+                return err("nodes", "must be between 3 and 60 for method `bo`");
+            }
+            if self.method != Method::Bo && !(12..=max).contains(&n) {
+                return err(
+                    "nodes",
+                    &format!("must be between 12 and {max} for offset-line methods"),
+                );
             }
         }
         if !(10..=5000).contains(&self.points) {
@@ -151,6 +167,12 @@ pub enum OptimizeError {
         "no feasible line found in {0} evaluations (every candidate left the track or failed)"
     )]
     NoFeasibleLine(usize),
+    /// No offset-line space for this track and margin.
+    #[error("{0}")]
+    Offset(String),
+    /// An offset-line method failed.
+    #[error("{0}")]
+    Method(String),
     /// Cancelled before any feasible line was found.
     #[error("cancelled")]
     Cancelled,

@@ -443,6 +443,9 @@ pub fn optimize(
     cancel: &AtomicBool,
     replay: &[Evaluation],
 ) -> Result<OptimizeResult, OptimizeError> {
+    if options.method != super::Method::Bo {
+        return super::methods::run(track, vehicle, options, observer, cancel, replay);
+    }
     let eval = Evaluator::new(track, vehicle, options)?;
     let record = search(&eval, options, observer, cancel, replay);
     let start = Instant::now();

@@ -1,0 +1,372 @@
+//! Offset lines: p(s) = c(s) + d(s) n(s) on the reference frame, with the
+//! lateral offset d a cubic B-spline of control values z placed by
+//! curvature (dense in corners). Because d is a convex combination of four
+//! control values, bounding each control value by the narrowest room over
+//! its support keeps the whole line inside the edges less the margin, at
+//! every s and not only at sample points; the bounds also keep d kappa_c
+//! below 1, so the line never folds over the reference.
+
+use super::bspline::{Basis, CubicBSpline};
+use super::frame::{FramePoint, ReferenceFrame};
+use crate::geometry::Point;
+use crate::laptime::LapMode;
+use crate::track::Track;
+
+/// Control values per metre on a straight, as a multiple of 1 / track width.
+const STRAIGHT_SPACING_WIDTHS: f64 = 3.0;
+/// Heading change (rad) per control value in corners.
+const CORNER_TURN_RAD: f64 = 0.12;
+/// Fraction of the radius of curvature an offset may reach towards the
+/// center of a bend (d kappa_c <= this).
+const MAX_FOLD: f64 = 0.9;
+/// Fewest and most control values.
+const MIN_CONTROLS: usize = 12;
+/// Most control values.
+pub const MAX_CONTROLS: usize = 600;
+
+/// What stops an offset space from being built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum OffsetError {
+    /// The track is narrower than twice the margin somewhere.
+    #[error("the track is narrower than twice the margin ({margin_m} m) near s = {s_m:.1} m")]
+    TooNarrow {
+        /// Arc length of the reference where it is (m).
+        s_m: f64,
+        /// The margin asked for (m).
+        margin_m: f64,
+    },
+    /// A control count outside the supported range.
+    #[error("the offset line takes between {MIN_CONTROLS} and {MAX_CONTROLS} nodes, got {0}")]
+    Controls(usize),
+}
+
+/// The space of offset lines of one track and lap mode.
+#[derive(Clone, Debug)]
+pub struct OffsetSpace {
+    frame: ReferenceFrame,
+    mode: LapMode,
+    /// Arc length of the course: the lap for a flying lap; for a standing
+    /// start the course of the paper's construction (from the start to the
+    /// first node, around and to the first node again) where the track has
+    /// nodes, else one lap.
+    course_m: f64,
+    spline: CubicBSpline,
+    /// u(s) on a uniform grid of the course (piecewise linear).
+    warp: Vec<f64>,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    margin_m: f64,
+}
+
+/// The samples of an offset line at fixed arc lengths, with everything an
+/// evaluation needs precomputed.
+#[derive(Clone, Debug)]
+pub struct OffsetGrid {
+    /// Arc length of every sample on the reference (m).
+    pub s: Vec<f64>,
+    /// Reference point of every sample.
+    pub frame: Vec<FramePoint>,
+    /// B-spline basis of every sample.
+    pub basis: Vec<Basis>,
+}
+
+impl OffsetSpace {
+    /// The offset space of `track` for `mode` with `controls` control values
+    /// (`None`: from the track's length and curvature) and a margin to the edges (m).
+    pub fn new(
+        track: &Track,
+        mode: LapMode,
+        controls: Option<usize>,
+        margin_m: f64,
+    ) -> Result<OffsetSpace, OffsetError> {
+        let frame = ReferenceFrame::new(track, track.nodes.is_empty());
+        let length = frame.length();
+        let course_m = match (mode, track.nodes.first()) {
+            (LapMode::Standing, Some(&first)) => length + frame.knots()[first],
+            _ => length,
+        };
+        // Control density: one per few track widths on straights, one per
+        // CORNER_TURN_RAD of heading in bends (curvature smoothed over a width).
+        let grid = (16 * track.center_line.len()).max(20_000);
+        let ds = course_m / grid as f64;
+        let mean_width = track
+            .width_left
+            .iter()
+            .zip(&track.width_right)
+            .map(|(l, r)| l + r)
+            .sum::<f64>()
+            / track.center_line.len() as f64;
+        let kappa: Vec<f64> = (0..=grid)
+            .map(|i| frame.at(i as f64 * ds).curvature.abs())
+            .collect();
+        // Two box filters over a width each: a smooth density, so that the
+        // samples' spacing has no kinks that would show as curvature.
+        let half = ((mean_width / ds).round() as usize).max(1);
+        let boxed = |v: &[f64]| -> Vec<f64> {
+            let mut prefix = vec![0.0; v.len() + 1];
+            for (i, x) in v.iter().enumerate() {
+                prefix[i + 1] = prefix[i] + x;
+            }
+            (0..v.len())
+                .map(|i| {
+                    let lo = i.saturating_sub(half);
+                    let hi = (i + half).min(v.len() - 1);
+                    (prefix[hi + 1] - prefix[lo]) / (hi - lo + 1) as f64
+                })
+                .collect()
+        };
+        let density: Vec<f64> = boxed(&boxed(&kappa))
+            .iter()
+            .map(|k| 1.0 / (STRAIGHT_SPACING_WIDTHS * mean_width) + k / CORNER_TURN_RAD)
+            .collect();
+        let mut cumulative = vec![0.0; grid + 1];
+        for i in 1..=grid {
+            cumulative[i] = cumulative[i - 1] + 0.5 * (density[i - 1] + density[i]) * ds;
+        }
+        let natural = cumulative[grid].round() as usize;
+        let count = match controls {
+            Some(c) if !(MIN_CONTROLS..=MAX_CONTROLS).contains(&c) => {
+                return Err(OffsetError::Controls(c))
+            }
+            Some(c) => c,
+            None => natural.clamp(MIN_CONTROLS, MAX_CONTROLS),
+        };
+        let spline = match mode {
+            LapMode::Flying => CubicBSpline::periodic(count),
+            LapMode::Standing => CubicBSpline::clamped(count),
+        };
+        let spans = spline.spans() as f64;
+        let warp: Vec<f64> = cumulative
+            .iter()
+            .map(|c| spans * c / cumulative[grid])
+            .collect();
+        let mut space = OffsetSpace {
+            frame,
+            mode,
+            course_m,
+            spline,
+            warp,
+            lower: vec![f64::NEG_INFINITY; count],
+            upper: vec![f64::INFINITY; count],
+            margin_m,
+        };
+        space.bound(grid)?;
+        Ok(space)
+    }
+
+    /// The bounds of every control value: the tightest room over the samples
+    /// where it has weight.
+    fn bound(&mut self, grid: usize) -> Result<(), OffsetError> {
+        let ds = self.course_m / grid as f64;
+        let sample = |s: f64, space: &mut OffsetSpace| {
+            let (wl, wr) = space.frame.widths(s);
+            let kappa = space.frame.at(s).curvature;
+            let mut hi = wl - space.margin_m;
+            let mut lo = -(wr - space.margin_m);
+            if kappa > 0.0 {
+                hi = hi.min(MAX_FOLD / kappa);
+            } else if kappa < 0.0 {
+                lo = lo.max(MAX_FOLD / kappa);
+            }
+            let b = space.spline.basis(space.u(s));
+            for j in 0..4 {
+                if b.weight[j] > 0.0 {
+                    let m = b.index[j];
+                    space.upper[m] = space.upper[m].min(hi);
+                    space.lower[m] = space.lower[m].max(lo);
+                }
+            }
+        };
+        for i in 0..=grid {
+            sample(i as f64 * ds, self);
+        }
+        // The knots of the widths, where their piecewise-linear minimum sits.
+        let length = self.frame.length();
+        let knots: Vec<f64> = self.frame.knots().to_vec();
+        for lap in 0..2 {
+            for &k in &knots {
+                let s = k + lap as f64 * length;
+                if s <= self.course_m {
+                    sample(s, self);
+                }
+            }
+        }
+        if self.mode == LapMode::Standing {
+            // The paper's course starts and ends on the center line.
+            let last = self.lower.len() - 1;
+            for m in [0, last] {
+                if self.lower[m] <= 0.0 && self.upper[m] >= 0.0 {
+                    self.lower[m] = 0.0;
+                    self.upper[m] = 0.0;
+                }
+            }
+        }
+        if let Some(m) = (0..self.lower.len()).find(|&m| self.lower[m] > self.upper[m]) {
+            let u = m as f64 / self.lower.len() as f64 * self.spline.spans() as f64;
+            let i = self.warp.partition_point(|&w| w < u).min(grid);
+            return Err(OffsetError::TooNarrow {
+                s_m: (i as f64 * ds) % length,
+                margin_m: self.margin_m,
+            });
+        }
+        Ok(())
+    }
+
+    /// The B-spline parameter of arc length s on the course.
+    fn u(&self, s: f64) -> f64 {
+        let grid = self.warp.len() - 1;
+        let x = (s / self.course_m * grid as f64).clamp(0.0, grid as f64);
+        let i = (x.floor() as usize).min(grid - 1);
+        let f = x - i as f64;
+        self.warp[i] + f * (self.warp[i + 1] - self.warp[i])
+    }
+
+    /// Number of control values (the dimension of z).
+    pub fn dim(&self) -> usize {
+        self.lower.len()
+    }
+
+    /// Lower bounds of the control values (m, negative: to the right).
+    pub fn lower(&self) -> &[f64] {
+        &self.lower
+    }
+
+    /// Upper bounds of the control values (m).
+    pub fn upper(&self) -> &[f64] {
+        &self.upper
+    }
+
+    /// The lap mode.
+    pub fn mode(&self) -> LapMode {
+        self.mode
+    }
+
+    /// The reference frame.
+    pub fn frame(&self) -> &ReferenceFrame {
+        &self.frame
+    }
+
+    /// The margin the bounds keep to the edges (m).
+    pub fn margin_m(&self) -> f64 {
+        self.margin_m
+    }
+
+    /// Arc length of the course on the reference (m).
+    pub fn course_m(&self) -> f64 {
+        self.course_m
+    }
+
+    /// The reference arc length of every control value's peak (m), for plots.
+    pub fn control_positions(&self) -> Vec<f64> {
+        let grid = self.warp.len() - 1;
+        let spans = self.spline.spans() as f64;
+        (0..self.dim())
+            .map(|m| {
+                let u = match self.mode {
+                    LapMode::Flying => m as f64,
+                    LapMode::Standing => {
+                        (m as f64 - 1.0).clamp(0.0, spans) // Greville-like position
+                    }
+                };
+                let i = self.warp.partition_point(|&w| w < u).min(grid);
+                i as f64 * self.course_m / grid as f64
+            })
+            .collect()
+    }
+
+    /// The arc length where the B-spline parameter is u (inverse of the warp).
+    fn s_of_u(&self, u: f64) -> f64 {
+        let grid = self.warp.len() - 1;
+        let i = self.warp.partition_point(|&w| w <= u).clamp(1, grid) - 1;
+        let span = self.warp[i + 1] - self.warp[i];
+        let f = if span > 0.0 {
+            ((u - self.warp[i]) / span).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (i as f64 + f) * self.course_m / grid as f64
+    }
+
+    /// The grid of `points` samples, uniform in the B-spline parameter (so
+    /// dense where the control values are: in corners), over the closed lap
+    /// (flying) or the open course with both ends (standing). The samples
+    /// per control value stay the same everywhere, so a line cannot bend
+    /// between samples more than the B-spline allows.
+    pub fn grid(&self, points: usize) -> OffsetGrid {
+        let spans = self.spline.spans() as f64;
+        let s: Vec<f64> = match self.mode {
+            LapMode::Flying => (0..points)
+                .map(|i| self.s_of_u(spans * i as f64 / points as f64))
+                .collect(),
+            LapMode::Standing => (0..points)
+                .map(|i| self.s_of_u(spans * i as f64 / (points - 1) as f64))
+                .collect(),
+        };
+        let frame = s.iter().map(|&si| self.frame.at(si)).collect();
+        let basis = s.iter().map(|&si| self.spline.basis(self.u(si))).collect();
+        OffsetGrid { s, frame, basis }
+    }
+
+    /// Checks that z has one finite, in-bounds value per control.
+    pub fn check(&self, z: &[f64]) -> Result<(), String> {
+        if z.len() != self.dim() {
+            return Err(format!(
+                "expected {} offsets (one per node), got {}",
+                self.dim(),
+                z.len()
+            ));
+        }
+        for (i, &v) in z.iter().enumerate() {
+            let slack = 1e-9 * (1.0 + self.upper[i].abs().max(self.lower[i].abs()));
+            if !v.is_finite() || v < self.lower[i] - slack || v > self.upper[i] + slack {
+                return Err(format!(
+                    "offset {i} = {v} m is outside its bounds [{}, {}] m",
+                    self.lower[i], self.upper[i]
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl OffsetGrid {
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.s.len()
+    }
+
+    /// Whether the grid has no samples.
+    pub fn is_empty(&self) -> bool {
+        self.s.is_empty()
+    }
+
+    /// The lateral offset d at every sample for control values z (m).
+    pub fn offsets(&self, z: &[f64]) -> Vec<f64> {
+        self.basis
+            .iter()
+            .map(|b| (0..4).map(|j| b.weight[j] * z[b.index[j]]).sum())
+            .collect()
+    }
+
+    /// The path points for control values z (m).
+    pub fn path(&self, z: &[f64]) -> Vec<Point> {
+        self.offsets(z)
+            .iter()
+            .zip(&self.frame)
+            .map(|(d, f)| [f.pos[0] + d * f.normal[0], f.pos[1] + d * f.normal[1]])
+            .collect()
+    }
+
+    /// Pulls a gradient with respect to the path points back to the control
+    /// values: dF/dz_m = sum_i w_im (dF/dP_i . n_i).
+    pub fn pull_back(&self, grad_points: &[Point], controls: usize) -> Vec<f64> {
+        let mut g = vec![0.0; controls];
+        for ((gp, f), b) in grad_points.iter().zip(&self.frame).zip(&self.basis) {
+            let gd = gp[0] * f.normal[0] + gp[1] * f.normal[1];
+            for j in 0..4 {
+                g[b.index[j]] += b.weight[j] * gd;
+            }
+        }
+        g
+    }
+}

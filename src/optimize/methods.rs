@@ -1,0 +1,270 @@
+//! The optimisation methods on offset lines (any track): the
+//! minimum-curvature line, the minimum-time line by exact-gradient descent,
+//! and `auto` (the first, then the second from it). Each reports one
+//! evaluation per iteration to the observer, honours the cancel flag, and is
+//! deterministic, so that a resumed run (replaying the evaluations stored by
+//! an interrupted one) ends with the uninterrupted result.
+
+use super::line::RacingLine;
+use super::search::{EvalStatus, Evaluation, OptimizeResult, StopReason};
+use super::{mincurv, mintime, OptimizeError, OptimizeOptions};
+use crate::candidate::Containment;
+use crate::geometry::{Point, SplinePoint};
+use crate::laptime::{min_lap_time, LapMode, SpeedProfile};
+use crate::offset::{OffsetGrid, OffsetSpace, TrackRegion};
+use crate::track::Track;
+use crate::vehicle::Vehicle;
+use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+/// How the racing line is found.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// The paper's Algorithm 2: Bayesian optimisation of the node offsets.
+    #[default]
+    Bo,
+    /// The minimum-curvature line on offset lines (a sequence of QPs).
+    Mincurv,
+    /// The minimum-time line on offset lines by projected L-BFGS with the
+    /// exact gradient of the lap time, from the center line.
+    Mintime,
+    /// Minimum curvature, then minimum time from that line.
+    Auto,
+}
+
+impl std::str::FromStr for Method {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Method, String> {
+        match s.to_ascii_lowercase().as_str() {
+            "bo" => Ok(Method::Bo),
+            "mincurv" => Ok(Method::Mincurv),
+            "mintime" => Ok(Method::Mintime),
+            "auto" => Ok(Method::Auto),
+            _ => Err(format!(
+                "method must be one of bo, mincurv, mintime, auto; got `{s}`"
+            )),
+        }
+    }
+}
+
+/// Path samples per B-spline control value: enough that a line cannot bend
+/// between samples more than the B-spline allows (the lap time at 4x the
+/// samples stays within a few tenths of a per cent).
+pub const SAMPLES_PER_CONTROL: usize = 4;
+/// Gauss-Newton QPs of the minimum-curvature line.
+const MINCURV_ITERATIONS: usize = 20;
+/// Verification points per returned point for the edge distance.
+const VERIFY_REFINE: usize = 10;
+
+/// The path of `grid` with the derivatives of its points by finite
+/// differences (for headings and curvatures of the output).
+fn samples(path: &[Point], mode: LapMode) -> Vec<SplinePoint> {
+    let n = path.len();
+    (0..n)
+        .map(|i| {
+            let (a, c) = match mode {
+                LapMode::Flying => (path[(i + n - 1) % n], path[(i + 1) % n]),
+                LapMode::Standing => (path[i.saturating_sub(1)], path[(i + 1).min(n - 1)]),
+            };
+            let b = path[i];
+            let span = match mode {
+                LapMode::Standing if i == 0 || i == n - 1 => 1.0,
+                _ => 2.0,
+            };
+            let d1 = [(c[0] - a[0]) / span, (c[1] - a[1]) / span];
+            let d2 = if span == 2.0 {
+                [c[0] - 2.0 * b[0] + a[0], c[1] - 2.0 * b[1] + a[1]]
+            } else {
+                [0.0, 0.0]
+            };
+            SplinePoint { pos: b, d1, d2 }
+        })
+        .collect()
+}
+
+/// One run of an offset-line method.
+pub(super) fn run(
+    track: &Track,
+    vehicle: &Vehicle,
+    options: &OptimizeOptions,
+    observer: &mut dyn FnMut(&Evaluation),
+    cancel: &AtomicBool,
+    replay: &[Evaluation],
+) -> Result<OptimizeResult, OptimizeError> {
+    options.validate()?;
+    vehicle.validate()?;
+    let start = Instant::now();
+    let space = OffsetSpace::new(track, options.lap, options.nodes, options.margin_m)
+        .map_err(|e| OptimizeError::Offset(e.to_string()))?;
+    let points = SAMPLES_PER_CONTROL * space.dim();
+    let grid = space.grid(points);
+    let zero = vec![0.0; space.dim()];
+    let mut rec = Recorder {
+        history: Vec::new(),
+        best: None,
+        cancelled: false,
+        start,
+        replay: replay.len(),
+        observer,
+        cancel,
+    };
+    let lap_of = |z: &[f64], g: &OffsetGrid| {
+        min_lap_time(&g.path(z), vehicle, options.lap)
+            .ok()
+            .filter(|p| p.status.is_optimal())
+            .map(|p| p.lap_time_s)
+    };
+    let mut z = zero.clone();
+    let go_on = rec.record(&z, lap_of(&z, &grid), None);
+    if go_on && matches!(options.method, Method::Mincurv | Method::Auto) {
+        z = mincurv::min_curvature(&space, &grid, &z, MINCURV_ITERATIONS, &mut |_, zi, f| {
+            rec.record(zi, lap_of(zi, &grid), Some(f))
+        })
+        .map_err(OptimizeError::Method)?;
+    }
+    if !rec.cancelled && matches!(options.method, Method::Mintime | Method::Auto) {
+        mintime::min_time(
+            &space,
+            &grid,
+            vehicle,
+            &z,
+            options.iterations,
+            &mut |_, zi, t| rec.record(zi, Some(t), None),
+        );
+    }
+    let (history, best, cancelled) = (rec.history, rec.best, rec.cancelled);
+    finish(
+        track, vehicle, options, &space, history, best, cancelled, start, points,
+    )
+}
+
+/// Collects the iterations of a run and passes new ones to the observer.
+struct Recorder<'a> {
+    history: Vec<Evaluation>,
+    best: Option<(usize, f64, Vec<f64>)>,
+    cancelled: bool,
+    start: Instant,
+    /// Evaluations an interrupted run stored: not sent again.
+    replay: usize,
+    observer: &'a mut dyn FnMut(&Evaluation),
+    cancel: &'a AtomicBool,
+}
+
+impl Recorder<'_> {
+    /// Records an iteration; returns whether to go on.
+    fn record(&mut self, z: &[f64], lap: Option<f64>, value: Option<f64>) -> bool {
+        let index = self.history.len();
+        if let Some(t) = lap {
+            if self.best.as_ref().is_none_or(|b| t < b.1) {
+                self.best = Some((index, t, z.to_vec()));
+            }
+        }
+        let e = Evaluation {
+            index,
+            w: Vec::new(),
+            lap_time_s: lap,
+            status: if lap.is_some() {
+                EvalStatus::Ok
+            } else {
+                EvalStatus::Failed
+            },
+            solver_status: None,
+            excursion_m: 0.0,
+            min_edge_distance_m: None,
+            best_lap_time_s: self.best.as_ref().map(|b| b.1),
+            acquisition_value: value,
+            wall_time_s: self.start.elapsed().as_secs_f64(),
+            message: None,
+        };
+        if index >= self.replay {
+            (self.observer)(&e);
+        }
+        self.history.push(e);
+        if self.cancel.load(Ordering::Relaxed) {
+            self.cancelled = true;
+            return false;
+        }
+        true
+    }
+}
+
+/// The result of a run: the best line at `points` and at 4x the points,
+/// with its edge distance checked independently at 10x.
+#[allow(clippy::too_many_arguments)]
+fn finish(
+    track: &Track,
+    vehicle: &Vehicle,
+    options: &OptimizeOptions,
+    space: &OffsetSpace,
+    history: Vec<Evaluation>,
+    best: Option<(usize, f64, Vec<f64>)>,
+    cancelled: bool,
+    start: Instant,
+    points: usize,
+) -> Result<OptimizeResult, OptimizeError> {
+    let Some((best_index, lap_time_s, z)) = best else {
+        return Err(if cancelled {
+            OptimizeError::Cancelled
+        } else {
+            OptimizeError::NoFeasibleLine(history.len())
+        });
+    };
+    let fine_points = (4 * points).max(options.fine_points);
+    let fine_grid = space.grid(fine_points);
+    let fine_path = fine_grid.path(&z);
+    let fine: SpeedProfile = min_lap_time(&fine_path, vehicle, options.lap)
+        .map_err(|e| OptimizeError::Method(format!("the fine re-evaluation failed: {e}")))?;
+    let frame = space.frame();
+    let region = TrackRegion::from_edge_points(frame.left_edge(), frame.right_edge(), 8);
+    let verify = space.grid(VERIFY_REFINE * fine_points).path(&z);
+    let (mut worst, mut min_d) = (0, f64::INFINITY);
+    for (i, &p) in verify.iter().enumerate() {
+        let d = region.signed_distance(p);
+        if d < min_d {
+            min_d = d;
+            worst = i / VERIFY_REFINE;
+        }
+    }
+    let containment = Containment {
+        excursion_m: (options.margin_m - min_d).max(0.0),
+        min_edge_distance_m: min_d,
+        worst_point: worst,
+    };
+    let raceline = RacingLine::from_samples(&samples(&fine_path, options.lap), &fine);
+    let center = track.center_polyline();
+    let theta = center.arc_lengths().to_vec();
+    let nodes = space
+        .control_positions()
+        .iter()
+        .map(|s| {
+            let s = s % track.length();
+            theta.partition_point(|&t| t <= s).saturating_sub(1)
+        })
+        .collect();
+    let stop_reason = if cancelled {
+        StopReason::Cancelled
+    } else if history.len() < options.iterations + 1 {
+        StopReason::Converged
+    } else {
+        StopReason::Budget
+    };
+    Ok(OptimizeResult {
+        lap_time_s,
+        lap_time_fine_s: fine.lap_time_s,
+        fine_status: fine.status,
+        w: z,
+        nodes,
+        bounds: [space.lower().to_vec(), space.upper().to_vec()],
+        best_index,
+        raceline,
+        containment,
+        history,
+        node_markers: Vec::new(),
+        stop_reason,
+        wall_time_s: start.elapsed().as_secs_f64(),
+        options: options.clone(),
+    })
+}
