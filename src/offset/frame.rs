@@ -12,16 +12,12 @@
 use crate::geometry::{Point, Spline2};
 use crate::track::Track;
 
-/// Laplacian smoothing passes of the center line (each moves a point half way
-/// to the mean of its neighbours), enough to remove the few-metre kinks of a
-/// map-derived center line, never more than a fifth of the narrower half-width.
-const SMOOTHING_PASSES: usize = 12;
-/// Knot spacing of the reference spline of a smoothed center line, in
-/// multiples of the mean track width.
-const KNOT_SPACING_WIDTHS: f64 = 0.25;
-/// Largest displacement of a smoothed center point, as a fraction of its
-/// narrower half-width.
-const MAX_SMOOTHING_SHIFT: f64 = 0.2;
+/// Control spacing of the least-squares B-spline that smooths a center
+/// line, in mean track widths: kinks of a few metres go, bends stay.
+const SMOOTHING_SPACING_WIDTHS: f64 = 1.0;
+/// Weight of the second differences of the smoothing spline's control
+/// points against the fit to the center points.
+const SMOOTHING_PENALTY: f64 = 0.05;
 
 /// The reference curve of a track with its edges and widths.
 #[derive(Clone, Debug)]
@@ -73,66 +69,31 @@ impl ReferenceFrame {
             left_edge.push([raw[i][0] + wl * nv[0], raw[i][1] + wl * nv[1]]);
             right_edge.push([raw[i][0] - wr * nv[0], raw[i][1] - wr * nv[1]]);
         }
-        // The reference: the (smoothed) center line, thinned to knots about
-        // a quarter of the track's width apart (and at least the center
-        // line's own spacing), so that the spline has no wiggles of its own
-        // between them; a lateral offset d multiplies every wiggle of the
-        // reference's normal.
-        let center = if smooth {
-            smoothed(raw, &track.width_left, &track.width_right)
+        let frame = ReferenceFrame::from_edges(raw, left_edge, right_edge);
+        if smooth {
+            let smooth_center = smoothed(raw, SMOOTHING_SPACING_WIDTHS * frame.mean_width());
+            frame.rebase(&smooth_center)
         } else {
-            raw.clone()
-        };
-        let length = *knots_of(&center).last().unwrap_or(&0.0);
-        let mean_width = (track.width_left.iter().sum::<f64>()
-            + track.width_right.iter().sum::<f64>())
-            / n as f64;
-        let stride = if smooth {
-            ((KNOT_SPACING_WIDTHS * mean_width) / (length / n as f64))
-                .floor()
-                .max(1.0) as usize
-        } else {
-            1
-        };
-        let thinned: Vec<Point> = center.iter().step_by(stride).copied().collect();
-        let spline = Spline2::periodic(&thinned);
-        // Arc length of every center point on the reference: the foot of the
-        // perpendicular, by Newton's method from the chord estimate.
-        let chord = knots_of(&center);
-        let total = spline.length();
-        let mut knots = Vec::with_capacity(n + 1);
-        for i in 0..n {
-            let mut s = chord[i] / chord[n] * total;
-            for _ in 0..8 {
-                let sp = spline.eval(s);
-                let r = [sp.pos[0] - raw[i][0], sp.pos[1] - raw[i][1]];
-                let f = r[0] * sp.d1[0] + r[1] * sp.d1[1];
-                let df =
-                    sp.d1[0] * sp.d1[0] + sp.d1[1] * sp.d1[1] + r[0] * sp.d2[0] + r[1] * sp.d2[1];
-                if df <= 0.0 {
-                    break;
-                }
-                s -= f / df;
-            }
-            knots.push(s);
+            frame
         }
-        // Keep the knots increasing (a foot can only step back on a wild
-        // center line; there the chord estimate stands).
-        for i in 1..n {
-            if knots[i] <= knots[i - 1] {
-                knots[i] = knots[i - 1] + 1e-9 * total;
-            }
-        }
-        let shift = knots[0];
-        for k in &mut knots {
-            *k -= shift;
-        }
-        knots.push(total);
+    }
+
+    /// The frame of a closed center line given by points and, for each, the
+    /// point of the left and of the right edge beside it.
+    pub fn from_edges(
+        raw: &[Point],
+        left_edge: Vec<Point>,
+        right_edge: Vec<Point>,
+    ) -> ReferenceFrame {
+        let n = raw.len();
+        let spline = Spline2::periodic(raw);
+        let knots = knots_of(raw);
+        let shift = 0.0;
         let mut width_left = Vec::with_capacity(n);
         let mut width_right = Vec::with_capacity(n);
         for i in 0..n {
-            let nv = left_normal(&spline, knots[i] + shift);
-            let c = spline.eval(knots[i] + shift).pos;
+            let nv = left_normal(&spline, knots[i]);
+            let c = raw[i];
             let along = |e: Point| (e[0] - c[0]) * nv[0] + (e[1] - c[1]) * nv[1];
             width_left.push(along(left_edge[i]));
             width_right.push(-along(right_edge[i]));
@@ -146,6 +107,46 @@ impl ReferenceFrame {
             left_edge,
             right_edge,
         }
+    }
+
+    /// A frame on a new closed reference line (for example the
+    /// minimum-curvature line) with the same edges: each point's widths are
+    /// where its normal meets this frame's edges.
+    pub fn rebase(&self, center: &[Point]) -> ReferenceFrame {
+        let refine = |pts: &[Point]| -> Vec<Point> {
+            Spline2::periodic(pts)
+                .resample_closed(8 * pts.len())
+                .iter()
+                .map(|p| p.pos)
+                .collect()
+        };
+        let (left, right) = (refine(&self.left_edge), refine(&self.right_edge));
+        let spline = Spline2::periodic(center);
+        let knots = knots_of(center);
+        let mut left_edge = Vec::with_capacity(center.len());
+        let mut right_edge = Vec::with_capacity(center.len());
+        for (i, &p) in center.iter().enumerate() {
+            let nv = left_normal(&spline, knots[i]);
+            let hit = |edge: &[Point], sign: f64| -> Point {
+                let dir = [sign * nv[0], sign * nv[1]];
+                let t = ray_hit(edge, p, dir).unwrap_or_else(|| {
+                    // No crossing (a line outside the track): the nearest edge point.
+                    edge.iter()
+                        .map(|e| (e[0] - p[0]).hypot(e[1] - p[1]))
+                        .fold(f64::INFINITY, f64::min)
+                });
+                [p[0] + t * dir[0], p[1] + t * dir[1]]
+            };
+            left_edge.push(hit(&left, 1.0));
+            right_edge.push(hit(&right, -1.0));
+        }
+        ReferenceFrame::from_edges(center, left_edge, right_edge)
+    }
+
+    /// Mean track width (m).
+    pub fn mean_width(&self) -> f64 {
+        let n = self.width_left.len();
+        (self.width_left.iter().sum::<f64>() + self.width_right.iter().sum::<f64>()) / n as f64
     }
 
     /// Length of the closed reference curve (m).
@@ -200,6 +201,28 @@ impl ReferenceFrame {
     }
 }
 
+/// The smallest t >= 0 at which the ray p + t dir crosses the closed polyline.
+fn ray_hit(poly: &[Point], p: Point, dir: Point) -> Option<f64> {
+    let n = poly.len();
+    let mut best: Option<f64> = None;
+    for i in 0..n {
+        let a = poly[i];
+        let b = poly[(i + 1) % n];
+        let e = [b[0] - a[0], b[1] - a[1]];
+        let denom = dir[0] * e[1] - dir[1] * e[0];
+        if denom.abs() < 1e-15 {
+            continue;
+        }
+        let r = [a[0] - p[0], a[1] - p[1]];
+        let t = (r[0] * e[1] - r[1] * e[0]) / denom;
+        let u = (r[0] * dir[1] - r[1] * dir[0]) / denom;
+        if t >= 0.0 && (0.0..=1.0).contains(&u) && best.is_none_or(|b| t < b) {
+            best = Some(t);
+        }
+    }
+    best
+}
+
 /// Cumulative chord lengths of a closed polygon, the closing one included.
 fn knots_of(points: &[Point]) -> Vec<f64> {
     let mut closed = points.to_vec();
@@ -207,31 +230,53 @@ fn knots_of(points: &[Point]) -> Vec<f64> {
     crate::geometry::chord_lengths(&closed)
 }
 
-/// The center line after [`SMOOTHING_PASSES`] Laplacian passes, each point kept
-/// within [`MAX_SMOOTHING_SHIFT`] of its narrower half-width of where it was.
-fn smoothed(raw: &[Point], wl: &[f64], wr: &[f64]) -> Vec<Point> {
+/// The center line smoothed by a periodic cubic B-spline fitted by least
+/// squares (control points about `spacing_m` apart, a small penalty on their
+/// second differences), sampled where the center points are.
+fn smoothed(raw: &[Point], spacing_m: f64) -> Vec<Point> {
+    use nalgebra::{DMatrix, DVector};
     let n = raw.len();
-    let mut c = raw.to_vec();
-    for _ in 0..SMOOTHING_PASSES {
-        let prev = c.clone();
-        for i in 0..n {
-            let a = prev[(i + n - 1) % n];
-            let b = prev[(i + 1) % n];
-            let mut q = [
-                0.5 * prev[i][0] + 0.25 * (a[0] + b[0]),
-                0.5 * prev[i][1] + 0.25 * (a[1] + b[1]),
-            ];
-            let limit = MAX_SMOOTHING_SHIFT * wl[i].min(wr[i]);
-            let shift = [q[0] - raw[i][0], q[1] - raw[i][1]];
-            let len = shift[0].hypot(shift[1]);
-            if len > limit {
-                q = [
-                    raw[i][0] + shift[0] * limit / len,
-                    raw[i][1] + shift[1] * limit / len,
-                ];
+    let knots = knots_of(raw);
+    let length = knots[n];
+    let k = ((length / spacing_m).round() as usize).clamp(8, n);
+    let basis = super::CubicBSpline::periodic(k);
+    let us: Vec<f64> = (0..n).map(|i| k as f64 * knots[i] / length).collect();
+    let mut ata = DMatrix::<f64>::zeros(k, k);
+    let mut atx = DVector::<f64>::zeros(k);
+    let mut aty = DVector::<f64>::zeros(k);
+    for (i, &u) in us.iter().enumerate() {
+        let b = basis.basis(u);
+        for j in 0..4 {
+            atx[b.index[j]] += b.weight[j] * raw[i][0];
+            aty[b.index[j]] += b.weight[j] * raw[i][1];
+            for l in 0..4 {
+                ata[(b.index[j], b.index[l])] += b.weight[j] * b.weight[l];
             }
-            c[i] = q;
         }
     }
-    c
+    // Penalty on second differences of the control points, scaled to the
+    // number of center points per control.
+    let lambda = SMOOTHING_PENALTY * n as f64 / k as f64;
+    for m in 0..k {
+        let idx = [(m + k - 1) % k, m, (m + 1) % k];
+        let c = [1.0, -2.0, 1.0];
+        for a in 0..3 {
+            for b in 0..3 {
+                ata[(idx[a], idx[b])] += lambda * c[a] * c[b];
+            }
+        }
+    }
+    let Some(chol) = ata.cholesky() else {
+        return raw.to_vec();
+    };
+    let cx = chol.solve(&atx);
+    let cy = chol.solve(&aty);
+    us.iter()
+        .map(|&u| {
+            let b = basis.basis(u);
+            let x = (0..4).map(|j| b.weight[j] * cx[b.index[j]]).sum();
+            let y = (0..4).map(|j| b.weight[j] * cy[b.index[j]]).sum();
+            [x, y]
+        })
+        .collect()
 }

@@ -80,22 +80,30 @@ impl OffsetSpace {
         margin_m: f64,
     ) -> Result<OffsetSpace, OffsetError> {
         let frame = ReferenceFrame::new(track, track.nodes.is_empty());
+        let first = track.nodes.first().map(|&i| frame.knots()[i]);
+        OffsetSpace::on_frame(frame, first, mode, controls, margin_m)
+    }
+
+    /// The offset space on a given frame; `first_node_m`, for a standing
+    /// start, extends the course past the lap to that arc length (the
+    /// paper's construction).
+    pub fn on_frame(
+        frame: ReferenceFrame,
+        first_node_m: Option<f64>,
+        mode: LapMode,
+        controls: Option<usize>,
+        margin_m: f64,
+    ) -> Result<OffsetSpace, OffsetError> {
         let length = frame.length();
-        let course_m = match (mode, track.nodes.first()) {
-            (LapMode::Standing, Some(&first)) => length + frame.knots()[first],
+        let course_m = match (mode, first_node_m) {
+            (LapMode::Standing, Some(first)) => length + first,
             _ => length,
         };
         // Control density: one per few track widths on straights, one per
         // CORNER_TURN_RAD of heading in bends (curvature smoothed over a width).
-        let grid = (16 * track.center_line.len()).max(20_000);
+        let grid = (16 * frame.knots().len()).max(20_000);
         let ds = course_m / grid as f64;
-        let mean_width = track
-            .width_left
-            .iter()
-            .zip(&track.width_right)
-            .map(|(l, r)| l + r)
-            .sum::<f64>()
-            / track.center_line.len() as f64;
+        let mean_width = frame.mean_width();
         let kappa: Vec<f64> = (0..=grid)
             .map(|i| frame.at(i as f64 * ds).curvature.abs())
             .collect();

@@ -33,24 +33,24 @@ pub fn minimize_box<F>(
 where
     F: FnMut(&[f64]) -> Option<(f64, Vec<f64>)>,
 {
-    minimize_box_observed(f, x0, lower, upper, max_iters, &mut |_, _, _| true)
+    minimize_box_observed(f, x0, lower, upper, max_iters, 8, &mut |_, _, _| true)
 }
 
-/// [`minimize_box`] with an observer called after every accepted iteration
-/// with its number, the point and the value; the observer returns `false` to
-/// stop (cancel, time limit).
+/// [`minimize_box`] with `memory` correction pairs and an observer called
+/// after every accepted iteration with its number, the point and the value;
+/// the observer returns `false` to stop (cancel, time limit).
 pub fn minimize_box_observed<F>(
     mut f: F,
     x0: &[f64],
     lower: &[f64],
     upper: &[f64],
     max_iters: usize,
+    memory: usize,
     observer: &mut dyn FnMut(usize, &[f64], f64) -> bool,
 ) -> BoxMinimum
 where
     F: FnMut(&[f64]) -> Option<(f64, Vec<f64>)>,
 {
-    const MEMORY: usize = 8;
     let project = |x: &mut [f64]| {
         for ((v, lo), hi) in x.iter_mut().zip(lower).zip(upper) {
             *v = v.clamp(*lo, *hi);
@@ -152,7 +152,7 @@ where
         let yv: Vec<f64> = gnew.iter().zip(&g).map(|(a, b)| a - b).collect();
         let sy = dot(&s, &yv);
         if sy > 1e-12 * dot(&s, &s).sqrt() * dot(&yv, &yv).sqrt() && sy > 0.0 {
-            if hist.len() == MEMORY {
+            if hist.len() == memory {
                 hist.pop_front();
             }
             hist.push_back((s, yv, 1.0 / sy));

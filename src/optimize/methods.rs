@@ -11,7 +11,7 @@ use super::{mincurv, mintime, OptimizeError, OptimizeOptions};
 use crate::candidate::Containment;
 use crate::geometry::{Point, SplinePoint};
 use crate::laptime::{min_lap_time, LapMode, SpeedProfile};
-use crate::offset::{OffsetGrid, OffsetSpace, TrackRegion};
+use crate::offset::{OffsetGrid, OffsetSpace};
 use crate::track::Track;
 use crate::vehicle::Vehicle;
 use serde::{Deserialize, Serialize};
@@ -54,7 +54,10 @@ impl std::str::FromStr for Method {
 /// between samples more than the B-spline allows (the lap time at 4x the
 /// samples stays within a few tenths of a per cent).
 pub const SAMPLES_PER_CONTROL: usize = 4;
-/// Gauss-Newton QPs of the minimum-curvature line.
+/// Samples per control value of the minimum-curvature line that becomes the
+/// reference of the minimum-time frame.
+const REBASE_SAMPLES_PER_CONTROL: usize = 8;
+/// QPs of the minimum-curvature line.
 const MINCURV_ITERATIONS: usize = 20;
 /// Verification points per returned point for the edge distance.
 const VERIFY_REFINE: usize = 10;
@@ -125,17 +128,49 @@ pub(super) fn run(
         })
         .map_err(OptimizeError::Method)?;
     }
+    // Minimum time on a frame whose reference is the starting line (a
+    // flying lap: the lap's loop), so that its offsets, and their bounds'
+    // slack, are small where the line runs.
+    let mut final_space = None;
     if !rec.cancelled && matches!(options.method, Method::Mintime | Method::Auto) {
+        let (space2, z_start) = if options.lap == LapMode::Flying {
+            let line = space
+                .grid(REBASE_SAMPLES_PER_CONTROL * space.dim())
+                .path(&z);
+            let frame = space.frame().rebase(&line);
+            let s2 = OffsetSpace::on_frame(
+                frame,
+                None,
+                LapMode::Flying,
+                options.nodes,
+                options.margin_m,
+            )
+            .map_err(|e| OptimizeError::Offset(e.to_string()))?;
+            let z2: Vec<f64> = (0..s2.dim())
+                .map(|i| 0.0f64.clamp(s2.lower()[i], s2.upper()[i]))
+                .collect();
+            (s2, z2)
+        } else {
+            (space.clone(), z.clone())
+        };
+        let grid2 = space2.grid(SAMPLES_PER_CONTROL * space2.dim());
+        // The best line so far lives in the first frame: a new frame's
+        // iterations compete only among themselves.
+        rec.best = None;
+        rec.record(&z_start, lap_of(&z_start, &grid2), None);
         mintime::min_time(
-            &space,
-            &grid,
+            &space2,
+            &grid2,
             vehicle,
-            &z,
+            &z_start,
             options.iterations,
             &mut |_, zi, t| rec.record(zi, Some(t), None),
         );
+        final_space = Some(space2);
     }
     let (history, best, cancelled) = (rec.history, rec.best, rec.cancelled);
+    let space = final_space.unwrap_or(space);
+    let points = SAMPLES_PER_CONTROL * space.dim();
     finish(
         track, vehicle, options, &space, history, best, cancelled, start, points,
     )
@@ -217,14 +252,17 @@ fn finish(
     let fine_path = fine_grid.path(&z);
     let fine: SpeedProfile = min_lap_time(&fine_path, vehicle, options.lap)
         .map_err(|e| OptimizeError::Method(format!("the fine re-evaluation failed: {e}")))?;
+    // In the frame the edge distance is exact: the room beside d(s) at 10x
+    // the returned points (the tests and the circuits benchmark check it
+    // again by brute force against the edges of the track file).
+    let verify = space.grid(VERIFY_REFINE * fine_points);
     let frame = space.frame();
-    let region = TrackRegion::from_edge_points(frame.left_edge(), frame.right_edge(), 8);
-    let verify = space.grid(VERIFY_REFINE * fine_points).path(&z);
     let (mut worst, mut min_d) = (0, f64::INFINITY);
-    for (i, &p) in verify.iter().enumerate() {
-        let d = region.signed_distance(p);
-        if d < min_d {
-            min_d = d;
+    for (i, (d, s)) in verify.offsets(&z).iter().zip(&verify.s).enumerate() {
+        let (wl, wr) = frame.widths(*s);
+        let room = (wl - d).min(wr + d);
+        if room < min_d {
+            min_d = room;
             worst = i / VERIFY_REFINE;
         }
     }

@@ -1,0 +1,152 @@
+//! The racing line of the six built-in full-size circuits against TU Munich's
+//! minimum-curvature line (the line teams use today): `method = auto`
+//! (minimum curvature, then minimum time with the exact gradient), flying
+//! lap, margin 0.6 m, a 1250 kg car, 300 L-BFGS iterations. Both lines are
+//! timed by Algorithm 1 on the same number of points and on 4x as many;
+//! the edge distance is checked independently (brute force, 10x the
+//! returned points, against the edges made from the track file alone).
+//!
+//! `cargo bench --bench circuits` (about two minutes on 2 cores). Prints the
+//! README's table and writes `docs/bench/circuits.json`.
+
+use raceline::geometry::{Point, Spline2};
+use raceline::laptime::{min_lap_time, LapMode};
+use raceline::offset::TrackRegion;
+use raceline::optimize::{optimize, Method, OptimizeOptions};
+use raceline::track::Track;
+use raceline::vehicle::Vehicle;
+use serde_json::json;
+use std::sync::atomic::AtomicBool;
+
+const CIRCUITS: [&str; 6] = [
+    "Monza",
+    "Silverstone",
+    "Spielberg",
+    "Hockenheim",
+    "Norisring",
+    "BrandsHatch",
+];
+
+/// The TUM line of a circuit (`tracks/tumftm/racelines/`).
+fn tum_line(name: &str) -> Vec<Point> {
+    let path = format!(
+        "{}/tracks/tumftm/racelines/{name}_mincurv.csv",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    std::fs::read_to_string(path)
+        .expect("TUM line")
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+        .map(|l| {
+            let v: Vec<f64> = l
+                .split(',')
+                .map(|x| x.trim().parse().expect("number"))
+                .collect();
+            [v[0], v[1]]
+        })
+        .collect()
+}
+
+/// The edges from the track file alone: center point plus or minus its
+/// width along the normal of the periodic spline through the center line.
+fn region(track: &Track) -> TrackRegion {
+    let sp = Spline2::periodic(&track.center_line);
+    let mut s = 0.0;
+    let n = track.center_line.len();
+    let (mut left, mut right) = (Vec::new(), Vec::new());
+    for i in 0..n {
+        let d = sp.eval(s).d1;
+        let len = d[0].hypot(d[1]);
+        let nv = [-d[1] / len, d[0] / len];
+        let c = track.center_line[i];
+        left.push([
+            c[0] + track.width_left[i] * nv[0],
+            c[1] + track.width_left[i] * nv[1],
+        ]);
+        right.push([
+            c[0] - track.width_right[i] * nv[0],
+            c[1] - track.width_right[i] * nv[1],
+        ]);
+        let next = track.center_line[(i + 1) % n];
+        s += (next[0] - c[0]).hypot(next[1] - c[1]);
+    }
+    TrackRegion::from_edge_points(&left, &right, 8)
+}
+
+/// Re-samples a closed path to n points along a periodic chord-length spline.
+fn resample(points: &[Point], n: usize) -> Vec<Point> {
+    Spline2::periodic(points)
+        .resample_closed(n)
+        .iter()
+        .map(|p| p.pos)
+        .collect()
+}
+
+fn main() {
+    let car = Vehicle {
+        name: "car".into(),
+        mass: 1250.0,
+        lf: 1.4,
+        lr: 1.6,
+        mu: 1.0,
+        g: 9.81,
+    };
+    let options = OptimizeOptions {
+        method: Method::Auto,
+        lap: LapMode::Flying,
+        margin_m: 0.6,
+        iterations: 300,
+        ..OptimizeOptions::default()
+    };
+    println!("| circuit | ours (s) | ours, 4x points (s) | TUM (s) | TUM, 4x points (s) | ours / TUM (4x) | closest to an edge (m) | points | wall time (s) |");
+    println!("|---|---|---|---|---|---|---|---|---|");
+    let mut rows = Vec::new();
+    let mut ratios = Vec::new();
+    for name in CIRCUITS {
+        let track = Track::builtin(name).expect("built-in circuit");
+        let result = optimize(
+            &track,
+            &car,
+            &options,
+            &mut |_| {},
+            &AtomicBool::new(false),
+            &[],
+        )
+        .expect("a line");
+        let fine = result.raceline.points.len();
+        let n = fine / 4;
+        let line: Vec<Point> = result
+            .raceline
+            .points
+            .iter()
+            .map(|p| [p.x_m, p.y_m])
+            .collect();
+        let edge = region(&track).min_edge_distance(&resample(&line, 10 * fine));
+        let tum = tum_line(name);
+        let tum_time = |k: usize| {
+            min_lap_time(&resample(&tum, k), &car, LapMode::Flying)
+                .expect("TUM line timed")
+                .lap_time_s
+        };
+        let (tum_n, tum_4n) = (tum_time(n), tum_time(fine));
+        let ratio = result.lap_time_fine_s / tum_4n;
+        ratios.push(ratio);
+        println!(
+            "| {name} | {:.3} | {:.3} | {tum_n:.3} | {tum_4n:.3} | {ratio:.4} | {edge:.3} | {n} | {:.1} |",
+            result.lap_time_s, result.lap_time_fine_s, result.wall_time_s
+        );
+        rows.push(json!({
+            "circuit": name, "lap_time_s": result.lap_time_s, "lap_time_4x_s": result.lap_time_fine_s,
+            "tum_s": tum_n, "tum_4x_s": tum_4n, "ratio_4x": ratio, "min_edge_distance_m": edge,
+            "points": n, "iterations": result.history.len(), "wall_time_s": result.wall_time_s,
+        }));
+    }
+    let mean = ratios.iter().sum::<f64>() / ratios.len() as f64;
+    println!(
+        "\nmean ours / TUM at 4x points: {mean:.4} ({:+.2} %)",
+        100.0 * (mean - 1.0)
+    );
+    let out = json!({"car": car, "margin_m": 0.6, "iterations": 300, "rows": rows, "mean_ratio_4x": mean});
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/bench/circuits.json");
+    std::fs::write(path, serde_json::to_string_pretty(&out).expect("JSON")).expect("write");
+}

@@ -1,0 +1,348 @@
+//! The offset-line methods (`mincurv`, `mintime`, `auto`) as a user runs
+//! them: analytic cases, an independent containment check, the gradient
+//! against finite differences, determinism and resumption, and the CLI.
+
+use raceline::geometry::{Point, Spline2};
+use raceline::laptime::{LapMode, SolverSettings};
+use raceline::offset::{OffsetSpace, TrackRegion};
+use raceline::optimize::mintime::lap_time_and_gradient;
+use raceline::optimize::{optimize, Evaluation, Method, OptimizeOptions};
+use raceline::track::Track;
+use raceline::vehicle::Vehicle;
+use std::process::Command;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+fn car() -> Vehicle {
+    Vehicle {
+        name: "car".into(),
+        mass: 1250.0,
+        lf: 1.4,
+        lr: 1.6,
+        mu: 1.0,
+        g: 9.81,
+    }
+}
+
+fn options(method: Method, iterations: usize, margin_m: f64) -> OptimizeOptions {
+    OptimizeOptions {
+        method,
+        lap: LapMode::Flying,
+        iterations,
+        margin_m,
+        ..OptimizeOptions::default()
+    }
+}
+
+/// A circular track of radius r (m), counter-clockwise, half-width w each side.
+fn circle_track(r: f64, w: f64) -> Track {
+    let n = 200;
+    let pts: Vec<String> = (0..n)
+        .map(|i| {
+            let a = std::f64::consts::TAU * i as f64 / n as f64;
+            format!("[{}, {}]", r * a.cos(), r * a.sin())
+        })
+        .collect();
+    let widths = vec![format!("[{w}, {w}]"); n];
+    Track::from_json_str(&format!(
+        r#"{{"name": "circle", "center_line": [{}], "widths": [{}]}}"#,
+        pts.join(","),
+        widths.join(",")
+    ))
+    .expect("a valid circle")
+}
+
+/// The edges from the track file alone (center point plus or minus its
+/// width along the normal of the spline through the center line), refined.
+fn independent_region(track: &Track, refine: usize) -> TrackRegion {
+    let sp = Spline2::periodic(&track.center_line);
+    let n = track.center_line.len();
+    let (mut left, mut right, mut s) = (Vec::new(), Vec::new(), 0.0);
+    for i in 0..n {
+        let d = sp.eval(s).d1;
+        let len = d[0].hypot(d[1]);
+        let nv = [-d[1] / len, d[0] / len];
+        let c = track.center_line[i];
+        let (wl, wr) = (track.width_left[i], track.width_right[i]);
+        left.push([c[0] + wl * nv[0], c[1] + wl * nv[1]]);
+        right.push([c[0] - wr * nv[0], c[1] - wr * nv[1]]);
+        let next = track.center_line[(i + 1) % n];
+        s += (next[0] - c[0]).hypot(next[1] - c[1]);
+    }
+    if refine > 1 {
+        TrackRegion::from_edge_points(&left, &right, refine)
+    } else {
+        TrackRegion::new(&left, &right)
+    }
+}
+
+fn line_points(result: &raceline::optimize::OptimizeResult) -> Vec<Point> {
+    result
+        .raceline
+        .points
+        .iter()
+        .map(|p| [p.x_m, p.y_m])
+        .collect()
+}
+
+/// The closed line re-sampled ten times as densely.
+fn densified(points: &[Point]) -> Vec<Point> {
+    Spline2::periodic(points)
+        .resample_closed(10 * points.len())
+        .iter()
+        .map(|p| p.pos)
+        .collect()
+}
+
+#[test]
+fn on_a_circle_the_minimum_time_line_is_the_inner_edge_at_the_margin() {
+    // A flying lap of a circle at the friction limit takes 2 pi sqrt(r / (mu g)):
+    // the smallest radius wins, the inner edge less the margin.
+    let (r, w, margin) = (60.0, 6.0, 0.5);
+    let track = circle_track(r, w);
+    let result = optimize(
+        &track,
+        &car(),
+        &options(Method::Mintime, 200, margin),
+        &mut |_| {},
+        &AtomicBool::new(false),
+        &[],
+    )
+    .expect("a line");
+    let inner = r - (w - margin);
+    for p in line_points(&result) {
+        let radius = p[0].hypot(p[1]);
+        assert!(
+            (radius - inner).abs() < 0.02,
+            "radius {radius} m, inner edge at the margin {inner} m"
+        );
+    }
+    let exact = std::f64::consts::TAU * (inner / 9.81).sqrt();
+    assert!(
+        (result.lap_time_fine_s - exact).abs() < 2e-3 * exact,
+        "{} s vs {exact} s",
+        result.lap_time_fine_s
+    );
+}
+
+#[test]
+fn returned_lines_stay_inside_the_edges_checked_by_brute_force_at_ten_times_the_points() {
+    for (name, margin, veh) in [("Norisring", 0.6, car()), ("ETHZ", 0.02, Vehicle::orca())] {
+        let track = Track::builtin(name).unwrap();
+        let result = optimize(
+            &track,
+            &veh,
+            &options(Method::Auto, 40, margin),
+            &mut |_| {},
+            &AtomicBool::new(false),
+            &[],
+        )
+        .expect("a line");
+        let dense = densified(&line_points(&result));
+        // The file gives the edges at its points only (5 m apart on the
+        // circuits): between them a polygon and a spline through the edge
+        // points differ by up to a few centimetres in tight corners, so the
+        // margin is checked to a tenth of a metre (a hundredth on the
+        // small track), and being on the track exactly, against both.
+        let slack = if margin > 0.1 { 0.1 } else { 0.005 };
+        for refine in [1, 8] {
+            let d = independent_region(&track, refine).min_edge_distance(&dense);
+            assert!(
+                d > 0.0 && d > margin - slack,
+                "{name}: {d} m from the edge, margin {margin} m"
+            );
+        }
+        // The result's own figure is exact in its frame.
+        assert!(result.containment.min_edge_distance_m >= margin - 1e-9);
+    }
+}
+
+#[test]
+fn minimum_time_beats_minimum_curvature_which_beats_the_center_line() {
+    let track = Track::builtin("Spielberg").unwrap();
+    let run = |method| {
+        optimize(
+            &track,
+            &car(),
+            &options(method, 60, 0.6),
+            &mut |_| {},
+            &AtomicBool::new(false),
+            &[],
+        )
+        .expect("a line")
+    };
+    let mincurv = run(Method::Mincurv);
+    let auto = run(Method::Auto);
+    let center = mincurv.history[0].lap_time_s.unwrap();
+    assert!(
+        mincurv.lap_time_s < center,
+        "{} vs {center}",
+        mincurv.lap_time_s
+    );
+    assert!(auto.lap_time_s < mincurv.lap_time_s);
+    // The lap time never rises along the minimum-time iterations.
+    let times: Vec<f64> = auto
+        .history
+        .iter()
+        .rev()
+        .take(20)
+        .filter_map(|e| e.lap_time_s)
+        .collect();
+    assert!(times.windows(2).all(|w| w[0] <= w[1] + 1e-9));
+}
+
+#[test]
+fn lap_time_gradient_in_the_offsets_matches_finite_differences() {
+    for (name, veh, margin) in [("Norisring", car(), 0.6), ("UCB", Vehicle::f110(), 0.0)] {
+        let track = Track::builtin(name).unwrap();
+        let space = OffsetSpace::new(&track, LapMode::Flying, None, margin).unwrap();
+        let grid = space.grid(4 * space.dim());
+        let settings = SolverSettings {
+            tolerance: 1e-9,
+            ..SolverSettings::default()
+        };
+        // A line off the center, inside the bounds.
+        let z: Vec<f64> = (0..space.dim())
+            .map(|i| 0.3 * space.upper()[i].min(-space.lower()[i]) * (0.7 * i as f64).sin())
+            .collect();
+        let (_, g) = lap_time_and_gradient(&space, &grid, &veh, &settings, &z).unwrap();
+        let scale = g.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+        let h = 1e-3 * track.length() / space.dim() as f64;
+        for m in [1, space.dim() / 3, space.dim() / 2, space.dim() - 2] {
+            let mut zp = z.clone();
+            zp[m] += h;
+            let up = lap_time_and_gradient(&space, &grid, &veh, &settings, &zp)
+                .unwrap()
+                .0;
+            zp[m] -= 2.0 * h;
+            let down = lap_time_and_gradient(&space, &grid, &veh, &settings, &zp)
+                .unwrap()
+                .0;
+            let fd = (up - down) / (2.0 * h);
+            // Where the program's active set changes at z the lap time has a
+            // kink; the exact gradient is then one of its one-sided slopes.
+            let f0 = lap_time_and_gradient(&space, &grid, &veh, &settings, &z)
+                .unwrap()
+                .0;
+            let (fwd, bwd) = ((up - f0) / h, (f0 - down) / h);
+            let tol = 1e-3 * scale;
+            let between = g[m] >= fwd.min(bwd) - tol && g[m] <= fwd.max(bwd) + tol;
+            assert!(
+                (fd - g[m]).abs() <= tol || (between && (fwd - bwd).abs() > tol),
+                "{name} control {m}: exact {} vs finite differences {fd} ({bwd} .. {fwd})",
+                g[m]
+            );
+        }
+    }
+}
+
+#[test]
+fn offset_methods_are_deterministic_and_a_resumed_run_ends_as_the_uninterrupted_one() {
+    let track = Track::builtin("UCB").unwrap();
+    let veh = Vehicle::f110();
+    let opts = options(Method::Auto, 30, 0.02);
+    let never = AtomicBool::new(false);
+    let mut seen: Vec<Evaluation> = Vec::new();
+    let full = optimize(
+        &track,
+        &veh,
+        &opts,
+        &mut |e| seen.push(e.clone()),
+        &never,
+        &[],
+    )
+    .unwrap();
+    let again = optimize(&track, &veh, &opts, &mut |_| {}, &never, &[]).unwrap();
+    assert_eq!(full.w, again.w);
+    assert_eq!(
+        full.lap_time_fine_s.to_bits(),
+        again.lap_time_fine_s.to_bits()
+    );
+    assert_eq!(seen.len(), full.history.len());
+    // Interrupted after 12 evaluations, then resumed with what was stored.
+    let cancel = AtomicBool::new(false);
+    let mut stored: Vec<Evaluation> = Vec::new();
+    let _ = optimize(
+        &track,
+        &veh,
+        &opts,
+        &mut |e| {
+            stored.push(e.clone());
+            if stored.len() == 12 {
+                cancel.store(true, Ordering::SeqCst);
+            }
+        },
+        &cancel,
+        &[],
+    );
+    assert_eq!(stored.len(), 12);
+    let mut after: Vec<Evaluation> = Vec::new();
+    let resumed = optimize(
+        &track,
+        &veh,
+        &opts,
+        &mut |e| after.push(e.clone()),
+        &never,
+        &stored,
+    )
+    .unwrap();
+    assert_eq!(resumed.w, full.w);
+    assert_eq!(resumed.lap_time_s.to_bits(), full.lap_time_s.to_bits());
+    // Stored evaluations are not sent again.
+    assert_eq!(after.first().map(|e| e.index), Some(12));
+    assert_eq!(stored.len() + after.len(), full.history.len());
+}
+
+#[test]
+fn flying_lap_csv_closes_the_loop_and_the_cli_takes_a_method() {
+    let dir = std::env::temp_dir().join(format!("raceline-offset-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv = dir.join("line.csv");
+    let out = Command::new(env!("CARGO_BIN_EXE_raceline"))
+        .args([
+            "optimize",
+            "--track",
+            "ucb",
+            "--vehicle",
+            "f110",
+            "--method",
+            "auto",
+            "--iterations",
+            "20",
+            "--csv",
+        ])
+        .arg(&csv)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let rows: Vec<Vec<f64>> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(';').map(|c| c.parse().unwrap()).collect())
+        .collect();
+    let (first, last) = (&rows[0], &rows[rows.len() - 1]);
+    assert_eq!((first[1], first[2]), (last[1], last[2]));
+    // The closing row sits at the lap length: one more step past the last point.
+    let prev = &rows[rows.len() - 2];
+    let step = (last[1] - prev[1]).hypot(last[2] - prev[2]);
+    assert!((last[0] - prev[0] - step).abs() < 0.05 * step + 1e-6);
+    let bad = Command::new(env!("CARGO_BIN_EXE_raceline"))
+        .args([
+            "optimize",
+            "--track",
+            "ucb",
+            "--vehicle",
+            "f110",
+            "--method",
+            "fastest",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("method"));
+    std::fs::remove_dir_all(&dir).ok();
+}
