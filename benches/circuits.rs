@@ -102,7 +102,15 @@ fn main() {
     println!("|---|---|---|---|---|---|---|---|---|");
     let mut rows = Vec::new();
     let mut ratios = Vec::new();
+    // `cargo bench --bench circuits -- Monza Norisring`: only those.
+    let only: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with('-'))
+        .collect();
     for name in CIRCUITS {
+        if !only.is_empty() && !only.iter().any(|o| o.eq_ignore_ascii_case(name)) {
+            continue;
+        }
         let track = Track::builtin(name).expect("built-in circuit");
         let result = optimize(
             &track,
@@ -147,6 +155,9 @@ fn main() {
         100.0 * (mean - 1.0)
     );
     let out = json!({"car": car, "margin_m": 0.6, "iterations": 300, "rows": rows, "mean_ratio_4x": mean});
+    if !only.is_empty() {
+        return;
+    }
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/bench/circuits.json");
     std::fs::write(path, serde_json::to_string_pretty(&out).expect("JSON")).expect("write");
 }

@@ -30,7 +30,8 @@ pub enum Method {
     /// The minimum-time line on offset lines by projected L-BFGS with the
     /// exact gradient of the lap time, from the center line.
     Mintime,
-    /// Minimum curvature, then minimum time from that line.
+    /// Minimum curvature, then minimum time from that line (flying laps);
+    /// for a standing start, `bo`.
     Auto,
 }
 

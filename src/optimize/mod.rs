@@ -99,6 +99,18 @@ pub struct OptionsError {
 }
 
 impl OptimizeOptions {
+    /// Whether the run searches offset lines (`mincurv`, `mintime`, and
+    /// `auto` on a flying lap) rather than the paper's node offsets (`bo`,
+    /// and `auto` on a standing start, where Bayesian optimisation of the
+    /// paper's construction gives the faster line).
+    pub fn uses_offset_lines(&self) -> bool {
+        match self.method {
+            Method::Bo => false,
+            Method::Auto => self.lap == LapMode::Flying,
+            Method::Mincurv | Method::Mintime => true,
+        }
+    }
+
     /// Checks ranges; `field` names the option at fault.
     pub fn validate(&self) -> Result<(), OptionsError> {
         let err = |field, message: &str| {
@@ -113,12 +125,19 @@ impl OptimizeOptions {
         if self.iterations > 10_000 {
             return err("iterations", "must be at most 10000");
         }
+        if matches!(self.method, Method::Mincurv | Method::Mintime) && self.lap == LapMode::Standing
+        {
+            return err(
+                "lap",
+                "the offset-line methods drive flying laps; for a standing start use `bo` or `auto`",
+            );
+        }
         if let Some(n) = self.nodes {
             let max = crate::offset::MAX_CONTROLS;
-            if self.method == Method::Bo && !(3..=crate::track::MAX_NODES).contains(&n) {
+            if !self.uses_offset_lines() && !(3..=crate::track::MAX_NODES).contains(&n) {
                 return err("nodes", "must be between 3 and 60 for method `bo`");
             }
-            if self.method != Method::Bo && !(12..=max).contains(&n) {
+            if self.uses_offset_lines() && !(12..=max).contains(&n) {
                 return err(
                     "nodes",
                     &format!("must be between 12 and {max} for offset-line methods"),

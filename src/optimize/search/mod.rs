@@ -443,7 +443,7 @@ pub fn optimize(
     cancel: &AtomicBool,
     replay: &[Evaluation],
 ) -> Result<OptimizeResult, OptimizeError> {
-    if options.method != super::Method::Bo {
+    if options.uses_offset_lines() {
         return super::methods::run(track, vehicle, options, observer, cancel, replay);
     }
     let eval = Evaluator::new(track, vehicle, options)?;
