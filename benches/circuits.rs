@@ -1,7 +1,7 @@
 //! The racing line of the six built-in full-size circuits against TU Munich's
 //! minimum-curvature line (the line teams use today): `method = auto`
 //! (minimum curvature, then minimum time with the exact gradient), flying
-//! lap, margin 0.6 m, a 1250 kg car, 300 L-BFGS iterations. Both lines are
+//! lap, margin 0.6 m, a 1250 kg car, 450 L-BFGS iterations. Both lines are
 //! timed by Algorithm 1 on the same number of points and on 4x as many;
 //! the edge distance is checked independently (brute force, 10x the
 //! returned points, against the edges made from the track file alone).
@@ -95,7 +95,7 @@ fn main() {
         method: Method::Auto,
         lap: LapMode::Flying,
         margin_m: 0.6,
-        iterations: 300,
+        iterations: 450,
         ..OptimizeOptions::default()
     };
     println!("| circuit | ours (s) | ours, 4x points (s) | TUM (s) | TUM, 4x points (s) | ours / TUM (4x) | closest to an edge (m) | points | wall time (s) |");
@@ -154,7 +154,7 @@ fn main() {
         "\nmean ours / TUM at 4x points: {mean:.4} ({:+.2} %)",
         100.0 * (mean - 1.0)
     );
-    let out = json!({"car": car, "margin_m": 0.6, "iterations": 300, "rows": rows, "mean_ratio_4x": mean});
+    let out = json!({"car": car, "margin_m": 0.6, "iterations": 450, "rows": rows, "mean_ratio_4x": mean});
     if !only.is_empty() {
         return;
     }

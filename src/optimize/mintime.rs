@@ -43,7 +43,7 @@ pub fn min_time(
     observer: &mut dyn FnMut(usize, &[f64], f64) -> bool,
 ) -> BoxMinimum {
     let settings = SolverSettings {
-        tolerance: 1e-8,
+        tolerance: 1e-7,
         ..SolverSettings::default()
     };
     // Diagonal preconditioning, x = c z: a control value in a corner (a
