@@ -10,7 +10,17 @@ info:
 
     Access: when the server has a token (`--token` or `RACELINE_TOKEN`),
     `POST` and `DELETE` need `Authorization: Bearer <token>`; with `--private`
-    every route but `/healthz` does.
+    every route but `/healthz` and `/readyz` does.
+
+    Bounds: request headers must arrive within `--header-timeout-seconds`
+    (also the idle time of a kept-alive connection), bodies within
+    `--body-timeout-seconds` and `--max-body-bytes`, URIs within 8 KiB.
+    Past `--max-connections` open connections a few more get 503 (the probes
+    still answer) and the rest are closed. `POST /v1/laptime` runs at most one
+    computation per worker at a time (more get 429) on paths of at most 2000
+    points. While the database does not take writes (locked, disk full, the
+    file deleted), writes get 503 with `Retry-After`, `/readyz` answers 503
+    and jobs that cannot store their progress fail with error `storage`.
 
     Errors are `{"error": {"code", "message", "field"}}`; `field` is the JSON
     path of the offending field (`options.initial`, `track.center_line[3]`) or
@@ -25,18 +35,56 @@ security:
 paths:
   /healthz:
     get:
-      summary: Liveness and readiness (the database answers). Never needs the token.
+      summary: "Liveness: the process answers and the database can be read. Never needs the token."
+      description: "`status` is `degraded` while the database does not take writes or failed its start-up check; `database` says why."
       operationId: healthz
       security: [{}]
       responses:
         "200":
-          description: Healthy.
+          description: Alive.
           content:
             application/json:
               schema: {$ref: "#/components/schemas/Health"}
-              example: {status: ok, version: 0.1.0, uptime_s: 12.5, workers: 2, running: 1, queue_depth: 0}
+              example: {status: ok, version: 0.1.0, uptime_s: 12.5, workers: 2, running: 1, queue_depth: 0, database: {writable: true, error: null, quick_check: ok, unstored_job_ends: 0}}
+        "406":
+          $ref: "#/components/responses/NotAcceptable"
         "503":
           $ref: "#/components/responses/Unavailable"
+        default:
+          $ref: "#/components/responses/OtherError"
+  /readyz:
+    get:
+      summary: "Readiness: the server takes jobs (not shutting down, the database takes writes and passed its start-up check). Never needs the token."
+      operationId: readyz
+      security: [{}]
+      responses:
+        "200":
+          description: Ready.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Health"}
+        "406":
+          $ref: "#/components/responses/NotAcceptable"
+        "503":
+          $ref: "#/components/responses/Unavailable"
+        default:
+          $ref: "#/components/responses/OtherError"
+  /openapi.yaml:
+    get:
+      summary: This contract, as compiled into the server.
+      operationId: openapi
+      responses:
+        "200":
+          description: OpenAPI 3.0 in YAML.
+          content:
+            application/yaml:
+              schema: {type: string}
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "406":
+          $ref: "#/components/responses/NotAcceptable"
+        default:
+          $ref: "#/components/responses/OtherError"
   /metrics:
     get:
       summary: Prometheus metrics (jobs by status, queue depth, evaluations, evaluation latency histogram).
@@ -54,6 +102,12 @@ paths:
                 raceline_evaluation_seconds_bucket{le="0.005"} 236
         "401":
           $ref: "#/components/responses/Unauthorized"
+        "406":
+          $ref: "#/components/responses/NotAcceptable"
+        "503":
+          $ref: "#/components/responses/Unavailable"
+        default:
+          $ref: "#/components/responses/OtherError"
   /v1/jobs:
     get:
       summary: Jobs, newest first, paged, optionally of one status.
@@ -80,6 +134,12 @@ paths:
           $ref: "#/components/responses/BadRequest"
         "401":
           $ref: "#/components/responses/Unauthorized"
+        "406":
+          $ref: "#/components/responses/NotAcceptable"
+        "503":
+          $ref: "#/components/responses/Unavailable"
+        default:
+          $ref: "#/components/responses/OtherError"
     post:
       summary: Submit a job.
       description: |
@@ -122,14 +182,22 @@ paths:
           $ref: "#/components/responses/MalformedJson"
         "401":
           $ref: "#/components/responses/Unauthorized"
+        "406":
+          $ref: "#/components/responses/NotAcceptable"
+        "408":
+          $ref: "#/components/responses/BodyTimeout"
         "413":
           $ref: "#/components/responses/PayloadTooLarge"
+        "415":
+          $ref: "#/components/responses/UnsupportedMediaType"
         "422":
           $ref: "#/components/responses/Invalid"
         "429":
           $ref: "#/components/responses/QueueFull"
         "503":
           $ref: "#/components/responses/Unavailable"
+        default:
+          $ref: "#/components/responses/OtherError"
   /v1/jobs/{id}:
     parameters:
       - $ref: "#/components/parameters/JobId"
@@ -146,6 +214,12 @@ paths:
           $ref: "#/components/responses/Unauthorized"
         "404":
           $ref: "#/components/responses/NotFound"
+        "406":
+          $ref: "#/components/responses/NotAcceptable"
+        "503":
+          $ref: "#/components/responses/Unavailable"
+        default:
+          $ref: "#/components/responses/OtherError"
     delete:
       summary: Cancel a queued or running job.
       description: A queued job is `cancelled` at once; a running one stops before its next evaluation.
@@ -160,8 +234,14 @@ paths:
           $ref: "#/components/responses/Unauthorized"
         "404":
           $ref: "#/components/responses/NotFound"
+        "406":
+          $ref: "#/components/responses/NotAcceptable"
         "409":
           $ref: "#/components/responses/Conflict"
+        "503":
+          $ref: "#/components/responses/Unavailable"
+        default:
+          $ref: "#/components/responses/OtherError"
   /v1/jobs/{id}/events:
     parameters:
       - $ref: "#/components/parameters/JobId"
@@ -172,9 +252,12 @@ paths:
         `failed` or `cancelled` (data: `FinalEvent`), after which the stream
         closes. Every evaluation is an event named `evaluation` with `id` its
         sequence number and data a `ProgressEvent`. Reconnect with
-        `Last-Event-ID` to get only later events. Comments keep the connection
-        alive. A stream that ends without a final event was closed by a server
-        shutdown: reconnect.
+        `Last-Event-ID` to get only later events. The stream starts with
+        `retry: 3000` (the reconnection delay, ms); the final event's id is one
+        past the last evaluation's, and a reconnect with that id (or later)
+        gets 204, which ends an EventSource's reconnecting. Comments keep the
+        connection alive. A stream that ends without a final event was closed
+        by a server shutdown: reconnect.
       operationId: jobEvents
       parameters:
         - name: Last-Event-ID
@@ -188,18 +271,29 @@ paths:
             text/event-stream:
               schema: {type: string}
               example: |
+                retry: 3000
+
                 id: 0
                 event: evaluation
                 data: {"seq":0,"lap_time_s":5.50,"best_lap_time_s":5.50,"elapsed_s":0.003,"evaluation":{...}}
 
+                id: 8
                 event: done
                 data: {"status":"done","evaluations":8,"best_lap_time_s":4.89,"error":null,"links":{...}}
+        "204":
+          description: "The job has ended and `Last-Event-ID` is its final event's id (or later): nothing more will come."
         "400":
           $ref: "#/components/responses/BadRequest"
         "401":
           $ref: "#/components/responses/Unauthorized"
         "404":
           $ref: "#/components/responses/NotFound"
+        "406":
+          $ref: "#/components/responses/NotAcceptable"
+        "503":
+          $ref: "#/components/responses/Unavailable"
+        default:
+          $ref: "#/components/responses/OtherError"
   /v1/jobs/{id}/raceline:
     parameters:
       - $ref: "#/components/parameters/JobId"
@@ -231,15 +325,22 @@ paths:
           $ref: "#/components/responses/Unauthorized"
         "404":
           $ref: "#/components/responses/NotFound"
+        "406":
+          $ref: "#/components/responses/NotAcceptable"
         "409":
           $ref: "#/components/responses/Conflict"
+        "503":
+          $ref: "#/components/responses/Unavailable"
+        default:
+          $ref: "#/components/responses/OtherError"
   /v1/laptime:
     post:
       summary: Algorithm 1 on one fixed path, synchronously.
       description: |
-        The path is given as points (`path`, at most 5000) or as node offsets
+        The path is given as points (`path`, at most 2000) or as node offsets
         of a track (`offsets`, one per node, m, positive to the left; neither:
-        the center line).
+        the center line). At most one computation per worker runs at a time;
+        more at once get 429 with `Retry-After`.
       operationId: laptime
       requestBody:
         required: true
@@ -257,10 +358,20 @@ paths:
           $ref: "#/components/responses/MalformedJson"
         "401":
           $ref: "#/components/responses/Unauthorized"
+        "406":
+          $ref: "#/components/responses/NotAcceptable"
+        "408":
+          $ref: "#/components/responses/BodyTimeout"
         "413":
           $ref: "#/components/responses/PayloadTooLarge"
+        "415":
+          $ref: "#/components/responses/UnsupportedMediaType"
         "422":
           $ref: "#/components/responses/Invalid"
+        "429":
+          $ref: "#/components/responses/QueueFull"
+        default:
+          $ref: "#/components/responses/OtherError"
   /v1/tracks:
     get:
       summary: The built-in tracks.
@@ -273,6 +384,10 @@ paths:
               schema: {$ref: "#/components/schemas/TrackList"}
         "401":
           $ref: "#/components/responses/Unauthorized"
+        "406":
+          $ref: "#/components/responses/NotAcceptable"
+        default:
+          $ref: "#/components/responses/OtherError"
   /v1/tracks/{name}:
     get:
       summary: One built-in track, in the inline track format (it can be posted back).
@@ -294,6 +409,10 @@ paths:
           $ref: "#/components/responses/Unauthorized"
         "404":
           $ref: "#/components/responses/NotFound"
+        "406":
+          $ref: "#/components/responses/NotAcceptable"
+        default:
+          $ref: "#/components/responses/OtherError"
   /v1/vehicles:
     get:
       summary: The built-in vehicles.
@@ -306,6 +425,10 @@ paths:
               schema: {$ref: "#/components/schemas/VehicleList"}
         "401":
           $ref: "#/components/responses/Unauthorized"
+        "406":
+          $ref: "#/components/responses/NotAcceptable"
+        default:
+          $ref: "#/components/responses/OtherError"
 components:
   securitySchemes:
     bearer:
@@ -318,6 +441,10 @@ components:
       required: true
       description: The job's uuid (anything else is 404).
       schema: {type: string, format: uuid}
+  headers:
+    RetryAfter:
+      description: Seconds to wait before trying again.
+      schema: {type: integer, minimum: 1}
   responses:
     MalformedJson:
       description: The body is not JSON.
@@ -350,8 +477,18 @@ components:
       content:
         application/json:
           schema: {$ref: "#/components/schemas/Error"}
+    NotAcceptable:
+      description: "`Accept` admits none of the media types this route answers in."
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/Error"}
     Conflict:
       description: The job is not in a state that allows this.
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/Error"}
+    BodyTimeout:
+      description: The body did not arrive within `--body-timeout-seconds`.
       content:
         application/json:
           schema: {$ref: "#/components/schemas/Error"}
@@ -360,20 +497,27 @@ components:
       content:
         application/json:
           schema: {$ref: "#/components/schemas/Error"}
+    UnsupportedMediaType:
+      description: The body is declared as something else than `application/json`.
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/Error"}
     QueueFull:
-      description: The queue is full.
+      description: The queue is full (`queue_full`), or too many laptime computations run at once (`overloaded`).
       headers:
-        Retry-After:
-          description: Seconds to wait.
-          schema: {type: integer}
+        Retry-After: {$ref: "#/components/headers/RetryAfter"}
       content:
         application/json:
           schema: {$ref: "#/components/schemas/Error"}
     Unavailable:
-      description: Shutting down, or the database does not answer.
+      description: Shutting down, too many open connections, or the database does not take writes (or cannot be read).
       headers:
-        Retry-After:
-          schema: {type: integer}
+        Retry-After: {$ref: "#/components/headers/RetryAfter"}
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/Error"}
+    OtherError:
+      description: "Any other error: 404 no route, 405 wrong method, 414 URI too long, and the like."
       content:
         application/json:
           schema: {$ref: "#/components/schemas/Error"}
@@ -383,49 +527,67 @@ components:
       additionalProperties: false
       required: [error]
       properties:
-        error:
-          type: object
-          additionalProperties: false
-          required: [code, message, field]
-          properties:
-            code:
-              type: string
-              enum: [malformed_json, bad_request, invalid, unauthorized, not_found, no_route, method_not_allowed, conflict, payload_too_large, not_acceptable, queue_full, unavailable, internal]
-            message: {type: string}
-            field: {type: string, nullable: true, description: "JSON path of the field at fault (`options.initial`, `track.center_line[3]`), or the query parameter or header."}
+        error: {$ref: "#/components/schemas/ErrorDetail"}
+    ErrorDetail:
+      type: object
+      additionalProperties: false
+      required: [code, message, field]
+      properties:
+        code:
+          type: string
+          enum: [malformed_json, bad_request, invalid, unauthorized, not_found, no_route, method_not_allowed, conflict, not_acceptable, timeout, payload_too_large, uri_too_long, unsupported_media_type, queue_full, overloaded, unavailable, internal]
+        message: {type: string}
+        field: {type: string, nullable: true, description: "JSON path of the field at fault (`options.initial`, `track.center_line[3]`), or the query parameter or header."}
     Health:
       type: object
       additionalProperties: false
-      required: [status, version, uptime_s, workers, running, queue_depth]
+      required: [status, version, uptime_s, workers, running, queue_depth, database]
       properties:
-        status: {type: string, enum: [ok, stopping]}
+        status: {type: string, enum: [ok, degraded, stopping], description: "`degraded`: the database does not take writes, or failed its start-up check."}
         version: {type: string}
         uptime_s: {type: number}
         workers: {type: integer}
         running: {type: integer}
         queue_depth: {type: integer}
+        database: {$ref: "#/components/schemas/DatabaseHealth"}
+    DatabaseHealth:
+      type: object
+      additionalProperties: false
+      required: [writable, error, quick_check, unstored_job_ends]
+      properties:
+        writable: {type: boolean, description: "Whether the last write (or probe) succeeded."}
+        error: {type: string, nullable: true, description: "Why the database does not take writes (locked, full, the file deleted or replaced)."}
+        quick_check: {type: string, description: "`ok`, or the problems that `PRAGMA quick_check` found at start."}
+        unstored_job_ends: {type: integer, minimum: 0, description: "Jobs that ended while the database did not take writes: served from memory, stored when it does."}
     JobStatus:
       type: string
       enum: [queued, running, done, failed, cancelled]
     Point:
       type: array
-      description: "[x, y] (m)."
-      items: {type: number}
+      description: "[x, y] (m), each within ±1e7 m."
+      items: {type: number, minimum: -10000000, maximum: 10000000}
+      minItems: 2
+      maxItems: 2
+    WidthPair:
+      type: array
+      description: "[left, right] distance from the center line to the edges (m)."
+      items: {type: number, minimum: 0.001, maximum: 1000}
       minItems: 2
       maxItems: 2
     TrackSpec:
       type: object
-      description: An inline track. Give exactly one of `width` and `widths`.
+      description: "An inline track. Give exactly one of `width` and `widths` (they exclude each other)."
       additionalProperties: false
       required: [center_line]
+      not: {required: [width, widths]}
       properties:
         name: {type: string}
-        closed: {type: boolean, nullable: true, description: Must be true if given.}
-        center_line: {type: array, items: {$ref: "#/components/schemas/Point"}, description: "At least 4 points, race order; the loop closes implicitly."}
-        width: {type: number, description: Constant total width (m).}
-        widths: {type: array, items: {$ref: "#/components/schemas/Point"}, description: "[left, right] distance to the edges at every point (m)."}
-        nodes: {type: array, items: {type: integer}, description: Node indices into the center line, increasing; empty or absent to place them by curvature.}
-        scale: {type: number, description: "Fraction of the half-width a node may move, in (0, 1]; default 0.95."}
+        closed: {type: boolean, nullable: true, description: "Must be true if given."}
+        center_line: {type: array, items: {$ref: "#/components/schemas/Point"}, minItems: 4, description: "At least 4 points, race order; the loop closes implicitly."}
+        width: {type: number, minimum: 0.001, maximum: 1000, description: "Constant total width (m); not with `widths`."}
+        widths: {type: array, items: {$ref: "#/components/schemas/WidthPair"}, description: "[left, right] distances to the edges at every point (m); not with `width`."}
+        nodes: {type: array, items: {type: integer, minimum: 0}, description: "Node indices into the center line, increasing; empty or absent to place them by curvature."}
+        scale: {type: number, minimum: 0, exclusiveMinimum: true, maximum: 1, description: "Fraction of the half-width a node may move, in (0, 1]; default 0.95."}
         source: {type: string}
         vehicle: {type: string}
     Track:
@@ -436,7 +598,7 @@ components:
         name: {type: string}
         closed: {type: boolean}
         center_line: {type: array, items: {$ref: "#/components/schemas/Point"}}
-        widths: {type: array, items: {$ref: "#/components/schemas/Point"}}
+        widths: {type: array, items: {$ref: "#/components/schemas/WidthPair"}}
         nodes: {type: array, items: {type: integer}}
         scale: {type: number}
         source: {type: string}
@@ -449,13 +611,15 @@ components:
         length_m: {type: number}
         points: {type: integer}
         nodes: {type: integer}
-        nodes_placed: {type: boolean, description: The track has no nodes of its own; they are placed by curvature.}
+        nodes_placed: {type: boolean, description: "The track has no nodes of its own; they are placed by curvature."}
         source: {type: string}
-        links:
-          type: object
-          required: [self]
-          properties:
-            self: {type: string}
+        links: {$ref: "#/components/schemas/SelfLink"}
+    SelfLink:
+      type: object
+      additionalProperties: false
+      required: [self]
+      properties:
+        self: {type: string}
     TrackList:
       type: object
       additionalProperties: false
@@ -466,13 +630,14 @@ components:
       type: object
       additionalProperties: false
       required: [mass, lf, lr]
+      description: "A point-mass car on a friction circle. Ranges are those the solver handles: values outside are refused (422 naming the field)."
       properties:
         name: {type: string}
-        mass: {type: number, description: kg, positive.}
-        lf: {type: number, description: Centre of gravity to front axle (m).}
-        lr: {type: number, description: Centre of gravity to rear axle (m).}
-        mu: {type: number, description: Friction coefficient, default 1.}
-        g: {type: number, description: "Gravity (m/s^2), default 9.81."}
+        mass: {type: number, minimum: 0.001, maximum: 100000, description: "Mass (kg), from 0.001 to 1e5."}
+        lf: {type: number, minimum: 0.001, maximum: 100, description: "Centre of gravity to front axle (m)."}
+        lr: {type: number, minimum: 0.001, maximum: 100, description: "Centre of gravity to rear axle (m)."}
+        mu: {type: number, minimum: 0.01, maximum: 10, description: "Friction coefficient, default 1."}
+        g: {type: number, minimum: 0.1, maximum: 100, description: "Gravity (m/s^2), default 9.81."}
     VehicleList:
       type: object
       additionalProperties: false
@@ -482,33 +647,37 @@ components:
     OptimizeOptions:
       type: object
       additionalProperties: false
-      description: Every field optional; defaults as `raceline optimize`.
+      description: "Every field optional; defaults as `raceline optimize` (given in the descriptions, not as `default`, so that generated clients keep the fields optional). `fine_points` must be at least `points`."
       properties:
-        acquisition: {type: string, enum: [ei, nei, random], default: ei}
-        initial: {type: integer, minimum: 1, maximum: 1000, default: 10}
-        iterations: {type: integer, minimum: 0, maximum: 10000, default: 100, description: "initial + iterations is bounded by the server's --max-evaluations."}
-        seed: {type: integer, minimum: 0, default: 0}
+        acquisition: {type: string, enum: [ei, nei, random], description: "Default ei."}
+        initial: {type: integer, minimum: 1, maximum: 1000, description: "Default 10."}
+        iterations: {type: integer, minimum: 0, maximum: 10000, description: "initial + iterations is bounded by the server's --max-evaluations; default 100."}
+        seed: {type: integer, minimum: 0, description: "Default 0."}
         nodes: {type: integer, nullable: true, minimum: 3, maximum: 60}
-        points: {type: integer, minimum: 10, maximum: 5000, default: 100}
-        fine_points: {type: integer, minimum: 10, maximum: 20000, default: 1000}
-        lap: {type: string, enum: [standing, flying], default: standing}
-        margin_m: {type: number, minimum: 0, default: 0}
-        containment: {type: boolean, default: true}
+        points: {type: integer, minimum: 10, maximum: 5000, description: "Default 100."}
+        fine_points: {type: integer, minimum: 10, maximum: 20000, description: "Points of the final re-evaluation; at least `points`; default 1000."}
+        lap: {type: string, enum: [standing, flying], description: "Default standing."}
+        margin_m: {type: number, minimum: 0, description: "Default 0."}
+        containment: {type: boolean, description: "Default true."}
         patience: {type: integer, nullable: true, minimum: 1}
-        tolerance_s: {type: number, minimum: 0, default: 0.0001}
+        tolerance_s: {type: number, minimum: 0, description: "Default 0.0001."}
+    TrackRef:
+      description: "A built-in track name (see `/v1/tracks`), or an inline track."
+      oneOf:
+        - {type: string}
+        - {$ref: "#/components/schemas/TrackSpec"}
+    VehicleRef:
+      description: "A built-in vehicle name (`orca`, `f110`), or an inline vehicle."
+      oneOf:
+        - {type: string}
+        - {$ref: "#/components/schemas/Vehicle"}
     JobRequest:
       type: object
       additionalProperties: false
       required: [track, vehicle]
       properties:
-        track:
-          oneOf:
-            - {type: string, description: A built-in track name.}
-            - {$ref: "#/components/schemas/TrackSpec"}
-        vehicle:
-          oneOf:
-            - {type: string, description: "A built-in vehicle name: orca, f110."}
-            - {$ref: "#/components/schemas/Vehicle"}
+        track: {$ref: "#/components/schemas/TrackRef"}
+        vehicle: {$ref: "#/components/schemas/VehicleRef"}
         options: {$ref: "#/components/schemas/OptimizeOptions"}
     Links:
       type: object
@@ -563,7 +732,7 @@ components:
         vehicle: {type: string}
         progress: {$ref: "#/components/schemas/Progress"}
         timings: {$ref: "#/components/schemas/Timings"}
-        attempts: {type: integer, description: Times a worker started the job (more than 1 after a restart).}
+        attempts: {type: integer, description: "Times a worker started the job (more than 1 after a restart)."}
         error: {$ref: "#/components/schemas/JobError"}
         links: {$ref: "#/components/schemas/Links"}
     Job:
@@ -591,9 +760,11 @@ components:
         total: {type: integer}
         limit: {type: integer}
         offset: {type: integer}
-        next: {type: string, nullable: true, description: The next page, null on the last.}
+        next: {type: string, nullable: true, description: "The next page, null on the last."}
     Containment:
       type: object
+      nullable: true
+      description: "How the line sits in the track; null where there is no track to check against (a `path` without `track`)."
       required: [excursion_m, min_edge_distance_m, worst_point]
       properties:
         excursion_m: {type: number}
@@ -602,10 +773,23 @@ components:
     SolveStatus:
       type: string
       enum: [optimal, optimal_inaccurate, max_iterations, max_time, numerical_error]
+    SolveStatusOrNull:
+      type: string
+      nullable: true
+      description: "The solver's status, null where the solver did not run."
+      enum: [optimal, optimal_inaccurate, max_iterations, max_time, numerical_error, null]
+    NodeMarker:
+      type: object
+      description: "The best offsets after a number of evaluations beyond the initial ones."
+      required: [after, w, lap_time_s]
+      properties:
+        after: {type: integer}
+        w: {type: array, items: {type: number}}
+        lap_time_s: {type: number}
     JobResult:
       type: object
       nullable: true
-      description: The optimiser's result without `history` (the events) and `raceline` (its own route); present when done, and for cancelled or timed-out jobs that had found a line.
+      description: "The optimiser's result without `history` (the events) and `raceline` (its own route); present when done, and for cancelled or timed-out jobs that had found a line."
       required: [lap_time_s, lap_time_fine_s, fine_status, w, nodes, bounds, best_index, containment, node_markers, stop_reason, wall_time_s, options]
       properties:
         lap_time_s: {type: number}
@@ -616,49 +800,39 @@ components:
         bounds: {type: array, items: {type: array, items: {type: number}}}
         best_index: {type: integer}
         containment: {$ref: "#/components/schemas/Containment"}
-        node_markers:
-          type: array
-          items:
-            type: object
-            required: [after, w, lap_time_s]
-            properties:
-              after: {type: integer}
-              w: {type: array, items: {type: number}}
-              lap_time_s: {type: number}
+        node_markers: {type: array, items: {$ref: "#/components/schemas/NodeMarker"}}
         stop_reason: {type: string, enum: [budget, converged, cancelled]}
         wall_time_s: {type: number}
         options: {$ref: "#/components/schemas/OptimizeOptions"}
     Evaluation:
       type: object
-      required: [index, w, lap_time_s, status, solver_status, excursion_m, best_lap_time_s, acquisition_value, wall_time_s]
+      required: [index, w, lap_time_s, status, solver_status, excursion_m, min_edge_distance_m, best_lap_time_s, acquisition_value, wall_time_s]
       properties:
         index: {type: integer}
         w: {type: array, items: {type: number}}
         lap_time_s: {type: number, nullable: true}
         status: {type: string, enum: [ok, off_track, solver_not_optimal, failed]}
-        solver_status:
-          nullable: true
-          oneOf:
-            - {$ref: "#/components/schemas/SolveStatus"}
-        excursion_m: {type: number}
+        solver_status: {$ref: "#/components/schemas/SolveStatusOrNull"}
+        excursion_m: {type: number, description: "Distance past the edges less the margin (m), 0 inside."}
+        min_edge_distance_m: {type: number, nullable: true, description: "Smallest distance of the line to either edge (m, negative outside); null where the line could not be built or containment is off."}
         best_lap_time_s: {type: number, nullable: true}
         acquisition_value: {type: number, nullable: true}
         wall_time_s: {type: number}
         message: {type: string}
     ProgressEvent:
       type: object
-      description: Data of an `evaluation` event.
+      description: "Data of an `evaluation` event."
       additionalProperties: false
       required: [seq, evaluation, lap_time_s, best_lap_time_s, elapsed_s]
       properties:
-        seq: {type: integer, description: Sequence number, the SSE id; the evaluation's index.}
+        seq: {type: integer, description: "Sequence number, the SSE id; the evaluation's index."}
         evaluation: {$ref: "#/components/schemas/Evaluation"}
         lap_time_s: {type: number, nullable: true}
         best_lap_time_s: {type: number, nullable: true}
-        elapsed_s: {type: number, description: Seconds since the job started (earlier runs of a resumed job included).}
+        elapsed_s: {type: number, description: "Seconds since the job started (earlier runs of a resumed job included)."}
     FinalEvent:
       type: object
-      description: Data of the final `done`, `failed` or `cancelled` event.
+      description: "Data of the final `done`, `failed` or `cancelled` event; its SSE id is one past the last evaluation's."
       additionalProperties: false
       required: [status, evaluations, best_lap_time_s, error, links]
       properties:
@@ -691,20 +865,18 @@ components:
       type: object
       additionalProperties: false
       required: [vehicle]
+      description: "`path` and `offsets` exclude each other; `points` applies to `offsets` (and the center line)."
+      not: {required: [path, offsets]}
       properties:
         track:
-          description: Needed unless `path` is given; with `path`, used for the containment check.
-          oneOf:
-            - {type: string}
-            - {$ref: "#/components/schemas/TrackSpec"}
-        vehicle:
-          oneOf:
-            - {type: string}
-            - {$ref: "#/components/schemas/Vehicle"}
-        offsets: {type: array, items: {type: number}, description: One offset per node (m).}
-        path: {type: array, items: {$ref: "#/components/schemas/Point"}, maxItems: 5000}
-        points: {type: integer, minimum: 10, maximum: 5000, default: 100}
-        lap: {type: string, enum: [standing, flying], default: standing}
+          description: "Needed unless `path` is given; with `path`, used for the containment check."
+          allOf:
+            - {$ref: "#/components/schemas/TrackRef"}
+        vehicle: {$ref: "#/components/schemas/VehicleRef"}
+        offsets: {type: array, items: {type: number}, description: "One offset per node (m), positive to the left; not with `path`."}
+        path: {type: array, items: {$ref: "#/components/schemas/Point"}, minItems: 2, maxItems: 2000, description: "The path's points (at most 2000); not with `offsets`."}
+        points: {type: integer, minimum: 10, maximum: 2000, description: "Default 100."}
+        lap: {type: string, enum: [standing, flying], description: "Default standing."}
         nodes: {type: integer, minimum: 3, maximum: 60}
     LaptimeResponse:
       type: object
@@ -729,7 +901,4 @@ components:
         w: {type: array, items: {type: number}, nullable: true}
         x_m: {type: array, items: {type: number}}
         y_m: {type: array, items: {type: number}}
-        containment:
-          nullable: true
-          oneOf:
-            - {$ref: "#/components/schemas/Containment"}
+        containment: {$ref: "#/components/schemas/Containment"}

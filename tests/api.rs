@@ -1,76 +1,20 @@
-//! Black-box tests of `raceline serve` over real HTTP on 127.0.0.1.
-//!
-//! By default every test starts the real binary on a free loopback port with
-//! a temporary database; with `RACELINE_URL=http://host:port` the tests that
-//! need no special server flags run against that server instead.
+//! Black-box tests of `raceline serve` over real HTTP on 127.0.0.1 that run
+//! against any server: by default the real binary started on a free
+//! loopback port with a temporary database, or with
+//! `RACELINE_URL=http://host:port` the server there (a container). Tests
+//! that need a server of their own (flags, restarts) are in `api_flags.rs`,
+//! so that the count of this binary is what ran against that server.
 
 mod api_support;
 
 use api_support::*;
-use raceline::optimize::{optimize, OptimizeOptions, OptimizeResult};
-use raceline::track::Track;
 use raceline::vehicle::Vehicle;
 use serde_json::{json, Value};
-use std::sync::atomic::AtomicBool;
-use std::time::{Duration, Instant};
-
-/// The library's result for the same job, computed in-process.
-fn library_result(track: &str, vehicle: Vehicle, options: &Value) -> OptimizeResult {
-    let track = Track::builtin(track).expect("built-in track");
-    let options: OptimizeOptions = serde_json::from_value(options.clone()).expect("options");
-    optimize(
-        &track,
-        &vehicle,
-        &options,
-        &mut |_| {},
-        &AtomicBool::new(false),
-        &[],
-    )
-    .expect("library optimize")
-}
-
-/// The served result equals the library's: same best lap, offsets, index.
-fn assert_same_result(served: &Value, expected: &OptimizeResult) {
-    let r = &served["result"];
-    assert_eq!(r["lap_time_s"].as_f64(), Some(expected.lap_time_s), "{r}");
-    assert_eq!(
-        r["lap_time_fine_s"].as_f64(),
-        Some(expected.lap_time_fine_s)
-    );
-    assert_eq!(r["best_index"].as_u64(), Some(expected.best_index as u64));
-    let w: Vec<f64> = serde_json::from_value(r["w"].clone()).expect("w");
-    assert_eq!(w, expected.w);
-}
-
-fn events_of(evs: &[SseEvent]) -> Vec<Value> {
-    evs.iter()
-        .filter(|e| e.event == "evaluation")
-        .map(|e| serde_json::from_str(&e.data).expect("event data is JSON"))
-        .collect()
-}
-
-/// Polls until the job has made at least `n` evaluations.
-fn wait_evaluations(s: &Server, id: &str, n: u64, timeout: Duration) {
-    let deadline = Instant::now() + timeout;
-    loop {
-        let v = get_json(s, &format!("/v1/jobs/{id}"), 200);
-        if v["progress"]["evaluations"].as_u64().unwrap_or(0) >= n {
-            return;
-        }
-        assert!(Instant::now() < deadline, "no {n} evaluations in time: {v}");
-        std::thread::sleep(Duration::from_millis(10));
-    }
-}
-
-fn long_job(seed: u64) -> Value {
-    json!({"track": "UCB", "vehicle": "f110",
-           "options": {"acquisition": "random", "initial": 3, "iterations": 900, "seed": seed, "fine_points": 200}})
-}
+use std::time::Duration;
 
 #[test]
 fn a_job_streams_its_progress_and_serves_its_line_as_json_and_csv() {
     let s = Server::shared();
-    let spec = spec();
     let options = small_options(11);
     let body = json!({"track": "UCB", "vehicle": "f110", "options": options});
     let r = client()
@@ -84,7 +28,7 @@ fn a_job_streams_its_progress_and_serves_its_line_as_json_and_csv() {
         .expect("location")
         .to_string();
     let accepted: Value = r.json().expect("json");
-    check_response(&spec, "/v1/jobs", "post", 202, &accepted);
+    check_response("/v1/jobs", "post", 202, &accepted);
     let id = accepted["id"].as_str().expect("id").to_string();
     assert_eq!(location, format!("/v1/jobs/{id}"));
 
@@ -93,18 +37,18 @@ fn a_job_streams_its_progress_and_serves_its_line_as_json_and_csv() {
     let last = evs.last().expect("events");
     assert_eq!(last.event, "done", "{evs:?}");
     let fin: Value = serde_json::from_str(&last.data).expect("final data");
-    check_schema(&spec, "FinalEvent", &fin);
+    check_schema("FinalEvent", &fin);
     let progress = events_of(&evs);
     assert_eq!(progress.len(), 8);
     for (i, (e, p)) in evs.iter().zip(&progress).enumerate() {
         assert_eq!(e.id.as_deref(), Some(i.to_string().as_str()));
         assert_eq!(p["seq"].as_u64(), Some(i as u64));
-        check_schema(&spec, "ProgressEvent", p);
+        check_schema("ProgressEvent", p);
     }
 
     // Poll.
     let job = get_json(&s, &format!("/v1/jobs/{id}"), 200);
-    check_response(&spec, "/v1/jobs/{id}", "get", 200, &job);
+    check_response("/v1/jobs/{id}", "get", 200, &job);
     assert_eq!(job["status"], "done");
     assert_eq!(job["progress"]["evaluations"], 8);
     assert_eq!(fin["best_lap_time_s"], job["result"]["lap_time_s"]);
@@ -113,7 +57,7 @@ fn a_job_streams_its_progress_and_serves_its_line_as_json_and_csv() {
 
     // The line as JSON and as CSV, both ways of asking.
     let line = get_json(&s, &format!("/v1/jobs/{id}/raceline"), 200);
-    check_response(&spec, "/v1/jobs/{id}/raceline", "get", 200, &line);
+    check_response("/v1/jobs/{id}/raceline", "get", 200, &line);
     assert_eq!(line["points"].as_array().map(Vec::len), Some(200));
     let csv_query = client()
         .get(s.at(&format!("/v1/jobs/{id}/raceline?format=csv")))
@@ -155,7 +99,7 @@ fn a_job_streams_its_progress_and_serves_its_line_as_json_and_csv() {
     );
     wait_terminal(&s, &other, Duration::from_secs(30));
     let list = get_json(&s, "/v1/jobs?status=done&limit=1", 200);
-    check_response(&spec, "/v1/jobs", "get", 200, &list);
+    check_response("/v1/jobs", "get", 200, &list);
     assert_eq!(list["jobs"][0]["id"], other.as_str());
     assert!(list["next"].is_string());
     let page2 = get_json(&s, "/v1/jobs?status=done&limit=1&offset=1", 200);
@@ -204,99 +148,6 @@ fn eight_jobs_on_two_workers_all_finish_with_the_librarys_results() {
     }
 }
 
-#[test]
-fn cancelling_stops_a_running_job_within_an_evaluation_and_a_queued_one_at_once() {
-    let Some(s) = Server::own(&["--workers", "1"], &[]) else {
-        return;
-    };
-    let running = submit(&s, &long_job(1));
-    let queued = submit(&s, &long_job(2));
-    wait_evaluations(&s, &running, 5, Duration::from_secs(30));
-
-    let r = client()
-        .delete(s.at(&format!("/v1/jobs/{queued}")))
-        .send()
-        .expect("delete");
-    assert_eq!(r.status().as_u16(), 202);
-    let v: Value = r.json().expect("json");
-    check_response(&spec(), "/v1/jobs/{id}", "delete", 202, &v);
-    assert_eq!(v["status"], "cancelled");
-    assert_eq!(v["progress"]["evaluations"], 0);
-
-    let t0 = Instant::now();
-    let r = client()
-        .delete(s.at(&format!("/v1/jobs/{running}")))
-        .send()
-        .expect("delete");
-    assert_eq!(r.status().as_u16(), 202);
-    let job = wait_terminal(&s, &running, Duration::from_secs(5));
-    assert!(
-        t0.elapsed() < Duration::from_secs(2),
-        "took {:?}",
-        t0.elapsed()
-    );
-    assert_eq!(job["status"], "cancelled");
-    let n = job["progress"]["evaluations"].as_u64().expect("n");
-    assert!(n < 903, "it stopped early: {n}");
-    // The best line found so far is kept.
-    assert_eq!(job["result"]["stop_reason"], "cancelled");
-
-    let evs = follow(&s, &running, None);
-    assert_eq!(evs.last().map(|e| e.event.as_str()), Some("cancelled"));
-    assert_eq!(events_of(&evs).len() as u64, n);
-    let evs = follow(&s, &queued, None);
-    assert_eq!(evs.len(), 1);
-    assert_eq!(evs[0].event, "cancelled");
-
-    let again = client()
-        .delete(s.at(&format!("/v1/jobs/{running}")))
-        .send()
-        .expect("delete");
-    assert_eq!(again.status().as_u16(), 409);
-}
-
-#[test]
-fn a_job_over_the_time_limit_fails_and_keeps_its_best_line() {
-    let Some(s) = Server::own(&["--workers", "1", "--max-job-seconds", "0.3"], &[]) else {
-        return;
-    };
-    let id = submit(&s, &long_job(3));
-    let job = wait_terminal(&s, &id, Duration::from_secs(10));
-    assert_eq!(job["status"], "failed");
-    assert_eq!(job["error"]["code"], "time_limit");
-    assert!(job["result"]["lap_time_s"].is_number());
-    let evs = follow(&s, &id, None);
-    assert_eq!(evs.last().map(|e| e.event.as_str()), Some("failed"));
-}
-
-#[test]
-fn a_full_queue_answers_429_with_retry_after() {
-    let Some(s) = Server::own(&["--workers", "1", "--queue", "1"], &[]) else {
-        return;
-    };
-    let a = submit(&s, &long_job(1));
-    wait_evaluations(&s, &a, 1, Duration::from_secs(30));
-    let b = submit(&s, &long_job(2));
-    let r = client()
-        .post(s.at("/v1/jobs"))
-        .json(&long_job(3))
-        .send()
-        .expect("post");
-    assert_eq!(r.status().as_u16(), 429);
-    assert!(r.headers().get("retry-after").is_some());
-    let v: Value = r.json().expect("json");
-    check_response(&spec(), "/v1/jobs", "post", 429, &v);
-    assert_eq!(v["error"]["code"], "queue_full");
-    for id in [&b, &a] {
-        client()
-            .delete(s.at(&format!("/v1/jobs/{id}")))
-            .send()
-            .expect("delete");
-    }
-    wait_terminal(&s, &a, Duration::from_secs(5));
-}
-
-/// One malformed request and what it must get.
 struct Bad {
     method: &'static str,
     path: String,
@@ -520,7 +371,6 @@ fn bad_input_is_rejected_naming_the_field_while_a_good_job_finishes_unharmed() {
         laptime(422, Some("track"), json!({"vehicle": "orca"})),
     ];
     assert!(cases.len() >= 20);
-    let spec = spec();
     let c = client();
     for case in &cases {
         let req = match case.method {
@@ -536,7 +386,7 @@ fn bad_input_is_rejected_naming_the_field_while_a_good_job_finishes_unharmed() {
         let v: Value = r
             .json()
             .unwrap_or_else(|_| panic!("{what}: error body is JSON"));
-        check_schema(&spec, "Error", &v);
+        check_schema("Error", &v);
         assert_eq!(v["error"]["field"].as_str(), case.field, "{what}: {v}");
         let message = v["error"]["message"].as_str().unwrap_or("");
         assert!(!message.is_empty(), "{what}");
@@ -594,7 +444,7 @@ fn the_routers_routes_are_the_specs_paths() {
                 );
             } else {
                 assert_eq!(status, 405, "{method} {path} is routed but not in the spec");
-                check_schema(&spec, "Error", &body);
+                check_schema("Error", &body);
             }
         }
     }
@@ -608,9 +458,8 @@ fn the_routers_routes_are_the_specs_paths() {
 #[test]
 fn catalog_health_metrics_and_laptime_answer_as_the_spec_says() {
     let s = Server::shared();
-    let spec = spec();
     let tracks = get_json(&s, "/v1/tracks", 200);
-    check_response(&spec, "/v1/tracks", "get", 200, &tracks);
+    check_response("/v1/tracks", "get", 200, &tracks);
     let names: Vec<&str> = tracks["tracks"]
         .as_array()
         .expect("tracks")
@@ -622,7 +471,7 @@ fn catalog_health_metrics_and_laptime_answer_as_the_spec_says() {
         "{names:?}"
     );
     let ucb = get_json(&s, "/v1/tracks/ucb", 200);
-    check_response(&spec, "/v1/tracks/{name}", "get", 200, &ucb);
+    check_response("/v1/tracks/{name}", "get", 200, &ucb);
     // A served track can be posted back inline.
     let mut inline = ucb.clone();
     inline["name"] = json!("UCB copy");
@@ -637,9 +486,9 @@ fn catalog_health_metrics_and_laptime_answer_as_the_spec_says() {
     );
 
     let vehicles = get_json(&s, "/v1/vehicles", 200);
-    check_response(&spec, "/v1/vehicles", "get", 200, &vehicles);
+    check_response("/v1/vehicles", "get", 200, &vehicles);
     let health = get_json(&s, "/healthz", 200);
-    check_response(&spec, "/healthz", "get", 200, &health);
+    check_response("/healthz", "get", 200, &health);
 
     let r = client()
         .post(s.at("/v1/laptime"))
@@ -648,7 +497,7 @@ fn catalog_health_metrics_and_laptime_answer_as_the_spec_says() {
         .expect("laptime");
     assert_eq!(r.status().as_u16(), 200);
     let lap: Value = r.json().expect("json");
-    check_response(&spec, "/v1/laptime", "post", 200, &lap);
+    check_response("/v1/laptime", "post", 200, &lap);
     // The crate's documented centre-line lap of ETHZ.
     assert!((lap["lap_time_s"].as_f64().expect("lap") - 8.648).abs() < 0.01);
     let path: Vec<Value> = lap["x_m"]
@@ -665,7 +514,7 @@ fn catalog_health_metrics_and_laptime_answer_as_the_spec_says() {
         .expect("laptime")
         .json()
         .expect("json");
-    check_response(&spec, "/v1/laptime", "post", 200, &by_path);
+    check_response("/v1/laptime", "post", 200, &by_path);
     assert_eq!(by_path["lap_time_s"], lap["lap_time_s"]);
 
     let metrics = client()
@@ -683,301 +532,4 @@ fn catalog_health_metrics_and_laptime_answer_as_the_spec_says() {
     ] {
         assert!(metrics.contains(needle), "{needle} missing from\n{metrics}");
     }
-}
-
-#[test]
-fn with_a_token_writes_need_it_and_reads_stay_open_unless_private() {
-    let Some(s) = Server::own(&["--workers", "1"], &[("RACELINE_TOKEN", "s3cret-token")]) else {
-        return;
-    };
-    let c = client();
-    let body = json!({"track": "UCB", "vehicle": "f110", "options": small_options(2)});
-    let none = c.post(s.at("/v1/jobs")).json(&body).send().expect("post");
-    assert_eq!(none.status().as_u16(), 401);
-    assert_eq!(none.headers()["www-authenticate"], "Bearer");
-    let v: Value = none.json().expect("json");
-    check_response(&spec(), "/v1/jobs", "post", 401, &v);
-    let wrong = c
-        .post(s.at("/v1/jobs"))
-        .bearer_auth("s3cret-tokem")
-        .json(&body)
-        .send()
-        .expect("post");
-    assert_eq!(wrong.status().as_u16(), 401);
-    let ok = c
-        .post(s.at("/v1/jobs"))
-        .bearer_auth("s3cret-token")
-        .json(&body)
-        .send()
-        .expect("post");
-    assert_eq!(ok.status().as_u16(), 202);
-    let id = ok.json::<Value>().expect("json")["id"]
-        .as_str()
-        .expect("id")
-        .to_string();
-    // Reads are open.
-    wait_terminal(&s, &id, Duration::from_secs(30));
-    let lap = json!({"track": "ETHZ", "vehicle": "orca"});
-    assert_eq!(
-        c.post(s.at("/v1/laptime"))
-            .json(&lap)
-            .send()
-            .expect("post")
-            .status()
-            .as_u16(),
-        401
-    );
-    let authed = c
-        .post(s.at("/v1/laptime"))
-        .bearer_auth("s3cret-token")
-        .json(&lap)
-        .send()
-        .expect("post");
-    assert_eq!(authed.status().as_u16(), 200);
-    let del = c
-        .delete(s.at(&format!("/v1/jobs/{id}")))
-        .send()
-        .expect("delete");
-    assert_eq!(del.status().as_u16(), 401);
-    let del = c
-        .delete(s.at(&format!("/v1/jobs/{id}")))
-        .bearer_auth("s3cret-token")
-        .send()
-        .expect("delete");
-    assert_eq!(
-        del.status().as_u16(),
-        409,
-        "authorised, but the job is done"
-    );
-    assert!(!s.log().contains("s3cret"), "the token must not be logged");
-
-    let Some(p) = Server::own(&["--token", "tok", "--private"], &[]) else {
-        return;
-    };
-    assert_eq!(
-        c.get(p.at("/v1/jobs"))
-            .send()
-            .expect("get")
-            .status()
-            .as_u16(),
-        401
-    );
-    assert_eq!(
-        c.get(p.at("/metrics"))
-            .send()
-            .expect("get")
-            .status()
-            .as_u16(),
-        401
-    );
-    assert_eq!(
-        c.get(p.at("/healthz"))
-            .send()
-            .expect("get")
-            .status()
-            .as_u16(),
-        200
-    );
-    let r = c
-        .get(p.at("/v1/jobs"))
-        .bearer_auth("tok")
-        .send()
-        .expect("get");
-    assert_eq!(r.status().as_u16(), 200);
-}
-
-#[test]
-fn a_preflight_from_an_allowed_origin_gets_the_cors_headers() {
-    let Some(s) = Server::own(
-        &[
-            "--cors-origin",
-            "http://dash.example:3000",
-            "--cors-origin",
-            "https://team.example",
-        ],
-        &[],
-    ) else {
-        return;
-    };
-    let c = client();
-    let pre = c
-        .request(reqwest::Method::OPTIONS, s.at("/v1/jobs"))
-        .header("Origin", "http://dash.example:3000")
-        .header("Access-Control-Request-Method", "POST")
-        .header(
-            "Access-Control-Request-Headers",
-            "authorization, content-type",
-        )
-        .send()
-        .expect("preflight");
-    assert!(pre.status().is_success(), "{}", pre.status());
-    let h = pre.headers();
-    assert_eq!(h["access-control-allow-origin"], "http://dash.example:3000");
-    let methods = h["access-control-allow-methods"].to_str().expect("methods");
-    assert!(
-        methods.contains("POST") && methods.contains("DELETE"),
-        "{methods}"
-    );
-    let headers = h["access-control-allow-headers"]
-        .to_str()
-        .expect("headers")
-        .to_lowercase();
-    assert!(headers.contains("authorization") && headers.contains("content-type"));
-
-    let get = c
-        .get(s.at("/v1/tracks"))
-        .header("Origin", "https://team.example")
-        .send()
-        .expect("get");
-    assert_eq!(
-        get.headers()["access-control-allow-origin"],
-        "https://team.example"
-    );
-    let other = c
-        .get(s.at("/v1/tracks"))
-        .header("Origin", "https://evil.example")
-        .send()
-        .expect("get");
-    assert!(other.headers().get("access-control-allow-origin").is_none());
-}
-
-#[test]
-fn a_killed_server_resumes_its_job_on_restart_without_duplicates() {
-    if external().is_some() {
-        eprintln!("skipped: restarts its own server");
-        return;
-    }
-    let dir = temp_dir();
-    let mut first = Server::spawn(&dir, &["--workers", "1"], &[]);
-    first.dir = None; // the second server owns the directory
-    let early = submit(
-        &first,
-        &json!({"track": "UCB", "vehicle": "f110", "options": small_options(7)}),
-    );
-    let early_job = wait_terminal(&first, &early, Duration::from_secs(30));
-    let early_csv = client()
-        .get(first.at(&format!("/v1/jobs/{early}/raceline?format=csv")))
-        .send()
-        .expect("csv")
-        .text()
-        .expect("text");
-    let options = json!({"acquisition": "random", "initial": 3, "iterations": 300, "seed": 9, "fine_points": 200});
-    let (second, _) = kill_mid_job_and_resume(first, &dir, &options, 40, 303);
-    // Earlier results are served as before.
-    let early_again = get_json(&second, &format!("/v1/jobs/{early}"), 200);
-    assert_eq!(early_again["result"], early_job["result"]);
-    let csv = client()
-        .get(second.at(&format!("/v1/jobs/{early}/raceline?format=csv")))
-        .send()
-        .expect("csv")
-        .text()
-        .expect("text");
-    assert_eq!(csv, early_csv);
-}
-
-#[test]
-fn sigterm_drains_and_an_interrupted_job_resumes_at_the_next_start() {
-    if external().is_some() {
-        eprintln!("skipped: restarts its own server");
-        return;
-    }
-    let dir = temp_dir();
-    let mut first = Server::spawn(&dir, &["--workers", "1", "--drain-seconds", "0.2"], &[]);
-    first.dir = None;
-    let options = json!({"acquisition": "random", "initial": 3, "iterations": 400, "seed": 21, "fine_points": 200});
-    let id = submit(
-        &first,
-        &json!({"track": "UCB", "vehicle": "f110", "options": options}),
-    );
-    wait_evaluations(&first, &id, 20, Duration::from_secs(30));
-    // A follower sees the stream close without a final event.
-    let follower = follow_in_background(&first, &id);
-    std::thread::sleep(Duration::from_millis(50));
-    assert!(
-        first.terminate(Duration::from_secs(10)),
-        "clean exit on SIGTERM"
-    );
-    let seen = follower.join().expect("follower");
-    assert!(seen.iter().all(|e| e.event == "evaluation"));
-
-    let second = Server::spawn(&dir, &["--workers", "1"], &[]);
-    let job = wait_terminal(&second, &id, Duration::from_secs(60));
-    assert_eq!(job["status"], "done");
-    assert_eq!(job["attempts"], 2, "interrupted once, resumed once");
-    assert_same_result(&job, &library_result("UCB", Vehicle::f110(), &options));
-    let last = seen
-        .last()
-        .and_then(|e| e.id.clone())
-        .and_then(|s| s.parse::<u64>().ok());
-    let rest = follow(&second, &id, last);
-    assert_eq!(
-        (seen.iter().filter(|e| e.event == "evaluation").count() + events_of(&rest).len()) as u64,
-        403,
-        "resuming with Last-Event-ID after the restart completes the history"
-    );
-}
-
-#[test]
-fn a_killed_bayesian_optimisation_job_resumes_to_the_result_its_seed_gives() {
-    if external().is_some() {
-        eprintln!("skipped: restarts its own server");
-        return;
-    }
-    // EI proposals depend on every stored lap time through the GP fits, so
-    // this checks that a resumed job re-proposes exactly what it stored.
-    let dir = temp_dir();
-    let mut first = Server::spawn(&dir, &["--workers", "1"], &[]);
-    first.dir = None;
-    let options =
-        json!({"acquisition": "ei", "initial": 5, "iterations": 60, "seed": 4, "fine_points": 200});
-    kill_mid_job_and_resume(first, &dir, &options, 15, 65);
-}
-
-/// Submits a UCB job with `options` to `first`, SIGKILLs the server after
-/// `kill_after` evaluations, starts a new server on the same database and
-/// checks that the job ends `done` on its second attempt with the library's
-/// result for its seed and every one of its `total` events exactly once.
-/// Returns the new server and the job id.
-fn kill_mid_job_and_resume(
-    mut first: Server,
-    dir: &std::path::Path,
-    options: &Value,
-    kill_after: u64,
-    total: u64,
-) -> (Server, String) {
-    let id = submit(
-        &first,
-        &json!({"track": "UCB", "vehicle": "f110", "options": options}),
-    );
-    // A follower records what the first server streamed before it died.
-    let follower = follow_in_background(&first, &id);
-    wait_evaluations(&first, &id, kill_after, Duration::from_secs(30));
-    first.kill();
-    let before = events_of(&follower.join().expect("follower"));
-    assert!(!before.is_empty(), "streamed before the kill");
-    let second = Server::spawn(dir, &["--workers", "1"], &[]);
-    let job = wait_terminal(&second, &id, Duration::from_secs(120));
-    assert_eq!(job["status"], "done", "{job}");
-    assert_eq!(job["attempts"], 2, "killed mid-job, resumed once");
-    assert!(second.log().contains("resuming job"), "{}", second.log());
-    assert_same_result(&job, &library_result("UCB", Vehicle::f110(), options));
-    let evs = follow(&second, &id, None);
-    let seqs: Vec<u64> = events_of(&evs)
-        .iter()
-        .map(|e| e["seq"].as_u64().expect("seq"))
-        .collect();
-    assert_eq!(
-        seqs,
-        (0..total).collect::<Vec<u64>>(),
-        "every event exactly once"
-    );
-    assert_eq!(evs.last().map(|e| e.event.as_str()), Some("done"));
-    // Stored evaluations were replayed, not recomputed: what was streamed
-    // before the kill (elapsed times included) is what is served now.
-    let after = events_of(&evs);
-    for e in &before {
-        let seq = e["seq"].as_u64().expect("seq") as usize;
-        assert_eq!(e, &after[seq], "event {seq} changed across the restart");
-    }
-    (second, id)
 }

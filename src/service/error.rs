@@ -39,9 +39,17 @@ pub enum ApiError {
     PayloadTooLarge(usize),
     /// The representation asked for in `Accept` is not offered (406).
     NotAcceptable(String),
+    /// The body was not received in time (408).
+    BodyTimeout(u64),
+    /// The URI is longer than the server reads (414).
+    UriTooLong(usize),
+    /// The body is not `application/json` (415).
+    UnsupportedMediaType(String),
+    /// Too many requests of this kind at once; retry after the given seconds (429).
+    Overloaded(u64),
     /// The job queue is full; retry after the given seconds (429).
     QueueFull(u64),
-    /// The server is shutting down (503).
+    /// The server is shutting down, or the database does not take writes (503).
     Unavailable(String),
     /// A bug or a storage failure (500); the detail is logged, not sent.
     Internal(String),
@@ -54,6 +62,14 @@ impl ApiError {
             field: field.into(),
             message: message.into(),
         }
+    }
+
+    /// The database failed: the store is unavailable for now (503 with
+    /// `Retry-After`); the detail is logged, and sent without paths.
+    pub fn storage(e: impl std::fmt::Display) -> ApiError {
+        let detail = e.to_string();
+        tracing::warn!(%detail, "request refused: the database is unavailable");
+        ApiError::Unavailable(format!("the database is unavailable: {detail}"))
     }
 
     /// An internal error from anything displayable.
@@ -72,7 +88,10 @@ impl ApiError {
             ApiError::Conflict(_) => StatusCode::CONFLICT,
             ApiError::PayloadTooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
             ApiError::NotAcceptable(_) => StatusCode::NOT_ACCEPTABLE,
-            ApiError::QueueFull(_) => StatusCode::TOO_MANY_REQUESTS,
+            ApiError::BodyTimeout(_) => StatusCode::REQUEST_TIMEOUT,
+            ApiError::UriTooLong(_) => StatusCode::URI_TOO_LONG,
+            ApiError::UnsupportedMediaType(_) => StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            ApiError::QueueFull(_) | ApiError::Overloaded(_) => StatusCode::TOO_MANY_REQUESTS,
             ApiError::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
@@ -91,7 +110,11 @@ impl ApiError {
             ApiError::Conflict(_) => "conflict",
             ApiError::PayloadTooLarge(_) => "payload_too_large",
             ApiError::NotAcceptable(_) => "not_acceptable",
+            ApiError::BodyTimeout(_) => "timeout",
+            ApiError::UriTooLong(_) => "uri_too_long",
+            ApiError::UnsupportedMediaType(_) => "unsupported_media_type",
             ApiError::QueueFull(_) => "queue_full",
+            ApiError::Overloaded(_) => "overloaded",
             ApiError::Unavailable(_) => "unavailable",
             ApiError::Internal(_) => "internal",
         }
@@ -107,7 +130,14 @@ impl ApiError {
                 "a bearer token is required: `Authorization: Bearer <token>`".into()
             }
             ApiError::NotFound(m) | ApiError::Conflict(m) | ApiError::Unavailable(m) => m.clone(),
-            ApiError::NotAcceptable(m) => m.clone(),
+            ApiError::NotAcceptable(m) | ApiError::UnsupportedMediaType(m) => m.clone(),
+            ApiError::BodyTimeout(s) => format!("the body did not arrive within {s} s"),
+            ApiError::UriTooLong(limit) => {
+                format!("the URI is longer than this server's limit of {limit} bytes")
+            }
+            ApiError::Overloaded(s) => {
+                format!("too many requests of this kind at once; retry in {s} s")
+            }
             ApiError::NoRoute => "no such route".into(),
             ApiError::MethodNotAllowed => "this route does not take this method".into(),
             ApiError::PayloadTooLarge(limit) => {
@@ -142,7 +172,7 @@ impl IntoResponse for ApiError {
         }});
         let mut resp = (self.status(), axum::Json(body)).into_response();
         match &self {
-            ApiError::QueueFull(s) => {
+            ApiError::QueueFull(s) | ApiError::Overloaded(s) => {
                 resp.headers_mut()
                     .insert(header::RETRY_AFTER, HeaderValue::from(*s));
             }

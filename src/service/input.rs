@@ -16,49 +16,150 @@ use std::sync::Arc;
 const DRAIN_FACTOR: usize = 4;
 
 /// A JSON body of at most the server's `--max-body-bytes`, parsed as a
-/// `serde_json::Value` (400 when it is not JSON, 413 when it is too large).
+/// `serde_json::Value` (400 when it is not JSON, 413 when it is too large,
+/// 415 when it is declared as something else than JSON, 408 when it does
+/// not arrive within the body timeout).
 pub struct JsonBody(pub Value);
+
+/// Whether a `Content-Type` declares JSON (`application/json`, `*/*+json`).
+fn is_json(content_type: &str) -> bool {
+    let media = content_type
+        .split(';')
+        .next()
+        .unwrap_or("")
+        .trim()
+        .to_ascii_lowercase();
+    media == "application/json" || (media.contains('/') && media.ends_with("+json"))
+}
 
 impl FromRequest<Arc<AppState>> for JsonBody {
     type Rejection = ApiError;
 
     async fn from_request(req: Request, state: &Arc<AppState>) -> Result<Self, ApiError> {
-        let limit = state.config.max_body_bytes;
-        let declared = req
-            .headers()
-            .get(axum::http::header::CONTENT_LENGTH)
-            .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.parse::<u64>().ok());
-        let mut stream = req.into_body().into_data_stream();
-        // An oversized body is read on (and dropped) up to a bound before the
-        // 413 goes out: a client still writing its body would otherwise see
-        // the connection reset instead of the answer.
-        let drain_bound = limit.saturating_mul(DRAIN_FACTOR) as u64;
-        if declared.is_some_and(|n| n > limit as u64) {
-            if declared.is_some_and(|n| n <= drain_bound) {
-                while let Some(Ok(_)) = stream.next().await {}
+        if let Some(ct) = req.headers().get(axum::http::header::CONTENT_TYPE) {
+            let ct = ct.to_str().unwrap_or("");
+            if !is_json(ct) {
+                return Err(ApiError::UnsupportedMediaType(format!(
+                    "the body must be `application/json`, not `{ct}`"
+                )));
+            }
+        }
+        let timeout = state.config.body_timeout;
+        tokio::time::timeout(timeout, read_json(req, state.config.max_body_bytes))
+            .await
+            .map_err(|_| ApiError::BodyTimeout(timeout.as_secs().max(1)))?
+    }
+}
+
+async fn read_json(req: Request, limit: usize) -> Result<JsonBody, ApiError> {
+    let declared = req
+        .headers()
+        .get(axum::http::header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.parse::<u64>().ok());
+    let mut stream = req.into_body().into_data_stream();
+    // An oversized body is read on (and dropped) up to a bound before the
+    // 413 goes out: a client still writing its body would otherwise see
+    // the connection reset instead of the answer.
+    let drain_bound = limit.saturating_mul(DRAIN_FACTOR) as u64;
+    if declared.is_some_and(|n| n > limit as u64) {
+        if declared.is_some_and(|n| n <= drain_bound) {
+            while let Some(Ok(_)) = stream.next().await {}
+        }
+        return Err(ApiError::PayloadTooLarge(limit));
+    }
+    let mut bytes = Vec::new();
+    while let Some(chunk) = stream.next().await {
+        let chunk = chunk.map_err(|e| ApiError::MalformedJson(e.to_string()))?;
+        if bytes.len() + chunk.len() > limit {
+            let mut seen = (bytes.len() + chunk.len()) as u64;
+            while let Some(Ok(c)) = stream.next().await {
+                seen += c.len() as u64;
+                if seen > drain_bound {
+                    break;
+                }
             }
             return Err(ApiError::PayloadTooLarge(limit));
         }
-        let mut bytes = Vec::new();
-        while let Some(chunk) = stream.next().await {
-            let chunk = chunk.map_err(|e| ApiError::MalformedJson(e.to_string()))?;
-            if bytes.len() + chunk.len() > limit {
-                let mut seen = (bytes.len() + chunk.len()) as u64;
-                while let Some(Ok(c)) = stream.next().await {
-                    seen += c.len() as u64;
-                    if seen > drain_bound {
-                        break;
-                    }
-                }
-                return Err(ApiError::PayloadTooLarge(limit));
-            }
-            bytes.extend_from_slice(&chunk);
-        }
-        serde_json::from_slice(&bytes)
-            .map(JsonBody)
-            .map_err(|e| ApiError::MalformedJson(e.to_string()))
+        bytes.extend_from_slice(&chunk);
     }
+    serde_json::from_slice(&bytes)
+        .map(JsonBody)
+        .map_err(|e| ApiError::MalformedJson(e.to_string()))
+}
+
+/// Ranges of the physical quantities the solver is known to handle: a
+/// value outside is a mistake of units or a typo, refused naming the field.
+pub mod ranges {
+    /// Vehicle mass (kg): a 1:43 car to a truck.
+    pub const MASS_KG: (f64, f64) = (1e-3, 1e5);
+    /// Centre of gravity to an axle (m).
+    pub const AXLE_M: (f64, f64) = (1e-3, 100.0);
+    /// Friction coefficient.
+    pub const MU: (f64, f64) = (1e-2, 10.0);
+    /// Gravitational acceleration (m/s^2).
+    pub const G_MPS2: (f64, f64) = (0.1, 100.0);
+    /// Largest magnitude of a coordinate (m): UTM northings fit.
+    pub const COORDINATE_M: f64 = 1e7;
+    /// Track width, and a half-width of `widths` (m).
+    pub const WIDTH_M: (f64, f64) = (1e-3, 1e3);
+}
+
+fn in_range(field: &str, value: f64, (lo, hi): (f64, f64), unit: &str) -> Result<(), ApiError> {
+    if (lo..=hi).contains(&value) {
+        Ok(())
+    } else {
+        Err(ApiError::invalid(
+            field,
+            format!("must be between {lo} and {hi}{unit}, got {value}"),
+        ))
+    }
+}
+
+/// Refuses a vehicle whose quantities lie outside [`ranges`].
+fn check_vehicle_ranges(v: &Vehicle, field: &str) -> Result<(), ApiError> {
+    in_range(&join(field, "mass"), v.mass, ranges::MASS_KG, " kg")?;
+    in_range(&join(field, "lf"), v.lf, ranges::AXLE_M, " m")?;
+    in_range(&join(field, "lr"), v.lr, ranges::AXLE_M, " m")?;
+    in_range(&join(field, "mu"), v.mu, ranges::MU, "")?;
+    in_range(&join(field, "g"), v.g, ranges::G_MPS2, " m/s^2")
+}
+
+/// Refuses points with a coordinate beyond [`ranges::COORDINATE_M`].
+pub fn check_points(points: &[[f64; 2]], field: &str) -> Result<(), ApiError> {
+    let c = ranges::COORDINATE_M;
+    for (i, p) in points.iter().enumerate() {
+        for (k, v) in p.iter().enumerate() {
+            if v.is_finite() && v.abs() > c {
+                return Err(ApiError::invalid(
+                    format!("{field}[{i}][{k}]"),
+                    format!("coordinates must be within ±{c} m, got {v}"),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Refuses an inline track with coordinates or widths outside [`ranges`].
+fn check_track_ranges(spec: &TrackSpec, field: &str) -> Result<(), ApiError> {
+    check_points(&spec.center_line, &join(field, "center_line"))?;
+    if let Some(w) = spec.width {
+        in_range(&join(field, "width"), w, ranges::WIDTH_M, " m")?;
+    }
+    for (i, lr) in spec.widths.iter().flatten().enumerate() {
+        for (k, w) in lr.iter().enumerate() {
+            if w.is_finite() && *w > 0.0 {
+                in_range(
+                    &format!("{}[{i}][{k}]", join(field, "widths")),
+                    *w,
+                    ranges::WIDTH_M,
+                    " m",
+                )?;
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Joins a field prefix and a sub-path: `track` + `center_line[2]`.
@@ -124,6 +225,7 @@ pub fn resolve_track(value: &Value, field: &str) -> Result<(Track, Value), ApiEr
             .ok_or_else(|| ApiError::invalid(field, TrackError::Unknown(name.clone()).to_string())),
         Value::Object(_) => {
             let spec: TrackSpec = parse_at(value.clone(), field)?;
+            check_track_ranges(&spec, field)?;
             let stored = serde_json::to_value(&spec).map_err(ApiError::internal)?;
             let track = Track::try_from(spec).map_err(|e| {
                 ApiError::invalid(join(field, &e.field()), format!("invalid track: {e}"))
@@ -150,6 +252,7 @@ pub fn resolve_vehicle(value: &Value, field: &str) -> Result<Vehicle, ApiError> 
             let v: Vehicle = parse_at(value.clone(), field)?;
             v.validate()
                 .map_err(|e| ApiError::invalid(join(field, e.field), e.to_string()))?;
+            check_vehicle_ranges(&v, field)?;
             Ok(v)
         }
         _ => Err(ApiError::invalid(

@@ -4,7 +4,7 @@
 
 use super::error::ApiError;
 use super::input::JobSpec;
-use super::store::{JobStatus, NewJob, Store};
+use super::store::{JobRow, JobStatus, NewJob, Store};
 use crate::optimize::{optimize, Evaluation, OptimizeError, OptimizeResult};
 use serde_json::json;
 use std::collections::{HashMap, VecDeque};
@@ -137,6 +137,16 @@ struct Queue {
     reserved: usize,
 }
 
+/// The end of a job that the database did not take (it could not be
+/// written): served from memory, and stored once the database takes writes.
+#[derive(Clone, Debug)]
+struct UnstoredEnd {
+    status: JobStatus,
+    result: Option<String>,
+    error: Option<(String, String)>,
+    finished_at: f64,
+}
+
 /// Queue, workers and live jobs.
 pub struct Engine {
     store: Arc<Store>,
@@ -144,6 +154,7 @@ pub struct Engine {
     available: Condvar,
     capacity: usize,
     handles: Mutex<HashMap<Uuid, Arc<JobHandle>>>,
+    unstored: Mutex<HashMap<Uuid, UnstoredEnd>>,
     stopping: AtomicBool,
     running: AtomicUsize,
     workers: usize,
@@ -166,6 +177,7 @@ impl Engine {
             available: Condvar::new(),
             capacity,
             handles: Mutex::new(HashMap::new()),
+            unstored: Mutex::new(HashMap::new()),
             stopping: AtomicBool::new(false),
             running: AtomicUsize::new(0),
             workers,
@@ -197,6 +209,109 @@ impl Engine {
     /// Whether a shutdown has begun.
     pub fn is_stopping(&self) -> bool {
         self.stopping.load(Ordering::SeqCst)
+    }
+
+    /// One job as clients see it: as stored, or as it ended when the
+    /// database could not take its end.
+    pub fn job(&self, id: Uuid) -> Result<Option<JobRow>, String> {
+        let row = self.store.job(id)?;
+        Ok(row.map(|r| self.overlay(r)))
+    }
+
+    /// Jobs newest first as clients see them, and how many match in all.
+    pub fn list(
+        &self,
+        status: Option<JobStatus>,
+        limit: u64,
+        offset: u64,
+    ) -> Result<(Vec<JobRow>, u64), String> {
+        let (rows, total) = self.store.list(status, limit, offset)?;
+        Ok((rows.into_iter().map(|r| self.overlay(r)).collect(), total))
+    }
+
+    fn overlay(&self, mut row: JobRow) -> JobRow {
+        if let Some(end) = lock(&self.unstored).get(&row.id) {
+            row.status = end.status;
+            row.finished_at = Some(end.finished_at);
+            row.error_code = end.error.as_ref().map(|e| e.0.clone());
+            row.error_message = end.error.as_ref().map(|e| e.1.clone());
+        }
+        row
+    }
+
+    /// Jobs whose end is waiting for the database.
+    pub fn unstored_ends(&self) -> usize {
+        lock(&self.unstored).len()
+    }
+
+    /// Starts the thread that watches the database while it cannot be
+    /// written: it probes it, and stores the ends of jobs kept in memory
+    /// once it takes writes again. It stops after a shutdown.
+    pub fn start_store_keeper(self: &Arc<Self>) -> std::thread::JoinHandle<()> {
+        let engine = Arc::clone(self);
+        std::thread::Builder::new()
+            .name("raceline-store-keeper".into())
+            .spawn(move || loop {
+                let stopping = engine.is_stopping();
+                if !engine.store.health().writable {
+                    let _ = engine.store.probe();
+                }
+                if engine.store.health().writable {
+                    engine.store_unstored_ends();
+                }
+                if stopping {
+                    return;
+                }
+                std::thread::sleep(Duration::from_millis(250));
+            })
+            .expect("spawning the store keeper thread")
+    }
+
+    fn store_unstored_ends(&self) {
+        let pending: Vec<(Uuid, UnstoredEnd)> = lock(&self.unstored)
+            .iter()
+            .map(|(id, e)| (*id, e.clone()))
+            .collect();
+        for (id, end) in pending {
+            let error = end.error.as_ref().map(|(c, m)| (c.as_str(), m.as_str()));
+            if self
+                .store
+                .finish(id, end.status, end.result.as_deref(), error)
+                .is_ok()
+            {
+                tracing::info!(%id, status = end.status.as_str(), "stored the end of a job kept in memory");
+                lock(&self.unstored).remove(&id);
+            }
+        }
+    }
+
+    /// Records a job's end; when the database does not take it, the end is
+    /// kept in memory (and served from there) until it does.
+    fn record_end(
+        &self,
+        id: Uuid,
+        status: JobStatus,
+        result: Option<String>,
+        error: Option<(String, String)>,
+    ) {
+        let error_ref = error.as_ref().map(|(c, m)| (c.as_str(), m.as_str()));
+        if let Err(e) = self.store.finish(id, status, result.as_deref(), error_ref) {
+            tracing::error!(%id, error = %e, "cannot store the end of a job; kept in memory until the database takes writes");
+            // A storage failure is what the client sees when the job had
+            // none of its own.
+            let error = error.or_else(|| {
+                (status == JobStatus::Failed).then(|| ("storage".to_string(), e.clone()))
+            });
+            lock(&self.unstored).insert(
+                id,
+                UnstoredEnd {
+                    status,
+                    result,
+                    error,
+                    finished_at: super::store::now_unix(),
+                },
+            );
+        }
     }
 
     /// Starts the worker threads.
@@ -261,7 +376,7 @@ impl Engine {
         q.reserved -= 1;
         if let Err(e) = inserted {
             lock(&self.handles).remove(&id);
-            return Err(ApiError::Internal(e));
+            return Err(ApiError::storage(e));
         }
         q.ids.push_back(id);
         drop(q);
@@ -274,9 +389,8 @@ impl Engine {
     /// (it stops before its next evaluation). Returns the status after the call.
     pub fn cancel(&self, id: Uuid) -> Result<JobStatus, ApiError> {
         let row = self
-            .store
             .job(id)
-            .map_err(ApiError::Internal)?
+            .map_err(ApiError::storage)?
             .ok_or_else(|| ApiError::NotFound(format!("no job {id}")))?;
         if row.status.is_terminal() {
             return Err(ApiError::Conflict(format!(
@@ -284,7 +398,15 @@ impl Engine {
                 row.status.as_str()
             )));
         }
-        if self.store.cancel_queued(id).map_err(ApiError::Internal)? {
+        if row.status == JobStatus::Running {
+            // The flag needs no write: a running job stops even while the
+            // database is unavailable.
+            if let Some(h) = lock(&self.handles).get(&id) {
+                h.interrupt(Interrupt::Cancel);
+                return Ok(JobStatus::Running);
+            }
+        }
+        if self.store.cancel_queued(id).map_err(ApiError::storage)? {
             lock(&self.queue).ids.retain(|j| *j != id);
             if let Some(h) = lock(&self.handles).remove(&id) {
                 let _ = h.events.send(Signal::End(JobStatus::Cancelled));
@@ -296,7 +418,7 @@ impl Engine {
             return Ok(JobStatus::Running);
         }
         // No live handle: the job was requeued by a shutdown in the meantime.
-        if self.store.cancel_queued(id).map_err(ApiError::Internal)? {
+        if self.store.cancel_queued(id).map_err(ApiError::storage)? {
             lock(&self.queue).ids.retain(|j| *j != id);
             return Ok(JobStatus::Cancelled);
         }
@@ -361,13 +483,13 @@ impl Engine {
             Err(e) => {
                 // End the job rather than leave it and its followers waiting.
                 tracing::error!(%id, error = %e, "cannot claim job");
-                let message = format!("cannot claim the job: {e}");
-                if let Err(e) =
-                    self.store
-                        .finish(id, JobStatus::Failed, None, Some(("internal", &message)))
-                {
-                    tracing::error!(%id, error = %e, "cannot store the end of a job");
-                }
+                let message = format!("the job could not be started: {e}");
+                self.record_end(
+                    id,
+                    JobStatus::Failed,
+                    None,
+                    Some(("storage".into(), message)),
+                );
                 let handle = self.handle(id);
                 self.end(id, &handle, JobStatus::Failed);
                 return;
@@ -401,13 +523,7 @@ impl Engine {
             ),
         };
         let result_json = result.and_then(|r| serde_json::to_string(&r).ok());
-        let error_ref = error.as_ref().map(|(c, m)| (c.as_str(), m.as_str()));
-        if let Err(e) = self
-            .store
-            .finish(id, status, result_json.as_deref(), error_ref)
-        {
-            tracing::error!(%id, error = %e, "cannot store the end of a job");
-        }
+        self.record_end(id, status, result_json, error);
         tracing::info!(%id, status = status.as_str(), "job ended");
         self.end(id, &handle, status);
         self.running.fetch_sub(1, Ordering::SeqCst);
@@ -434,12 +550,15 @@ impl Engine {
         let max_seconds = self.limits.max_job_seconds;
         let mut last = Instant::now();
         let mut first_new = true;
+        let mut storage_failure: Option<String> = None;
         let mut observer = |e: &Evaluation| {
             if std::mem::take(&mut first_new) {
                 // Events past the first recomputed one are from an earlier
                 // attempt whose replay diverged (or that ran further): drop them.
                 if let Err(err) = self.store.truncate_events(id, e.index as u64) {
-                    tracing::error!(%id, error = %err, "cannot drop stale events");
+                    tracing::error!(%id, error = %err, "cannot drop stale events; stopping the job");
+                    storage_failure.get_or_insert(err);
+                    handle.interrupt(Interrupt::Storage);
                 }
             }
             let now = Instant::now();
@@ -454,6 +573,7 @@ impl Engine {
                 }
                 Err(err) => {
                     tracing::error!(%id, error = %err, "cannot store an event; stopping the job");
+                    storage_failure.get_or_insert(err);
                     handle.interrupt(Interrupt::Storage);
                 }
             }
@@ -492,7 +612,10 @@ impl Engine {
         let storage_error = || {
             (
                 "storage".to_string(),
-                "events could not be stored".to_string(),
+                format!(
+                    "events could not be stored: {}",
+                    storage_failure.as_deref().unwrap_or("the database failed")
+                ),
             )
         };
         Ok(match (outcome, reason) {

@@ -6,12 +6,14 @@
 //! - [`jobs`]: queue, workers, cancellation, progress broadcast.
 //! - [`store`]: jobs, events and results in SQLite.
 //! - [`input`]: size-limited JSON bodies and field-naming validation.
+//! - [`listener`]: the accept loop with its timeouts and connection cap.
 //! - [`error`]: the one HTTP error type.
 
 pub mod api;
 pub mod error;
 pub mod input;
 pub mod jobs;
+pub mod listener;
 pub mod store;
 
 pub use error::ApiError;
@@ -65,6 +67,21 @@ pub struct ServeArgs {
     /// Interval of SSE keep-alive comments (s).
     #[arg(long, default_value_t = 15.0)]
     pub keep_alive_seconds: f64,
+    /// Time a client has to send a request's headers, and the longest a
+    /// kept-alive connection may sit idle (s).
+    #[arg(long, default_value_t = 10.0)]
+    pub header_timeout_seconds: f64,
+    /// Time a client has to send a request's body (s).
+    #[arg(long, default_value_t = 30.0)]
+    pub body_timeout_seconds: f64,
+    /// Open connections served in full (default: from the open-files limit,
+    /// at most 1024); a few more get 503 and the probes, more are closed.
+    #[arg(long)]
+    pub max_connections: Option<usize>,
+    /// How long a database write that fails (locked, disk full) is retried
+    /// before the job fails or the request gets 503 (s).
+    #[arg(long, default_value_t = 10.0)]
+    pub db_retry_seconds: f64,
 }
 
 /// Settings the handlers read.
@@ -80,6 +97,8 @@ pub struct Config {
     pub keep_alive: Duration,
     /// CORS origins.
     pub cors_origins: Vec<String>,
+    /// Time a request body may take to arrive.
+    pub body_timeout: Duration,
 }
 
 /// Shared state of every handler.
@@ -142,7 +161,37 @@ async fn run(args: ServeArgs) -> Result<(), String> {
     if args.private && token.is_none() {
         return Err("--private needs a token (--token or RACELINE_TOKEN)".into());
     }
-    let store = Arc::new(Store::open(&args.db)?);
+    let header_timeout = positive_secs(args.header_timeout_seconds, "--header-timeout-seconds")?;
+    let body_timeout = positive_secs(args.body_timeout_seconds, "--body-timeout-seconds")?;
+    let db_retry = Duration::from_secs_f64(args.db_retry_seconds.clamp(0.0, 3600.0));
+    let files = listener::open_files_limit();
+    let max_connections = args
+        .max_connections
+        .unwrap_or_else(|| listener::ConnectionLimits::default_max_connections(files));
+    if max_connections == 0 {
+        return Err("--max-connections must be at least 1".into());
+    }
+    let limits = listener::ConnectionLimits {
+        header_timeout,
+        max_connections,
+        shed_connections: (max_connections / 8).clamp(4, 64),
+        max_request_line: api::MAX_URI_BYTES + 64,
+    };
+    if (limits.max_connections + limits.shed_connections + 32) as u64 > files {
+        tracing::warn!(
+            files,
+            max_connections,
+            "--max-connections is close to the open-files limit (ulimit -n)"
+        );
+    }
+    let store = Arc::new(Store::open(&args.db, db_retry)?);
+    let db_health = store.health();
+    if db_health.quick_check == "ok" {
+        tracing::info!(db = %args.db.display(), "database check (PRAGMA quick_check): ok");
+    } else {
+        tracing::error!(db = %args.db.display(), problems = %db_health.quick_check,
+            "database check (PRAGMA quick_check) found damage; /readyz answers 503");
+    }
     let engine = Arc::new(Engine::new(
         store,
         args.queue,
@@ -153,7 +202,8 @@ async fn run(args: ServeArgs) -> Result<(), String> {
         },
     ));
     let recovered = engine.recover()?;
-    let worker_threads = engine.start_workers();
+    let mut worker_threads = engine.start_workers();
+    worker_threads.push(engine.start_store_keeper());
     let (shutdown_tx, shutdown_rx) = tokio::sync::watch::channel(false);
     let state = Arc::new(AppState {
         engine: Arc::clone(&engine),
@@ -163,6 +213,7 @@ async fn run(args: ServeArgs) -> Result<(), String> {
             private: args.private,
             keep_alive,
             cors_origins: args.cors_origins.clone(),
+            body_timeout,
         },
         shutdown: shutdown_rx,
         started: Instant::now(),
@@ -176,7 +227,7 @@ async fn run(args: ServeArgs) -> Result<(), String> {
     // The first line on stdout is the address, for scripts and tests.
     println!("raceline listening on http://{local}");
     tracing::info!(%local, workers, queue = args.queue, db = %args.db.display(), recovered,
-        auth = state.config.token.is_some(), "serving");
+        auth = state.config.token.is_some(), max_connections, "serving");
 
     let drain_engine = Arc::clone(&engine);
     let shutdown = async move {
@@ -198,10 +249,7 @@ async fn run(args: ServeArgs) -> Result<(), String> {
         // Keep the sender alive until streams have seen the change.
         tokio::time::sleep(Duration::from_millis(50)).await;
     };
-    axum::serve(listener, app)
-        .with_graceful_shutdown(shutdown)
-        .await
-        .map_err(|e| format!("server error: {e}"))?;
+    listener::serve(listener, app, limits, shutdown, Duration::from_secs(5)).await;
     engine.begin_shutdown();
     engine.interrupt_running();
     tokio::task::spawn_blocking(move || {

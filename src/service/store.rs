@@ -1,10 +1,17 @@
 //! Persistence of jobs, their progress events and results in an embedded
 //! SQLite file (WAL mode, one connection behind a mutex). Every method blocks:
 //! async handlers call it through `spawn_blocking`, workers call it directly.
+//!
+//! Writes that fail because the database is locked, full or cannot be
+//! written are retried with backoff for up to the store's write budget; the
+//! store remembers whether its last write failed (readiness), and refuses
+//! every write once the file at its path is no longer the file it opened
+//! (deleted or replaced while the server runs).
 
-use rusqlite::{params, Connection, OptionalExtension};
-use std::path::Path;
+use rusqlite::{params, Connection, ErrorCode, OptionalExtension};
+use std::path::{Path, PathBuf};
 use std::sync::Mutex;
+use std::time::{Duration, Instant};
 use uuid::Uuid;
 
 /// Where a job is in its life.
@@ -106,9 +113,25 @@ pub struct NewJob<'a> {
     pub total: u64,
 }
 
+/// Whether the database takes writes, as the last write found it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StoreHealth {
+    /// The last write (or probe) succeeded.
+    pub writable: bool,
+    /// Why it did not, when it did not.
+    pub error: Option<String>,
+    /// The result of `PRAGMA quick_check` at start: `ok`, or the problems found.
+    pub quick_check: String,
+}
+
 /// The database.
 pub struct Store {
     conn: Mutex<Connection>,
+    /// The file and its identity (device, inode) when it was opened; None in memory.
+    file: Option<(PathBuf, (u64, u64))>,
+    /// How long a failing write is retried before it is given up (s).
+    write_budget: Duration,
+    health: Mutex<StoreHealth>,
 }
 
 const SCHEMA: &str = "
@@ -137,6 +160,7 @@ CREATE TABLE IF NOT EXISTS events (
     data TEXT NOT NULL,
     PRIMARY KEY (job_id, seq)
 ) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS probe (id INTEGER PRIMARY KEY, at REAL NOT NULL);
 ";
 
 const JOB_COLUMNS: &str = "id, status, track, vehicle, request, total, created_at, started_at, \
@@ -179,27 +203,84 @@ fn db<T>(r: rusqlite::Result<T>) -> DbResult<T> {
     r.map_err(|e| format!("database: {e}"))
 }
 
+/// Whether a failed statement may succeed when tried again: the database
+/// is locked by another connection, full, or its file cannot be written now.
+fn is_transient(e: &rusqlite::Error) -> bool {
+    matches!(
+        e.sqlite_error_code(),
+        Some(
+            ErrorCode::DatabaseBusy
+                | ErrorCode::DatabaseLocked
+                | ErrorCode::DiskFull
+                | ErrorCode::SystemIoFailure
+                | ErrorCode::CannotOpen
+                | ErrorCode::ReadOnly
+        )
+    )
+}
+
+#[cfg(unix)]
+fn identity(path: &Path) -> Option<(u64, u64)> {
+    use std::os::unix::fs::MetadataExt;
+    std::fs::metadata(path).ok().map(|m| (m.dev(), m.ino()))
+}
+
+#[cfg(not(unix))]
+fn identity(path: &Path) -> Option<(u64, u64)> {
+    std::fs::metadata(path).ok().map(|_| (0, 0))
+}
+
 impl Store {
-    /// Opens (or creates) the database file and its tables.
-    pub fn open(path: &Path) -> DbResult<Store> {
+    /// Opens (or creates) the database file and its tables; a failing write
+    /// is retried for up to `write_budget`.
+    pub fn open(path: &Path, write_budget: Duration) -> DbResult<Store> {
         let conn = db(Connection::open(path))?;
-        Store::init(conn)
+        let id = identity(path).ok_or_else(|| {
+            format!(
+                "database: {} does not exist after opening it",
+                path.display()
+            )
+        })?;
+        Store::init(conn, Some((path.to_path_buf(), id)), write_budget)
     }
 
     /// A database in memory (tests).
     pub fn in_memory() -> DbResult<Store> {
-        Store::init(db(Connection::open_in_memory())?)
+        Store::init(
+            db(Connection::open_in_memory())?,
+            None,
+            Duration::from_secs(1),
+        )
     }
 
-    fn init(conn: Connection) -> DbResult<Store> {
-        db(conn.busy_timeout(std::time::Duration::from_secs(5)))?;
+    fn init(
+        conn: Connection,
+        file: Option<(PathBuf, (u64, u64))>,
+        write_budget: Duration,
+    ) -> DbResult<Store> {
+        // Each try waits a little for a lock; `write` retries with backoff.
+        db(conn.busy_timeout(write_budget.min(Duration::from_millis(500))))?;
         // WAL: readers do not block the writer; NORMAL sync is durable across
         // a process kill (only an OS crash may lose the last transactions).
         db(conn.pragma_update(None, "journal_mode", "WAL"))?;
         db(conn.pragma_update(None, "synchronous", "NORMAL"))?;
+        // Page-level damage shows here at start rather than row by row later.
+        let problems: Vec<String> =
+            db(conn.prepare("PRAGMA quick_check(20)").and_then(|mut st| {
+                st.query_map([], |r| r.get::<_, String>(0))
+                    .and_then(|r| r.collect::<rusqlite::Result<Vec<_>>>())
+            }))?;
+        let quick_check = problems.join("; ");
         db(conn.execute_batch(SCHEMA))?;
         Ok(Store {
             conn: Mutex::new(conn),
+            file,
+            write_budget,
+            health: Mutex::new(StoreHealth {
+                writable: true,
+                error: None,
+                quick_check,
+            }),
         })
     }
 
@@ -209,20 +290,116 @@ impl Store {
         self.conn.lock().unwrap_or_else(|e| e.into_inner())
     }
 
+    /// Whether the database takes writes, and what the start-up check found.
+    pub fn health(&self) -> StoreHealth {
+        self.health
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone()
+    }
+
+    fn set_health(&self, error: Option<String>) {
+        let mut h = self.health.lock().unwrap_or_else(|e| e.into_inner());
+        if h.error != error {
+            match &error {
+                Some(e) => tracing::error!(error = %e, "the database cannot be written"),
+                None => tracing::info!("the database takes writes again"),
+            }
+        }
+        h.writable = error.is_none();
+        h.error = error;
+    }
+
+    /// The path no longer names the file that was opened: writes would go to
+    /// a file that is gone at the next start.
+    fn replaced(&self) -> Option<String> {
+        let (path, id) = self.file.as_ref()?;
+        match identity(path) {
+            Some(now) if now == *id => None,
+            Some(_) => Some(format!(
+                "the database file {} was replaced while the server ran; writes are refused until a restart",
+                path.display()
+            )),
+            None => Some(format!(
+                "the database file {} was deleted while the server ran; writes are refused until a restart",
+                path.display()
+            )),
+        }
+    }
+
+    /// Runs a write, retrying transient failures with backoff (10 ms doubling
+    /// to 1 s) for up to the write budget. Once the store knows it cannot
+    /// write, an impatient caller (a client's request) gets one try only.
+    fn write<T>(
+        &self,
+        patient: bool,
+        mut f: impl FnMut(&mut Connection) -> rusqlite::Result<T>,
+    ) -> DbResult<T> {
+        if let Some(e) = self.replaced() {
+            self.set_health(Some(e.clone()));
+            return Err(e);
+        }
+        let budget = if patient || self.health().writable {
+            self.write_budget
+        } else {
+            Duration::ZERO
+        };
+        let start = Instant::now();
+        let mut pause = Duration::from_millis(10);
+        loop {
+            let outcome = f(&mut self.conn());
+            match outcome {
+                Ok(v) => {
+                    if !self.health().writable {
+                        self.set_health(None);
+                    }
+                    return Ok(v);
+                }
+                Err(e) if is_transient(&e) && start.elapsed() + pause <= budget => {
+                    tracing::warn!(error = %e, "database write failed; retrying");
+                    std::thread::sleep(pause);
+                    pause = (pause * 2).min(Duration::from_secs(1));
+                }
+                Err(e) => {
+                    let message = format!("database: {e}");
+                    if is_transient(&e) {
+                        self.set_health(Some(message.clone()));
+                    }
+                    return Err(message);
+                }
+            }
+        }
+    }
+
+    /// Tries one small write: whether the database takes writes now.
+    pub fn probe(&self) -> DbResult<()> {
+        self.write(false, |c| {
+            c.execute(
+                "INSERT INTO probe (id, at) VALUES (1, ?1) \
+                 ON CONFLICT (id) DO UPDATE SET at = excluded.at",
+                params![now_unix()],
+            )
+        })
+        .map(|_| ())
+    }
+
     /// Inserts a queued job.
     pub fn insert_job(&self, job: &NewJob<'_>) -> DbResult<()> {
-        db(self.conn().execute(
-            "INSERT INTO jobs (id, status, track, vehicle, request, total, created_at) \
-             VALUES (?1, 'queued', ?2, ?3, ?4, ?5, ?6)",
-            params![
-                job.id.to_string(),
-                job.track,
-                job.vehicle,
-                job.request,
-                job.total as i64,
-                now_unix()
-            ],
-        ))
+        let created = now_unix();
+        self.write(false, |c| {
+            c.execute(
+                "INSERT INTO jobs (id, status, track, vehicle, request, total, created_at) \
+                 VALUES (?1, 'queued', ?2, ?3, ?4, ?5, ?6)",
+                params![
+                    job.id.to_string(),
+                    job.track,
+                    job.vehicle,
+                    job.request,
+                    job.total as i64,
+                    created
+                ],
+            )
+        })
         .map(|_| ())
     }
 
@@ -277,21 +454,27 @@ impl Store {
 
     /// Marks a queued job running; false when it is no longer queued (cancelled).
     pub fn claim(&self, id: Uuid) -> DbResult<bool> {
-        db(self.conn().execute(
-            "UPDATE jobs SET status = 'running', started_at = COALESCE(started_at, ?2), \
-             attempts = attempts + 1 WHERE id = ?1 AND status = 'queued'",
-            params![id.to_string(), now_unix()],
-        ))
+        let started = now_unix();
+        self.write(true, |c| {
+            c.execute(
+                "UPDATE jobs SET status = 'running', started_at = COALESCE(started_at, ?2), \
+                 attempts = attempts + 1 WHERE id = ?1 AND status = 'queued'",
+                params![id.to_string(), started],
+            )
+        })
         .map(|n| n == 1)
     }
 
     /// Cancels a job that is still queued; false when it is not queued.
     pub fn cancel_queued(&self, id: Uuid) -> DbResult<bool> {
-        db(self.conn().execute(
-            "UPDATE jobs SET status = 'cancelled', finished_at = ?2 \
-             WHERE id = ?1 AND status = 'queued'",
-            params![id.to_string(), now_unix()],
-        ))
+        let finished = now_unix();
+        self.write(false, |c| {
+            c.execute(
+                "UPDATE jobs SET status = 'cancelled', finished_at = ?2 \
+                 WHERE id = ?1 AND status = 'queued'",
+                params![id.to_string(), finished],
+            )
+        })
         .map(|n| n == 1)
     }
 
@@ -304,34 +487,36 @@ impl Store {
         data: &str,
         best_lap_time_s: Option<f64>,
     ) -> DbResult<()> {
-        let mut conn = self.conn();
-        let tx = db(conn.transaction())?;
-        db(tx.execute(
-            "INSERT INTO events (job_id, seq, data) VALUES (?1, ?2, ?3) \
-             ON CONFLICT (job_id, seq) DO UPDATE SET data = excluded.data",
-            params![id.to_string(), seq as i64, data],
-        ))?;
-        db(tx.execute(
-            "UPDATE jobs SET evaluations = MAX(evaluations, ?2), best_lap_time_s = ?3 WHERE id = ?1",
-            params![id.to_string(), (seq + 1) as i64, best_lap_time_s],
-        ))?;
-        db(tx.commit())
+        self.write(true, |c| {
+            let tx = c.transaction()?;
+            tx.execute(
+                "INSERT INTO events (job_id, seq, data) VALUES (?1, ?2, ?3) \
+                 ON CONFLICT (job_id, seq) DO UPDATE SET data = excluded.data",
+                params![id.to_string(), seq as i64, data],
+            )?;
+            tx.execute(
+                "UPDATE jobs SET evaluations = MAX(evaluations, ?2), best_lap_time_s = ?3 WHERE id = ?1",
+                params![id.to_string(), (seq + 1) as i64, best_lap_time_s],
+            )?;
+            tx.commit()
+        })
     }
 
     /// Drops the events from `from` on and sets the evaluation count to it.
     pub fn truncate_events(&self, id: Uuid, from: u64) -> DbResult<()> {
-        let mut conn = self.conn();
-        let tx = db(conn.transaction())?;
         let from = i64::try_from(from).unwrap_or(i64::MAX);
-        db(tx.execute(
-            "DELETE FROM events WHERE job_id = ?1 AND seq >= ?2",
-            params![id.to_string(), from],
-        ))?;
-        db(tx.execute(
-            "UPDATE jobs SET evaluations = MIN(evaluations, ?2) WHERE id = ?1",
-            params![id.to_string(), from],
-        ))?;
-        db(tx.commit())
+        self.write(true, |c| {
+            let tx = c.transaction()?;
+            tx.execute(
+                "DELETE FROM events WHERE job_id = ?1 AND seq >= ?2",
+                params![id.to_string(), from],
+            )?;
+            tx.execute(
+                "UPDATE jobs SET evaluations = MIN(evaluations, ?2) WHERE id = ?1",
+                params![id.to_string(), from],
+            )?;
+            tx.commit()
+        })
     }
 
     /// Events with sequence numbers above `after` (all when None), in order, at most `limit`.
@@ -361,38 +546,45 @@ impl Store {
         result: Option<&str>,
         error: Option<(&str, &str)>,
     ) -> DbResult<()> {
-        db(self.conn().execute(
-            "UPDATE jobs SET status = ?2, result = ?3, error_code = ?4, error_message = ?5, \
-             finished_at = ?6 WHERE id = ?1",
-            params![
-                id.to_string(),
-                status.as_str(),
-                result,
-                error.map(|e| e.0),
-                error.map(|e| e.1),
-                now_unix()
-            ],
-        ))
+        let finished = now_unix();
+        self.write(true, |c| {
+            c.execute(
+                "UPDATE jobs SET status = ?2, result = ?3, error_code = ?4, error_message = ?5, \
+                 finished_at = ?6 WHERE id = ?1",
+                params![
+                    id.to_string(),
+                    status.as_str(),
+                    result,
+                    error.map(|e| e.0),
+                    error.map(|e| e.1),
+                    finished
+                ],
+            )
+        })
         .map(|_| ())
     }
 
     /// Puts a running job back in the queue (it was interrupted by a shutdown).
     pub fn requeue(&self, id: Uuid) -> DbResult<()> {
-        db(self.conn().execute(
-            "UPDATE jobs SET status = 'queued' WHERE id = ?1 AND status = 'running'",
-            params![id.to_string()],
-        ))
+        self.write(true, |c| {
+            c.execute(
+                "UPDATE jobs SET status = 'queued' WHERE id = ?1 AND status = 'running'",
+                params![id.to_string()],
+            )
+        })
         .map(|_| ())
     }
 
     /// After a restart: running jobs were interrupted and go back to the queue;
     /// returns every queued job, oldest first.
     pub fn recover(&self) -> DbResult<Vec<Uuid>> {
+        self.write(true, |c| {
+            c.execute(
+                "UPDATE jobs SET status = 'queued' WHERE status = 'running'",
+                [],
+            )
+        })?;
         let conn = self.conn();
-        db(conn.execute(
-            "UPDATE jobs SET status = 'queued' WHERE status = 'running'",
-            [],
-        ))?;
         let mut stmt =
             db(conn.prepare("SELECT id FROM jobs WHERE status = 'queued' ORDER BY num"))?;
         let ids = db(stmt

@@ -1,20 +1,78 @@
 //! Fixture of the black-box HTTP tests: the real `raceline serve` on a free
 //! loopback port with a temporary database (or the server at `RACELINE_URL`),
-//! a Server-Sent Events reader, and a validator for the JSON-Schema subset
-//! that `openapi.yaml` uses.
+//! a Server-Sent Events reader, and the independent OpenAPI 3 validator
+//! (`tests/contract/validate.py`: openapi-core and openapi-schema-validator)
+//! that every checked response goes through.
 
 #![allow(dead_code)]
 
+use raceline::optimize::{optimize, OptimizeOptions, OptimizeResult};
+use raceline::track::Track;
+use raceline::vehicle::Vehicle;
 use serde_json::{json, Value};
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
+use std::sync::atomic::AtomicBool;
 use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
 /// Small, fast options: random search, 3 + 5 evaluations, a coarse fine line.
 pub fn small_options(seed: u64) -> Value {
     json!({"acquisition": "random", "initial": 3, "iterations": 5, "seed": seed, "fine_points": 200})
+}
+/// The library's result for the same job, computed in-process.
+pub fn library_result(track: &str, vehicle: Vehicle, options: &Value) -> OptimizeResult {
+    let track = Track::builtin(track).expect("built-in track");
+    let options: OptimizeOptions = serde_json::from_value(options.clone()).expect("options");
+    optimize(
+        &track,
+        &vehicle,
+        &options,
+        &mut |_| {},
+        &AtomicBool::new(false),
+        &[],
+    )
+    .expect("library optimize")
+}
+
+/// The served result equals the library's: same best lap, offsets, index.
+pub fn assert_same_result(served: &Value, expected: &OptimizeResult) {
+    let r = &served["result"];
+    assert_eq!(r["lap_time_s"].as_f64(), Some(expected.lap_time_s), "{r}");
+    assert_eq!(
+        r["lap_time_fine_s"].as_f64(),
+        Some(expected.lap_time_fine_s)
+    );
+    assert_eq!(r["best_index"].as_u64(), Some(expected.best_index as u64));
+    let w: Vec<f64> = serde_json::from_value(r["w"].clone()).expect("w");
+    assert_eq!(w, expected.w);
+}
+
+pub fn events_of(evs: &[SseEvent]) -> Vec<Value> {
+    evs.iter()
+        .filter(|e| e.event == "evaluation")
+        .map(|e| serde_json::from_str(&e.data).expect("event data is JSON"))
+        .collect()
+}
+
+/// Polls until the job has made at least `n` evaluations.
+pub fn wait_evaluations(s: &Server, id: &str, n: u64, timeout: Duration) {
+    let deadline = Instant::now() + timeout;
+    loop {
+        let v = get_json(s, &format!("/v1/jobs/{id}"), 200);
+        if v["progress"]["evaluations"].as_u64().unwrap_or(0) >= n {
+            return;
+        }
+        assert!(Instant::now() < deadline, "no {n} evaluations in time: {v}");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+pub fn long_job(seed: u64) -> Value {
+    json!({"track": "UCB", "vehicle": "f110",
+           "options": {"acquisition": "random", "initial": 3, "iterations": 900, "seed": seed, "fine_points": 200}})
 }
 
 /// A running server under test.
@@ -61,14 +119,9 @@ impl Server {
         }
     }
 
-    /// A new server of our own (None when testing an external server, whose
-    /// flags we cannot choose).
-    pub fn own(args: &[&str], env: &[(&str, &str)]) -> Option<Server> {
-        if external().is_some() {
-            eprintln!("skipped: needs a server with its own flags (RACELINE_URL is set)");
-            return None;
-        }
-        Some(Server::spawn(&temp_dir(), args, env))
+    /// A new server of our own with these flags (whatever `RACELINE_URL` says).
+    pub fn own(args: &[&str], env: &[(&str, &str)]) -> Server {
+        Server::spawn(&temp_dir(), args, env)
     }
 
     /// Starts `raceline serve` on a free port with the database in `dir`.
@@ -174,16 +227,33 @@ pub fn submit(s: &Server, body: &Value) -> String {
         .json(body)
         .send()
         .expect("submit");
-    assert_eq!(r.status().as_u16(), 202, "submit answered {:?}", r.text());
-    let v: Value = r.json().expect("json");
+    let (got, text) = checked("post", "/v1/jobs", r);
+    assert_eq!(got, 202, "submit answered {text}");
+    let v: Value = serde_json::from_str(&text).expect("json");
     v["id"].as_str().expect("id").to_string()
 }
 
-/// GET as JSON, asserting the status.
+/// GET as JSON, asserting the status; the response is validated.
 pub fn get_json(s: &Server, path: &str, status: u16) -> Value {
     let r = client().get(s.at(path)).send().expect("get");
-    assert_eq!(r.status().as_u16(), status, "GET {path}");
-    r.json().expect("json")
+    let (got, text) = checked("get", path, r);
+    assert_eq!(got, status, "GET {path}: {text}");
+    serde_json::from_str(&text).expect("json")
+}
+
+/// Reads a response and validates it against `openapi.yaml` (the operation
+/// of `method` and `path`, which may carry a query); returns status and body.
+pub fn checked(method: &str, path: &str, r: reqwest::blocking::Response) -> (u16, String) {
+    let status = r.status().as_u16();
+    let content_type = r
+        .headers()
+        .get("content-type")
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("")
+        .to_string();
+    let text = r.text().expect("response body");
+    check_reply(method, path, status, &content_type, &text);
+    (status, text)
 }
 
 /// Polls a job until it is in a terminal state (at most `timeout`).
@@ -283,108 +353,90 @@ pub fn spec() -> Value {
     serde_yaml::from_str(&text).expect("openapi.yaml parses")
 }
 
-fn resolve<'a>(root: &'a Value, schema: &'a Value) -> &'a Value {
-    match schema.get("$ref").and_then(Value::as_str) {
-        Some(r) => {
-            let ptr = r.strip_prefix('#').expect("local $ref");
-            resolve(
-                root,
-                root.pointer(ptr)
-                    .unwrap_or_else(|| panic!("dangling $ref {r}")),
-            )
-        }
-        None => schema,
+/// The Python that has the contract tools: `RACELINE_PYTHON`, else the
+/// environment `.ci/run` makes (`target/contract-venv`), else `python3`.
+pub fn python() -> PathBuf {
+    if let Some(p) = std::env::var_os("RACELINE_PYTHON") {
+        return PathBuf::from(p);
+    }
+    let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/contract-venv/bin/python");
+    if venv.exists() {
+        venv
+    } else {
+        PathBuf::from("python3")
     }
 }
 
-/// Validates `value` against `schema` (type, properties, required,
-/// additionalProperties: false, items, enum, nullable, $ref, oneOf).
-pub fn validate(root: &Value, schema: &Value, value: &Value, at: &str) -> Result<(), String> {
-    let schema = resolve(root, schema);
-    if value.is_null() && schema.get("nullable") == Some(&Value::Bool(true)) {
-        return Ok(());
-    }
-    if let Some(alts) = schema.get("oneOf").and_then(Value::as_array) {
-        let ok = alts
-            .iter()
-            .filter(|s| validate(root, s, value, at).is_ok())
-            .count();
-        if ok != 1 {
-            return Err(format!(
-                "{at}: matches {ok} of the oneOf alternatives: {value}"
-            ));
-        }
-    }
-    if let Some(t) = schema.get("type").and_then(Value::as_str) {
-        let fits = match t {
-            "object" => value.is_object(),
-            "array" => value.is_array(),
-            "string" => value.is_string(),
-            "number" => value.is_number(),
-            "integer" => value.is_i64() || value.is_u64(),
-            "boolean" => value.is_boolean(),
-            other => return Err(format!("{at}: unsupported type {other}")),
-        };
-        if !fits {
-            return Err(format!("{at}: expected {t}, got {value}"));
-        }
-    }
-    if let Some(e) = schema.get("enum").and_then(Value::as_array) {
-        if !e.contains(value) {
-            return Err(format!("{at}: {value} is not one of {e:?}"));
-        }
-    }
-    if let Some(obj) = value.as_object() {
-        let props = schema.get("properties").and_then(Value::as_object);
-        if let Some(req) = schema.get("required").and_then(Value::as_array) {
-            for r in req.iter().filter_map(Value::as_str) {
-                if !obj.contains_key(r) {
-                    return Err(format!("{at}: missing required `{r}`"));
-                }
-            }
-        }
-        for (k, v) in obj {
-            match props.and_then(|p| p.get(k)) {
-                Some(s) => validate(root, s, v, &format!("{at}.{k}"))?,
-                None if schema.get("additionalProperties") == Some(&Value::Bool(false)) => {
-                    return Err(format!("{at}: property `{k}` is not in the schema"))
-                }
-                None => {}
-            }
-        }
-    }
-    if let (Some(items), Some(arr)) = (schema.get("items"), value.as_array()) {
-        for (i, v) in arr.iter().enumerate() {
-            validate(root, items, v, &format!("{at}[{i}]"))?;
-        }
-    }
-    Ok(())
+/// The external validator process, started once per test binary.
+struct Validator {
+    _child: Child,
+    input: ChildStdin,
+    output: BufReader<ChildStdout>,
 }
 
-/// Validates a response body against the spec's schema for this path
-/// template, method, status and `application/json`.
-pub fn check_response(spec: &Value, path: &str, method: &str, status: u16, body: &Value) {
-    let op = &spec["paths"][path][method];
-    assert!(op.is_object(), "{method} {path} is not in openapi.yaml");
-    let resp = resolve(spec, &op["responses"][status.to_string()]);
-    assert!(
-        resp.is_object(),
-        "{method} {path} has no {status} response in openapi.yaml"
-    );
-    let schema = &resp["content"]["application/json"]["schema"];
-    assert!(
-        schema.is_object(),
-        "{method} {path} {status}: no JSON schema"
-    );
-    if let Err(e) = validate(spec, schema, body, "$") {
-        panic!("{method} {path} {status} does not match openapi.yaml: {e}");
+fn validator() -> &'static Mutex<Validator> {
+    static V: OnceLock<Mutex<Validator>> = OnceLock::new();
+    V.get_or_init(|| {
+        let root = env!("CARGO_MANIFEST_DIR");
+        let mut child = Command::new(python())
+            .arg(format!("{root}/tests/contract/validate.py"))
+            .arg(format!("{root}/openapi.yaml"))
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("start tests/contract/validate.py");
+        let input = child.stdin.take().expect("stdin");
+        let output = BufReader::new(child.stdout.take().expect("stdout"));
+        Mutex::new(Validator {
+            _child: child,
+            input,
+            output,
+        })
+    })
+}
+
+/// Asks the external validator; panics with its answer when it is not `ok`.
+fn ask(question: &Value, what: &str) {
+    use std::io::Write;
+    let mut v = validator().lock().unwrap_or_else(|e| e.into_inner());
+    let sent = writeln!(v.input, "{question}").and_then(|_| v.input.flush());
+    let mut answer = String::new();
+    let read = sent.and_then(|_| v.output.read_line(&mut answer));
+    if read.is_err() || answer.is_empty() {
+        panic!(
+            "the OpenAPI validator (tests/contract/validate.py) did not answer: install its \
+             packages with `pip install -r tests/contract/requirements.txt` (.ci/run puts them \
+             in target/contract-venv) or set RACELINE_PYTHON"
+        );
     }
+    let answer = answer.trim_end();
+    assert_eq!(answer, "ok", "{what} does not match openapi.yaml: {answer}");
+}
+
+/// Validates a response as received: status, content type and body against
+/// the operation of `method` and `path` (a query is split off).
+pub fn check_reply(method: &str, path: &str, status: u16, content_type: &str, body: &str) {
+    let (path, query) = path.split_once('?').unwrap_or((path, ""));
+    let args: serde_json::Map<String, Value> = query
+        .split('&')
+        .filter_map(|kv| kv.split_once('='))
+        .map(|(k, v)| (k.to_string(), Value::String(v.to_string())))
+        .collect();
+    ask(
+        &json!({"response": {
+            "method": method, "path": path, "query": args, "status": status,
+            "content_type": content_type, "body": body,
+        }}),
+        &format!("{method} {path} {status}"),
+    );
+}
+
+/// Validates a JSON response body of this path, method and status.
+pub fn check_response(path: &str, method: &str, status: u16, body: &Value) {
+    check_reply(method, path, status, "application/json", &body.to_string());
 }
 
 /// Validates a value against a named component schema.
-pub fn check_schema(spec: &Value, name: &str, value: &Value) {
-    let schema = json!({"$ref": format!("#/components/schemas/{name}")});
-    if let Err(e) = validate(spec, &schema, value, name) {
-        panic!("{name} does not match openapi.yaml: {e}");
-    }
+pub fn check_schema(name: &str, value: &Value) {
+    ask(&json!({"schema": name, "value": value}), name);
 }

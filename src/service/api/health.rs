@@ -1,4 +1,6 @@
-//! `GET /healthz` and `GET /metrics` (Prometheus text format).
+//! `GET /healthz` (liveness), `GET /readyz` (readiness: the database takes
+//! writes), `GET /openapi.yaml` (the contract) and `GET /metrics`
+//! (Prometheus text format).
 
 use super::blocking;
 use crate::service::error::ApiError;
@@ -13,8 +15,8 @@ use std::fmt::Write;
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
 
-/// Liveness and readiness: the database answers.
-pub async fn healthz(State(st): State<Arc<AppState>>) -> Result<Json<Value>, ApiError> {
+/// The state of the process and its database.
+async fn health(st: &Arc<AppState>) -> Result<Value, ApiError> {
     let engine = Arc::clone(&st.engine);
     blocking(move || {
         engine
@@ -23,21 +25,73 @@ pub async fn healthz(State(st): State<Arc<AppState>>) -> Result<Json<Value>, Api
             .map_err(|e| ApiError::Unavailable(format!("database unavailable: {e}")))
     })
     .await?;
-    Ok(Json(json!({
-        "status": if st.engine.is_stopping() { "stopping" } else { "ok" },
+    let db = st.engine.store().health();
+    let status = if st.engine.is_stopping() {
+        "stopping"
+    } else if !db.writable || db.quick_check != "ok" {
+        "degraded"
+    } else {
+        "ok"
+    };
+    Ok(json!({
+        "status": status,
         "version": env!("CARGO_PKG_VERSION"),
         "uptime_s": st.started.elapsed().as_secs_f64(),
         "workers": st.engine.workers(),
         "running": st.engine.running(),
         "queue_depth": st.engine.queue_depth(),
-    })))
+        "database": {
+            "writable": db.writable,
+            "error": db.error,
+            "quick_check": db.quick_check,
+            "unstored_job_ends": st.engine.unstored_ends(),
+        },
+    }))
+}
+
+/// Liveness: the process answers and its database can be read; the body
+/// says whether the database takes writes (`degraded` when not).
+pub async fn healthz(State(st): State<Arc<AppState>>) -> Result<Json<Value>, ApiError> {
+    health(&st).await.map(Json)
+}
+
+/// Readiness: 200 while the server takes jobs, 503 with `Retry-After` while
+/// it shuts down or its database does not take writes (or failed its
+/// start-up check).
+pub async fn readyz(State(st): State<Arc<AppState>>) -> Result<Json<Value>, ApiError> {
+    let v = health(&st).await?;
+    let db = &v["database"];
+    if st.engine.is_stopping() {
+        return Err(ApiError::Unavailable("the server is shutting down".into()));
+    }
+    if db["writable"] != json!(true) {
+        return Err(ApiError::Unavailable(format!(
+            "the database does not take writes: {}",
+            db["error"].as_str().unwrap_or("unknown error")
+        )));
+    }
+    if db["quick_check"] != json!("ok") {
+        return Err(ApiError::Unavailable(format!(
+            "the database failed its start-up check (PRAGMA quick_check): {}",
+            db["quick_check"].as_str().unwrap_or("")
+        )));
+    }
+    Ok(Json(v))
+}
+
+/// The contract, `openapi.yaml`, as compiled into this binary.
+pub async fn openapi() -> impl IntoResponse {
+    (
+        [(header::CONTENT_TYPE, "application/yaml")],
+        include_str!("../../../openapi.yaml"),
+    )
 }
 
 /// Counters and gauges in the Prometheus text exposition format.
 pub async fn metrics(State(st): State<Arc<AppState>>) -> Result<impl IntoResponse, ApiError> {
     let engine = Arc::clone(&st.engine);
     let counts =
-        blocking(move || engine.store().count_by_status().map_err(ApiError::Internal)).await?;
+        blocking(move || engine.store().count_by_status().map_err(ApiError::storage)).await?;
     let m = &st.engine.metrics;
     let mut out = String::new();
     let _ = writeln!(out, "# HELP raceline_jobs Jobs in the database by status.");

@@ -106,12 +106,12 @@ pub async fn get(
     let engine = Arc::clone(&st.engine);
     blocking(move || {
         let store = engine.store();
-        let row = store
+        let row = engine
             .job(id)
-            .map_err(ApiError::Internal)?
+            .map_err(ApiError::storage)?
             .ok_or_else(|| ApiError::NotFound(format!("no job {id}")))?;
         let result = if row.has_result {
-            match store.result(id).map_err(ApiError::Internal)? {
+            match store.result(id).map_err(ApiError::storage)? {
                 Some(text) => Some(result_summary(&text)?),
                 None => None,
             }
@@ -134,9 +134,8 @@ pub async fn cancel(
     blocking(move || {
         engine.cancel(id)?;
         let row = engine
-            .store()
             .job(id)
-            .map_err(ApiError::Internal)?
+            .map_err(ApiError::storage)?
             .ok_or_else(|| ApiError::NotFound(format!("no job {id}")))?;
         Ok((StatusCode::ACCEPTED, Json(job_json(&row, None))).into_response())
     })
@@ -173,24 +172,23 @@ pub async fn list(
             )
         })?),
     };
-    let number = |name: &str, default: u64, max: u64| -> Result<u64, ApiError> {
+    let number = |name: &str, default: u64, min: u64, max: u64| -> Result<u64, ApiError> {
         match q.get(name) {
             None => Ok(default),
             Some(s) => s
                 .parse::<u64>()
                 .ok()
-                .filter(|n| *n <= max)
-                .ok_or_else(|| bad_param(name, format!("must be an integer from 0 to {max}"))),
+                .filter(|n| (min..=max).contains(n))
+                .ok_or_else(|| bad_param(name, format!("must be an integer from {min} to {max}"))),
         }
     };
-    let limit = number("limit", 20, 100)?.max(1);
-    let offset = number("offset", 0, i64::MAX as u64 / 2)?;
+    let limit = number("limit", 20, 1, 100)?;
+    let offset = number("offset", 0, 0, i64::MAX as u64 / 2)?;
     let engine = Arc::clone(&st.engine);
     let (rows, total) = blocking(move || {
         engine
-            .store()
             .list(status, limit, offset)
-            .map_err(ApiError::Internal)
+            .map_err(ApiError::storage)
     })
     .await?;
     let next = (offset + (rows.len() as u64) < total).then(|| {
@@ -231,12 +229,11 @@ pub async fn raceline(
     };
     let engine = Arc::clone(&st.engine);
     let line: Value = blocking(move || {
-        let store = engine.store();
-        let row = store
+        let row = engine
             .job(id)
-            .map_err(ApiError::Internal)?
+            .map_err(ApiError::storage)?
             .ok_or_else(|| ApiError::NotFound(format!("no job {id}")))?;
-        let text = match store.result(id).map_err(ApiError::Internal)? {
+        let text = match engine.store().result(id).map_err(ApiError::storage)? {
             Some(t) => t,
             None if row.status.is_terminal() => {
                 return Err(ApiError::Conflict(format!(
@@ -275,13 +272,23 @@ pub async fn raceline(
 
 type SseTx = mpsc::Sender<Result<Event, Infallible>>;
 
+/// How long an EventSource waits before it reconnects (sent as `retry:`).
+const RECONNECT_DELAY: std::time::Duration = std::time::Duration::from_secs(3);
+
+/// The id of a job's final event: one past its last evaluation's.
+fn final_event_id(row: &JobRow) -> u64 {
+    row.evaluations
+}
+
 /// `GET /v1/jobs/{id}/events`: the stored events, then the live ones, then a
-/// final `done`, `failed` or `cancelled` event; `Last-Event-ID` resumes.
+/// final `done`, `failed` or `cancelled` event; `Last-Event-ID` resumes. A
+/// reconnect after the final event gets 204, which ends EventSource's
+/// reconnecting.
 pub async fn events(
     State(st): State<Arc<AppState>>,
     Path(id): Path<String>,
     headers: HeaderMap,
-) -> Result<impl IntoResponse, ApiError> {
+) -> Result<Response, ApiError> {
     let id = job_id(&id)?;
     let last = match headers.get("last-event-id") {
         None => None,
@@ -296,18 +303,23 @@ pub async fn events(
     // Subscribe before reading the history, so that nothing falls between.
     let live = st.engine.subscribe(id);
     let engine = Arc::clone(&st.engine);
-    blocking(move || {
+    let row = blocking(move || {
         engine
-            .store()
             .job(id)
-            .map_err(ApiError::Internal)?
+            .map_err(ApiError::storage)?
             .ok_or_else(|| ApiError::NotFound(format!("no job {id}")))
     })
     .await?;
+    if row.status.is_terminal() && last.is_some_and(|l| l >= final_event_id(&row)) {
+        return Ok(StatusCode::NO_CONTENT.into_response());
+    }
     let (tx, rx) = mpsc::channel(64);
+    // The reconnection delay goes first, before any history.
+    let _ = tx.send(Ok(Event::default().retry(RECONNECT_DELAY))).await;
     tokio::spawn(stream_job(Arc::clone(&st), id, last, live, tx));
     Ok(Sse::new(ReceiverStream::new(rx))
-        .keep_alive(KeepAlive::new().interval(st.config.keep_alive)))
+        .keep_alive(KeepAlive::new().interval(st.config.keep_alive))
+        .into_response())
 }
 
 /// Sends stored events after `last`; returns the new last id, or None when
@@ -324,7 +336,7 @@ async fn catch_up(
             engine
                 .store()
                 .events_after(id, last, 500)
-                .map_err(ApiError::Internal)
+                .map_err(ApiError::storage)
         })
         .await
         .ok()?;
@@ -384,8 +396,7 @@ async fn stream_job(
         return;
     }
     let engine = Arc::clone(&st.engine);
-    let Ok(Some(row)) = blocking(move || engine.store().job(id).map_err(ApiError::Internal)).await
-    else {
+    let Ok(Some(row)) = blocking(move || engine.job(id).map_err(ApiError::storage)).await else {
         return;
     };
     if !row.status.is_terminal() {
@@ -404,6 +415,7 @@ async fn stream_job(
     });
     let _ = tx
         .send(Ok(Event::default()
+            .id(final_event_id(&row).to_string())
             .event(row.status.as_str())
             .data(data.to_string())))
         .await;

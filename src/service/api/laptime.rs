@@ -5,27 +5,29 @@ use crate::candidate::{CandidateError, CandidateSpace, LaptimeReport, DEFAULT_PO
 use crate::geometry::Point;
 use crate::laptime::{min_lap_time, LapMode, LaptimeError};
 use crate::service::error::ApiError;
-use crate::service::input::{only_keys, parse_at, resolve_track, resolve_vehicle, JsonBody};
+use crate::service::input::{
+    check_points, only_keys, parse_at, resolve_track, resolve_vehicle, JsonBody,
+};
 use crate::service::AppState;
 use axum::extract::State;
 use axum::Json;
 use serde_json::Value;
 use std::sync::Arc;
 
-/// Largest path (points) or re-sampling accepted.
-pub const MAX_PATH_POINTS: usize = 5000;
+/// Largest path (points) or re-sampling accepted: Algorithm 1's time and
+/// memory grow faster than the number of points.
+pub const MAX_PATH_POINTS: usize = 2000;
 
 /// Lap time of a path given as points (`path`) or as node offsets of a track
-/// (`offsets`; none: the center line).
+/// (`offsets`; none: the center line). At most one computation per worker
+/// runs at a time, on the blocking pool; more at once get 429.
 pub async fn laptime(
     State(st): State<Arc<AppState>>,
     JsonBody(body): JsonBody,
 ) -> Result<Json<Value>, ApiError> {
-    let _permit = st
-        .laptime_permits
-        .acquire()
-        .await
-        .map_err(ApiError::internal)?;
+    let Ok(_permit) = st.laptime_permits.try_acquire() else {
+        return Err(ApiError::Overloaded(1));
+    };
     blocking(move || compute(body)).await.map(Json)
 }
 
@@ -84,6 +86,7 @@ fn compute(body: Value) -> Result<Value, ApiError> {
                     format!("at most {MAX_PATH_POINTS} points, got {}", p.len()),
                 ));
             }
+            check_points(&p, "path")?;
             (p, None)
         }
         (None, offsets) => {

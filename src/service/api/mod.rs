@@ -24,7 +24,9 @@ pub fn router(state: Arc<AppState>) -> Result<Router, String> {
     let cors = cors_layer(&state.config.cors_origins)?;
     let app = Router::new()
         .route("/healthz", get(health::healthz))
+        .route("/readyz", get(health::readyz))
         .route("/metrics", get(health::metrics))
+        .route("/openapi.yaml", get(health::openapi))
         .route("/v1/jobs", get(jobs::list).post(jobs::submit))
         .route("/v1/jobs/{id}", get(jobs::get).delete(jobs::cancel))
         .route("/v1/jobs/{id}/events", get(jobs::events))
@@ -39,6 +41,7 @@ pub fn router(state: Arc<AppState>) -> Result<Router, String> {
             Arc::clone(&state),
             authorize,
         ))
+        .layer(middleware::from_fn(check_request))
         .with_state(state);
     Ok(match cors {
         Some(c) => app.layer(c),
@@ -78,13 +81,86 @@ fn cors_layer(origins: &[String]) -> Result<Option<CorsLayer>, String> {
     ))
 }
 
+/// Longest URI (path and query) a request may have (bytes).
+pub const MAX_URI_BYTES: usize = 8 * 1024;
+
+/// Media types of a route's successful answer.
+fn offered(path: &str) -> &'static [&'static str] {
+    if path == "/metrics" {
+        &["text/plain"]
+    } else if path == "/openapi.yaml" {
+        &["application/yaml", "text/yaml"]
+    } else if path.ends_with("/events") {
+        &["text/event-stream"]
+    } else if path.ends_with("/raceline") {
+        &["application/json", "text/csv"]
+    } else {
+        &["application/json"]
+    }
+}
+
+/// Whether an `Accept` header admits one of the `offered` types (a media
+/// range with `q=0` admits nothing).
+fn acceptable(accept: &str, offered: &[&str]) -> bool {
+    accept.split(',').any(|range| {
+        let mut parts = range.split(';');
+        let media = parts.next().unwrap_or("").trim().to_ascii_lowercase();
+        let refused = parts.any(|p| {
+            p.trim()
+                .strip_prefix("q=")
+                .and_then(|q| q.trim().parse::<f32>().ok())
+                .is_some_and(|q| q <= 0.0)
+        });
+        if refused || media.is_empty() {
+            return false;
+        }
+        media == "*/*"
+            || offered.iter().any(|o| {
+                media == *o
+                    || media
+                        .strip_suffix("/*")
+                        .is_some_and(|t| o.split('/').next() == Some(t))
+            })
+    })
+}
+
+/// Refuses what no route can answer before it reaches one: a URI over
+/// [`MAX_URI_BYTES`] (414), an `Accept` header that admits none of the
+/// route's media types (406).
+async fn check_request(req: Request, next: Next) -> Response {
+    use axum::response::IntoResponse;
+    let uri_len = req.uri().path_and_query().map_or(0, |pq| pq.as_str().len());
+    if uri_len > MAX_URI_BYTES {
+        return ApiError::UriTooLong(MAX_URI_BYTES).into_response();
+    }
+    if req.method() != Method::OPTIONS {
+        let accept = req
+            .headers()
+            .get_all(header::ACCEPT)
+            .iter()
+            .filter_map(|v| v.to_str().ok())
+            .collect::<Vec<_>>()
+            .join(",");
+        let types = offered(req.uri().path());
+        if !accept.trim().is_empty() && !acceptable(&accept, types) {
+            return ApiError::NotAcceptable(format!(
+                "this route answers in {}; `Accept: {accept}` admits none of them",
+                types.join(", ")
+            ))
+            .into_response();
+        }
+    }
+    next.run(req).await
+}
+
 /// Writes (POST, DELETE) need the token when one is set; reads too with
-/// `--private`, except `/healthz`. The comparison takes the same time
+/// `--private`, except `/healthz` and `/readyz`. The comparison takes the same time
 /// wherever the tokens differ.
 async fn authorize(State(state): State<Arc<AppState>>, req: Request, next: Next) -> Response {
     if let Some(token) = &state.config.token {
         let write = !matches!(*req.method(), Method::GET | Method::HEAD | Method::OPTIONS);
-        let needs = write || (state.config.private && req.uri().path() != "/healthz");
+        let probe = matches!(req.uri().path(), "/healthz" | "/readyz");
+        let needs = write || (state.config.private && !probe);
         if needs {
             let given = req
                 .headers()
@@ -143,7 +219,19 @@ pub(crate) fn rfc3339(unix_s: f64) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::rfc3339;
+    use super::{acceptable, rfc3339};
+
+    #[test]
+    fn accept_headers_admit_what_browsers_and_clients_send() {
+        let json = &["application/json"];
+        assert!(acceptable("*/*", json));
+        assert!(acceptable("application/*;q=0.9", json));
+        assert!(acceptable("text/html, application/json;q=0.5", json));
+        assert!(!acceptable("application/xml", json));
+        assert!(!acceptable("application/json;q=0", json));
+        assert!(acceptable("text/event-stream", &["text/event-stream"]));
+        assert!(!acceptable("text/*", json));
+    }
 
     #[test]
     fn timestamps_are_rfc3339_utc() {

@@ -1,0 +1,377 @@
+//! Black-box tests that need servers of their own: special flags (token,
+//! CORS, small queues, time limits, storage faults), restarts and kills.
+//! They always start the real binary on a free loopback port with a
+//! temporary database; `RACELINE_URL` does not apply to them.
+
+mod api_support;
+
+use api_support::*;
+use raceline::vehicle::Vehicle;
+use serde_json::{json, Value};
+use std::time::{Duration, Instant};
+
+#[test]
+fn cancelling_stops_a_running_job_within_an_evaluation_and_a_queued_one_at_once() {
+    let s = Server::own(&["--workers", "1"], &[]);
+    let running = submit(&s, &long_job(1));
+    let queued = submit(&s, &long_job(2));
+    wait_evaluations(&s, &running, 5, Duration::from_secs(30));
+
+    let r = client()
+        .delete(s.at(&format!("/v1/jobs/{queued}")))
+        .send()
+        .expect("delete");
+    assert_eq!(r.status().as_u16(), 202);
+    let v: Value = r.json().expect("json");
+    check_response("/v1/jobs/{id}", "delete", 202, &v);
+    assert_eq!(v["status"], "cancelled");
+    assert_eq!(v["progress"]["evaluations"], 0);
+
+    let t0 = Instant::now();
+    let r = client()
+        .delete(s.at(&format!("/v1/jobs/{running}")))
+        .send()
+        .expect("delete");
+    assert_eq!(r.status().as_u16(), 202);
+    let job = wait_terminal(&s, &running, Duration::from_secs(5));
+    assert!(
+        t0.elapsed() < Duration::from_secs(2),
+        "took {:?}",
+        t0.elapsed()
+    );
+    assert_eq!(job["status"], "cancelled");
+    let n = job["progress"]["evaluations"].as_u64().expect("n");
+    assert!(n < 903, "it stopped early: {n}");
+    // The best line found so far is kept.
+    assert_eq!(job["result"]["stop_reason"], "cancelled");
+
+    let evs = follow(&s, &running, None);
+    assert_eq!(evs.last().map(|e| e.event.as_str()), Some("cancelled"));
+    assert_eq!(events_of(&evs).len() as u64, n);
+    let evs = follow(&s, &queued, None);
+    assert_eq!(evs.len(), 1);
+    assert_eq!(evs[0].event, "cancelled");
+
+    let again = client()
+        .delete(s.at(&format!("/v1/jobs/{running}")))
+        .send()
+        .expect("delete");
+    assert_eq!(again.status().as_u16(), 409);
+}
+
+#[test]
+fn a_job_over_the_time_limit_fails_and_keeps_its_best_line() {
+    let s = Server::own(&["--workers", "1", "--max-job-seconds", "0.3"], &[]);
+    let id = submit(&s, &long_job(3));
+    let job = wait_terminal(&s, &id, Duration::from_secs(10));
+    assert_eq!(job["status"], "failed");
+    assert_eq!(job["error"]["code"], "time_limit");
+    assert!(job["result"]["lap_time_s"].is_number());
+    let evs = follow(&s, &id, None);
+    assert_eq!(evs.last().map(|e| e.event.as_str()), Some("failed"));
+}
+
+#[test]
+fn a_full_queue_answers_429_with_retry_after() {
+    let s = Server::own(&["--workers", "1", "--queue", "1"], &[]);
+    let a = submit(&s, &long_job(1));
+    wait_evaluations(&s, &a, 1, Duration::from_secs(30));
+    let b = submit(&s, &long_job(2));
+    let r = client()
+        .post(s.at("/v1/jobs"))
+        .json(&long_job(3))
+        .send()
+        .expect("post");
+    assert_eq!(r.status().as_u16(), 429);
+    assert!(r.headers().get("retry-after").is_some());
+    let v: Value = r.json().expect("json");
+    check_response("/v1/jobs", "post", 429, &v);
+    assert_eq!(v["error"]["code"], "queue_full");
+    for id in [&b, &a] {
+        client()
+            .delete(s.at(&format!("/v1/jobs/{id}")))
+            .send()
+            .expect("delete");
+    }
+    wait_terminal(&s, &a, Duration::from_secs(5));
+}
+
+/// One malformed request and what it must get.
+#[test]
+fn with_a_token_writes_need_it_and_reads_stay_open_unless_private() {
+    let s = Server::own(&["--workers", "1"], &[("RACELINE_TOKEN", "s3cret-token")]);
+    let c = client();
+    let body = json!({"track": "UCB", "vehicle": "f110", "options": small_options(2)});
+    let none = c.post(s.at("/v1/jobs")).json(&body).send().expect("post");
+    assert_eq!(none.status().as_u16(), 401);
+    assert_eq!(none.headers()["www-authenticate"], "Bearer");
+    let v: Value = none.json().expect("json");
+    check_response("/v1/jobs", "post", 401, &v);
+    let wrong = c
+        .post(s.at("/v1/jobs"))
+        .bearer_auth("s3cret-tokem")
+        .json(&body)
+        .send()
+        .expect("post");
+    assert_eq!(wrong.status().as_u16(), 401);
+    let ok = c
+        .post(s.at("/v1/jobs"))
+        .bearer_auth("s3cret-token")
+        .json(&body)
+        .send()
+        .expect("post");
+    assert_eq!(ok.status().as_u16(), 202);
+    let id = ok.json::<Value>().expect("json")["id"]
+        .as_str()
+        .expect("id")
+        .to_string();
+    // Reads are open.
+    wait_terminal(&s, &id, Duration::from_secs(30));
+    let lap = json!({"track": "ETHZ", "vehicle": "orca"});
+    assert_eq!(
+        c.post(s.at("/v1/laptime"))
+            .json(&lap)
+            .send()
+            .expect("post")
+            .status()
+            .as_u16(),
+        401
+    );
+    let authed = c
+        .post(s.at("/v1/laptime"))
+        .bearer_auth("s3cret-token")
+        .json(&lap)
+        .send()
+        .expect("post");
+    assert_eq!(authed.status().as_u16(), 200);
+    let del = c
+        .delete(s.at(&format!("/v1/jobs/{id}")))
+        .send()
+        .expect("delete");
+    assert_eq!(del.status().as_u16(), 401);
+    let del = c
+        .delete(s.at(&format!("/v1/jobs/{id}")))
+        .bearer_auth("s3cret-token")
+        .send()
+        .expect("delete");
+    assert_eq!(
+        del.status().as_u16(),
+        409,
+        "authorised, but the job is done"
+    );
+    assert!(!s.log().contains("s3cret"), "the token must not be logged");
+
+    let p = Server::own(&["--token", "tok", "--private"], &[]);
+    assert_eq!(
+        c.get(p.at("/v1/jobs"))
+            .send()
+            .expect("get")
+            .status()
+            .as_u16(),
+        401
+    );
+    assert_eq!(
+        c.get(p.at("/metrics"))
+            .send()
+            .expect("get")
+            .status()
+            .as_u16(),
+        401
+    );
+    assert_eq!(
+        c.get(p.at("/healthz"))
+            .send()
+            .expect("get")
+            .status()
+            .as_u16(),
+        200
+    );
+    let r = c
+        .get(p.at("/v1/jobs"))
+        .bearer_auth("tok")
+        .send()
+        .expect("get");
+    assert_eq!(r.status().as_u16(), 200);
+}
+
+#[test]
+fn a_preflight_from_an_allowed_origin_gets_the_cors_headers() {
+    let s = Server::own(
+        &[
+            "--cors-origin",
+            "http://dash.example:3000",
+            "--cors-origin",
+            "https://team.example",
+        ],
+        &[],
+    );
+    let c = client();
+    let pre = c
+        .request(reqwest::Method::OPTIONS, s.at("/v1/jobs"))
+        .header("Origin", "http://dash.example:3000")
+        .header("Access-Control-Request-Method", "POST")
+        .header(
+            "Access-Control-Request-Headers",
+            "authorization, content-type",
+        )
+        .send()
+        .expect("preflight");
+    assert!(pre.status().is_success(), "{}", pre.status());
+    let h = pre.headers();
+    assert_eq!(h["access-control-allow-origin"], "http://dash.example:3000");
+    let methods = h["access-control-allow-methods"].to_str().expect("methods");
+    assert!(
+        methods.contains("POST") && methods.contains("DELETE"),
+        "{methods}"
+    );
+    let headers = h["access-control-allow-headers"]
+        .to_str()
+        .expect("headers")
+        .to_lowercase();
+    assert!(headers.contains("authorization") && headers.contains("content-type"));
+
+    let get = c
+        .get(s.at("/v1/tracks"))
+        .header("Origin", "https://team.example")
+        .send()
+        .expect("get");
+    assert_eq!(
+        get.headers()["access-control-allow-origin"],
+        "https://team.example"
+    );
+    let other = c
+        .get(s.at("/v1/tracks"))
+        .header("Origin", "https://evil.example")
+        .send()
+        .expect("get");
+    assert!(other.headers().get("access-control-allow-origin").is_none());
+}
+
+#[test]
+fn a_killed_server_resumes_its_job_on_restart_without_duplicates() {
+    let dir = temp_dir();
+    let mut first = Server::spawn(&dir, &["--workers", "1"], &[]);
+    first.dir = None; // the second server owns the directory
+    let early = submit(
+        &first,
+        &json!({"track": "UCB", "vehicle": "f110", "options": small_options(7)}),
+    );
+    let early_job = wait_terminal(&first, &early, Duration::from_secs(30));
+    let early_csv = client()
+        .get(first.at(&format!("/v1/jobs/{early}/raceline?format=csv")))
+        .send()
+        .expect("csv")
+        .text()
+        .expect("text");
+    let options = json!({"acquisition": "random", "initial": 3, "iterations": 300, "seed": 9, "fine_points": 200});
+    let (second, _) = kill_mid_job_and_resume(first, &dir, &options, 40, 303);
+    // Earlier results are served as before.
+    let early_again = get_json(&second, &format!("/v1/jobs/{early}"), 200);
+    assert_eq!(early_again["result"], early_job["result"]);
+    let csv = client()
+        .get(second.at(&format!("/v1/jobs/{early}/raceline?format=csv")))
+        .send()
+        .expect("csv")
+        .text()
+        .expect("text");
+    assert_eq!(csv, early_csv);
+}
+
+#[test]
+fn sigterm_drains_and_an_interrupted_job_resumes_at_the_next_start() {
+    let dir = temp_dir();
+    let mut first = Server::spawn(&dir, &["--workers", "1", "--drain-seconds", "0.2"], &[]);
+    first.dir = None;
+    let options = json!({"acquisition": "random", "initial": 3, "iterations": 400, "seed": 21, "fine_points": 200});
+    let id = submit(
+        &first,
+        &json!({"track": "UCB", "vehicle": "f110", "options": options}),
+    );
+    wait_evaluations(&first, &id, 20, Duration::from_secs(30));
+    // A follower sees the stream close without a final event.
+    let follower = follow_in_background(&first, &id);
+    std::thread::sleep(Duration::from_millis(50));
+    assert!(
+        first.terminate(Duration::from_secs(10)),
+        "clean exit on SIGTERM"
+    );
+    let seen = follower.join().expect("follower");
+    assert!(seen.iter().all(|e| e.event == "evaluation"));
+
+    let second = Server::spawn(&dir, &["--workers", "1"], &[]);
+    let job = wait_terminal(&second, &id, Duration::from_secs(60));
+    assert_eq!(job["status"], "done");
+    assert_eq!(job["attempts"], 2, "interrupted once, resumed once");
+    assert_same_result(&job, &library_result("UCB", Vehicle::f110(), &options));
+    let last = seen
+        .last()
+        .and_then(|e| e.id.clone())
+        .and_then(|s| s.parse::<u64>().ok());
+    let rest = follow(&second, &id, last);
+    assert_eq!(
+        (seen.iter().filter(|e| e.event == "evaluation").count() + events_of(&rest).len()) as u64,
+        403,
+        "resuming with Last-Event-ID after the restart completes the history"
+    );
+}
+
+#[test]
+fn a_killed_bayesian_optimisation_job_resumes_to_the_result_its_seed_gives() {
+    // EI proposals depend on every stored lap time through the GP fits, so
+    // this checks that a resumed job re-proposes exactly what it stored.
+    let dir = temp_dir();
+    let mut first = Server::spawn(&dir, &["--workers", "1"], &[]);
+    first.dir = None;
+    let options =
+        json!({"acquisition": "ei", "initial": 5, "iterations": 60, "seed": 4, "fine_points": 200});
+    kill_mid_job_and_resume(first, &dir, &options, 15, 65);
+}
+
+/// Submits a UCB job with `options` to `first`, SIGKILLs the server after
+/// `kill_after` evaluations, starts a new server on the same database and
+/// checks that the job ends `done` on its second attempt with the library's
+/// result for its seed and every one of its `total` events exactly once.
+/// Returns the new server and the job id.
+fn kill_mid_job_and_resume(
+    mut first: Server,
+    dir: &std::path::Path,
+    options: &Value,
+    kill_after: u64,
+    total: u64,
+) -> (Server, String) {
+    let id = submit(
+        &first,
+        &json!({"track": "UCB", "vehicle": "f110", "options": options}),
+    );
+    // A follower records what the first server streamed before it died.
+    let follower = follow_in_background(&first, &id);
+    wait_evaluations(&first, &id, kill_after, Duration::from_secs(30));
+    first.kill();
+    let before = events_of(&follower.join().expect("follower"));
+    assert!(!before.is_empty(), "streamed before the kill");
+    let second = Server::spawn(dir, &["--workers", "1"], &[]);
+    let job = wait_terminal(&second, &id, Duration::from_secs(120));
+    assert_eq!(job["status"], "done", "{job}");
+    assert_eq!(job["attempts"], 2, "killed mid-job, resumed once");
+    assert!(second.log().contains("resuming job"), "{}", second.log());
+    assert_same_result(&job, &library_result("UCB", Vehicle::f110(), options));
+    let evs = follow(&second, &id, None);
+    let seqs: Vec<u64> = events_of(&evs)
+        .iter()
+        .map(|e| e["seq"].as_u64().expect("seq"))
+        .collect();
+    assert_eq!(
+        seqs,
+        (0..total).collect::<Vec<u64>>(),
+        "every event exactly once"
+    );
+    assert_eq!(evs.last().map(|e| e.event.as_str()), Some("done"));
+    // Stored evaluations were replayed, not recomputed: what was streamed
+    // before the kill (elapsed times included) is what is served now.
+    let after = events_of(&evs);
+    for e in &before {
+        let seq = e["seq"].as_u64().expect("seq") as usize;
+        assert_eq!(e, &after[seq], "event {seq} changed across the restart");
+    }
+    (second, id)
+}

@@ -1,0 +1,3 @@
+# openapi-python-client settings for tests/clients.rs: no formatter hooks
+# (the generated code is only imported, never committed).
+post_hooks: []
