@@ -78,7 +78,7 @@ paths:
           description: OpenAPI 3.0 in YAML.
           content:
             application/yaml:
-              schema: {type: string}
+              schema: {type: string, format: binary}
         "401":
           $ref: "#/components/responses/Unauthorized"
         "406":

@@ -533,3 +533,262 @@ fn catalog_health_metrics_and_laptime_answer_as_the_spec_says() {
         assert!(metrics.contains(needle), "{needle} missing from\n{metrics}");
     }
 }
+
+#[test]
+fn an_event_stream_sets_its_retry_ids_its_final_event_and_ends_reconnects_with_204() {
+    let s = Server::shared();
+    let id = submit(
+        &s,
+        &json!({"track": "UCB", "vehicle": "f110", "options": small_options(21)}),
+    );
+    let raw = client()
+        .get(s.at(&format!("/v1/jobs/{id}/events")))
+        .header("Accept", "text/event-stream")
+        .send()
+        .expect("events")
+        .text()
+        .expect("stream");
+    // The reconnection delay comes before any event.
+    let first_field = raw
+        .lines()
+        .find(|l| !l.is_empty() && !l.starts_with(':'))
+        .unwrap_or("");
+    assert!(first_field.starts_with("retry: "), "{raw:.200}");
+    let retry_ms: u64 = first_field["retry: ".len()..].parse().expect("retry ms");
+    assert!(retry_ms >= 1000, "{retry_ms}");
+    let evs = read_sse(raw.as_bytes());
+    let fin = evs.last().expect("events");
+    assert_eq!(fin.event, "done");
+    let data: Value = serde_json::from_str(&fin.data).expect("final data");
+    check_schema("FinalEvent", &data);
+    let evaluations = data["evaluations"].as_u64().expect("evaluations");
+    assert_eq!(events_of(&evs).len() as u64, evaluations);
+    // The final event has an id, one past the last evaluation's.
+    let final_id: u64 = fin
+        .id
+        .as_deref()
+        .expect("the final event has an id")
+        .parse()
+        .expect("integer id");
+    assert_eq!(final_id, evaluations);
+    // An EventSource reconnecting after it gets 204: it stops reconnecting.
+    let again = client()
+        .get(s.at(&format!("/v1/jobs/{id}/events")))
+        .header("Accept", "text/event-stream")
+        .header("Last-Event-ID", final_id.to_string())
+        .send()
+        .expect("reconnect");
+    assert_eq!(again.status().as_u16(), 204);
+    check_reply(
+        "get",
+        &format!("/v1/jobs/{id}/events"),
+        204,
+        "",
+        &again.text().expect("body"),
+    );
+    // One that missed the final event gets it, and only it.
+    let missed = follow(&s, &id, Some(final_id - 1));
+    assert_eq!(missed.len(), 1, "{missed:?}");
+    assert_eq!(missed[0], *fin);
+}
+
+#[test]
+fn the_served_contract_is_the_file_and_a_real_validator_accepts_it() {
+    let s = Server::shared();
+    let r = client().get(s.at("/openapi.yaml")).send().expect("get");
+    let (status, served) = checked("get", "/openapi.yaml", r);
+    assert_eq!(status, 200);
+    let file = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/openapi.yaml"))
+        .expect("openapi.yaml");
+    assert_eq!(served, file);
+    let out = std::process::Command::new(python())
+        .args(["-m", "openapi_spec_validator"])
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/openapi.yaml"))
+        .output()
+        .expect("run openapi-spec-validator (pip install -r tests/contract/requirements.txt)");
+    assert!(
+        out.status.success(),
+        "openapi-spec-validator: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn requests_no_route_can_answer_get_a_json_error_with_the_right_status() {
+    let s = Server::shared();
+    let c = client();
+    // (method, path, accept, content type, body, status, code, field)
+    let long_query = format!("/v1/jobs?status={}", "x".repeat(20_000));
+    type Case<'a> = (&'a str, &'a str, &'a str, &'a str, &'a str, u16, &'a str);
+    let cases: Vec<Case> = vec![
+        ("GET", "/v1/jobs?limit=0", "*/*", "", "", 400, "bad_request"),
+        (
+            "GET",
+            "/v1/jobs",
+            "application/xml",
+            "",
+            "",
+            406,
+            "not_acceptable",
+        ),
+        (
+            "GET",
+            "/v1/tracks",
+            "text/html;q=1, application/json;q=0",
+            "",
+            "",
+            406,
+            "not_acceptable",
+        ),
+        (
+            "POST",
+            "/v1/jobs",
+            "application/xml",
+            "application/json",
+            "{}",
+            406,
+            "not_acceptable",
+        ),
+        (
+            "POST",
+            "/v1/jobs",
+            "*/*",
+            "text/plain",
+            r#"{"track": "UCB", "vehicle": "f110"}"#,
+            415,
+            "unsupported_media_type",
+        ),
+        (
+            "POST",
+            "/v1/laptime",
+            "*/*",
+            "application/x-www-form-urlencoded",
+            r#"{"track": "UCB", "vehicle": "f110"}"#,
+            415,
+            "unsupported_media_type",
+        ),
+        ("GET", &long_query, "*/*", "", "", 414, "uri_too_long"),
+    ];
+    for (method, path, accept, content_type, body, status, code) in cases {
+        let m = reqwest::Method::from_bytes(method.as_bytes()).expect("method");
+        let mut req = c.request(m, s.at(path)).header("Accept", accept);
+        if !content_type.is_empty() {
+            req = req
+                .header("content-type", content_type)
+                .body(body.to_string());
+        }
+        let what = format!("{method} {path:.60} (Accept {accept}, {content_type})");
+        let r = req.send().unwrap_or_else(|e| panic!("{what}: {e:.200}"));
+        let (got, text) = checked(&method.to_lowercase(), path, r);
+        assert_eq!(got, status, "{what}: {text:.300}");
+        let v: Value =
+            serde_json::from_str(&text).unwrap_or_else(|_| panic!("{what}: {text:.200}"));
+        assert_eq!(v["error"]["code"], code, "{what}: {v}");
+    }
+    // Past what an HTTP client library sends (64 KiB): written by hand.
+    let huge = format!(
+        "GET /v1/jobs?status={} HTTP/1.1\r\nHost: x\r\nAccept: */*\r\nConnection: close\r\n\r\n",
+        "x".repeat(100_000)
+    );
+    let (status, content_type, body) = raw_exchange(&s, huge.as_bytes());
+    check_reply("get", "/v1/jobs", status, &content_type, &body);
+    assert_eq!(status, 414, "{body:.300}");
+    let v: Value = serde_json::from_str(&body).expect("a JSON error body");
+    assert_eq!(v["error"]["code"], "uri_too_long");
+    // Still the same server, unharmed.
+    assert_eq!(get_json(&s, "/v1/jobs?limit=1", 200)["limit"], 1);
+}
+
+#[test]
+fn physically_absurd_input_is_refused_naming_the_field() {
+    let s = Server::shared();
+    let vehicle = |k: &str, v: f64| {
+        let mut car = json!({"mass": 3.74, "lf": 0.15875, "lr": 0.17145});
+        car[k] = json!(v);
+        car
+    };
+    let square = json!({"center_line": [[0, 0], [10, 0], [10, 10], [0, 10]], "width": 2});
+    let mut wide = square.clone();
+    wide["width"] = json!(1e308);
+    let mut far = square.clone();
+    far["center_line"][2] = json!([1e308, 10]);
+    let long_path: Vec<Value> = (0..2001)
+        .map(|i| {
+            let a = i as f64 / 2001.0 * std::f64::consts::TAU;
+            json!([10.0 * a.cos(), 10.0 * a.sin()])
+        })
+        .collect();
+    let cases = vec![
+        (
+            "/v1/jobs",
+            json!({"track": "UCB", "vehicle": vehicle("mass", 1e308)}),
+            "vehicle.mass",
+        ),
+        (
+            "/v1/jobs",
+            json!({"track": "UCB", "vehicle": vehicle("mass", 1e-9)}),
+            "vehicle.mass",
+        ),
+        (
+            "/v1/jobs",
+            json!({"track": "UCB", "vehicle": vehicle("lf", 1e6)}),
+            "vehicle.lf",
+        ),
+        (
+            "/v1/jobs",
+            json!({"track": "UCB", "vehicle": vehicle("mu", 1e308)}),
+            "vehicle.mu",
+        ),
+        (
+            "/v1/jobs",
+            json!({"track": "UCB", "vehicle": vehicle("g", 1e308)}),
+            "vehicle.g",
+        ),
+        (
+            "/v1/jobs",
+            json!({"track": wide, "vehicle": "f110"}),
+            "track.width",
+        ),
+        (
+            "/v1/jobs",
+            json!({"track": far, "vehicle": "f110"}),
+            "track.center_line[2][0]",
+        ),
+        (
+            "/v1/laptime",
+            json!({"track": "UCB", "vehicle": vehicle("mass", 1e308)}),
+            "vehicle.mass",
+        ),
+        (
+            "/v1/laptime",
+            json!({"vehicle": "f110", "path": [[0, 0], [1e308, 0], [1, 1], [0, 1]]}),
+            "path[1][0]",
+        ),
+        (
+            "/v1/laptime",
+            json!({"vehicle": "f110", "path": long_path}),
+            "path",
+        ),
+    ];
+    for (path, body, field) in cases {
+        let r = client().post(s.at(path)).json(&body).send().expect("post");
+        let (status, text) = checked("post", path, r);
+        assert_eq!(status, 422, "{path} {field}: {text}");
+        let v: Value = serde_json::from_str(&text).expect("json");
+        assert_eq!(v["error"]["field"], field, "{v}");
+    }
+    // The same request twice gives the same answer (nothing runs).
+    let twice: Vec<String> = (0..2)
+        .map(|_| {
+            client()
+                .post(s.at("/v1/laptime"))
+                .json(&json!({"track": "UCB", "vehicle": vehicle("mass", 1e308)}))
+                .send()
+                .expect("post")
+                .text()
+                .expect("text")
+        })
+        .collect();
+    assert_eq!(twice[0], twice[1]);
+}

@@ -375,3 +375,285 @@ fn kill_mid_job_and_resume(
     }
     (second, id)
 }
+
+/// Polls a job until its status is `status` (at most `timeout`).
+fn wait_status(s: &Server, id: &str, status: &str, timeout: Duration) -> Value {
+    let deadline = Instant::now() + timeout;
+    loop {
+        let v = get_json(s, &format!("/v1/jobs/{id}"), 200);
+        if v["status"] == status {
+            return v;
+        }
+        assert!(Instant::now() < deadline, "job {id} is not {status}: {v}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// GET that returns status, `Retry-After` and the JSON body, validated.
+fn probe(s: &Server, path: &str) -> (u16, Option<String>, Value) {
+    let r = client().get(s.at(path)).send().expect("get");
+    let retry = r
+        .headers()
+        .get("retry-after")
+        .and_then(|v| v.to_str().ok())
+        .map(str::to_string);
+    let (status, text) = checked("get", path, r);
+    (status, retry, serde_json::from_str(&text).expect("json"))
+}
+
+#[test]
+fn a_locked_database_fails_the_running_job_visibly_answers_503_and_recovers() {
+    let dir = temp_dir();
+    let mut s = Server::spawn(&dir, &["--workers", "1", "--db-retry-seconds", "1"], &[]);
+    let id = submit(&s, &long_job(31));
+    wait_evaluations(&s, &id, 5, Duration::from_secs(30));
+    let follower = follow_in_background(&s, &id);
+    // Another process takes the write lock and keeps it.
+    let locker = rusqlite::Connection::open(dir.join("raceline.db")).expect("open");
+    locker
+        .execute_batch("BEGIN EXCLUSIVE")
+        .expect("take the write lock");
+    let job = wait_status(&s, &id, "failed", Duration::from_secs(30));
+    assert_eq!(job["error"]["code"], "storage", "{job}");
+    // The stream ends with the final event, not silently.
+    let evs = follower.join().expect("follower");
+    let fin = evs.last().expect("events");
+    assert_eq!(fin.event, "failed", "{evs:?}");
+    let data: Value = serde_json::from_str(&fin.data).expect("json");
+    assert_eq!(data["error"]["code"], "storage");
+    // Readiness says so; liveness answers, degraded; writes get 503.
+    let (status, retry, body) = probe(&s, "/readyz");
+    assert_eq!(status, 503, "{body}");
+    assert!(retry.is_some());
+    assert!(
+        body["error"]["message"]
+            .as_str()
+            .unwrap_or("")
+            .contains("database"),
+        "{body}"
+    );
+    let (status, _, health) = probe(&s, "/healthz");
+    assert_eq!(status, 200);
+    assert_eq!(health["status"], "degraded");
+    assert_eq!(health["database"]["writable"], false);
+    assert_eq!(health["database"]["unstored_job_ends"], 1);
+    let r = client()
+        .post(s.at("/v1/jobs"))
+        .json(&json!({"track": "UCB", "vehicle": "f110", "options": small_options(3)}))
+        .send()
+        .expect("post");
+    assert!(r.headers().get("retry-after").is_some());
+    let (status, text) = checked("post", "/v1/jobs", r);
+    assert_eq!(status, 503, "{text}");
+    assert!(text.contains("unavailable"), "{text}");
+    // The lock goes: the server takes writes again and stores the job's end.
+    locker.execute_batch("ROLLBACK").expect("release");
+    drop(locker);
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        let (status, _, health) = probe(&s, "/readyz");
+        if status == 200 && health["database"]["unstored_job_ends"] == 0 {
+            break;
+        }
+        assert!(Instant::now() < deadline, "not ready again: {health}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let next = submit(
+        &s,
+        &json!({"track": "UCB", "vehicle": "f110", "options": small_options(3)}),
+    );
+    assert_eq!(
+        wait_terminal(&s, &next, Duration::from_secs(30))["status"],
+        "done"
+    );
+    // The failure was stored: a restart serves it, and does not rerun the job.
+    assert!(s.terminate(Duration::from_secs(20)));
+    let again = Server::spawn(&dir, &["--workers", "1"], &[]);
+    let job = get_json(&again, &format!("/v1/jobs/{id}"), 200);
+    assert_eq!(job["status"], "failed");
+    assert_eq!(job["error"]["code"], "storage");
+    assert_eq!(job["attempts"], 1);
+}
+
+#[test]
+fn a_deleted_database_file_is_detected_and_writes_are_refused() {
+    let dir = temp_dir();
+    let s = Server::spawn(&dir, &["--workers", "1"], &[]);
+    let before = submit(
+        &s,
+        &json!({"track": "UCB", "vehicle": "f110", "options": small_options(4)}),
+    );
+    wait_terminal(&s, &before, Duration::from_secs(30));
+    for name in ["raceline.db", "raceline.db-wal", "raceline.db-shm"] {
+        let _ = std::fs::remove_file(dir.join(name));
+    }
+    let r = client()
+        .post(s.at("/v1/jobs"))
+        .json(&json!({"track": "UCB", "vehicle": "f110", "options": small_options(5)}))
+        .send()
+        .expect("post");
+    let (status, text) = checked("post", "/v1/jobs", r);
+    assert_eq!(status, 503, "{text}");
+    assert!(text.contains("deleted"), "{text}");
+    let (status, _, body) = probe(&s, "/readyz");
+    assert_eq!(status, 503);
+    assert!(
+        body["error"]["message"]
+            .as_str()
+            .unwrap_or("")
+            .contains("deleted"),
+        "{body}"
+    );
+    assert_eq!(probe(&s, "/healthz").2["status"], "degraded");
+    assert!(s.log().contains("was deleted"), "{}", s.log());
+}
+
+#[test]
+fn a_damaged_database_is_reported_at_start() {
+    let dir = temp_dir();
+    let mut s = Server::spawn(&dir, &["--workers", "2"], &[]);
+    let ids: Vec<String> = (0..4)
+        .map(|i| {
+            submit(
+                &s,
+                &json!({"track": "UCB", "vehicle": "f110", "options": small_options(40 + i)}),
+            )
+        })
+        .collect();
+    for id in &ids {
+        wait_terminal(&s, id, Duration::from_secs(30));
+    }
+    assert_eq!(probe(&s, "/healthz").2["database"]["quick_check"], "ok");
+    assert!(s.terminate(Duration::from_secs(20)));
+    // Everything into the main file, then damage the events table's root page.
+    let db = dir.join("raceline.db");
+    let root: i64 = {
+        let c = rusqlite::Connection::open(&db).expect("open");
+        c.execute_batch("PRAGMA wal_checkpoint(TRUNCATE)")
+            .expect("checkpoint");
+        c.query_row(
+            "SELECT rootpage FROM sqlite_master WHERE name = 'events'",
+            [],
+            |r| r.get(0),
+        )
+        .expect("root page")
+    };
+    let mut bytes = std::fs::read(&db).expect("read db");
+    let at = (root as usize - 1) * 4096;
+    assert!(
+        bytes.len() > at + 4096,
+        "the events table has a page of its own"
+    );
+    for b in &mut bytes[at..at + 64] {
+        *b = 0xA5;
+    }
+    std::fs::write(&db, bytes).expect("write db");
+    let again = Server::spawn(&dir, &["--workers", "1"], &[]);
+    let (_, _, health) = probe(&again, "/healthz");
+    let check = health["database"]["quick_check"].as_str().unwrap_or("ok");
+    assert_ne!(check, "ok", "{health}");
+    assert_eq!(health["status"], "degraded");
+    let (status, _, body) = probe(&again, "/readyz");
+    assert_eq!(status, 503);
+    assert!(body["error"]["message"]
+        .as_str()
+        .unwrap_or("")
+        .contains("quick_check"));
+    assert!(again.log().contains("quick_check"), "{}", again.log());
+}
+
+#[test]
+fn idle_and_slow_connections_are_closed_and_past_the_cap_the_probes_still_answer() {
+    use std::io::{Read, Write};
+    use std::net::TcpStream;
+    let s = Server::own(
+        &[
+            "--workers",
+            "1",
+            "--header-timeout-seconds",
+            "1",
+            "--max-connections",
+            "4",
+        ],
+        &[],
+    );
+    let addr = s.url.trim_start_matches("http://").to_string();
+    // Four idle connections take every full slot.
+    let idle: Vec<TcpStream> = (0..4)
+        .map(|_| TcpStream::connect(&addr).expect("connect"))
+        .collect();
+    std::thread::sleep(Duration::from_millis(200));
+    let (status, _, health) = probe(&s, "/healthz");
+    assert_eq!(status, 200, "{health}");
+    let r = client().get(s.at("/v1/tracks")).send().expect("get");
+    assert_eq!(r.headers()["connection"], "close");
+    assert!(r.headers().get("retry-after").is_some());
+    let (status, text) = checked("get", "/v1/tracks", r);
+    assert_eq!(status, 503, "{text}");
+    // The idle ones are closed after the header timeout ...
+    for mut c in idle {
+        c.set_read_timeout(Some(Duration::from_secs(10)))
+            .expect("timeout");
+        let mut buf = [0u8; 256];
+        let n = c.read(&mut buf).unwrap_or(0);
+        let head = String::from_utf8_lossy(&buf[..n]);
+        assert!(n == 0 || head.starts_with("HTTP/1.1 408"), "{head}");
+    }
+    // ... and so is a client that sends its headers too slowly.
+    let mut slow = TcpStream::connect(&addr).expect("connect");
+    slow.set_read_timeout(Some(Duration::from_secs(10)))
+        .expect("timeout");
+    slow.write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\n")
+        .expect("write");
+    let started = Instant::now();
+    let mut closed = false;
+    while started.elapsed() < Duration::from_secs(8) {
+        std::thread::sleep(Duration::from_millis(300));
+        if slow.write_all(b"X").is_err() {
+            closed = true;
+            break;
+        }
+    }
+    let mut buf = [0u8; 256];
+    let n = slow.read(&mut buf).unwrap_or(0);
+    assert!(closed || n == 0 || buf.starts_with(b"HTTP/1.1 408"));
+    // With the slots free again, everything answers.
+    assert_eq!(
+        get_json(&s, "/v1/tracks", 200)["tracks"]
+            .as_array()
+            .map(|t| !t.is_empty()),
+        Some(true)
+    );
+}
+
+#[test]
+fn laptime_computations_beyond_one_per_worker_get_429() {
+    let s = Server::own(&["--workers", "1"], &[]);
+    let body = json!({"track": "ETHZ", "vehicle": "orca", "points": 2000});
+    let start = std::sync::Arc::new(std::sync::Barrier::new(6));
+    let url = s.at("/v1/laptime");
+    let answers: Vec<(u16, bool)> = (0..6)
+        .map(|_| {
+            let (start, url, body) = (std::sync::Arc::clone(&start), url.clone(), body.clone());
+            std::thread::spawn(move || {
+                let c = client();
+                start.wait();
+                let r = c.post(url).json(&body).send().expect("post");
+                let retry = r.headers().get("retry-after").is_some();
+                let (status, _) = checked("post", "/v1/laptime", r);
+                (status, retry)
+            })
+        })
+        .collect::<Vec<_>>()
+        .into_iter()
+        .map(|t| t.join().expect("thread"))
+        .collect();
+    assert!(
+        answers
+            .iter()
+            .all(|(st, retry)| *st == 200 || (*st == 429 && *retry)),
+        "{answers:?}"
+    );
+    assert!(answers.iter().any(|a| a.0 == 200), "{answers:?}");
+    assert!(answers.iter().any(|a| a.0 == 429), "{answers:?}");
+}

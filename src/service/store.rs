@@ -265,12 +265,13 @@ impl Store {
         db(conn.pragma_update(None, "journal_mode", "WAL"))?;
         db(conn.pragma_update(None, "synchronous", "NORMAL"))?;
         // Page-level damage shows here at start rather than row by row later.
-        let problems: Vec<String> =
-            db(conn.prepare("PRAGMA quick_check(20)").and_then(|mut st| {
-                st.query_map([], |r| r.get::<_, String>(0))
-                    .and_then(|r| r.collect::<rusqlite::Result<Vec<_>>>())
-            }))?;
-        let quick_check = problems.join("; ");
+        let quick_check = match conn.prepare("PRAGMA quick_check(20)").and_then(|mut st| {
+            st.query_map([], |r| r.get::<_, String>(0))
+                .and_then(|r| r.collect::<rusqlite::Result<Vec<_>>>())
+        }) {
+            Ok(problems) => problems.join("; "),
+            Err(e) => format!("the check could not run: {e}"),
+        };
         db(conn.execute_batch(SCHEMA))?;
         Ok(Store {
             conn: Mutex::new(conn),

@@ -241,6 +241,36 @@ pub fn get_json(s: &Server, path: &str, status: u16) -> Value {
     serde_json::from_str(&text).expect("json")
 }
 
+/// Sends raw bytes on a new connection and reads the answer to its end:
+/// status, content type and body (for requests no client library sends).
+pub fn raw_exchange(s: &Server, request: &[u8]) -> (u16, String, String) {
+    use std::io::{Read, Write};
+    let addr = s.url.trim_start_matches("http://");
+    let mut c = std::net::TcpStream::connect(addr).expect("connect");
+    c.set_read_timeout(Some(Duration::from_secs(30)))
+        .expect("timeout");
+    // The server may answer before it has read all: a failed write is fine.
+    let _ = c.write_all(request);
+    let mut raw = Vec::new();
+    let _ = c.read_to_end(&mut raw);
+    let text = String::from_utf8_lossy(&raw).into_owned();
+    let (head, body) = text.split_once("\r\n\r\n").unwrap_or((&text, ""));
+    let status = head
+        .split_whitespace()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("no status line in {head:.200}"));
+    let content_type = head
+        .lines()
+        .find_map(|l| {
+            let (k, v) = l.split_once(':')?;
+            k.eq_ignore_ascii_case("content-type")
+                .then(|| v.trim().to_string())
+        })
+        .unwrap_or_default();
+    (status, content_type, body.to_string())
+}
+
 /// Reads a response and validates it against `openapi.yaml` (the operation
 /// of `method` and `path`, which may carry a query); returns status and body.
 pub fn checked(method: &str, path: &str, r: reqwest::blocking::Response) -> (u16, String) {

@@ -61,6 +61,6 @@ for line in sys.stdin:
             check_schema(msg["schema"], msg["value"])
         out = "ok"
     except Exception as e:  # every failure is an answer, never a crash
-        out = "error: " + describe(e).replace("\n", " ")
+        out = "error: " + describe(e).replace("\n", " ")[:2000]
     sys.stdout.write(out + "\n")
     sys.stdout.flush()
