@@ -78,7 +78,7 @@ paths:
           description: OpenAPI 3.0 in YAML.
           content:
             application/yaml:
-              schema: {type: string, format: binary}
+              schema: {type: object, description: "The OpenAPI document."}
         "401":
           $ref: "#/components/responses/Unauthorized"
         "406":
@@ -168,6 +168,19 @@ paths:
             Location:
               description: The job's URL.
               schema: {type: string}
+          links:
+            GetJob:
+              operationId: getJob
+              parameters: {id: "$response.body#/id"}
+            JobEvents:
+              operationId: jobEvents
+              parameters: {id: "$response.body#/id"}
+            GetRaceline:
+              operationId: getRaceline
+              parameters: {id: "$response.body#/id"}
+            CancelJob:
+              operationId: cancelJob
+              parameters: {id: "$response.body#/id"}
           content:
             application/json:
               schema: {$ref: "#/components/schemas/JobAccepted"}
@@ -269,7 +282,7 @@ paths:
           description: An event stream.
           content:
             text/event-stream:
-              schema: {type: string}
+              schema: {$ref: "#/components/schemas/StreamEvent"}
               example: |
                 retry: 3000
 
@@ -830,6 +843,14 @@ components:
         lap_time_s: {type: number, nullable: true}
         best_lap_time_s: {type: number, nullable: true}
         elapsed_s: {type: number, description: "Seconds since the job started (earlier runs of a resumed job included)."}
+    StreamEvent:
+      type: object
+      description: "One Server-Sent Event of a job's stream, as an EventSource sees it."
+      properties:
+        event: {type: string, enum: [evaluation, done, failed, cancelled]}
+        id: {type: string, description: "The evaluation's index; for the final event, one past the last evaluation's."}
+        data: {type: string, description: "JSON: a `ProgressEvent` for `evaluation`, a `FinalEvent` for the final event."}
+        retry: {type: integer, description: "Reconnection delay (ms), sent first."}
     FinalEvent:
       type: object
       description: "Data of the final `done`, `failed` or `cancelled` event; its SSE id is one past the last evaluation's."
@@ -865,7 +886,7 @@ components:
       type: object
       additionalProperties: false
       required: [vehicle]
-      description: "`path` and `offsets` exclude each other; `points` applies to `offsets` (and the center line)."
+      description: "`path` and `offsets` exclude each other; `points` applies to `offsets` (and the center line). `offsets`, `path`, `points`, `lap` and `nodes` given as null count as absent."
       not: {required: [path, offsets]}
       properties:
         track:
@@ -873,11 +894,11 @@ components:
           allOf:
             - {$ref: "#/components/schemas/TrackRef"}
         vehicle: {$ref: "#/components/schemas/VehicleRef"}
-        offsets: {type: array, items: {type: number}, description: "One offset per node (m), positive to the left; not with `path`."}
-        path: {type: array, items: {$ref: "#/components/schemas/Point"}, minItems: 2, maxItems: 2000, description: "The path's points (at most 2000); not with `offsets`."}
-        points: {type: integer, minimum: 10, maximum: 2000, description: "Default 100."}
-        lap: {type: string, enum: [standing, flying], description: "Default standing."}
-        nodes: {type: integer, minimum: 3, maximum: 60}
+        offsets: {type: array, nullable: true, items: {type: number}, description: "One offset per node (m), positive to the left; not with `path`."}
+        path: {type: array, nullable: true, items: {$ref: "#/components/schemas/Point"}, minItems: 2, maxItems: 2000, description: "The path's points (at most 2000); not with `offsets`."}
+        points: {type: integer, nullable: true, minimum: 10, maximum: 2000, description: "Default 100."}
+        lap: {type: string, nullable: true, enum: [standing, flying, null], description: "Default standing."}
+        nodes: {type: integer, nullable: true, minimum: 3, maximum: 60}
     LaptimeResponse:
       type: object
       required: [lap_time_s, status, iterations, mode, s_m, speed_mps, time_s, force_long_n, force_lat_n, accel_long_mps2, accel_lat_mps2, segment_time_s, segment_speed_mps, segment_curvature_radpm, track, vehicle, w, x_m, y_m, containment]

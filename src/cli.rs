@@ -34,9 +34,10 @@ enum Command {
 
 #[derive(Args, Debug)]
 struct LaptimeArgs {
-    /// Built-in track name (case-insensitive) or a track file (.json or .csv).
-    #[arg(long)]
-    track: String,
+    /// Built-in track name (case-insensitive) or a track file (.json or
+    /// .csv); with --path optional (then no containment check).
+    #[arg(long, required_unless_present = "path")]
+    track: Option<String>,
     /// Built-in vehicle (`orca`, `f110`) or a vehicle JSON file.
     #[arg(long)]
     vehicle: String,
@@ -46,8 +47,9 @@ struct LaptimeArgs {
     /// CSV of path points `x_m,y_m` (a `#` header or comments allowed).
     #[arg(long)]
     path: Option<PathBuf>,
-    /// Re-sampled points of a candidate line.
-    #[arg(long, default_value_t = DEFAULT_POINTS)]
+    /// Re-sampled points of a candidate line (not with --path: a path is
+    /// timed at its own points).
+    #[arg(long, default_value_t = DEFAULT_POINTS, conflicts_with = "path")]
     points: usize,
     /// `standing` (from standstill, the paper's) or `flying` (closed loop).
     #[arg(long, default_value = "standing")]
@@ -146,6 +148,9 @@ fn load_vehicle(spec: &str) -> Result<Vehicle, String> {
         return Ok(v);
     }
     let path = Path::new(spec);
+    if looks_like_file(spec) && !path.exists() {
+        return Err(format!("vehicle file `{spec}` does not exist"));
+    }
     if !path.exists() {
         return Err(format!(
             "unknown vehicle `{spec}` (built-in: orca, f110; or a JSON file)"
@@ -159,8 +164,37 @@ fn load_vehicle(spec: &str) -> Result<Vehicle, String> {
     Ok(v)
 }
 
+/// Whether a command-line value names a file rather than a built-in.
+fn looks_like_file(spec: &str) -> bool {
+    spec.contains(std::path::MAIN_SEPARATOR)
+        || spec.contains('/')
+        || Path::new(spec)
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("json") || e.eq_ignore_ascii_case("csv"))
+}
+
 fn load_track(spec: &str) -> Result<Track, String> {
+    if Track::builtin(spec).is_none() && looks_like_file(spec) && !Path::new(spec).exists() {
+        return Err(format!("track file `{spec}` does not exist"));
+    }
     Track::resolve(spec).map_err(|e| format!("track `{spec}`: {e}"))
+}
+
+/// Refuses an output file whose folder does not exist, before a long run.
+fn check_writable_target(path: &Path, flag: &str) -> Result<(), String> {
+    let parent = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    if parent.is_dir() {
+        Ok(())
+    } else {
+        Err(format!(
+            "{flag} {}: the folder {} does not exist",
+            path.display(),
+            parent.display()
+        ))
+    }
 }
 
 /// Reads `x_m,y_m` rows (comma or semicolon separated; `#` lines are comments).
@@ -192,15 +226,24 @@ fn read_path_csv(path: &Path) -> Result<Vec<Point>, String> {
 }
 
 fn laptime(a: LaptimeArgs) -> Result<(), String> {
-    let track = load_track(&a.track)?;
+    let track = a.track.as_deref().map(load_track).transpose()?;
     let vehicle = load_vehicle(&a.vehicle)?;
-    let (path, w) = match (&a.path, &a.offsets) {
-        (Some(p), _) => (read_path_csv(p)?, None),
-        (None, offsets) => {
-            let nodes = default_nodes(&track, a.nodes, a.lap);
-            let space = CandidateSpace::new(&track, &nodes).map_err(|e| e.to_string())?;
+    let (path, w) = match (&a.path, &a.offsets, &track) {
+        (Some(p), _, _) => {
+            if !p.exists() {
+                return Err(format!("path file `{}` does not exist", p.display()));
+            }
+            (read_path_csv(p)?, None)
+        }
+        (None, _, None) => return Err("--track is needed unless --path is given".into()),
+        (None, offsets, Some(track)) => {
+            let nodes = default_nodes(track, a.nodes, a.lap);
+            let space = CandidateSpace::new(track, &nodes).map_err(|e| e.to_string())?;
             let w: Vec<f64> = match offsets {
                 Some(f) => {
+                    if !f.exists() {
+                        return Err(format!("offsets file `{}` does not exist", f.display()));
+                    }
                     let text = std::fs::read_to_string(f)
                         .map_err(|e| format!("cannot read {}: {e}", f.display()))?;
                     serde_json::from_str(&text).map_err(|e| {
@@ -219,7 +262,7 @@ fn laptime(a: LaptimeArgs) -> Result<(), String> {
         }
     };
     let profile = min_lap_time(&path, &vehicle, a.lap).map_err(|e| e.to_string())?;
-    let out = LaptimeReport::new(&profile, &path, Some(&track), &vehicle, w.as_deref());
+    let out = LaptimeReport::new(&profile, &path, track.as_ref(), &vehicle, w.as_deref());
     println!(
         "{}",
         serde_json::to_string_pretty(&out).map_err(|e| e.to_string())?
@@ -245,6 +288,12 @@ fn write_file(path: &Path, text: &str) -> Result<(), String> {
 }
 
 fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
+    if let Some(out) = &a.out {
+        check_writable_target(out, "--out")?;
+    }
+    if let Some(csv) = &a.csv {
+        check_writable_target(csv, "--csv")?;
+    }
     let track = load_track(&a.track)?;
     let vehicle = load_vehicle(&a.vehicle)?;
     let acquisitions = parse_acquisitions(&a.acquisition)?;

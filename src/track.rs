@@ -346,7 +346,16 @@ impl Track {
             if line.is_empty() || line.starts_with('#') {
                 continue;
             }
-            let cols: Vec<&str> = line.split([',', ';']).map(str::trim).collect();
+            if line.contains(';') {
+                // The `;`-separated CSV of this format family is a racing
+                // line (`s_m;x_m;y_m;psi_rad;...`), not a track.
+                return Err(TrackError::Parse(format!(
+                    "line {}: `;`-separated; a track CSV is comma-separated \
+                     (x_m,y_m,w_tr_right_m,w_tr_left_m), and a `;`-separated file is a racing line",
+                    lineno + 1
+                )));
+            }
+            let cols: Vec<&str> = line.split(',').map(str::trim).collect();
             if cols.len() != 4 {
                 return Err(TrackError::Parse(format!(
                     "line {}: expected 4 columns x_m,y_m,w_tr_right_m,w_tr_left_m, got {}",

@@ -104,6 +104,14 @@ fn bad_input_gives_a_message_and_a_non_zero_exit() {
         r#"{"center_line": [[0,0],[1,0],[1,1]], "width": 1}"#,
     );
     let bad_vehicle = tmp("bad_vehicle.json", r#"{"mass": -2, "lf": 0.1, "lr": 0.1}"#);
+    let semicolon = tmp(
+        "semicolon.csv",
+        "# x_m;y_m;w_tr_right_m;w_tr_left_m\n0;0;1;1\n10;0;1;1\n10;10;1;1\n0;10;1;1\n",
+    );
+    let missing_dir =
+        std::env::temp_dir().join(format!("raceline-cli-nowhere-{}", std::process::id()));
+    let csv_out = missing_dir.join("line.csv");
+    let json_out = missing_dir.join("result.json");
     let cases: Vec<(Vec<&str>, &str)> = vec![
         (
             vec!["laptime", "--track", "nowhere", "--vehicle", "orca"],
@@ -205,13 +213,69 @@ fn bad_input_gives_a_message_and_a_non_zero_exit() {
             ],
             "ei, nei, random",
         ),
+        // A missing file is said to be missing, a `;`-separated track is
+        // refused, and an output folder that does not exist is found before
+        // the run.
+        (
+            vec!["laptime", "--track", "nope.csv", "--vehicle", "orca"],
+            "track file `nope.csv` does not exist",
+        ),
+        (
+            vec!["laptime", "--track", "ucb", "--vehicle", "car.json"],
+            "vehicle file `car.json` does not exist",
+        ),
+        (
+            vec!["laptime", "--vehicle", "orca", "--path", "gone.csv"],
+            "path file `gone.csv` does not exist",
+        ),
+        (
+            vec![
+                "laptime",
+                "--track",
+                semicolon.to_str().unwrap(),
+                "--vehicle",
+                "orca",
+            ],
+            "`;`-separated",
+        ),
+        (
+            vec![
+                "optimize",
+                "--track",
+                "ucb",
+                "--vehicle",
+                "f110",
+                "--iterations",
+                "1000",
+                "--csv",
+                csv_out.to_str().unwrap(),
+            ],
+            "does not exist",
+        ),
+        (
+            vec![
+                "optimize",
+                "--track",
+                "ucb",
+                "--vehicle",
+                "f110",
+                "--iterations",
+                "1000",
+                "--out",
+                json_out.to_str().unwrap(),
+            ],
+            "does not exist",
+        ),
     ];
     for (args, needle) in cases {
-        let (code, _, err) = raceline(&args);
-        assert_ne!(code, 0, "{args:?}");
+        let (code, out, err) = raceline(&args);
+        assert_eq!(code, 2, "{args:?}");
         assert!(err.contains(needle), "{args:?}: {err}");
         assert!(!err.contains("panicked"), "{args:?}: {err}");
+        // Refused before any run: no summary line.
+        assert!(out.is_empty(), "{args:?}: {out}");
     }
+    assert!(!missing_dir.exists());
 }
 
 #[test]
@@ -274,4 +338,44 @@ fn optimize_writes_a_result_and_a_csv_line_inside_the_track() {
         .map(|e| e["lap_time_s"].as_f64().unwrap())
         .fold(f64::INFINITY, f64::min);
     assert_eq!(r["lap_time_s"].as_f64().unwrap(), best);
+}
+
+#[test]
+fn a_path_needs_no_track_and_takes_no_points() {
+    // A path: the UCB center candidate's own points.
+    let (code, out, err) = raceline(&["laptime", "--track", "ucb", "--vehicle", "f110"]);
+    assert_eq!(code, 0, "{err}");
+    let v: Value = serde_json::from_str(&out).unwrap();
+    let rows: Vec<String> = v["x_m"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(v["y_m"].as_array().unwrap())
+        .map(|(x, y)| format!("{x},{y}"))
+        .collect();
+    let path = tmp("ucb_path.csv", &format!("# x_m,y_m\n{}\n", rows.join("\n")));
+    let path = path.to_str().unwrap();
+    let (code, out, err) = raceline(&["laptime", "--vehicle", "f110", "--path", path]);
+    assert_eq!(code, 0, "{err}");
+    let alone: Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(alone["lap_time_s"], v["lap_time_s"]);
+    assert!(alone["containment"].is_null());
+    // --points would be ignored with a path: refused instead.
+    let (code, _, err) = raceline(&[
+        "laptime",
+        "--track",
+        "ucb",
+        "--vehicle",
+        "f110",
+        "--path",
+        path,
+        "--points",
+        "300",
+    ]);
+    assert_ne!(code, 0);
+    assert!(err.contains("--points"), "{err}");
+    // Without either, the message says what is missing.
+    let (code, _, err) = raceline(&["laptime", "--vehicle", "f110"]);
+    assert_ne!(code, 0);
+    assert!(err.contains("--track"), "{err}");
 }

@@ -18,13 +18,15 @@ import json
 import sys
 
 import yaml
-from openapi_core import OpenAPI
+from openapi_core import Config, OpenAPI
 from openapi_core.testing import MockRequest, MockResponse
 from openapi_schema_validator import OAS30Validator, oas30_format_checker
 
 with open(sys.argv[1], encoding="utf-8") as f:
     spec_dict = yaml.safe_load(f)
-api = OpenAPI.from_dict(spec_dict)
+# `/openapi.yaml` is a YAML document: read it as one.
+config = Config(extra_media_type_deserializers={"application/yaml": yaml.safe_load})
+api = OpenAPI.from_dict(spec_dict, config=config)
 server = spec_dict["servers"][0]["url"]
 
 

@@ -48,7 +48,7 @@ fn compute(body: Value) -> Result<Value, ApiError> {
         "vehicle",
     )?;
     let track = match obj.get("track") {
-        None | Some(Value::Null) => None,
+        None => None,
         Some(v) => Some(resolve_track(v, "track")?.0),
     };
     let get = |k: &str| obj.get(k).filter(|v| !v.is_null()).cloned();
