@@ -147,6 +147,17 @@ struct UnstoredEnd {
     finished_at: f64,
 }
 
+/// A stored job as it ended, when its end is still in memory.
+fn overlay(mut row: JobRow, end: Option<&UnstoredEnd>) -> JobRow {
+    if let Some(end) = end {
+        row.status = end.status;
+        row.finished_at = Some(end.finished_at);
+        row.error_code = end.error.as_ref().map(|e| e.0.clone());
+        row.error_message = end.error.as_ref().map(|e| e.1.clone());
+    }
+    row
+}
+
 /// Queue, workers and live jobs.
 pub struct Engine {
     store: Arc<Store>,
@@ -214,8 +225,11 @@ impl Engine {
     /// One job as clients see it: as stored, or as it ended when the
     /// database could not take its end.
     pub fn job(&self, id: Uuid) -> Result<Option<JobRow>, String> {
+        // The ends in memory are read before the database: an end leaves
+        // memory only once it is stored, so one of the two has it.
+        let end = lock(&self.unstored).get(&id).cloned();
         let row = self.store.job(id)?;
-        Ok(row.map(|r| self.overlay(r)))
+        Ok(row.map(|r| overlay(r, end.as_ref())))
     }
 
     /// Jobs newest first as clients see them, and how many match in all.
@@ -225,18 +239,17 @@ impl Engine {
         limit: u64,
         offset: u64,
     ) -> Result<(Vec<JobRow>, u64), String> {
+        let ends = lock(&self.unstored).clone();
         let (rows, total) = self.store.list(status, limit, offset)?;
-        Ok((rows.into_iter().map(|r| self.overlay(r)).collect(), total))
-    }
-
-    fn overlay(&self, mut row: JobRow) -> JobRow {
-        if let Some(end) = lock(&self.unstored).get(&row.id) {
-            row.status = end.status;
-            row.finished_at = Some(end.finished_at);
-            row.error_code = end.error.as_ref().map(|e| e.0.clone());
-            row.error_message = end.error.as_ref().map(|e| e.1.clone());
-        }
-        row
+        Ok((
+            rows.into_iter()
+                .map(|r| {
+                    let end = ends.get(&r.id);
+                    overlay(r, end)
+                })
+                .collect(),
+            total,
+        ))
     }
 
     /// Jobs whose end is waiting for the database.
@@ -285,32 +298,42 @@ impl Engine {
         }
     }
 
-    /// Records a job's end; when the database does not take it, the end is
-    /// kept in memory (and served from there) until it does.
+    /// Ends a job: its end is served from memory at once (followers get
+    /// their final event without waiting for the database), then stored;
+    /// when the database does not take it, it stays in memory until it does.
     fn record_end(
         &self,
         id: Uuid,
+        handle: &JobHandle,
         status: JobStatus,
         result: Option<String>,
         error: Option<(String, String)>,
     ) {
+        lock(&self.unstored).insert(
+            id,
+            UnstoredEnd {
+                status,
+                result: result.clone(),
+                error: error.clone(),
+                finished_at: super::store::now_unix(),
+            },
+        );
+        self.end(id, handle, status);
         let error_ref = error.as_ref().map(|(c, m)| (c.as_str(), m.as_str()));
-        if let Err(e) = self.store.finish(id, status, result.as_deref(), error_ref) {
-            tracing::error!(%id, error = %e, "cannot store the end of a job; kept in memory until the database takes writes");
-            // A storage failure is what the client sees when the job had
-            // none of its own.
-            let error = error.or_else(|| {
-                (status == JobStatus::Failed).then(|| ("storage".to_string(), e.clone()))
-            });
-            lock(&self.unstored).insert(
-                id,
-                UnstoredEnd {
-                    status,
-                    result,
-                    error,
-                    finished_at: super::store::now_unix(),
-                },
-            );
+        match self.store.finish(id, status, result.as_deref(), error_ref) {
+            Ok(()) => {
+                lock(&self.unstored).remove(&id);
+            }
+            Err(e) => {
+                tracing::error!(%id, error = %e, "cannot store the end of a job; kept in memory until the database takes writes");
+                // A storage failure is what the client sees when the job
+                // had no error of its own.
+                if let Some(end) = lock(&self.unstored).get_mut(&id) {
+                    if end.status == JobStatus::Failed && end.error.is_none() {
+                        end.error = Some(("storage".to_string(), e));
+                    }
+                }
+            }
         }
     }
 
@@ -484,14 +507,14 @@ impl Engine {
                 // End the job rather than leave it and its followers waiting.
                 tracing::error!(%id, error = %e, "cannot claim job");
                 let message = format!("the job could not be started: {e}");
+                let handle = self.handle(id);
                 self.record_end(
                     id,
+                    &handle,
                     JobStatus::Failed,
                     None,
                     Some(("storage".into(), message)),
                 );
-                let handle = self.handle(id);
-                self.end(id, &handle, JobStatus::Failed);
                 return;
             }
         }
@@ -523,9 +546,8 @@ impl Engine {
             ),
         };
         let result_json = result.and_then(|r| serde_json::to_string(&r).ok());
-        self.record_end(id, status, result_json, error);
         tracing::info!(%id, status = status.as_str(), "job ended");
-        self.end(id, &handle, status);
+        self.record_end(id, &handle, status, result_json, error);
         self.running.fetch_sub(1, Ordering::SeqCst);
     }
 

@@ -4,7 +4,8 @@
 //!
 //! Past `max_connections`, up to `shed_connections` more are served by the
 //! shedding service (503 with `Retry-After` and `Connection: close`, the
-//! probes as usual); past those, a new connection is closed at once, so that
+//! probes as usual) with a header timeout of 0.5 s, so that idle ones free
+//! their slot soon; past those, a new connection is closed at once, so that
 //! the process never runs out of file descriptors.
 
 use super::error::ApiError;
@@ -23,6 +24,9 @@ use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::Semaphore;
 use tokio::time::Instant;
+
+/// Header timeout of a connection past the cap.
+const SHED_HEADER_TIMEOUT: Duration = Duration::from_millis(500);
 
 /// Bounds on connections.
 #[derive(Clone, Copy, Debug)]
@@ -182,8 +186,10 @@ pub async fn serve(
             },
         };
         let _ = stream.set_nodelay(true);
+        // A shed connection must ask at once: idle ones give their slot
+        // back quickly, so that a probe finds one.
         let header_timeout = if full {
-            limits.header_timeout.min(Duration::from_secs(2))
+            limits.header_timeout.min(SHED_HEADER_TIMEOUT)
         } else {
             limits.header_timeout
         };

@@ -127,6 +127,9 @@ pub struct StoreHealth {
 /// The database.
 pub struct Store {
     conn: Mutex<Connection>,
+    /// A second connection for reads (WAL: they never wait for the writer,
+    /// even while a failing write is retried); None in memory.
+    read_conn: Option<Mutex<Connection>>,
     /// The file and its identity (device, inode) when it was opened; None in memory.
     file: Option<(PathBuf, (u64, u64))>,
     /// How long a failing write is retried before it is given up (s).
@@ -235,13 +238,19 @@ impl Store {
     /// is retried for up to `write_budget`.
     pub fn open(path: &Path, write_budget: Duration) -> DbResult<Store> {
         let conn = db(Connection::open(path))?;
+        let reader = db(Connection::open(path))?;
         let id = identity(path).ok_or_else(|| {
             format!(
                 "database: {} does not exist after opening it",
                 path.display()
             )
         })?;
-        Store::init(conn, Some((path.to_path_buf(), id)), write_budget)
+        let store = Store::init(conn, Some((path.to_path_buf(), id)), write_budget)?;
+        db(reader.busy_timeout(Duration::from_millis(500)))?;
+        Ok(Store {
+            read_conn: Some(Mutex::new(reader)),
+            ..store
+        })
     }
 
     /// A database in memory (tests).
@@ -275,6 +284,7 @@ impl Store {
         db(conn.execute_batch(SCHEMA))?;
         Ok(Store {
             conn: Mutex::new(conn),
+            read_conn: None,
             file,
             write_budget,
             health: Mutex::new(StoreHealth {
@@ -289,6 +299,13 @@ impl Store {
         // A panic while holding the lock leaves the connection usable: SQLite
         // rolls back an unfinished transaction itself.
         self.conn.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    fn reader(&self) -> std::sync::MutexGuard<'_, Connection> {
+        match &self.read_conn {
+            Some(r) => r.lock().unwrap_or_else(|e| e.into_inner()),
+            None => self.conn(),
+        }
     }
 
     /// Whether the database takes writes, and what the start-up check found.
@@ -406,7 +423,7 @@ impl Store {
 
     /// One job, without its result.
     pub fn job(&self, id: Uuid) -> DbResult<Option<JobRow>> {
-        let conn = self.conn();
+        let conn = self.reader();
         db(conn
             .query_row(
                 &format!("SELECT {JOB_COLUMNS} FROM jobs WHERE id = ?1"),
@@ -418,7 +435,7 @@ impl Store {
 
     /// The stored result JSON of a job.
     pub fn result(&self, id: Uuid) -> DbResult<Option<String>> {
-        let conn = self.conn();
+        let conn = self.reader();
         db(conn
             .query_row(
                 "SELECT result FROM jobs WHERE id = ?1",
@@ -436,7 +453,7 @@ impl Store {
         limit: u64,
         offset: u64,
     ) -> DbResult<(Vec<JobRow>, u64)> {
-        let conn = self.conn();
+        let conn = self.reader();
         let status = status.map(|s| s.as_str());
         let mut stmt = db(conn.prepare_cached(&format!(
             "SELECT {JOB_COLUMNS} FROM jobs WHERE (?1 IS NULL OR status = ?1) \
@@ -527,7 +544,7 @@ impl Store {
         after: Option<u64>,
         limit: u64,
     ) -> DbResult<Vec<(u64, String)>> {
-        let conn = self.conn();
+        let conn = self.reader();
         let mut stmt = db(conn.prepare_cached(
             "SELECT seq, data FROM events WHERE job_id = ?1 AND seq > ?2 ORDER BY seq LIMIT ?3",
         ))?;
@@ -585,7 +602,7 @@ impl Store {
                 [],
             )
         })?;
-        let conn = self.conn();
+        let conn = self.reader();
         let mut stmt =
             db(conn.prepare("SELECT id FROM jobs WHERE status = 'queued' ORDER BY num"))?;
         let ids = db(stmt
@@ -596,7 +613,7 @@ impl Store {
 
     /// Number of jobs in every status.
     pub fn count_by_status(&self) -> DbResult<Vec<(JobStatus, u64)>> {
-        let conn = self.conn();
+        let conn = self.reader();
         let mut stmt =
             db(conn.prepare_cached("SELECT status, COUNT(*) FROM jobs GROUP BY status"))?;
         let rows = db(stmt
@@ -617,7 +634,7 @@ impl Store {
 
     /// Whether the database answers.
     pub fn ping(&self) -> DbResult<()> {
-        db(self.conn().query_row("SELECT 1", [], |_| Ok(())))
+        db(self.reader().query_row("SELECT 1", [], |_| Ok(())))
     }
 }
 
