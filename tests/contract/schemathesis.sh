@@ -35,6 +35,11 @@ if [ -z "$url" ]; then
   cat "$work/server.log" >&2
   exit 1
 fi
-"$venv/bin/schemathesis" run openapi.yaml --url "$url" \
+# From the temporary folder: schemathesis keeps a cache in its working folder,
+# which would make the next run replay earlier cases.
+root=$(pwd)
+venv=$(cd "$venv" && pwd)
+cd "$work"
+"$venv/bin/schemathesis" run "$root/openapi.yaml" --url "$url" \
   --max-examples 50 --seed 1 --workers 1 --request-timeout 30 \
   --exclude-checks positive_data_acceptance,use_after_free --report-dir "$work/report"
