@@ -100,10 +100,31 @@ fn a_job_streams_its_progress_and_serves_its_line_as_json_and_csv() {
     wait_terminal(&s, &other, Duration::from_secs(30));
     let list = get_json(&s, "/v1/jobs?status=done&limit=1", 200);
     check_response("/v1/jobs", "get", 200, &list);
-    assert_eq!(list["jobs"][0]["id"], other.as_str());
+    assert_eq!(list["jobs"].as_array().map(Vec::len), Some(1));
     assert!(list["next"].is_string());
-    let page2 = get_json(&s, "/v1/jobs?status=done&limit=1&offset=1", 200);
-    assert_eq!(page2["jobs"][0]["id"], id.as_str());
+    // Other clients may add jobs meanwhile (a shared server): page through
+    // all done jobs and find both, the newer first.
+    let mut seen: Vec<String> = Vec::new();
+    let mut offset = 0;
+    loop {
+        let page = get_json(
+            &s,
+            &format!("/v1/jobs?status=done&limit=100&offset={offset}"),
+            200,
+        );
+        let jobs = page["jobs"].as_array().expect("jobs");
+        assert!(jobs.iter().all(|j| j["status"] == "done"));
+        seen.extend(
+            jobs.iter()
+                .filter_map(|j| j["id"].as_str().map(str::to_string)),
+        );
+        if page["next"].is_null() || jobs.is_empty() {
+            break;
+        }
+        offset += jobs.len();
+    }
+    let at = |id: &str| seen.iter().position(|j| j == id);
+    assert!(at(&other).expect("newer job listed") < at(&id).expect("older job listed"));
     let none = get_json(&s, "/v1/jobs?status=cancelled", 200);
     assert!(none["jobs"]
         .as_array()

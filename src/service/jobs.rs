@@ -154,6 +154,7 @@ fn overlay(mut row: JobRow, end: Option<&UnstoredEnd>) -> JobRow {
         row.finished_at = Some(end.finished_at);
         row.error_code = end.error.as_ref().map(|e| e.0.clone());
         row.error_message = end.error.as_ref().map(|e| e.1.clone());
+        row.has_result = end.result.is_some();
     }
     row
 }
@@ -250,6 +251,16 @@ impl Engine {
                 .collect(),
             total,
         ))
+    }
+
+    /// A job's result JSON: from memory while its end is not stored yet,
+    /// else from the database.
+    pub fn result(&self, id: Uuid) -> Result<Option<String>, String> {
+        let end = lock(&self.unstored).get(&id).map(|e| e.result.clone());
+        match end {
+            Some(result) => Ok(result),
+            None => self.store.result(id),
+        }
     }
 
     /// Jobs whose end is waiting for the database.

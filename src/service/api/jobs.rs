@@ -105,13 +105,12 @@ pub async fn get(
     let id = job_id(&id)?;
     let engine = Arc::clone(&st.engine);
     blocking(move || {
-        let store = engine.store();
         let row = engine
             .job(id)
             .map_err(ApiError::storage)?
             .ok_or_else(|| ApiError::NotFound(format!("no job {id}")))?;
         let result = if row.has_result {
-            match store.result(id).map_err(ApiError::storage)? {
+            match engine.result(id).map_err(ApiError::storage)? {
                 Some(text) => Some(result_summary(&text)?),
                 None => None,
             }
@@ -233,7 +232,7 @@ pub async fn raceline(
             .job(id)
             .map_err(ApiError::storage)?
             .ok_or_else(|| ApiError::NotFound(format!("no job {id}")))?;
-        let text = match engine.store().result(id).map_err(ApiError::storage)? {
+        let text = match engine.result(id).map_err(ApiError::storage)? {
             Some(t) => t,
             None if row.status.is_terminal() => {
                 return Err(ApiError::Conflict(format!(
