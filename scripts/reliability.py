@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
-"""Reliability run of `raceline serve`: a load run, a slow-client run and a
-storage-fault run against the real binary on loopback ports, each with its
-own temporary database. Prints the figures that docs/http.md quotes; asserts
+"""Reliability run of `raceline serve`: a load run, a slow-client run, a
+storage-fault run and a restart run against the real binary on loopback
+ports, each with its own temporary database. Prints the figures that docs/http.md quotes; asserts
 nothing about speed. Python standard library only.
 
 usage: python3 scripts/reliability.py [--binary target/release/raceline]
@@ -27,10 +27,10 @@ SMALL = {"acquisition": "random", "initial": 3, "iterations": 27, "fine_points":
 class Server:
     """`raceline serve` on a free loopback port with a temporary database."""
 
-    def __init__(self, binary, *flags, open_files=None):
-        self.dir = tempfile.mkdtemp(prefix="raceline-reliability-")
+    def __init__(self, binary, *flags, open_files=None, directory=None):
+        self.dir = directory or tempfile.mkdtemp(prefix="raceline-reliability-")
         self.db = os.path.join(self.dir, "raceline.db")
-        self.log = open(os.path.join(self.dir, "server.log"), "w")
+        self.log = open(os.path.join(self.dir, "server.log"), "a")
 
         def limit():
             if open_files:
@@ -79,6 +79,12 @@ class Server:
             block = {}
         c.close()
         return ids, final
+
+    def kill(self):
+        """SIGKILL, as a crash would; the folder stays for a restart."""
+        self.proc.kill()
+        self.proc.wait()
+        self.log.close()
 
     def stop(self):
         self.proc.terminate()
@@ -245,6 +251,31 @@ def fault_run(binary, lock_seconds):
           f"({body['error']['message'][:70]}...), /readyz {ready}")
 
 
+def restart_run(binary, kill_at):
+    """A Bayesian-optimisation job killed at `kill_at` evaluations: what the
+    replay of the stored evaluations costs after the restart."""
+    options = {"acquisition": "ei", "initial": 10, "iterations": 100, "seed": 3, "fine_points": 200}
+    s = Server(binary, "--workers", "1")
+    job = s.json("POST", "/v1/jobs", {"track": "UCB", "vehicle": "f110", "options": options})[2]["id"]
+    while s.json("GET", f"/v1/jobs/{job}")[2]["progress"]["evaluations"] < kill_at:
+        time.sleep(0.01)
+    s.kill()
+    first = json.loads(sqlite3.connect(s.db).execute(
+        "SELECT data FROM events WHERE job_id = ? AND seq = ?", (job, kill_at - 1)).fetchone()[0])
+    restarted = time.monotonic()
+    again = Server(binary, "--workers", "1", directory=s.dir)
+    while True:
+        v = again.json("GET", f"/v1/jobs/{job}")[2]
+        if v["progress"]["evaluations"] > kill_at or v["status"] in ("done", "failed"):
+            break
+        time.sleep(0.005)
+    next_after = time.monotonic() - restarted
+    again.stop()
+    print(f"restart: an EI job (UCB, 10 + 100 evaluations) killed after {kill_at} evaluations, which "
+          f"took {first['elapsed_s']:.2f} s; after the restart its next evaluation came "
+          f"{next_after:.2f} s later (the replay of the {kill_at} stored ones)")
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--binary", default="target/release/raceline")
@@ -254,10 +285,12 @@ def main():
     p.add_argument("--slowloris", type=int, default=50)
     p.add_argument("--open-files", type=int, default=256)
     p.add_argument("--lock-seconds", type=float, default=6.0)
+    p.add_argument("--kill-at", type=int, default=80)
     a = p.parse_args()
     load_run(a.binary, a.clients, a.jobs_per_client)
     slow_client_run(a.binary, a.idle, a.slowloris, a.open_files)
     fault_run(a.binary, a.lock_seconds)
+    restart_run(a.binary, a.kill_at)
 
 
 if __name__ == "__main__":
