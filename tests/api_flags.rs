@@ -657,3 +657,16 @@ fn laptime_computations_beyond_one_per_worker_get_429() {
     assert!(answers.iter().any(|a| a.0 == 200), "{answers:?}");
     assert!(answers.iter().any(|a| a.0 == 429), "{answers:?}");
 }
+
+#[test]
+fn a_body_that_does_not_arrive_in_time_gets_408_with_a_json_error() {
+    let s = Server::own(&["--workers", "1", "--body-timeout-seconds", "1"], &[]);
+    // Headers promise 100 bytes; 10 come, then nothing.
+    let request = b"POST /v1/jobs HTTP/1.1\r\nHost: x\r\ncontent-type: application/json\r\ncontent-length: 100\r\n\r\n{\"track\": ";
+    let (status, content_type, body) = raw_exchange(&s, request);
+    check_reply("post", "/v1/jobs", status, &content_type, &body);
+    assert_eq!(status, 408, "{body}");
+    let v: Value = serde_json::from_str(&body).expect("json");
+    assert_eq!(v["error"]["code"], "timeout");
+    assert_eq!(get_json(&s, "/v1/jobs", 200)["total"], 0);
+}
