@@ -670,7 +670,7 @@ components:
         points: {type: integer, minimum: 10, maximum: 5000, description: "Default 100."}
         fine_points: {type: integer, minimum: 10, maximum: 20000, description: "Points of the final re-evaluation; at least `points`; default 1000."}
         lap: {type: string, enum: [standing, flying], description: "Default standing."}
-        margin_m: {type: number, minimum: 0, description: "Default 0."}
+        margin_m: {type: number, minimum: 0, maximum: 1000, description: "Half the car's width plus a buffer (m); default 0."}
         containment: {type: boolean, description: "Default true."}
         patience: {type: integer, nullable: true, minimum: 1}
         tolerance_s: {type: number, minimum: 0, description: "Default 0.0001."}

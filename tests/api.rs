@@ -777,6 +777,11 @@ fn physically_absurd_input_is_refused_naming_the_field() {
             "track.center_line[2][0]",
         ),
         (
+            "/v1/jobs",
+            json!({"track": "UCB", "vehicle": "f110", "options": {"margin_m": 1e308}}),
+            "options.margin_m",
+        ),
+        (
             "/v1/laptime",
             json!({"track": "UCB", "vehicle": vehicle("mass", 1e308)}),
             "vehicle.mass",

@@ -101,7 +101,8 @@ pub mod ranges {
     pub const G_MPS2: (f64, f64) = (0.1, 100.0);
     /// Largest magnitude of a coordinate (m): UTM northings fit.
     pub const COORDINATE_M: f64 = 1e7;
-    /// Track width, and a half-width of `widths` (m).
+    /// Track width, and a half-width of `widths` (m); the margin of a job is
+    /// at most the largest width.
     pub const WIDTH_M: (f64, f64) = (1e-3, 1e3);
 }
 
@@ -301,6 +302,12 @@ impl JobSpec {
         options
             .validate()
             .map_err(|e| ApiError::invalid(join("options", e.field), e.to_string()))?;
+        in_range(
+            "options.margin_m",
+            options.margin_m,
+            (0.0, ranges::WIDTH_M.1),
+            " m",
+        )?;
         let total = options.initial + options.iterations;
         if total > max_evaluations {
             return Err(ApiError::invalid(
