@@ -24,6 +24,9 @@ import time
 SMALL = {"acquisition": "random", "initial": 3, "iterations": 27, "fine_points": 200}
 
 
+STARTED = []
+
+
 class Server:
     """`raceline serve` on a free loopback port with a temporary database."""
 
@@ -43,6 +46,7 @@ class Server:
             text=True,
             preexec_fn=limit,
         )
+        STARTED.append(self.proc)
         line = self.proc.stdout.readline()
         self.host, port = line.strip().rsplit("/", 1)[-1].split(":")
         self.port = int(port)
@@ -287,10 +291,17 @@ def main():
     p.add_argument("--lock-seconds", type=float, default=6.0)
     p.add_argument("--kill-at", type=int, default=80)
     a = p.parse_args()
-    load_run(a.binary, a.clients, a.jobs_per_client)
-    slow_client_run(a.binary, a.idle, a.slowloris, a.open_files)
-    fault_run(a.binary, a.lock_seconds)
-    restart_run(a.binary, a.kill_at)
+    try:
+        load_run(a.binary, a.clients, a.jobs_per_client)
+        slow_client_run(a.binary, a.idle, a.slowloris, a.open_files)
+        fault_run(a.binary, a.lock_seconds)
+        restart_run(a.binary, a.kill_at)
+    finally:
+        # No server outlives the run, whatever failed.
+        for proc in STARTED:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
 
 
 if __name__ == "__main__":
