@@ -662,11 +662,12 @@ components:
       additionalProperties: false
       description: "Every field optional; defaults as `raceline optimize` (given in the descriptions, not as `default`, so that generated clients keep the fields optional). `fine_points` must be at least `points`."
       properties:
+        method: {type: string, enum: [bo, mincurv, mintime, auto], description: "How the line is found. bo: the paper's Bayesian optimisation of node offsets; mincurv: the minimum-curvature line on offset lines; mintime: minimum lap time by L-BFGS with the exact gradient; auto: mincurv then mintime on a flying lap, bo on a standing start. mincurv and mintime need lap flying. For the offset-line methods `iterations` is the L-BFGS budget and `nodes` the number of B-spline control values (12 to 600). Default bo."}
         acquisition: {type: string, enum: [ei, nei, random], description: "Default ei."}
         initial: {type: integer, minimum: 1, maximum: 1000, description: "Default 10."}
         iterations: {type: integer, minimum: 0, maximum: 10000, description: "initial + iterations is bounded by the server's --max-evaluations; default 100."}
         seed: {type: integer, minimum: 0, description: "Default 0."}
-        nodes: {type: integer, nullable: true, minimum: 3, maximum: 60}
+        nodes: {type: integer, nullable: true, minimum: 3, maximum: 600, description: "bo: 3 to 60 nodes; offset-line methods: 12 to 600 control values."}
         points: {type: integer, minimum: 10, maximum: 5000, description: "Default 100."}
         fine_points: {type: integer, minimum: 10, maximum: 20000, description: "Points of the final re-evaluation; at least `points`; default 1000."}
         lap: {type: string, enum: [standing, flying], description: "Default standing."}
@@ -881,6 +882,7 @@ components:
       properties:
         mode: {type: string, enum: [standing, flying]}
         lap_time_s: {type: number}
+        length_m: {type: number, description: "Length of the line (m); for a flying lap the closed loop's."}
         points: {type: array, items: {$ref: "#/components/schemas/RacingLinePoint"}}
     LaptimeRequest:
       type: object
