@@ -833,6 +833,24 @@ components:
         acquisition_value: {type: number, nullable: true}
         wall_time_s: {type: number}
         message: {type: string}
+        resume: {$ref: "#/components/schemas/ResumeState"}
+    ResumeState:
+      type: object
+      description: "The search's state after proposing the candidate (bo): a resumed job takes stored evaluations without proposing them again."
+      required: [rng_word_pos, warm, warm_c]
+      properties:
+        rng_word_pos: {type: integer, minimum: 0}
+        warm: {$ref: "#/components/schemas/HyperparametersOrNull"}
+        warm_c: {$ref: "#/components/schemas/HyperparametersOrNull"}
+    HyperparametersOrNull:
+      type: object
+      nullable: true
+      required: [log_lengthscales, log_outputscale, log_noise, mean]
+      properties:
+        log_lengthscales: {type: array, items: {type: number}}
+        log_outputscale: {type: number}
+        log_noise: {type: number}
+        mean: {type: number}
     ProgressEvent:
       type: object
       description: "Data of an `evaluation` event."

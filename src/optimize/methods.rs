@@ -214,6 +214,7 @@ impl Recorder<'_> {
             acquisition_value: value,
             wall_time_s: self.start.elapsed().as_secs_f64(),
             message: None,
+            resume: None,
         };
         if index >= self.replay {
             (self.observer)(&e);

@@ -63,6 +63,24 @@ pub struct Evaluation {
     /// Why it failed, for `failed`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub message: Option<String>,
+    /// The search's state right after proposing this candidate, so that a
+    /// resumed run takes the stored evaluations without proposing them
+    /// again (one GP fit for the whole replay, not one per evaluation).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub resume: Option<ResumeState>,
+}
+
+/// What a search needs to go on after a stored evaluation as if it had
+/// proposed it itself: the position in its random stream and the
+/// warm-start hyperparameters of its two GPs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ResumeState {
+    /// Words of the ChaCha8 stream used so far.
+    pub rng_word_pos: u64,
+    /// Hyperparameters of the lap-time GP's last fit.
+    pub warm: Option<Hyperparameters>,
+    /// Hyperparameters of the edge-distance GP's last fit.
+    pub warm_c: Option<Hyperparameters>,
 }
 
 impl Evaluation {
@@ -379,6 +397,22 @@ struct Proposer {
 }
 
 impl Proposer {
+    /// The state to store with an evaluation.
+    fn state(&self) -> ResumeState {
+        ResumeState {
+            rng_word_pos: self.rng.get_word_pos() as u64,
+            warm: self.warm.clone(),
+            warm_c: self.warm_c.clone(),
+        }
+    }
+
+    /// Takes up a stored state.
+    fn restore(&mut self, state: &ResumeState) {
+        self.rng.set_word_pos(u128::from(state.rng_word_pos));
+        self.warm = state.warm.clone();
+        self.warm_c = state.warm_c.clone();
+    }
+
     fn uniform(&mut self) -> Vec<f64> {
         (0..self.dim).map(|_| self.rng.random::<f64>()).collect()
     }
@@ -554,35 +588,51 @@ pub fn search(
             stop_reason = StopReason::Cancelled;
             break;
         }
-        // No line of the initial design stayed on the track: try the
-        // problem's likely-feasible point once, so that the constrained search
-        // has a line to improve on.
-        let fallback = (index == options.initial && best.is_none())
-            .then(|| problem.fallback())
-            .flatten();
-        let (x, acquisition_value) = if let Some(x) = fallback {
-            (x, None)
-        } else if index < options.initial || options.acquisition == Acquisition::Random {
-            (proposer.uniform(), None)
+        // A stored evaluation with the state after its proposal is taken as
+        // it is, without proposing it again.
+        let restored = stored_by_index
+            .get(&index)
+            .copied()
+            .filter(|r| replaying && r.w.len() == dim && r.resume.is_some());
+        let (w, acquisition_value, stored) = if let Some(r) = restored {
+            if let Some(state) = &r.resume {
+                proposer.restore(state);
+            }
+            (r.w.clone(), r.acquisition_value, Some(r))
         } else {
-            proposer.next(&xs, &history, best.map(|b| b.1))
+            // No line of the initial design stayed on the track: try the
+            // problem's likely-feasible point once, so that the constrained
+            // search has a line to improve on.
+            let fallback = (index == options.initial && best.is_none())
+                .then(|| problem.fallback())
+                .flatten();
+            let (x, acquisition_value) = if let Some(x) = fallback {
+                (x, None)
+            } else if index < options.initial || options.acquisition == Acquisition::Random {
+                (proposer.uniform(), None)
+            } else {
+                proposer.next(&xs, &history, best.map(|b| b.1))
+            };
+            // A proposal can take longer than an evaluation: look again.
+            if cancel.load(Ordering::Relaxed) {
+                stop_reason = StopReason::Cancelled;
+                break;
+            }
+            let w = problem.params_of_unit(&x);
+            // Take the stored evaluation of an interrupted run while it matches
+            // the candidate proposed now (it does, the run being deterministic;
+            // evaluations stored without a state come this way).
+            let stored = stored_by_index.get(&index).copied().filter(|r| {
+                replaying
+                    && r.w.len() == w.len()
+                    && r.w
+                        .iter()
+                        .zip(&w)
+                        .all(|(a, b)| (a - b).abs() <= 1e-9 * (1.0 + b.abs()))
+            });
+            (w, acquisition_value, stored)
         };
-        // A proposal can take longer than an evaluation: look again.
-        if cancel.load(Ordering::Relaxed) {
-            stop_reason = StopReason::Cancelled;
-            break;
-        }
-        let w = problem.params_of_unit(&x);
-        // Take the stored evaluation of an interrupted run while it matches
-        // the candidate proposed now (it does, the run being deterministic).
-        let stored = stored_by_index.get(&index).copied().filter(|r| {
-            replaying
-                && r.w.len() == w.len()
-                && r.w
-                    .iter()
-                    .zip(&w)
-                    .all(|(a, b)| (a - b).abs() <= 1e-9 * (1.0 + b.abs()))
-        });
+        let state = proposer.state();
         let mut e = match stored {
             Some(r) => {
                 // The recorded time stands; the clock counts from here on.
@@ -605,6 +655,7 @@ pub fn search(
                     acquisition_value,
                     wall_time_s: time_offset + clock.elapsed().as_secs_f64(),
                     message: out.message,
+                    resume: Some(state),
                 }
             }
         };

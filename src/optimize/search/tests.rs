@@ -139,6 +139,35 @@ fn a_resumed_run_ends_with_the_result_of_an_uninterrupted_one() {
 }
 
 #[test]
+fn a_resume_takes_stored_evaluations_with_their_state_without_proposing_them_again() {
+    // Stored after the JSON round trip they make through the job store.
+    let t = Track::builtin("ETHZ").unwrap();
+    let v = Vehicle::orca();
+    let opts = quick(Acquisition::Ei, 8);
+    let full = run(&t, &v, &opts);
+    let text = serde_json::to_string(&full.history[..14]).unwrap();
+    let mut stored: Vec<Evaluation> = serde_json::from_str(&text).unwrap();
+    assert!(stored.iter().all(|e| e.resume.is_some()));
+    let resumed = optimize(&t, &v, &opts, &mut |_| {}, &AtomicBool::new(false), &stored).unwrap();
+    assert_eq!(resumed.w, full.w);
+    assert_eq!(resumed.lap_time_s.to_bits(), full.lap_time_s.to_bits());
+    // A replayed evaluation is taken as stored, not proposed again: one
+    // whose offsets were altered (still with its state) is kept as it is,
+    // where re-proposing would have found the original offsets.
+    let marker = stored[12].w[0] * 0.5;
+    stored[12].w[0] = marker;
+    let taken = optimize(&t, &v, &opts, &mut |_| {}, &AtomicBool::new(false), &stored).unwrap();
+    assert_eq!(taken.history[12].w[0], marker);
+    // Without the state (events of older versions), replay proposes again
+    // and stops taking stored evaluations at the first that differs.
+    for e in &mut stored {
+        e.resume = None;
+    }
+    let old = optimize(&t, &v, &opts, &mut |_| {}, &AtomicBool::new(false), &stored).unwrap();
+    assert_eq!(old.history[12].w, full.history[12].w);
+}
+
+#[test]
 fn patience_stops_a_run_that_no_longer_improves() {
     let t = Track::builtin("UCB").unwrap();
     let opts = OptimizeOptions {
