@@ -47,32 +47,6 @@ fn tum_line(name: &str) -> Vec<Point> {
         .collect()
 }
 
-/// The edges from the track file alone: center point plus or minus its
-/// width along the normal of the periodic spline through the center line.
-fn region(track: &Track) -> TrackRegion {
-    let sp = Spline2::periodic(&track.center_line);
-    let mut s = 0.0;
-    let n = track.center_line.len();
-    let (mut left, mut right) = (Vec::new(), Vec::new());
-    for i in 0..n {
-        let d = sp.eval(s).d1;
-        let len = d[0].hypot(d[1]);
-        let nv = [-d[1] / len, d[0] / len];
-        let c = track.center_line[i];
-        left.push([
-            c[0] + track.width_left[i] * nv[0],
-            c[1] + track.width_left[i] * nv[1],
-        ]);
-        right.push([
-            c[0] - track.width_right[i] * nv[0],
-            c[1] - track.width_right[i] * nv[1],
-        ]);
-        let next = track.center_line[(i + 1) % n];
-        s += (next[0] - c[0]).hypot(next[1] - c[1]);
-    }
-    TrackRegion::from_edge_points(&left, &right, 8)
-}
-
 /// Re-samples a closed path to n points along a periodic chord-length spline.
 fn resample(points: &[Point], n: usize) -> Vec<Point> {
     Spline2::periodic(points)
@@ -129,7 +103,7 @@ fn main() {
             .iter()
             .map(|p| [p.x_m, p.y_m])
             .collect();
-        let edge = region(&track).min_edge_distance(&resample(&line, 10 * fine));
+        let edge = TrackRegion::of_track(&track, 8).min_edge_distance(&resample(&line, 10 * fine));
         let tum = tum_line(name);
         let tum_time = |k: usize| {
             min_lap_time(&resample(&tum, k), &car, LapMode::Flying)

@@ -51,30 +51,6 @@ fn circle_track(r: f64, w: f64) -> Track {
     .expect("a valid circle")
 }
 
-/// The edges from the track file alone (center point plus or minus its
-/// width along the normal of the spline through the center line), refined.
-fn independent_region(track: &Track, refine: usize) -> TrackRegion {
-    let sp = Spline2::periodic(&track.center_line);
-    let n = track.center_line.len();
-    let (mut left, mut right, mut s) = (Vec::new(), Vec::new(), 0.0);
-    for i in 0..n {
-        let d = sp.eval(s).d1;
-        let len = d[0].hypot(d[1]);
-        let nv = [-d[1] / len, d[0] / len];
-        let c = track.center_line[i];
-        let (wl, wr) = (track.width_left[i], track.width_right[i]);
-        left.push([c[0] + wl * nv[0], c[1] + wl * nv[1]]);
-        right.push([c[0] - wr * nv[0], c[1] - wr * nv[1]]);
-        let next = track.center_line[(i + 1) % n];
-        s += (next[0] - c[0]).hypot(next[1] - c[1]);
-    }
-    if refine > 1 {
-        TrackRegion::from_edge_points(&left, &right, refine)
-    } else {
-        TrackRegion::new(&left, &right)
-    }
-}
-
 fn line_points(result: &raceline::optimize::OptimizeResult) -> Vec<Point> {
     result
         .raceline
@@ -145,7 +121,7 @@ fn returned_lines_stay_inside_the_edges_checked_by_brute_force_at_ten_times_the_
         // small track), and being on the track exactly, against both.
         let slack = if margin > 0.1 { 0.1 } else { 0.005 };
         for refine in [1, 8] {
-            let d = independent_region(&track, refine).min_edge_distance(&dense);
+            let d = TrackRegion::of_track(&track, refine).min_edge_distance(&dense);
             assert!(
                 d > 0.0 && d > margin - slack,
                 "{name}: {d} m from the edge, margin {margin} m"

@@ -4,6 +4,7 @@
 //! frame's bounds, so it can check them.
 
 use crate::geometry::{Point, Spline2};
+use crate::track::Track;
 
 /// The area between a track's left and right edge polygons.
 #[derive(Clone, Debug)]
@@ -70,6 +71,33 @@ impl TrackRegion {
                 .collect()
         };
         TrackRegion::new(&dense(left), &dense(right))
+    }
+
+    /// The region of a track file: each center point plus or minus its
+    /// widths along the normal of the periodic spline through the center
+    /// line, the edges refined as in [`TrackRegion::from_edge_points`]
+    /// (`refine` 1: the polygons through the edge points alone). It shares
+    /// nothing with the offset frame.
+    pub fn of_track(track: &Track, refine: usize) -> TrackRegion {
+        let sp = Spline2::periodic(&track.center_line);
+        let n = track.center_line.len();
+        let (mut left, mut right, mut s) = (Vec::new(), Vec::new(), 0.0);
+        for i in 0..n {
+            let d = sp.eval(s).d1;
+            let len = d[0].hypot(d[1]);
+            let nv = [-d[1] / len, d[0] / len];
+            let c = track.center_line[i];
+            let (wl, wr) = (track.width_left[i], track.width_right[i]);
+            left.push([c[0] + wl * nv[0], c[1] + wl * nv[1]]);
+            right.push([c[0] - wr * nv[0], c[1] - wr * nv[1]]);
+            let next = track.center_line[(i + 1) % n];
+            s += (next[0] - c[0]).hypot(next[1] - c[1]);
+        }
+        if refine > 1 {
+            TrackRegion::from_edge_points(&left, &right, refine)
+        } else {
+            TrackRegion::new(&left, &right)
+        }
     }
 
     /// Signed distance of p to the nearer edge (m): positive inside the

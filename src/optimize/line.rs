@@ -102,31 +102,25 @@ impl RacingLine {
         let mut out = String::with_capacity(80 * (self.points.len() + 1));
         out.push_str(CSV_HEADER);
         out.push('\n');
-        for p in &self.points {
-            out.push_str(&format!(
+        let row = |s_m: f64, p: &RacingLinePoint| {
+            format!(
                 "{:.6};{:.6};{:.6};{:.6};{:.6};{:.6};{:.6}\n",
-                p.s_m,
+                s_m,
                 p.x_m,
                 p.y_m,
                 wrap(p.heading_rad - FRAC_PI_2),
                 p.curvature_radpm,
                 p.speed_mps,
                 p.accel_long_mps2
-            ));
+            )
+        };
+        for p in &self.points {
+            out.push_str(&row(p.s_m, p));
         }
         // A flying lap closes the loop as TUM's traj_race_cl does: the first
         // point again at s = lap length.
         if let (LapMode::Flying, Some(first)) = (self.mode, self.points.first()) {
-            out.push_str(&format!(
-                "{:.6};{:.6};{:.6};{:.6};{:.6};{:.6};{:.6}\n",
-                self.length_m,
-                first.x_m,
-                first.y_m,
-                wrap(first.heading_rad - FRAC_PI_2),
-                first.curvature_radpm,
-                first.speed_mps,
-                first.accel_long_mps2
-            ));
+            out.push_str(&row(self.length_m, first));
         }
         out
     }
