@@ -71,34 +71,6 @@ fn curvature(grid: &OffsetGrid, path: &[Point], mode: LapMode) -> Curvature {
     Curvature { kappa, jac }
 }
 
-/// The diagonal of the Gauss-Newton matrix of the curvature objective at z:
-/// how strongly each control value bends the line (1/m^3), a preconditioner
-/// for descent methods on offset lines.
-pub fn curvature_scales(space: &OffsetSpace, grid: &OffsetGrid, z: &[f64]) -> Vec<f64> {
-    let path = grid.path(z);
-    let cv = curvature(grid, &path, space.mode());
-    let mut diag = vec![0.0; space.dim()];
-    let mut row = vec![0.0; space.dim()];
-    let mut touched: Vec<usize> = Vec::with_capacity(12);
-    for (idx, dk) in &cv.jac {
-        touched.clear();
-        for t in 0..3 {
-            let b = &grid.basis[idx[t]];
-            for j in 0..4 {
-                if row[b.index[j]] == 0.0 {
-                    touched.push(b.index[j]);
-                }
-                row[b.index[j]] += b.weight[j] * dk[t];
-            }
-        }
-        for &m in &touched {
-            diag[m] += row[m] * row[m];
-            row[m] = 0.0;
-        }
-    }
-    diag
-}
-
 /// The integral of the squared curvature along the line of z (1/m).
 pub fn curvature_objective(space: &OffsetSpace, grid: &OffsetGrid, z: &[f64]) -> f64 {
     let path = grid.path(z);

@@ -9,7 +9,6 @@
 //! 1995; T. Lipp and S. Boyd (2014) for the lap time.
 
 use super::bounded::{minimize_box_observed, BoxMinimum};
-use super::mincurv::curvature_scales;
 use crate::laptime::{min_lap_time_with_gradient, SolverSettings};
 use crate::offset::{OffsetGrid, OffsetSpace};
 use crate::vehicle::Vehicle;
@@ -46,42 +45,17 @@ pub fn min_time(
         tolerance: 1e-7,
         ..SolverSettings::default()
     };
-    // Diagonal preconditioning, x = c z: a control value in a corner (a
-    // metre or two from its neighbours) bends the line far more than one on
-    // a straight, and L-BFGS's scalar initial Hessian cannot see that. c^2
-    // follows the curvature objective's Gauss-Newton diagonal.
-    let diag = curvature_scales(space, grid, z0);
-    let mean = diag.iter().sum::<f64>() / diag.len() as f64;
-    let c: Vec<f64> = diag
-        .iter()
-        .map(|d| (d.max(1e-6 * mean) / mean).sqrt().powf(PRECONDITION_POWER))
-        .collect();
-    let scale = |z: &[f64]| -> Vec<f64> { z.iter().zip(&c).map(|(a, b)| a * b).collect() };
-    let unscale = |x: &[f64]| -> Vec<f64> { x.iter().zip(&c).map(|(a, b)| a / b).collect() };
-    let mut result = minimize_box_observed(
-        |x| {
-            let z = unscale(x);
-            lap_time_and_gradient(space, grid, vehicle, &settings, &z)
-                .map(|(t, g)| (t, g.iter().zip(&c).map(|(a, b)| a / b).collect()))
-        },
-        &scale(z0),
-        &scale(space.lower()),
-        &scale(space.upper()),
+    minimize_box_observed(
+        |z| lap_time_and_gradient(space, grid, vehicle, &settings, z),
+        z0,
+        space.lower(),
+        space.upper(),
         iterations,
         LBFGS_MEMORY,
-        &mut |i, x, t| observer(i, &unscale(x), t),
-    );
-    result.x = unscale(&result.x)
-        .iter()
-        .enumerate()
-        .map(|(i, v)| v.clamp(space.lower()[i], space.upper()[i]))
-        .collect();
-    result
+        observer,
+    )
 }
 
 /// L-BFGS correction pairs: hundreds of coupled offsets need more than the
 /// GP fits' 8.
 const LBFGS_MEMORY: usize = 30;
-
-/// Exponent of the preconditioner (0: none, 1: the full Gauss-Newton diagonal).
-const PRECONDITION_POWER: f64 = 0.0;
