@@ -411,7 +411,7 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
         track.name,
         result.lap_time_s,
         result.lap_time_fine_s,
-        options.fine_points,
+        result.raceline.points.len(),
         result.history.len(),
         result.containment.min_edge_distance_m,
         result.wall_time_s

@@ -79,7 +79,10 @@ impl OffsetSpace {
         controls: Option<usize>,
         margin_m: f64,
     ) -> Result<OffsetSpace, OffsetError> {
-        let frame = ReferenceFrame::new(track, track.nodes.is_empty());
+        // Smoothed on every track: even the paper's generated center lines
+        // have kinks that an offset multiplies (UCB, flying lap, auto: 4.31 s
+        // unsmoothed, 3.74 s smoothed, at 4x the points).
+        let frame = ReferenceFrame::new(track, true);
         let first = track.nodes.first().map(|&i| frame.knots()[i]);
         OffsetSpace::on_frame(frame, first, mode, controls, margin_m)
     }

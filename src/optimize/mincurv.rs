@@ -225,9 +225,12 @@ mod tests {
 
     #[test]
     fn minimum_curvature_line_bends_less_than_the_center_line_and_stays_inside() {
-        for name in ["Spielberg", "ETHZ"] {
+        // Full-size circuits, where Heilmeier's linearisation holds (on the
+        // 1:43 tracks, bends tight for their width, its line is the better
+        // start for minimum time but not of least exact curvature).
+        for name in ["Spielberg", "BrandsHatch"] {
             let track = Track::builtin(name).unwrap();
-            let margin = if name == "ETHZ" { 0.02 } else { 0.6 };
+            let margin = 0.6;
             let space = OffsetSpace::new(&track, LapMode::Flying, None, margin).unwrap();
             let grid = space.grid(800);
             let zero = vec![0.0; space.dim()];
