@@ -23,8 +23,6 @@ const SMOOTHING_PENALTY: f64 = 0.05;
 #[derive(Clone, Debug)]
 pub struct ReferenceFrame {
     spline: Spline2,
-    /// Spline parameter of the first center point: s = 0 is the start.
-    shift: f64,
     /// Arc length of every reference knot (one per center point), then the length.
     knots: Vec<f64>,
     width_left: Vec<f64>,
@@ -88,7 +86,6 @@ impl ReferenceFrame {
         let n = raw.len();
         let spline = Spline2::periodic(raw);
         let knots = knots_of(raw);
-        let shift = 0.0;
         let mut width_left = Vec::with_capacity(n);
         let mut width_right = Vec::with_capacity(n);
         for i in 0..n {
@@ -100,7 +97,6 @@ impl ReferenceFrame {
         }
         ReferenceFrame {
             spline,
-            shift,
             knots,
             width_left,
             width_right,
@@ -156,7 +152,7 @@ impl ReferenceFrame {
 
     /// The reference point at arc length s (taken modulo the length).
     pub fn at(&self, s: f64) -> FramePoint {
-        let sp = self.spline.eval(s + self.shift);
+        let sp = self.spline.eval(s);
         let len = sp.d1[0].hypot(sp.d1[1]);
         let tangent = [sp.d1[0] / len, sp.d1[1] / len];
         FramePoint {
