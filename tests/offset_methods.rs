@@ -6,7 +6,7 @@ use raceline::geometry::{Point, Spline2};
 use raceline::laptime::{LapMode, SolverSettings};
 use raceline::offset::{OffsetSpace, TrackRegion};
 use raceline::optimize::mintime::lap_time_and_gradient;
-use raceline::optimize::{optimize, Evaluation, Method, OptimizeOptions};
+use raceline::optimize::{optimize, Evaluation, Method, OptimizeOptions, OptimizeResult};
 use raceline::track::Track;
 use raceline::vehicle::Vehicle;
 use std::process::Command;
@@ -51,7 +51,20 @@ fn circle_track(r: f64, w: f64) -> Track {
     .expect("a valid circle")
 }
 
-fn line_points(result: &raceline::optimize::OptimizeResult) -> Vec<Point> {
+/// An uninterrupted run of `options` with no observer.
+fn line_of(track: &Track, veh: &Vehicle, options: &OptimizeOptions) -> OptimizeResult {
+    optimize(
+        track,
+        veh,
+        options,
+        &mut |_| {},
+        &AtomicBool::new(false),
+        &[],
+    )
+    .expect("a line")
+}
+
+fn line_points(result: &OptimizeResult) -> Vec<Point> {
     result
         .raceline
         .points
@@ -75,15 +88,7 @@ fn on_a_circle_the_minimum_time_line_is_the_inner_edge_at_the_margin() {
     // the smallest radius wins, the inner edge less the margin.
     let (r, w, margin) = (60.0, 6.0, 0.5);
     let track = circle_track(r, w);
-    let result = optimize(
-        &track,
-        &car(),
-        &options(Method::Mintime, 200, margin),
-        &mut |_| {},
-        &AtomicBool::new(false),
-        &[],
-    )
-    .expect("a line");
+    let result = line_of(&track, &car(), &options(Method::Mintime, 200, margin));
     let inner = r - (w - margin);
     for p in line_points(&result) {
         let radius = p[0].hypot(p[1]);
@@ -104,15 +109,7 @@ fn on_a_circle_the_minimum_time_line_is_the_inner_edge_at_the_margin() {
 fn returned_lines_stay_inside_the_edges_checked_by_brute_force_at_ten_times_the_points() {
     for (name, margin, veh) in [("Norisring", 0.6, car()), ("ETHZ", 0.02, Vehicle::orca())] {
         let track = Track::builtin(name).unwrap();
-        let result = optimize(
-            &track,
-            &veh,
-            &options(Method::Auto, 40, margin),
-            &mut |_| {},
-            &AtomicBool::new(false),
-            &[],
-        )
-        .expect("a line");
+        let result = line_of(&track, &veh, &options(Method::Auto, 40, margin));
         let dense = densified(&line_points(&result));
         // The file gives the edges at its points only (5 m apart on the
         // circuits): between them a polygon and a spline through the edge
@@ -135,17 +132,7 @@ fn returned_lines_stay_inside_the_edges_checked_by_brute_force_at_ten_times_the_
 #[test]
 fn minimum_time_beats_minimum_curvature_which_beats_the_center_line() {
     let track = Track::builtin("Spielberg").unwrap();
-    let run = |method| {
-        optimize(
-            &track,
-            &car(),
-            &options(method, 60, 0.6),
-            &mut |_| {},
-            &AtomicBool::new(false),
-            &[],
-        )
-        .expect("a line")
-    };
+    let run = |method| line_of(&track, &car(), &options(method, 60, 0.6));
     let mincurv = run(Method::Mincurv);
     let auto = run(Method::Auto);
     let center = mincurv.history[0].lap_time_s.unwrap();
@@ -227,7 +214,7 @@ fn offset_methods_are_deterministic_and_a_resumed_run_ends_as_the_uninterrupted_
         &[],
     )
     .unwrap();
-    let again = optimize(&track, &veh, &opts, &mut |_| {}, &never, &[]).unwrap();
+    let again = line_of(&track, &veh, &opts);
     assert_eq!(full.w, again.w);
     assert_eq!(
         full.lap_time_fine_s.to_bits(),
