@@ -57,14 +57,7 @@ fn resample(points: &[Point], n: usize) -> Vec<Point> {
 }
 
 fn main() {
-    let car = Vehicle {
-        name: "car".into(),
-        mass: 1250.0,
-        lf: 1.4,
-        lr: 1.6,
-        mu: 1.0,
-        g: 9.81,
-    };
+    let car = Vehicle::new("car", 1250.0, 1.4, 1.6).expect("a valid car");
     let options = OptimizeOptions {
         method: Method::Auto,
         lap: LapMode::Flying,

@@ -6,21 +6,16 @@ use raceline::geometry::{Point, Spline2};
 use raceline::laptime::{LapMode, SolverSettings};
 use raceline::offset::{OffsetSpace, TrackRegion};
 use raceline::optimize::mintime::lap_time_and_gradient;
-use raceline::optimize::{optimize, Evaluation, Method, OptimizeOptions, OptimizeResult};
+use raceline::optimize::{
+    optimize, Evaluation, Method, OptimizeOptions, OptimizeResult, StopReason,
+};
 use raceline::track::Track;
 use raceline::vehicle::Vehicle;
 use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 fn car() -> Vehicle {
-    Vehicle {
-        name: "car".into(),
-        mass: 1250.0,
-        lf: 1.4,
-        lr: 1.6,
-        mu: 1.0,
-        g: 9.81,
-    }
+    Vehicle::new("car", 1250.0, 1.4, 1.6).expect("a valid car")
 }
 
 fn options(method: Method, iterations: usize, margin_m: f64) -> OptimizeOptions {
@@ -89,6 +84,9 @@ fn on_a_circle_the_minimum_time_line_is_the_inner_edge_at_the_margin() {
     let (r, w, margin) = (60.0, 6.0, 0.5);
     let track = circle_track(r, w);
     let result = line_of(&track, &car(), &options(Method::Mintime, 200, margin));
+    // The descent ends on its own, well inside its budget.
+    assert_eq!(result.stop_reason, StopReason::Converged);
+    assert!(result.history.len() < 200);
     let inner = r - (w - margin);
     for p in line_points(&result) {
         let radius = p[0].hypot(p[1]);

@@ -317,27 +317,6 @@ impl OffsetSpace {
         let basis = s.iter().map(|&si| self.spline.basis(self.u(si))).collect();
         OffsetGrid { s, frame, basis }
     }
-
-    /// Checks that z has one finite, in-bounds value per control.
-    pub fn check(&self, z: &[f64]) -> Result<(), String> {
-        if z.len() != self.dim() {
-            return Err(format!(
-                "expected {} offsets (one per node), got {}",
-                self.dim(),
-                z.len()
-            ));
-        }
-        for (i, &v) in z.iter().enumerate() {
-            let slack = 1e-9 * (1.0 + self.upper[i].abs().max(self.lower[i].abs()));
-            if !v.is_finite() || v < self.lower[i] - slack || v > self.upper[i] + slack {
-                return Err(format!(
-                    "offset {i} = {v} m is outside its bounds [{}, {}] m",
-                    self.lower[i], self.upper[i]
-                ));
-            }
-        }
-        Ok(())
-    }
 }
 
 impl OffsetGrid {

@@ -129,12 +129,14 @@ pub(super) fn run(
         })
         .map_err(OptimizeError::Method)?;
     }
-    // Minimum time on a frame whose reference is the starting line (a
-    // flying lap: the lap's loop), so that its offsets, and their bounds'
-    // slack, are small where the line runs.
+    // `auto`: minimum time on a frame whose reference is the
+    // minimum-curvature line, so that the offsets, and their bounds' slack,
+    // are small where the line runs. (Offset-line methods drive flying laps
+    // only: `OptimizeOptions::validate` and `uses_offset_lines` see to it.)
     let mut final_space = None;
+    let mut descent_converged = true;
     if !rec.cancelled && matches!(options.method, Method::Mintime | Method::Auto) {
-        let (space2, z_start) = if options.lap == LapMode::Flying {
+        let (space2, z_start) = if options.method == Method::Auto {
             let line = space
                 .grid(REBASE_SAMPLES_PER_CONTROL * space.dim())
                 .path(&z);
@@ -150,16 +152,20 @@ pub(super) fn run(
             let z2: Vec<f64> = (0..s2.dim())
                 .map(|i| 0.0f64.clamp(s2.lower()[i], s2.upper()[i]))
                 .collect();
+            // The best line so far lives in the first frame: the new
+            // frame's iterations compete only among themselves.
+            rec.best = None;
+            rec.record(
+                &z2,
+                lap_of(&z2, &s2.grid(SAMPLES_PER_CONTROL * s2.dim())),
+                None,
+            );
             (s2, z2)
         } else {
             (space.clone(), z.clone())
         };
         let grid2 = space2.grid(SAMPLES_PER_CONTROL * space2.dim());
-        // The best line so far lives in the first frame: a new frame's
-        // iterations compete only among themselves.
-        rec.best = None;
-        rec.record(&z_start, lap_of(&z_start, &grid2), None);
-        mintime::min_time(
+        let descent = mintime::min_time(
             &space2,
             &grid2,
             vehicle,
@@ -167,13 +173,29 @@ pub(super) fn run(
             options.iterations,
             &mut |_, zi, t| rec.record(zi, Some(t), None),
         );
+        descent_converged = descent.iterations < options.iterations;
         final_space = Some(space2);
     }
     let (history, best, cancelled) = (rec.history, rec.best, rec.cancelled);
     let space = final_space.unwrap_or(space);
     let points = SAMPLES_PER_CONTROL * space.dim();
+    let stop_reason = if cancelled {
+        StopReason::Cancelled
+    } else if descent_converged {
+        StopReason::Converged
+    } else {
+        StopReason::Budget
+    };
     finish(
-        track, vehicle, options, &space, history, best, cancelled, start, points,
+        track,
+        vehicle,
+        options,
+        &space,
+        history,
+        best,
+        stop_reason,
+        start,
+        points,
     )
 }
 
@@ -238,12 +260,12 @@ fn finish(
     space: &OffsetSpace,
     history: Vec<Evaluation>,
     best: Option<(usize, f64, Vec<f64>)>,
-    cancelled: bool,
+    stop_reason: StopReason,
     start: Instant,
     points: usize,
 ) -> Result<OptimizeResult, OptimizeError> {
     let Some((best_index, lap_time_s, z)) = best else {
-        return Err(if cancelled {
+        return Err(if stop_reason == StopReason::Cancelled {
             OptimizeError::Cancelled
         } else {
             OptimizeError::NoFeasibleLine(history.len())
@@ -284,13 +306,6 @@ fn finish(
             theta.partition_point(|&t| t <= s).saturating_sub(1)
         })
         .collect();
-    let stop_reason = if cancelled {
-        StopReason::Cancelled
-    } else if history.len() < options.iterations + 1 {
-        StopReason::Converged
-    } else {
-        StopReason::Budget
-    };
     Ok(OptimizeResult {
         lap_time_s,
         lap_time_fine_s: fine.lap_time_s,
