@@ -1,8 +1,8 @@
 //! The racing line of the six built-in full-size circuits against TU Munich's
 //! minimum-curvature line (the line teams use today): `method = auto`
 //! (minimum curvature, then minimum time with the exact gradient), flying
-//! lap, margin 0.6 m, a 1250 kg car, 450 L-BFGS iterations. Both lines are
-//! timed by Algorithm 1 on the same number of points and on 4x as many;
+//! lap, margin 0.6 m, a 1250 kg car, the default 450 L-BFGS iterations. Both
+//! lines are timed by Algorithm 1 on the returned line's M points and on 4M;
 //! the edge distance is checked independently (brute force, 10x the
 //! returned points, against the edges made from the track file alone).
 //!
@@ -12,11 +12,11 @@
 use raceline::geometry::{Point, Spline2};
 use raceline::laptime::{min_lap_time, LapMode};
 use raceline::offset::TrackRegion;
-use raceline::optimize::{optimize, Method, OptimizeOptions};
+use raceline::optimize::methods::SAMPLES_PER_CONTROL;
+use raceline::optimize::{Optimization, OptimizeOptions};
 use raceline::track::Track;
 use raceline::vehicle::Vehicle;
 use serde_json::json;
-use std::sync::atomic::AtomicBool;
 
 const CIRCUITS: [&str; 6] = [
     "Monza",
@@ -58,15 +58,13 @@ fn resample(points: &[Point], n: usize) -> Vec<Point> {
 
 fn main() {
     let car = Vehicle::new("car", 1250.0, 1.4, 1.6).expect("a valid car");
+    // The defaults (method auto, flying lap, 450 iterations) and the margin.
     let options = OptimizeOptions {
-        method: Method::Auto,
-        lap: LapMode::Flying,
         margin_m: 0.6,
-        iterations: 450,
         ..OptimizeOptions::default()
     };
-    println!("| circuit | ours (s) | ours, 4x points (s) | TUM (s) | TUM, 4x points (s) | ours / TUM (4x) | closest to an edge (m) | points | wall time (s) |");
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("| circuit | ours at N (s) | ours at M (s) | ours at 4M (s) | TUM at M (s) | TUM at 4M (s) | ours / TUM (4M) | closest to an edge (m) | points N / M | wall time (s) |");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
     let mut rows = Vec::new();
     let mut ratios = Vec::new();
     // `cargo bench --bench circuits -- Monza Norisring`: only those.
@@ -79,46 +77,44 @@ fn main() {
             continue;
         }
         let track = Track::builtin(name).expect("built-in circuit");
-        let result = optimize(
-            &track,
-            &car,
-            &options,
-            &mut |_| {},
-            &AtomicBool::new(false),
-            &[],
-        )
-        .expect("a line");
-        let fine = result.raceline.points.len();
-        let n = fine / 4;
+        let result = Optimization::new(&track, &car, &options)
+            .run()
+            .expect("a line");
+        // N: the optimised points; M: the returned line's (4N, or more
+        // where the time on 4M still differs by more than 0.1 %).
+        let m = result.raceline.points.len();
+        let n = SAMPLES_PER_CONTROL * result.nodes.len();
         let line: Vec<Point> = result
             .raceline
             .points
             .iter()
             .map(|p| [p.x_m, p.y_m])
             .collect();
-        let edge = TrackRegion::of_track(&track, 8).min_edge_distance(&resample(&line, 10 * fine));
+        let edge = TrackRegion::of_track(&track, 8).min_edge_distance(&resample(&line, 10 * m));
         let tum = tum_line(name);
         let tum_time = |k: usize| {
             min_lap_time(&resample(&tum, k), &car, LapMode::Flying)
                 .expect("TUM line timed")
                 .lap_time_s
         };
-        let (tum_n, tum_4n) = (tum_time(n), tum_time(fine));
-        let ratio = result.lap_time_fine_s / tum_4n;
+        let (tum_m, tum_4m) = (tum_time(m), tum_time(4 * m));
+        let ours_4m = result.lap_time_check_s.expect("the 4x check");
+        let ratio = ours_4m / tum_4m;
         ratios.push(ratio);
         println!(
-            "| {name} | {:.3} | {:.3} | {tum_n:.3} | {tum_4n:.3} | {ratio:.4} | {edge:.3} | {n} | {:.1} |",
+            "| {name} | {:.3} | {:.3} | {ours_4m:.3} | {tum_m:.3} | {tum_4m:.3} | {ratio:.4} | {edge:.3} | {n} / {m} | {:.1} |",
             result.lap_time_s, result.lap_time_fine_s, result.wall_time_s
         );
         rows.push(json!({
-            "circuit": name, "lap_time_s": result.lap_time_s, "lap_time_4x_s": result.lap_time_fine_s,
-            "tum_s": tum_n, "tum_4x_s": tum_4n, "ratio_4x": ratio, "min_edge_distance_m": edge,
-            "points": n, "iterations": result.history.len(), "wall_time_s": result.wall_time_s,
+            "circuit": name, "lap_time_s": result.lap_time_s, "lap_time_fine_s": result.lap_time_fine_s,
+            "lap_time_check_s": ours_4m, "tum_s": tum_m, "tum_4x_s": tum_4m, "ratio_4x": ratio,
+            "min_edge_distance_m": edge, "points": n, "fine_points": m,
+            "iterations": result.history.len(), "wall_time_s": result.wall_time_s,
         }));
     }
     let mean = ratios.iter().sum::<f64>() / ratios.len() as f64;
     println!(
-        "\nmean ours / TUM at 4x points: {mean:.4} ({:+.2} %)",
+        "\nmean ours / TUM at 4M points: {mean:.4} ({:+.2} %)",
         100.0 * (mean - 1.0)
     );
     let out = json!({"car": car, "margin_m": 0.6, "iterations": 450, "rows": rows, "mean_ratio_4x": mean});

@@ -7,13 +7,14 @@
 //! `cargo bench --bench paper_bo` (about two minutes on 2 cores; runs are
 //! sequential, so the wall time per run is that of one run alone).
 
-use raceline::optimize::{optimize, run_trials, Acquisition, ConvergenceBand, OptimizeOptions};
+use raceline::optimize::{
+    run_trials, Acquisition, ConvergenceBand, Method, Optimization, OptimizeOptions,
+};
 use raceline::track::Track;
 use raceline::vehicle::Vehicle;
 use serde_json::{json, Value};
 use std::fmt::Write as _;
 use std::path::Path;
-use std::sync::atomic::AtomicBool;
 
 const TRIALS: usize = 5;
 
@@ -239,7 +240,10 @@ fn main() {
         ("UCB", Vehicle::f110()),
     ] {
         let track = Track::builtin(track_name).expect("track");
-        let options = OptimizeOptions::default();
+        let options = OptimizeOptions {
+            method: Method::Bo,
+            ..OptimizeOptions::default()
+        };
         let acqs = [Acquisition::Ei, Acquisition::Nei, Acquisition::Random];
         let r = run_trials(
             &track,
@@ -274,15 +278,9 @@ fn main() {
         std::fs::write(docs.join(format!("convergence_{track_name}.svg")), svg).expect("write svg");
         report.push(json!({"track": track_name, "report": r}));
         if track_name == "ETHZ" {
-            let best = optimize(
-                &track,
-                &vehicle,
-                &options,
-                &mut |_| {},
-                &AtomicBool::new(false),
-                &[],
-            )
-            .expect("run");
+            let best = Optimization::new(&track, &vehicle, &options)
+                .run()
+                .expect("run");
             let title = format!(
                 "ETHZ, ORCA 1:43, EI seed 0: {:.3} s ({:.3} s at 1000 points), {:.1} mm to the edge",
                 best.lap_time_s,

@@ -21,7 +21,7 @@ import tempfile
 import threading
 import time
 
-SMALL = {"acquisition": "random", "initial": 3, "iterations": 27, "fine_points": 200}
+SMALL = {"method": "bo", "acquisition": "random", "initial": 3, "iterations": 27, "fine_points": 200}
 
 
 STARTED = []
@@ -190,7 +190,7 @@ def slow_client_run(binary, idle, slowloris, open_files):
 
 def fault_run(binary, lock_seconds):
     s = Server(binary, "--workers", "2", "--db-retry-seconds", "2")
-    long = {"acquisition": "ei", "initial": 10, "iterations": 300, "fine_points": 200}
+    long = {"method": "bo", "acquisition": "ei", "initial": 10, "iterations": 300, "fine_points": 200}
     ids = [s.json("POST", "/v1/jobs", {"track": "UCB", "vehicle": "f110",
                                        "options": {**long, "seed": k}})[2]["id"] for k in range(2)]
     finals = {}
@@ -258,7 +258,7 @@ def fault_run(binary, lock_seconds):
 def restart_run(binary, kill_at):
     """A Bayesian-optimisation job killed at `kill_at` evaluations: what the
     replay of the stored evaluations costs after the restart."""
-    options = {"acquisition": "ei", "initial": 10, "iterations": 100, "seed": 3, "fine_points": 200}
+    options = {"method": "bo", "acquisition": "ei", "initial": 10, "iterations": 100, "seed": 3, "fine_points": 200}
     s = Server(binary, "--workers", "1")
     job = s.json("POST", "/v1/jobs", {"track": "UCB", "vehicle": "f110", "options": options})[2]["id"]
     while s.json("GET", f"/v1/jobs/{job}")[2]["progress"]["evaluations"] < kill_at:

@@ -5,12 +5,11 @@ use indicatif::{ProgressBar, ProgressStyle};
 use raceline::candidate::{default_nodes, CandidateSpace, LaptimeReport, DEFAULT_POINTS};
 use raceline::geometry::Point;
 use raceline::laptime::{min_lap_time, LapMode};
-use raceline::optimize::{optimize, run_trials, Acquisition, Method, OptimizeOptions};
+use raceline::optimize::{run_trials, Acquisition, Method, Optimization, OptimizeOptions};
 use raceline::track::Track;
 use raceline::vehicle::Vehicle;
 use serde_json::json;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
 
 /// Racing lines by Bayesian optimisation (Jain & Morari, CDC 2020).
 #[derive(Parser, Debug)]
@@ -69,17 +68,19 @@ struct OptimizeArgs {
     vehicle: String,
     /// `bo` (the paper's Bayesian optimisation), `mincurv`, `mintime` or
     /// `auto` (minimum curvature, then minimum time) on offset lines.
-    #[arg(long, default_value = "bo")]
-    method: Method,
+    /// Default `auto`; `bo` with --trials (which compares acquisitions).
+    #[arg(long)]
+    method: Option<Method>,
     /// `ei`, `nei` or `random`; with --trials a comma-separated list.
     #[arg(long, default_value = "ei")]
     acquisition: String,
     /// Random initial candidates.
     #[arg(long, default_value_t = 10)]
     initial: usize,
-    /// Candidates after the initial ones.
-    #[arg(long, default_value_t = 100)]
-    iterations: usize,
+    /// Candidates after the initial ones (`bo`, default 100), or descent
+    /// iterations (the other methods, default 450).
+    #[arg(long)]
+    iterations: Option<usize>,
     /// Seed of the random number generator.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -301,12 +302,12 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
     let track = load_track(&a.track)?;
     let vehicle = load_vehicle(&a.vehicle)?;
     let acquisitions = parse_acquisitions(&a.acquisition)?;
-    let lap = a.lap.unwrap_or(match a.method {
-        Method::Bo => LapMode::Standing,
-        _ => LapMode::Flying,
-    });
     let options = OptimizeOptions {
-        method: a.method,
+        method: a.method.unwrap_or(if a.trials.is_some() {
+            Method::Bo
+        } else {
+            Method::Auto
+        }),
         acquisition: acquisitions[0],
         initial: a.initial,
         iterations: a.iterations,
@@ -314,12 +315,13 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
         nodes: a.nodes,
         points: a.points,
         fine_points: a.fine_points,
-        lap,
+        lap: a.lap,
         margin_m: a.margin,
         containment: !a.no_containment,
         patience: a.patience,
         tolerance_s: a.tolerance,
-    };
+    }
+    .resolved();
     options.validate().map_err(|e| e.to_string())?;
     if let Some(k) = a.trials {
         if k == 0 {
@@ -382,7 +384,7 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
         }
         return Ok(());
     }
-    let total = (options.initial + options.iterations) as u64;
+    let total = options.evaluation_budget() as u64;
     let bar = ProgressBar::new(total);
     bar.set_style(
         ProgressStyle::with_template(
@@ -390,24 +392,22 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
         )
         .expect("template"),
     );
-    let cancel = AtomicBool::new(false);
-    let result = optimize(
-        &track,
-        &vehicle,
-        &options,
-        &mut |e| {
+    let result = Optimization::new(&track, &vehicle, &options)
+        .observer(|e| {
             bar.set_position(e.index as u64 + 1);
             if let Some(b) = e.best_lap_time_s {
                 bar.set_message(format!("{b:.4} s"));
             }
-        },
-        &cancel,
-        &[],
-    )
-    .map_err(|e| e.to_string())?;
+        })
+        .run()
+        .map_err(|e| e.to_string())?;
     bar.finish_and_clear();
+    let check = result
+        .lap_time_check_s
+        .map(|t| format!(", {t:.4} s at 4x"))
+        .unwrap_or_default();
     println!(
-        "{}: best lap {:.4} s ({:.4} s at {} points) after {} evaluations, {:.3} m to the nearest edge, {:.2} s",
+        "{}: best lap {:.4} s ({:.4} s at {} points{check}) after {} evaluations, {:.3} m to the nearest edge, {:.2} s",
         track.name,
         result.lap_time_s,
         result.lap_time_fine_s,

@@ -202,7 +202,7 @@ fn square(extra: Value) -> Value {
 #[test]
 fn bad_input_is_rejected_naming_the_field_while_a_good_job_finishes_unharmed() {
     let s = Server::shared();
-    let good_options = json!({"acquisition": "random", "initial": 3, "iterations": 60, "seed": 5, "fine_points": 200});
+    let good_options = json!({"method": "bo", "acquisition": "random", "initial": 3, "iterations": 60, "seed": 5, "fine_points": 200});
     let good = submit(&s, &job_with(good_options.clone()));
     let raw = |status, field, body: &str| Bad {
         method: "POST",
@@ -817,4 +817,28 @@ fn physically_absurd_input_is_refused_naming_the_field() {
         })
         .collect();
     assert_eq!(twice[0], twice[1]);
+}
+
+#[test]
+fn a_job_without_options_runs_auto_on_a_flying_lap_and_reports_the_defaults_it_used() {
+    let s = Server::shared();
+    let car = json!({"mass": 1250, "lf": 1.4, "lr": 1.6, "mu": 1.0});
+    let id = submit(&s, &json!({"track": "Norisring", "vehicle": car}));
+    let job = get_json(&s, &format!("/v1/jobs/{id}"), 200);
+    assert_eq!(job["options"]["method"], "auto", "{job}");
+    assert_eq!(job["options"]["lap"], "flying");
+    assert_eq!(job["options"]["iterations"], 450);
+    // The paper's method keeps the paper's defaults.
+    let bo = submit(
+        &s,
+        &json!({"track": "UCB", "vehicle": "f110", "options": {"method": "bo", "initial": 2, "iterations": 1, "fine_points": 200}}),
+    );
+    let bo_job = wait_terminal(&s, &bo, Duration::from_secs(60));
+    assert_eq!(bo_job["options"]["lap"], "standing", "{bo_job}");
+    assert_eq!(bo_job["options"]["iterations"], 1);
+    let r = client()
+        .delete(s.at(&format!("/v1/jobs/{id}")))
+        .send()
+        .expect("cancel");
+    assert!(r.status().is_success());
 }

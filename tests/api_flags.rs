@@ -263,7 +263,7 @@ fn a_killed_server_resumes_its_job_on_restart_without_duplicates() {
         .expect("csv")
         .text()
         .expect("text");
-    let options = json!({"acquisition": "random", "initial": 3, "iterations": 300, "seed": 9, "fine_points": 200});
+    let options = json!({"method": "bo", "acquisition": "random", "initial": 3, "iterations": 300, "seed": 9, "fine_points": 200});
     let (second, _) = kill_mid_job_and_resume(first, &dir, &options, 40, 303);
     // Earlier results are served as before.
     let early_again = get_json(&second, &format!("/v1/jobs/{early}"), 200);
@@ -282,7 +282,7 @@ fn sigterm_drains_and_an_interrupted_job_resumes_at_the_next_start() {
     let dir = temp_dir();
     let mut first = Server::spawn(&dir, &["--workers", "1", "--drain-seconds", "0.2"], &[]);
     first.dir = None;
-    let options = json!({"acquisition": "random", "initial": 3, "iterations": 400, "seed": 21, "fine_points": 200});
+    let options = json!({"method": "bo", "acquisition": "random", "initial": 3, "iterations": 400, "seed": 21, "fine_points": 200});
     let id = submit(
         &first,
         &json!({"track": "UCB", "vehicle": "f110", "options": options}),
@@ -322,8 +322,7 @@ fn a_killed_bayesian_optimisation_job_resumes_to_the_result_its_seed_gives() {
     let dir = temp_dir();
     let mut first = Server::spawn(&dir, &["--workers", "1"], &[]);
     first.dir = None;
-    let options =
-        json!({"acquisition": "ei", "initial": 5, "iterations": 60, "seed": 4, "fine_points": 200});
+    let options = json!({"method": "bo", "acquisition": "ei", "initial": 5, "iterations": 60, "seed": 4, "fine_points": 200});
     kill_mid_job_and_resume(first, &dir, &options, 15, 65);
 }
 

@@ -310,6 +310,8 @@ fn optimize_writes_a_result_and_a_csv_line_inside_the_track() {
         "ucb",
         "--vehicle",
         "f110",
+        "--method",
+        "bo",
         "--initial",
         "5",
         "--iterations",

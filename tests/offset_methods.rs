@@ -3,7 +3,7 @@
 //! against finite differences, determinism and resumption, and the CLI.
 
 use raceline::geometry::{Point, Spline2};
-use raceline::laptime::{LapMode, SolverSettings};
+use raceline::laptime::{min_lap_time, LapMode, SolverSettings};
 use raceline::offset::{OffsetSpace, TrackRegion};
 use raceline::optimize::mintime::lap_time_and_gradient;
 use raceline::optimize::{
@@ -21,8 +21,8 @@ fn car() -> Vehicle {
 fn options(method: Method, iterations: usize, margin_m: f64) -> OptimizeOptions {
     OptimizeOptions {
         method,
-        lap: LapMode::Flying,
-        iterations,
+        lap: Some(LapMode::Flying),
+        iterations: Some(iterations),
         margin_m,
         ..OptimizeOptions::default()
     }
@@ -66,6 +66,23 @@ fn line_points(result: &OptimizeResult) -> Vec<Point> {
         .iter()
         .map(|p| [p.x_m, p.y_m])
         .collect()
+}
+
+/// `raceline optimize --track T --vehicle V`.
+fn optimize_command(track: &str, vehicle: &str) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_raceline"));
+    c.args(["optimize", "--track", track, "--vehicle", vehicle]);
+    c
+}
+
+/// Runs a command, asserting that it succeeds.
+fn succeeds(cmd: &mut Command) {
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 /// The closed line re-sampled ten times as densely.
@@ -258,26 +275,10 @@ fn flying_lap_csv_closes_the_loop_and_the_cli_takes_a_method() {
     let dir = std::env::temp_dir().join(format!("raceline-offset-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let csv = dir.join("line.csv");
-    let out = Command::new(env!("CARGO_BIN_EXE_raceline"))
-        .args([
-            "optimize",
-            "--track",
-            "ucb",
-            "--vehicle",
-            "f110",
-            "--method",
-            "auto",
-            "--iterations",
-            "20",
-            "--csv",
-        ])
-        .arg(&csv)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    succeeds(
+        optimize_command("ucb", "f110")
+            .args(["--method", "auto", "--iterations", "20", "--csv"])
+            .arg(&csv),
     );
     let text = std::fs::read_to_string(&csv).unwrap();
     let rows: Vec<Vec<f64>> = text
@@ -291,19 +292,85 @@ fn flying_lap_csv_closes_the_loop_and_the_cli_takes_a_method() {
     let prev = &rows[rows.len() - 2];
     let step = (last[1] - prev[1]).hypot(last[2] - prev[2]);
     assert!((last[0] - prev[0] - step).abs() < 0.05 * step + 1e-6);
-    let bad = Command::new(env!("CARGO_BIN_EXE_raceline"))
-        .args([
-            "optimize",
-            "--track",
-            "ucb",
-            "--vehicle",
-            "f110",
-            "--method",
-            "fastest",
-        ])
+    let bad = optimize_command("ucb", "f110")
+        .args(["--method", "fastest"])
         .output()
         .unwrap();
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("method"));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn the_reported_lap_time_is_within_a_tenth_of_a_per_cent_of_a_finer_grid() {
+    for (name, veh, margin) in [("UCB", Vehicle::f110(), 0.0), ("Spielberg", car(), 0.6)] {
+        let track = Track::builtin(name).unwrap();
+        let result = line_of(&track, &veh, &options(Method::Auto, 40, margin));
+        let check = result.lap_time_check_s.expect("a check on the 4x grid");
+        let fine = result.lap_time_fine_s;
+        assert!(
+            (fine - check).abs() <= 1e-3 * check,
+            "{name}: {fine} s reported, {check} s on the 4x grid"
+        );
+        // Independently: the returned points, through a periodic spline and
+        // re-sampled 4x, timed by Algorithm 1.
+        let points = line_points(&result);
+        let dense: Vec<Point> = Spline2::periodic(&points)
+            .resample_closed(4 * points.len())
+            .iter()
+            .map(|p| p.pos)
+            .collect();
+        let t = min_lap_time(&dense, &veh, LapMode::Flying).unwrap();
+        assert!(
+            (t.lap_time_s - fine).abs() <= 2e-3 * fine,
+            "{name}: {fine} s reported, {} s on the re-sampled line",
+            t.lap_time_s
+        );
+    }
+}
+
+#[test]
+fn the_defaults_give_a_flying_racing_line_on_a_full_size_circuit() {
+    let dir = std::env::temp_dir().join(format!("raceline-defaults-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (car_file, out_file) = (dir.join("car.json"), dir.join("out.json"));
+    std::fs::write(
+        &car_file,
+        r#"{"mass": 1250, "lf": 1.4, "lr": 1.6, "mu": 1.0}"#,
+    )
+    .unwrap();
+    succeeds(
+        Command::new(env!("CARGO_BIN_EXE_raceline"))
+            .args(["optimize", "--track", "Norisring", "--vehicle"])
+            .arg(&car_file)
+            .arg("--out")
+            .arg(&out_file),
+    );
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out_file).unwrap()).unwrap();
+    assert_eq!(r["options"]["method"], "auto");
+    assert_eq!(r["options"]["lap"], "flying");
+    assert_eq!(r["options"]["iterations"], 450);
+    assert_eq!(r["raceline"]["mode"], "flying");
+    // Inside the track by brute force, and faster than the center line.
+    let track = Track::builtin("Norisring").unwrap();
+    let points: Vec<Point> = r["raceline"]["points"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| [p["x_m"].as_f64().unwrap(), p["y_m"].as_f64().unwrap()])
+        .collect();
+    let d = TrackRegion::of_track(&track, 8).min_edge_distance(&densified(&points));
+    assert!(d > 0.0, "{d} m from the edge");
+    let center = track.center_line.clone();
+    let vehicle = Vehicle::new("car", 1250.0, 1.4, 1.6).unwrap();
+    let center_time = min_lap_time(&center, &vehicle, LapMode::Flying)
+        .unwrap()
+        .lap_time_s;
+    let ours = r["lap_time_fine_s"].as_f64().unwrap();
+    assert!(
+        ours < 0.97 * center_time,
+        "{ours} s vs center {center_time} s"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }

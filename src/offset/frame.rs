@@ -19,6 +19,9 @@ const SMOOTHING_SPACING_WIDTHS: f64 = 1.0;
 /// points against the fit to the center points.
 const SMOOTHING_PENALTY: f64 = 0.05;
 
+/// Largest spacing of the knots of a rebased frame, in mean track widths.
+const KNOT_SPACING_WIDTHS: f64 = 0.02;
+
 /// The reference curve of a track with its edges and widths.
 #[derive(Clone, Debug)]
 pub struct ReferenceFrame {
@@ -117,6 +120,25 @@ impl ReferenceFrame {
                 .collect()
         };
         let (left, right) = (refine(&self.left_edge), refine(&self.right_edge));
+        // The widths are linear between the knots, and an edge that bends
+        // between them leaves less room than they say (the sagitta, c^2 / 8R:
+        // 5 cm at 2 m knots on a 10 m radius; Norisring's default line, at
+        // margin 0, was 11 cm outside the file's edges with the line's own
+        // 2 m knots, 2 cm with knots 0.05 widths apart): knots at most
+        // KNOT_SPACING_WIDTHS track widths apart.
+        let length = knots_of(center)[center.len()];
+        let wanted = (length / (KNOT_SPACING_WIDTHS * self.mean_width())).ceil() as usize;
+        let dense: Vec<Point>;
+        let center = if wanted > center.len() {
+            dense = Spline2::periodic(center)
+                .resample_closed(wanted)
+                .iter()
+                .map(|p| p.pos)
+                .collect();
+            &dense[..]
+        } else {
+            center
+        };
         let spline = Spline2::periodic(center);
         let knots = knots_of(center);
         let mut left_edge = Vec::with_capacity(center.len());

@@ -17,8 +17,13 @@ const STRAIGHT_SPACING_WIDTHS: f64 = 3.0;
 /// Heading change (rad) per control value in corners.
 const CORNER_TURN_RAD: f64 = 0.12;
 /// Fraction of the radius of curvature an offset may reach towards the
-/// center of a bend (d kappa_c <= this).
-const MAX_FOLD: f64 = 0.9;
+/// center of a bend (d kappa_c <= this). Closer to 1 the line's own
+/// curvature, kappa_c / (1 - d kappa_c), grows so fast between samples that
+/// the descent finds lines that are fast only at the sampled points: with
+/// 0.9, `auto` on ETHZ (flying) gave 6.36 s at the optimised points and
+/// 6.85 s at 4x the points; with 0.5, 6.13 s and 6.32 s. On the full-size
+/// circuits the limit does not bind but on Norisring's hairpin.
+const MAX_FOLD: f64 = 0.5;
 /// Fewest and most control values.
 const MIN_CONTROLS: usize = 12;
 /// Most control values.
@@ -51,8 +56,14 @@ pub struct OffsetSpace {
     /// nodes, else one lap.
     course_m: f64,
     spline: CubicBSpline,
-    /// u(s) on a uniform grid of the course (piecewise linear).
+    /// u(s) on a uniform grid of the course: the integral of the control
+    /// density, which is piecewise linear between the grid points, so that
+    /// u(s) is piecewise quadratic and its slope continuous. (With u(s)
+    /// piecewise linear the line has a tiny kink at every grid point, and
+    /// its lap time grows without bound as the line is sampled finer.)
     warp: Vec<f64>,
+    /// du/ds times the grid spacing at every grid point.
+    rate: Vec<f64>,
     lower: Vec<f64>,
     upper: Vec<f64>,
     margin_m: f64,
@@ -113,18 +124,43 @@ impl OffsetSpace {
         // Two box filters over a width each: a smooth density, so that the
         // samples' spacing has no kinks that would show as curvature.
         let half = ((mean_width / ds).round() as usize).max(1);
+        // On a flying lap the window wraps around the closure (its last
+        // grid point is its first), or the density, and the spacing of the
+        // samples, would jump there: a discretisation error at the start
+        // line that the descent learns to exploit.
+        let periodic = mode == LapMode::Flying;
         let boxed = |v: &[f64]| -> Vec<f64> {
-            let mut prefix = vec![0.0; v.len() + 1];
-            for (i, x) in v.iter().enumerate() {
-                prefix[i + 1] = prefix[i] + x;
+            let n = if periodic { v.len() - 1 } else { v.len() };
+            let mut prefix = vec![0.0; n + 1];
+            for i in 0..n {
+                prefix[i + 1] = prefix[i] + v[i];
             }
-            (0..v.len())
+            let sum = |lo: isize, hi: isize| -> f64 {
+                // Sum of v[lo..=hi], indices taken modulo n.
+                let (n_i, total) = (n as isize, prefix[n]);
+                let at = |k: isize| -> f64 {
+                    let laps = k.div_euclid(n_i) as f64;
+                    laps * total + prefix[k.rem_euclid(n_i) as usize]
+                };
+                at(hi + 1) - at(lo)
+            };
+            let mut out: Vec<f64> = (0..n)
                 .map(|i| {
-                    let lo = i.saturating_sub(half);
-                    let hi = (i + half).min(v.len() - 1);
-                    (prefix[hi + 1] - prefix[lo]) / (hi - lo + 1) as f64
+                    let (lo, hi) = if periodic {
+                        (i as isize - half as isize, (i + half) as isize)
+                    } else {
+                        (
+                            i.saturating_sub(half) as isize,
+                            (i + half).min(n - 1) as isize,
+                        )
+                    };
+                    sum(lo, hi) / (hi - lo + 1) as f64
                 })
-                .collect()
+                .collect();
+            if periodic {
+                out.push(out[0]);
+            }
+            out
         };
         let density: Vec<f64> = boxed(&boxed(&kappa))
             .iter()
@@ -151,12 +187,17 @@ impl OffsetSpace {
             .iter()
             .map(|c| spans * c / cumulative[grid])
             .collect();
+        let rate: Vec<f64> = density
+            .iter()
+            .map(|r| spans * r * ds / cumulative[grid])
+            .collect();
         let mut space = OffsetSpace {
             frame,
             mode,
             course_m,
             spline,
             warp,
+            rate,
             lower: vec![f64::NEG_INFINITY; count],
             upper: vec![f64::INFINITY; count],
             margin_m,
@@ -229,7 +270,8 @@ impl OffsetSpace {
         let x = (s / self.course_m * grid as f64).clamp(0.0, grid as f64);
         let i = (x.floor() as usize).min(grid - 1);
         let f = x - i as f64;
-        self.warp[i] + f * (self.warp[i + 1] - self.warp[i])
+        let (q0, q1) = (self.rate[i], self.rate[i + 1]);
+        self.warp[i] + f * (q0 + 0.5 * (q1 - q0) * f)
     }
 
     /// Number of control values (the dimension of z).
@@ -267,6 +309,36 @@ impl OffsetSpace {
         self.course_m
     }
 
+    /// The control values whose line is closest to the offsets `d` at the
+    /// samples of `grid` (a grid of this space) in the least-squares sense,
+    /// clamped to the bounds: a line of another space (e.g. one with fewer
+    /// control values on the same frame) carried into this one.
+    pub fn fit(&self, grid: &OffsetGrid, d: &[f64]) -> Vec<f64> {
+        let n = self.dim();
+        let mut normal = nalgebra::DMatrix::<f64>::zeros(n, n);
+        let mut rhs = nalgebra::DVector::<f64>::zeros(n);
+        for (b, di) in grid.basis.iter().zip(d) {
+            for j in 0..4 {
+                rhs[b.index[j]] += b.weight[j] * di;
+                for k in 0..4 {
+                    normal[(b.index[j], b.index[k])] += b.weight[j] * b.weight[k];
+                }
+            }
+        }
+        // A ridge far below the samples' weight keeps controls that no
+        // sample sees at zero.
+        for m in 0..n {
+            normal[(m, m)] += 1e-9;
+        }
+        let z = match normal.cholesky() {
+            Some(c) => c.solve(&rhs),
+            None => nalgebra::DVector::zeros(n),
+        };
+        (0..n)
+            .map(|m| z[m].clamp(self.lower[m], self.upper[m]))
+            .collect()
+    }
+
     /// The reference arc length of every control value's peak (m), for plots.
     pub fn control_positions(&self) -> Vec<f64> {
         let grid = self.warp.len() - 1;
@@ -289,9 +361,13 @@ impl OffsetSpace {
     fn s_of_u(&self, u: f64) -> f64 {
         let grid = self.warp.len() - 1;
         let i = self.warp.partition_point(|&w| w <= u).clamp(1, grid) - 1;
-        let span = self.warp[i + 1] - self.warp[i];
-        let f = if span > 0.0 {
-            ((u - self.warp[i]) / span).clamp(0.0, 1.0)
+        // The root in [0, 1] of q0 f + (q1 - q0) f^2 / 2 = u - warp[i].
+        let (q0, q1) = (self.rate[i], self.rate[i + 1]);
+        let r = (u - self.warp[i]).max(0.0);
+        let disc = (q0 * q0 + 2.0 * (q1 - q0) * r).max(0.0);
+        let denom = q0 + disc.sqrt();
+        let f = if denom > 0.0 {
+            (2.0 * r / denom).clamp(0.0, 1.0)
         } else {
             0.0
         };
@@ -358,5 +434,68 @@ impl OffsetGrid {
             }
         }
         g
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn on_a_flying_lap_the_sample_spacing_changes_as_smoothly_across_the_start_as_beside_it() {
+        for name in ["UCB", "ETHZ", "Spielberg", "BrandsHatch"] {
+            let track = Track::builtin(name).unwrap();
+            let space = OffsetSpace::new(&track, LapMode::Flying, None, 0.0).unwrap();
+            let s = space.grid(4 * space.dim()).s;
+            let n = s.len();
+            // Spacings of the last three samples, across the start, and
+            // of the first two: each step changes the spacing by the same
+            // factor as its neighbours (the density is smooth), the step
+            // across the start included.
+            let steps = [
+                s[n - 2] - s[n - 3],
+                s[n - 1] - s[n - 2],
+                space.course_m() - s[n - 1],
+                s[1] - s[0],
+                s[2] - s[1],
+            ];
+            let ratios: Vec<f64> = steps.windows(2).map(|w| w[1] / w[0]).collect();
+            for r in ratios.windows(2) {
+                assert!(
+                    (r[1] - r[0]).abs() < 0.15,
+                    "{name}: spacings {steps:?} change by {ratios:?}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_line_with_half_the_control_values_fits_exactly_into_the_finer_space() {
+        let track = Track::builtin("UCB").unwrap();
+        let fine = OffsetSpace::new(&track, LapMode::Flying, Some(64), 0.0).unwrap();
+        let coarse =
+            OffsetSpace::on_frame(fine.frame().clone(), None, LapMode::Flying, Some(32), 0.0)
+                .unwrap();
+        let z: Vec<f64> = (0..32)
+            .map(|m| (0.3 * (m as f64 * 0.7).sin()).clamp(coarse.lower[m], coarse.upper[m]))
+            .collect();
+        let points = 4 * fine.dim();
+        let d = coarse.grid(points).offsets(&z);
+        let grid = fine.grid(points);
+        let zf = fine.fit(&grid, &d);
+        // Same samples (uniform in the same normalised parameter), and the
+        // periodic cubic B-splines nest when the count doubles: the fit is
+        // exact and inside the finer space's (looser) bounds.
+        assert_eq!(coarse.grid(points).s, grid.s);
+        let err = grid
+            .offsets(&zf)
+            .iter()
+            .zip(&d)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(err < 1e-6, "largest misfit {err} m");
+        // Offsets outside the bounds are clamped into them.
+        let far = fine.fit(&grid, &vec![100.0; points]);
+        assert!(far.iter().zip(fine.upper()).all(|(z, u)| z <= u));
     }
 }

@@ -6,7 +6,9 @@
 //! an interrupted one) ends with the uninterrupted result.
 
 use super::line::RacingLine;
-use super::search::{EvalStatus, Evaluation, OptimizeResult, StopReason};
+use super::search::{
+    EvalStatus, Evaluation, OptimizeResult, StopReason, MAX_CHECK_POINTS, RESOLUTION_TOLERANCE,
+};
 use super::{mincurv, mintime, OptimizeError, OptimizeOptions};
 use crate::candidate::Containment;
 use crate::geometry::{Point, SplinePoint};
@@ -59,7 +61,7 @@ pub const SAMPLES_PER_CONTROL: usize = 4;
 /// reference of the minimum-time frame.
 const REBASE_SAMPLES_PER_CONTROL: usize = 8;
 /// QPs of the minimum-curvature line.
-const MINCURV_ITERATIONS: usize = 20;
+pub(super) const MINCURV_ITERATIONS: usize = 20;
 /// Verification points per returned point for the edge distance.
 const VERIFY_REFINE: usize = 10;
 
@@ -101,8 +103,7 @@ pub(super) fn run(
     options.validate()?;
     vehicle.validate()?;
     let start = Instant::now();
-    let space = OffsetSpace::new(track, options.lap, options.nodes, options.margin_m)
-        .map_err(|e| OptimizeError::Offset(e.to_string()))?;
+    let space = OffsetSpace::new(track, options.lap_mode(), options.nodes, options.margin_m)?;
     let points = SAMPLES_PER_CONTROL * space.dim();
     let grid = space.grid(points);
     let zero = vec![0.0; space.dim()];
@@ -116,7 +117,7 @@ pub(super) fn run(
         cancel,
     };
     let lap_of = |z: &[f64], g: &OffsetGrid| {
-        min_lap_time(&g.path(z), vehicle, options.lap)
+        min_lap_time(&g.path(z), vehicle, options.lap_mode())
             .ok()
             .filter(|p| p.status.is_optimal())
             .map(|p| p.lap_time_s)
@@ -129,51 +130,42 @@ pub(super) fn run(
         })
         .map_err(OptimizeError::Method)?;
     }
-    // `auto`: minimum time on a frame whose reference is the
-    // minimum-curvature line, so that the offsets, and their bounds' slack,
-    // are small where the line runs. (Offset-line methods drive flying laps
-    // only: `OptimizeOptions::validate` and `uses_offset_lines` see to it.)
+    // `auto` on a flying lap: minimum time on a frame whose reference is
+    // the minimum-curvature line, so that the offsets, and their bounds'
+    // slack, are small where the line runs. (A standing course is open: it
+    // keeps the frame of the track.)
     let mut final_space = None;
     let mut descent_converged = true;
     if !rec.cancelled && matches!(options.method, Method::Mintime | Method::Auto) {
-        let (space2, z_start) = if options.method == Method::Auto {
-            let line = space
-                .grid(REBASE_SAMPLES_PER_CONTROL * space.dim())
-                .path(&z);
-            let frame = space.frame().rebase(&line);
-            let s2 = OffsetSpace::on_frame(
-                frame,
-                None,
-                LapMode::Flying,
-                options.nodes,
-                options.margin_m,
-            )
-            .map_err(|e| OptimizeError::Offset(e.to_string()))?;
-            let z2: Vec<f64> = (0..s2.dim())
-                .map(|i| 0.0f64.clamp(s2.lower()[i], s2.upper()[i]))
-                .collect();
-            // The best line so far lives in the first frame: the new
-            // frame's iterations compete only among themselves.
-            rec.best = None;
-            rec.record(
-                &z2,
-                lap_of(&z2, &s2.grid(SAMPLES_PER_CONTROL * s2.dim())),
-                None,
-            );
-            (s2, z2)
-        } else {
-            (space.clone(), z.clone())
-        };
-        let grid2 = space2.grid(SAMPLES_PER_CONTROL * space2.dim());
-        let descent = mintime::min_time(
-            &space2,
-            &grid2,
-            vehicle,
-            &z_start,
-            options.iterations,
-            &mut |_, zi, t| rec.record(zi, Some(t), None),
-        );
-        descent_converged = descent.iterations < options.iterations;
+        let (space2, z_start) =
+            if options.method == Method::Auto && options.lap_mode() == LapMode::Flying {
+                let line = space
+                    .grid(REBASE_SAMPLES_PER_CONTROL * space.dim())
+                    .path(&z);
+                let frame = space.frame().rebase(&line);
+                let s2 = OffsetSpace::on_frame(
+                    frame,
+                    None,
+                    LapMode::Flying,
+                    options.nodes,
+                    options.margin_m,
+                )?;
+                let z2: Vec<f64> = (0..s2.dim())
+                    .map(|i| 0.0f64.clamp(s2.lower()[i], s2.upper()[i]))
+                    .collect();
+                // The best line so far lives in the first frame: the new
+                // frame's iterations compete only among themselves.
+                rec.best = None;
+                rec.record(
+                    &z2,
+                    lap_of(&z2, &s2.grid(SAMPLES_PER_CONTROL * s2.dim())),
+                    None,
+                );
+                (s2, z2)
+            } else {
+                (space.clone(), z.clone())
+            };
+        descent_converged = coarse_to_fine(&space2, vehicle, options, &z_start, &mut rec, &lap_of)?;
         final_space = Some(space2);
     }
     let (history, best, cancelled) = (rec.history, rec.best, rec.cancelled);
@@ -197,6 +189,96 @@ pub(super) fn run(
         start,
         points,
     )
+}
+
+/// Levels of the coarse-to-fine descent below the final control count.
+const COARSE_LEVELS: usize = 2;
+/// Fewest control values of a coarse level.
+const COARSEST_CONTROLS: usize = 24;
+/// Share of the iteration budget that each coarse level may use.
+const COARSE_BUDGET_SHARE: f64 = 0.25;
+
+/// Minimum time on `space` from `z_start`, coarse to fine: first on the
+/// same frame with a half, a quarter, ... of the control values (few, wide
+/// B-splines: the long-wave shape of the line converges in few iterations,
+/// where the fine space's hundreds of coupled offsets are badly
+/// conditioned), each level starting from the previous level's line fitted
+/// into it. Every level samples the line at the same arc lengths as the
+/// final one, so that all iterations' lap times compare. Returns whether
+/// the final level converged within its budget; the best line is left in
+/// `rec` as control values of `space`.
+fn coarse_to_fine(
+    space: &OffsetSpace,
+    vehicle: &Vehicle,
+    options: &OptimizeOptions,
+    z_start: &[f64],
+    rec: &mut Recorder,
+    lap_of: &dyn Fn(&[f64], &OffsetGrid) -> Option<f64>,
+) -> Result<bool, OptimizeError> {
+    let points = SAMPLES_PER_CONTROL * space.dim();
+    let course_extra = space.course_m() - space.frame().length();
+    let first_node =
+        (space.mode() == LapMode::Standing && course_extra > 0.0).then_some(course_extra);
+    let mut counts = vec![space.dim()];
+    while counts.len() <= COARSE_LEVELS && counts[counts.len() - 1] / 2 >= COARSEST_CONTROLS {
+        counts.push(counts[counts.len() - 1] / 2);
+    }
+    let mut levels = Vec::new();
+    for &c in counts.iter().skip(1).rev() {
+        levels.push(OffsetSpace::on_frame(
+            space.frame().clone(),
+            first_node,
+            space.mode(),
+            Some(c),
+            space.margin_m(),
+        )?);
+    }
+    levels.push(space.clone());
+    let final_grid = space.grid(points);
+    let mut d = final_grid.offsets(z_start);
+    let mut used = 0;
+    let mut converged = true;
+    let last = levels.len() - 1;
+    for (k, level) in levels.iter().enumerate() {
+        if rec.cancelled || used >= options.iteration_budget() {
+            break;
+        }
+        let grid = level.grid(points);
+        let mut z0 = level.fit(&grid, &d);
+        if k == last {
+            // The line the run started from, where no coarse level improved
+            // on it (the fit of a coarse line is then exact or nearly so).
+            let start_lap = lap_of(z_start, &grid);
+            let fit_lap = lap_of(&z0, &grid);
+            if start_lap.is_some_and(|a| fit_lap.is_none_or(|b| a < b)) {
+                z0 = z_start.to_vec();
+            }
+        }
+        let budget = if k == last {
+            options.iteration_budget() - used
+        } else {
+            ((options.iteration_budget() as f64 * COARSE_BUDGET_SHARE) as usize)
+                .min(options.iteration_budget() - used)
+        };
+        let descent = mintime::min_time(level, &grid, vehicle, &z0, budget, &mut |_, zi, t| {
+            rec.record(zi, Some(t), None)
+        });
+        used += descent.iterations;
+        converged = descent.iterations < budget;
+        d = grid.offsets(&descent.x);
+    }
+    // A best line from a coarse level, carried into the final space.
+    if let Some(best) = rec.best.as_mut() {
+        if best.2.len() != space.dim() {
+            let coarse = levels
+                .iter()
+                .find(|l| l.dim() == best.2.len())
+                .expect("the best line's level");
+            let offsets = coarse.grid(points).offsets(&best.2);
+            best.2 = space.fit(&final_grid, &offsets);
+        }
+    }
+    Ok(converged)
 }
 
 /// Collects the iterations of a run and passes new ones to the observer.
@@ -271,11 +353,30 @@ fn finish(
             OptimizeError::NoFeasibleLine(history.len())
         });
     };
-    let fine_points = (4 * points).max(options.fine_points);
-    let fine_grid = space.grid(fine_points);
-    let fine_path = fine_grid.path(&z);
-    let fine: SpeedProfile = min_lap_time(&fine_path, vehicle, options.lap)
-        .map_err(|e| OptimizeError::Method(format!("the fine re-evaluation failed: {e}")))?;
+    // The reported resolution: 4x the optimised points (or fine_points), and
+    // 4x more while the lap time on a grid 4x finer still differs by more
+    // than the tolerance.
+    let solve = |n: usize| -> Result<(Vec<Point>, SpeedProfile), OptimizeError> {
+        let path = space.grid(n).path(&z);
+        let profile = min_lap_time(&path, vehicle, options.lap_mode())
+            .map_err(|e| OptimizeError::Method(format!("the fine re-evaluation failed: {e}")))?;
+        Ok((path, profile))
+    };
+    let mut fine_points = (4 * points).max(options.fine_points);
+    let (mut fine_path, mut fine) = solve(fine_points)?;
+    let mut check = None;
+    while 4 * fine_points <= MAX_CHECK_POINTS {
+        let (path, profile) = solve(4 * fine_points)?;
+        let converged = profile.status.is_optimal()
+            && (fine.lap_time_s - profile.lap_time_s).abs()
+                <= RESOLUTION_TOLERANCE * profile.lap_time_s;
+        if converged || 16 * fine_points > MAX_CHECK_POINTS {
+            check = profile.status.is_optimal().then_some(profile.lap_time_s);
+            break;
+        }
+        fine_points *= 4;
+        (fine_path, fine) = (path, profile);
+    }
     // In the frame the edge distance is exact: the room beside d(s) at 10x
     // the returned points (the tests and the circuits benchmark check it
     // again by brute force against the edges of the track file).
@@ -295,7 +396,7 @@ fn finish(
         min_edge_distance_m: min_d,
         worst_point: worst,
     };
-    let raceline = RacingLine::from_samples(&samples(&fine_path, options.lap), &fine);
+    let raceline = RacingLine::from_samples(&samples(&fine_path, options.lap_mode()), &fine);
     let center = track.center_polyline();
     let theta = center.arc_lengths().to_vec();
     let nodes = space
@@ -309,6 +410,7 @@ fn finish(
     Ok(OptimizeResult {
         lap_time_s,
         lap_time_fine_s: fine.lap_time_s,
+        lap_time_check_s: check,
         fine_status: fine.status,
         w: z,
         nodes,

@@ -5,7 +5,8 @@
 //! lap time with Algorithm 1 and the containment check), the *solver*
 //! ([`acquisition`]: which w to try next), the *executor* ([`search::optimize`]:
 //! initial design, loop, termination, replay of stored evaluations) and the
-//! *observer* (a callback that receives every evaluation).
+//! *observer* (a callback that receives every evaluation); [`Optimization`]
+//! puts them together for one run.
 //!
 //! Reference: A. Jain and M. Morari, "Computing the racing line using Bayesian
 //! optimization", IEEE CDC 2020, section IV-C.
@@ -17,12 +18,14 @@ mod line;
 pub mod methods;
 pub mod mincurv;
 pub mod mintime;
+mod run;
 pub mod search;
 mod trials;
 
 pub use acquisition::Acquisition;
 pub use line::{RacingLine, RacingLinePoint, CSV_HEADER};
 pub use methods::Method;
+pub use run::Optimization;
 pub use search::{
     optimize, search, EvalStatus, Evaluation, Evaluator, NodeMarker, OptimizeResult, Outcome,
     Problem, SearchRecord, StopReason,
@@ -30,7 +33,17 @@ pub use search::{
 pub use trials::{mean_ci95, run_trials, ConvergenceBand, TrialRun, TrialsReport};
 
 use crate::laptime::LapMode;
+use crate::track::Track;
+use crate::vehicle::Vehicle;
 use serde::{Deserialize, Serialize};
+
+/// Candidates after the initial ones of `bo` by default (the paper's).
+pub const BO_ITERATIONS: usize = 100;
+/// Descent iterations of the racing-line methods by default: on the
+/// full-size circuits the lap time still improves by a few tenths of a per
+/// cent per hundred iterations here (`cargo bench --bench circuits`), at
+/// about 40 ms an iteration.
+pub const OFFSET_ITERATIONS: usize = 450;
 
 /// Options of one optimisation run (the CLI's and the HTTP API's `options`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -43,8 +56,10 @@ pub struct OptimizeOptions {
     pub acquisition: Acquisition,
     /// Random initial candidates (the paper's 10).
     pub initial: usize,
-    /// Candidates after the initial ones (the paper's 100).
-    pub iterations: usize,
+    /// Candidates after the initial ones (`bo`; the paper's 100), or
+    /// descent iterations of the racing-line methods; `None`: 100 for `bo`,
+    /// [`OFFSET_ITERATIONS`] otherwise.
+    pub iterations: Option<usize>,
     /// Seed of the random number generator: the same seed, the same result.
     pub seed: u64,
     /// Number of nodes to place; `None`: the track's own nodes, or a default
@@ -54,8 +69,9 @@ pub struct OptimizeOptions {
     pub points: usize,
     /// Points of the final re-evaluation of the best line (`lap_time_fine_s`).
     pub fine_points: usize,
-    /// Standing start (the paper's) or flying lap.
-    pub lap: LapMode,
+    /// Standing start (the paper's) or flying lap; `None`: standing for
+    /// `bo` (the paper's), flying for the racing-line methods.
+    pub lap: Option<LapMode>,
     /// Safety margin to the track edges (m): half the car's width plus a buffer.
     pub margin_m: f64,
     /// Keep lines inside the edges; `false` only for parity with the paper,
@@ -71,15 +87,15 @@ pub struct OptimizeOptions {
 impl Default for OptimizeOptions {
     fn default() -> Self {
         OptimizeOptions {
-            method: Method::Bo,
+            method: Method::Auto,
             acquisition: Acquisition::Ei,
             initial: 10,
-            iterations: 100,
+            iterations: None,
             seed: 0,
             nodes: None,
             points: crate::candidate::DEFAULT_POINTS,
             fine_points: 1000,
-            lap: LapMode::Standing,
+            lap: None,
             margin_m: 0.0,
             containment: true,
             patience: None,
@@ -106,8 +122,47 @@ impl OptimizeOptions {
     pub fn uses_offset_lines(&self) -> bool {
         match self.method {
             Method::Bo => false,
-            Method::Auto => self.lap == LapMode::Flying,
+            Method::Auto => self.lap_mode() == LapMode::Flying,
             Method::Mincurv | Method::Mintime => true,
+        }
+    }
+
+    /// The lap of the run: `lap`, or the method's own (standing for `bo`,
+    /// flying otherwise).
+    pub fn lap_mode(&self) -> LapMode {
+        self.lap.unwrap_or(match self.method {
+            Method::Bo => LapMode::Standing,
+            _ => LapMode::Flying,
+        })
+    }
+
+    /// Iterations of the run: `iterations`, or the method's own default.
+    pub fn iteration_budget(&self) -> usize {
+        self.iterations.unwrap_or(match self.method {
+            Method::Bo => BO_ITERATIONS,
+            _ if self.uses_offset_lines() => OFFSET_ITERATIONS,
+            _ => BO_ITERATIONS,
+        })
+    }
+
+    /// Evaluations a run reports at most (for progress bars): the initial
+    /// and later candidates of `bo`; the start, the minimum-curvature QPs and
+    /// the descent of the offset-line methods.
+    pub fn evaluation_budget(&self) -> usize {
+        if self.uses_offset_lines() {
+            self.iteration_budget() + methods::MINCURV_ITERATIONS + 2
+        } else {
+            self.initial + self.iteration_budget()
+        }
+    }
+
+    /// The options with every default that depends on another option made
+    /// explicit (what a stored job reports).
+    pub fn resolved(&self) -> OptimizeOptions {
+        OptimizeOptions {
+            lap: Some(self.lap_mode()),
+            iterations: Some(self.iteration_budget()),
+            ..self.clone()
         }
     }
 
@@ -122,10 +177,11 @@ impl OptimizeOptions {
         if self.initial < 1 || self.initial > 1000 {
             return err("initial", "must be between 1 and 1000");
         }
-        if self.iterations > 10_000 {
+        if self.iteration_budget() > 10_000 {
             return err("iterations", "must be at most 10000");
         }
-        if matches!(self.method, Method::Mincurv | Method::Mintime) && self.lap == LapMode::Standing
+        if matches!(self.method, Method::Mincurv | Method::Mintime)
+            && self.lap_mode() == LapMode::Standing
         {
             return err(
                 "lap",
@@ -186,13 +242,35 @@ pub enum OptimizeError {
         "no feasible line found in {0} evaluations (every candidate left the track or failed)"
     )]
     NoFeasibleLine(usize),
-    /// No offset-line space for this track and margin.
-    #[error("{0}")]
-    Offset(String),
+    /// No offset-line space for this track, margin and node count.
+    #[error(transparent)]
+    Offset(#[from] crate::offset::OffsetError),
     /// An offset-line method failed.
     #[error("{0}")]
     Method(String),
     /// Cancelled before any feasible line was found.
     #[error("cancelled")]
     Cancelled,
+}
+
+/// Checks everything a run of `options` on `track` and `vehicle` would
+/// refuse, without running it (the service's check before it queues a job).
+pub fn check(
+    track: &Track,
+    vehicle: &Vehicle,
+    options: &OptimizeOptions,
+) -> Result<(), OptimizeError> {
+    if options.uses_offset_lines() {
+        options.validate()?;
+        vehicle.validate()?;
+        crate::offset::OffsetSpace::new(
+            track,
+            options.lap_mode(),
+            options.nodes,
+            options.margin_m,
+        )?;
+        Ok(())
+    } else {
+        search::Evaluator::new(track, vehicle, options).map(|_| ())
+    }
 }

@@ -161,9 +161,7 @@ pub fn run_trials(
             }
         }
         if ok.is_empty() {
-            return Err(OptimizeError::NoFeasibleLine(
-                options.initial + options.iterations,
-            ));
+            return Err(OptimizeError::NoFeasibleLine(options.evaluation_budget()));
         }
         let mut b = band(acq, &ok);
         b.failures = failures;

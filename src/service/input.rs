@@ -3,7 +3,7 @@
 
 use super::error::ApiError;
 use super::AppState;
-use crate::optimize::{Evaluator, OptimizeError, OptimizeOptions};
+use crate::optimize::{OptimizeError, OptimizeOptions};
 use crate::track::{Track, TrackError, TrackSpec};
 use crate::vehicle::Vehicle;
 use axum::extract::{FromRequest, Request};
@@ -298,7 +298,8 @@ impl JobSpec {
             None | Some(Value::Null) => OptimizeOptions::default(),
             Some(v @ Value::Object(_)) => parse_at(v.clone(), "options")?,
             Some(_) => return Err(ApiError::invalid("options", "expected an object")),
-        };
+        }
+        .resolved();
         options
             .validate()
             .map_err(|e| ApiError::invalid(join("options", e.field), e.to_string()))?;
@@ -308,19 +309,22 @@ impl JobSpec {
             (0.0, ranges::WIDTH_M.1),
             " m",
         )?;
-        let total = options.initial + options.iterations;
+        let total = options.evaluation_budget();
         if total > max_evaluations {
             return Err(ApiError::invalid(
                 "options.iterations",
                 format!(
-                    "initial + iterations = {total} exceeds this server's limit of {max_evaluations} evaluations per job"
+                    "the run's {total} evaluations exceed this server's limit of {max_evaluations} per job"
                 ),
             ));
         }
         // Everything the search itself checks, before the job is queued.
-        Evaluator::new(&track, &vehicle, &options).map_err(|e| match e {
+        crate::optimize::check(&track, &vehicle, &options).map_err(|e| match e {
             OptimizeError::Options(o) => ApiError::invalid(join("options", o.field), o.to_string()),
             OptimizeError::Vehicle(v) => ApiError::invalid(join("vehicle", v.field), v.to_string()),
+            OptimizeError::Offset(e @ crate::offset::OffsetError::TooNarrow { .. }) => {
+                ApiError::invalid("options.margin_m", e.to_string())
+            }
             other => {
                 let field = if options.nodes.is_some() {
                     "options.nodes"

@@ -5,7 +5,7 @@
 use super::error::ApiError;
 use super::input::JobSpec;
 use super::store::{JobRow, JobStatus, NewJob, Store};
-use crate::optimize::{optimize, Evaluation, OptimizeError, OptimizeResult};
+use crate::optimize::{Evaluation, Optimization, OptimizeError, OptimizeResult};
 use serde_json::json;
 use std::collections::{HashMap, VecDeque};
 use std::panic::AssertUnwindSafe;
@@ -404,7 +404,7 @@ impl Engine {
             track: &spec.track.name,
             vehicle: &spec.vehicle.name,
             request: &request,
-            total: (spec.options.initial + spec.options.iterations) as u64,
+            total: spec.options.evaluation_budget() as u64,
         });
         let mut q = lock(&self.queue);
         q.reserved -= 1;
@@ -614,14 +614,11 @@ impl Engine {
                 handle.interrupt(Interrupt::TimeLimit);
             }
         };
-        let outcome = optimize(
-            &spec.track,
-            &spec.vehicle,
-            &spec.options,
-            &mut observer,
-            &handle.cancel,
-            &replay,
-        );
+        let outcome = Optimization::new(&spec.track, &spec.vehicle, &spec.options)
+            .observer(&mut observer)
+            .cancel_on(&handle.cancel)
+            .resume_from(&replay)
+            .run();
         let reason = {
             // Requeued under the handles lock: a client's cancel either gets
             // the lock first (and wins over the shutdown) or finds the job

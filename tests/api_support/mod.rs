@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 
 /// Small, fast options: random search, 3 + 5 evaluations, a coarse fine line.
 pub fn small_options(seed: u64) -> Value {
-    json!({"acquisition": "random", "initial": 3, "iterations": 5, "seed": seed, "fine_points": 200})
+    json!({"method": "bo", "acquisition": "random", "initial": 3, "iterations": 5, "seed": seed, "fine_points": 200})
 }
 /// The library's result for the same job, computed in-process.
 pub fn library_result(track: &str, vehicle: Vehicle, options: &Value) -> OptimizeResult {
@@ -72,7 +72,7 @@ pub fn wait_evaluations(s: &Server, id: &str, n: u64, timeout: Duration) {
 
 pub fn long_job(seed: u64) -> Value {
     json!({"track": "UCB", "vehicle": "f110",
-           "options": {"acquisition": "random", "initial": 3, "iterations": 900, "seed": seed, "fine_points": 200}})
+           "options": {"method": "bo", "acquisition": "random", "initial": 3, "iterations": 900, "seed": seed, "fine_points": 200}})
 }
 
 /// A running server under test.

@@ -118,8 +118,15 @@ pub struct NodeMarker {
 pub struct OptimizeResult {
     /// Best lap time found, at `options.points` points (s).
     pub lap_time_s: f64,
-    /// The same line re-evaluated at `options.fine_points` points (s).
+    /// The same line re-evaluated at the points of `raceline` (s): at
+    /// `options.fine_points` for `bo`; for the offset-line methods at least
+    /// that many, and as many more as the track needs for the time to be
+    /// within [`RESOLUTION_TOLERANCE`] of `lap_time_check_s`.
     pub lap_time_fine_s: f64,
+    /// The same line on a grid 4x finer than `raceline`'s (s): how far the
+    /// reported time is from the continuous line's. `None` where that grid
+    /// would exceed [`MAX_CHECK_POINTS`].
+    pub lap_time_check_s: Option<f64>,
     /// Solver status of the fine re-evaluation.
     pub fine_status: SolveStatus,
     /// Best offsets (m).
@@ -218,7 +225,7 @@ impl<'a> Evaluator<'a> {
     ) -> Result<Evaluator<'a>, OptimizeError> {
         options.validate()?;
         vehicle.validate()?;
-        let nodes = default_nodes(track, options.nodes, options.lap);
+        let nodes = default_nodes(track, options.nodes, options.lap_mode());
         // One GP dimension per node: the search is sized for the paper's < 30.
         if nodes.len() > MAX_NODES {
             return Err(CandidateError::Nodes(format!(
@@ -230,7 +237,7 @@ impl<'a> Evaluator<'a> {
         let space = CandidateSpace::new(track, &nodes)?;
         // The center candidate must be buildable in this lap mode (a flying lap
         // needs 3 nodes), or every evaluation would fail.
-        space.waypoints(&vec![0.0; space.dim()], options.lap)?;
+        space.waypoints(&vec![0.0; space.dim()], options.lap_mode())?;
         Ok(Evaluator {
             vehicle,
             edges: TrackEdges::new(track),
@@ -253,10 +260,10 @@ impl<'a> Evaluator<'a> {
     ) -> Result<(RacingLine, SpeedProfile, Containment), String> {
         let line = self
             .space
-            .line(w, points, self.options.lap)
+            .line(w, points, self.options.lap_mode())
             .map_err(|e| e.to_string())?;
         let path = line.path();
-        let profile = min_lap_time_with(&path, self.vehicle, self.options.lap, &self.solver)
+        let profile = min_lap_time_with(&path, self.vehicle, self.options.lap_mode(), &self.solver)
             .map_err(|e| e.to_string())?;
         let c = self.edges.containment(&path, self.options.margin_m);
         Ok((RacingLine::new(&line, &profile), profile, c))
@@ -295,15 +302,19 @@ impl Problem for Evaluator<'_> {
             min_edge_distance_m: None,
             message: Some(message),
         };
-        let line = match self.space.line(w, self.options.points, self.options.lap) {
+        let line = match self
+            .space
+            .line(w, self.options.points, self.options.lap_mode())
+        {
             Ok(l) => l,
             Err(e) => return failed(e.to_string()),
         };
         let path = line.path();
-        let profile = match min_lap_time_with(&path, self.vehicle, self.options.lap, &self.solver) {
-            Ok(p) => p,
-            Err(e) => return failed(e.to_string()),
-        };
+        let profile =
+            match min_lap_time_with(&path, self.vehicle, self.options.lap_mode(), &self.solver) {
+                Ok(p) => p,
+                Err(e) => return failed(e.to_string()),
+            };
         // The line is checked as it is returned: at the fine resolution, so
         // that the spline cannot leave the track between the coarse points.
         let inside = self.options.containment.then(|| {
@@ -501,9 +512,16 @@ pub fn optimize(
         .racing_line(&w, options.fine_points)
         .map_err(|_| OptimizeError::NoFeasibleLine(history.len()))?;
     let node_markers = node_markers(&history, options.initial);
+    let check_points = 4 * options.fine_points;
+    let lap_time_check_s = (check_points <= MAX_CHECK_POINTS)
+        .then(|| eval.racing_line(&w, check_points).ok())
+        .flatten()
+        .filter(|(_, p, _)| p.status.is_optimal())
+        .map(|(_, p, _)| p.lap_time_s);
     Ok(OptimizeResult {
         lap_time_s,
         lap_time_fine_s: fine.lap_time_s,
+        lap_time_check_s,
         fine_status: fine.status,
         w,
         nodes: eval.space().nodes().to_vec(),
@@ -518,6 +536,14 @@ pub fn optimize(
         options: options.clone(),
     })
 }
+
+/// Most points of the check of the reported lap time on a 4x finer grid
+/// (Algorithm 1 takes about 2 s at 20 000 points here).
+pub const MAX_CHECK_POINTS: usize = 40_000;
+/// How close the reported lap time of an offset-line method is to the lap
+/// time on a 4x finer grid (relative), where the grids stay below
+/// [`MAX_CHECK_POINTS`].
+pub const RESOLUTION_TOLERANCE: f64 = 1e-3;
 
 /// Best feasible w after 0, 10, 20, 30 and 40 evaluations beyond the initial ones.
 fn node_markers(history: &[Evaluation], initial: usize) -> Vec<NodeMarker> {
@@ -581,7 +607,7 @@ pub fn search(
     let mut reference: Option<f64> = None;
     let mut last_improvement = options.initial.saturating_sub(1);
     let mut stop_reason = StopReason::Budget;
-    let total = options.initial + options.iterations;
+    let total = options.evaluation_budget();
 
     for index in 0..total {
         if cancel.load(Ordering::Relaxed) {

@@ -1,11 +1,13 @@
 use super::*;
 use crate::laptime::LapMode;
+use crate::optimize::Method;
 
 fn quick(acq: Acquisition, seed: u64) -> OptimizeOptions {
     OptimizeOptions {
+        method: Method::Bo,
         acquisition: acq,
         initial: 5,
-        iterations: 10,
+        iterations: Some(10),
         seed,
         ..OptimizeOptions::default()
     }
@@ -58,6 +60,7 @@ fn returned_lines_stay_inside_the_edges_less_the_margin() {
     let orca = Vehicle::orca();
     for margin in [0.0, 0.03] {
         let opts = OptimizeOptions {
+            method: Method::Bo,
             margin_m: margin,
             ..quick(Acquisition::Random, 7)
         };
@@ -171,7 +174,8 @@ fn a_resume_takes_stored_evaluations_with_their_state_without_proposing_them_aga
 fn patience_stops_a_run_that_no_longer_improves() {
     let t = Track::builtin("UCB").unwrap();
     let opts = OptimizeOptions {
-        iterations: 200,
+        method: Method::Bo,
+        iterations: Some(200),
         patience: Some(5),
         tolerance_s: 10.0,
         ..quick(Acquisition::Random, 1)
@@ -239,9 +243,10 @@ impl Problem for Synthetic {
 #[test]
 fn bayesian_optimisation_beats_random_search_on_a_10d_function() {
     let budget = |acq, seed| OptimizeOptions {
+        method: Method::Bo,
         acquisition: acq,
         initial: 10,
-        iterations: 40,
+        iterations: Some(40),
         seed,
         ..OptimizeOptions::default()
     };
@@ -304,8 +309,9 @@ impl Problem for NarrowFeasible {
 #[test]
 fn patience_waits_for_a_feasible_line_and_the_constrained_search_finds_one() {
     let opts = |seed| OptimizeOptions {
+        method: Method::Bo,
         initial: 3,
-        iterations: 30,
+        iterations: Some(30),
         patience: Some(2),
         seed,
         ..OptimizeOptions::default()
@@ -314,7 +320,8 @@ fn patience_waits_for_a_feasible_line_and_the_constrained_search_finds_one() {
     let seed = (0..100)
         .find(|&s| {
             let o = OptimizeOptions {
-                iterations: 0,
+                method: Method::Bo,
+                iterations: Some(0),
                 ..opts(s)
             };
             search(
@@ -382,8 +389,9 @@ fn without_a_feasible_initial_line_the_center_candidate_is_tried_next() {
     let t = Track::builtin("Monza").unwrap();
     let car = Vehicle::new("car", 750.0, 1.6, 1.4).unwrap();
     let opts = OptimizeOptions {
+        method: Method::Bo,
         initial: 4,
-        iterations: 2,
+        iterations: Some(2),
         nodes: Some(60),
         acquisition: Acquisition::Random,
         ..OptimizeOptions::default()

@@ -21,6 +21,7 @@ from raceline_client.models import (  # noqa: E402
     JobStatus,
     OptimizeOptions,
     OptimizeOptionsAcquisition,
+    OptimizeOptionsMethod,
     RacingLine,
 )
 
@@ -29,6 +30,7 @@ request = JobRequest(
     track="UCB",
     vehicle="f110",
     options=OptimizeOptions(
+        method=OptimizeOptionsMethod.BO,
         acquisition=OptimizeOptionsAcquisition.RANDOM,
         initial=3,
         iterations=5,

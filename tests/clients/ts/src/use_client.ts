@@ -21,7 +21,7 @@ const submitted = await client.POST("/v1/jobs", {
   body: {
     track: "UCB",
     vehicle: "f110",
-    options: { acquisition: "random", initial: 3, iterations: 5, seed, fine_points: 200 },
+    options: { method: "bo", acquisition: "random", initial: 3, iterations: 5, seed, fine_points: 200 },
   },
 });
 if (!submitted.data) {
