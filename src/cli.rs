@@ -116,6 +116,10 @@ struct OptimizeArgs {
     /// Write the racing line as CSV (`s_m;x_m;y_m;psi_rad;kappa_radpm;vx_mps;ax_mps2`) here.
     #[arg(long)]
     csv: Option<PathBuf>,
+    /// Write the plots (line, iterations, convergence, speed, gg .svg; with
+    /// --trials the convergence bands) into this folder, made if missing.
+    #[arg(long)]
+    plot: Option<PathBuf>,
 }
 
 /// Runs a parsed command.
@@ -298,6 +302,10 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
     if let Some(csv) = &a.csv {
         check_writable_target(csv, "--csv")?;
     }
+    if let Some(dir) = &a.plot {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| format!("--plot {}: cannot make the folder: {e}", dir.display()))?;
+    }
     let track = load_track(&a.track)?;
     let vehicle = load_vehicle(&a.vehicle)?;
     let acquisitions = parse_acquisitions(&a.acquisition)?;
@@ -380,6 +388,11 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
                 &serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?,
             )?;
         }
+        if let Some(dir) = &a.plot {
+            let svg = raceline::plot::convergence_bands_svg(&report, options.initial)
+                .map_err(|e| e.to_string())?;
+            write_file(&dir.join("convergence.svg"), &svg)?;
+        }
         return Ok(());
     }
     let total = (options.initial + options.iterations) as u64;
@@ -431,6 +444,14 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
     }
     if let Some(csv) = &a.csv {
         write_file(csv, &result.raceline.to_csv())?;
+    }
+    if let Some(dir) = &a.plot {
+        for kind in raceline::plot::PlotKind::ALL {
+            let svg = kind
+                .render(&track, &vehicle, &result)
+                .map_err(|e| e.to_string())?;
+            write_file(&dir.join(format!("{}.svg", kind.name())), &svg)?;
+        }
     }
     Ok(())
 }

@@ -25,6 +25,7 @@ pub mod geometry;
 pub mod laptime;
 pub mod offset;
 pub mod optimize;
+pub mod plot;
 pub mod service;
 pub mod track;
 pub mod vehicle;

@@ -2,9 +2,11 @@
 //! CORS around them.
 
 mod catalog;
+mod dashboard;
 mod health;
 mod jobs;
 mod laptime;
+mod plots;
 
 use super::error::ApiError;
 use super::AppState;
@@ -31,6 +33,10 @@ pub fn router(state: Arc<AppState>) -> Result<Router, String> {
         .route("/v1/jobs/{id}", get(jobs::get).delete(jobs::cancel))
         .route("/v1/jobs/{id}/events", get(jobs::events))
         .route("/v1/jobs/{id}/raceline", get(jobs::raceline))
+        .route("/v1/jobs/{id}/geometry", get(plots::geometry))
+        .route("/v1/jobs/{id}/plots/{plot}", get(plots::plot))
+        .route("/", get(dashboard::index))
+        .route("/dashboard/{file}", get(dashboard::asset))
         .route("/v1/laptime", post(laptime::laptime))
         .route("/v1/tracks", get(catalog::tracks))
         .route("/v1/tracks/{name}", get(catalog::track))
@@ -94,6 +100,10 @@ fn offered(path: &str) -> &'static [&'static str] {
         &["text/event-stream"]
     } else if path.ends_with("/raceline") {
         &["application/json", "text/csv"]
+    } else if path.contains("/plots/") {
+        &["image/svg+xml"]
+    } else if path == "/" || path.starts_with("/dashboard/") {
+        dashboard::MEDIA_TYPES
     } else {
         &["application/json"]
     }
@@ -154,12 +164,14 @@ async fn check_request(req: Request, next: Next) -> Response {
 }
 
 /// Writes (POST, DELETE) need the token when one is set; reads too with
-/// `--private`, except `/healthz` and `/readyz`. The comparison takes the same time
-/// wherever the tokens differ.
+/// `--private`, except `/healthz`, `/readyz` and the dashboard's page and
+/// assets (they hold no data; the page asks for the token and sends it).
+/// The comparison takes the same time wherever the tokens differ.
 async fn authorize(State(state): State<Arc<AppState>>, req: Request, next: Next) -> Response {
     if let Some(token) = &state.config.token {
         let write = !matches!(*req.method(), Method::GET | Method::HEAD | Method::OPTIONS);
-        let probe = matches!(req.uri().path(), "/healthz" | "/readyz");
+        let path = req.uri().path();
+        let probe = matches!(path, "/healthz" | "/readyz" | "/") || path.starts_with("/dashboard/");
         let needs = write || (state.config.private && !probe);
         if needs {
             let given = req

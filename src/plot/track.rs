@@ -1,0 +1,276 @@
+//! Plots on the track: the racing line coloured by speed (with a colour bar,
+//! the start and the direction of travel) and the paper's figure of the best
+//! lines after 0, 10, 20, 30, 40 iterations with their node markers.
+
+use super::{
+    backend, legend, padded, range, render_svg, viridis, Chart, PlotError, TrackGeometry, LABELS,
+};
+use crate::geometry::Point;
+use crate::laptime::LapMode;
+use crate::optimize::RacingLine;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+/// Width of a track plot (px), colour bar included.
+const WIDTH: u32 = 960;
+/// Width of the colour bar's column (px).
+const BAR_WIDTH: u32 = 110;
+/// Margin, x label and y label areas of a chart (px).
+const MARGIN: u32 = 10;
+const X_LABELS: u32 = 40;
+const Y_LABELS: u32 = 70;
+/// Height of the title (px).
+const TITLE: u32 = 34;
+
+/// The colours of the lines after 0, 10, 20, 30, 40 iterations.
+const ITERATION_COLOURS: [RGBColor; 5] = [
+    RGBColor(214, 39, 40),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(31, 119, 180),
+    RGBColor(148, 103, 189),
+];
+
+/// Twice the signed area of a closed polygon (positive counter-clockwise).
+fn signed_area(p: &[Point]) -> f64 {
+    (0..p.len())
+        .map(|i| {
+            let (a, b) = (p[i], p[(i + 1) % p.len()]);
+            a[0] * b[1] - b[0] * a[1]
+        })
+        .sum()
+}
+
+/// Height (px) and ranges that give one metre the same length on both axes
+/// in a plotting area `plot_w` px wide.
+fn equal_scale(
+    g: &TrackGeometry,
+    plot_w: f64,
+) -> (u32, std::ops::Range<f64>, std::ops::Range<f64>) {
+    let pts = || g.left_edge.iter().chain(&g.right_edge);
+    let xr = padded(range(pts().map(|p| p[0])).unwrap_or((0.0, 1.0)), 0.03);
+    let yr = padded(range(pts().map(|p| p[1])).unwrap_or((0.0, 1.0)), 0.03);
+    let (dx, dy) = (xr.end - xr.start, yr.end - yr.start);
+    let plot_h = (plot_w * dy / dx).clamp(300.0, 1000.0);
+    let overhead = 2 * MARGIN + X_LABELS + TITLE;
+    // Widen whichever range is too short for the area's aspect ratio.
+    let per_px = (dx / plot_w).max(dy / plot_h);
+    let (cx, cy) = ((xr.start + xr.end) / 2.0, (yr.start + yr.end) / 2.0);
+    let (hx, hy) = (per_px * plot_w / 2.0, per_px * plot_h / 2.0);
+    (
+        plot_h.round() as u32 + overhead,
+        (cx - hx)..(cx + hx),
+        (cy - hy)..(cy + hy),
+    )
+}
+
+/// The track, filled between its edges, on a chart in metres.
+fn draw_track<'a, 'b>(
+    area: &'a DrawingArea<SVGBackend<'b>, Shift>,
+    g: &TrackGeometry,
+    xr: std::ops::Range<f64>,
+    yr: std::ops::Range<f64>,
+) -> Result<Chart<'a, 'b>, PlotError> {
+    let mut chart = ChartBuilder::on(area)
+        .margin(MARGIN)
+        .x_label_area_size(X_LABELS)
+        .y_label_area_size(Y_LABELS)
+        .build_cartesian_2d(xr, yr)
+        .map_err(backend)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .label_style(LABELS)
+        .axis_desc_style(LABELS)
+        .x_desc("x (m)")
+        .y_desc("y (m)")
+        .draw()
+        .map_err(backend)?;
+    let (outer, inner) = if signed_area(&g.left_edge).abs() >= signed_area(&g.right_edge).abs() {
+        (&g.left_edge, &g.right_edge)
+    } else {
+        (&g.right_edge, &g.left_edge)
+    };
+    let surface = RGBColor(210, 210, 210);
+    let tuples = |p: &[Point]| p.iter().map(|q| (q[0], q[1])).collect::<Vec<_>>();
+    chart
+        .draw_series([
+            Polygon::new(tuples(outer), surface.filled()),
+            Polygon::new(tuples(inner), WHITE.filled()),
+        ])
+        .map_err(backend)?;
+    for edge in [&g.left_edge, &g.right_edge] {
+        let mut closed = tuples(edge);
+        closed.extend(closed.first().copied());
+        chart
+            .draw_series(LineSeries::new(
+                closed,
+                RGBColor(60, 60, 60).stroke_width(1),
+            ))
+            .map_err(backend)?;
+    }
+    chart
+        .draw_series(g.nodes.iter().map(|n| {
+            PathElement::new(
+                vec![(n.right[0], n.right[1]), (n.left[0], n.left[1])],
+                RGBColor(110, 110, 110).stroke_width(1),
+            )
+        }))
+        .map_err(backend)?;
+    Ok(chart)
+}
+
+/// An arrow at `at` pointing along `heading_rad`, labelled `start`.
+fn draw_start(
+    chart: &mut Chart<'_, '_>,
+    at: (f64, f64),
+    heading_rad: f64,
+) -> Result<(), PlotError> {
+    // Pixel y grows downwards; both axes have the same scale.
+    let (dx, dy) = (heading_rad.cos(), -heading_rad.sin());
+    let px = |along: f64, across: f64| {
+        (
+            (along * dx - across * dy).round() as i32,
+            (along * dy + across * dx).round() as i32,
+        )
+    };
+    let arrow = EmptyElement::at(at)
+        + Polygon::new(
+            vec![px(16.0, 0.0), px(-6.0, 8.0), px(-6.0, -8.0)],
+            RED.filled(),
+        )
+        + Text::new(
+            "start",
+            (10, 10),
+            ("sans-serif", 15).into_font().color(&RED),
+        );
+    chart.draw_series(std::iter::once(arrow)).map_err(backend)?;
+    Ok(())
+}
+
+/// The track with the racing line coloured by speed, a colour bar, the start
+/// and the direction of travel, and the node markers where there are nodes.
+pub fn line_svg(g: &TrackGeometry, line: &RacingLine, title: &str) -> Result<String, PlotError> {
+    if line.points.is_empty() {
+        return Err(PlotError("the racing line has no points".into()));
+    }
+    let plot_w = f64::from(WIDTH - BAR_WIDTH - 2 * MARGIN - Y_LABELS);
+    let (height, xr, yr) = equal_scale(g, plot_w);
+    let (vmin, vmax) = range(line.points.iter().map(|p| p.speed_mps)).unwrap_or((0.0, 1.0));
+    let span = (vmax - vmin).max(1e-9);
+    render_svg((WIDTH, height), title, |body| {
+        let (left, bar) = body.split_horizontally(WIDTH - BAR_WIDTH);
+        let mut chart = draw_track(&left, g, xr, yr)?;
+        let xy: Vec<(f64, f64)> = line.points.iter().map(|p| (p.x_m, p.y_m)).collect();
+        chart
+            .draw_series(LineSeries::new(
+                xy.clone(),
+                RGBColor(30, 30, 30).stroke_width(6),
+            ))
+            .map_err(backend)?;
+        let n = xy.len();
+        let segments = match line.mode {
+            LapMode::Flying => n,
+            LapMode::Standing => n - 1,
+        };
+        chart
+            .draw_series((0..segments).map(|i| {
+                let (r, gr, b) = viridis((line.points[i].speed_mps - vmin) / span);
+                PathElement::new(
+                    vec![xy[i], xy[(i + 1) % n]],
+                    RGBColor(r, gr, b).stroke_width(4),
+                )
+            }))
+            .map_err(backend)?;
+        let p0 = &line.points[0];
+        draw_start(&mut chart, (p0.x_m, p0.y_m), p0.heading_rad)?;
+        colour_bar(&bar, vmin, vmax)?;
+        Ok(())
+    })
+}
+
+/// A vertical colour bar of the speed from `vmin` to `vmax` (m/s).
+fn colour_bar(
+    area: &DrawingArea<SVGBackend<'_>, Shift>,
+    vmin: f64,
+    vmax: f64,
+) -> Result<(), PlotError> {
+    let top = vmax.max(vmin + 1e-6);
+    let mut chart = ChartBuilder::on(area)
+        .margin(MARGIN)
+        .margin_right(20)
+        .x_label_area_size(X_LABELS)
+        .y_label_area_size(0)
+        .right_y_label_area_size(60)
+        .build_cartesian_2d(0.0..1.0, vmin..top)
+        .map_err(backend)?
+        .set_secondary_coord(0.0..1.0, vmin..top);
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .disable_x_axis()
+        .disable_y_axis()
+        .draw()
+        .map_err(backend)?;
+    chart
+        .configure_secondary_axes()
+        .label_style(LABELS)
+        .axis_desc_style(LABELS)
+        .y_desc("speed (m/s)")
+        .draw()
+        .map_err(backend)?;
+    const STEPS: usize = 64;
+    let dv = (top - vmin) / STEPS as f64;
+    chart
+        .draw_series((0..STEPS).map(|i| {
+            let (r, g, b) = viridis((i as f64 + 0.5) / STEPS as f64);
+            let v = vmin + i as f64 * dv;
+            Rectangle::new([(0.0, v), (1.0, v + dv)], RGBColor(r, g, b).filled())
+        }))
+        .map_err(backend)?;
+    Ok(())
+}
+
+/// The paper's figure: the track, the node markers, and the best line after
+/// 0, 10, 20, 30, 40 iterations with the points where it crosses the nodes.
+pub fn iterations_svg(g: &TrackGeometry, title: &str) -> Result<String, PlotError> {
+    let plot_w = f64::from(WIDTH - 2 * MARGIN - Y_LABELS);
+    let (height, xr, yr) = equal_scale(g, plot_w);
+    render_svg((WIDTH, height), title, |body| {
+        let mut chart = draw_track(body, g, xr, yr)?;
+        for (k, it) in g.iterations.iter().enumerate() {
+            let colour = ITERATION_COLOURS[k % ITERATION_COLOURS.len()];
+            let xy: Vec<(f64, f64)> = it.line.iter().map(|p| (p[0], p[1])).collect();
+            chart
+                .draw_series(LineSeries::new(xy, colour.stroke_width(2)))
+                .map_err(backend)?
+                .label(format!(
+                    "after {} iterations ({} evaluations): {:.3} s",
+                    it.after, it.evaluations, it.lap_time_s
+                ))
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+                });
+            chart
+                .draw_series(
+                    it.node_points
+                        .iter()
+                        .map(|p| Circle::new((p[0], p[1]), 3, colour.filled())),
+                )
+                .map_err(backend)?;
+        }
+        draw_start(&mut chart, (g.start.x_m, g.start.y_m), g.start.heading_rad)?;
+        if g.iterations.is_empty() {
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    "no node markers: this method moves B-spline control values, not the paper's nodes",
+                    (chart.x_range().start, chart.y_range().end),
+                    ("sans-serif", 15),
+                )))
+                .map_err(backend)?;
+        } else {
+            legend(&mut chart, SeriesLabelPosition::UpperRight)?;
+        }
+        Ok(())
+    })
+}

@@ -1,0 +1,109 @@
+//! `/v1/jobs/{id}/geometry` and `/v1/jobs/{id}/plots/{name}.svg`: what a
+//! client draws a job with (edges, node markers, the lines after 0..40
+//! iterations), and the same drawn server-side as SVG.
+
+use super::{blocking, job_id};
+use crate::optimize::OptimizeResult;
+use crate::plot::{PlotKind, TrackGeometry};
+use crate::service::error::ApiError;
+use crate::service::input::JobSpec;
+use crate::service::store::JobRow;
+use crate::service::AppState;
+use axum::extract::{Path, State};
+use axum::http::header;
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use serde_json::{json, Value};
+use std::sync::Arc;
+use uuid::Uuid;
+
+/// The job's row, its stored request and its result where it has one.
+fn load(st: &AppState, id: Uuid) -> Result<(JobRow, JobSpec, Option<OptimizeResult>), ApiError> {
+    let row = st
+        .engine
+        .job(id)
+        .map_err(ApiError::storage)?
+        .ok_or_else(|| ApiError::NotFound(format!("no job {id}")))?;
+    let spec = JobSpec::from_stored(&row.request).map_err(ApiError::internal)?;
+    let result = match st.engine.result(id).map_err(ApiError::storage)? {
+        Some(text) => Some(serde_json::from_str(&text).map_err(ApiError::internal)?),
+        None => None,
+    };
+    Ok((row, spec, result))
+}
+
+/// `GET /v1/jobs/{id}/geometry`: the edges, the start, the node markers and
+/// (once the job has a result) the best lines after 0, 10, 20, 30, 40
+/// iterations, the vehicle, and links to the plots.
+pub async fn geometry(
+    State(st): State<Arc<AppState>>,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    let id = job_id(&id)?;
+    blocking(move || {
+        let (row, spec, result) = load(&st, id)?;
+        let g = match &result {
+            Some(r) => TrackGeometry::of_result(&spec.track, r),
+            None => TrackGeometry::of_job(&spec.track, &spec.options),
+        };
+        let mut v = serde_json::to_value(&g).map_err(ApiError::internal)?;
+        v["id"] = json!(id);
+        v["status"] = json!(row.status.as_str());
+        // The GG diagram's friction circle and drive limit come from it.
+        v["vehicle"] = serde_json::to_value(&spec.vehicle).map_err(ApiError::internal)?;
+        v["links"] = json!({
+            "self": format!("/v1/jobs/{id}/geometry"),
+            "job": format!("/v1/jobs/{id}"),
+            "plots": PlotKind::ALL
+                .iter()
+                .map(|k| (k.name().to_string(), json!(format!("/v1/jobs/{id}/plots/{}.svg", k.name()))))
+                .collect::<serde_json::Map<_, _>>(),
+        });
+        Ok(Json(v))
+    })
+    .await
+}
+
+/// `GET /v1/jobs/{id}/plots/{name}.svg`: one plot of a job with a result
+/// (409 before it has one).
+pub async fn plot(
+    State(st): State<Arc<AppState>>,
+    Path((id, file)): Path<(String, String)>,
+) -> Result<Response, ApiError> {
+    let id = job_id(&id)?;
+    let kind = file
+        .strip_suffix(".svg")
+        .and_then(PlotKind::parse)
+        .ok_or_else(|| {
+            let names: Vec<String> = PlotKind::ALL
+                .iter()
+                .map(|k| format!("{}.svg", k.name()))
+                .collect();
+            ApiError::NotFound(format!("no plot `{file}` (plots: {})", names.join(", ")))
+        })?;
+    let svg = blocking(move || {
+        let (row, spec, result) = load(&st, id)?;
+        let Some(result) = result else {
+            let why = if row.status.is_terminal() {
+                format!("job {id} ended ({}) without a result", row.status.as_str())
+            } else {
+                format!(
+                    "job {id} is {}; its plots are ready when it has a result",
+                    row.status.as_str()
+                )
+            };
+            return Err(ApiError::Conflict(why));
+        };
+        kind.render(&spec.track, &spec.vehicle, &result)
+            .map_err(ApiError::internal)
+    })
+    .await?;
+    Ok((
+        [
+            (header::CONTENT_TYPE, "image/svg+xml"),
+            (header::CACHE_CONTROL, "no-cache"),
+        ],
+        svg,
+    )
+        .into_response())
+}
