@@ -10,7 +10,8 @@ info:
 
     Access: when the server has a token (`--token` or `RACELINE_TOKEN`),
     `POST` and `DELETE` need `Authorization: Bearer <token>`; with `--private`
-    every route but `/healthz` and `/readyz` does.
+    every route but `/healthz`, `/readyz` and the dashboard's page and
+    assets (`/`, `/dashboard/{file}`) does.
 
     Bounds: request headers must arrive within `--header-timeout-seconds`
     (also the idle time of a kept-alive connection), bodies within
@@ -81,6 +82,51 @@ paths:
               schema: {type: object, description: "The OpenAPI document."}
         "401":
           $ref: "#/components/responses/Unauthorized"
+        "406":
+          $ref: "#/components/responses/NotAcceptable"
+        default:
+          $ref: "#/components/responses/OtherError"
+  /:
+    get:
+      summary: The web dashboard (its scripts and styles are compiled into the server). Never needs the token.
+      description: |
+        Lists jobs, submits one (built-in or uploaded track, vehicle,
+        options), follows a running job over the event stream and draws a
+        finished one. On a `--private` server the page asks for the token and
+        sends it with every request (the page itself holds no data).
+      operationId: dashboard
+      security: [{}]
+      responses:
+        "200":
+          description: The page.
+          content:
+            text/html:
+              schema: {type: string}
+        "406":
+          $ref: "#/components/responses/NotAcceptable"
+        default:
+          $ref: "#/components/responses/OtherError"
+  /dashboard/{file}:
+    parameters:
+      - name: file
+        in: path
+        required: true
+        description: A script or style sheet of the page (any other name is 404).
+        schema: {type: string, enum: [app.js, style.css, d3.min.js, plot.umd.min.js]}
+    get:
+      summary: A script or style sheet of the dashboard. Never needs the token.
+      operationId: dashboardAsset
+      security: [{}]
+      responses:
+        "200":
+          description: The file.
+          content:
+            text/javascript:
+              schema: {type: string}
+            text/css:
+              schema: {type: string}
+        "404":
+          $ref: "#/components/responses/NotFound"
         "406":
           $ref: "#/components/responses/NotAcceptable"
         default:
@@ -346,6 +392,76 @@ paths:
           $ref: "#/components/responses/Unavailable"
         default:
           $ref: "#/components/responses/OtherError"
+  /v1/jobs/{id}/geometry:
+    parameters:
+      - $ref: "#/components/parameters/JobId"
+    get:
+      summary: What a client draws the job with, so that it never recomputes it.
+      description: |
+        The track's center line and both edges (one point each per center
+        line point), the start and its direction, the node markers (the
+        segment across the track along which each node of the paper's search
+        moves; empty for the offset-line methods `mincurv`, `mintime` and
+        `auto` on a flying lap) and, once the job has a result, the best line
+        after 0, 10, 20, 30 and 40 iterations with the points where it crosses
+        the nodes (the paper's figure; those the run reached). Also the
+        vehicle (for the friction circle) and links to the plots.
+      operationId: getGeometry
+      responses:
+        "200":
+          description: The geometry.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Geometry"}
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+        "406":
+          $ref: "#/components/responses/NotAcceptable"
+        "503":
+          $ref: "#/components/responses/Unavailable"
+        default:
+          $ref: "#/components/responses/OtherError"
+  /v1/jobs/{id}/plots/{plot}:
+    parameters:
+      - $ref: "#/components/parameters/JobId"
+      - name: plot
+        in: path
+        required: true
+        description: The plot (any other name is 404).
+        schema: {type: string, enum: [line.svg, iterations.svg, convergence.svg, speed.svg, gg.svg]}
+    get:
+      summary: One plot of a job with a result, as SVG (drawn with plotters).
+      description: |
+        `line`: the track with the racing line coloured by speed, a colour
+        bar, the start and the direction of travel, the node markers.
+        `iterations`: the best line after 0, 10, 20, 30, 40 iterations with
+        its node markers (the paper's figure). `convergence`: every
+        evaluation's lap time and the best lap so far against evaluations,
+        counted from 1 with the initial ones. `speed`: speed and
+        longitudinal and lateral acceleration against distance. `gg`: the
+        GG diagram with the friction circle and the rear-drive limit. 409
+        while the job has no result.
+      operationId: getPlot
+      responses:
+        "200":
+          description: The plot.
+          content:
+            image/svg+xml:
+              schema: {type: string}
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+        "406":
+          $ref: "#/components/responses/NotAcceptable"
+        "409":
+          $ref: "#/components/responses/Conflict"
+        "503":
+          $ref: "#/components/responses/Unavailable"
+        default:
+          $ref: "#/components/responses/OtherError"
   /v1/laptime:
     post:
       summary: Algorithm 1 on one fixed path, synchronously.
@@ -575,6 +691,66 @@ components:
     JobStatus:
       type: string
       enum: [queued, running, done, failed, cancelled]
+    XY:
+      type: array
+      description: "[x, y] (m)."
+      items: {type: number}
+      minItems: 2
+      maxItems: 2
+    Geometry:
+      type: object
+      additionalProperties: false
+      required: [id, status, track, center_line, left_edge, right_edge, start, nodes, iterations, vehicle, links]
+      properties:
+        id: {type: string, format: uuid}
+        status: {$ref: "#/components/schemas/JobStatus"}
+        track: {type: string}
+        center_line: {type: array, items: {$ref: "#/components/schemas/XY"}}
+        left_edge: {type: array, description: "The center line moved left by the widths, point by point.", items: {$ref: "#/components/schemas/XY"}}
+        right_edge: {type: array, items: {$ref: "#/components/schemas/XY"}}
+        start:
+          type: object
+          additionalProperties: false
+          required: [x_m, y_m, heading_rad]
+          properties:
+            x_m: {type: number}
+            y_m: {type: number}
+            heading_rad: {type: number, description: "Direction of travel at the start, atan2(dy, dx)."}
+        nodes:
+          type: array
+          items:
+            type: object
+            additionalProperties: false
+            required: [index, center, left, right]
+            properties:
+              index: {type: integer, minimum: 0, description: "Center line index of the node."}
+              center: {$ref: "#/components/schemas/XY"}
+              left: {$ref: "#/components/schemas/XY"}
+              right: {$ref: "#/components/schemas/XY"}
+        iterations:
+          type: array
+          items:
+            type: object
+            additionalProperties: false
+            required: [after, evaluations, lap_time_s, w, node_points, line]
+            properties:
+              after: {type: integer, minimum: 0, description: "Iterations after the initial ones."}
+              evaluations: {type: integer, minimum: 1, description: "Evaluations by then, the initial ones included."}
+              lap_time_s: {type: number}
+              w: {type: array, items: {type: number}}
+              node_points: {type: array, items: {$ref: "#/components/schemas/XY"}}
+              line: {type: array, items: {$ref: "#/components/schemas/XY"}}
+        vehicle: {$ref: "#/components/schemas/Vehicle"}
+        links:
+          type: object
+          additionalProperties: false
+          required: [self, job, plots]
+          properties:
+            self: {type: string}
+            job: {type: string}
+            plots:
+              type: object
+              additionalProperties: {type: string}
     Point:
       type: array
       description: "[x, y] (m), each within ±1e7 m."

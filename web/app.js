@@ -279,7 +279,8 @@ function onEvaluation(data) {
       redrawPending = false;
       drawConvergence();
       const n = state.evaluations.length;
-      if (state.job) $("#job-status").innerHTML = `job <code>${state.job.id}</code>: <span class="status-running">running</span>, ${n}/${state.job.progress.total} evaluations, best ${fmt(state.evaluations[n - 1].best_lap_time_s, 4)} s`;
+      const open = state.job && !["done", "failed", "cancelled"].includes(state.job.status);
+      if (open) $("#job-status").innerHTML = `job <code>${state.job.id}</code>: <span class="status-running">running</span>, ${n}/${state.job.progress.total} evaluations, best ${fmt(state.evaluations[n - 1].best_lap_time_s, 4)} s`;
     }, 150);
   }
 }
@@ -301,7 +302,7 @@ async function onEnd(id) {
 const fmt = (x, d) => (x == null || !Number.isFinite(x) ? "–" : x.toFixed(d));
 
 function showNumbers() {
-  const j = state.job, r = j.result, o = j.options || {};
+  const j = state.job, r = j.result;
   const set = (field, value, text) => {
     const dd = document.querySelector(`#numbers dd[data-field="${field}"]`);
     dd.textContent = text;
@@ -317,7 +318,6 @@ function showNumbers() {
   $("#download-json").disabled = $("#download-csv").disabled = false;
   $("#svg-links").innerHTML = Object.entries(state.geometry.links.plots)
     .map(([name, href]) => `<a href="${href}" target="_blank" rel="noopener" data-plot="${name}">${name}.svg</a>`).join(" ");
-  void o;
 }
 
 async function download(kind) {
@@ -392,7 +392,7 @@ function drawTrack() {
   const line = state.raceline;
   if (line) {
     const pts = line.mode === "flying" ? closed(line.points) : line.points;
-    marks.push(Plot.line(pts, { x: "x_m", y: "y_m", z: null, stroke: "speed_mps", strokeWidth: 3.5, clip: true, ariaLabel: "racing line" }));
+    marks.push(Plot.line(pts, { x: "x_m", y: "y_m", z: null, stroke: "speed_mps", strokeWidth: 3.5, clip: true, className: "racing-line" }));
   }
   marks.push(...startMarks(g));
   const plot = Plot.plot({
@@ -431,7 +431,7 @@ function drawIterations() {
     width: f.width, height: f.height, marginTop: f.m.top, marginRight: f.m.right, marginBottom: f.m.bottom, marginLeft: f.m.left,
     x: { domain: f.x, label: "x (m)" }, y: { domain: f.y, label: "y (m)" },
     color: { type: "ordinal", domain: g.iterations.map(label), scheme: "category10", legend: true },
-    marks: [...baseTrackMarks(g), Plot.line(lines, { x: "x", y: "y", z: "k", stroke: "k", strokeWidth: 1.8 }), Plot.dot(dots, { x: "x", y: "y", fill: "k", r: 3 }), ...startMarks(g)],
+    marks: [...baseTrackMarks(g), Plot.line(lines, { x: "x", y: "y", z: "k", stroke: "k", strokeWidth: 1.8, className: "iteration-lines" }), Plot.dot(dots, { x: "x", y: "y", fill: "k", r: 3 }), ...startMarks(g)],
   });
   el.replaceChildren(plot);
   el.dataset.lines = String(g.iterations.length);
@@ -452,8 +452,8 @@ function drawConvergence() {
     color: { domain: ["inside the edges", "outside / not counted"], range: ["#1f77b4", "#d62728"], legend: true },
     marks: [
       ...(bo && initial < total ? [Plot.ruleX([initial + 0.5], { stroke: "#999", strokeDasharray: "4 3" })] : []),
-      Plot.dot(timed, { x: "evaluation", y: "lap", stroke: "inside", fill: (d) => (d.inside === "inside the edges" ? "#1f77b4" : "none"), r: 2.5, ariaLabel: "evaluations" }),
-      Plot.line(best, { x: "evaluation", y: "best", stroke: "#111", strokeWidth: 2, curve: "step-after", ariaLabel: "best so far" }),
+      Plot.dot(timed, { x: "evaluation", y: "lap", stroke: "inside", fill: (d) => (d.inside === "inside the edges" ? "#1f77b4" : "none"), r: 2.5, className: "evaluations" }),
+      Plot.line(best, { x: "evaluation", y: "best", stroke: "#111", strokeWidth: 2, curve: "step-after", className: "best-so-far" }),
       Plot.tip(best, Plot.pointerX({ x: "evaluation", y: "best", title: (d) => `evaluation ${d.evaluation}: best ${d.best.toFixed(4)} s` })),
     ],
   });
@@ -487,10 +487,10 @@ function drawGG() {
     x: { domain: [-reach, reach], label: "lateral acceleration (m/s², + left)" }, y: { domain: [-reach, reach], label: "longitudinal acceleration (m/s²)" },
     grid: true,
     marks: [
-      Plot.line(circle, { x: "x", y: "y", stroke: "#111", strokeWidth: 1.5, ariaLabel: "friction circle" }),
-      Plot.link([{ x1: -half, x2: half, y: drive }], { x1: "x1", x2: "x2", y1: "y", y2: "y", stroke: "#888", strokeDasharray: "5 3", ariaLabel: "rear-drive limit" }),
+      Plot.line(circle, { x: "x", y: "y", stroke: "#111", strokeWidth: 1.5, className: "friction-circle" }),
+      Plot.link([{ x1: -half, x2: half, y: drive }], { x1: "x1", x2: "x2", y1: "y", y2: "y", stroke: "#888", strokeDasharray: "5 3", className: "drive-limit" }),
       Plot.text([{ x: 0, y: limit }], { x: "x", y: "y", text: () => `μg = ${limit.toFixed(2)} m/s²`, dy: -8 }),
-      Plot.dot(pts, { x: "accel_lat_mps2", y: "accel_long_mps2", r: 1.8, fill: "#1f77b4", fillOpacity: 0.6, ariaLabel: "points" }),
+      Plot.dot(pts, { x: "accel_lat_mps2", y: "accel_long_mps2", r: 1.8, fill: "#1f77b4", fillOpacity: 0.6, className: "gg-points" }),
     ],
   });
   el.replaceChildren(plot);

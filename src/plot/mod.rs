@@ -12,7 +12,10 @@ mod charts;
 mod geometry;
 mod track;
 
-pub use charts::{convergence_bands_svg, convergence_svg, gg_svg, speed_svg};
+pub use charts::{
+    convergence_bands_svg, convergence_svg, gg_svg, speed_svg, EVALUATION_AXIS,
+    FRICTION_CIRCLE_POINTS,
+};
 pub use geometry::{IterationLine, NodeMarkerLine, StartMarker, TrackGeometry};
 pub use track::{iterations_svg, line_svg};
 

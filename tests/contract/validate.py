@@ -25,7 +25,17 @@ from openapi_schema_validator import OAS30Validator, oas30_format_checker
 with open(sys.argv[1], encoding="utf-8") as f:
     spec_dict = yaml.safe_load(f)
 # `/openapi.yaml` is a YAML document: read it as one.
-config = Config(extra_media_type_deserializers={"application/yaml": yaml.safe_load})
+# The SVG plots and the dashboard's page and assets are text: read them as such.
+def text(body, **_parameters):
+    return body.decode("utf-8") if isinstance(body, bytes) else body
+
+
+config = Config(
+    extra_media_type_deserializers={
+        "application/yaml": yaml.safe_load,
+        **{m: text for m in ["image/svg+xml", "text/html", "text/javascript", "text/css"]},
+    }
+)
 api = OpenAPI.from_dict(spec_dict, config=config)
 server = spec_dict["servers"][0]["url"]
 
