@@ -220,6 +220,26 @@ fn geometry_gives_the_edges_the_nodes_and_the_lines_after_0_to_40_iterations() {
             Some(nodes.len())
         );
     }
+    // Links are relative for the server's own page, absolute for a page on
+    // another origin (they would resolve against that page's origin).
+    let own = format!("/v1/jobs/{id}/plots/line.svg");
+    assert_eq!(g["links"]["plots"]["line"].as_str(), Some(own.as_str()));
+    let path = format!("/v1/jobs/{id}/geometry");
+    let r = client()
+        .get(s.at(&path))
+        .header("Origin", "http://dash.example")
+        .send()
+        .expect("geometry");
+    let (status, body) = checked("get", &path, r);
+    assert_eq!(status, 200);
+    let g: Value = serde_json::from_str(&body).expect("json");
+    let line = g["links"]["plots"]["line"].as_str().expect("link");
+    assert_eq!(line, s.at(&own));
+    let r = client()
+        .get(line)
+        .send()
+        .expect("plot by its absolute link");
+    assert_eq!(r.status().as_u16(), 200);
 }
 
 #[test]

@@ -338,15 +338,22 @@ async function download(kind) {
 function width(el) { return Math.max(360, Math.min(1000, el.clientWidth || 800)); }
 
 // The track surface between the two edges: one path with both rings, even-odd.
+// Clipped to the frame, as the other marks (`clip: true`), for zooming in.
+let clipIds = 0;
 function trackSurface(g) {
-  return (index, scales) => {
+  return (index, scales, values, dim) => {
+    const svg = (tag, attrs) => {
+      const el = document.createElementNS("http://www.w3.org/2000/svg", tag);
+      for (const [k, v] of Object.entries(attrs)) el.setAttribute(k, v);
+      return el;
+    };
+    const id = `raceline-frame-${++clipIds}`;
+    const clip = svg("clipPath", { id });
+    clip.append(svg("rect", { x: dim.marginLeft, y: dim.marginTop, width: dim.width - dim.marginLeft - dim.marginRight, height: dim.height - dim.marginTop - dim.marginBottom }));
     const ring = (pts) => "M" + pts.map((p) => `${scales.x(p[0])},${scales.y(p[1])}`).join("L") + "Z";
-    const el = document.createElementNS("http://www.w3.org/2000/svg", "path");
-    el.setAttribute("d", ring(g.left_edge) + ring(g.right_edge));
-    el.setAttribute("fill", "#d6d6d6");
-    el.setAttribute("fill-rule", "evenodd");
-    el.setAttribute("aria-label", "track surface");
-    return el;
+    const group = svg("g", { "clip-path": `url(#${id})` });
+    group.append(clip, svg("path", { d: ring(g.left_edge) + ring(g.right_edge), fill: "#d6d6d6", "fill-rule": "evenodd", "aria-label": "track surface" }));
+    return group;
   };
 }
 
@@ -392,7 +399,11 @@ function drawTrack() {
   const line = state.raceline;
   if (line) {
     const pts = line.mode === "flying" ? closed(line.points) : line.points;
-    marks.push(Plot.line(pts, { x: "x_m", y: "y_m", z: null, stroke: "speed_mps", strokeWidth: 3.5, clip: true, className: "racing-line" }));
+    // Half the track's mean width on screen, 1.5 to 5 px: inside the drawn track of a 5 km circuit.
+    const pxPerM = (f.width - f.m.left - f.m.right) / (f.x[1] - f.x[0]);
+    const meanWidth = d3.mean(g.left_edge, (l, i) => Math.hypot(l[0] - g.right_edge[i][0], l[1] - g.right_edge[i][1]));
+    const strokeWidth = Math.max(1.5, Math.min(5, 0.5 * meanWidth * pxPerM));
+    marks.push(Plot.line(pts, { x: "x_m", y: "y_m", z: null, stroke: "speed_mps", strokeWidth, clip: true, className: "racing-line" }));
   }
   marks.push(...startMarks(g));
   const plot = Plot.plot({

@@ -64,6 +64,21 @@ fn equal_scale(
     )
 }
 
+/// Stroke width (px) of the racing line: half the track's mean width at
+/// `px_per_m`, from 1 to 4 px, so that the line stays inside the drawn track
+/// of a 5 km circuit.
+fn line_width(g: &TrackGeometry, px_per_m: f64) -> u32 {
+    let k = g.left_edge.len().max(1) as f64;
+    let mean_width = g
+        .left_edge
+        .iter()
+        .zip(&g.right_edge)
+        .map(|(l, r)| (l[0] - r[0]).hypot(l[1] - r[1]))
+        .sum::<f64>()
+        / k;
+    (0.5 * mean_width * px_per_m).clamp(1.0, 4.0).round() as u32
+}
+
 /// The track, filled between its edges, on a chart in metres.
 fn draw_track<'a, 'b>(
     area: &'a DrawingArea<SVGBackend<'b>, Shift>,
@@ -156,6 +171,7 @@ pub fn line_svg(g: &TrackGeometry, line: &RacingLine, title: &str) -> Result<Str
     }
     let plot_w = f64::from(WIDTH - BAR_WIDTH - 2 * MARGIN - Y_LABELS);
     let (height, xr, yr) = equal_scale(g, plot_w);
+    let stroke = line_width(g, plot_w / (xr.end - xr.start));
     let (vmin, vmax) = range(line.points.iter().map(|p| p.speed_mps)).unwrap_or((0.0, 1.0));
     let span = (vmax - vmin).max(1e-9);
     render_svg((WIDTH, height), title, |body| {
@@ -165,7 +181,7 @@ pub fn line_svg(g: &TrackGeometry, line: &RacingLine, title: &str) -> Result<Str
         chart
             .draw_series(LineSeries::new(
                 xy.clone(),
-                RGBColor(30, 30, 30).stroke_width(6),
+                RGBColor(30, 30, 30).stroke_width(stroke + 2),
             ))
             .map_err(backend)?;
         let n = xy.len();
@@ -178,7 +194,7 @@ pub fn line_svg(g: &TrackGeometry, line: &RacingLine, title: &str) -> Result<Str
                 let (r, gr, b) = viridis((line.points[i].speed_mps - vmin) / span);
                 PathElement::new(
                     vec![xy[i], xy[(i + 1) % n]],
-                    RGBColor(r, gr, b).stroke_width(4),
+                    RGBColor(r, gr, b).stroke_width(stroke),
                 )
             }))
             .map_err(backend)?;

@@ -75,6 +75,8 @@ try {
     await page.waitForTimeout(40);
   }
   await page.screenshot({ path: join(out, `${scenario}-dashboard.png`), fullPage: true });
+  await page.evaluate(() => window.scrollTo(0, 0));
+  await page.screenshot({ path: join(out, `${scenario}-top.png`) });
   for (const view of ["track", "iterations", "convergence", "speed", "gg"]) {
     await page.locator(`#${view}-view`).screenshot({ path: join(out, `${scenario}-${view}.png`) });
   }

@@ -10,7 +10,7 @@ use crate::service::input::JobSpec;
 use crate::service::store::JobRow;
 use crate::service::AppState;
 use axum::extract::{Path, State};
-use axum::http::header;
+use axum::http::{header, HeaderMap};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde_json::{json, Value};
@@ -38,8 +38,10 @@ fn load(st: &AppState, id: Uuid) -> Result<(JobRow, JobSpec, Option<OptimizeResu
 pub async fn geometry(
     State(st): State<Arc<AppState>>,
     Path(id): Path<String>,
+    headers: HeaderMap,
 ) -> Result<Json<Value>, ApiError> {
     let id = job_id(&id)?;
+    let base = cross_origin_base(&headers);
     blocking(move || {
         let (row, spec, result) = load(&st, id)?;
         let g = match &result {
@@ -52,16 +54,38 @@ pub async fn geometry(
         // The GG diagram's friction circle and drive limit come from it.
         v["vehicle"] = serde_json::to_value(&spec.vehicle).map_err(ApiError::internal)?;
         v["links"] = json!({
-            "self": format!("/v1/jobs/{id}/geometry"),
-            "job": format!("/v1/jobs/{id}"),
+            "self": format!("{base}/v1/jobs/{id}/geometry"),
+            "job": format!("{base}/v1/jobs/{id}"),
             "plots": PlotKind::ALL
                 .iter()
-                .map(|k| (k.name().to_string(), json!(format!("/v1/jobs/{id}/plots/{}.svg", k.name()))))
+                .map(|k| (k.name().to_string(), json!(format!("{base}/v1/jobs/{id}/plots/{}.svg", k.name()))))
                 .collect::<serde_json::Map<_, _>>(),
         });
         Ok(Json(v))
     })
     .await
+}
+
+/// The origin to put before links for a page on another origin (an
+/// `Origin` header that is not this server's: its links would resolve
+/// against the page's origin), else nothing (links relative to the server).
+/// The scheme is `X-Forwarded-Proto`'s where a proxy sets it.
+fn cross_origin_base(headers: &HeaderMap) -> String {
+    let text = |name: &str| headers.get(name).and_then(|v| v.to_str().ok());
+    let (Some(origin), Some(host)) = (text("origin"), text("host")) else {
+        return String::new();
+    };
+    let scheme = text("x-forwarded-proto").unwrap_or("http");
+    let own = format!("{scheme}://{host}");
+    if origin.trim_end_matches('/') == own
+        || !host
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || ".-:[]".contains(c))
+    {
+        String::new()
+    } else {
+        own
+    }
 }
 
 /// `GET /v1/jobs/{id}/plots/{name}.svg`: one plot of a job with a result
