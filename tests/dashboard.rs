@@ -205,6 +205,25 @@ fn the_dashboard_draws_a_full_size_circuit_found_by_method_auto() {
     let (s, report, job) = submitted_through_the_page("circuit");
     assert_eq!(job["status"], "done", "{job}");
     assert_eq!(job["track"], "Spielberg");
+    // Uploaded as TUM CSV, read by the page: the built-in track's points and
+    // widths (the edges lie at its widths from its center line).
+    let id = job["id"].as_str().expect("id");
+    let g = get_json(&s, &format!("/v1/jobs/{id}/geometry"), 200);
+    let builtin = get_json(&s, "/v1/tracks/Spielberg", 200);
+    assert_eq!(g["center_line"], builtin["center_line"]);
+    let widths = builtin["widths"].as_array().expect("widths");
+    for (i, c) in g["center_line"]
+        .as_array()
+        .expect("points")
+        .iter()
+        .enumerate()
+    {
+        let at = |v: &Value| (v[0].as_f64().expect("x"), v[1].as_f64().expect("y"));
+        let (cx, cy) = at(c);
+        let (lx, ly) = at(&g["left_edge"][i]);
+        let left = widths[i][0].as_f64().expect("left");
+        assert!(((lx - cx).hypot(ly - cy) - left).abs() < 1e-9, "point {i}");
+    }
     assert_eq!(job["options"]["method"], "auto");
     assert_eq!(job["options"]["lap"], "flying");
     assert_eq!(job["options"]["margin_m"], 0.6);
@@ -268,4 +287,48 @@ fn the_page_and_its_assets_come_from_the_binary_and_fetch_nothing_elsewhere() {
     let (status, body) = checked("get", "/dashboard/nope.js", r);
     assert_eq!(status, 404);
     assert!(body.contains("nope.js"), "{body}");
+}
+
+#[test]
+fn the_dashboard_compares_trials_with_the_mean_best_lap_and_its_95_band_per_method() {
+    let s = Server::own(&["--workers", "2"], &[]);
+    let report = drive(&s.url, "trials", None);
+    let c = &report["compare"];
+    let ids: Vec<&str> = c["ids"]
+        .as_array()
+        .expect("ids")
+        .iter()
+        .map(|v| v.as_str().expect("id"))
+        .collect();
+    assert_eq!(ids.len(), 6, "2 seeds for each of 3 methods: {c}");
+    assert_eq!(c["methods"].as_u64(), Some(3));
+    assert_eq!(c["band_paths"].as_u64(), Some(3), "one band per method");
+    let jobs: Vec<Value> = ids
+        .iter()
+        .map(|id| get_json(&s, &format!("/v1/jobs/{id}"), 200))
+        .collect();
+    for row in c["rows"].as_array().expect("rows") {
+        let method = row[0].as_str().expect("method");
+        let laps: Vec<f64> = jobs
+            .iter()
+            .filter(|j| j["options"]["acquisition"] == method)
+            .map(|j| j["result"]["lap_time_s"].as_f64().expect("lap"))
+            .collect();
+        assert_eq!(laps.len(), 2, "{method}");
+        assert_eq!(row[1].as_str(), Some("2"));
+        let mean = laps.iter().sum::<f64>() / 2.0;
+        let sd = ((laps[0] - mean).powi(2) + (laps[1] - mean).powi(2)).sqrt();
+        // The two-sided 95 % Student t quantile of one degree of freedom.
+        let half = 12.706 * sd / 2f64.sqrt();
+        assert_eq!(
+            row[2].as_str(),
+            Some(format!("{mean:.4}").as_str()),
+            "{method}"
+        );
+        assert_eq!(
+            row[3].as_str(),
+            Some(format!("±{half:.4}").as_str()),
+            "{method}"
+        );
+    }
 }

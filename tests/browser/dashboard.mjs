@@ -6,13 +6,16 @@
 // the page showed with the job's JSON from the API.
 //
 // usage: node dashboard.mjs URL OUT_DIR SCENARIO [TOKEN]
-//   SCENARIO: ucb (UCB, f110, the form's defaults), circuit (Spielberg,
-//   method auto, a custom vehicle, margin 0.6 m), private (UCB, random
-//   search, 3 + 5 evaluations, against a --private server with TOKEN)
+//   SCENARIO: ucb (UCB, f110, the form's defaults), circuit (Spielberg
+//   uploaded as TUM CSV, method auto, a custom vehicle, margin 0.6 m), private (UCB, random
+//   search, 3 + 5 evaluations, against a --private server with TOKEN),
+//   trials (UCB, ei, nei and random, 2 seeds each, 3 + 5 evaluations: the
+//   comparison of the mean best lap and its 95 % band per method)
 import { chromium } from "playwright-core";
 import { mkdirSync, mkdtempSync } from "node:fs";
 import { tmpdir } from "node:os";
 import { join } from "node:path";
+import { fileURLToPath } from "node:url";
 
 const [url, out, scenario, token] = process.argv.slice(2);
 if (!url || !out || !scenario) {
@@ -42,7 +45,9 @@ try {
   await page.waitForSelector("#track-select option[value=UCB]", { state: "attached" });
   const form = page.locator("#job-form");
   if (scenario === "circuit") {
-    await page.selectOption("#track-select", "Spielberg");
+    // Uploaded as the TUM CSV the built-in track comes from.
+    await page.setInputFiles("#track-file", fileURLToPath(new URL("../../tracks/tumftm/Spielberg.csv", import.meta.url)));
+    await page.waitForFunction(() => window.dashboard.uploadedTrack !== null);
     await page.selectOption("#vehicle-select", "");
     for (const [k, v] of Object.entries({ v_name: "gt", v_mass: "1250", v_lf: "1.4", v_lr: "1.6", v_mu: "1.0", v_g: "9.81" })) {
       await form.locator(`input[name=${k}]`).fill(v);
@@ -52,13 +57,29 @@ try {
   } else {
     await page.selectOption("#track-select", "UCB");
     await page.selectOption("#vehicle-select", "F110");
-    if (scenario === "private") {
-      await form.locator("select[name=acquisition]").selectOption("random");
+    if (scenario === "private" || scenario === "trials") {
+      await form.locator("select[name=acquisition]").selectOption(scenario === "trials" ? "ei,nei,random" : "random");
       await form.locator("input[name=initial]").fill("3");
       await form.locator("input[name=iterations]").fill("5");
     }
+    if (scenario === "trials") {
+      await form.locator("input[name=trials]").fill("2");
+      await form.locator("input[name=fine_points]").fill("200");
+    }
   }
   await page.click("#submit");
+  if (scenario === "trials") {
+    await page.waitForSelector("#bands-view[data-methods]", { timeout: 60000 });
+    await page.locator("#compare-view").screenshot({ path: join(out, "trials-compare.png") });
+    report.compare = await page.evaluate(() => ({
+      ids: [...window.dashboard.compare],
+      methods: Number(document.querySelector("#bands-view").dataset.methods),
+      rows: [...document.querySelectorAll("#bands-table tbody tr")].map((tr) => [...tr.children].map((td) => td.textContent)),
+      band_paths: document.querySelectorAll("#bands-view svg g[aria-label=area] path").length,
+    }));
+    report.error_shown = await page.evaluate(() => (document.querySelector("#error").hidden ? null : document.querySelector("#error").textContent));
+    throw { done: true };
+  }
   await page.waitForSelector("#job-view:not([hidden])");
   // Sample the convergence chart until the finished views are drawn.
   const deadline = Date.now() + 120000;
@@ -121,7 +142,8 @@ try {
   report.zoom = await page.evaluate(() => ({ k: window.dashboard.zoom.k, x: window.dashboard.zoom.x, y: window.dashboard.zoom.y }));
   await page.locator("#track-view").screenshot({ path: join(out, `${scenario}-track-zoomed.png`) });
 } catch (e) {
-  report.failure = String(e && e.stack ? e.stack : e);
+  // `{done: true}`: a scenario that ends before the job views (trials).
+  if (!(e && e.done)) report.failure = String(e && e.stack ? e.stack : e);
 } finally {
   await browser.close();
 }
