@@ -10,6 +10,8 @@
 //! - [`candidate`]: lateral offsets w at the nodes -> a spline path.
 //! - [`laptime`]: Algorithm 1, the minimum time on a fixed path (a
 //!   second-order cone program, after Lipp & Boyd 2014, solved by Clarabel).
+//! - [`plot`]: SVG plots of a run and the drawable track geometry (edges,
+//!   node markers, the lines after 0..40 iterations).
 //!
 //! ```
 //! use raceline::{candidate::CandidateSpace, laptime::{min_lap_time, LapMode}, track::Track, vehicle::Vehicle};

@@ -171,8 +171,8 @@ async fn authorize(State(state): State<Arc<AppState>>, req: Request, next: Next)
     if let Some(token) = &state.config.token {
         let write = !matches!(*req.method(), Method::GET | Method::HEAD | Method::OPTIONS);
         let path = req.uri().path();
-        let probe = matches!(path, "/healthz" | "/readyz" | "/") || path.starts_with("/dashboard/");
-        let needs = write || (state.config.private && !probe);
+        let open = matches!(path, "/healthz" | "/readyz" | "/") || path.starts_with("/dashboard/");
+        let needs = write || (state.config.private && !open);
         if needs {
             let given = req
                 .headers()
