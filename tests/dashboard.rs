@@ -21,8 +21,21 @@ fn artifacts() -> PathBuf {
     dir
 }
 
-/// Runs `tests/browser/dashboard.mjs` against `url`; returns what it saw.
+/// Runs `tests/browser/dashboard.mjs` against `url`; returns what it saw,
+/// after checking that the page showed no error and logged none.
 fn drive(url: &str, scenario: &str, token: Option<&str>) -> Value {
+    let report = drive_page(url, scenario, token);
+    assert_eq!(
+        report["console_errors"],
+        Value::Array(vec![]),
+        "console errors"
+    );
+    assert!(report["error_shown"].is_null(), "{}", report["error_shown"]);
+    report
+}
+
+/// Runs `tests/browser/dashboard.mjs` against `url`; returns what it saw.
+fn drive_page(url: &str, scenario: &str, token: Option<&str>) -> Value {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let chromium = std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into());
     assert!(
@@ -64,12 +77,6 @@ fn drive(url: &str, scenario: &str, token: Option<&str>) -> Value {
         "in the browser: {}",
         report["failure"]
     );
-    assert_eq!(
-        report["console_errors"],
-        Value::Array(vec![]),
-        "console errors"
-    );
-    assert!(report["error_shown"].is_null(), "{}", report["error_shown"]);
     report
 }
 
@@ -331,4 +338,22 @@ fn the_dashboard_compares_trials_with_the_mean_best_lap_and_its_95_band_per_meth
             "{method}"
         );
     }
+}
+
+#[test]
+fn the_dashboard_shows_the_error_that_names_a_bad_field_and_submits_nothing() {
+    let s = Server::own(&["--workers", "1"], &[]);
+    let report = drive_page(&s.url, "invalid", None);
+    let shown = report["error_shown"].as_str().expect("an error is shown");
+    assert!(shown.starts_with("422 invalid"), "{shown}");
+    assert!(shown.contains("(field: options.iterations)"), "{shown}");
+    // The browser logs the refused request, and nothing else.
+    let errors = report["console_errors"].as_array().expect("console errors");
+    assert_eq!(errors.len(), 1, "{errors:?}");
+    assert!(
+        errors[0].as_str().is_some_and(|e| e.contains("422")),
+        "{errors:?}"
+    );
+    assert_eq!(report["jobs_listed"].as_u64(), Some(0));
+    assert_eq!(get_json(&s, "/v1/jobs", 200)["total"], 0);
 }

@@ -10,7 +10,8 @@
 //   uploaded as TUM CSV, method auto, a custom vehicle, margin 0.6 m), private (UCB, random
 //   search, 3 + 5 evaluations, against a --private server with TOKEN),
 //   trials (UCB, ei, nei and random, 2 seeds each, 3 + 5 evaluations: the
-//   comparison of the mean best lap and its 95 % band per method)
+//   comparison of the mean best lap and its 95 % band per method), invalid
+//   (`iterations` 20000: the error the server names is shown)
 import { chromium } from "playwright-core";
 import { mkdirSync, mkdtempSync } from "node:fs";
 import { tmpdir } from "node:os";
@@ -66,6 +67,17 @@ try {
       await form.locator("input[name=trials]").fill("2");
       await form.locator("input[name=fine_points]").fill("200");
     }
+  }
+  if (scenario === "invalid") {
+    // A bad option: the server's 422 names the field, and the page shows it.
+    // The form's own checks pass it (no maximum there); the server's do not.
+    await form.locator("input[name=iterations]").fill("20000");
+    await page.click("#submit");
+    await page.waitForSelector("#error:not([hidden])");
+    report.error_shown = await page.textContent("#error");
+    report.jobs_listed = await page.locator("#jobs-table tbody tr").count();
+    await page.screenshot({ path: join(out, "invalid.png") });
+    throw { done: true };
   }
   await page.click("#submit");
   if (scenario === "trials") {
