@@ -365,7 +365,7 @@ function trackFrame(g, w, t) {
   const pts = g.left_edge.concat(g.right_edge);
   const [x0, x1] = d3.extent(pts, (p) => p[0]), [y0, y1] = d3.extent(pts, (p) => p[1]);
   const pw = w - m.left - m.right;
-  const ph = Math.max(260, Math.min(900, pw * (y1 - y0) / (x1 - x0)));
+  const ph = Math.max(260, Math.min(620, pw * (y1 - y0) / (x1 - x0)));
   const per = Math.max((x1 - x0) / pw, (y1 - y0) / ph) * 1.04;
   const cx = (x0 + x1) / 2, cy = (y0 + y1) / 2;
   const sx = d3.scaleLinear([cx - per * pw / 2, cx + per * pw / 2], [m.left, m.left + pw]);
