@@ -38,9 +38,6 @@ const ASSETS: &[Asset] = &[
     },
 ];
 
-/// The page's media types, for the `Accept` check of the router.
-pub const MEDIA_TYPES: &[&str] = &["text/html", "text/javascript", "text/css"];
-
 fn respond(media_type: &'static str, body: &'static str) -> Response {
     (
         [

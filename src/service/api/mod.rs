@@ -102,8 +102,14 @@ fn offered(path: &str) -> &'static [&'static str] {
         &["application/json", "text/csv"]
     } else if path.contains("/plots/") {
         &["image/svg+xml"]
-    } else if path == "/" || path.starts_with("/dashboard/") {
-        dashboard::MEDIA_TYPES
+    } else if path == "/" {
+        &["text/html"]
+    } else if path.starts_with("/dashboard/") {
+        if path.ends_with(".css") {
+            &["text/css"]
+        } else {
+            &["text/javascript"]
+        }
     } else {
         &["application/json"]
     }
