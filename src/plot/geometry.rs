@@ -128,7 +128,10 @@ impl TrackGeometry {
         if options.uses_offset_lines() {
             return TrackGeometry::of_track(track);
         }
-        TrackGeometry::with_nodes(track, &default_nodes(track, options.nodes, options.lap))
+        TrackGeometry::with_nodes(
+            track,
+            &default_nodes(track, options.nodes, options.lap_mode()),
+        )
     }
 
     /// The edges, and for a run of the paper's search its node markers and
@@ -142,7 +145,7 @@ impl TrackGeometry {
         let Ok(space) = CandidateSpace::new(track, &result.nodes) else {
             return g;
         };
-        let lap = result.options.lap;
+        let lap = result.options.lap_mode();
         g.iterations = result
             .node_markers
             .iter()
