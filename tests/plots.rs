@@ -14,7 +14,7 @@ use std::time::Duration;
 /// keeps it fast, `points` 137 makes its lines easy to tell from the edges.
 fn markers_job() -> Value {
     json!({"track": "UCB", "vehicle": "f110",
-           "options": {"acquisition": "random", "initial": 4, "iterations": 42, "seed": 3,
+           "options": {"method": "bo", "acquisition": "random", "initial": 4, "iterations": 42, "seed": 3,
                        "points": 137, "fine_points": 300}})
 }
 
