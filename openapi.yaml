@@ -651,6 +651,20 @@ components:
         lr: {type: number, minimum: 0.001, maximum: 100, description: "Centre of gravity to rear axle (m)."}
         mu: {type: number, minimum: 0.01, maximum: 10, description: "Friction coefficient, default 1."}
         g: {type: number, minimum: 0.1, maximum: 100, description: "Gravity (m/s^2), default 9.81."}
+        mu_long: {type: number, minimum: 0.01, maximum: 10, description: "Longitudinal friction coefficient of the friction ellipse, default mu."}
+        mu_lat: {type: number, minimum: 0.01, maximum: 10, description: "Lateral friction coefficient of the friction ellipse, default mu."}
+        v_max: {type: number, minimum: 0.01, maximum: 1000, description: "Top speed (m/s); default none."}
+        c_d_a: {type: number, minimum: 0.0001, maximum: 100, description: "Drag coefficient times frontal area (m^2): drag 0.5 rho c_d_a v^2; default none."}
+        c_l_a: {type: number, minimum: 0.0001, maximum: 100, description: "Lift (downforce) coefficient times area (m^2): normal force m g + 0.5 rho c_l_a v^2; default none."}
+        rho: {type: number, minimum: 0.01, maximum: 100, description: "Air density (kg/m^3), default 1.225."}
+        drive_force_max: {type: number, minimum: 0.001, maximum: 10000000, description: "Largest driving force at the wheels (N); default none."}
+        brake_force_max: {type: number, minimum: 0.001, maximum: 10000000, description: "Largest braking force (N); default none (grip only)."}
+        power_max: {type: number, minimum: 0.001, maximum: 1000000000, description: "Largest power at the wheels (W); default none. The lap time is then a short sequence of convex solves (`convex_solves`)."}
+        source: {type: string, description: "Where the figures come from."}
+    ActiveLimit:
+      type: string
+      description: "The constraint that holds the car: friction ellipse (grip), rear-axle grip (traction), engine force (drive), engine power (power), brake force (brake), top speed (top_speed), or none within 0.1 % (a transition)."
+      enum: [grip, traction, drive, power, brake, top_speed, none]
     VehicleList:
       type: object
       additionalProperties: false
@@ -681,7 +695,7 @@ components:
         - {type: string}
         - {$ref: "#/components/schemas/TrackSpec"}
     VehicleRef:
-      description: "A built-in vehicle name (`orca`, `f110`), or an inline vehicle."
+      description: "A built-in vehicle name (`orca`, `f110`, `fs`, `gt`, `openwheel`), or an inline vehicle."
       oneOf:
         - {type: string}
         - {$ref: "#/components/schemas/Vehicle"}
@@ -885,6 +899,7 @@ components:
       type: object
       required: [s_m, x_m, y_m, heading_rad, curvature_radpm, speed_mps, time_s, accel_long_mps2, accel_lat_mps2]
       properties:
+        active_limit: {$ref: "#/components/schemas/ActiveLimit"}
         s_m: {type: number}
         x_m: {type: number}
         y_m: {type: number}
@@ -921,11 +936,13 @@ components:
         nodes: {type: integer, nullable: true, minimum: 3, maximum: 60}
     LaptimeResponse:
       type: object
-      required: [lap_time_s, status, iterations, mode, s_m, speed_mps, time_s, force_long_n, force_lat_n, accel_long_mps2, accel_lat_mps2, segment_time_s, segment_speed_mps, segment_curvature_radpm, track, vehicle, w, x_m, y_m, containment]
+      required: [lap_time_s, status, iterations, convex_solves, mode, s_m, speed_mps, time_s, force_long_n, force_lat_n, accel_long_mps2, accel_lat_mps2, segment_time_s, segment_speed_mps, segment_curvature_radpm, active_limit, track, vehicle, w, x_m, y_m, containment]
       properties:
         lap_time_s: {type: number}
         status: {$ref: "#/components/schemas/SolveStatus"}
-        iterations: {type: integer}
+        iterations: {type: integer, description: "Interior-point iterations, summed over the convex solves."}
+        convex_solves: {type: integer, description: "1, or with power_max the solve without the power limit plus one per tangent of it."}
+        active_limit: {type: array, items: {$ref: "#/components/schemas/ActiveLimit"}, description: "The limit at every point (that of the segment starting there)."}
         mode: {type: string, enum: [standing, flying]}
         s_m: {type: array, items: {type: number}}
         speed_mps: {type: array, items: {type: number}}

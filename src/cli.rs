@@ -38,7 +38,7 @@ struct LaptimeArgs {
     /// .csv); with --path optional (then no containment check).
     #[arg(long, required_unless_present = "path")]
     track: Option<String>,
-    /// Built-in vehicle (`orca`, `f110`) or a vehicle JSON file.
+    /// Built-in vehicle (`orca`, `f110`, `fs`, `gt`, `openwheel`) or a vehicle JSON file.
     #[arg(long)]
     vehicle: String,
     /// JSON array of node offsets (m), one per node, positive to the left.
@@ -64,7 +64,7 @@ struct OptimizeArgs {
     /// Built-in track name (case-insensitive) or a track file (.json or .csv).
     #[arg(long)]
     track: String,
-    /// Built-in vehicle (`orca`, `f110`) or a vehicle JSON file.
+    /// Built-in vehicle (`orca`, `f110`, `fs`, `gt`, `openwheel`) or a vehicle JSON file.
     #[arg(long)]
     vehicle: String,
     /// `bo` (the paper's Bayesian optimisation), `mincurv`, `mintime` or
@@ -157,7 +157,8 @@ fn load_vehicle(spec: &str) -> Result<Vehicle, String> {
     }
     if !path.exists() {
         return Err(format!(
-            "unknown vehicle `{spec}` (built-in: orca, f110; or a JSON file)"
+            "unknown vehicle `{spec}` (built-in: {}; or a JSON file)",
+            Vehicle::preset_names().join(", ")
         ));
     }
     let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {spec}: {e}"))?;

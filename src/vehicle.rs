@@ -1,10 +1,19 @@
-//! The vehicle model of Algorithm 1: a point mass on a friction circle, rear
-//! wheel drive.
+//! The vehicle model of Algorithm 1: a point mass on a friction circle (or
+//! ellipse), rear wheel drive, and the optional figures teams describe a car
+//! by: top speed, drag, downforce, engine force and power, brake force.
+//!
+//! Every optional figure is absent by default, and then the car is the
+//! paper's. How each one enters the speed program is in
+//! [`crate::laptime`]'s `dynamics` module.
 
 use serde::{Deserialize, Serialize};
 
 /// Standard gravity used by the paper (m/s^2).
 pub const GRAVITY: f64 = 9.81;
+
+/// Air density when a car with drag or downforce gives none: the ISA
+/// standard atmosphere at sea level (kg/m^3).
+pub const AIR_DENSITY: f64 = 1.225;
 
 /// A car as Algorithm 1 sees it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -19,12 +28,45 @@ pub struct Vehicle {
     pub lf: f64,
     /// Distance from the centre of gravity to the rear axle (m).
     pub lr: f64,
-    /// Tyre-road friction coefficient (dimensionless).
+    /// Tyre-road friction coefficient (dimensionless); the default of
+    /// `mu_long` and `mu_lat`.
     #[serde(default = "default_mu")]
     pub mu: f64,
     /// Gravitational acceleration (m/s^2).
     #[serde(default = "default_g", alias = "gravity")]
     pub g: f64,
+    /// Longitudinal friction coefficient of the friction ellipse (default `mu`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mu_long: Option<f64>,
+    /// Lateral friction coefficient of the friction ellipse (default `mu`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mu_lat: Option<f64>,
+    /// Top speed (m/s): v <= v_max at every point (default none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub v_max: Option<f64>,
+    /// Drag coefficient times frontal area (m^2): drag 0.5 rho c_d_a v^2
+    /// against the motion (default none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub c_d_a: Option<f64>,
+    /// Lift (downforce) coefficient times area (m^2): the normal force is
+    /// m g + 0.5 rho c_l_a v^2 (default none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub c_l_a: Option<f64>,
+    /// Air density (kg/m^3, default [`AIR_DENSITY`]); used with `c_d_a` and `c_l_a`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rho: Option<f64>,
+    /// Largest driving force of the engine at the wheels (N, default none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drive_force_max: Option<f64>,
+    /// Largest braking force of the brakes (N, default none: grip only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub brake_force_max: Option<f64>,
+    /// Largest power at the wheels (W): F_long v <= power_max (default none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub power_max: Option<f64>,
+    /// Where the figures come from.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub source: Option<String>,
 }
 
 fn default_mu() -> f64 {
@@ -45,8 +87,17 @@ pub struct VehicleError {
     pub value: f64,
 }
 
+/// The preset files of `vehicles/`, compiled in: (file name, JSON).
+const PRESET_FILES: [(&str, &str); 5] = [
+    ("orca", include_str!("../vehicles/orca.json")),
+    ("f110", include_str!("../vehicles/f110.json")),
+    ("fs", include_str!("../vehicles/fs.json")),
+    ("gt", include_str!("../vehicles/gt.json")),
+    ("openwheel", include_str!("../vehicles/openwheel.json")),
+];
+
 impl Vehicle {
-    /// A validated vehicle with mu = 1 and g = 9.81.
+    /// A validated vehicle with mu = 1 and g = 9.81 and none of the optional figures.
     pub fn new(name: &str, mass: f64, lf: f64, lr: f64) -> Result<Vehicle, VehicleError> {
         let v = Vehicle {
             name: name.to_string(),
@@ -55,6 +106,16 @@ impl Vehicle {
             lr,
             mu: 1.0,
             g: GRAVITY,
+            mu_long: None,
+            mu_lat: None,
+            v_max: None,
+            c_d_a: None,
+            c_l_a: None,
+            rho: None,
+            drive_force_max: None,
+            brake_force_max: None,
+            power_max: None,
+            source: None,
         };
         v.validate()?;
         Ok(v)
@@ -62,35 +123,69 @@ impl Vehicle {
 
     /// The ORCA 1:43 car of the ETH Zurich tracks (paper, Table I).
     pub fn orca() -> Vehicle {
-        Vehicle::new("ORCA", 0.041, 0.029, 0.033).expect("preset is valid")
+        Vehicle::preset("orca").expect("preset is valid")
     }
 
     /// The F1TENTH 1:10 car of the UC Berkeley track (paper, Table I).
     pub fn f110() -> Vehicle {
-        Vehicle::new("F110", 3.74, 0.15875, 0.17145).expect("preset is valid")
+        Vehicle::preset("f110").expect("preset is valid")
     }
 
-    /// The built-in vehicles.
+    /// The built-in vehicles of `vehicles/*.json`: `orca`, `f110` (the
+    /// paper's), `fs` (Formula Student), `gt` (GT3), `openwheel` (Formula 2).
     pub fn presets() -> Vec<Vehicle> {
-        vec![Vehicle::orca(), Vehicle::f110()]
+        PRESET_FILES
+            .iter()
+            .map(|(file, json)| {
+                // Compiled-in data, checked by the tests below.
+                let v: Vehicle = serde_json::from_str(json)
+                    .unwrap_or_else(|e| panic!("vehicles/{file}.json: {e}"));
+                v.validate()
+                    .unwrap_or_else(|e| panic!("vehicles/{file}.json: {e}"));
+                v
+            })
+            .collect()
     }
 
-    /// A built-in vehicle by case-insensitive name (`orca`, `f110`).
+    /// The names of the built-in vehicles, as the CLI and the API take them.
+    pub fn preset_names() -> Vec<&'static str> {
+        PRESET_FILES.iter().map(|(file, _)| *file).collect()
+    }
+
+    /// A built-in vehicle by case-insensitive name (`orca`, `f110`, `fs`, `gt`, `openwheel`).
     pub fn preset(name: &str) -> Option<Vehicle> {
-        Vehicle::presets()
-            .into_iter()
-            .find(|v| v.name.eq_ignore_ascii_case(name))
+        let (_, json) = PRESET_FILES
+            .iter()
+            .find(|(file, _)| file.eq_ignore_ascii_case(name))?;
+        serde_json::from_str(json).ok()
     }
 
-    /// Checks that every parameter is positive and finite.
+    /// Checks that every parameter given is positive and finite.
     pub fn validate(&self) -> Result<(), VehicleError> {
+        let optional = [
+            ("mu_long", self.mu_long),
+            ("mu_lat", self.mu_lat),
+            ("v_max", self.v_max),
+            ("c_d_a", self.c_d_a),
+            ("c_l_a", self.c_l_a),
+            ("rho", self.rho),
+            ("drive_force_max", self.drive_force_max),
+            ("brake_force_max", self.brake_force_max),
+            ("power_max", self.power_max),
+        ];
+        let given = optional
+            .iter()
+            .filter_map(|(field, value)| value.map(|v| (*field, v)));
         for (field, value) in [
             ("mass", self.mass),
             ("lf", self.lf),
             ("lr", self.lr),
             ("mu", self.mu),
             ("g", self.g),
-        ] {
+        ]
+        .into_iter()
+        .chain(given)
+        {
             if !(value.is_finite() && value > 0.0) {
                 return Err(VehicleError { field, value });
             }
@@ -98,17 +193,50 @@ impl Vehicle {
         Ok(())
     }
 
-    /// Largest total tyre force, the friction circle radius mu m g (N).
+    /// Longitudinal friction coefficient: `mu_long`, else `mu`.
+    pub fn friction_long(&self) -> f64 {
+        self.mu_long.unwrap_or(self.mu)
+    }
+
+    /// Lateral friction coefficient: `mu_lat`, else `mu`.
+    pub fn friction_lat(&self) -> f64 {
+        self.mu_lat.unwrap_or(self.mu)
+    }
+
+    /// Air density (kg/m^3): `rho`, else [`AIR_DENSITY`].
+    pub fn air_density(&self) -> f64 {
+        self.rho.unwrap_or(AIR_DENSITY)
+    }
+
+    /// Drag force per squared speed, 0.5 rho c_d_a (N s^2/m^2; 0 without drag).
+    pub fn drag_per_speed2(&self) -> f64 {
+        self.c_d_a.map_or(0.0, |c| 0.5 * self.air_density() * c)
+    }
+
+    /// Downforce per squared speed, 0.5 rho c_l_a (N s^2/m^2; 0 without downforce).
+    pub fn downforce_per_speed2(&self) -> f64 {
+        self.c_l_a.map_or(0.0, |c| 0.5 * self.air_density() * c)
+    }
+
+    /// Share of the normal force on the driven rear axle, lf / (lf + lr).
+    pub fn rear_share(&self) -> f64 {
+        self.lf / (self.lf + self.lr)
+    }
+
+    /// Largest total tyre force at rest on a friction circle, mu m g (N).
     pub fn max_force(&self) -> f64 {
         self.mu * self.mass * self.g
     }
 
-    /// Largest driving force: the rear axle's share lf / (lf + lr) of mu m g (N).
+    /// Largest driving force at rest: the rear axle's share lf / (lf + lr)
+    /// of mu_long m g, or the engine's `drive_force_max` if lower (N).
     pub fn max_drive_force(&self) -> f64 {
-        self.max_force() * self.lf / (self.lf + self.lr)
+        let traction = self.friction_long() * self.mass * self.g * self.rear_share();
+        self.drive_force_max.map_or(traction, |f| f.min(traction))
     }
 
-    /// Largest forward acceleration, lf / (lf + lr) mu g (m/s^2).
+    /// Largest forward acceleration at rest (m/s^2): lf / (lf + lr) mu g
+    /// for the paper's cars.
     pub fn max_acceleration(&self) -> f64 {
         self.max_drive_force() / self.mass
     }
@@ -127,11 +255,46 @@ mod tests {
         let f110 = Vehicle::preset("F110").expect("preset");
         assert!((f110.max_force() - 36.689400000000006).abs() < 1e-9);
         assert!((f110.max_drive_force() - 17.63913461538462).abs() < 1e-9);
+        // The paper's cars have none of the optional figures.
+        for v in [orca, f110] {
+            let plain = Vehicle::new(&v.name, v.mass, v.lf, v.lr).unwrap();
+            assert_eq!(Vehicle { source: None, ..v }, plain);
+        }
+    }
+
+    #[test]
+    fn every_preset_file_parses_validates_and_names_its_source() {
+        let presets = Vehicle::presets();
+        assert_eq!(presets.len(), Vehicle::preset_names().len());
+        for (v, name) in presets.iter().zip(Vehicle::preset_names()) {
+            assert!(v.name.eq_ignore_ascii_case(name), "{} vs {name}", v.name);
+            assert_eq!(Vehicle::preset(name).as_ref(), Some(v));
+            assert!(v.source.as_deref().is_some_and(|s| !s.is_empty()), "{name}");
+        }
+        let gt = Vehicle::preset("GT").unwrap();
+        assert!(gt.power_max.is_some() && gt.c_l_a.is_some() && gt.mu_long.is_some());
+        assert!(Vehicle::preset("bogus").is_none());
     }
 
     #[test]
     fn each_parameter_must_be_positive_and_finite() {
-        for field in ["mass", "lf", "lr", "mu", "g"] {
+        let fields = [
+            "mass",
+            "lf",
+            "lr",
+            "mu",
+            "g",
+            "mu_long",
+            "mu_lat",
+            "v_max",
+            "c_d_a",
+            "c_l_a",
+            "rho",
+            "drive_force_max",
+            "brake_force_max",
+            "power_max",
+        ];
+        for field in fields {
             for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
                 let mut v = Vehicle::orca();
                 match field {
@@ -139,7 +302,16 @@ mod tests {
                     "lf" => v.lf = bad,
                     "lr" => v.lr = bad,
                     "mu" => v.mu = bad,
-                    _ => v.g = bad,
+                    "g" => v.g = bad,
+                    "mu_long" => v.mu_long = Some(bad),
+                    "mu_lat" => v.mu_lat = Some(bad),
+                    "v_max" => v.v_max = Some(bad),
+                    "c_d_a" => v.c_d_a = Some(bad),
+                    "c_l_a" => v.c_l_a = Some(bad),
+                    "rho" => v.rho = Some(bad),
+                    "drive_force_max" => v.drive_force_max = Some(bad),
+                    "brake_force_max" => v.brake_force_max = Some(bad),
+                    _ => v.power_max = Some(bad),
                 }
                 let err = v.validate().expect_err("must be rejected");
                 assert_eq!(err.field, field);
@@ -153,9 +325,19 @@ mod tests {
         let v: Vehicle = serde_json::from_str(r#"{"mass": 1, "lf": 0.1, "lr": 0.2}"#).unwrap();
         assert_eq!(v.mu, 1.0);
         assert_eq!(v.g, GRAVITY);
+        assert_eq!(v.power_max, None);
+        assert_eq!(v.friction_long(), 1.0);
+        assert_eq!(v.drag_per_speed2(), 0.0);
+        // The paper's vehicle files carry fields of the paper's code we refuse.
         assert!(
-            serde_json::from_str::<Vehicle>(r#"{"mass": 1, "lf": 0.1, "lr": 0.2, "x": 1}"#)
+            serde_json::from_str::<Vehicle>(r#"{"mass": 1, "lf": 0.1, "lr": 0.2, "Fmax": 1}"#)
                 .is_err()
+        );
+        // Absent optional figures are not written out: the JSON of a paper car is as before.
+        let text = serde_json::to_string(&Vehicle::new("x", 1.0, 0.1, 0.2).unwrap()).unwrap();
+        assert!(
+            !text.contains("v_max") && !text.contains("source"),
+            "{text}"
         );
     }
 }

@@ -1,6 +1,7 @@
 //! Finite differences of a path along theta in [0, 1], term for term as in
 //! the paper's code (PAPER.md, "Algorithm 1").
 
+use super::dynamics::Segment;
 use super::{LapMode, LaptimeError};
 use crate::geometry::Point;
 
@@ -130,22 +131,32 @@ impl PathDerivatives {
         self.d1.len()
     }
 
-    /// Coefficients of (F_long, F_lat) on segment j in b_j and b_{j+1}:
-    /// `u_j = R(phi_j)^T m (S'_j (b_{j+1} - b_j) / (2 d) + S''_j (b_j + b_{j+1}) / 2)`.
-    /// Returns ((long_j, long_j1), (lat_j, lat_j1)) per unit mass.
-    pub fn force_coefficients(&self, j: usize) -> ((f64, f64), (f64, f64)) {
-        let t = self.tangent[j];
-        let dd = self.d2[j];
-        let tang = t[0] * dd[0] + t[1] * dd[1];
-        let norm = -t[1] * dd[0] + t[0] * dd[1];
-        let v = self.speed_scale[j] / (2.0 * self.d);
-        ((0.5 * tang - v, 0.5 * tang + v), (0.5 * norm, 0.5 * norm))
+    /// The geometry of segment j for the dynamics.
+    pub(super) fn segment(&self, j: usize) -> Segment<f64> {
+        Segment {
+            d1: self.d1[j],
+            d2: self.d2[j],
+            d: self.d,
+        }
     }
 
-    /// (F_long, F_lat) on segment j for mass m and squared path speeds b_j, b_{j+1} (N).
-    pub fn force(&self, j: usize, m: f64, b0: f64, b1: f64) -> (f64, f64) {
-        let ((l0, l1), (a0, a1)) = self.force_coefficients(j);
-        (m * (l0 * b0 + l1 * b1), m * (a0 * b0 + a1 * b1))
+    /// The segments a point's speed is measured on, with their weights: the
+    /// mean of the two either side, or the one at an open end.
+    pub fn point_segments(&self, p: usize) -> [(usize, f64); 2] {
+        let nseg = self.segments();
+        match (self.closed, p) {
+            (false, 0) => [(0, 1.0), (0, 0.0)],
+            (false, p) if p >= nseg => [(nseg - 1, 1.0), (nseg - 1, 0.0)],
+            (_, p) => [((p + nseg - 1) % nseg, 0.5), (p % nseg, 0.5)],
+        }
+    }
+
+    /// |S'| at a point: metres per unit theta (the speed is this times sqrt(b)).
+    pub fn point_scale(&self, p: usize) -> f64 {
+        self.point_segments(p)
+            .iter()
+            .map(|&(j, w)| w * self.speed_scale[j])
+            .sum()
     }
 
     /// Signed curvature of segment j, (S' x S'') / |S'|^3 (1/m).

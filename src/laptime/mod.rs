@@ -1,6 +1,8 @@
 //! Algorithm 1: the minimum time to traverse a fixed path with a point-mass
-//! car on a friction circle and a rear-drive cap, as a second-order cone
-//! program (Lipp & Boyd 2014) solved by Clarabel.
+//! car on a friction circle (or ellipse) and a rear-drive cap, with the
+//! optional top speed, drag, downforce, engine and brake limits of
+//! [`dynamics`], as a second-order cone program (Lipp & Boyd 2014) solved by
+//! Clarabel; with a power limit, a short sequence of them.
 //!
 //! The path S(theta), theta in [0, 1], is given by N points; b_j is the square
 //! of d theta / dt at point j, a_j = d b / (2 d theta) and the force u_j =
@@ -13,6 +15,7 @@
 //! fixed path", International Journal of Control 87(6), 2014.
 
 mod derivatives;
+mod dynamics;
 mod sensitivity;
 mod socp;
 
@@ -21,6 +24,7 @@ use crate::vehicle::Vehicle;
 use serde::{Deserialize, Serialize};
 
 pub use derivatives::PathDerivatives;
+pub use dynamics::{ActiveLimit, ACTIVE_TOLERANCE};
 pub use sensitivity::min_lap_time_with_gradient;
 pub use socp::SolverSettings;
 
@@ -80,8 +84,11 @@ pub struct SpeedProfile {
     pub lap_time_s: f64,
     /// How the solver ended; anything but `optimal` is reported, not hidden.
     pub status: SolveStatus,
-    /// Interior-point iterations.
+    /// Interior-point iterations, summed over the convex solves.
     pub iterations: u32,
+    /// Convex solves: 1, or with `power_max` the solve without the power
+    /// limit plus one per tangent of it.
+    pub convex_solves: u32,
     /// Standing start or flying lap.
     pub mode: LapMode,
     /// Arc length at every point, by chords (m); for a flying lap one more
@@ -105,6 +112,30 @@ pub struct SpeedProfile {
     pub segment_speed_mps: Vec<f64>,
     /// Signed curvature of every segment from the finite differences (1/m).
     pub segment_curvature_radpm: Vec<f64>,
+    /// The limit that holds the car at every point: that of the segment
+    /// starting there (at the last point of an open path, the segment ending
+    /// there), within [`ACTIVE_TOLERANCE`].
+    pub active_limit: Vec<ActiveLimit>,
+}
+
+impl SpeedProfile {
+    /// Share of the lap time spent at each limit, in the order of
+    /// [`ActiveLimit::ALL`] (the shares sum to 1).
+    pub fn limit_shares(&self) -> Vec<(ActiveLimit, f64)> {
+        ActiveLimit::ALL
+            .iter()
+            .map(|&limit| {
+                let t: f64 = self
+                    .segment_time_s
+                    .iter()
+                    .zip(&self.active_limit)
+                    .filter(|(_, l)| **l == limit)
+                    .map(|(t, _)| t)
+                    .sum();
+                (limit, t / self.lap_time_s)
+            })
+            .collect()
+    }
 }
 
 /// Why a path has no speed profile.
@@ -176,11 +207,14 @@ fn profile(
     let (mut s, mut t) = (0.0, 0.0);
     s_m.push(0.0);
     time_s.push(0.0);
-    let m = vehicle.mass;
     let mut force_long_n = Vec::with_capacity(nseg);
     let mut force_lat_n = Vec::with_capacity(nseg);
+    let mut accel_long_mps2 = Vec::with_capacity(nseg);
+    let mut accel_lat_mps2 = Vec::with_capacity(nseg);
     let mut segment_speed_mps = Vec::with_capacity(nseg);
     let mut segment_curvature_radpm = Vec::with_capacity(nseg);
+    let mut active_limit = Vec::with_capacity(n);
+    let mut segment_forces = Vec::with_capacity(nseg);
     for j in 0..nseg {
         let (b0, b1) = (bn(j), bn(j + 1));
         let dt = 2.0 * d / (b0.sqrt() + b1.sqrt());
@@ -189,26 +223,24 @@ fn profile(
         segment_time_s.push(dt);
         s_m.push(s);
         time_s.push(t);
-        let (fl, fa) = der.force(j, m, b0, b1);
-        force_long_n.push(fl);
-        force_lat_n.push(fa);
-        segment_speed_mps.push(der.speed_scale[j] * (0.5 * (b0 + b1)).sqrt());
+        let f = dynamics::forces(vehicle, &der.segment(j));
+        force_long_n.push(f.force_long.at(b0, b1));
+        force_lat_n.push(f.force_lat.at(b0, b1));
+        accel_long_mps2.push(f.accel_long.at(b0, b1));
+        accel_lat_mps2.push(f.accel_lat.at(b0, b1));
+        segment_speed_mps.push(f.speed2.at(b0, b1).sqrt());
         segment_curvature_radpm.push(der.curvature(j));
+        segment_forces.push(f);
     }
     // Speed at a point: |S'| from the segments either side (one at an open end).
-    let speed_mps: Vec<f64> = (0..n)
-        .map(|j| {
-            let scale = match mode {
-                LapMode::Standing if j == 0 => der.speed_scale[0],
-                LapMode::Standing if j == n - 1 => der.speed_scale[nseg - 1],
-                LapMode::Standing => 0.5 * (der.speed_scale[j - 1] + der.speed_scale[j]),
-                LapMode::Flying => {
-                    0.5 * (der.speed_scale[(j + nseg - 1) % nseg] + der.speed_scale[j])
-                }
-            };
-            scale * b[j].sqrt()
-        })
-        .collect();
+    let speed_mps: Vec<f64> = (0..n).map(|j| der.point_scale(j) * b[j].sqrt()).collect();
+    for (j, f) in segment_forces.iter().enumerate() {
+        let ends = [speed_mps[j], speed_mps[(j + 1) % n]];
+        active_limit.push(dynamics::classify(vehicle, f, (bn(j), bn(j + 1)), ends));
+    }
+    if active_limit.len() < n {
+        active_limit.push(active_limit[nseg - 1]);
+    }
     if mode == LapMode::Standing {
         s_m.truncate(n);
         time_s.truncate(n);
@@ -217,17 +249,19 @@ fn profile(
         lap_time_s: t,
         status: sol.status,
         iterations: sol.iterations,
+        convex_solves: sol.solves,
         mode,
         s_m,
         speed_mps,
         time_s,
-        accel_long_mps2: force_long_n.iter().map(|f| f / m).collect(),
-        accel_lat_mps2: force_lat_n.iter().map(|f| f / m).collect(),
+        accel_long_mps2,
+        accel_lat_mps2,
         force_long_n,
         force_lat_n,
         segment_time_s,
         segment_speed_mps,
         segment_curvature_radpm,
+        active_limit,
     }
 }
 

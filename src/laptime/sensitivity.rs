@@ -4,16 +4,25 @@
 //! The conic program is `min q'x s.t. A(P) x + s = h, s in K`; only the force
 //! rows of A depend on the path P (through S'_j and S''_j), q and h do not.
 //! By the envelope theorem the derivative of the optimal value is
-//! `z' (dA/dP) x` with z the dual solution, so the lap time's gradient costs
-//! one pass over the segments after the solve: the chain rule runs from the
-//! force coefficients (tangential and normal parts of S'', |S'|) through the
-//! finite-difference stencils to the points.
+//! `z' (dA/dP x - dh/dP)` with z the dual solution, so the lap time's
+//! gradient costs one pass over the segments after the solve: the rows of
+//! [`super::dynamics`] are evaluated in dual numbers for their derivatives
+//! with respect to S'_j and S''_j (every term of the car, drag, downforce,
+//! ellipse, force caps, top speed, is covered), then the chain rule runs
+//! through the finite-difference stencils to the points.
+//!
+//! With a power limit the lap time is that of the last convex solve of the
+//! sequence, and the gradient is that solve's with its tangent points
+//! b_mid^k held: at a converged sequence the tangent touches the power curve
+//! at b^k, so this is the gradient of the power-limited program's
+//! Lagrangian; off convergence it is accurate to the sequence's tolerance.
 //!
 //! Reference: A. V. Fiacco, *Introduction to Sensitivity and Stability
 //! Analysis in Nonlinear Programming* (1983), ch. 2 (envelope theorem for
 //! convex programs); T. Lipp and S. Boyd (2014) for the program itself.
 
 use super::derivatives::second_difference_stencil;
+use super::dynamics::{self, Dual, Segment};
 use super::{profile, socp, LapMode, LaptimeError, PathDerivatives, SolverSettings, SpeedProfile};
 use crate::geometry::Point;
 use crate::vehicle::Vehicle;
@@ -43,43 +52,59 @@ fn gradient(
 ) -> Vec<Point> {
     let nseg = der.segments();
     let d = der.step();
-    // Lap time = 2 d / sqrt(beta) * optimal value; the force rows carry
-    // fscale * b~ = m b / F_max.
+    // Lap time = 2 d / sqrt(beta) * optimal value. A row s = h - A x of the
+    // program has A = beta * (coefficients in b), so z' (dA x - dh) is
+    // z' (d(coefficients) . b - dh) with the physical b.
     let k = 2.0 * d / sol.beta.sqrt();
-    let unit = vehicle.mass / vehicle.max_force();
     let b = |p: usize| sol.b[p % sol.b.len()];
+    let nlin = sol.linear_rows;
+    let ellipse = nlin * nseg + sol.top_speed_rows;
+    let mut rows = Vec::with_capacity(nlin);
     let mut grad = vec![[0.0, 0.0]; n];
+    // Top-speed rows c(s_p) b_p <= 1 of the free points: s_p is a weighted
+    // mean of the |S'_j| either side, d|S'_j|/dS'_j the unit tangent.
+    let mut top_speed_d1 = vec![[0.0, 0.0]; nseg];
+    if let (Some(vmax), true) = (vehicle.v_max, sol.top_speed_rows > 0) {
+        let first_free = sol.b.len() - sol.top_speed_rows;
+        for (i, p) in (first_free..sol.b.len()).enumerate() {
+            let scale = der.point_scale(p);
+            let dc_ds = 2.0 * scale / (vmax * vmax);
+            for (j, w) in der.point_segments(p) {
+                let c = k * sol.z[nlin * nseg + i] * dc_ds * w * sol.b[p];
+                top_speed_d1[j][0] += c * der.tangent[j][0];
+                top_speed_d1[j][1] += c * der.tangent[j][1];
+            }
+        }
+    }
     for j in 0..nseg {
         let (b0, b1) = (b(j), b(j + 1));
-        // Row weights: drive row j, friction rows (1, F_long, F_lat).
-        let z_drive = sol.z[j];
-        let z_long = sol.z[nseg + 3 * j + 1];
-        let z_lat = sol.z[nseg + 3 * j + 2];
-        let g_long = k * unit * (z_drive - z_long);
-        let g_lat = -k * unit * z_lat;
-        // Coefficients: long = 0.5 tang (b0 + b1) + v (b1 - b0), lat = 0.5 norm (b0 + b1).
-        let dt_dtang = 0.5 * g_long * (b0 + b1);
-        let dt_dv = g_long * (b1 - b0);
-        let dt_dnorm = 0.5 * g_lat * (b0 + b1);
-        let s2 = der.d2[j];
-        let len = der.speed_scale[j];
-        let t = der.tangent[j];
-        let nrm = [-t[1], t[0]];
-        let tang = t[0] * s2[0] + t[1] * s2[1];
-        let norm = t[0] * s2[1] - t[1] * s2[0];
-        // d/dS'' and d/dS' of tang = S'.S''/|S'|, norm = S' x S''/|S'|, v = |S'|/(2d).
-        let g2 = [
-            dt_dtang * t[0] + dt_dnorm * nrm[0],
-            dt_dtang * t[1] + dt_dnorm * nrm[1],
-        ];
-        let g1 = [
-            dt_dtang * (s2[0] - tang * t[0]) / len
-                + dt_dnorm * (s2[1] - norm * t[0]) / len
-                + dt_dv * t[0] / (2.0 * d),
-            dt_dtang * (s2[1] - tang * t[1]) / len
-                + dt_dnorm * (-s2[0] - norm * t[1]) / len
-                + dt_dv * t[1] / (2.0 * d),
-        ];
+        let seg = Segment {
+            d1: [Dual::var(der.d1[j][0], 0), Dual::var(der.d1[j][1], 1)],
+            d2: [Dual::var(der.d2[j][0], 2), Dual::var(der.d2[j][1], 3)],
+            d,
+        };
+        let f = dynamics::forces(vehicle, &seg);
+        let tangent = sol.power_tangent.as_ref().map(|t| t[j]);
+        dynamics::linear_rows(vehicle, &f, tangent, &mut rows);
+        // d(lap time)/d(S'_x, S'_y, S''_x, S''_y) of segment j.
+        let mut g = [0.0; 4];
+        let mut add_row = |weight: f64, value: Dual| {
+            for (gk, dk) in g.iter_mut().zip(value.d) {
+                *gk += k * weight * dk;
+            }
+        };
+        for (i, row) in rows.iter().enumerate() {
+            // Linear rows: A = +coefficients, h = rhs.
+            add_row(sol.z[nlin * j + i], row.form.at(b0, b1) - row.rhs);
+        }
+        // Ellipse rows: s = (1 + normal, long, lat) = h - A x.
+        let e = dynamics::ellipse_row(vehicle, &f);
+        let r = ellipse + 3 * j;
+        add_row(-sol.z[r], e.normal.at(b0, b1));
+        add_row(-sol.z[r + 1], e.long.at(b0, b1));
+        add_row(-sol.z[r + 2], e.lat.at(b0, b1));
+        let g1 = [g[0] + top_speed_d1[j][0], g[1] + top_speed_d1[j][1]];
+        let g2 = [g[2], g[3]];
         // S'_j = (P_{j+1} - P_j) / d.
         let add = |grad: &mut Vec<Point>, i: isize, c: f64, g: Point| {
             let i = i.rem_euclid(n as isize) as usize;
@@ -101,7 +126,7 @@ fn gradient(
 mod tests {
     use super::*;
     use crate::candidate::CandidateSpace;
-    use crate::laptime::min_lap_time_with;
+    use crate::laptime::{min_lap_time_with, ActiveLimit};
     use crate::track::Track;
 
     /// Central finite difference of the lap time in one coordinate.
@@ -115,6 +140,8 @@ mod tests {
     ) -> f64 {
         let settings = SolverSettings {
             tolerance: 1e-11,
+            power_tolerance: 1e-12,
+            max_power_iterations: 200,
             ..SolverSettings::default()
         };
         let mut p = path.to_vec();
@@ -130,8 +157,16 @@ mod tests {
     }
 
     fn check_against_finite_differences(path: &[Point], veh: &Vehicle, mode: LapMode, h: f64) {
+        check_with_tolerance(path, veh, mode, h, (2e-4, 1e-3));
+    }
+
+    /// The gradient against central differences at eight points:
+    /// |fd - exact| <= tol.0 * max |gradient| + tol.1 * |fd|.
+    fn check_with_tolerance(path: &[Point], veh: &Vehicle, mode: LapMode, h: f64, tol: (f64, f64)) {
         let settings = SolverSettings {
             tolerance: 1e-11,
+            power_tolerance: 1e-12,
+            max_power_iterations: 200,
             ..SolverSettings::default()
         };
         let (_, grad) = min_lap_time_with_gradient(path, veh, mode, &settings).unwrap();
@@ -142,7 +177,7 @@ mod tests {
             for (c, exact) in grad[i].iter().enumerate() {
                 let fd = finite_difference(path, veh, mode, i, c, h);
                 assert!(
-                    (fd - exact).abs() <= 2e-4 * scale + 1e-3 * fd.abs(),
+                    (fd - exact).abs() <= tol.0 * scale + tol.1 * fd.abs(),
                     "point {i} coord {c}: exact {exact} vs finite difference {fd} (scale {scale})"
                 );
             }
@@ -163,6 +198,51 @@ mod tests {
                 check_against_finite_differences(&path, &veh, mode, h);
             }
         }
+    }
+
+    /// A line on Monza at `n` points with offsets at a third of the bounds.
+    fn monza_line(n: usize, mode: LapMode) -> (Vec<Point>, f64) {
+        let track = Track::builtin("Monza").unwrap();
+        let space = CandidateSpace::for_track(&track).unwrap();
+        let w: Vec<f64> = (0..space.dim())
+            .map(|i| 0.3 * space.upper()[i] * ((i as f64) * 0.7).sin())
+            .collect();
+        (space.line(&w, n, mode).unwrap().path(), track.length())
+    }
+
+    #[test]
+    fn gradient_is_exact_for_drag_downforce_top_speed_ellipse_and_force_caps() {
+        // The GT preset without its power limit: every row is convex.
+        let gt = Vehicle {
+            power_max: None,
+            ..Vehicle::preset("gt").unwrap()
+        };
+        for mode in [LapMode::Standing, LapMode::Flying] {
+            let (path, length) = monza_line(240, mode);
+            // The line meets every one of the new limits somewhere.
+            let p = min_lap_time_with(&path, &gt, mode, &SolverSettings::default()).unwrap();
+            for limit in [
+                ActiveLimit::TopSpeed,
+                ActiveLimit::Drive,
+                ActiveLimit::Brake,
+                ActiveLimit::Grip,
+            ] {
+                assert!(p.active_limit.contains(&limit), "{mode:?}: no {limit:?}");
+            }
+            check_against_finite_differences(&path, &gt, mode, 1e-6 * length);
+        }
+    }
+
+    #[test]
+    fn with_power_the_last_solves_gradient_matches_the_sequences_finite_differences() {
+        // The tangent points are held in the gradient; the finite
+        // differences re-run the whole sequence (to 1e-12). At convergence
+        // both agree to first order, up to the sequence's residual.
+        let gt = Vehicle::preset("gt").unwrap();
+        let (path, length) = monza_line(240, LapMode::Flying);
+        let p = min_lap_time_with(&path, &gt, LapMode::Flying, &SolverSettings::default()).unwrap();
+        assert!(p.active_limit.contains(&ActiveLimit::Power));
+        check_with_tolerance(&path, &gt, LapMode::Flying, 1e-5 * length, (2e-3, 1e-2));
     }
 
     #[test]

@@ -7,12 +7,14 @@
 //! e~_j (c~_j + c~_{j+1}) >= 1 on every segment, so that the lap time is
 //! (2 d / sqrt(beta)) sum_j e~_j. beta is a rough estimate of the typical b
 //! (from the friction-limited cornering speed and the straight-line bound), so
-//! every variable is of order 1 on tracks of any size. Force rows are divided
-//! by mu m g, so the friction circle is the unit disc.
+//! every variable is of order 1 on tracks of any size. The rows of the car
+//! (friction ellipse, traction, engine, brakes, top speed, power) come from
+//! [`super::dynamics`], already normalised.
 //!
 //! Reference: T. Lipp and S. Boyd, "Minimum-time speed optimisation over a
 //! fixed path", International Journal of Control 87(6), 2014, section 3.
 
+use super::dynamics::{self, ActiveLimit, SegmentForces};
 use super::{LaptimeError, PathDerivatives, SolveStatus};
 use crate::vehicle::Vehicle;
 use clarabel::algebra::CscMatrix;
@@ -39,6 +41,12 @@ pub struct SolverSettings {
     /// Keep the solver of a program size for the next program of that size
     /// on this thread, replacing only its data (default on).
     pub reuse_solver: bool,
+    /// With a power limit: stop the sequence of convex solves when the lap
+    /// time changes by less than this, relative (default 1e-6).
+    pub power_tolerance: f64,
+    /// With a power limit: at most this many tangent solves after the first
+    /// (default 30).
+    pub max_power_iterations: u32,
 }
 
 impl Default for SolverSettings {
@@ -49,6 +57,8 @@ impl Default for SolverSettings {
             iterative_refinement: false,
             scale_variables: true,
             reuse_solver: true,
+            power_tolerance: 1e-6,
+            max_power_iterations: 30,
         }
     }
 }
@@ -57,10 +67,21 @@ impl Default for SolverSettings {
 pub(super) struct Solution {
     pub b: Vec<f64>,
     pub status: SolveStatus,
+    /// Interior-point iterations, summed over the convex solves.
     pub iterations: u32,
-    /// The dual solution (Clarabel's z), row by row: the drive rows of the
-    /// segments first, then three friction-circle rows per segment.
+    /// Convex solves: 1, or with a power limit the solve without it plus
+    /// one per tangent.
+    pub solves: u32,
+    /// The dual solution (Clarabel's z) of the last solve, row by row: the
+    /// `linear_rows` rows of every segment first, then (with a top speed)
+    /// one row per free point, then three friction-ellipse rows per segment.
     pub z: Vec<f64>,
+    /// Linear rows per segment.
+    pub linear_rows: usize,
+    /// Top-speed rows (one per free point, or none).
+    pub top_speed_rows: usize,
+    /// The tangent points b_mid^k of the power rows of the last solve.
+    pub power_tangent: Option<Vec<f64>>,
     /// The scale of b (b = beta b~): the lap time is 2 d / sqrt(beta) times
     /// the program's optimal value.
     pub beta: f64,
@@ -90,10 +111,13 @@ fn typical_b(der: &PathDerivatives, vehicle: &Vehicle) -> f64 {
     let mut est: Vec<f64> = (0..nseg)
         .map(|j| {
             let s2 = der.speed_scale[j].powi(2);
-            let straight = 2.0 * vehicle.max_acceleration() * length / s2;
+            let mut straight = 2.0 * vehicle.max_acceleration() * length / s2;
+            if let Some(vmax) = vehicle.v_max {
+                straight = straight.min(vmax * vmax / s2);
+            }
             let k = der.curvature(j).abs();
             if k > 0.0 {
-                (vehicle.mu * vehicle.g / (k * s2)).min(straight)
+                (vehicle.friction_lat() * vehicle.g / (k * s2)).min(straight)
             } else {
                 straight
             }
@@ -108,10 +132,66 @@ fn typical_b(der: &PathDerivatives, vehicle: &Vehicle) -> f64 {
     }
 }
 
+/// The lap time of squared path speeds b (s).
+pub(super) fn lap_time(der: &PathDerivatives, b: &[f64]) -> f64 {
+    let d = der.step();
+    (0..der.segments())
+        .map(|j| 2.0 * d / (b[j].sqrt() + b[(j + 1) % b.len()].sqrt()))
+        .sum()
+}
+
+/// Algorithm 1: one convex solve, or with `power_max` a short sequence of
+/// them. The first solve leaves the power limit out; each later one holds
+/// the power row at the tangent of P / (s sqrt(b_mid)) at the previous
+/// solve's b_mid, which lies below the curve: every later solve is feasible
+/// for the true limit and its lap time is at most the previous one's. The
+/// sequence stops when the lap time changes by less than
+/// `settings.power_tolerance` (relative) or after `max_power_iterations` tangents.
 pub(super) fn solve(
     der: &PathDerivatives,
     vehicle: &Vehicle,
     settings: &SolverSettings,
+) -> Result<Solution, LaptimeError> {
+    let nseg = der.segments();
+    if der.closed && !(0..nseg).any(|j| dynamics::bounds_speed(vehicle, der.curvature(j))) {
+        return Err(LaptimeError::Infeasible(
+            "nothing limits the speed: downforce adds grip faster than any corner of this \
+             path needs it (give the vehicle a v_max, or drag with a power_max)"
+                .into(),
+        ));
+    }
+    let mut sol = solve_once(der, vehicle, settings, None)?;
+    if vehicle.power_max.is_none() {
+        return Ok(sol);
+    }
+    let mut previous = f64::INFINITY;
+    let (mut iterations, mut solves) = (sol.iterations, 1);
+    for _ in 0..settings.max_power_iterations {
+        let floor = 1e-12 * sol.beta;
+        let tangent: Vec<f64> = (0..nseg)
+            .map(|j| (0.5 * (sol.b[j] + sol.b[(j + 1) % sol.b.len()])).max(floor))
+            .collect();
+        sol = solve_once(der, vehicle, settings, Some(tangent))?;
+        iterations += sol.iterations;
+        solves += 1;
+        let t = lap_time(der, &sol.b);
+        let done = (previous - t).abs() <= settings.power_tolerance * t;
+        previous = t;
+        if done {
+            break;
+        }
+    }
+    sol.iterations = iterations;
+    sol.solves = solves;
+    Ok(sol)
+}
+
+/// One convex solve; the power rows (if any) at the tangent points given.
+fn solve_once(
+    der: &PathDerivatives,
+    vehicle: &Vehicle,
+    settings: &SolverSettings,
+    power_tangent: Option<Vec<f64>>,
 ) -> Result<Solution, LaptimeError> {
     let nseg = der.segments();
     let closed = der.closed;
@@ -132,36 +212,70 @@ pub(super) fn solve(
     } else {
         1.0
     };
-    let fmax = vehicle.max_force();
-    let drive_cap = vehicle.max_drive_force() / fmax;
-    let fscale = beta * vehicle.mass / fmax;
+    let forces: Vec<SegmentForces<f64>> = (0..nseg)
+        .map(|j| dynamics::forces(vehicle, &der.segment(j)))
+        .collect();
+    let mut linear = Vec::new();
+    dynamics::linear_rows(
+        vehicle,
+        &forces[0],
+        power_tangent.as_ref().map(|t| t[0]),
+        &mut linear,
+    );
+    let nlin = linear.len();
+    let downforce = vehicle.c_l_a.is_some();
 
-    let nrows = nseg + 3 * nseg + 3 * nb + 3 * nseg;
+    let ntop = if vehicle.v_max.is_some() { nb } else { 0 };
+    let nrows = nlin * nseg + ntop + 3 * nseg + 3 * nb + 3 * nseg;
+    let nnz = (2 * nlin + 6) * nseg + ntop + 3 * nb + 6 * nseg;
     let mut a = Triplets {
-        rows: Vec::with_capacity(12 * nseg + 3 * nb),
-        cols: Vec::with_capacity(12 * nseg + 3 * nb),
-        vals: Vec::with_capacity(12 * nseg + 3 * nb),
+        rows: Vec::with_capacity(nnz),
+        cols: Vec::with_capacity(nnz),
+        vals: Vec::with_capacity(nnz),
     };
     let mut rhs = vec![0.0; nrows];
     let mut cones: Vec<SupportedConeT<f64>> = Vec::with_capacity(1 + 2 * nseg + nb);
 
-    // Rear drive: F_long <= lf/(lf+lr) mu m g.
-    cones.push(SupportedConeT::NonnegativeConeT(nseg));
-    for (j, row) in rhs.iter_mut().enumerate().take(nseg) {
-        let ((l0, l1), _) = der.force_coefficients(j);
-        a.push(j, bv(j), fscale * l0);
-        a.push(j, bv(j + 1), fscale * l1);
-        *row = drive_cap;
+    // Linear rows form(b) <= rhs of every segment (traction, engine, brakes,
+    // top speed, power tangent).
+    cones.push(SupportedConeT::NonnegativeConeT(nlin * nseg));
+    let mut r = 0;
+    for (j, f) in forces.iter().enumerate() {
+        dynamics::linear_rows(
+            vehicle,
+            f,
+            power_tangent.as_ref().map(|t| t[j]),
+            &mut linear,
+        );
+        for row in &linear {
+            a.push(r, bv(j), beta * row.form.c0);
+            a.push(r, bv(j + 1), beta * row.form.c1);
+            rhs[r] = row.rhs;
+            r += 1;
+        }
     }
-    let mut r = nseg;
-    // Friction circle: ||u_j|| <= mu m g.
-    for j in 0..nseg {
-        let ((l0, l1), (a0, a1)) = der.force_coefficients(j);
+    // Top speed at every free point: c b_p <= 1.
+    if let Some(vmax) = vehicle.v_max {
+        cones.push(SupportedConeT::NonnegativeConeT(ntop));
+        for p in first_free..npts {
+            let c = dynamics::top_speed_coefficient(vmax, der.point_scale(p));
+            a.push(r, bv(p), beta * c);
+            rhs[r] = 1.0;
+            r += 1;
+        }
+    }
+    // Friction ellipse: ||(long, lat)|| <= 1 + normal.
+    for (j, f) in forces.iter().enumerate() {
+        let e = dynamics::ellipse_row(vehicle, f);
         rhs[r] = 1.0;
-        a.push(r + 1, bv(j), -fscale * l0);
-        a.push(r + 1, bv(j + 1), -fscale * l1);
-        a.push(r + 2, bv(j), -fscale * a0);
-        a.push(r + 2, bv(j + 1), -fscale * a1);
+        if downforce {
+            a.push(r, bv(j), -beta * e.normal.c0);
+            a.push(r, bv(j + 1), -beta * e.normal.c1);
+        }
+        a.push(r + 1, bv(j), -beta * e.long.c0);
+        a.push(r + 1, bv(j + 1), -beta * e.long.c1);
+        a.push(r + 2, bv(j), -beta * e.lat.c0);
+        a.push(r + 2, bv(j + 1), -beta * e.lat.c1);
         cones.push(SupportedConeT::SecondOrderConeT(3));
         r += 3;
     }
@@ -202,6 +316,7 @@ pub(super) fn solve(
         max_iter: settings.max_iter,
         tolerance: settings.tolerance.to_bits(),
         refine: settings.iterative_refinement,
+        structure: structure_of(&linear, downforce) << 1 | u64::from(ntop > 0),
     };
     let (x, z, status, iterations) = with_solver(key, settings, &pmat, &q, &amat, &rhs, &cones)?;
     let status = match status {
@@ -216,7 +331,9 @@ pub(super) fn solve(
         }
         SolverStatus::DualInfeasible | SolverStatus::AlmostDualInfeasible => {
             return Err(LaptimeError::Infeasible(
-                "the speed program is unbounded".into(),
+                "the speed program is unbounded: nothing limits the speed \
+                 (give the vehicle a v_max or a power_max)"
+                    .into(),
             ))
         }
         _ => SolveStatus::NumericalError,
@@ -239,8 +356,24 @@ pub(super) fn solve(
         b,
         status,
         iterations,
+        solves: 1,
         z,
+        linear_rows: nlin,
+        top_speed_rows: ntop,
+        power_tangent,
         beta,
+    })
+}
+
+/// The sparsity of the rows a vehicle adds: its linear rows in order (three
+/// bits each) and whether the ellipse rows carry the downforce.
+fn structure_of(linear: &[dynamics::LinearRow<f64>], downforce: bool) -> u64 {
+    linear.iter().fold(u64::from(downforce), |acc, row| {
+        let code = ActiveLimit::ALL
+            .iter()
+            .position(|l| *l == row.limit)
+            .unwrap_or(0) as u64;
+        (acc << 3) | (code + 1)
     })
 }
 
@@ -254,10 +387,11 @@ struct SolverKey {
     max_iter: u32,
     tolerance: u64,
     refine: bool,
+    structure: u64,
 }
 
 /// Solvers kept per thread: the sparsity of the program depends only on the
-/// number of points and the path kind, so a later solve of the same size
+/// number of points, the path kind and the vehicle's kinds of rows, so a later solve of the same size
 /// only replaces the values of A and b (Clarabel's data update), skipping
 /// the setup (ordering, symbolic factorisation, allocation), about a fifth
 /// of a solve at N = 100.

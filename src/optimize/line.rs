@@ -3,7 +3,7 @@
 
 use crate::candidate::CandidateLine;
 use crate::geometry::SplinePoint;
-use crate::laptime::{LapMode, SpeedProfile};
+use crate::laptime::{ActiveLimit, LapMode, SpeedProfile};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
@@ -31,6 +31,14 @@ pub struct RacingLinePoint {
     pub accel_long_mps2: f64,
     /// Lateral acceleration, positive to the left (m/s^2).
     pub accel_lat_mps2: f64,
+    /// The limit that holds the car here (JSON only: the CSV columns are TUM's).
+    #[serde(default = "no_limit")]
+    pub active_limit: ActiveLimit,
+}
+
+/// The limit of a point read from a racing line stored before it was recorded.
+fn no_limit() -> ActiveLimit {
+    ActiveLimit::None
 }
 
 /// A racing line: points in race order.
@@ -84,6 +92,7 @@ impl RacingLine {
                     time_s: profile.time_s[j],
                     accel_long_mps2: at_point(&profile.accel_long_mps2, j),
                     accel_lat_mps2: at_point(&profile.accel_lat_mps2, j),
+                    active_limit: profile.active_limit[j],
                 }
             })
             .collect();

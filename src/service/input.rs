@@ -99,6 +99,16 @@ pub mod ranges {
     pub const MU: (f64, f64) = (1e-2, 10.0);
     /// Gravitational acceleration (m/s^2).
     pub const G_MPS2: (f64, f64) = (0.1, 100.0);
+    /// Top speed (m/s).
+    pub const SPEED_MPS: (f64, f64) = (1e-2, 1e3);
+    /// Drag and lift coefficients times area (m^2).
+    pub const AERO_M2: (f64, f64) = (1e-4, 100.0);
+    /// Air density (kg/m^3).
+    pub const RHO_KGPM3: (f64, f64) = (1e-2, 100.0);
+    /// Engine and brake forces (N).
+    pub const FORCE_N: (f64, f64) = (1e-3, 1e7);
+    /// Engine power (W).
+    pub const POWER_W: (f64, f64) = (1e-3, 1e9);
     /// Largest magnitude of a coordinate (m): UTM northings fit.
     pub const COORDINATE_M: f64 = 1e7;
     /// Track width, and a half-width of `widths` (m); the margin of a job is
@@ -123,7 +133,24 @@ fn check_vehicle_ranges(v: &Vehicle, field: &str) -> Result<(), ApiError> {
     in_range(&join(field, "lf"), v.lf, ranges::AXLE_M, " m")?;
     in_range(&join(field, "lr"), v.lr, ranges::AXLE_M, " m")?;
     in_range(&join(field, "mu"), v.mu, ranges::MU, "")?;
-    in_range(&join(field, "g"), v.g, ranges::G_MPS2, " m/s^2")
+    in_range(&join(field, "g"), v.g, ranges::G_MPS2, " m/s^2")?;
+    let optional = [
+        ("mu_long", v.mu_long, ranges::MU, ""),
+        ("mu_lat", v.mu_lat, ranges::MU, ""),
+        ("v_max", v.v_max, ranges::SPEED_MPS, " m/s"),
+        ("c_d_a", v.c_d_a, ranges::AERO_M2, " m^2"),
+        ("c_l_a", v.c_l_a, ranges::AERO_M2, " m^2"),
+        ("rho", v.rho, ranges::RHO_KGPM3, " kg/m^3"),
+        ("drive_force_max", v.drive_force_max, ranges::FORCE_N, " N"),
+        ("brake_force_max", v.brake_force_max, ranges::FORCE_N, " N"),
+        ("power_max", v.power_max, ranges::POWER_W, " W"),
+    ];
+    for (name, value, range, unit) in optional {
+        if let Some(x) = value {
+            in_range(&join(field, name), x, range, unit)?;
+        }
+    }
+    Ok(())
 }
 
 /// Refuses points with a coordinate beyond [`ranges::COORDINATE_M`].
@@ -246,7 +273,10 @@ pub fn resolve_vehicle(value: &Value, field: &str) -> Result<Vehicle, ApiError> 
         Value::String(name) => Vehicle::preset(name).ok_or_else(|| {
             ApiError::invalid(
                 field,
-                format!("unknown vehicle `{name}` (built-in: orca, f110)"),
+                format!(
+                    "unknown vehicle `{name}` (built-in: {})",
+                    Vehicle::preset_names().join(", ")
+                ),
             )
         }),
         Value::Object(_) => {
@@ -394,6 +424,24 @@ mod tests {
             "track.center_line[2][1]"
         );
         assert_eq!(field_of(json!({"vehicle": "f110"})), "track");
+        assert_eq!(
+            field_of(
+                json!({"track": "UCB", "vehicle": {"mass": 1, "lf": 0.1, "lr": 0.1, "power_max": -5}})
+            ),
+            "vehicle.power_max"
+        );
+        assert_eq!(
+            field_of(
+                json!({"track": "UCB", "vehicle": {"mass": 1, "lf": 0.1, "lr": 0.1, "v_max": 1e6}})
+            ),
+            "vehicle.v_max"
+        );
+        assert_eq!(
+            field_of(
+                json!({"track": "UCB", "vehicle": {"mass": 1, "lf": 0.1, "lr": 0.1, "Fmax": 3}})
+            ),
+            "vehicle.Fmax"
+        );
     }
 
     #[test]
