@@ -37,7 +37,7 @@ fn main() {
             let shares: Vec<String> = p
                 .limit_shares()
                 .iter()
-                .map(|(_, s)| format!("{:.1}", 100.0 * s))
+                .map(|(_, s)| format!("{:.1}", 100.0 * s + 0.0))
                 .collect();
             println!(
                 "| {} | {} | {} | {:.3} | {:.1} | {} | {} | {:.2} |",
