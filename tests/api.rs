@@ -538,6 +538,31 @@ fn catalog_health_metrics_and_laptime_answer_as_the_spec_says() {
     check_response("/v1/laptime", "post", 200, &by_path);
     assert_eq!(by_path["lap_time_s"], lap["lap_time_s"]);
 
+    // A preset with every optional figure: the response carries the active
+    // limit at every point and the convex solves of the power sequence.
+    let names: Vec<&str> = vehicles["vehicles"]
+        .as_array()
+        .expect("vehicles")
+        .iter()
+        .filter_map(|v| v["name"].as_str())
+        .collect();
+    assert_eq!(names, ["ORCA", "F110", "FS", "GT", "OpenWheel"]);
+    let gt: Value = client()
+        .post(s.at("/v1/laptime"))
+        .json(&json!({"track": "Monza", "vehicle": "gt", "lap": "flying", "points": 300}))
+        .send()
+        .expect("laptime")
+        .json()
+        .expect("json");
+    check_response("/v1/laptime", "post", 200, &gt);
+    assert!(gt["convex_solves"].as_u64().expect("solves") > 1);
+    let limits = gt["active_limit"].as_array().expect("limits");
+    assert_eq!(
+        limits.len(),
+        gt["speed_mps"].as_array().expect("speeds").len()
+    );
+    assert!(limits.contains(&json!("power")) && limits.contains(&json!("grip")));
+
     let metrics = client()
         .get(s.at("/metrics"))
         .send()
@@ -765,6 +790,16 @@ fn physically_absurd_input_is_refused_naming_the_field() {
             "/v1/jobs",
             json!({"track": "UCB", "vehicle": vehicle("g", 1e308)}),
             "vehicle.g",
+        ),
+        (
+            "/v1/jobs",
+            json!({"track": "UCB", "vehicle": vehicle("power_max", 1e300)}),
+            "vehicle.power_max",
+        ),
+        (
+            "/v1/laptime",
+            json!({"track": "UCB", "vehicle": vehicle("c_l_a", -1.0)}),
+            "vehicle.c_l_a",
         ),
         (
             "/v1/jobs",
