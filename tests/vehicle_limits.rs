@@ -205,3 +205,49 @@ fn a_downforce_car_with_nothing_to_limit_its_speed_is_an_error_not_a_panic() {
     let p = min_lap_time(&circle(1000.0, 100), &bounded, LapMode::Flying).unwrap();
     assert!(p.speed_mps.iter().all(|s| rel(*s, 90.0) < 1e-4));
 }
+
+#[test]
+fn every_preset_drives_a_flying_lap_of_monza_within_all_its_limits() {
+    let monza = raceline::track::Track::builtin("Monza").unwrap();
+    let tol = 1e-5;
+    for veh in Vehicle::presets() {
+        let p = min_lap_time(&monza.center_line, &veh, LapMode::Flying).unwrap();
+        let name = &veh.name;
+        assert!(p.status.is_optimal(), "{name}: {:?}", p.status);
+        let (d, l) = (veh.drag_per_speed2(), veh.downforce_per_speed2());
+        for j in 0..p.segment_time_s.len() {
+            let v = p.segment_speed_mps[j];
+            let (long, lat) = (p.force_long_n[j], p.force_lat_n[j]);
+            let normal = veh.mass * veh.g + l * v * v;
+            let ellipse = (long / veh.friction_long()).hypot(lat / veh.friction_lat());
+            assert!(ellipse <= normal * (1.0 + tol), "{name} {j}: grip");
+            assert!(
+                long <= veh.rear_share() * veh.friction_long() * normal * (1.0 + tol),
+                "{name} {j}: traction"
+            );
+            if let Some(fd) = veh.drive_force_max {
+                assert!(long <= fd * (1.0 + tol), "{name} {j}: drive");
+            }
+            if let Some(fb) = veh.brake_force_max {
+                assert!(-long <= fb * (1.0 + tol), "{name} {j}: brake");
+            }
+            if let Some(pm) = veh.power_max {
+                assert!(long * v <= pm * (1.0 + tol), "{name} {j}: power");
+            }
+            // The tyres' force is the car's acceleration plus the drag.
+            let accel = p.accel_long_mps2[j];
+            assert!((long - veh.mass * accel - d * v * v).abs() <= 1e-6 * normal);
+        }
+        if let Some(vm) = veh.v_max {
+            assert!(
+                p.speed_mps.iter().all(|s| *s <= vm * (1.0 + 1e-6)),
+                "{name}"
+            );
+        }
+        let shares: f64 = p.limit_shares().iter().map(|(_, s)| s).sum();
+        assert!(
+            (shares - 1.0).abs() < 1e-9,
+            "{name}: shares sum to {shares}"
+        );
+    }
+}

@@ -512,6 +512,15 @@ mod tests {
     }
 
     #[test]
+    fn limits_serialise_as_their_lowercase_names() {
+        for limit in ActiveLimit::ALL {
+            let json = serde_json::to_value(limit).unwrap();
+            assert_eq!(json, serde_json::json!(limit.as_str()));
+            assert_eq!(limit.as_str(), limit.as_str().to_lowercase());
+        }
+    }
+
+    #[test]
     fn the_power_tangent_lies_below_the_power_curve_and_touches_it() {
         let veh = Vehicle::preset("gt").unwrap();
         let seg = Segment {

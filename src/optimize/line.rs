@@ -166,5 +166,19 @@ mod tests {
         // Arc length increases, speeds are those of the profile.
         assert!(rows.windows(2).all(|w| w[1][0] > w[0][0]));
         assert!((rows[50][5] - prof.speed_mps[50]).abs() < 1e-5);
+        // The active limit is in the JSON only, as a lowercase string.
+        let json = serde_json::to_value(&rl).unwrap();
+        assert_eq!(
+            json["points"][0]["active_limit"],
+            serde_json::json!(prof.active_limit[0].as_str())
+        );
+        assert!(!csv.contains("grip") && !csv.contains("traction"));
+        // A line stored before the field existed reads back without it.
+        let mut old = json.clone();
+        for p in old["points"].as_array_mut().unwrap() {
+            p.as_object_mut().unwrap().remove("active_limit");
+        }
+        let back: RacingLine = serde_json::from_value(old).unwrap();
+        assert_eq!(back.points[3].active_limit, ActiveLimit::None);
     }
 }
