@@ -54,7 +54,7 @@ pub enum ActiveLimit {
 }
 
 impl ActiveLimit {
-    /// Every limit, in the order [`classify`] prefers them when several hold.
+    /// Every limit, in the order of preference when several hold at once.
     pub const ALL: [ActiveLimit; 7] = [
         ActiveLimit::TopSpeed,
         ActiveLimit::Power,

@@ -1,7 +1,7 @@
 //! Algorithm 1: the minimum time to traverse a fixed path with a point-mass
 //! car on a friction circle (or ellipse) and a rear-drive cap, with the
 //! optional top speed, drag, downforce, engine and brake limits of
-//! [`dynamics`], as a second-order cone program (Lipp & Boyd 2014) solved by
+//! the `dynamics` module, as a second-order cone program (Lipp & Boyd 2014) solved by
 //! Clarabel; with a power limit, a short sequence of them.
 //!
 //! The path S(theta), theta in [0, 1], is given by N points; b_j is the square
