@@ -12,9 +12,9 @@ use std::time::Instant;
 
 fn main() {
     let shown: Vec<ActiveLimit> = ActiveLimit::ALL.to_vec();
-    let names: Vec<&str> = shown.iter().map(|l| l.as_str()).collect();
+    let names: Vec<String> = shown.iter().map(|l| format!("{} %", l.as_str())).collect();
     println!(
-        "| circuit | vehicle | points | lap (s) | top speed (km/h) | convex solves | {} (% of lap) | wall time (s) |",
+        "| circuit | vehicle | points | lap (s) | top speed (km/h) | convex solves | {} | wall time (s) |",
         names.join(" | ")
     );
     println!(
