@@ -231,7 +231,8 @@ impl Vehicle {
     /// Largest driving force at rest: the rear axle's share lf / (lf + lr)
     /// of mu_long m g, or the engine's `drive_force_max` if lower (N).
     pub fn max_drive_force(&self) -> f64 {
-        let traction = self.friction_long() * self.mass * self.g * self.rear_share();
+        // In the paper's code's order: Fmax lf / (lf + lr).
+        let traction = self.friction_long() * self.mass * self.g * self.lf / (self.lf + self.lr);
         self.drive_force_max.map_or(traction, |f| f.min(traction))
     }
 

@@ -104,6 +104,10 @@ fn bad_input_gives_a_message_and_a_non_zero_exit() {
         r#"{"center_line": [[0,0],[1,0],[1,1]], "width": 1}"#,
     );
     let bad_vehicle = tmp("bad_vehicle.json", r#"{"mass": -2, "lf": 0.1, "lr": 0.1}"#);
+    let bad_power = tmp(
+        "bad_power.json",
+        r#"{"mass": 2, "lf": 0.1, "lr": 0.1, "power_max": 0}"#,
+    );
     let semicolon = tmp(
         "semicolon.csv",
         "# x_m;y_m;w_tr_right_m;w_tr_left_m\n0;0;1;1\n10;0;1;1\n10;10;1;1\n0;10;1;1\n",
@@ -119,7 +123,17 @@ fn bad_input_gives_a_message_and_a_non_zero_exit() {
         ),
         (
             vec!["laptime", "--track", "ethz", "--vehicle", "bus"],
-            "unknown vehicle",
+            "built-in: orca, f110, fs, gt, openwheel",
+        ),
+        (
+            vec![
+                "laptime",
+                "--track",
+                "ethz",
+                "--vehicle",
+                bad_power.to_str().unwrap(),
+            ],
+            "vehicle field `power_max` must be a positive finite number",
         ),
         (
             vec![
@@ -276,6 +290,29 @@ fn bad_input_gives_a_message_and_a_non_zero_exit() {
         assert!(out.is_empty(), "{args:?}: {out}");
     }
     assert!(!missing_dir.exists());
+}
+
+#[test]
+fn a_preset_with_power_reports_its_convex_solves_and_active_limits() {
+    let (code, out, err) = raceline(&[
+        "laptime",
+        "--track",
+        "monza",
+        "--path",
+        concat!(env!("CARGO_MANIFEST_DIR"), "/tracks/tumftm/Monza.csv"),
+        "--vehicle",
+        "GT",
+        "--lap",
+        "flying",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: Value = serde_json::from_str(&out).unwrap();
+    // The README's table: GT on the Monza center line.
+    assert!((v["lap_time_s"].as_f64().unwrap() - 116.387).abs() < 0.01);
+    assert!(v["convex_solves"].as_u64().unwrap() > 1);
+    assert_eq!(v["vehicle"]["name"], "GT");
+    let limits = v["active_limit"].as_array().unwrap();
+    assert!(limits.contains(&Value::from("power")));
 }
 
 #[test]

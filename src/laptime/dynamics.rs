@@ -90,13 +90,13 @@ pub(super) trait Scalar:
     + Div<Output = Self>
     + Neg<Output = Self>
 {
-    /// Square root.
-    fn sqrt(self) -> Self;
+    /// sqrt(self^2 + other^2).
+    fn hypot(self, other: Self) -> Self;
 }
 
 impl Scalar for f64 {
-    fn sqrt(self) -> f64 {
-        f64::sqrt(self)
+    fn hypot(self, other: f64) -> f64 {
+        f64::hypot(self, other)
     }
 }
 
@@ -184,9 +184,12 @@ impl Neg for Dual {
 }
 
 impl Scalar for Dual {
-    fn sqrt(self) -> Dual {
-        let r = self.v.sqrt();
-        self.map(r, 0.5 / r)
+    fn hypot(self, other: Dual) -> Dual {
+        let h = self.v.hypot(other.v);
+        Dual {
+            v: h,
+            d: std::array::from_fn(|k| (self.v * self.d[k] + other.v * other.d[k]) / h),
+        }
     }
 }
 
@@ -255,9 +258,12 @@ pub(super) struct SegmentForces<T> {
 pub(super) fn forces<T: Scalar>(vehicle: &Vehicle, seg: &Segment<T>) -> SegmentForces<T> {
     let [dx, dy] = seg.d1;
     let [ddx, ddy] = seg.d2;
-    let len = (dx * dx + dy * dy).sqrt();
-    let tang = (dx * ddx + dy * ddy) / len;
-    let norm = (dx * ddy - dy * ddx) / len;
+    // In the order of the paper's code (and of this crate before the vehicle
+    // terms), so that the paper's cars get the very same program.
+    let len = dx.hypot(dy);
+    let (t0, t1) = (dx / len, dy / len);
+    let tang = t0 * ddx + t1 * ddy;
+    let norm = -t1 * ddx + t0 * ddy;
     let half = T::from(0.5);
     let v = len / T::from(2.0 * seg.d);
     let accel_long = Form {
@@ -286,7 +292,7 @@ pub(super) fn forces<T: Scalar>(vehicle: &Vehicle, seg: &Segment<T>) -> SegmentF
     }
 }
 
-/// A linear row `form(b) <= rhs`, normalised.
+/// A linear row `form(b~) <= rhs`, normalised, in b~ = b / beta.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct LinearRow<T> {
     /// The limit the row stands for.
@@ -309,44 +315,47 @@ pub(super) struct EllipseRow<T> {
     pub normal: Form<T>,
 }
 
-/// The friction ellipse of a segment.
-pub(super) fn ellipse_row<T: Scalar>(vehicle: &Vehicle, f: &SegmentForces<T>) -> EllipseRow<T> {
+/// The friction ellipse of a segment, as forms in b~ = b / beta.
+pub(super) fn ellipse_row<T: Scalar>(
+    vehicle: &Vehicle,
+    f: &SegmentForces<T>,
+    beta: f64,
+) -> EllipseRow<T> {
     let weight = vehicle.mass * vehicle.g;
+    let long_unit = vehicle.friction_long() * vehicle.mass * vehicle.g;
+    let lat_unit = vehicle.friction_lat() * vehicle.mass * vehicle.g;
     EllipseRow {
-        long: f
-            .force_long
-            .scale(T::from(1.0 / (vehicle.friction_long() * weight))),
-        lat: f
-            .force_lat
-            .scale(T::from(1.0 / (vehicle.friction_lat() * weight))),
-        normal: f.downforce.scale(T::from(1.0 / weight)),
+        long: scaled_long(vehicle, f, beta, long_unit),
+        lat: f.accel_lat.scale(T::from(beta * vehicle.mass / lat_unit)),
+        normal: f.downforce.scale(T::from(beta / weight)),
     }
 }
 
-/// The linear rows of a segment, always in the same order for one vehicle:
+/// The linear rows of a segment in b~ = b / beta, always in the same order for one vehicle:
 /// traction, then drive, brake and the power tangent at `power_tangent`
 /// (b_mid^k), each where the vehicle has it (power only with a tangent
 /// point). The top speed is a row of a point: [`top_speed_coefficient`].
 pub(super) fn linear_rows<T: Scalar>(
     vehicle: &Vehicle,
     f: &SegmentForces<T>,
+    beta: f64,
     power_tangent: Option<f64>,
     out: &mut Vec<LinearRow<T>>,
 ) {
     out.clear();
     let long_unit = vehicle.friction_long() * vehicle.mass * vehicle.g;
-    let long = f.force_long.scale(T::from(1.0 / long_unit));
-    let share = vehicle.rear_share();
-    // Rear-axle traction: F_long <= share mu_long (m g + downforce).
-    let downforce_share = f
-        .downforce
-        .scale(T::from(share / (vehicle.mass * vehicle.g)));
+    let long = scaled_long(vehicle, f, beta, long_unit);
+    // Rear-axle traction: F_long <= share mu_long (m g + downforce); the
+    // right-hand side as the paper's code computes it.
+    let share = (long_unit * vehicle.lf / (vehicle.lf + vehicle.lr)) / long_unit;
+    let mut traction = long;
+    if vehicle.c_l_a.is_some() {
+        let k = vehicle.rear_share() * beta / (vehicle.mass * vehicle.g);
+        traction = traction.plus(f.downforce.scale(T::from(-k)));
+    }
     out.push(LinearRow {
         limit: ActiveLimit::Traction,
-        form: Form {
-            c0: long.c0 - downforce_share.c0,
-            c1: long.c1 - downforce_share.c1,
-        },
+        form: traction,
         rhs: T::from(share),
     });
     if let Some(fd) = vehicle.drive_force_max {
@@ -367,7 +376,7 @@ pub(super) fn linear_rows<T: Scalar>(
         // F_long <= g(b_mid) = P / (s sqrt(b_mid)) by its tangent at bk:
         // g(bk) (3/2 - b_mid / (2 bk)).
         let g_k = T::from(p / (long_unit * bk.sqrt())) / f.speed_scale;
-        let slope = g_k * T::from(0.25 / bk);
+        let slope = g_k * T::from(0.25 * beta / bk);
         out.push(LinearRow {
             limit: ActiveLimit::Power,
             form: Form {
@@ -377,6 +386,25 @@ pub(super) fn linear_rows<T: Scalar>(
             rhs: g_k * T::from(1.5),
         });
     }
+}
+
+/// F_long / (mu_long m g) as a form in b~ = b / beta: beta m / (mu_long m
+/// g) times the acceleration (the paper's code's factor and order), plus
+/// the drag.
+fn scaled_long<T: Scalar>(
+    vehicle: &Vehicle,
+    f: &SegmentForces<T>,
+    beta: f64,
+    long_unit: f64,
+) -> Form<T> {
+    let mut long = f.accel_long.scale(T::from(beta * vehicle.mass / long_unit));
+    if vehicle.c_d_a.is_some() {
+        long = long.plus(
+            f.speed2
+                .scale(T::from(beta * vehicle.drag_per_speed2() / long_unit)),
+        );
+    }
+    long
 }
 
 /// The top speed at a point, v_p = s_p sqrt(b_p) <= v_max with s_p the
@@ -484,7 +512,7 @@ mod tests {
         let (b0, b1) = (40.0, 44.0);
         let mut rows = Vec::new();
         let fd = forces(&veh, &dual);
-        linear_rows(&veh, &fd, Some(41.0), &mut rows);
+        linear_rows(&veh, &fd, 1.0, Some(41.0), &mut rows);
         let exact: Vec<Dual> = rows.iter().map(|r| r.form.at(b0, b1) - r.rhs).collect();
         for k in 0..4 {
             let h = 1e-6;
@@ -493,7 +521,7 @@ mod tests {
                 x[k] += sign * h;
                 let f = forces(&veh, &seg(x));
                 let mut rows = Vec::new();
-                linear_rows(&veh, &f, Some(41.0), &mut rows);
+                linear_rows(&veh, &f, 1.0, Some(41.0), &mut rows);
                 rows.iter()
                     .map(|r| r.form.at(b0, b1) - r.rhs)
                     .collect::<Vec<f64>>()
@@ -531,7 +559,7 @@ mod tests {
         let f = forces(&veh, &seg);
         let mut rows = Vec::new();
         let bk = 0.3;
-        linear_rows(&veh, &f, Some(bk), &mut rows);
+        linear_rows(&veh, &f, 1.0, Some(bk), &mut rows);
         let power = rows.last().unwrap();
         assert_eq!(power.limit, ActiveLimit::Power);
         let unit = veh.friction_long() * veh.mass * veh.g;

@@ -52,9 +52,8 @@ fn gradient(
 ) -> Vec<Point> {
     let nseg = der.segments();
     let d = der.step();
-    // Lap time = 2 d / sqrt(beta) * optimal value. A row s = h - A x of the
-    // program has A = beta * (coefficients in b), so z' (dA x - dh) is
-    // z' (d(coefficients) . b - dh) with the physical b.
+    // Lap time = 2 d / sqrt(beta) * optimal value; a row s = h - A x of the
+    // program is a form in x = b~ = b / beta: z' (dA x - dh).
     let k = 2.0 * d / sol.beta.sqrt();
     let b = |p: usize| sol.b[p % sol.b.len()];
     let nlin = sol.linear_rows;
@@ -77,7 +76,8 @@ fn gradient(
         }
     }
     for j in 0..nseg {
-        let (b0, b1) = (b(j), b(j + 1));
+        // The rows are in b~ = b / beta.
+        let (b0, b1) = (b(j) / sol.beta, b(j + 1) / sol.beta);
         let seg = Segment {
             d1: [Dual::var(der.d1[j][0], 0), Dual::var(der.d1[j][1], 1)],
             d2: [Dual::var(der.d2[j][0], 2), Dual::var(der.d2[j][1], 3)],
@@ -85,7 +85,7 @@ fn gradient(
         };
         let f = dynamics::forces(vehicle, &seg);
         let tangent = sol.power_tangent.as_ref().map(|t| t[j]);
-        dynamics::linear_rows(vehicle, &f, tangent, &mut rows);
+        dynamics::linear_rows(vehicle, &f, sol.beta, tangent, &mut rows);
         // d(lap time)/d(S'_x, S'_y, S''_x, S''_y) of segment j.
         let mut g = [0.0; 4];
         let mut add_row = |weight: f64, value: Dual| {
@@ -98,7 +98,7 @@ fn gradient(
             add_row(sol.z[nlin * j + i], row.form.at(b0, b1) - row.rhs);
         }
         // Ellipse rows: s = (1 + normal, long, lat) = h - A x.
-        let e = dynamics::ellipse_row(vehicle, &f);
+        let e = dynamics::ellipse_row(vehicle, &f, sol.beta);
         let r = ellipse + 3 * j;
         add_row(-sol.z[r], e.normal.at(b0, b1));
         add_row(-sol.z[r + 1], e.long.at(b0, b1));

@@ -219,6 +219,7 @@ fn solve_once(
     dynamics::linear_rows(
         vehicle,
         &forces[0],
+        beta,
         power_tangent.as_ref().map(|t| t[0]),
         &mut linear,
     );
@@ -244,12 +245,13 @@ fn solve_once(
         dynamics::linear_rows(
             vehicle,
             f,
+            beta,
             power_tangent.as_ref().map(|t| t[j]),
             &mut linear,
         );
         for row in &linear {
-            a.push(r, bv(j), beta * row.form.c0);
-            a.push(r, bv(j + 1), beta * row.form.c1);
+            a.push(r, bv(j), row.form.c0);
+            a.push(r, bv(j + 1), row.form.c1);
             rhs[r] = row.rhs;
             r += 1;
         }
@@ -266,16 +268,16 @@ fn solve_once(
     }
     // Friction ellipse: ||(long, lat)|| <= 1 + normal.
     for (j, f) in forces.iter().enumerate() {
-        let e = dynamics::ellipse_row(vehicle, f);
+        let e = dynamics::ellipse_row(vehicle, f, beta);
         rhs[r] = 1.0;
         if downforce {
-            a.push(r, bv(j), -beta * e.normal.c0);
-            a.push(r, bv(j + 1), -beta * e.normal.c1);
+            a.push(r, bv(j), -e.normal.c0);
+            a.push(r, bv(j + 1), -e.normal.c1);
         }
-        a.push(r + 1, bv(j), -beta * e.long.c0);
-        a.push(r + 1, bv(j + 1), -beta * e.long.c1);
-        a.push(r + 2, bv(j), -beta * e.lat.c0);
-        a.push(r + 2, bv(j + 1), -beta * e.lat.c1);
+        a.push(r + 1, bv(j), -e.long.c0);
+        a.push(r + 1, bv(j + 1), -e.long.c1);
+        a.push(r + 2, bv(j), -e.lat.c0);
+        a.push(r + 2, bv(j + 1), -e.lat.c1);
         cones.push(SupportedConeT::SecondOrderConeT(3));
         r += 3;
     }
