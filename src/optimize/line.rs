@@ -3,7 +3,7 @@
 
 use crate::candidate::CandidateLine;
 use crate::geometry::SplinePoint;
-use crate::laptime::{LapMode, SpeedProfile};
+use crate::laptime::{ActiveLimit, LapMode, SpeedProfile};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
@@ -31,6 +31,14 @@ pub struct RacingLinePoint {
     pub accel_long_mps2: f64,
     /// Lateral acceleration, positive to the left (m/s^2).
     pub accel_lat_mps2: f64,
+    /// The limit that holds the car here (JSON only: the CSV columns are TUM's).
+    #[serde(default = "no_limit")]
+    pub active_limit: ActiveLimit,
+}
+
+/// The limit of a point read from a racing line stored before it was recorded.
+fn no_limit() -> ActiveLimit {
+    ActiveLimit::None
 }
 
 /// A racing line: points in race order.
@@ -84,6 +92,7 @@ impl RacingLine {
                     time_s: profile.time_s[j],
                     accel_long_mps2: at_point(&profile.accel_long_mps2, j),
                     accel_lat_mps2: at_point(&profile.accel_lat_mps2, j),
+                    active_limit: profile.active_limit[j],
                 }
             })
             .collect();
@@ -157,5 +166,19 @@ mod tests {
         // Arc length increases, speeds are those of the profile.
         assert!(rows.windows(2).all(|w| w[1][0] > w[0][0]));
         assert!((rows[50][5] - prof.speed_mps[50]).abs() < 1e-5);
+        // The active limit is in the JSON only, as a lowercase string.
+        let json = serde_json::to_value(&rl).unwrap();
+        assert_eq!(
+            json["points"][0]["active_limit"],
+            serde_json::json!(prof.active_limit[0].as_str())
+        );
+        assert!(!csv.contains("grip") && !csv.contains("traction"));
+        // A line stored before the field existed reads back without it.
+        let mut old = json.clone();
+        for p in old["points"].as_array_mut().unwrap() {
+            p.as_object_mut().unwrap().remove("active_limit");
+        }
+        let back: RacingLine = serde_json::from_value(old).unwrap();
+        assert_eq!(back.points[3].active_limit, ActiveLimit::None);
     }
 }
