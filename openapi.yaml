@@ -836,7 +836,7 @@ components:
         drive_force_max: {type: number, minimum: 0.001, maximum: 10000000, description: "Largest driving force at the wheels (N); default none."}
         brake_force_max: {type: number, minimum: 0.001, maximum: 10000000, description: "Largest braking force (N); default none (grip only)."}
         power_max: {type: number, minimum: 0.001, maximum: 1000000000, description: "Largest power at the wheels (W); default none. The lap time is then a short sequence of convex solves (`convex_solves`)."}
-        source: {type: string, description: "Where the figures come from."}
+        source: {type: string, nullable: true, description: "Where the figures come from."}
     ActiveLimit:
       type: string
       description: "The constraint that holds the car: friction ellipse (grip), rear-axle grip (traction), engine force (drive), engine power (power), brake force (brake), top speed (top_speed), or none within 0.1 % (a transition)."
