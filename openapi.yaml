@@ -827,15 +827,15 @@ components:
         lr: {type: number, minimum: 0.001, maximum: 100, description: "Centre of gravity to rear axle (m)."}
         mu: {type: number, minimum: 0.01, maximum: 10, description: "Friction coefficient, default 1."}
         g: {type: number, minimum: 0.1, maximum: 100, description: "Gravity (m/s^2), default 9.81."}
-        mu_long: {type: number, minimum: 0.01, maximum: 10, description: "Longitudinal friction coefficient of the friction ellipse, default mu."}
-        mu_lat: {type: number, minimum: 0.01, maximum: 10, description: "Lateral friction coefficient of the friction ellipse, default mu."}
-        v_max: {type: number, minimum: 0.01, maximum: 1000, description: "Top speed (m/s); default none."}
-        c_d_a: {type: number, minimum: 0.0001, maximum: 100, description: "Drag coefficient times frontal area (m^2): drag 0.5 rho c_d_a v^2; default none."}
-        c_l_a: {type: number, minimum: 0.0001, maximum: 100, description: "Lift (downforce) coefficient times area (m^2): normal force m g + 0.5 rho c_l_a v^2; default none."}
-        rho: {type: number, minimum: 0.01, maximum: 100, description: "Air density (kg/m^3), default 1.225."}
-        drive_force_max: {type: number, minimum: 0.001, maximum: 10000000, description: "Largest driving force at the wheels (N); default none."}
-        brake_force_max: {type: number, minimum: 0.001, maximum: 10000000, description: "Largest braking force (N); default none (grip only)."}
-        power_max: {type: number, minimum: 0.001, maximum: 1000000000, description: "Largest power at the wheels (W); default none. The lap time is then a short sequence of convex solves (`convex_solves`)."}
+        mu_long: {type: number, nullable: true, minimum: 0.01, maximum: 10, description: "Longitudinal friction coefficient of the friction ellipse, default mu."}
+        mu_lat: {type: number, nullable: true, minimum: 0.01, maximum: 10, description: "Lateral friction coefficient of the friction ellipse, default mu."}
+        v_max: {type: number, nullable: true, minimum: 0.01, maximum: 1000, description: "Top speed (m/s); default none."}
+        c_d_a: {type: number, nullable: true, minimum: 0.0001, maximum: 100, description: "Drag coefficient times frontal area (m^2): drag 0.5 rho c_d_a v^2; default none."}
+        c_l_a: {type: number, nullable: true, minimum: 0.0001, maximum: 100, description: "Lift (downforce) coefficient times area (m^2): normal force m g + 0.5 rho c_l_a v^2; default none."}
+        rho: {type: number, nullable: true, minimum: 0.01, maximum: 100, description: "Air density (kg/m^3), default 1.225."}
+        drive_force_max: {type: number, nullable: true, minimum: 0.001, maximum: 10000000, description: "Largest driving force at the wheels (N); default none."}
+        brake_force_max: {type: number, nullable: true, minimum: 0.001, maximum: 10000000, description: "Largest braking force (N); default none (grip only)."}
+        power_max: {type: number, nullable: true, minimum: 0.001, maximum: 1000000000, description: "Largest power at the wheels (W); default none. The lap time is then a short sequence of convex solves (`convex_solves`)."}
         source: {type: string, nullable: true, description: "Where the figures come from."}
     ActiveLimit:
       type: string
