@@ -138,10 +138,10 @@ impl OptimizeOptions {
 
     /// Iterations of the run: `iterations`, or the method's own default.
     pub fn iteration_budget(&self) -> usize {
-        self.iterations.unwrap_or(match self.method {
-            Method::Bo => BO_ITERATIONS,
-            _ if self.uses_offset_lines() => OFFSET_ITERATIONS,
-            _ => BO_ITERATIONS,
+        self.iterations.unwrap_or(if self.uses_offset_lines() {
+            OFFSET_ITERATIONS
+        } else {
+            BO_ITERATIONS
         })
     }
 
