@@ -1,11 +1,16 @@
 //! Candidate racing lines: lateral offsets w at the nodes -> waypoints ->
-//! cubic spline -> path re-sampled at N points (PAPER.md, "Parameterisation";
-//! the paper, section IV-A).
+//! cubic spline -> path re-sampled at N points (the paper, section IV-A).
 
-use crate::geometry::{distance, Point, SegmentGrid, Spline2, SplinePoint};
-use crate::laptime::{LapMode, SpeedProfile};
-use crate::track::{Track, MAX_AUTO_NODES};
-use crate::vehicle::Vehicle;
+use crate::geometry::{distance, Point, Spline2, SplinePoint};
+use crate::laptime::LapMode;
+use crate::track::Track;
+
+mod nodes;
+
+pub use nodes::{
+    check_node_count, curvature_nodes, default_node_count, default_nodes, MAX_AUTO_NODES,
+    MAX_NODES, MIN_NODES,
+};
 
 /// Default number of re-sampled path points (the paper's 100).
 pub const DEFAULT_POINTS: usize = 100;
@@ -272,217 +277,14 @@ impl CandidateSpace {
     }
 }
 
-/// Curvature-placed nodes before [`default_nodes`] refines them.
-const AUTO_NODES_BEFORE_REFINEMENT: usize = 25;
-
-/// The nodes of a track. A track with nodes of its own: those, or `count`
-/// placed by curvature when a count is asked for. A track without (the real
-/// circuits): placed by curvature (at most 25), then refined while the
-/// zero-offset line of `mode` leaves the track, by a node at the center point
-/// nearest to its worst point; without a count up to [`MAX_AUTO_NODES`], with
-/// one until exactly `count` nodes (the longest gaps are split once the line
-/// stays on the track). On a full-size circuit the curvature rule alone puts
-/// too few nodes in the chicanes for the spline to follow them.
-pub fn default_nodes(track: &Track, count: Option<usize>, mode: LapMode) -> Vec<usize> {
-    if !track.nodes.is_empty() {
-        return count.map_or_else(|| track.nodes.clone(), |c| track.place_nodes(c));
-    }
-    let cap = count.unwrap_or(MAX_AUTO_NODES);
-    let first = count.unwrap_or_else(|| track.default_node_count());
-    let mut nodes = track.place_nodes(first.min(AUTO_NODES_BEFORE_REFINEMENT));
-    let edges = TrackEdges::new(track);
-    while nodes.len() < cap {
-        let Ok(space) = CandidateSpace::new(track, &nodes) else {
-            break;
-        };
-        let Ok(line) = space.line(&vec![0.0; nodes.len()], 1000, mode) else {
-            break;
-        };
-        let path = line.path();
-        let c = edges.containment(&path, 0.0);
-        if c.inside() {
-            break;
-        }
-        let proj = edges.grid.project(path[c.worst_point]);
-        let k = track.center_line.len();
-        let idx = if proj.fraction > 0.5 {
-            (proj.segment + 1) % k
-        } else {
-            proj.segment
-        };
-        match nodes.binary_search(&idx) {
-            Err(pos) if idx > 0 => nodes.insert(pos, idx),
-            // The worst point sits at a node (or the start): split the longer
-            // interval next to it instead.
-            found => {
-                let pos = found.unwrap_or(0);
-                let before = if pos == 0 {
-                    (0, nodes[0])
-                } else {
-                    (nodes[pos - 1], nodes[pos])
-                };
-                let after = if pos + 1 < nodes.len() {
-                    (nodes[pos], nodes[pos + 1])
-                } else {
-                    before
-                };
-                let (a, b) = if after.1 - after.0 > before.1 - before.0 {
-                    after
-                } else {
-                    before
-                };
-                let mid = (a + b) / 2;
-                match nodes.binary_search(&mid) {
-                    Err(p) if mid > 0 => nodes.insert(p, mid),
-                    _ => break,
-                }
-            }
-        }
-    }
-    if let Some(c) = count {
-        fill_to(&mut nodes, c.min(track.center_line.len() - 1));
-    }
-    nodes
-}
-
-/// Splits the longest gaps between nodes (in center-line points) until there
-/// are `count`.
-fn fill_to(nodes: &mut Vec<usize>, count: usize) {
-    while nodes.len() < count {
-        let mut widest = (0, 0usize);
-        let mut prev = 0;
-        for (k, &n) in nodes.iter().enumerate() {
-            if n - prev > widest.1 {
-                widest = (k, n - prev);
-            }
-            prev = n;
-        }
-        if widest.1 < 2 {
-            break;
-        }
-        let k = widest.0;
-        let before = if k == 0 { 0 } else { nodes[k - 1] };
-        nodes.insert(k, before + widest.1 / 2);
-    }
-}
-
-/// How far a path stays inside a track's edges.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Containment {
-    /// Largest distance (m) by which a point passes the edge less the margin;
-    /// 0 when every point is inside.
-    pub excursion_m: f64,
-    /// Smallest distance (m) from a point to either edge (negative: outside).
-    pub min_edge_distance_m: f64,
-    /// Index of the point closest to (or furthest past) an edge.
-    pub worst_point: usize,
-}
-
-impl Containment {
-    /// Whether every point is inside the edges less the margin.
-    pub fn inside(&self) -> bool {
-        self.excursion_m <= 0.0
-    }
-}
-
-/// The edges of a track, indexed for fast containment checks of many paths.
-#[derive(Clone, Debug)]
-pub struct TrackEdges {
-    grid: SegmentGrid,
-    track: Track,
-}
-
-impl TrackEdges {
-    /// The edges of `track`: its center line offset by the width to either side.
-    pub fn new(track: &Track) -> TrackEdges {
-        let widest = track
-            .width_left
-            .iter()
-            .chain(&track.width_right)
-            .fold(0.0f64, |a, &b| a.max(b));
-        TrackEdges {
-            grid: SegmentGrid::new(&track.center_polyline(), 2.0 * widest),
-            track: track.clone(),
-        }
-    }
-
-    /// Checks every point of `path` against the edges with a safety margin (m).
-    pub fn containment(&self, path: &[Point], margin: f64) -> Containment {
-        let mut result = Containment {
-            excursion_m: 0.0,
-            min_edge_distance_m: f64::INFINITY,
-            worst_point: 0,
-        };
-        for (i, &p) in path.iter().enumerate() {
-            let proj = self.grid.project(p);
-            let (wl, wr) = self.track.widths_at(proj.segment, proj.fraction);
-            let to_edge = (wl - proj.lateral).min(wr + proj.lateral);
-            if to_edge < result.min_edge_distance_m {
-                result.min_edge_distance_m = to_edge;
-                result.worst_point = i;
-            }
-            result.excursion_m = result.excursion_m.max(margin - to_edge);
-        }
-        result
-    }
-}
-
-/// Checks every point of `path` against the edges of `track` with a safety
-/// margin (m); for many paths on one track, build [`TrackEdges`] once.
-pub fn containment(track: &Track, path: &[Point], margin: f64) -> Containment {
-    TrackEdges::new(track).containment(path, margin)
-}
-
-/// Algorithm 1's answer on one path as the CLI and the HTTP API report it:
-/// the speed profile, what it was computed for, the path and how far it
-/// stays inside the track.
-#[derive(Debug, serde::Serialize)]
-pub struct LaptimeReport<'a> {
-    /// The speed profile (its fields at the top level).
-    #[serde(flatten)]
-    pub profile: &'a SpeedProfile,
-    /// The track's name, where a track was given.
-    pub track: Option<&'a str>,
-    /// The vehicle.
-    pub vehicle: &'a Vehicle,
-    /// The node offsets the path was built from, if it was.
-    pub w: Option<&'a [f64]>,
-    /// Path x coordinates (m).
-    pub x_m: Vec<f64>,
-    /// Path y coordinates (m).
-    pub y_m: Vec<f64>,
-    /// Containment in the track's edges (margin 0), where a track was given.
-    pub containment: Option<Containment>,
-}
-
-impl<'a> LaptimeReport<'a> {
-    /// The report of `profile` on `path`.
-    pub fn new(
-        profile: &'a SpeedProfile,
-        path: &[Point],
-        track: Option<&'a Track>,
-        vehicle: &'a Vehicle,
-        w: Option<&'a [f64]>,
-    ) -> LaptimeReport<'a> {
-        LaptimeReport {
-            profile,
-            track: track.map(|t| t.name.as_str()),
-            vehicle,
-            w,
-            x_m: path.iter().map(|p| p[0]).collect(),
-            y_m: path.iter().map(|p| p[1]).collect(),
-            containment: track.map(|t| containment(t, path, 0.0)),
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn node_normals_match_the_papers_files() {
-        // shared/tracks/paper/ETHZ.json: node_left_normals of the first and second node.
+        // The normals the paper's ETHZ track file stores (`node_left_normals`)
+        // for its first and second node.
         let t = Track::builtin("ETHZ").unwrap();
         let cs = CandidateSpace::for_track(&t).unwrap();
         let n0 = cs.normals()[0];
@@ -495,36 +297,6 @@ mod tests {
         );
         // Bounds are +-scale * width / 2 = 0.17575 m.
         assert!((cs.upper()[3] - 0.17575).abs() < 1e-12 && (cs.lower()[3] + 0.17575).abs() < 1e-12);
-    }
-
-    #[test]
-    fn default_nodes_are_refined_until_the_center_candidate_stays_on_the_track() {
-        // Norisring comes without nodes; curvature placement alone lets the
-        // zero-offset spline cut its hairpin.
-        let t = Track::builtin("Norisring").unwrap();
-        let plain = t.place_nodes(t.default_node_count().min(AUTO_NODES_BEFORE_REFINEMENT));
-        let edges = TrackEdges::new(&t);
-        let line = |nodes: &[usize]| {
-            let cs = CandidateSpace::new(&t, nodes).unwrap();
-            cs.line(&vec![0.0; nodes.len()], 1000, LapMode::Standing)
-                .unwrap()
-                .path()
-        };
-        assert!(!edges.containment(&line(&plain), 0.0).inside());
-        let refined = default_nodes(&t, None, LapMode::Standing);
-        assert!(refined.len() > plain.len() && refined.len() <= MAX_AUTO_NODES);
-        assert!(refined.windows(2).all(|w| w[0] < w[1]));
-        assert!(edges.containment(&line(&refined), 0.0).inside());
-        // Tracks with their own nodes, and an explicit count, are left alone.
-        let ethz = Track::builtin("ETHZ").unwrap();
-        assert_eq!(default_nodes(&ethz, None, LapMode::Standing), ethz.nodes);
-        assert_eq!(default_nodes(&t, Some(12), LapMode::Standing).len(), 12);
-        // A count asked for is met exactly, also past the refinement's needs.
-        for c in [30, 45] {
-            let nodes = default_nodes(&t, Some(c), LapMode::Standing);
-            assert_eq!(nodes.len(), c);
-            assert!(nodes.windows(2).all(|w| w[0] < w[1]) && nodes[0] > 0);
-        }
     }
 
     #[test]
@@ -558,42 +330,5 @@ mod tests {
         let last = line.spline.eval(line.spline.length()).pos;
         assert!(distance(first, last) < 1e-9);
         assert!(distance(first, t.center_line[t.nodes[0]]) < 1e-12);
-    }
-
-    #[test]
-    fn a_line_cutting_a_corner_is_flagged_with_its_excursion() {
-        // A square track with a narrow lane: straight lines between far nodes cut corners.
-        let mut pts = Vec::new();
-        for k in 0..40 {
-            pts.push([k as f64, 0.0]);
-        }
-        for k in 0..40 {
-            pts.push([40.0, k as f64]);
-        }
-        for k in 0..40 {
-            pts.push([40.0 - k as f64, 40.0]);
-        }
-        for k in 0..40 {
-            pts.push([0.0, 40.0 - k as f64]);
-        }
-        let spec = format!(
-            r#"{{"name":"sq","center_line":{},"width":2.0,"nodes":[20,60,100,140,159]}}"#,
-            serde_json::to_string(&pts).unwrap()
-        );
-        let t = Track::from_json_str(&spec).unwrap();
-        let cs = CandidateSpace::for_track(&t).unwrap();
-        let line = cs
-            .line(&vec![0.0; cs.dim()], 100, LapMode::Standing)
-            .unwrap();
-        let c = containment(&t, &line.path(), 0.0);
-        assert!(!c.inside());
-        assert!(c.excursion_m > 1.0, "{c:?}");
-        // The center line itself is inside with 1 m to either edge.
-        let c0 = containment(&t, &t.center_line, 0.0);
-        assert!(c0.inside());
-        assert!((c0.min_edge_distance_m - 1.0).abs() < 1e-9);
-        // A margin larger than the half width puts even the center line outside.
-        let c1 = containment(&t, &t.center_line, 1.2);
-        assert!((c1.excursion_m - 0.2).abs() < 1e-9);
     }
 }

@@ -2,12 +2,13 @@
 
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use raceline::candidate::{default_nodes, CandidateSpace, LaptimeReport, DEFAULT_POINTS};
+use raceline::candidate::{default_nodes, DEFAULT_POINTS};
 use raceline::geometry::Point;
-use raceline::laptime::{min_lap_time, LapMode};
+use raceline::laptime::LapMode;
 use raceline::optimize::{run_trials, Acquisition, Method, Optimization, OptimizeOptions};
+use raceline::request::{LaptimeRequest, PathSource};
 use raceline::track::Track;
-use raceline::vehicle::Vehicle;
+use raceline::vehicle::{UnknownVehicle, Vehicle};
 use serde_json::json;
 use std::path::{Path, PathBuf};
 
@@ -75,14 +76,14 @@ struct OptimizeArgs {
     #[arg(long, default_value = "ei")]
     acquisition: String,
     /// Random initial candidates.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = OptimizeOptions::default().initial)]
     initial: usize,
     /// Candidates after the initial ones (`bo`, default 100), or descent
     /// iterations (the other methods, default 450).
     #[arg(long)]
     iterations: Option<usize>,
     /// Seed of the random number generator.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = OptimizeOptions::default().seed)]
     seed: u64,
     /// Independent runs (seeds seed, seed+1, ...): prints the convergence table.
     #[arg(long)]
@@ -91,16 +92,16 @@ struct OptimizeArgs {
     #[arg(long)]
     nodes: Option<usize>,
     /// Re-sampled points per evaluation.
-    #[arg(long, default_value_t = DEFAULT_POINTS)]
+    #[arg(long, default_value_t = OptimizeOptions::default().points)]
     points: usize,
     /// Points of the final re-evaluation and of the returned line.
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = OptimizeOptions::default().fine_points)]
     fine_points: usize,
     /// `standing` or `flying` (default: standing for `bo`, flying otherwise).
     #[arg(long)]
     lap: Option<LapMode>,
     /// Safety margin to the edges (m): half the car's width plus a buffer.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = OptimizeOptions::default().margin_m)]
     margin: f64,
     /// Bound only the nodes, as the paper does (for parity runs).
     #[arg(long)]
@@ -109,7 +110,7 @@ struct OptimizeArgs {
     #[arg(long)]
     patience: Option<usize>,
     /// Improvement that counts for --patience (s).
-    #[arg(long, default_value_t = 1e-4)]
+    #[arg(long, default_value_t = OptimizeOptions::default().tolerance_s)]
     tolerance: f64,
     /// Write the full result (or trials report) as JSON here.
     #[arg(long)]
@@ -157,14 +158,11 @@ fn load_vehicle(spec: &str) -> Result<Vehicle, String> {
         return Ok(v);
     }
     let path = Path::new(spec);
-    if looks_like_file(spec) && !path.exists() {
-        return Err(format!("vehicle file `{spec}` does not exist"));
-    }
     if !path.exists() {
-        return Err(format!(
-            "unknown vehicle `{spec}` (built-in: {}; or a JSON file)",
-            Vehicle::preset_names().join(", ")
-        ));
+        if looks_like_file(spec) {
+            return Err(format!("vehicle file `{spec}` does not exist"));
+        }
+        return Err(format!("{}; or a JSON file", UnknownVehicle(spec.into())));
     }
     let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {spec}: {e}"))?;
     let v: Vehicle =
@@ -238,44 +236,50 @@ fn read_path_csv(path: &Path) -> Result<Vec<Point>, String> {
 fn laptime(a: LaptimeArgs) -> Result<(), String> {
     let track = a.track.as_deref().map(load_track).transpose()?;
     let vehicle = load_vehicle(&a.vehicle)?;
-    let (path, w) = match (&a.path, &a.offsets, &track) {
-        (Some(p), _, _) => {
+    let path = match (&a.path, &a.offsets) {
+        (Some(p), _) => {
             if !p.exists() {
                 return Err(format!("path file `{}` does not exist", p.display()));
             }
-            (read_path_csv(p)?, None)
+            PathSource::Points(read_path_csv(p)?)
         }
-        (None, _, None) => return Err("--track is needed unless --path is given".into()),
-        (None, offsets, Some(track)) => {
-            let nodes = default_nodes(track, a.nodes, a.lap);
-            let space = CandidateSpace::new(track, &nodes).map_err(|e| e.to_string())?;
-            let w: Vec<f64> = match offsets {
-                Some(f) => {
-                    if !f.exists() {
-                        return Err(format!("offsets file `{}` does not exist", f.display()));
-                    }
-                    let text = std::fs::read_to_string(f)
-                        .map_err(|e| format!("cannot read {}: {e}", f.display()))?;
-                    serde_json::from_str(&text).map_err(|e| {
-                        format!(
-                            "offsets file {}: expected a JSON array of numbers: {e}",
-                            f.display()
-                        )
-                    })?
-                }
-                None => vec![0.0; space.dim()],
-            };
-            let line = space
-                .line(&w, a.points, a.lap)
-                .map_err(|e| format!("offsets: {e}"))?;
-            (line.path(), Some(w))
+        (None, Some(f)) => {
+            if !f.exists() {
+                return Err(format!("offsets file `{}` does not exist", f.display()));
+            }
+            let text = std::fs::read_to_string(f)
+                .map_err(|e| format!("cannot read {}: {e}", f.display()))?;
+            PathSource::Offsets(Some(serde_json::from_str(&text).map_err(|e| {
+                format!(
+                    "offsets file {}: expected a JSON array of numbers: {e}",
+                    f.display()
+                )
+            })?))
         }
+        (None, None) => PathSource::Offsets(None),
     };
-    let profile = min_lap_time(&path, &vehicle, a.lap).map_err(|e| e.to_string())?;
-    let out = LaptimeReport::new(&profile, &path, track.as_ref(), &vehicle, w.as_deref());
+    let request = LaptimeRequest {
+        track,
+        vehicle,
+        path,
+        points: a.points,
+        lap: a.lap,
+        nodes: a.nodes,
+    };
+    let answer = request.run().map_err(|e| {
+        // The request's fields are the CLI's flags, but for the track file's
+        // own nodes and the vehicle file's fields.
+        let root = e.field.split(['.', '[']).next().unwrap_or_default();
+        match root {
+            "offsets" | "path" | "points" | "nodes" | "track" => {
+                format!("--{root}: {}", e.message)
+            }
+            _ => e.to_string(),
+        }
+    })?;
     println!(
         "{}",
-        serde_json::to_string_pretty(&out).map_err(|e| e.to_string())?
+        serde_json::to_string_pretty(&request.report(&answer)).map_err(|e| e.to_string())?
     );
     Ok(())
 }

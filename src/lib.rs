@@ -28,6 +28,7 @@ pub mod laptime;
 pub mod offset;
 pub mod optimize;
 pub mod plot;
+pub mod request;
 pub mod service;
 pub mod track;
 pub mod vehicle;

@@ -10,16 +10,12 @@ use crate::geometry::{distance, Point, Polyline};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+mod edges;
+
+pub use edges::{containment, Containment, TrackEdges};
+
 /// Default scale of the offset bounds (the paper's 0.95).
 pub const DEFAULT_SCALE: f64 = 0.95;
-
-/// Largest number of nodes placed automatically.
-pub const MAX_AUTO_NODES: usize = 40;
-
-/// Largest number of nodes (dimensions) a search takes, when asked for: a
-/// full-size circuit of 5-6 km needs about 50 for its center line to be a
-/// candidate that stays on the track.
-pub const MAX_NODES: usize = 60;
 
 /// A validated race track.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -508,49 +504,6 @@ impl Track {
             })
             .collect()
     }
-
-    /// A default node count from the track's turning: one node per ~0.6 rad of
-    /// (smoothed) heading change, at least 8 and at most [`MAX_AUTO_NODES`].
-    pub fn default_node_count(&self) -> usize {
-        let kappa = self.curvature(self.length() / 100.0);
-        let n = self.center_line.len();
-        let turning: f64 = (0..n)
-            .map(|i| kappa[i] * distance(self.center_line[i], self.center_line[(i + 1) % n]))
-            .sum();
-        ((turning / 0.6).ceil() as usize).clamp(8, MAX_AUTO_NODES)
-    }
-
-    /// Places `count` nodes along the center line, denser where the curvature
-    /// is high (density 1 + kappa / mean kappa per metre), as the paper advises
-    /// (section IV-A). The nodes avoid point 0 (the start) and end on the last
-    /// point, like the paper's node lists.
-    pub fn place_nodes(&self, count: usize) -> Vec<usize> {
-        let n = self.center_line.len();
-        let count = count.clamp(1, n - 1);
-        let kappa = self.curvature(self.length() / 100.0);
-        let mean_k = kappa.iter().sum::<f64>() / n as f64;
-        let density: Vec<f64> = kappa
-            .iter()
-            .map(|k| 1.0 + if mean_k > 0.0 { k / mean_k } else { 0.0 })
-            .collect();
-        // Cumulative weight over points 1..n-1 (segment lengths times density).
-        let mut cum = vec![0.0; n];
-        for i in 1..n {
-            let seg = distance(self.center_line[i - 1], self.center_line[i]);
-            cum[i] = cum[i - 1] + seg * 0.5 * (density[i - 1] + density[i]);
-        }
-        let total = cum[n - 1];
-        let mut nodes = Vec::with_capacity(count);
-        for k in 1..=count {
-            let target = total * k as f64 / count as f64;
-            let mut idx = cum.partition_point(|&c| c < target).min(n - 1);
-            let lowest = nodes.last().map_or(1, |&l: &usize| l + 1);
-            let highest = n - 1 - (count - k);
-            idx = idx.clamp(lowest, highest);
-            nodes.push(idx);
-        }
-        nodes
-    }
 }
 
 #[cfg(test)]
@@ -587,7 +540,7 @@ mod tests {
         assert_eq!(ethz.name, "ETHZ");
         assert_eq!(ethz.nodes.len(), 21);
         assert_eq!(ethz.scale, 0.95);
-        // PAPER.md table: closed length 17.84 m.
+        // The paper's table of tracks: ETHZ is 17.84 m round.
         assert!((ethz.length() - 17.840588102549354).abs() < 1e-9);
         assert!((Track::builtin("ETHZMOBIL").unwrap().length() - 12.851876492740523).abs() < 1e-9);
         assert!((Track::builtin("ucb").unwrap().length() - 19.226856563617325).abs() < 1e-9);
@@ -727,21 +680,5 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("line 2"));
-    }
-
-    #[test]
-    fn placed_nodes_increase_and_cluster_in_corners() {
-        let monza = Track::builtin("Monza").unwrap();
-        let count = monza.default_node_count();
-        assert!((8..=MAX_AUTO_NODES).contains(&count));
-        let nodes = monza.place_nodes(count);
-        assert_eq!(nodes.len(), count);
-        assert!(nodes.windows(2).all(|w| w[0] < w[1]));
-        assert_eq!(*nodes.last().unwrap(), monza.center_line.len() - 1);
-        // Nodes sit where curvature is above average more often than uniform spacing would.
-        let kappa = monza.curvature(monza.length() / 100.0);
-        let mean = kappa.iter().sum::<f64>() / kappa.len() as f64;
-        let at_nodes = nodes.iter().map(|&i| kappa[i]).sum::<f64>() / nodes.len() as f64;
-        assert!(at_nodes > 1.2 * mean, "{at_nodes} vs {mean}");
     }
 }

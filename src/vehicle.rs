@@ -77,6 +77,11 @@ fn default_g() -> f64 {
     GRAVITY
 }
 
+/// A vehicle name that is not a built-in one.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("unknown vehicle `{0}` (built-in: {names})", names = Vehicle::preset_names().join(", "))]
+pub struct UnknownVehicle(pub String);
+
 /// A vehicle parameter that is not a positive finite number.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("vehicle field `{field}` must be a positive finite number, got {value}")]
@@ -158,6 +163,12 @@ impl Vehicle {
             .iter()
             .find(|(file, _)| file.eq_ignore_ascii_case(name))?;
         serde_json::from_str(json).ok()
+    }
+
+    /// A built-in vehicle by name, or the error the CLI and the API give for
+    /// a name that is none.
+    pub fn named(name: &str) -> Result<Vehicle, UnknownVehicle> {
+        Vehicle::preset(name).ok_or_else(|| UnknownVehicle(name.to_string()))
     }
 
     /// Checks that every parameter given is positive and finite.
@@ -249,7 +260,8 @@ mod tests {
 
     #[test]
     fn presets_carry_the_papers_force_limits() {
-        // shared/vehicles/*.json: Fmax and Flongmax as the paper's code defines them.
+        // The paper's code: Fmax = mu m g and Flongmax = lf / (lf + lr) Fmax, with
+        // its ORCA and F1TENTH parameters (vehicles/orca.json, f110.json).
         let orca = Vehicle::orca();
         assert!((orca.max_force() - 0.40221).abs() < 1e-12);
         assert!((orca.max_drive_force() - 0.18813048387096776).abs() < 1e-12);

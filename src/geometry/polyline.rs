@@ -53,7 +53,8 @@ impl Polyline {
     }
 
     /// Unit left normal at arc length theta from the chord between
-    /// `at(theta - eps)` and `at(theta + eps)` (PAPER.md, "Parameterisation").
+    /// `at(theta - eps)` and `at(theta + eps)`, as the paper's code computes
+    /// the normals of its nodes.
     pub fn left_normal(&self, theta: f64, eps: f64) -> Point {
         let a = self.at(theta - eps);
         let b = self.at(theta + eps);

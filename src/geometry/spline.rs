@@ -244,8 +244,8 @@ impl Spline2 {
         }
     }
 
-    /// The paper's re-sampling of an open spline: `linspace(0, s_end - 1e-3, n)`
-    /// (PAPER.md, "Parameterisation").
+    /// The paper's re-sampling of an open spline: `linspace(0, s_end - 1e-3, n)`,
+    /// as its code does, stopping a millimetre short of the end.
     pub fn resample_open(&self, n: usize) -> Vec<SplinePoint> {
         let end = self.length() - 1e-3;
         (0..n)

@@ -10,10 +10,10 @@ use super::search::{
     EvalStatus, Evaluation, OptimizeResult, StopReason, MAX_CHECK_POINTS, RESOLUTION_TOLERANCE,
 };
 use super::{mincurv, mintime, OptimizeError, OptimizeOptions};
-use crate::candidate::Containment;
 use crate::geometry::{Point, SplinePoint};
 use crate::laptime::{min_lap_time, LapMode, SpeedProfile};
 use crate::offset::{OffsetGrid, OffsetSpace};
+use crate::track::Containment;
 use crate::track::Track;
 use crate::vehicle::Vehicle;
 use serde::{Deserialize, Serialize};

@@ -190,8 +190,10 @@ impl OptimizeOptions {
         }
         if let Some(n) = self.nodes {
             let max = crate::offset::MAX_CONTROLS;
-            if !self.uses_offset_lines() && !(3..=crate::track::MAX_NODES).contains(&n) {
-                return err("nodes", "must be between 3 and 60 for method `bo`");
+            if !self.uses_offset_lines() {
+                if let Err(m) = crate::candidate::check_node_count(n) {
+                    return err("nodes", &format!("{m} for method `bo`"));
+                }
             }
             if self.uses_offset_lines() && !(12..=max).contains(&n) {
                 return err(

@@ -2,8 +2,8 @@
 //! and 95 % band of trials per acquisition), speed and accelerations against
 //! distance, and the GG diagram.
 
-use super::{axes, legend, render_svg, Ticks};
-use super::{backend, padded, range, PlotError};
+use super::draw::{axes, legend, padded, range, render_svg, Ticks};
+use super::kind::{backend, PlotError};
 use crate::optimize::{EvalStatus, Evaluation, RacingLine, TrialsReport};
 use crate::vehicle::Vehicle;
 use plotters::prelude::*;

@@ -2,9 +2,9 @@
 //! the start and the direction of travel) and the paper's figure of the best
 //! lines after 0, 10, 20, 30, 40 iterations with their node markers.
 
-use super::{
-    backend, legend, padded, range, render_svg, viridis, Chart, PlotError, TrackGeometry, LABELS,
-};
+use super::draw::{legend, padded, range, render_svg, viridis, Chart, LABELS};
+use super::kind::{backend, PlotError};
+use super::TrackGeometry;
 use crate::geometry::Point;
 use crate::laptime::LapMode;
 use crate::optimize::RacingLine;

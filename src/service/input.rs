@@ -270,15 +270,9 @@ pub fn resolve_track(value: &Value, field: &str) -> Result<(Track, Value), ApiEr
 /// A vehicle given as a preset name or an inline object at `field`.
 pub fn resolve_vehicle(value: &Value, field: &str) -> Result<Vehicle, ApiError> {
     match value {
-        Value::String(name) => Vehicle::preset(name).ok_or_else(|| {
-            ApiError::invalid(
-                field,
-                format!(
-                    "unknown vehicle `{name}` (built-in: {})",
-                    Vehicle::preset_names().join(", ")
-                ),
-            )
-        }),
+        Value::String(name) => {
+            Vehicle::named(name).map_err(|e| ApiError::invalid(field, e.to_string()))
+        }
         Value::Object(_) => {
             let v: Vehicle = parse_at(value.clone(), field)?;
             v.validate()

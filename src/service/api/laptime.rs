@@ -1,9 +1,10 @@
 //! `POST /v1/laptime`: Algorithm 1 on one fixed path, synchronously.
 
 use super::blocking;
-use crate::candidate::{CandidateError, CandidateSpace, LaptimeReport, DEFAULT_POINTS};
+use crate::candidate::DEFAULT_POINTS;
 use crate::geometry::Point;
-use crate::laptime::{min_lap_time, LapMode, LaptimeError};
+use crate::laptime::LapMode;
+use crate::request::{LaptimeRequest, PathSource, MIN_POINTS};
 use crate::service::error::ApiError;
 use crate::service::input::{
     check_points, only_keys, parse_at, resolve_track, resolve_vehicle, JsonBody,
@@ -14,8 +15,8 @@ use axum::Json;
 use serde_json::Value;
 use std::sync::Arc;
 
-/// Largest path (points) or re-sampling accepted: Algorithm 1's time and
-/// memory grow faster than the number of points.
+/// Largest path (points) or re-sampling the server accepts: Algorithm 1's
+/// time and memory grow with the number of points (the CLI has no such cap).
 pub const MAX_PATH_POINTS: usize = 2000;
 
 /// Lap time of a path given as points (`path`) or as node offsets of a track
@@ -60,19 +61,16 @@ fn compute(body: Value) -> Result<Value, ApiError> {
         .map(|v| parse_at(v, "points"))
         .transpose()?
         .unwrap_or(DEFAULT_POINTS);
-    if !(10..=MAX_PATH_POINTS).contains(&points) {
+    if !(MIN_POINTS..=MAX_PATH_POINTS).contains(&points) {
         return Err(ApiError::invalid(
             "points",
-            format!("must be between 10 and {MAX_PATH_POINTS}"),
+            format!("must be between {MIN_POINTS} and {MAX_PATH_POINTS}, got {points}"),
         ));
     }
     let nodes: Option<usize> = get("nodes").map(|v| parse_at(v, "nodes")).transpose()?;
-    if nodes.is_some_and(|n| !(3..=crate::track::MAX_NODES).contains(&n)) {
-        return Err(ApiError::invalid("nodes", "must be between 3 and 60"));
-    }
     let offsets: Option<Vec<f64>> = get("offsets").map(|v| parse_at(v, "offsets")).transpose()?;
     let path_in: Option<Vec<Point>> = get("path").map(|v| parse_at(v, "path")).transpose()?;
-    let (path, w): (Vec<Point>, Option<Vec<f64>>) = match (path_in, offsets) {
+    let path = match (path_in, offsets) {
         (Some(_), Some(_)) => {
             return Err(ApiError::invalid(
                 "path",
@@ -87,40 +85,22 @@ fn compute(body: Value) -> Result<Value, ApiError> {
                 ));
             }
             check_points(&p, "path")?;
-            (p, None)
+            PathSource::Points(p)
         }
-        (None, offsets) => {
-            let track = track.as_ref().ok_or_else(|| {
-                ApiError::invalid("track", "a track is needed unless a `path` is given")
-            })?;
-            let space =
-                CandidateSpace::new(track, &crate::candidate::default_nodes(track, nodes, lap))
-                    .map_err(|e| ApiError::invalid("track.nodes", e.to_string()))?;
-            let w = offsets.unwrap_or_else(|| vec![0.0; space.dim()]);
-            let line = space.line(&w, points, lap).map_err(|e| {
-                let field = match e {
-                    CandidateError::NonFinite { index }
-                    | CandidateError::OutOfBounds { index, .. } => {
-                        format!("offsets[{index}]")
-                    }
-                    _ => "offsets".into(),
-                };
-                ApiError::invalid(field, e.to_string())
-            })?;
-            (line.path(), Some(w))
-        }
+        (None, offsets) => PathSource::Offsets(offsets),
     };
-    let profile = min_lap_time(&path, &vehicle, lap).map_err(|e| {
-        let field = match e {
-            LaptimeError::NonFinite(i) | LaptimeError::ZeroLengthSegment(i, _) => {
-                format!("path[{i}]")
-            }
-            LaptimeError::Vehicle(ref v) => format!("vehicle.{}", v.field),
-            _ => "path".into(),
-        };
-        ApiError::invalid(field, e.to_string())
-    })?;
-    let report = LaptimeReport::new(&profile, &path, track.as_ref(), &vehicle, w.as_deref());
+    let request = LaptimeRequest {
+        track,
+        vehicle,
+        path,
+        points,
+        lap,
+        nodes,
+    };
+    let answer = request
+        .run()
+        .map_err(|e| ApiError::invalid(e.field, e.message))?;
+    let report = request.report(&answer);
     let out = serde_json::to_value(&report).map_err(ApiError::internal)?;
     Ok(out)
 }
