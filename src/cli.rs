@@ -5,7 +5,9 @@ use indicatif::{ProgressBar, ProgressStyle};
 use raceline::candidate::{default_nodes, DEFAULT_POINTS};
 use raceline::geometry::Point;
 use raceline::laptime::LapMode;
-use raceline::optimize::{run_trials, Acquisition, Method, Optimization, OptimizeOptions};
+use raceline::optimize::{
+    run_comparison, Acquisition, Arm, Comparison, Method, Optimization, OptimizeOptions,
+};
 use raceline::request::{LaptimeRequest, PathSource};
 use raceline::track::Track;
 use raceline::vehicle::{UnknownVehicle, Vehicle};
@@ -85,9 +87,15 @@ struct OptimizeArgs {
     /// Seed of the random number generator.
     #[arg(long, default_value_t = OptimizeOptions::default().seed)]
     seed: u64,
-    /// Independent runs (seeds seed, seed+1, ...): prints the convergence table.
+    /// Independent runs (seeds seed, seed+1, ...) of every acquisition, or
+    /// of every arm of --arms: prints the comparison table.
     #[arg(long)]
     trials: Option<usize>,
+    /// The arms of a comparison (with --trials), as a JSON array or a JSON
+    /// file: `[{"name": "n30", "options": {"nodes": 30}}, ...]`, each the
+    /// options it changes from the others given here (as a job's options).
+    #[arg(long, requires = "trials")]
+    arms: Option<String>,
     /// Nodes, 3 to 60 (default: the track's own; on tracks without, placed by curvature and refined to stay on the track, at most this many, default 40).
     #[arg(long)]
     nodes: Option<usize>,
@@ -115,7 +123,8 @@ struct OptimizeArgs {
     /// Write the full result (or trials report) as JSON here.
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Write the racing line as CSV (`s_m;x_m;y_m;psi_rad;kappa_radpm;vx_mps;ax_mps2`) here.
+    /// Write the racing line as CSV (`s_m;x_m;y_m;psi_rad;kappa_radpm;vx_mps;ax_mps2`) here;
+    /// with --trials the comparison table (one row per arm).
     #[arg(long)]
     csv: Option<PathBuf>,
     /// Write the plots (line, iterations, convergence, speed, gg .svg; with
@@ -297,6 +306,16 @@ fn parse_acquisitions(s: &str) -> Result<Vec<Acquisition>, String> {
         .collect()
 }
 
+/// The arms of `--arms`: inline JSON, or the path of a JSON file.
+fn read_arms(spec: &str) -> Result<Vec<Arm>, String> {
+    let text = if spec.trim_start().starts_with('[') {
+        spec.to_string()
+    } else {
+        std::fs::read_to_string(spec).map_err(|e| format!("--arms {spec}: cannot read: {e}"))?
+    };
+    serde_json::from_str(&text).map_err(|e| format!("--arms: expected a JSON array of arms: {e}"))
+}
+
 fn write_file(path: &Path, text: &str) -> Result<(), String> {
     std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))
 }
@@ -333,30 +352,32 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
         containment: !a.no_containment,
         patience: a.patience,
         tolerance_s: a.tolerance,
-    }
-    .resolved();
+    };
     options.validate().map_err(|e| e.to_string())?;
     if let Some(k) = a.trials {
-        if k == 0 {
-            return Err("--trials must be at least 1".into());
-        }
-        let bar = ProgressBar::new((k * acquisitions.len()) as u64);
+        let comparison = match &a.arms {
+            Some(arms) => Comparison {
+                trials: k,
+                arms: read_arms(arms)?,
+            },
+            None => Comparison::of_acquisitions(&acquisitions, k),
+        };
+        comparison
+            .validate(&options)
+            .map_err(|e| format!("--{e}"))?;
+        let bar = ProgressBar::new((k * comparison.arms.len()) as u64);
         bar.set_style(
             ProgressStyle::with_template("{bar:30} {pos}/{len} runs {msg}").expect("template"),
         );
-        let report = run_trials(
+        let report = run_comparison(
             &track,
             &vehicle,
             &options,
-            &acquisitions,
-            k,
+            &comparison,
             None,
-            &|acq, run| {
+            &|arm, run| {
                 bar.inc(1);
-                bar.set_message(format!(
-                    "{acq:?} seed {}: {:.4} s",
-                    run.seed, run.lap_time_s
-                ));
+                bar.set_message(format!("{arm} seed {}: {:.4} s", run.seed, run.lap_time_s));
             },
         )
         .map_err(|e| e.to_string())?;
@@ -376,7 +397,7 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
             println!(
                 "{:<10} {:<7} {:>6} {:>12.4} {:>10.4} {:>12.4} {:>12.1} {:>12.3}",
                 report.track,
-                format!("{:?}", b.acquisition).to_lowercase(),
+                b.arm,
                 k,
                 b.final_mean_s,
                 b.final_ci95_s,
@@ -395,13 +416,16 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
                 &serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?,
             )?;
         }
+        if let Some(csv) = &a.csv {
+            write_file(csv, &report.to_csv())?;
+        }
         if let Some(dir) = &a.plot {
-            let svg = raceline::plot::convergence_bands_svg(&report, options.initial)
-                .map_err(|e| e.to_string())?;
+            let svg = raceline::plot::convergence_bands_svg(&report).map_err(|e| e.to_string())?;
             write_file(&dir.join("convergence.svg"), &svg)?;
         }
         return Ok(());
     }
+    let options = options.resolved();
     let total = options.evaluation_budget() as u64;
     let bar = ProgressBar::new(total);
     bar.set_style(

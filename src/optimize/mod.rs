@@ -30,7 +30,10 @@ pub use search::{
     optimize, search, EvalStatus, Evaluation, Evaluator, NodeMarker, OptimizeResult, Outcome,
     Problem, SearchRecord, StopReason,
 };
-pub use trials::{mean_ci95, run_trials, ConvergenceBand, TrialRun, TrialsReport};
+pub use trials::{
+    mean_ci95, run_comparison, run_trials, Arm, Comparison, ComparisonError, ComparisonRun,
+    ConvergenceBand, TrialRun, TrialsReport, COMPARISON_CSV_HEADER, MAX_ARMS, MAX_TRIALS,
+};
 
 use crate::laptime::LapMode;
 use crate::track::Track;
@@ -250,6 +253,9 @@ pub enum OptimizeError {
     /// An offset-line method failed.
     #[error("{0}")]
     Method(String),
+    /// A comparison that makes no sense.
+    #[error(transparent)]
+    Comparison(#[from] trials::ComparisonError),
     /// Cancelled before any feasible line was found.
     #[error("cancelled")]
     Cancelled,

@@ -1,12 +1,224 @@
-//! Repeated runs with independent seeds: the mean best lap time against
-//! evaluations and its 95 % confidence band (the paper's convergence figures).
+//! Comparisons: several arms (settings) run with the same independent seeds,
+//! and per arm the mean best lap time against evaluations with its 95 %
+//! confidence band (the paper's convergence figures). One definition for the
+//! CLI (`--acquisition ei,nei,random --trials K`) and the HTTP API (a job
+//! with `options.trials` and `options.arms`): [`Comparison`] says which runs
+//! there are, [`TrialsReport::from_runs`] makes the report from their results,
+//! so both give the same numbers for the same seeds.
 
-use super::search::{optimize, Evaluator, OptimizeResult};
-use super::{Acquisition, OptimizeError, OptimizeOptions};
+use super::search::{Evaluator, OptimizeResult};
+use super::{Acquisition, Optimization, OptimizeError, OptimizeOptions};
 use crate::track::Track;
 use crate::vehicle::Vehicle;
 use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
 use std::sync::atomic::AtomicBool;
+
+/// Most seeds per arm a comparison takes.
+pub const MAX_TRIALS: usize = 100;
+
+/// Most arms a comparison takes.
+pub const MAX_ARMS: usize = 16;
+
+/// Longest arm name.
+const MAX_ARM_NAME: usize = 64;
+
+/// One arm of a comparison: the options it changes from the comparison's
+/// base options (any option but `seed`), under a name.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Arm {
+    /// The arm's name in results and URLs (letters, digits, `-`, `_`, `.`,
+    /// `=`); absent: made from what it changes, e.g. `ei` for
+    /// `{"acquisition": "ei"}`, `method=mintime_nodes=30` otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// The options that differ from the base, as in a job's `options`.
+    #[serde(default)]
+    pub options: Map<String, Value>,
+}
+
+impl Arm {
+    /// The arm that runs `acquisition`.
+    pub fn acquisition(acquisition: Acquisition) -> Arm {
+        let mut options = Map::new();
+        options.insert(
+            "acquisition".into(),
+            serde_json::to_value(acquisition).expect("an enum serialises"),
+        );
+        Arm {
+            name: None,
+            options,
+        }
+    }
+
+    /// The arm's name: given, or made from its options.
+    pub fn label(&self) -> String {
+        if let Some(n) = &self.name {
+            return n.clone();
+        }
+        if self.options.is_empty() {
+            return "base".into();
+        }
+        if let (1, Some(Value::String(a))) = (self.options.len(), self.options.get("acquisition")) {
+            return a.clone();
+        }
+        self.options
+            .iter()
+            .map(|(k, v)| match v {
+                Value::String(s) => format!("{k}={s}"),
+                other => format!("{k}={other}"),
+            })
+            .collect::<Vec<_>>()
+            .join("_")
+    }
+}
+
+/// What is wrong with a comparison: the field (`trials`, `arms[1].options.nodes`)
+/// and the problem.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{field}: {message}")]
+pub struct ComparisonError {
+    /// The field at fault.
+    pub field: String,
+    /// What is wrong with it.
+    pub message: String,
+}
+
+/// Runs of several arms with the same seeds: trial k of every arm runs with
+/// seed `base.seed + k`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Comparison {
+    /// Seeds per arm.
+    pub trials: usize,
+    /// The arms, in the order the report lists them.
+    pub arms: Vec<Arm>,
+}
+
+/// One run of a comparison.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ComparisonRun {
+    /// Index of its arm.
+    pub arm: usize,
+    /// Index of its trial (seed `base.seed + trial`).
+    pub trial: usize,
+    /// Its options, resolved.
+    pub options: OptimizeOptions,
+}
+
+impl Comparison {
+    /// The CLI's comparison of acquisitions.
+    pub fn of_acquisitions(acquisitions: &[Acquisition], trials: usize) -> Comparison {
+        Comparison {
+            trials,
+            arms: acquisitions.iter().copied().map(Arm::acquisition).collect(),
+        }
+    }
+
+    /// The arms' names, in order.
+    pub fn arm_names(&self) -> Vec<String> {
+        self.arms.iter().map(Arm::label).collect()
+    }
+
+    /// The options of arm `arm` from `base` (seed: `base.seed`), resolved
+    /// and checked.
+    pub fn arm_options(
+        &self,
+        base: &OptimizeOptions,
+        arm: usize,
+    ) -> Result<OptimizeOptions, ComparisonError> {
+        let a = &self.arms[arm];
+        let field = |rest: &str| format!("arms[{arm}].options{rest}");
+        let mut merged = match serde_json::to_value(base) {
+            Ok(Value::Object(m)) => m,
+            _ => unreachable!("options serialise to an object"),
+        };
+        for (k, v) in &a.options {
+            if k == "seed" {
+                return Err(ComparisonError {
+                    field: field(".seed"),
+                    message: "the seeds are the comparison's (seed, seed + 1, ...)".into(),
+                });
+            }
+            merged.insert(k.clone(), v.clone());
+        }
+        let options: OptimizeOptions = serde_path_to_error::deserialize(Value::Object(merged))
+            .map_err(|e| {
+                let path = e.path().to_string();
+                ComparisonError {
+                    field: if path == "." {
+                        field("")
+                    } else {
+                        field(&format!(".{path}"))
+                    },
+                    message: e.inner().to_string(),
+                }
+            })?;
+        options.validate().map_err(|e| ComparisonError {
+            field: field(&format!(".{}", e.field)),
+            message: e.message,
+        })?;
+        Ok(options.resolved())
+    }
+
+    /// Checks the comparison against `base`: trials and arm counts, names
+    /// (unique, usable in a URL), and every arm's options.
+    pub fn validate(&self, base: &OptimizeOptions) -> Result<(), ComparisonError> {
+        let err = |field: String, message: String| Err(ComparisonError { field, message });
+        if !(1..=MAX_TRIALS).contains(&self.trials) {
+            return err(
+                "trials".into(),
+                format!("must be between 1 and {MAX_TRIALS}, got {}", self.trials),
+            );
+        }
+        if !(1..=MAX_ARMS).contains(&self.arms.len()) {
+            return err(
+                "arms".into(),
+                format!("between 1 and {MAX_ARMS} arms, got {}", self.arms.len()),
+            );
+        }
+        let names = self.arm_names();
+        for (i, name) in names.iter().enumerate() {
+            let ok_char = |c: char| c.is_ascii_alphanumeric() || "-_.=".contains(c);
+            if name.is_empty() || name.len() > MAX_ARM_NAME || !name.chars().all(ok_char) {
+                return err(
+                    format!("arms[{i}].name"),
+                    format!(
+                        "`{name}`: 1 to {MAX_ARM_NAME} letters, digits, `-`, `_`, `.` or `=` (name the arm)"
+                    ),
+                );
+            }
+            if let Some(j) = names[..i].iter().position(|n| n == name) {
+                return err(
+                    format!("arms[{i}].name"),
+                    format!("`{name}` is the name of arms[{j}] too"),
+                );
+            }
+            self.arm_options(base, i)?;
+        }
+        Ok(())
+    }
+
+    /// Every run, arm by arm and seed by seed.
+    pub fn runs(&self, base: &OptimizeOptions) -> Result<Vec<ComparisonRun>, ComparisonError> {
+        let mut runs = Vec::with_capacity(self.arms.len() * self.trials);
+        for arm in 0..self.arms.len() {
+            let options = self.arm_options(base, arm)?;
+            for trial in 0..self.trials {
+                runs.push(ComparisonRun {
+                    arm,
+                    trial,
+                    options: OptimizeOptions {
+                        seed: base.seed.wrapping_add(trial as u64),
+                        ..options.clone()
+                    },
+                });
+            }
+        }
+        Ok(runs)
+    }
+}
 
 /// One run of a trial set.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -25,10 +237,14 @@ pub struct TrialRun {
     pub wall_time_s: f64,
 }
 
-/// Convergence of one acquisition over K seeds.
+/// Convergence of one arm over K seeds.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ConvergenceBand {
-    /// The acquisition.
+    /// The arm's name.
+    pub arm: String,
+    /// The arm's options (seed: the first trial's).
+    pub options: OptimizeOptions,
+    /// The arm's acquisition.
     pub acquisition: Acquisition,
     /// Index i: after the initial candidates and i more evaluations. Mean best
     /// lap time over the runs (s); None where a run had no feasible line yet.
@@ -47,20 +263,102 @@ pub struct ConvergenceBand {
     pub mean_wall_time_s: f64,
     /// The runs.
     pub runs: Vec<TrialRun>,
+    /// Seed of the run with the best line.
+    pub best_seed: u64,
     /// Runs that found no feasible line (left out of the statistics).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub failures: Vec<String>,
 }
 
-/// Trials of several acquisitions.
+/// The report of a comparison.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrialsReport {
     /// Track name.
     pub track: String,
-    /// Runs per acquisition.
+    /// Runs per arm.
     pub trials: usize,
-    /// One band per acquisition, in the order asked.
+    /// One band per arm, in the order asked.
     pub bands: Vec<ConvergenceBand>,
+}
+
+/// Columns of [`TrialsReport::to_csv`].
+pub const COMPARISON_CSV_HEADER: &str =
+    "track,arm,trials,failures,mean_best_s,ci95_s,fine_mean_s,best_s,best_seed,min_edge_mm,wall_s_per_run";
+
+impl TrialsReport {
+    /// The report of `comparison` on `track` from its runs' results, in the
+    /// order of [`Comparison::runs`]. A run without a feasible line is
+    /// counted as a failure of its arm; any other error is returned, as is
+    /// an arm with no feasible run.
+    pub fn from_runs(
+        track: &str,
+        comparison: &Comparison,
+        runs: &[ComparisonRun],
+        results: Vec<Result<OptimizeResult, OptimizeError>>,
+    ) -> Result<TrialsReport, OptimizeError> {
+        let names = comparison.arm_names();
+        let mut per_arm: Vec<(Vec<OptimizeResult>, Vec<String>)> =
+            vec![(Vec::new(), Vec::new()); names.len()];
+        for (run, r) in runs.iter().zip(results) {
+            match r {
+                Ok(res) => per_arm[run.arm].0.push(res),
+                Err(e @ OptimizeError::NoFeasibleLine(_)) => per_arm[run.arm]
+                    .1
+                    .push(format!("seed {}: {e}", run.options.seed)),
+                Err(e) => return Err(e),
+            }
+        }
+        let mut bands = Vec::with_capacity(names.len());
+        for (arm, (ok, failures)) in per_arm.into_iter().enumerate() {
+            let first = runs.iter().find(|r| r.arm == arm).expect("every arm runs");
+            if ok.is_empty() {
+                return Err(OptimizeError::NoFeasibleLine(
+                    first.options.evaluation_budget(),
+                ));
+            }
+            let mut b = band(&names[arm], &first.options, &ok);
+            b.failures = failures;
+            bands.push(b);
+        }
+        Ok(TrialsReport {
+            track: track.to_string(),
+            trials: comparison.trials,
+            bands,
+        })
+    }
+
+    /// The comparison table as CSV ([`COMPARISON_CSV_HEADER`]), one row per arm.
+    pub fn to_csv(&self) -> String {
+        let mut out = String::from(COMPARISON_CSV_HEADER);
+        out.push('\n');
+        for b in &self.bands {
+            let best = b
+                .runs
+                .iter()
+                .map(|r| r.lap_time_s)
+                .fold(f64::INFINITY, f64::min);
+            let edge = b
+                .runs
+                .iter()
+                .map(|r| r.min_edge_distance_m)
+                .fold(f64::INFINITY, f64::min);
+            out.push_str(&format!(
+                "{},{},{},{},{},{},{},{},{},{:.1},{:.3}\n",
+                self.track,
+                b.arm,
+                self.trials,
+                b.failures.len(),
+                b.final_mean_s,
+                b.final_ci95_s,
+                b.final_fine_mean_s,
+                best,
+                b.best_seed,
+                1e3 * edge,
+                b.mean_wall_time_s
+            ));
+        }
+        out
+    }
 }
 
 /// Two-sided 95 % Student t quantile for `df` degrees of freedom.
@@ -108,73 +406,65 @@ pub fn run_trials(
     acquisitions: &[Acquisition],
     trials: usize,
     threads: Option<usize>,
-    on_run: &(dyn Fn(Acquisition, &TrialRun) + Sync),
+    on_run: &(dyn Fn(&str, &TrialRun) + Sync),
 ) -> Result<TrialsReport, OptimizeError> {
-    // Errors of the setup are the same for every seed: report them once.
-    Evaluator::new(track, vehicle, options)?;
+    let comparison = Comparison::of_acquisitions(acquisitions, trials);
+    run_comparison(track, vehicle, options, &comparison, threads, on_run)
+}
+
+/// Runs every run of `comparison` from `base`, `threads` at a time (None:
+/// one per core), calling `on_run` with the arm's name and each finished
+/// run's summary.
+pub fn run_comparison(
+    track: &Track,
+    vehicle: &Vehicle,
+    base: &OptimizeOptions,
+    comparison: &Comparison,
+    threads: Option<usize>,
+    on_run: &(dyn Fn(&str, &TrialRun) + Sync),
+) -> Result<TrialsReport, OptimizeError> {
+    comparison.validate(base)?;
+    let runs = comparison.runs(base)?;
+    // Errors of the setup are the same for every seed: report them once per arm.
+    for r in runs.iter().filter(|r| r.trial == 0) {
+        Evaluator::new(track, vehicle, &r.options)?;
+    }
+    let names = comparison.arm_names();
     let cancel = AtomicBool::new(false);
     let threads = threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-        .clamp(1, trials.max(1));
-    let mut bands = Vec::new();
-    for &acq in acquisitions {
-        let seeds: Vec<u64> = (0..trials as u64)
-            .map(|k| options.seed.wrapping_add(k))
-            .collect();
-        let mut results: Vec<Result<OptimizeResult, OptimizeError>> = Vec::new();
-        for chunk in seeds.chunks(threads) {
-            let chunk_results: Vec<_> = std::thread::scope(|s| {
-                let handles: Vec<_> = chunk
-                    .iter()
-                    .map(|&seed| {
-                        let opts = OptimizeOptions {
-                            acquisition: acq,
-                            seed,
-                            ..options.clone()
-                        };
-                        let cancel = &cancel;
-                        s.spawn(move || optimize(track, vehicle, &opts, &mut |_| {}, cancel, &[]))
+        .clamp(1, runs.len().max(1));
+    let mut results = Vec::with_capacity(runs.len());
+    for chunk in runs.chunks(threads) {
+        let chunk_results: Vec<Result<OptimizeResult, OptimizeError>> = std::thread::scope(|s| {
+            let handles: Vec<_> = chunk
+                .iter()
+                .map(|run| {
+                    let cancel = &cancel;
+                    s.spawn(move || {
+                        Optimization::new(track, vehicle, &run.options)
+                            .cancel_on(cancel)
+                            .run()
                     })
-                    .collect();
-                handles
-                    .into_iter()
-                    .map(|h| h.join().expect("optimisation thread"))
-                    .collect()
-            });
-            for r in chunk_results {
-                if let Ok(res) = &r {
-                    on_run(acq, &run_summary(res));
-                }
-                results.push(r);
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().expect("optimisation thread"))
+                .collect()
+        });
+        for (run, r) in chunk.iter().zip(&chunk_results) {
+            if let Ok(res) = r {
+                on_run(&names[run.arm], &run_summary(res));
             }
         }
-        // A run without a feasible line is reported, not allowed to sink the others.
-        let mut failures = Vec::new();
-        let mut ok = Vec::new();
-        for (seed, r) in seeds.iter().zip(results) {
-            match r {
-                Ok(res) => ok.push(res),
-                Err(e @ OptimizeError::NoFeasibleLine(_)) => {
-                    failures.push(format!("seed {seed}: {e}"))
-                }
-                Err(e) => return Err(e),
-            }
-        }
-        if ok.is_empty() {
-            return Err(OptimizeError::NoFeasibleLine(options.evaluation_budget()));
-        }
-        let mut b = band(acq, &ok);
-        b.failures = failures;
-        bands.push(b);
+        results.extend(chunk_results);
     }
-    Ok(TrialsReport {
-        track: track.name.clone(),
-        trials,
-        bands,
-    })
+    TrialsReport::from_runs(&track.name, comparison, &runs, results)
 }
 
-fn run_summary(r: &OptimizeResult) -> TrialRun {
+/// The summary of one run.
+pub fn run_summary(r: &OptimizeResult) -> TrialRun {
     TrialRun {
         seed: r.options.seed,
         lap_time_s: r.lap_time_s,
@@ -185,7 +475,7 @@ fn run_summary(r: &OptimizeResult) -> TrialRun {
     }
 }
 
-fn band(acquisition: Acquisition, results: &[OptimizeResult]) -> ConvergenceBand {
+fn band(arm: &str, options: &OptimizeOptions, results: &[OptimizeResult]) -> ConvergenceBand {
     let curves: Vec<Vec<Option<f64>>> = results.iter().map(best_curve).collect();
     let len = curves.iter().map(Vec::len).max().unwrap_or(0);
     let (mut mean, mut lower, mut upper) = (Vec::new(), Vec::new(), Vec::new());
@@ -212,8 +502,15 @@ fn band(acquisition: Acquisition, results: &[OptimizeResult]) -> ConvergenceBand
     let finals: Vec<f64> = results.iter().map(|r| r.lap_time_s).collect();
     let (final_mean_s, final_ci95_s) = mean_ci95(&finals);
     let k = results.len() as f64;
+    let best = results
+        .iter()
+        .min_by(|a, b| a.lap_time_s.total_cmp(&b.lap_time_s))
+        .expect("at least one run");
     ConvergenceBand {
-        acquisition,
+        arm: arm.to_string(),
+        options: options.clone(),
+        acquisition: options.acquisition,
+        best_seed: best.options.seed,
         mean,
         lower,
         upper,
@@ -237,5 +534,171 @@ mod tests {
         assert!((m - 3.0).abs() < 1e-12);
         assert!((h - 2.776 * (2.5f64 / 5.0).sqrt()).abs() < 1e-12);
         assert_eq!(mean_ci95(&[7.0]), (7.0, 0.0));
+    }
+
+    fn small() -> OptimizeOptions {
+        OptimizeOptions {
+            method: crate::optimize::Method::Bo,
+            initial: 3,
+            iterations: Some(3),
+            points: 60,
+            fine_points: 200,
+            seed: 5,
+            ..OptimizeOptions::default()
+        }
+    }
+
+    fn arms(json: Value) -> Vec<Arm> {
+        serde_json::from_value(json).unwrap()
+    }
+
+    #[test]
+    fn a_comparison_names_the_field_at_fault() {
+        let base = small();
+        let field = |c: Comparison| c.validate(&base).unwrap_err().field;
+        let ok = arms(
+            serde_json::json!([{"options": {"acquisition": "ei"}}, {"options": {"acquisition": "random"}}]),
+        );
+        assert_eq!(
+            Comparison {
+                trials: 2,
+                arms: ok.clone()
+            }
+            .arm_names(),
+            ["ei", "random"]
+        );
+        assert!(Comparison {
+            trials: 2,
+            arms: ok.clone()
+        }
+        .validate(&base)
+        .is_ok());
+        assert_eq!(
+            field(Comparison {
+                trials: 0,
+                arms: ok.clone()
+            }),
+            "trials"
+        );
+        assert_eq!(
+            field(Comparison {
+                trials: 2,
+                arms: vec![]
+            }),
+            "arms"
+        );
+        let twice = arms(serde_json::json!([{"options": {"nodes": 8}}, {"options": {"nodes": 8}}]));
+        assert_eq!(
+            field(Comparison {
+                trials: 1,
+                arms: twice
+            }),
+            "arms[1].name"
+        );
+        let bad =
+            arms(serde_json::json!([{"name": "a"}, {"name": "b", "options": {"nodes": 1000}}]));
+        assert_eq!(
+            field(Comparison {
+                trials: 1,
+                arms: bad
+            }),
+            "arms[1].options.nodes"
+        );
+        let typo = arms(serde_json::json!([{"name": "a", "options": {"nodez": 8}}]));
+        assert_eq!(
+            field(Comparison {
+                trials: 1,
+                arms: typo
+            }),
+            "arms[0].options.nodez"
+        );
+        let wrong_type = arms(serde_json::json!([{"name": "a", "options": {"nodes": "many"}}]));
+        assert_eq!(
+            field(Comparison {
+                trials: 1,
+                arms: wrong_type
+            }),
+            "arms[0].options.nodes"
+        );
+        let seeded = arms(serde_json::json!([{"name": "a", "options": {"seed": 1}}]));
+        assert_eq!(
+            field(Comparison {
+                trials: 1,
+                arms: seeded
+            }),
+            "arms[0].options.seed"
+        );
+        let slash = arms(serde_json::json!([{"name": "a/b"}]));
+        assert_eq!(
+            field(Comparison {
+                trials: 1,
+                arms: slash
+            }),
+            "arms[0].name"
+        );
+    }
+
+    #[test]
+    fn a_comparison_reports_what_its_runs_give_one_by_one() {
+        let track = Track::builtin("UCB").unwrap();
+        let car = Vehicle::preset("orca").unwrap();
+        let base = small();
+        let c = Comparison {
+            trials: 2,
+            arms: arms(serde_json::json!([
+                {"options": {"acquisition": "random"}},
+                {"name": "nodes8", "options": {"nodes": 8, "acquisition": "ei"}}
+            ])),
+        };
+        let report = run_comparison(&track, &car, &base, &c, Some(2), &|_, _| {}).unwrap();
+        assert_eq!(report.bands.len(), 2);
+        for (band, (nodes, acq)) in report
+            .bands
+            .iter()
+            .zip([(None, Acquisition::Random), (Some(8), Acquisition::Ei)])
+        {
+            // Each run alone, as a job of its own would run it.
+            let alone: Vec<OptimizeResult> = (0..2)
+                .map(|k| {
+                    let o = OptimizeOptions {
+                        nodes,
+                        acquisition: acq,
+                        seed: base.seed + k,
+                        ..base.clone()
+                    };
+                    Optimization::new(&track, &car, &o).run().unwrap()
+                })
+                .collect();
+            let finals: Vec<f64> = alone.iter().map(|r| r.lap_time_s).collect();
+            let (m, h) = mean_ci95(&finals);
+            assert_eq!(band.final_mean_s, m);
+            assert_eq!(band.final_ci95_s, h);
+            assert_eq!(band.acquisition, acq);
+            assert_eq!(band.options.nodes, nodes);
+            let seeds: Vec<u64> = band.runs.iter().map(|r| r.seed).collect();
+            assert_eq!(seeds, [base.seed, base.seed + 1]);
+            let best = if finals[0] <= finals[1] { 0 } else { 1 };
+            assert_eq!(band.best_seed, base.seed + best as u64);
+            // The band at the last evaluation is the mean of the runs' best.
+            let last: Vec<f64> = alone
+                .iter()
+                .map(|r| r.history.last().unwrap().best_lap_time_s.unwrap())
+                .collect();
+            assert_eq!(
+                band.mean.last().copied().flatten(),
+                Some(mean_ci95(&last).0)
+            );
+        }
+        // The CSV has the header and one row per arm with the same means.
+        let csv = report.to_csv();
+        let rows: Vec<&str> = csv.lines().collect();
+        assert_eq!(rows[0], COMPARISON_CSV_HEADER);
+        assert_eq!(rows.len(), 3);
+        let cols: Vec<&str> = rows[2].split(',').collect();
+        assert_eq!(cols[1], "nodes8");
+        assert_eq!(
+            cols[4].parse::<f64>().unwrap(),
+            report.bands[1].final_mean_s
+        );
     }
 }

@@ -1,5 +1,5 @@
 //! Charts of a run: the lap time against evaluations (one run, or the mean
-//! and 95 % band of trials per acquisition), speed and accelerations against
+//! and 95 % band of each arm of a comparison), speed and accelerations against
 //! distance, and the GG diagram.
 
 use super::draw::{axes, legend, padded, range, render_svg, Ticks};
@@ -105,17 +105,21 @@ pub fn convergence_svg(
     })
 }
 
-/// The mean best lap of trials against evaluations with its 95 % band, one
-/// colour per acquisition; x counts evaluations from 1, as in
-/// [`convergence_svg`] (the bands start at the last initial evaluation).
-pub fn convergence_bands_svg(report: &TrialsReport, initial: usize) -> Result<String, PlotError> {
-    let at = |v: &[Option<f64>]| -> Vec<(f64, f64)> {
+/// The mean best lap of a comparison's trials against evaluations with its
+/// 95 % band, one colour per arm; x counts evaluations from 1, as in
+/// [`convergence_svg`] (each band starts at its arm's last initial
+/// evaluation).
+pub fn convergence_bands_svg(report: &TrialsReport) -> Result<String, PlotError> {
+    let at = |initial: usize, v: &[Option<f64>]| -> Vec<(f64, f64)> {
         v.iter()
             .enumerate()
             .filter_map(|(i, m)| m.map(|m| ((initial + i) as f64, m)))
             .collect()
     };
-    let xs = report.bands.iter().map(|b| (initial + b.mean.len()) as f64);
+    let xs = report
+        .bands
+        .iter()
+        .map(|b| (b.options.initial + b.mean.len()) as f64);
     let n = xs.fold(1.0, f64::max);
     let yr = padded(
         range(
@@ -141,20 +145,21 @@ pub fn convergence_bands_svg(report: &TrialsReport, initial: usize) -> Result<St
         )?;
         for (k, b) in report.bands.iter().enumerate() {
             let colour = BAND_COLOURS[k % BAND_COLOURS.len()];
-            let mut band = at(&b.upper);
-            band.extend(at(&b.lower).into_iter().rev());
+            let initial = b.options.initial;
+            let mut band = at(initial, &b.upper);
+            band.extend(at(initial, &b.lower).into_iter().rev());
             chart
                 .draw_series(std::iter::once(Polygon::new(
                     band,
                     colour.mix(0.2).filled(),
                 )))
                 .map_err(backend)?;
-            let name = serde_json::to_value(b.acquisition)
-                .ok()
-                .and_then(|v| v.as_str().map(str::to_string))
-                .unwrap_or_default();
+            let name = &b.arm;
             chart
-                .draw_series(LineSeries::new(at(&b.mean), colour.stroke_width(2)))
+                .draw_series(LineSeries::new(
+                    at(initial, &b.mean),
+                    colour.stroke_width(2),
+                ))
                 .map_err(backend)?
                 .label(format!(
                     "{name}: {:.3} ± {:.3} s",
