@@ -1,0 +1,34 @@
+//! Why an optimisation could not run.
+
+use super::{trials, OptionsError};
+
+/// Why an optimisation could not run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum OptimizeError {
+    /// Bad options.
+    #[error(transparent)]
+    Options(#[from] OptionsError),
+    /// The candidate space could not be built.
+    #[error(transparent)]
+    Candidate(#[from] crate::candidate::CandidateError),
+    /// The vehicle is invalid.
+    #[error(transparent)]
+    Vehicle(#[from] crate::vehicle::VehicleError),
+    /// Not one candidate was feasible: no racing line to report.
+    #[error(
+        "no feasible line found in {0} evaluations (every candidate left the track or failed)"
+    )]
+    NoFeasibleLine(usize),
+    /// No offset-line space for this track, margin and node count.
+    #[error(transparent)]
+    Offset(#[from] crate::offset::OffsetError),
+    /// An offset-line method failed.
+    #[error("{0}")]
+    Method(String),
+    /// A comparison that makes no sense.
+    #[error(transparent)]
+    Comparison(#[from] trials::ComparisonError),
+    /// Cancelled before any feasible line was found.
+    #[error("cancelled")]
+    Cancelled,
+}

@@ -1,0 +1,221 @@
+//! The options of one run: what the CLI and the HTTP API take, their
+//! defaults, the defaults that depend on other options, and their checks.
+
+use super::methods::{self, Method};
+use super::{search, Acquisition, OptimizeError};
+use crate::laptime::LapMode;
+use crate::track::Track;
+use crate::vehicle::Vehicle;
+use serde::{Deserialize, Serialize};
+
+/// Candidates after the initial ones of `bo` by default (the paper's).
+pub const BO_ITERATIONS: usize = 100;
+/// Descent iterations of the racing-line methods by default: on the
+/// full-size circuits the lap time still improves by a few tenths of a per
+/// cent per hundred iterations here (`cargo bench --bench circuits`), at
+/// about 40 ms an iteration.
+pub const OFFSET_ITERATIONS: usize = 450;
+
+/// Options of one optimisation run (the CLI's and the HTTP API's `options`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OptimizeOptions {
+    /// How the line is found: `bo` (the paper's Bayesian optimisation over
+    /// node offsets), or on offset lines `mincurv`, `mintime`, `auto`.
+    pub method: Method,
+    /// How the next candidate is chosen (`bo`).
+    pub acquisition: Acquisition,
+    /// Random initial candidates (the paper's 10).
+    pub initial: usize,
+    /// Candidates after the initial ones (`bo`; the paper's 100), or
+    /// descent iterations of the racing-line methods; `None`: 100 for `bo`,
+    /// [`OFFSET_ITERATIONS`] otherwise.
+    pub iterations: Option<usize>,
+    /// Seed of the random number generator: the same seed, the same result.
+    pub seed: u64,
+    /// Number of nodes to place; `None`: the track's own nodes, or a default
+    /// count placed by curvature for tracks without them.
+    pub nodes: Option<usize>,
+    /// Re-sampled path points per evaluation (the paper's 100).
+    pub points: usize,
+    /// Points of the final re-evaluation of the best line (`lap_time_fine_s`).
+    pub fine_points: usize,
+    /// Standing start (the paper's) or flying lap; `None`: standing for
+    /// `bo` (the paper's), flying for the racing-line methods.
+    pub lap: Option<LapMode>,
+    /// Safety margin to the track edges (m): half the car's width plus a buffer.
+    pub margin_m: f64,
+    /// Keep lines inside the edges; `false` only for parity with the paper,
+    /// which bounds only the nodes.
+    pub containment: bool,
+    /// Stop early when the best lap time has not improved by more than
+    /// `tolerance_s` for this many evaluations after the initial ones.
+    pub patience: Option<usize>,
+    /// Improvement that counts for `patience` (s).
+    pub tolerance_s: f64,
+}
+
+impl Default for OptimizeOptions {
+    fn default() -> Self {
+        OptimizeOptions {
+            method: Method::Auto,
+            acquisition: Acquisition::Ei,
+            initial: 10,
+            iterations: None,
+            seed: 0,
+            nodes: None,
+            points: crate::candidate::DEFAULT_POINTS,
+            fine_points: 1000,
+            lap: None,
+            margin_m: 0.0,
+            containment: true,
+            patience: None,
+            tolerance_s: 1e-4,
+        }
+    }
+}
+
+/// Options that make no sense.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("option `{field}`: {message}")]
+pub struct OptionsError {
+    /// The option.
+    pub field: &'static str,
+    /// What is wrong with it.
+    pub message: String,
+}
+
+impl OptimizeOptions {
+    /// Whether the run searches offset lines (`mincurv`, `mintime`, and
+    /// `auto` on a flying lap) rather than the paper's node offsets (`bo`,
+    /// and `auto` on a standing start, where Bayesian optimisation of the
+    /// paper's construction gives the faster line).
+    pub fn uses_offset_lines(&self) -> bool {
+        match self.method {
+            Method::Bo => false,
+            Method::Auto => self.lap_mode() == LapMode::Flying,
+            Method::Mincurv | Method::Mintime => true,
+        }
+    }
+
+    /// The lap of the run: `lap`, or the method's own (standing for `bo`,
+    /// flying otherwise).
+    pub fn lap_mode(&self) -> LapMode {
+        self.lap.unwrap_or(match self.method {
+            Method::Bo => LapMode::Standing,
+            _ => LapMode::Flying,
+        })
+    }
+
+    /// Iterations of the run: `iterations`, or the method's own default.
+    pub fn iteration_budget(&self) -> usize {
+        self.iterations.unwrap_or(if self.uses_offset_lines() {
+            OFFSET_ITERATIONS
+        } else {
+            BO_ITERATIONS
+        })
+    }
+
+    /// Evaluations a run reports at most (for progress bars): the initial
+    /// and later candidates of `bo`; the start, the minimum-curvature QPs and
+    /// the descent of the offset-line methods.
+    pub fn evaluation_budget(&self) -> usize {
+        if self.uses_offset_lines() {
+            self.iteration_budget() + methods::MINCURV_ITERATIONS + 2
+        } else {
+            self.initial + self.iteration_budget()
+        }
+    }
+
+    /// The options with every default that depends on another option made
+    /// explicit (what a stored job reports).
+    pub fn resolved(&self) -> OptimizeOptions {
+        OptimizeOptions {
+            lap: Some(self.lap_mode()),
+            iterations: Some(self.iteration_budget()),
+            ..self.clone()
+        }
+    }
+
+    /// Checks ranges; `field` names the option at fault.
+    pub fn validate(&self) -> Result<(), OptionsError> {
+        let err = |field, message: &str| {
+            Err(OptionsError {
+                field,
+                message: message.to_string(),
+            })
+        };
+        if self.initial < 1 || self.initial > 1000 {
+            return err("initial", "must be between 1 and 1000");
+        }
+        if self.iteration_budget() > 10_000 {
+            return err("iterations", "must be at most 10000");
+        }
+        if matches!(self.method, Method::Mincurv | Method::Mintime)
+            && self.lap_mode() == LapMode::Standing
+        {
+            return err(
+                "lap",
+                "the offset-line methods drive flying laps; for a standing start use `bo` or `auto`",
+            );
+        }
+        if let Some(n) = self.nodes {
+            let max = crate::offset::MAX_CONTROLS;
+            if !self.uses_offset_lines() {
+                if let Err(m) = crate::candidate::check_node_count(n) {
+                    return err("nodes", &format!("{m} for method `bo`"));
+                }
+            }
+            if self.uses_offset_lines() && !(12..=max).contains(&n) {
+                return err(
+                    "nodes",
+                    &format!("must be between 12 and {max} for offset-line methods"),
+                );
+            }
+        }
+        if !(10..=5000).contains(&self.points) {
+            return err("points", "must be between 10 and 5000");
+        }
+        if !(10..=20_000).contains(&self.fine_points) {
+            return err("fine_points", "must be between 10 and 20000");
+        }
+        if self.fine_points < self.points {
+            return err(
+                "fine_points",
+                "must be at least `points` (the returned line is checked at fine_points)",
+            );
+        }
+        if !(self.margin_m.is_finite() && self.margin_m >= 0.0) {
+            return err("margin_m", "must be a non-negative number of metres");
+        }
+        if !(self.tolerance_s.is_finite() && self.tolerance_s >= 0.0) {
+            return err("tolerance_s", "must be a non-negative number of seconds");
+        }
+        if self.patience == Some(0) {
+            return err("patience", "must be at least 1");
+        }
+        Ok(())
+    }
+}
+
+/// Checks everything a run of `options` on `track` and `vehicle` would
+/// refuse, without running it (the service's check before it queues a job).
+pub fn check(
+    track: &Track,
+    vehicle: &Vehicle,
+    options: &OptimizeOptions,
+) -> Result<(), OptimizeError> {
+    if options.uses_offset_lines() {
+        options.validate()?;
+        vehicle.validate()?;
+        crate::offset::OffsetSpace::new(
+            track,
+            options.lap_mode(),
+            options.nodes,
+            options.margin_m,
+        )?;
+        Ok(())
+    } else {
+        search::Evaluator::new(track, vehicle, options).map(|_| ())
+    }
+}
