@@ -1,18 +1,29 @@
-//! Algorithm 1 on the ETHZ center-line candidate at N = 100, 200, 400, 1000
-//! path points, standing start and flying lap (the paper's car); and on a
-//! Monza line, flying, for a plain full-size car, the GT preset without its
-//! power limit (drag, downforce, top speed, ellipse, force caps: one convex
-//! solve) and the GT preset with it (a sequence of solves, counted).
+//! Algorithm 1 on the ETHZ center-line candidate at N = 100, 200, 400, 1000,
+//! 3000 path points, standing start and flying lap (the paper's car); and on
+//! a Monza line, flying, at N = 200, 1000, 3000 for a plain full-size car,
+//! the GT preset without its power limit (drag, downforce, top speed,
+//! ellipse, force caps: one convex solve) and the GT preset with it (a
+//! sequence of solves, counted).
 //!
 //! `cargo bench --bench laptime`
+//!
+//! For instruction counts, one case alone (a warm-up solve, then one solve
+//! counted by callgrind through the `measured_solve` toggle):
+//! `LAPTIME_CASE=ethz/flying/1000 valgrind --tool=callgrind
+//! --toggle-collect='*measured_solve*' target/release/deps/laptime-HASH`
+//! (cases: `ethz/{standing,flying}/N`, `monza/{plain,gt_convex,gt_power}/N`).
 
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use criterion::{BenchmarkId, Criterion};
 use raceline::candidate::CandidateSpace;
 use raceline::geometry::Point;
-use raceline::laptime::{min_lap_time, LapMode};
+use raceline::laptime::{min_lap_time, LapMode, SpeedProfile};
 use raceline::track::Track;
 use raceline::vehicle::Vehicle;
 use std::hint::black_box;
+use std::time::Duration;
+
+const ETHZ_POINTS: [usize; 5] = [100, 200, 400, 1000, 3000];
+const MONZA_POINTS: [usize; 3] = [200, 1000, 3000];
 
 /// A fixed, feasible, non-trivial line: alternate offsets at half the bound.
 fn line(track: &str, n: usize, mode: LapMode) -> Vec<Point> {
@@ -24,30 +35,10 @@ fn line(track: &str, n: usize, mode: LapMode) -> Vec<Point> {
     space.line(&w, n, mode).expect("line").path()
 }
 
-fn algorithm1(c: &mut Criterion) {
-    let vehicle = Vehicle::orca();
-    let mut group = c.benchmark_group("algorithm1_ethz");
-    for mode in [LapMode::Standing, LapMode::Flying] {
-        for n in [100usize, 200, 400, 1000] {
-            let path = line("ETHZ", n, mode);
-            let p = min_lap_time(&path, &vehicle, mode).expect("solve");
-            eprintln!(
-                "{mode:?} N={n}: lap {:.4} s, {} iterations, {:?}",
-                p.lap_time_s, p.iterations, p.status
-            );
-            group.bench_with_input(
-                BenchmarkId::new(format!("{mode:?}").to_lowercase(), n),
-                &path,
-                |b, path| b.iter(|| min_lap_time(black_box(path), &vehicle, mode).expect("solve")),
-            );
-        }
-    }
-    group.finish();
-}
-
-fn vehicle_terms(c: &mut Criterion) {
+/// The Monza vehicles: a plain car, the GT preset without and with its power limit.
+fn monza_vehicles() -> Vec<(&'static str, Vehicle)> {
     let gt = Vehicle::preset("gt").expect("preset");
-    let vehicles = [
+    vec![
         (
             "plain",
             Vehicle::new("car", 1300.0, 1.475, 0.984).expect("valid"),
@@ -60,17 +51,44 @@ fn vehicle_terms(c: &mut Criterion) {
             },
         ),
         ("gt_power", gt),
-    ];
+    ]
+}
+
+fn report(case: &str, p: &SpeedProfile) {
+    eprintln!(
+        "{case}: lap {:.6} s, {} convex solves, {} iterations, {:?}",
+        p.lap_time_s, p.convex_solves, p.iterations, p.status
+    );
+}
+
+fn algorithm1(c: &mut Criterion) {
+    let vehicle = Vehicle::orca();
+    let mut group = c.benchmark_group("algorithm1_ethz");
+    for mode in [LapMode::Standing, LapMode::Flying] {
+        for n in ETHZ_POINTS {
+            let path = line("ETHZ", n, mode);
+            let p = min_lap_time(&path, &vehicle, mode).expect("solve");
+            report(&format!("ETHZ {mode:?} N={n}"), &p);
+            group.sample_size(if n >= 1000 { 20 } else { 50 });
+            group.bench_with_input(
+                BenchmarkId::new(format!("{mode:?}").to_lowercase(), n),
+                &path,
+                |b, path| b.iter(|| min_lap_time(black_box(path), &vehicle, mode).expect("solve")),
+            );
+        }
+    }
+    group.finish();
+}
+
+fn vehicle_terms(c: &mut Criterion) {
+    let vehicles = monza_vehicles();
     let mut group = c.benchmark_group("algorithm1_monza_flying");
-    group.sample_size(20);
-    for n in [200usize, 1000] {
+    group.sample_size(10);
+    for n in MONZA_POINTS {
         let path = line("Monza", n, LapMode::Flying);
         for (name, vehicle) in &vehicles {
             let p = min_lap_time(&path, vehicle, LapMode::Flying).expect("solve");
-            eprintln!(
-                "Monza {name} N={n}: lap {:.3} s, {} convex solves, {} iterations, {:?}",
-                p.lap_time_s, p.convex_solves, p.iterations, p.status
-            );
+            report(&format!("Monza {name} N={n}"), &p);
             group.bench_with_input(BenchmarkId::new(*name, n), &path, |b, path| {
                 b.iter(|| min_lap_time(black_box(path), vehicle, LapMode::Flying).expect("solve"))
             });
@@ -79,5 +97,50 @@ fn vehicle_terms(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, algorithm1, vehicle_terms);
-criterion_main!(benches);
+/// The solve that callgrind counts (`--toggle-collect='*measured_solve*'`).
+#[inline(never)]
+fn measured_solve(path: &[Point], vehicle: &Vehicle, mode: LapMode) -> SpeedProfile {
+    min_lap_time(black_box(path), vehicle, mode).expect("solve")
+}
+
+/// One case of `LAPTIME_CASE`: a warm-up solve (the solver cache filled, as
+/// in an optimisation run), then the counted one.
+fn single_case(case: &str) {
+    let parts: Vec<&str> = case.split('/').collect();
+    let [track, kind, n] = parts[..] else {
+        panic!("LAPTIME_CASE is track/kind/N, got {case}");
+    };
+    let n: usize = n.parse().expect("N");
+    let (track, vehicle, mode) = match track {
+        "ethz" => (
+            "ETHZ",
+            Vehicle::orca(),
+            kind.parse::<LapMode>().expect("standing or flying"),
+        ),
+        "monza" => {
+            let (_, v) = monza_vehicles()
+                .into_iter()
+                .find(|(name, _)| *name == kind)
+                .expect("plain, gt_convex or gt_power");
+            ("Monza", v, LapMode::Flying)
+        }
+        _ => panic!("track is ethz or monza, got {track}"),
+    };
+    let path = line(track, n, mode);
+    min_lap_time(&path, &vehicle, mode).expect("solve");
+    report(case, &measured_solve(&path, &vehicle, mode));
+}
+
+fn main() {
+    if let Ok(case) = std::env::var("LAPTIME_CASE") {
+        single_case(&case);
+        return;
+    }
+    let mut c = Criterion::default()
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(3))
+        .configure_from_args();
+    algorithm1(&mut c);
+    vehicle_terms(&mut c);
+    c.final_summary();
+}
