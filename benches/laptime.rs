@@ -11,7 +11,8 @@
 //! counted by callgrind through the `measured_solve` toggle):
 //! `LAPTIME_CASE=ethz/flying/1000 valgrind --tool=callgrind
 //! --toggle-collect='*measured_solve*' target/release/deps/laptime-HASH`
-//! (cases: `ethz/{standing,flying}/N`, `monza/{plain,gt_convex,gt_power}/N`).
+//! (cases: `ethz/{standing,flying}/N`, `monza/{plain,gt_convex,gt_power}/N`;
+//! `LAPTIME_REPEAT=k` times k more solves of the case and prints the mean).
 
 use criterion::{BenchmarkId, Criterion};
 use raceline::candidate::CandidateSpace;
@@ -129,6 +130,17 @@ fn single_case(case: &str) {
     let path = line(track, n, mode);
     min_lap_time(&path, &vehicle, mode).expect("solve");
     report(case, &measured_solve(&path, &vehicle, mode));
+    if let Ok(k) = std::env::var("LAPTIME_REPEAT") {
+        let k: u32 = k.parse().expect("LAPTIME_REPEAT is a count");
+        let t0 = std::time::Instant::now();
+        for _ in 0..k {
+            black_box(min_lap_time(black_box(&path), &vehicle, mode).expect("solve"));
+        }
+        eprintln!(
+            "{case}: {:.3} ms per solve",
+            t0.elapsed().as_secs_f64() * 1e3 / k as f64
+        );
+    }
 }
 
 fn main() {

@@ -7,7 +7,9 @@
 //! e~_j (c~_j + c~_{j+1}) >= 1 on every segment, so that the lap time is
 //! (2 d / sqrt(beta)) sum_j e~_j. beta is a rough estimate of the typical b
 //! (from the friction-limited cornering speed and the straight-line bound), so
-//! every variable is of order 1 on tracks of any size. The rows of the car
+//! every variable is of order 1 on tracks of any size; near a standing start
+//! each point has its own scale besides (`point_scales`). Scaling the
+//! columns leaves the rows of the car, and so their duals, unchanged. The rows of the car
 //! (friction ellipse, traction, engine, brakes, top speed, power) come from
 //! [`super::dynamics`], already normalised.
 //!
@@ -38,6 +40,10 @@ pub struct SolverSettings {
     pub iterative_refinement: bool,
     /// Scale b to order 1 (default on).
     pub scale_variables: bool,
+    /// With `scale_variables`, scale b near a standing start by the most it
+    /// can be there, point by point (default on): holds the interior-point
+    /// iterations flatter in N.
+    pub scale_standing_start: bool,
     /// Keep the solver of a program size for the next program of that size
     /// on this thread, replacing only its data (default on).
     pub reuse_solver: bool,
@@ -56,6 +62,7 @@ impl Default for SolverSettings {
             tolerance: 1e-7,
             iterative_refinement: false,
             scale_variables: true,
+            scale_standing_start: true,
             reuse_solver: true,
             power_tolerance: 1e-6,
             max_power_iterations: 30,
@@ -130,6 +137,30 @@ fn typical_b(der: &PathDerivatives, vehicle: &Vehicle) -> f64 {
     } else {
         1.0
     }
+}
+
+/// Per-point scales s_p of the program's variables (b~_p = s_p b'_p,
+/// c~_p = sqrt(s_p) c'_p): 1 on a flying lap. From a standstill b can grow
+/// no faster than 2 a s / |S'|^2 along the arc s, so near a standing start
+/// it is far below the typical beta, the more so the finer the path: with
+/// one scale for all points the first cones are badly scaled and the
+/// interior-point iterations grow with N (18 at N = 1000 against 15 with
+/// these scales on ETHZ, 21 against 16 at N = 3000).
+fn point_scales(der: &PathDerivatives, vehicle: &Vehicle, beta: f64, enabled: bool) -> Vec<f64> {
+    let nseg = der.segments();
+    let npts = if der.closed { nseg } else { nseg + 1 };
+    let mut scale = vec![1.0; npts];
+    if enabled && !der.closed {
+        let accel = 2.0 * vehicle.max_acceleration();
+        let mut arc = 0.0;
+        for (p, sp) in scale.iter_mut().enumerate().skip(1) {
+            arc += der.speed_scale[p - 1] * der.step();
+            let bound = accel * arc / der.point_scale(p).powi(2);
+            *sp = (bound / beta).clamp(1e-8, 1.0);
+        }
+        scale[0] = scale[1];
+    }
+    scale
 }
 
 /// The lap time of squared path speeds b (s).
@@ -212,6 +243,13 @@ fn solve_once(
     } else {
         1.0
     };
+    let scale = point_scales(
+        der,
+        vehicle,
+        beta,
+        settings.scale_variables && settings.scale_standing_start,
+    );
+    let sb = |p: usize| scale[p % npts];
     let forces: Vec<SegmentForces<f64>> = (0..nseg)
         .map(|j| dynamics::forces(vehicle, &der.segment(j)))
         .collect();
@@ -250,8 +288,8 @@ fn solve_once(
             &mut linear,
         );
         for row in &linear {
-            a.push(r, bv(j), row.form.c0);
-            a.push(r, bv(j + 1), row.form.c1);
+            a.push(r, bv(j), row.form.c0 * sb(j));
+            a.push(r, bv(j + 1), row.form.c1 * sb(j + 1));
             rhs[r] = row.rhs;
             r += 1;
         }
@@ -261,7 +299,7 @@ fn solve_once(
         cones.push(SupportedConeT::NonnegativeConeT(ntop));
         for p in first_free..npts {
             let c = dynamics::top_speed_coefficient(vmax, der.point_scale(p));
-            a.push(r, bv(p), beta * c);
+            a.push(r, bv(p), beta * c * sb(p));
             rhs[r] = 1.0;
             r += 1;
         }
@@ -270,18 +308,20 @@ fn solve_once(
     for (j, f) in forces.iter().enumerate() {
         let e = dynamics::ellipse_row(vehicle, f, beta);
         rhs[r] = 1.0;
+        let (s0, s1) = (sb(j), sb(j + 1));
         if downforce {
-            a.push(r, bv(j), -e.normal.c0);
-            a.push(r, bv(j + 1), -e.normal.c1);
+            a.push(r, bv(j), -e.normal.c0 * s0);
+            a.push(r, bv(j + 1), -e.normal.c1 * s1);
         }
-        a.push(r + 1, bv(j), -e.long.c0);
-        a.push(r + 1, bv(j + 1), -e.long.c1);
-        a.push(r + 2, bv(j), -e.lat.c0);
-        a.push(r + 2, bv(j + 1), -e.lat.c1);
+        a.push(r + 1, bv(j), -e.long.c0 * s0);
+        a.push(r + 1, bv(j + 1), -e.long.c1 * s1);
+        a.push(r + 2, bv(j), -e.lat.c0 * s0);
+        a.push(r + 2, bv(j + 1), -e.lat.c1 * s1);
         cones.push(SupportedConeT::SecondOrderConeT(3));
         r += 3;
     }
-    // c~^2 <= b~ as ||(2 c~, b~ - 1)|| <= b~ + 1.
+    // c~^2 <= b~ as ||(2 c~, b~ - 1)|| <= b~ + 1, in the scaled c' and b'
+    // (c~^2 <= b~ is c'^2 <= b').
     for p in first_free..npts {
         a.push(r, bv(p), -1.0);
         rhs[r] = 1.0;
@@ -291,15 +331,21 @@ fn solve_once(
         cones.push(SupportedConeT::SecondOrderConeT(3));
         r += 3;
     }
-    // e~ (c~_j + c~_{j+1}) >= 1 as ||(2, e~ - sigma)|| <= e~ + sigma.
-    for j in 0..nseg {
+    // e~ (c~_j + c~_{j+1}) >= 1 as ||(2, e' - sigma)|| <= e' + sigma with
+    // e' = m_j e~ and sigma = (sqrt(s_j) c'_j + sqrt(s_{j+1}) c'_{j+1}) / m_j,
+    // m_j the mean of the two sqrt(s): the objective sum e~ is sum e' / m_j.
+    let seg_scale: Vec<f64> = (0..nseg)
+        .map(|j| 0.5 * (sb(j).sqrt() + sb(j + 1).sqrt()))
+        .collect();
+    for (j, &m) in seg_scale.iter().enumerate() {
+        let (w0, w1) = (sb(j).sqrt() / m, sb(j + 1).sqrt() / m);
         a.push(r, Some(ev(j)), -1.0);
-        a.push(r, cv(j), -1.0);
-        a.push(r, cv(j + 1), -1.0);
+        a.push(r, cv(j), -w0);
+        a.push(r, cv(j + 1), -w1);
         rhs[r + 1] = 2.0;
         a.push(r + 2, Some(ev(j)), -1.0);
-        a.push(r + 2, cv(j), 1.0);
-        a.push(r + 2, cv(j + 1), 1.0);
+        a.push(r + 2, cv(j), w0);
+        a.push(r + 2, cv(j + 1), w1);
         cones.push(SupportedConeT::SecondOrderConeT(3));
         r += 3;
     }
@@ -308,8 +354,8 @@ fn solve_once(
     let amat = CscMatrix::new_from_triplets(nrows, nvar, a.rows, a.cols, a.vals);
     let pmat = CscMatrix::zeros((nvar, nvar));
     let mut q = vec![0.0; nvar];
-    for j in 0..nseg {
-        q[ev(j)] = 1.0;
+    for (j, m) in seg_scale.iter().enumerate() {
+        q[ev(j)] = 1.0 / m;
     }
     let key = SolverKey {
         nvar,
@@ -343,7 +389,7 @@ fn solve_once(
     let mut b = vec![0.0; npts];
     for (p, bp) in b.iter_mut().enumerate() {
         if let Some(i) = bv(p) {
-            *bp = (beta * x[i]).max(0.0);
+            *bp = (beta * scale[p] * x[i]).max(0.0);
         }
     }
     if b.iter()
@@ -394,7 +440,7 @@ struct SolverKey {
 
 /// Solvers kept per thread: the sparsity of the program depends only on the
 /// number of points, the path kind and the vehicle's kinds of rows, so a later solve of the same size
-/// only replaces the values of A and b (Clarabel's data update), skipping
+/// only replaces the values of A, q and b (Clarabel's data update), skipping
 /// the setup (ordering, symbolic factorisation, allocation), about a fifth
 /// of a solve at N = 100.
 const MAX_CACHED_SOLVERS: usize = 8;
@@ -419,7 +465,11 @@ fn with_solver(
         let mut cache = cell.borrow_mut();
         if settings.reuse_solver {
             if let Some(solver) = cache.get_mut(&key) {
-                if solver.update_A(&amat.nzval).is_ok() && solver.update_b(&rhs.to_vec()).is_ok() {
+                // q too: the per-point scales of a standing start enter it.
+                if solver.update_A(&amat.nzval).is_ok()
+                    && solver.update_q(&q.to_vec()).is_ok()
+                    && solver.update_b(&rhs.to_vec()).is_ok()
+                {
                     solver.solve();
                     let sol = &solver.solution;
                     return Ok((sol.x.clone(), sol.z.clone(), sol.status, sol.iterations));

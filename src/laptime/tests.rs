@@ -79,3 +79,52 @@ fn a_reused_solver_gives_the_same_profile_as_a_fresh_one() {
         }
     }
 }
+
+#[test]
+fn scaling_the_standing_start_leaves_the_lap_time_and_its_gradient_unchanged() {
+    use crate::candidate::CandidateSpace;
+    use crate::track::Track;
+    let tight = SolverSettings {
+        tolerance: 1e-10,
+        ..SolverSettings::default()
+    };
+    let one_scale = SolverSettings {
+        scale_standing_start: false,
+        ..tight.clone()
+    };
+    for (name, veh) in [("ETHZ", Vehicle::orca()), ("UCB", Vehicle::f110())] {
+        let t = Track::builtin(name).unwrap();
+        let cs = CandidateSpace::for_track(&t).unwrap();
+        let w: Vec<f64> = (0..cs.dim())
+            .map(|i| 0.3 * cs.upper()[i] * (i as f64).sin())
+            .collect();
+        for n in [100, 1000] {
+            let path = cs.line(&w, n, LapMode::Standing).unwrap().path();
+            let (a, ga) =
+                min_lap_time_with_gradient(&path, &veh, LapMode::Standing, &tight).unwrap();
+            let (b, gb) =
+                min_lap_time_with_gradient(&path, &veh, LapMode::Standing, &one_scale).unwrap();
+            assert!(a.status.is_optimal() && b.status.is_optimal());
+            let rel = (a.lap_time_s - b.lap_time_s).abs() / b.lap_time_s;
+            assert!(
+                rel < 1e-8,
+                "{name} N={n}: {} vs {}",
+                a.lap_time_s,
+                b.lap_time_s
+            );
+            // Half the gradient's own check against finite differences
+            // (sensitivity.rs, 2e-4 of the largest component): the duals
+            // of the two solves at 1e-10 agree to a few 1e-5 on these paths.
+            let norm = gb.iter().map(|g| g[0].hypot(g[1])).fold(0.0, f64::max);
+            let worst = ga
+                .iter()
+                .zip(&gb)
+                .map(|(x, y)| (x[0] - y[0]).hypot(x[1] - y[1]) / norm)
+                .fold(0.0, f64::max);
+            assert!(
+                worst < 1e-4,
+                "{name} N={n}: gradients differ by {worst:e} of the largest"
+            );
+        }
+    }
+}
