@@ -80,6 +80,13 @@ fn a_reused_solver_gives_the_same_profile_as_a_fresh_one() {
     }
 }
 
+/// Both solves optimal, their lap times within 1e-8 relative.
+fn assert_same_optimal_lap(a: &SpeedProfile, b: &SpeedProfile, case: &str) {
+    assert!(a.status.is_optimal() && b.status.is_optimal(), "{case}");
+    let rel = (a.lap_time_s - b.lap_time_s).abs() / b.lap_time_s;
+    assert!(rel < 1e-8, "{case}: {} vs {}", a.lap_time_s, b.lap_time_s);
+}
+
 #[test]
 fn scaling_the_standing_start_leaves_the_lap_time_and_its_gradient_unchanged() {
     use crate::candidate::CandidateSpace;
@@ -104,14 +111,7 @@ fn scaling_the_standing_start_leaves_the_lap_time_and_its_gradient_unchanged() {
                 min_lap_time_with_gradient(&path, &veh, LapMode::Standing, &tight).unwrap();
             let (b, gb) =
                 min_lap_time_with_gradient(&path, &veh, LapMode::Standing, &one_scale).unwrap();
-            assert!(a.status.is_optimal() && b.status.is_optimal());
-            let rel = (a.lap_time_s - b.lap_time_s).abs() / b.lap_time_s;
-            assert!(
-                rel < 1e-8,
-                "{name} N={n}: {} vs {}",
-                a.lap_time_s,
-                b.lap_time_s
-            );
+            assert_same_optimal_lap(&a, &b, &format!("{name} N={n}"));
             // Half the gradient's own check against finite differences
             // (sensitivity.rs, 2e-4 of the largest component): the duals
             // of the two solves at 1e-10 agree to a few 1e-5 on these paths.
@@ -125,6 +125,38 @@ fn scaling_the_standing_start_leaves_the_lap_time_and_its_gradient_unchanged() {
                 worst < 1e-4,
                 "{name} N={n}: gradients differ by {worst:e} of the largest"
             );
+        }
+    }
+}
+
+#[test]
+fn scaling_the_standing_start_leaves_every_presets_lap_time_unchanged_on_random_lines() {
+    use crate::candidate::CandidateSpace;
+    use crate::track::Track;
+    use rand::{Rng, SeedableRng};
+    let tight = SolverSettings {
+        tolerance: 1e-10,
+        power_tolerance: 1e-12,
+        max_power_iterations: 200,
+        ..SolverSettings::default()
+    };
+    let one_scale = SolverSettings {
+        scale_standing_start: false,
+        ..tight.clone()
+    };
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
+    for veh in Vehicle::presets() {
+        // The paper's cars on their small track, the full-size ones on Monza.
+        let track = if veh.mass < 10.0 { "ETHZ" } else { "Monza" };
+        let cs = CandidateSpace::for_track(&Track::builtin(track).unwrap()).unwrap();
+        for n in [150, 600] {
+            let w: Vec<f64> = (0..cs.dim())
+                .map(|i| rng.random_range(-0.8..0.8) * cs.upper()[i])
+                .collect();
+            let path = cs.line(&w, n, LapMode::Standing).unwrap().path();
+            let a = min_lap_time_with(&path, &veh, LapMode::Standing, &tight).unwrap();
+            let b = min_lap_time_with(&path, &veh, LapMode::Standing, &one_scale).unwrap();
+            assert_same_optimal_lap(&a, &b, &format!("{} N={n}", veh.name));
         }
     }
 }
