@@ -1,5 +1,6 @@
 //! Finite differences of a path along theta in [0, 1], term for term as in
-//! the paper's code (PAPER.md, "Algorithm 1").
+//! the paper's code (its Algorithm 1: first and second differences of the
+//! path over a uniform theta grid).
 
 use super::dynamics::Segment;
 use super::{LapMode, LaptimeError};

@@ -1,6 +1,7 @@
 //! Algorithm 1 as one sparse second-order cone program for Clarabel.
 //!
-//! Exact reformulation of the Lipp & Boyd program (PAPER.md): a_j and u_j are
+//! Exact reformulation of the Lipp & Boyd program (T. Lipp and S. Boyd,
+//! "Minimum-time speed optimisation over a fixed path", IJC 2014): a_j and u_j are
 //! linear in b and are substituted; for a standing start b_0 = 0 is a constant,
 //! not a variable. What is left: b~_k = b_k / beta at every free point, c~_k
 //! with c~_k^2 <= b~_k (c = sqrt(beta) c~ is sqrt(b)), and e~_j with
