@@ -27,8 +27,10 @@ enum Command {
     Optimize(OptimizeArgs),
     /// List the built-in tracks.
     Tracks,
-    /// Run the HTTP service.
+    /// Run the HTTP service (with its own workers, or none: `--workers 0`).
     Serve(raceline::service::ServeArgs),
+    /// Run workers on a shared PostgreSQL store, without HTTP.
+    Worker(raceline::service::WorkerArgs),
 }
 
 #[derive(Args, Debug)]
@@ -129,6 +131,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
         Command::Laptime(a) => laptime(a),
         Command::Optimize(a) => optimize_cmd(a),
         Command::Serve(a) => raceline::service::serve(a),
+        Command::Worker(a) => raceline::service::worker::work(a),
         Command::Tracks => {
             println!(
                 "{:<12} {:>10} {:>6} {:>6}  source",

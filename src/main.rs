@@ -1,4 +1,4 @@
-//! The `raceline` command: `laptime`, `optimize`, `tracks`, `serve`.
+//! The `raceline` command: `laptime`, `optimize`, `tracks`, `serve`, `worker`.
 
 mod cli;
 

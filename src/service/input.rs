@@ -381,9 +381,8 @@ impl JobSpec {
     /// Reads the stored form back.
     pub fn from_stored(text: &str) -> Result<JobSpec, String> {
         let v: Value = serde_json::from_str(text).map_err(|e| e.to_string())?;
-        let (track, track_ref) =
-            resolve_track(&v["track"], "track").map_err(|e| format!("{e:?}"))?;
-        let vehicle = resolve_vehicle(&v["vehicle"], "vehicle").map_err(|e| format!("{e:?}"))?;
+        let (track, track_ref) = resolve_track(&v["track"], "track").map_err(|e| e.to_string())?;
+        let vehicle = resolve_vehicle(&v["vehicle"], "vehicle").map_err(|e| e.to_string())?;
         let options: OptimizeOptions =
             serde_json::from_value(v["options"].clone()).map_err(|e| e.to_string())?;
         Ok(JobSpec {

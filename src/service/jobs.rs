@@ -1,19 +1,45 @@
-//! The job engine: a bounded queue, worker threads that run the optimiser
-//! off the async runtime, cancellation flags, and the broadcast of progress
-//! events to live subscribers.
+//! The job engine: a bounded queue in the store, worker threads that claim
+//! jobs from it and run the optimiser off the async runtime, leases kept by
+//! a heartbeat, cancellation flags, and the broadcast of progress events to
+//! live subscribers of this process.
 
-use super::error::ApiError;
 use super::input::JobSpec;
-use super::store::{JobRow, JobStatus, NewJob, Store};
+use super::job::{JobEnd, JobRow, JobStatus, NewJob};
+use super::store::{now_unix, Claim, JobStore, StoreError};
 use crate::optimize::{Evaluation, Optimization, OptimizeError, OptimizeResult};
 use serde_json::json;
-use std::collections::{HashMap, VecDeque};
+use std::collections::HashMap;
 use std::panic::AssertUnwindSafe;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, AtomicUsize, Ordering};
-use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::sync::{mpsc, Arc, Condvar, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 use tokio::sync::broadcast;
 use uuid::Uuid;
+
+/// What the engine refuses, or could not do.
+#[derive(Debug, thiserror::Error)]
+pub enum EngineError {
+    /// The process is shutting down and takes no new jobs.
+    #[error("the server is shutting down")]
+    ShuttingDown,
+    /// The queue is full; retry after the given seconds.
+    #[error("the job queue is full; retry in {0} s")]
+    QueueFull(u64),
+    /// No such job.
+    #[error("no job {0}")]
+    NotFound(Uuid),
+    /// The job has ended; it cannot be cancelled.
+    #[error("job {id} has already ended ({status})")]
+    Ended {
+        /// The job.
+        id: Uuid,
+        /// How it ended.
+        status: JobStatus,
+    },
+    /// The store failed.
+    #[error(transparent)]
+    Store(#[from] StoreError),
+}
 
 /// What a live subscriber of a job receives.
 #[derive(Clone, Debug)]
@@ -38,6 +64,8 @@ enum Interrupt {
     TimeLimit = 2,
     Shutdown = 3,
     Storage = 4,
+    /// Another worker took the job over: this one stops and writes nothing.
+    LeaseLost = 5,
 }
 
 /// The live side of a queued or running job.
@@ -60,7 +88,9 @@ impl JobHandle {
     /// client's cancel wins over a shutdown, so that a job cancelled while the
     /// server drains is not resumed at the next start.
     fn interrupt(&self, reason: Interrupt) {
-        if reason == Interrupt::Cancel {
+        if reason == Interrupt::LeaseLost {
+            self.reason.store(reason as u8, Ordering::SeqCst);
+        } else if reason == Interrupt::Cancel {
             let _ = self.reason.compare_exchange(
                 Interrupt::Shutdown as u8,
                 reason as u8,
@@ -83,6 +113,7 @@ impl JobHandle {
             2 => Interrupt::TimeLimit,
             3 => Interrupt::Shutdown,
             4 => Interrupt::Storage,
+            5 => Interrupt::LeaseLost,
             _ => Interrupt::None,
         }
     }
@@ -128,48 +159,48 @@ pub struct Limits {
     pub max_evaluations: usize,
     /// Wall time after which a job is stopped (s).
     pub max_job_seconds: f64,
-}
-
-#[derive(Default)]
-struct Queue {
-    ids: VecDeque<Uuid>,
-    /// Slots taken by submissions that are being stored.
-    reserved: usize,
+    /// How long a worker's claim on a job holds without a heartbeat; a
+    /// job whose worker died is taken over after it.
+    pub lease: Duration,
 }
 
 /// The end of a job that the database did not take (it could not be
 /// written): served from memory, and stored once the database takes writes.
 #[derive(Clone, Debug)]
 struct UnstoredEnd {
-    status: JobStatus,
-    result: Option<String>,
-    error: Option<(String, String)>,
+    attempt: u64,
+    end: JobEnd,
     finished_at: f64,
 }
 
 /// A stored job as it ended, when its end is still in memory.
 fn overlay(mut row: JobRow, end: Option<&UnstoredEnd>) -> JobRow {
     if let Some(end) = end {
-        row.status = end.status;
+        row.status = end.end.status;
         row.finished_at = Some(end.finished_at);
-        row.error_code = end.error.as_ref().map(|e| e.0.clone());
-        row.error_message = end.error.as_ref().map(|e| e.1.clone());
-        row.has_result = end.result.is_some();
+        row.error_code = end.end.error.as_ref().map(|e| e.0.clone());
+        row.error_message = end.end.error.as_ref().map(|e| e.1.clone());
+        row.has_result = end.end.result.is_some();
     }
     row
 }
 
 /// Queue, workers and live jobs.
 pub struct Engine {
-    store: Arc<Store>,
-    queue: Mutex<Queue>,
+    store: Arc<dyn JobStore>,
+    /// Bumped on every submission; idle workers wait for a change (or poll).
+    submissions: Mutex<u64>,
     available: Condvar,
+    /// Slots taken by submissions that are being stored.
+    reserved: Mutex<usize>,
     capacity: usize,
     handles: Mutex<HashMap<Uuid, Arc<JobHandle>>>,
     unstored: Mutex<HashMap<Uuid, UnstoredEnd>>,
     stopping: AtomicBool,
     running: AtomicUsize,
     workers: usize,
+    /// Who this process's workers are in the store's leases.
+    owner: String,
     /// Bounds on every job.
     pub limits: Limits,
     /// Counters for `/metrics`.
@@ -180,40 +211,58 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// The name of this process in leases: host and process id.
+fn process_name() -> String {
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .ok()
+        .or_else(|| std::env::var("HOSTNAME").ok())
+        .map(|h| h.trim().to_string())
+        .unwrap_or_else(|| "localhost".into());
+    format!("{host}:{}", std::process::id())
+}
+
 impl Engine {
-    /// An engine over `store` with a queue of `capacity` jobs.
-    pub fn new(store: Arc<Store>, capacity: usize, workers: usize, limits: Limits) -> Engine {
+    /// An engine over `store` with a queue of `capacity` jobs and `workers`
+    /// worker threads (0: this process only takes and serves jobs).
+    pub fn new(
+        store: Arc<dyn JobStore>,
+        capacity: usize,
+        workers: usize,
+        limits: Limits,
+    ) -> Engine {
         Engine {
             store,
-            queue: Mutex::new(Queue::default()),
+            submissions: Mutex::new(0),
             available: Condvar::new(),
+            reserved: Mutex::new(0),
             capacity,
             handles: Mutex::new(HashMap::new()),
             unstored: Mutex::new(HashMap::new()),
             stopping: AtomicBool::new(false),
             running: AtomicUsize::new(0),
             workers,
+            owner: process_name(),
             limits,
             metrics: Metrics::default(),
         }
     }
 
-    /// The database.
-    pub fn store(&self) -> &Store {
-        &self.store
+    /// The store.
+    pub fn store(&self) -> &dyn JobStore {
+        &*self.store
     }
 
-    /// Jobs waiting in the queue.
-    pub fn queue_depth(&self) -> usize {
-        lock(&self.queue).ids.len()
+    /// Jobs waiting for a worker, in the store (of every node).
+    pub fn queue_depth(&self) -> Result<u64, StoreError> {
+        self.store.queue_depth()
     }
 
-    /// Jobs being run right now.
+    /// Jobs being run by this process right now.
     pub fn running(&self) -> usize {
         self.running.load(Ordering::SeqCst)
     }
 
-    /// Worker threads.
+    /// Worker threads of this process.
     pub fn workers(&self) -> usize {
         self.workers
     }
@@ -225,12 +274,17 @@ impl Engine {
 
     /// One job as clients see it: as stored, or as it ended when the
     /// database could not take its end.
-    pub fn job(&self, id: Uuid) -> Result<Option<JobRow>, String> {
+    pub fn job(&self, id: Uuid) -> Result<Option<JobRow>, StoreError> {
         // The ends in memory are read before the database: an end leaves
         // memory only once it is stored, so one of the two has it.
         let end = lock(&self.unstored).get(&id).cloned();
         let row = self.store.job(id)?;
         Ok(row.map(|r| overlay(r, end.as_ref())))
+    }
+
+    /// One job as clients see it, or [`EngineError::NotFound`].
+    pub fn job_found(&self, id: Uuid) -> Result<JobRow, EngineError> {
+        self.job(id)?.ok_or(EngineError::NotFound(id))
     }
 
     /// Jobs newest first as clients see them, and how many match in all.
@@ -239,7 +293,7 @@ impl Engine {
         status: Option<JobStatus>,
         limit: u64,
         offset: u64,
-    ) -> Result<(Vec<JobRow>, u64), String> {
+    ) -> Result<(Vec<JobRow>, u64), StoreError> {
         let ends = lock(&self.unstored).clone();
         let (rows, total) = self.store.list(status, limit, offset)?;
         Ok((
@@ -255,12 +309,28 @@ impl Engine {
 
     /// A job's result JSON: from memory while its end is not stored yet,
     /// else from the database.
-    pub fn result(&self, id: Uuid) -> Result<Option<String>, String> {
-        let end = lock(&self.unstored).get(&id).map(|e| e.result.clone());
+    pub fn result(&self, id: Uuid) -> Result<Option<String>, StoreError> {
+        let end = lock(&self.unstored).get(&id).map(|e| e.end.result.clone());
         match end {
             Some(result) => Ok(result),
             None => self.store.result(id),
         }
+    }
+
+    /// The stored evaluations of a job after `after`, as progress events
+    /// `(seq, JSON)`, at most `limit`.
+    pub fn events_after(
+        &self,
+        id: Uuid,
+        after: Option<u64>,
+        limit: u64,
+    ) -> Result<Vec<(u64, String)>, StoreError> {
+        Ok(self
+            .store
+            .evaluations_after(id, after, limit)?
+            .iter()
+            .map(|e| (e.index as u64, event_json(e)))
+            .collect())
     }
 
     /// Jobs whose end is waiting for the database.
@@ -297,14 +367,16 @@ impl Engine {
             .map(|(id, e)| (*id, e.clone()))
             .collect();
         for (id, end) in pending {
-            let error = end.error.as_ref().map(|(c, m)| (c.as_str(), m.as_str()));
-            if self
-                .store
-                .finish(id, end.status, end.result.as_deref(), error)
-                .is_ok()
-            {
-                tracing::info!(%id, status = end.status.as_str(), "stored the end of a job kept in memory");
-                lock(&self.unstored).remove(&id);
+            match self.store.finish(id, end.attempt, &end.end) {
+                Ok(()) => {
+                    tracing::info!(%id, status = end.end.status.as_str(), "stored the end of a job kept in memory");
+                    lock(&self.unstored).remove(&id);
+                }
+                Err(e @ StoreError::LeaseLost { .. }) => {
+                    tracing::warn!(%id, error = %e, "the end kept in memory is no longer this worker's to store");
+                    lock(&self.unstored).remove(&id);
+                }
+                Err(_) => {}
             }
         }
     }
@@ -312,36 +384,33 @@ impl Engine {
     /// Ends a job: its end is served from memory at once (followers get
     /// their final event without waiting for the database), then stored;
     /// when the database does not take it, it stays in memory until it does.
-    fn record_end(
-        &self,
-        id: Uuid,
-        handle: &JobHandle,
-        status: JobStatus,
-        result: Option<String>,
-        error: Option<(String, String)>,
-    ) {
+    fn record_end(&self, claim: &Claim, handle: &JobHandle, end: JobEnd) {
+        let id = claim.id;
+        let status = end.status;
         lock(&self.unstored).insert(
             id,
             UnstoredEnd {
-                status,
-                result: result.clone(),
-                error: error.clone(),
-                finished_at: super::store::now_unix(),
+                attempt: claim.attempt,
+                end: end.clone(),
+                finished_at: now_unix(),
             },
         );
         self.end(id, handle, status);
-        let error_ref = error.as_ref().map(|(c, m)| (c.as_str(), m.as_str()));
-        match self.store.finish(id, status, result.as_deref(), error_ref) {
+        match self.store.finish(id, claim.attempt, &end) {
             Ok(()) => {
+                lock(&self.unstored).remove(&id);
+            }
+            Err(e @ StoreError::LeaseLost { .. }) => {
+                tracing::warn!(%id, error = %e, "the job was taken over; its end here is not stored");
                 lock(&self.unstored).remove(&id);
             }
             Err(e) => {
                 tracing::error!(%id, error = %e, "cannot store the end of a job; kept in memory until the database takes writes");
                 // A storage failure is what the client sees when the job
                 // had no error of its own.
-                if let Some(end) = lock(&self.unstored).get_mut(&id) {
-                    if end.status == JobStatus::Failed && end.error.is_none() {
-                        end.error = Some(("storage".to_string(), e));
+                if let Some(kept) = lock(&self.unstored).get_mut(&id) {
+                    if kept.end.status == JobStatus::Failed && kept.end.error.is_none() {
+                        kept.end.error = Some(("storage".to_string(), e.to_string()));
                     }
                 }
             }
@@ -356,8 +425,8 @@ impl Engine {
                 std::thread::Builder::new()
                     .name(format!("raceline-worker-{i}"))
                     .spawn(move || {
-                        while let Some(id) = engine.next_job() {
-                            engine.run(id);
+                        while let Some(claim) = engine.next_job() {
+                            engine.run(claim);
                         }
                     })
                     .expect("spawning a worker thread")
@@ -365,39 +434,42 @@ impl Engine {
             .collect()
     }
 
-    /// Re-queues the jobs a previous process left queued or running.
-    pub fn recover(&self) -> Result<usize, String> {
-        let ids = self.store.recover()?;
-        let mut q = lock(&self.queue);
-        let mut handles = lock(&self.handles);
-        for id in &ids {
-            handles.insert(*id, Arc::new(JobHandle::new()));
-            q.ids.push_back(*id);
-        }
-        drop(handles);
-        drop(q);
+    /// Re-queues the jobs a previous process left running (a store of its
+    /// own; a shared one leaves them to their leases); returns the jobs queued.
+    pub fn recover(&self) -> Result<u64, StoreError> {
+        let queued = self.store.recover()?;
+        self.wake_workers();
+        Ok(queued)
+    }
+
+    fn wake_workers(&self) {
+        *lock(&self.submissions) += 1;
         self.available.notify_all();
-        Ok(ids.len())
     }
 
     /// Stores and enqueues a validated job (blocking: call off the async threads).
-    pub fn submit(&self, spec: &JobSpec) -> Result<Uuid, ApiError> {
+    pub fn submit(&self, spec: &JobSpec) -> Result<Uuid, EngineError> {
         if self.is_stopping() {
-            return Err(ApiError::Unavailable("the server is shutting down".into()));
+            return Err(EngineError::ShuttingDown);
         }
+        let queued = self.store.queue_depth()? as usize;
         {
-            let mut q = lock(&self.queue);
-            if q.ids.len() + q.reserved >= self.capacity {
+            let mut reserved = lock(&self.reserved);
+            if queued + *reserved >= self.capacity {
                 self.metrics.jobs_rejected.fetch_add(1, Ordering::Relaxed);
                 // A rough wait: one job's turn per worker.
-                return Err(ApiError::QueueFull(
-                    (2 * q.ids.len() / self.workers.max(1)).clamp(1, 60) as u64,
+                return Err(EngineError::QueueFull(
+                    (2 * queued / self.workers.max(1)).clamp(1, 60) as u64,
                 ));
             }
-            q.reserved += 1;
+            *reserved += 1;
         }
         let id = Uuid::new_v4();
-        lock(&self.handles).insert(id, Arc::new(JobHandle::new()));
+        // Live subscribers of this process follow through the handle; on a
+        // shared store the job may run anywhere, and followers read the store.
+        if !self.store.is_shared() {
+            lock(&self.handles).insert(id, Arc::new(JobHandle::new()));
+        }
         let request = spec.to_stored();
         let inserted = self.store.insert_job(&NewJob {
             id,
@@ -406,93 +478,127 @@ impl Engine {
             request: &request,
             total: spec.options.evaluation_budget() as u64,
         });
-        let mut q = lock(&self.queue);
-        q.reserved -= 1;
+        *lock(&self.reserved) -= 1;
         if let Err(e) = inserted {
             lock(&self.handles).remove(&id);
-            return Err(ApiError::storage(e));
+            return Err(e.into());
         }
-        q.ids.push_back(id);
-        drop(q);
         self.metrics.jobs_submitted.fetch_add(1, Ordering::Relaxed);
-        self.available.notify_one();
+        self.wake_workers();
         Ok(id)
     }
 
-    /// Cancels a queued job at once, or raises a running job's cancel flag
-    /// (it stops before its next evaluation). Returns the status after the call.
-    pub fn cancel(&self, id: Uuid) -> Result<JobStatus, ApiError> {
-        let row = self
-            .job(id)
-            .map_err(ApiError::storage)?
-            .ok_or_else(|| ApiError::NotFound(format!("no job {id}")))?;
+    /// Cancels a queued job at once, or stops a running one before its next
+    /// evaluation: by its flag when it runs in this process, else by a
+    /// request in the store that its worker's heartbeat reads. Returns the
+    /// status after the call.
+    pub fn cancel(&self, id: Uuid) -> Result<JobStatus, EngineError> {
+        let row = self.job_found(id)?;
         if row.status.is_terminal() {
-            return Err(ApiError::Conflict(format!(
-                "job {id} has already ended ({})",
-                row.status.as_str()
-            )));
+            return Err(EngineError::Ended {
+                id,
+                status: row.status,
+            });
         }
-        if row.status == JobStatus::Running {
+        if row.status == JobStatus::Running && self.interrupt_local(id) {
             // The flag needs no write: a running job stops even while the
             // database is unavailable.
-            if let Some(h) = lock(&self.handles).get(&id) {
-                h.interrupt(Interrupt::Cancel);
-                return Ok(JobStatus::Running);
-            }
+            return Ok(JobStatus::Running);
         }
-        if self.store.cancel_queued(id).map_err(ApiError::storage)? {
-            lock(&self.queue).ids.retain(|j| *j != id);
+        if self.store.cancel_queued(id)? {
             if let Some(h) = lock(&self.handles).remove(&id) {
                 let _ = h.events.send(Signal::End(JobStatus::Cancelled));
             }
             return Ok(JobStatus::Cancelled);
         }
-        if let Some(h) = lock(&self.handles).get(&id) {
-            h.interrupt(Interrupt::Cancel);
+        // Claimed in the meantime, by this process or another.
+        if self.interrupt_local(id) || self.store.request_cancel(id)? {
             return Ok(JobStatus::Running);
         }
-        // No live handle: the job was requeued by a shutdown in the meantime.
-        if self.store.cancel_queued(id).map_err(ApiError::storage)? {
-            lock(&self.queue).ids.retain(|j| *j != id);
+        // Neither queued nor running: requeued by a shutdown in the meantime,
+        // or ended.
+        if self.store.cancel_queued(id)? {
             return Ok(JobStatus::Cancelled);
         }
-        Ok(JobStatus::Running)
+        Ok(self.job_found(id)?.status)
+    }
+
+    /// Raises the cancel flag of a job of this process; false when it has none.
+    fn interrupt_local(&self, id: Uuid) -> bool {
+        match lock(&self.handles).get(&id) {
+            Some(h) => {
+                h.interrupt(Interrupt::Cancel);
+                true
+            }
+            None => false,
+        }
     }
 
     /// A receiver of the job's live signals; None when the job is not live
-    /// (ended, or unknown).
+    /// in this process (ended, unknown, or on a shared store, where
+    /// followers read the store).
     pub fn subscribe(&self, id: Uuid) -> Option<broadcast::Receiver<Signal>> {
+        if self.store.is_shared() {
+            return None;
+        }
         lock(&self.handles).get(&id).map(|h| h.events.subscribe())
     }
 
-    /// Stops handing out queued jobs; running ones go on.
+    /// Stops claiming queued jobs; running ones go on.
     pub fn begin_shutdown(&self) {
         self.stopping.store(true, Ordering::SeqCst);
-        self.available.notify_all();
+        self.wake_workers();
     }
 
     /// Interrupts every running job; they go back to the queue in the
-    /// database and resume from their stored evaluations at the next start.
+    /// database and resume from their stored evaluations (at the next start,
+    /// or on another worker of a shared store).
     pub fn interrupt_running(&self) {
         for h in lock(&self.handles).values() {
             h.interrupt(Interrupt::Shutdown);
         }
     }
 
-    fn next_job(&self) -> Option<Uuid> {
-        let mut q = lock(&self.queue);
+    /// Shuts down: stops claiming, lets running jobs finish for up to
+    /// `within`, then interrupts them (they go back to the queue).
+    pub fn drain(&self, within: Duration) {
+        self.begin_shutdown();
+        let deadline = Instant::now() + within;
+        while self.running() > 0 && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        if self.running() > 0 {
+            tracing::info!(
+                running = self.running(),
+                "interrupting running jobs; they resume from their stored evaluations"
+            );
+            self.interrupt_running();
+        }
+    }
+
+    /// Waits for a job and claims it; None once a shutdown has begun.
+    fn next_job(&self) -> Option<Claim> {
+        // A shared store gets jobs from other nodes (and leases expire)
+        // without a submission here: poll it.
+        let poll = if self.store.is_shared() {
+            Duration::from_millis(200)
+        } else {
+            Duration::from_secs(1)
+        };
         loop {
+            let seen = *lock(&self.submissions);
             if self.is_stopping() {
                 return None;
             }
-            if let Some(id) = q.ids.pop_front() {
-                return Some(id);
+            match self.store.claim_next(&self.owner, self.limits.lease) {
+                Ok(Some(claim)) => return Some(claim),
+                Ok(None) => {}
+                Err(e) => tracing::warn!(error = %e, "cannot claim a job"),
             }
-            q = self
-                .available
-                .wait_timeout(q, Duration::from_secs(1))
-                .unwrap_or_else(|e| e.into_inner())
-                .0;
+            let guard = lock(&self.submissions);
+            if *guard == seen {
+                let _ = self.available.wait_timeout(guard, poll);
+            }
         }
     }
 
@@ -509,33 +615,53 @@ impl Engine {
         lock(&self.handles).remove(&id);
     }
 
-    /// Runs one job to its end on the calling (worker) thread.
-    fn run(&self, id: Uuid) {
-        match self.store.claim(id) {
-            Ok(true) => {}
-            Ok(false) => return, // cancelled while queued
-            Err(e) => {
-                // End the job rather than leave it and its followers waiting.
-                tracing::error!(%id, error = %e, "cannot claim job");
-                let message = format!("the job could not be started: {e}");
-                let handle = self.handle(id);
-                self.record_end(
-                    id,
-                    &handle,
-                    JobStatus::Failed,
-                    None,
-                    Some(("storage".into(), message)),
-                );
+    /// Keeps the claim's lease while the job runs (until `stop` hangs up),
+    /// and raises the job's flag when a cancel is requested or the lease is lost.
+    fn keep_lease(&self, claim: &Claim, handle: &JobHandle, stop: mpsc::Receiver<()>) {
+        let beat = (self.limits.lease / 4).min(Duration::from_millis(250));
+        loop {
+            match self.store.heartbeat(claim, self.limits.lease) {
+                Ok(true) => handle.interrupt(Interrupt::Cancel),
+                Ok(false) => {}
+                Err(e @ StoreError::LeaseLost { .. }) => {
+                    tracing::warn!(id = %claim.id, error = %e, "lost the lease; stopping the job");
+                    handle.interrupt(Interrupt::LeaseLost);
+                    return;
+                }
+                Err(e) => tracing::warn!(id = %claim.id, error = %e, "heartbeat failed"),
+            }
+            if let Err(mpsc::RecvTimeoutError::Disconnected) | Ok(()) = stop.recv_timeout(beat) {
                 return;
             }
         }
+    }
+
+    /// Runs one claimed job to its end on the calling (worker) thread.
+    fn run(&self, claim: Claim) {
+        let id = claim.id;
         self.running.fetch_add(1, Ordering::SeqCst);
         let handle = self.handle(id);
-        let outcome = std::panic::catch_unwind(AssertUnwindSafe(|| self.execute(id, &handle)));
+        let outcome = std::thread::scope(|scope| {
+            let (stop, stopped) = mpsc::channel::<()>();
+            if self.store.is_shared() {
+                let (claim, handle) = (&claim, &*handle);
+                scope.spawn(move || self.keep_lease(claim, handle, stopped));
+            }
+            let outcome =
+                std::panic::catch_unwind(AssertUnwindSafe(|| self.execute(&claim, &handle)));
+            drop(stop);
+            outcome
+        });
         let (status, result, error) = match outcome {
             Ok(Ok(Finished::Requeue)) => {
-                tracing::info!(%id, "job interrupted by shutdown; it resumes at the next start");
+                tracing::info!(%id, "job interrupted by shutdown; it resumes from its stored evaluations");
                 // Dropping the handle closes live streams without a final event.
+                lock(&self.handles).remove(&id);
+                self.running.fetch_sub(1, Ordering::SeqCst);
+                return;
+            }
+            Ok(Ok(Finished::Abandoned)) => {
+                tracing::warn!(%id, attempt = claim.attempt, "job taken over by another worker; this attempt stops");
                 lock(&self.handles).remove(&id);
                 self.running.fetch_sub(1, Ordering::SeqCst);
                 return;
@@ -556,59 +682,67 @@ impl Engine {
                 Some(("internal".to_string(), "the job panicked".to_string())),
             ),
         };
-        let result_json = result.and_then(|r| serde_json::to_string(&r).ok());
+        let result = result.and_then(|r| serde_json::to_string(&r).ok());
         tracing::info!(%id, status = status.as_str(), "job ended");
-        self.record_end(id, &handle, status, result_json, error);
+        self.record_end(
+            &claim,
+            &handle,
+            JobEnd {
+                status,
+                result,
+                error,
+            },
+        );
         self.running.fetch_sub(1, Ordering::SeqCst);
     }
 
-    fn execute(&self, id: Uuid, handle: &JobHandle) -> Result<Finished, String> {
+    fn execute(&self, claim: &Claim, handle: &JobHandle) -> Result<Finished, String> {
+        let id = claim.id;
         let row = self
             .store
-            .job(id)?
+            .job(id)
+            .map_err(|e| e.to_string())?
             .ok_or_else(|| format!("job {id} vanished"))?;
         let spec = JobSpec::from_stored(&row.request)?;
-        let replay: Vec<Evaluation> = self
+        let replay = self
             .store
-            .events_after(id, None, u64::MAX >> 1)?
-            .into_iter()
-            .filter_map(|(_, data)| {
-                let v: serde_json::Value = serde_json::from_str(&data).ok()?;
-                serde_json::from_value(v.get("evaluation")?.clone()).ok()
-            })
-            .collect();
+            .evaluations_after(id, None, u64::MAX >> 1)
+            .map_err(|e| e.to_string())?;
         if !replay.is_empty() {
-            tracing::info!(%id, evaluations = replay.len(), "resuming job from stored evaluations");
+            tracing::info!(%id, attempt = claim.attempt, evaluations = replay.len(), "resuming job from stored evaluations");
         }
         let max_seconds = self.limits.max_job_seconds;
         let mut last = Instant::now();
         let mut first_new = true;
-        let mut storage_failure: Option<String> = None;
+        let mut storage_failure: Option<StoreError> = None;
+        let failed = |err: StoreError, failure: &mut Option<StoreError>| {
+            if matches!(err, StoreError::LeaseLost { .. }) {
+                handle.interrupt(Interrupt::LeaseLost);
+            } else {
+                tracing::error!(%id, error = %err, "cannot store an evaluation; stopping the job");
+                handle.interrupt(Interrupt::Storage);
+            }
+            failure.get_or_insert(err);
+        };
         let mut observer = |e: &Evaluation| {
             if std::mem::take(&mut first_new) {
-                // Events past the first recomputed one are from an earlier
+                // Evaluations past the first recomputed one are from an earlier
                 // attempt whose replay diverged (or that ran further): drop them.
-                if let Err(err) = self.store.truncate_events(id, e.index as u64) {
-                    tracing::error!(%id, error = %err, "cannot drop stale events; stopping the job");
-                    storage_failure.get_or_insert(err);
-                    handle.interrupt(Interrupt::Storage);
+                if let Err(err) = self.store.truncate_evaluations(claim, e.index as u64) {
+                    failed(err, &mut storage_failure);
                 }
             }
             let now = Instant::now();
             self.metrics
                 .observe_latency(now.duration_since(last).as_secs_f64());
             last = now;
-            let seq = e.index as u64;
-            let data: Arc<str> = event_json(e).into();
-            match self.store.append_event(id, seq, &data, e.best_lap_time_s) {
+            match self.store.append_evaluation(claim, e) {
                 Ok(()) => {
+                    let data: Arc<str> = event_json(e).into();
+                    let seq = e.index as u64;
                     let _ = handle.events.send(Signal::Event { seq, data });
                 }
-                Err(err) => {
-                    tracing::error!(%id, error = %err, "cannot store an event; stopping the job");
-                    storage_failure.get_or_insert(err);
-                    handle.interrupt(Interrupt::Storage);
-                }
+                Err(err) => failed(err, &mut storage_failure),
             }
             if e.wall_time_s > max_seconds {
                 handle.interrupt(Interrupt::TimeLimit);
@@ -625,8 +759,11 @@ impl Engine {
             // queued in the database afterwards (and cancels it there).
             let _handles = lock(&self.handles);
             let reason = handle.reason();
+            if reason == Interrupt::LeaseLost {
+                return Ok(Finished::Abandoned);
+            }
             if reason == Interrupt::Shutdown {
-                if let Err(e) = self.store.requeue(id) {
+                if let Err(e) = self.store.requeue(claim) {
                     tracing::error!(%id, error = %e, "cannot requeue job");
                 }
                 return Ok(Finished::Requeue);
@@ -643,8 +780,10 @@ impl Engine {
             (
                 "storage".to_string(),
                 format!(
-                    "events could not be stored: {}",
-                    storage_failure.as_deref().unwrap_or("the database failed")
+                    "evaluations could not be stored: {}",
+                    storage_failure
+                        .as_ref()
+                        .map_or("the database failed".to_string(), |e| e.to_string())
                 ),
             )
         };
@@ -683,7 +822,10 @@ enum Finished {
         result: Option<Box<OptimizeResult>>,
         error: Option<(String, String)>,
     },
+    /// Interrupted by a shutdown and back in the queue.
     Requeue,
+    /// Taken over by another worker: nothing more to write.
+    Abandoned,
 }
 
 impl Finished {

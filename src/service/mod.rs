@@ -1,10 +1,14 @@
-//! The HTTP service: `raceline serve`. Teams submit a track and a vehicle,
-//! workers run the optimiser off the async runtime, progress is stored in an
-//! embedded SQLite file and streamed as Server-Sent Events.
+//! The HTTP service: `raceline serve` and `raceline worker`. Teams submit a
+//! track and a vehicle, workers run the optimiser off the async runtime,
+//! evaluations are stored (in an embedded SQLite file, or in PostgreSQL
+//! shared by many API nodes and worker processes) and streamed as
+//! Server-Sent Events.
 //!
 //! - [`api`]: the axum router, one module per resource.
-//! - [`jobs`]: queue, workers, cancellation, progress broadcast.
-//! - [`store`]: jobs, events and results in SQLite.
+//! - [`job`]: a job's status and record.
+//! - [`jobs`]: queue, workers, leases, cancellation, progress broadcast.
+//! - [`store`]: jobs, evaluations and results in SQLite or PostgreSQL.
+//! - [`worker`]: `raceline worker`, workers without HTTP.
 //! - [`input`]: size-limited JSON bodies and field-naming validation.
 //! - [`listener`]: the accept loop with its timeouts and connection cap.
 //! - [`error`]: the one HTTP error type.
@@ -12,17 +16,20 @@
 pub mod api;
 pub mod error;
 pub mod input;
+pub mod job;
 pub mod jobs;
 pub mod listener;
 pub mod store;
+pub mod worker;
 
 pub use error::ApiError;
-pub use jobs::{Engine, Limits};
-pub use store::{JobStatus, Store};
+pub use job::JobStatus;
+pub use jobs::{Engine, EngineError, Limits};
+pub use store::{JobStore, StoreError};
+pub use worker::WorkerArgs;
 
 use clap::Args;
 use std::net::SocketAddr;
-use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -32,15 +39,17 @@ pub struct ServeArgs {
     /// Address to listen on (port 0: any free port, printed at start).
     #[arg(long, default_value = "127.0.0.1:8080")]
     pub addr: SocketAddr,
-    /// Worker threads running jobs (default: the number of cores).
+    /// Worker threads running jobs (default: the number of cores; 0: this
+    /// node only takes and serves jobs, `raceline worker` processes run them).
     #[arg(long)]
     pub workers: Option<usize>,
     /// Jobs that may wait in the queue; more are refused with 429.
     #[arg(long, default_value_t = 64)]
     pub queue: usize,
-    /// SQLite database file (created if missing).
-    #[arg(long, default_value = "raceline.db")]
-    pub db: PathBuf,
+    /// The job store: an SQLite file (created if missing), or a PostgreSQL
+    /// URL `postgres://user@host/db` shared by a cluster.
+    #[arg(long, env = "RACELINE_DB", default_value = "raceline.db")]
+    pub db: String,
     /// Largest `initial + iterations` a job may ask for.
     #[arg(long, default_value_t = 1000)]
     pub max_evaluations: usize,
@@ -82,6 +91,10 @@ pub struct ServeArgs {
     /// before the job fails or the request gets 503 (s).
     #[arg(long, default_value_t = 10.0)]
     pub db_retry_seconds: f64,
+    /// On a shared store: how long a worker's claim on a job holds without
+    /// a heartbeat; another worker takes over a job after it (s).
+    #[arg(long, default_value_t = 10.0)]
+    pub lease_seconds: f64,
 }
 
 /// Settings the handlers read.
@@ -123,8 +136,8 @@ fn positive_secs(s: f64, flag: &str) -> Result<Duration, String> {
     }
 }
 
-/// Runs the server until SIGTERM or Ctrl-C.
-pub fn serve(args: ServeArgs) -> Result<(), String> {
+/// Logs to stderr, at `info` unless `RUST_LOG` says otherwise.
+fn init_tracing() {
     let _ = tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
@@ -133,6 +146,24 @@ pub fn serve(args: ServeArgs) -> Result<(), String> {
         .with_writer(std::io::stderr)
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .try_init();
+}
+
+/// Opens the store of `--db`, logging what its start-up check found.
+fn open_store(db: &str, retry: Duration) -> Result<Arc<dyn JobStore>, String> {
+    let store = store::open(db, retry).map_err(|e| e.to_string())?;
+    let health = store.health();
+    if health.quick_check == "ok" {
+        tracing::info!(db = %store.describe(), "database check: ok");
+    } else {
+        tracing::error!(db = %store.describe(), problems = %health.quick_check,
+            "database check (PRAGMA quick_check) found damage; /readyz answers 503");
+    }
+    Ok(store)
+}
+
+/// Runs the server until SIGTERM or Ctrl-C.
+pub fn serve(args: ServeArgs) -> Result<(), String> {
+    init_tracing();
     tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
@@ -144,13 +175,14 @@ async fn run(args: ServeArgs) -> Result<(), String> {
     let workers = args
         .workers
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    if workers == 0 || args.queue == 0 {
-        return Err("--workers and --queue must be at least 1".into());
+    if args.queue == 0 {
+        return Err("--queue must be at least 1".into());
     }
     if args.max_evaluations == 0 {
         return Err("--max-evaluations must be at least 1".into());
     }
     positive_secs(args.max_job_seconds, "--max-job-seconds")?;
+    let lease = positive_secs(args.lease_seconds, "--lease-seconds")?;
     let keep_alive = positive_secs(args.keep_alive_seconds, "--keep-alive-seconds")?;
     let drain = Duration::from_secs_f64(args.drain_seconds.clamp(0.0, 3600.0));
     let token = args
@@ -184,14 +216,8 @@ async fn run(args: ServeArgs) -> Result<(), String> {
             "--max-connections is close to the open-files limit (ulimit -n)"
         );
     }
-    let store = Arc::new(Store::open(&args.db, db_retry)?);
-    let db_health = store.health();
-    if db_health.quick_check == "ok" {
-        tracing::info!(db = %args.db.display(), "database check (PRAGMA quick_check): ok");
-    } else {
-        tracing::error!(db = %args.db.display(), problems = %db_health.quick_check,
-            "database check (PRAGMA quick_check) found damage; /readyz answers 503");
-    }
+    let store = open_store(&args.db, db_retry)?;
+    let described = store.describe();
     let engine = Arc::new(Engine::new(
         store,
         args.queue,
@@ -199,9 +225,10 @@ async fn run(args: ServeArgs) -> Result<(), String> {
         Limits {
             max_evaluations: args.max_evaluations,
             max_job_seconds: args.max_job_seconds,
+            lease,
         },
     ));
-    let recovered = engine.recover()?;
+    let recovered = engine.recover().map_err(|e| e.to_string())?;
     let mut worker_threads = engine.start_workers();
     worker_threads.push(engine.start_store_keeper());
     let (shutdown_tx, shutdown_rx) = tokio::sync::watch::channel(false);
@@ -217,7 +244,7 @@ async fn run(args: ServeArgs) -> Result<(), String> {
         },
         shutdown: shutdown_rx,
         started: Instant::now(),
-        laptime_permits: tokio::sync::Semaphore::new(workers),
+        laptime_permits: tokio::sync::Semaphore::new(workers.max(1)),
     });
     let app = api::router(Arc::clone(&state))?;
     let listener = tokio::net::TcpListener::bind(args.addr)
@@ -226,25 +253,14 @@ async fn run(args: ServeArgs) -> Result<(), String> {
     let local = listener.local_addr().map_err(|e| e.to_string())?;
     // The first line on stdout is the address, for scripts and tests.
     println!("raceline listening on http://{local}");
-    tracing::info!(%local, workers, queue = args.queue, db = %args.db.display(), recovered,
+    tracing::info!(%local, workers, queue = args.queue, db = %described, recovered,
         auth = state.config.token.is_some(), max_connections, "serving");
 
     let drain_engine = Arc::clone(&engine);
     let shutdown = async move {
         shutdown_signal().await;
         tracing::info!("shutting down: no new jobs, draining running ones");
-        drain_engine.begin_shutdown();
-        let deadline = Instant::now() + drain;
-        while drain_engine.running() > 0 && Instant::now() < deadline {
-            tokio::time::sleep(Duration::from_millis(50)).await;
-        }
-        if drain_engine.running() > 0 {
-            tracing::info!(
-                running = drain_engine.running(),
-                "interrupting running jobs; they resume at the next start"
-            );
-            drain_engine.interrupt_running();
-        }
+        let _ = tokio::task::spawn_blocking(move || drain_engine.drain(drain)).await;
         let _ = shutdown_tx.send(true);
         // Keep the sender alive until streams have seen the change.
         tokio::time::sleep(Duration::from_millis(50)).await;
@@ -263,7 +279,8 @@ async fn run(args: ServeArgs) -> Result<(), String> {
     Ok(())
 }
 
-async fn shutdown_signal() {
+/// Waits for SIGTERM or Ctrl-C.
+pub(crate) async fn shutdown_signal() {
     let ctrl_c = async {
         let _ = tokio::signal::ctrl_c().await;
     };

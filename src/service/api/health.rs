@@ -4,6 +4,7 @@
 
 use super::blocking;
 use crate::service::error::ApiError;
+use crate::service::job::JobStatus;
 use crate::service::jobs::LATENCY_BUCKETS_S;
 use crate::service::AppState;
 use axum::extract::State;
@@ -18,10 +19,11 @@ use std::sync::Arc;
 /// The state of the process and its database.
 async fn health(st: &Arc<AppState>) -> Result<Value, ApiError> {
     let engine = Arc::clone(&st.engine);
-    blocking(move || {
+    let queue_depth = blocking(move || {
         engine
             .store()
             .ping()
+            .and_then(|()| engine.queue_depth())
             .map_err(|e| ApiError::Unavailable(format!("database unavailable: {e}")))
     })
     .await?;
@@ -39,7 +41,7 @@ async fn health(st: &Arc<AppState>) -> Result<Value, ApiError> {
         "uptime_s": st.started.elapsed().as_secs_f64(),
         "workers": st.engine.workers(),
         "running": st.engine.running(),
-        "queue_depth": st.engine.queue_depth(),
+        "queue_depth": queue_depth,
         "database": {
             "writable": db.writable,
             "error": db.error,
@@ -90,8 +92,11 @@ pub async fn openapi() -> impl IntoResponse {
 /// Counters and gauges in the Prometheus text exposition format.
 pub async fn metrics(State(st): State<Arc<AppState>>) -> Result<impl IntoResponse, ApiError> {
     let engine = Arc::clone(&st.engine);
-    let counts =
-        blocking(move || engine.store().count_by_status().map_err(ApiError::storage)).await?;
+    let counts = blocking(move || Ok(engine.store().count_by_status()?)).await?;
+    let queue_depth = counts
+        .iter()
+        .find(|(s, _)| *s == JobStatus::Queued)
+        .map_or(0, |(_, n)| *n);
     let m = &st.engine.metrics;
     let mut out = String::new();
     let _ = writeln!(out, "# HELP raceline_jobs Jobs in the database by status.");
@@ -102,17 +107,17 @@ pub async fn metrics(State(st): State<Arc<AppState>>) -> Result<impl IntoRespons
     let gauges = [
         (
             "raceline_queue_depth",
-            "Jobs waiting for a worker.",
-            st.engine.queue_depth() as u64,
+            "Jobs waiting for a worker (in the database, of every node).",
+            queue_depth,
         ),
         (
             "raceline_jobs_running",
-            "Jobs being run.",
+            "Jobs being run by this process.",
             st.engine.running() as u64,
         ),
         (
             "raceline_workers",
-            "Worker threads.",
+            "Worker threads of this process.",
             st.engine.workers() as u64,
         ),
     ];

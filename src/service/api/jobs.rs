@@ -4,8 +4,8 @@ use super::{blocking, job_id, rfc3339};
 use crate::optimize::RacingLine;
 use crate::service::error::ApiError;
 use crate::service::input::{JobSpec, JsonBody};
+use crate::service::job::{JobRow, JobStatus};
 use crate::service::jobs::Signal;
-use crate::service::store::{JobRow, JobStatus};
 use crate::service::AppState;
 use axum::extract::{Path, Query, State};
 use axum::http::{header, HeaderMap, StatusCode};
@@ -85,7 +85,7 @@ pub async fn submit(
     let engine = Arc::clone(&st.engine);
     let id = blocking(move || {
         let spec = JobSpec::from_body(body, engine.limits.max_evaluations)?;
-        engine.submit(&spec)
+        Ok(engine.submit(&spec)?)
     })
     .await?;
     let location = format!("/v1/jobs/{id}");
@@ -105,12 +105,9 @@ pub async fn get(
     let id = job_id(&id)?;
     let engine = Arc::clone(&st.engine);
     blocking(move || {
-        let row = engine
-            .job(id)
-            .map_err(ApiError::storage)?
-            .ok_or_else(|| ApiError::NotFound(format!("no job {id}")))?;
+        let row = engine.job_found(id)?;
         let result = if row.has_result {
-            match engine.result(id).map_err(ApiError::storage)? {
+            match engine.result(id)? {
                 Some(text) => Some(result_summary(&text)?),
                 None => None,
             }
@@ -132,10 +129,7 @@ pub async fn cancel(
     let engine = Arc::clone(&st.engine);
     blocking(move || {
         engine.cancel(id)?;
-        let row = engine
-            .job(id)
-            .map_err(ApiError::storage)?
-            .ok_or_else(|| ApiError::NotFound(format!("no job {id}")))?;
+        let row = engine.job_found(id)?;
         Ok((StatusCode::ACCEPTED, Json(job_json(&row, None))).into_response())
     })
     .await
@@ -184,12 +178,7 @@ pub async fn list(
     let limit = number("limit", 20, 1, 100)?;
     let offset = number("offset", 0, 0, i64::MAX as u64 / 2)?;
     let engine = Arc::clone(&st.engine);
-    let (rows, total) = blocking(move || {
-        engine
-            .list(status, limit, offset)
-            .map_err(ApiError::storage)
-    })
-    .await?;
+    let (rows, total) = blocking(move || Ok(engine.list(status, limit, offset)?)).await?;
     let next = (offset + (rows.len() as u64) < total).then(|| {
         let mut url = format!("/v1/jobs?limit={limit}&offset={}", offset + limit);
         if let Some(s) = status {
@@ -228,11 +217,8 @@ pub async fn raceline(
     };
     let engine = Arc::clone(&st.engine);
     let line: Value = blocking(move || {
-        let row = engine
-            .job(id)
-            .map_err(ApiError::storage)?
-            .ok_or_else(|| ApiError::NotFound(format!("no job {id}")))?;
-        let text = match engine.result(id).map_err(ApiError::storage)? {
+        let row = engine.job_found(id)?;
+        let text = match engine.result(id)? {
             Some(t) => t,
             None if row.status.is_terminal() => {
                 return Err(ApiError::Conflict(format!(
@@ -302,13 +288,7 @@ pub async fn events(
     // Subscribe before reading the history, so that nothing falls between.
     let live = st.engine.subscribe(id);
     let engine = Arc::clone(&st.engine);
-    let row = blocking(move || {
-        engine
-            .job(id)
-            .map_err(ApiError::storage)?
-            .ok_or_else(|| ApiError::NotFound(format!("no job {id}")))
-    })
-    .await?;
+    let row = blocking(move || Ok(engine.job_found(id)?)).await?;
     if row.status.is_terminal() && last.is_some_and(|l| l >= final_event_id(&row)) {
         return Ok(StatusCode::NO_CONTENT.into_response());
     }
@@ -321,6 +301,13 @@ pub async fn events(
         .into_response())
 }
 
+/// Stored evaluations sent per read of the store.
+const EVENT_BATCH: u64 = 500;
+
+/// How often a follower without a live subscription (the job runs on
+/// another node, or has not started) reads the store for new evaluations.
+const FOLLOW_POLL: std::time::Duration = std::time::Duration::from_millis(100);
+
 /// Sends stored events after `last`; returns the new last id, or None when
 /// the client is gone.
 async fn catch_up(
@@ -331,15 +318,10 @@ async fn catch_up(
 ) -> Option<Option<u64>> {
     loop {
         let engine = Arc::clone(&st.engine);
-        let batch = blocking(move || {
-            engine
-                .store()
-                .events_after(id, last, 500)
-                .map_err(ApiError::storage)
-        })
-        .await
-        .ok()?;
-        let n = batch.len();
+        let batch = blocking(move || Ok(engine.events_after(id, last, EVENT_BATCH)?))
+            .await
+            .ok()?;
+        let n = batch.len() as u64;
         for (seq, data) in batch {
             let ev = Event::default()
                 .id(seq.to_string())
@@ -348,7 +330,7 @@ async fn catch_up(
             tx.send(Ok(ev)).await.ok()?;
             last = Some(seq);
         }
-        if n < 500 {
+        if n < EVENT_BATCH {
             return Some(last);
         }
     }
@@ -365,6 +347,7 @@ async fn stream_job(
     let Some(mut last) = catch_up(&st, id, last, &tx).await else {
         return;
     };
+    let followed_live = live.is_some();
     if let Some(mut rx) = live {
         loop {
             tokio::select! {
@@ -391,17 +374,31 @@ async fn stream_job(
             }
         }
     }
-    if catch_up(&st, id, last, &tx).await.is_none() {
-        return;
-    }
-    let engine = Arc::clone(&st.engine);
-    let Ok(Some(row)) = blocking(move || engine.job(id).map_err(ApiError::storage)).await else {
-        return;
+    // Without a live subscription the store is followed: the job runs on
+    // another node's worker (a shared store), or has not started yet.
+    let row = loop {
+        let engine = Arc::clone(&st.engine);
+        let Ok(Some(row)) = blocking(move || Ok(engine.job(id)?)).await else {
+            return;
+        };
+        // Read after the status: every evaluation of an ended job is in.
+        match catch_up(&st, id, last, &tx).await {
+            Some(l) => last = l,
+            None => return,
+        }
+        if row.status.is_terminal() {
+            break row;
+        }
+        if followed_live {
+            // Interrupted by a shutdown: the client reconnects with Last-Event-ID.
+            return;
+        }
+        tokio::select! {
+            _ = tx.closed() => return,
+            _ = shutdown.changed() => return,
+            _ = tokio::time::sleep(FOLLOW_POLL) => {}
+        }
     };
-    if !row.status.is_terminal() {
-        // Interrupted by a shutdown: the client reconnects with Last-Event-ID.
-        return;
-    }
     let data = json!({
         "status": row.status.as_str(),
         "evaluations": row.evaluations,

@@ -7,7 +7,7 @@ use crate::optimize::OptimizeResult;
 use crate::plot::{PlotKind, TrackGeometry};
 use crate::service::error::ApiError;
 use crate::service::input::JobSpec;
-use crate::service::store::JobRow;
+use crate::service::job::JobRow;
 use crate::service::AppState;
 use axum::extract::{Path, State};
 use axum::http::{header, HeaderMap};
@@ -19,13 +19,9 @@ use uuid::Uuid;
 
 /// The job's row, its stored request and its result where it has one.
 fn load(st: &AppState, id: Uuid) -> Result<(JobRow, JobSpec, Option<OptimizeResult>), ApiError> {
-    let row = st
-        .engine
-        .job(id)
-        .map_err(ApiError::storage)?
-        .ok_or_else(|| ApiError::NotFound(format!("no job {id}")))?;
+    let row = st.engine.job_found(id)?;
     let spec = JobSpec::from_stored(&row.request).map_err(ApiError::internal)?;
-    let result = match st.engine.result(id).map_err(ApiError::storage)? {
+    let result = match st.engine.result(id)? {
         Some(text) => Some(serde_json::from_str(&text).map_err(ApiError::internal)?),
         None => None,
     };

@@ -1,0 +1,201 @@
+//! Persistence of jobs, their evaluations and results behind one trait,
+//! [`JobStore`], with two implementations: [`SqliteStore`] (an embedded
+//! file, the default; one process owns it) and [`PgStore`] (PostgreSQL,
+//! shared by any number of API nodes and worker processes).
+//!
+//! Every method blocks: async handlers call it through `spawn_blocking`,
+//! workers call it directly. A worker's writes to a job carry its
+//! [`Claim`]: the attempt number is a fencing token, so that a worker whose
+//! lease was taken over cannot write over the new owner.
+//!
+//! Evaluations are stored as evaluations (their own table, one row each);
+//! the progress events of the HTTP layer are derived from them.
+
+mod postgres;
+mod sqlite;
+
+pub use self::postgres::PgStore;
+pub use self::sqlite::SqliteStore;
+
+use super::job::{JobEnd, JobRow, JobStatus, NewJob};
+use crate::optimize::Evaluation;
+use std::sync::Arc;
+use std::time::Duration;
+use uuid::Uuid;
+
+/// What went wrong in the store.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum StoreError {
+    /// The database failed the statement (locked, full, unreachable, ...).
+    #[error("database: {0}")]
+    Database(String),
+    /// The store refuses writes for good (its file was deleted or replaced).
+    #[error("{0}")]
+    Refused(String),
+    /// The worker's attempt no longer owns the job: its lease was taken
+    /// over by another worker, or the job was ended or requeued.
+    #[error("job {id}: attempt {attempt} no longer holds the job")]
+    LeaseLost {
+        /// The job.
+        id: Uuid,
+        /// The stale attempt.
+        attempt: u64,
+    },
+    /// A stored evaluation does not read back as one.
+    #[error("job {id}: stored evaluation {index} does not decode: {message}")]
+    Corrupt {
+        /// The job.
+        id: Uuid,
+        /// The evaluation's index.
+        index: u64,
+        /// The decoder's complaint.
+        message: String,
+    },
+    /// The database's schema is newer than this program knows.
+    #[error("the database's schema version {found} is newer than this raceline's {known}")]
+    NewerSchema {
+        /// The version in the database.
+        found: i64,
+        /// The newest version this program has.
+        known: i64,
+    },
+}
+
+/// A worker's hold on a job: the job and the attempt that claimed it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Claim {
+    /// The job.
+    pub id: Uuid,
+    /// The attempt number the claim set (the fencing token).
+    pub attempt: u64,
+}
+
+/// Whether the database takes writes, as the last write found it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StoreHealth {
+    /// The last write (or probe) succeeded.
+    pub writable: bool,
+    /// Why it did not, when it did not.
+    pub error: Option<String>,
+    /// The start-up check: `ok`, or the problems found (SQLite's
+    /// `PRAGMA quick_check`; PostgreSQL checks its own pages).
+    pub quick_check: String,
+}
+
+/// The job store: jobs, their evaluations and results.
+pub trait JobStore: Send + Sync {
+    /// Where the data lives, for logs (a path, or host and database without
+    /// the password).
+    fn describe(&self) -> String;
+    /// Whether other processes share this store (leases, cancel requests
+    /// and progress travel through the database).
+    fn is_shared(&self) -> bool;
+    /// Whether the database takes writes, and what the start-up check found.
+    fn health(&self) -> StoreHealth;
+    /// Tries one small write: whether the database takes writes now.
+    fn probe(&self) -> Result<(), StoreError>;
+    /// Whether the database answers.
+    fn ping(&self) -> Result<(), StoreError>;
+    /// Inserts a queued job.
+    fn insert_job(&self, job: &NewJob<'_>) -> Result<(), StoreError>;
+    /// One job, without its result.
+    fn job(&self, id: Uuid) -> Result<Option<JobRow>, StoreError>;
+    /// The stored result JSON of a job.
+    fn result(&self, id: Uuid) -> Result<Option<String>, StoreError>;
+    /// Jobs newest first, optionally of one status, and how many match in all.
+    fn list(
+        &self,
+        status: Option<JobStatus>,
+        limit: u64,
+        offset: u64,
+    ) -> Result<(Vec<JobRow>, u64), StoreError>;
+    /// Number of jobs in every status, in [`JobStatus::ALL`] order.
+    fn count_by_status(&self) -> Result<Vec<(JobStatus, u64)>, StoreError>;
+    /// Jobs waiting for a worker.
+    fn queue_depth(&self) -> Result<u64, StoreError> {
+        Ok(self
+            .count_by_status()?
+            .into_iter()
+            .find(|(s, _)| *s == JobStatus::Queued)
+            .map_or(0, |(_, n)| n))
+    }
+    /// Takes the oldest queued job (on a shared store also one whose lease
+    /// expired) for `owner`, for `lease`; None when there is none.
+    fn claim_next(&self, owner: &str, lease: Duration) -> Result<Option<Claim>, StoreError>;
+    /// Extends the claim's lease; returns whether a cancel was requested.
+    /// [`StoreError::LeaseLost`] when the attempt no longer owns the job.
+    fn heartbeat(&self, claim: &Claim, lease: Duration) -> Result<bool, StoreError>;
+    /// Cancels a job that is still queued; false when it is not queued.
+    fn cancel_queued(&self, id: Uuid) -> Result<bool, StoreError>;
+    /// Asks the worker running a job to cancel it; false when it is not running.
+    fn request_cancel(&self, id: Uuid) -> Result<bool, StoreError>;
+    /// Stores an evaluation and the job's progress in one transaction; one
+    /// already stored with the same index is replaced.
+    fn append_evaluation(&self, claim: &Claim, e: &Evaluation) -> Result<(), StoreError>;
+    /// Drops the evaluations from index `from` on and sets the count to it.
+    fn truncate_evaluations(&self, claim: &Claim, from: u64) -> Result<(), StoreError>;
+    /// Evaluations with an index above `after` (all when None), in order, at most `limit`.
+    fn evaluations_after(
+        &self,
+        id: Uuid,
+        after: Option<u64>,
+        limit: u64,
+    ) -> Result<Vec<Evaluation>, StoreError>;
+    /// Records the end of attempt `attempt` of a job.
+    fn finish(&self, id: Uuid, attempt: u64, end: &JobEnd) -> Result<(), StoreError>;
+    /// Puts a claimed job back in the queue (a shutdown interrupted it).
+    fn requeue(&self, claim: &Claim) -> Result<(), StoreError>;
+    /// At the start of the process that owns the store alone: running jobs
+    /// were interrupted and go back to the queue; returns the number queued.
+    /// A shared store leaves running jobs to their leases.
+    fn recover(&self) -> Result<u64, StoreError>;
+}
+
+/// Opens the store that `db` names: a `postgres://` or `postgresql://` URL,
+/// else an SQLite file path (created if missing). Migrations are applied.
+pub fn open(db: &str, write_budget: Duration) -> Result<Arc<dyn JobStore>, StoreError> {
+    if db.starts_with("postgres://") || db.starts_with("postgresql://") {
+        Ok(Arc::new(PgStore::open(db, write_budget)?))
+    } else {
+        Ok(Arc::new(SqliteStore::open(
+            std::path::Path::new(db),
+            write_budget,
+        )?))
+    }
+}
+
+/// Seconds since the Unix epoch.
+pub fn now_unix() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs_f64())
+        .unwrap_or(0.0)
+}
+
+/// An evaluation as stored: its JSON.
+fn encode(e: &Evaluation) -> String {
+    serde_json::to_string(e).unwrap_or_default()
+}
+
+/// A stored evaluation read back.
+fn decode(id: Uuid, index: u64, data: &str) -> Result<Evaluation, StoreError> {
+    serde_json::from_str(data).map_err(|e| StoreError::Corrupt {
+        id,
+        index,
+        message: e.to_string(),
+    })
+}
+
+/// Every status with its count, zero where none came back.
+fn counts_in_order(rows: &[(String, i64)]) -> Vec<(JobStatus, u64)> {
+    JobStatus::ALL
+        .into_iter()
+        .map(|s| {
+            let n = rows
+                .iter()
+                .find(|(name, _)| name == s.as_str())
+                .map_or(0, |r| r.1);
+            (s, n as u64)
+        })
+        .collect()
+}

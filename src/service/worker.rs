@@ -1,0 +1,87 @@
+//! `raceline worker`: worker threads on a shared store, without HTTP. Any
+//! number of worker processes and API nodes (`raceline serve --workers 0`)
+//! share one PostgreSQL database.
+
+use super::jobs::{Engine, Limits};
+use super::{init_tracing, open_store, positive_secs};
+use clap::Args;
+use std::io::Write;
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Options of `raceline worker`.
+#[derive(Args, Debug, Clone)]
+pub struct WorkerArgs {
+    /// The shared job store, `postgres://user@host/db`.
+    #[arg(long, env = "RACELINE_DB")]
+    pub db: String,
+    /// Worker threads running jobs (default: the number of cores).
+    #[arg(long)]
+    pub workers: Option<usize>,
+    /// Wall time after which a job is stopped and marked failed (s).
+    #[arg(long, default_value_t = 600.0)]
+    pub max_job_seconds: f64,
+    /// How long a claim on a job holds without a heartbeat; another worker
+    /// takes over a job after it (s).
+    #[arg(long, default_value_t = 10.0)]
+    pub lease_seconds: f64,
+    /// On SIGTERM, time to let running jobs finish before they are
+    /// interrupted (they go back to the queue) (s).
+    #[arg(long, default_value_t = 10.0)]
+    pub drain_seconds: f64,
+    /// How long a database call that cannot reach the database is retried (s).
+    #[arg(long, default_value_t = 10.0)]
+    pub db_retry_seconds: f64,
+}
+
+/// Runs workers on the shared store until SIGTERM or Ctrl-C.
+pub fn work(args: WorkerArgs) -> Result<(), String> {
+    init_tracing();
+    let workers = args
+        .workers
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    if workers == 0 {
+        return Err("--workers must be at least 1".into());
+    }
+    let max_job_seconds = positive_secs(args.max_job_seconds, "--max-job-seconds")?;
+    let lease = positive_secs(args.lease_seconds, "--lease-seconds")?;
+    let drain = Duration::from_secs_f64(args.drain_seconds.clamp(0.0, 3600.0));
+    let retry = Duration::from_secs_f64(args.db_retry_seconds.clamp(0.0, 3600.0));
+    let store = open_store(&args.db, retry)?;
+    if !store.is_shared() {
+        return Err(
+            "raceline worker needs a shared store, --db postgres://user@host/db \
+             (an SQLite file belongs to the one `raceline serve` that opens it)"
+                .into(),
+        );
+    }
+    let described = store.describe();
+    let engine = Arc::new(Engine::new(
+        store,
+        1,
+        workers,
+        Limits {
+            max_evaluations: usize::MAX,
+            max_job_seconds: max_job_seconds.as_secs_f64(),
+            lease,
+        },
+    ));
+    let mut threads = engine.start_workers();
+    threads.push(engine.start_store_keeper());
+    // The first line on stdout says the workers run, for scripts and tests.
+    println!("raceline worker running {workers} workers on {described}");
+    let _ = std::io::stdout().flush();
+    tracing::info!(workers, db = %described, "working");
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| format!("cannot start the signal handler: {e}"))?
+        .block_on(super::shutdown_signal());
+    tracing::info!("shutting down: no new jobs, draining running ones");
+    engine.drain(drain);
+    for t in threads {
+        let _ = t.join();
+    }
+    tracing::info!("stopped");
+    Ok(())
+}
