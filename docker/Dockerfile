@@ -13,10 +13,15 @@ RUN mkdir -p src benches \
     && echo 'fn main() {}' > benches/laptime.rs \
     && echo 'fn main() {}' > benches/load.rs \
     && echo 'fn main() {}' > benches/paper_bo.rs \
+    && echo 'fn main() {}' > benches/vehicles.rs \
+    && echo 'fn main() {}' > benches/circuits.rs \
     && cargo build --release --locked --bin raceline \
     && rm -rf src benches
 COPY src src
 COPY tracks tracks
+COPY vehicles vehicles
+COPY web web
+COPY openapi.yaml openapi.yaml
 COPY benches benches
 RUN touch src/main.rs src/lib.rs && cargo build --release --locked --bin raceline
 
@@ -34,7 +39,9 @@ EXPOSE 8080
 ENV RUST_LOG=info
 HEALTHCHECK --interval=10s --timeout=3s --start-period=5s --retries=3 \
     CMD curl -fsS http://127.0.0.1:8080/healthz || exit 1
-# SIGTERM drains: running jobs get --drain-seconds, then resume at the next start.
+# SIGTERM drains: running jobs get --drain-seconds, then resume at the next
+# start (or on another worker of a PostgreSQL cluster). The same image runs
+# `raceline worker` with `--entrypoint raceline` and `worker ...` (compose.yaml).
 STOPSIGNAL SIGTERM
 ENTRYPOINT ["raceline", "serve"]
 CMD ["--addr", "0.0.0.0:8080", "--db", "/var/lib/raceline/raceline.db", "--drain-seconds", "20"]

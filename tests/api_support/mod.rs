@@ -1,10 +1,14 @@
 //! Fixture of the black-box HTTP tests: the real `raceline serve` on a free
-//! loopback port with a temporary database (or the server at `RACELINE_URL`),
-//! a Server-Sent Events reader, and the independent OpenAPI 3 validator
+//! loopback port with a temporary database (or the server at `RACELINE_URL`,
+//! or with `RACELINE_TEST_STORE=postgres` a cluster of two API nodes and two
+//! worker processes on a private PostgreSQL behind a round-robin proxy), a
+//! Server-Sent Events reader, and the independent OpenAPI 3 validator
 //! (`tests/contract/validate.py`: openapi-core and openapi-schema-validator)
 //! that every checked response goes through.
 
 #![allow(dead_code)]
+
+pub mod postgres;
 
 use raceline::optimize::{optimize, OptimizeOptions, OptimizeResult};
 use raceline::track::Track;
@@ -82,6 +86,8 @@ pub struct Server {
     child: Option<Child>,
     /// The directory of the database and the log (own servers only).
     pub dir: Option<PathBuf>,
+    /// The cluster behind `url`, when the shared server is one.
+    cluster: Option<Box<Cluster>>,
 }
 
 static COUNTER: AtomicUsize = AtomicUsize::new(0);
@@ -107,16 +113,33 @@ pub fn external() -> Option<String> {
 }
 
 impl Server {
-    /// The server at `RACELINE_URL`, or a new one with default flags.
+    /// The server at `RACELINE_URL`; else with `RACELINE_TEST_STORE=postgres`
+    /// two API nodes and two worker processes on PostgreSQL behind a
+    /// round-robin proxy; else a new server with default flags on SQLite.
     pub fn shared() -> Server {
-        match external() {
-            Some(url) => Server {
+        if let Some(url) = external() {
+            return Server {
                 url,
                 child: None,
                 dir: None,
-            },
-            None => Server::spawn(&temp_dir(), &["--workers", "2"], &[]),
+                cluster: None,
+            };
         }
+        if std::env::var("RACELINE_TEST_STORE").as_deref() == Ok("postgres") {
+            let cluster = Cluster::start(2, 2, &[], &[]);
+            return Server {
+                url: round_robin(&cluster.api),
+                child: None,
+                dir: None,
+                cluster: Some(Box::new(cluster)),
+            };
+        }
+        Server::spawn(&temp_dir(), &["--workers", "2"], &[])
+    }
+
+    /// Whether this server is a cluster (each node has metrics of its own).
+    pub fn is_cluster(&self) -> bool {
+        self.cluster.is_some()
     }
 
     /// A new server of our own with these flags (whatever `RACELINE_URL` says).
@@ -126,6 +149,12 @@ impl Server {
 
     /// Starts `raceline serve` on a free port with the database in `dir`.
     pub fn spawn(dir: &Path, args: &[&str], env: &[(&str, &str)]) -> Server {
+        let db = dir.join("raceline.db");
+        Server::spawn_on(&db.to_string_lossy(), dir, args, env)
+    }
+
+    /// Starts `raceline serve` on a free port on the store `db`, with its log in `dir`.
+    pub fn spawn_on(db: &str, dir: &Path, args: &[&str], env: &[(&str, &str)]) -> Server {
         let log = std::fs::OpenOptions::new()
             .create(true)
             .append(true)
@@ -133,10 +162,10 @@ impl Server {
             .expect("log file");
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_raceline"));
         cmd.arg("serve")
-            .args(["--addr", "127.0.0.1:0", "--db"])
-            .arg(dir.join("raceline.db"))
+            .args(["--addr", "127.0.0.1:0", "--db", db])
             .args(args)
             .env_remove("RACELINE_TOKEN")
+            .env_remove("RACELINE_DB")
             .env("RUST_LOG", "info")
             .stdout(Stdio::piped())
             .stderr(Stdio::from(log));
@@ -158,6 +187,7 @@ impl Server {
             url,
             child: Some(child),
             dir: Some(dir.to_path_buf()),
+            cluster: None,
         }
     }
 
@@ -210,6 +240,191 @@ impl Drop for Server {
             let _ = std::fs::remove_dir_all(d);
         }
     }
+}
+
+/// A `raceline worker` process under test.
+pub struct Worker {
+    child: Option<Child>,
+    /// The directory of its log.
+    pub dir: PathBuf,
+}
+
+impl Worker {
+    /// Starts `raceline worker` on the store `db`, with its log in `dir`.
+    pub fn spawn(db: &str, dir: &Path, args: &[&str]) -> Worker {
+        let log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(dir.join("worker.log"))
+            .expect("log file");
+        let mut child = Command::new(env!("CARGO_BIN_EXE_raceline"))
+            .args(["worker", "--db", db])
+            .args(args)
+            .env_remove("RACELINE_DB")
+            .env("RUST_LOG", "info")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::from(log))
+            .spawn()
+            .expect("start raceline worker");
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().expect("stdout"))
+            .read_line(&mut line)
+            .expect("read the first line");
+        assert!(
+            line.starts_with("raceline worker running"),
+            "unexpected first line {line:?}: {}",
+            std::fs::read_to_string(dir.join("worker.log")).unwrap_or_default()
+        );
+        Worker {
+            child: Some(child),
+            dir: dir.to_path_buf(),
+        }
+    }
+
+    /// Kills the process with SIGKILL, as a crash would.
+    pub fn kill(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+
+    /// Sends a signal (`STOP`, `CONT`, `TERM`) to the process.
+    pub fn signal(&self, name: &str) {
+        if let Some(c) = &self.child {
+            let ok = Command::new("kill")
+                .args([&format!("-{name}"), &c.id().to_string()])
+                .status()
+                .map(|s| s.success())
+                .unwrap_or(false);
+            assert!(ok, "kill -{name} failed");
+        }
+    }
+
+    /// The worker's log.
+    pub fn log(&self) -> String {
+        std::fs::read_to_string(self.dir.join("worker.log")).unwrap_or_default()
+    }
+}
+
+impl Drop for Worker {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// API nodes (`serve --workers 0`) and worker processes on one private
+/// PostgreSQL database.
+pub struct Cluster {
+    /// The database URL.
+    pub db: String,
+    /// The API nodes.
+    pub api: Vec<Server>,
+    /// The worker processes.
+    pub workers: Vec<Worker>,
+    /// Where the logs go.
+    pub dir: PathBuf,
+}
+
+impl Cluster {
+    /// `api` API nodes with `api_args` and `workers` worker processes (one
+    /// thread each) with `worker_args`, on a fresh database.
+    pub fn start(api: usize, workers: usize, api_args: &[&str], worker_args: &[&str]) -> Cluster {
+        let db = postgres::postgres().fresh_database();
+        let dir = temp_dir();
+        let mut cluster = Cluster {
+            db,
+            api: Vec::new(),
+            workers: Vec::new(),
+            dir,
+        };
+        for _ in 0..api {
+            cluster.add_api(api_args);
+        }
+        for _ in 0..workers {
+            cluster.add_worker(worker_args);
+        }
+        cluster
+    }
+
+    /// Starts one more API node.
+    pub fn add_api(&mut self, args: &[&str]) -> &Server {
+        let dir = self.dir.join(format!("api{}", self.api.len()));
+        std::fs::create_dir_all(&dir).expect("node dir");
+        let mut all = vec!["--workers", "0"];
+        all.extend_from_slice(args);
+        self.api.push(Server::spawn_on(&self.db, &dir, &all, &[]));
+        self.api.last().expect("node")
+    }
+
+    /// Starts one more worker process (one worker thread unless `args` say).
+    pub fn add_worker(&mut self, args: &[&str]) -> &Worker {
+        let dir = self.dir.join(format!("worker{}", self.workers.len()));
+        std::fs::create_dir_all(&dir).expect("worker dir");
+        let mut all = vec!["--workers", "1"];
+        all.extend_from_slice(args);
+        self.workers.push(Worker::spawn(&self.db, &dir, &all));
+        self.workers.last().expect("worker")
+    }
+
+    /// Every node's and worker's log, for failure messages.
+    pub fn logs(&self) -> String {
+        let mut out = String::new();
+        for (i, s) in self.api.iter().enumerate() {
+            out.push_str(&format!("--- api {i}\n{}", s.log()));
+        }
+        for (i, w) in self.workers.iter().enumerate() {
+            out.push_str(&format!("--- worker {i}\n{}", w.log()));
+        }
+        out
+    }
+}
+
+impl Drop for Cluster {
+    fn drop(&mut self) {
+        self.workers.clear();
+        self.api.clear();
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+/// A TCP proxy on a free loopback port that hands each connection to the
+/// next of `nodes` that accepts it (round robin; a dead node is skipped).
+pub fn round_robin(nodes: &[Server]) -> String {
+    let backends: Vec<String> = nodes
+        .iter()
+        .map(|s| s.url.trim_start_matches("http://").to_string())
+        .collect();
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("proxy port");
+    let url = format!("http://{}", listener.local_addr().expect("addr"));
+    std::thread::spawn(move || {
+        for (next, conn) in listener.incoming().enumerate() {
+            let Ok(client) = conn else { continue };
+            let upstream = (0..backends.len()).find_map(|k| {
+                std::net::TcpStream::connect(&backends[(next + k) % backends.len()]).ok()
+            });
+            if let Some(upstream) = upstream {
+                pipe(client, upstream);
+            }
+        }
+    });
+    url
+}
+
+/// Copies bytes both ways between two connections until each side closes.
+fn pipe(a: std::net::TcpStream, b: std::net::TcpStream) {
+    let (Ok(mut a2), Ok(mut b2)) = (a.try_clone(), b.try_clone()) else {
+        return;
+    };
+    let (mut a, mut b) = (a, b);
+    std::thread::spawn(move || {
+        let _ = std::io::copy(&mut a, &mut b);
+        let _ = b.shutdown(std::net::Shutdown::Write);
+    });
+    std::thread::spawn(move || {
+        let _ = std::io::copy(&mut b2, &mut a2);
+        let _ = a2.shutdown(std::net::Shutdown::Write);
+    });
 }
 
 /// A blocking client with a bounded timeout.

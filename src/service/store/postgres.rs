@@ -87,7 +87,19 @@ fn row_to_job(r: &Row) -> JobRow {
 }
 
 fn db(e: postgres::Error) -> StoreError {
-    StoreError::Database(e.to_string())
+    StoreError::Database(match e.as_db_error() {
+        Some(d) => format!("{} {}: {}", d.severity(), d.code().code(), d.message()),
+        None => e.to_string(),
+    })
+}
+
+/// A new connection. A worker that stalls inside a transaction (stopped,
+/// swapped out) loses it after a few seconds, so that the job's row lock
+/// does not keep the job from the worker that takes it over.
+fn connect(url: &str) -> Result<Client, postgres::Error> {
+    let mut c = Client::connect(url, NoTls)?;
+    c.batch_execute("SET idle_in_transaction_session_timeout = '5s'")?;
+    Ok(c)
 }
 
 /// A PostgreSQL database shared by the cluster.
@@ -186,7 +198,7 @@ impl PgStore {
             let pooled = self.idle.lock().unwrap_or_else(|e| e.into_inner()).pop();
             let client = match pooled {
                 Some(c) if !c.is_closed() => Ok(c),
-                _ => Client::connect(&self.url, NoTls),
+                _ => connect(&self.url),
             };
             let outcome = client.and_then(|mut c| {
                 let r = f(&mut c);

@@ -1,0 +1,238 @@
+//! Black-box tests of a cluster: API nodes (`raceline serve --workers 0`)
+//! and worker processes (`raceline worker`) on one real PostgreSQL (a
+//! private server of this test binary, see `api_support/postgres.rs`).
+//! Worker and node kills, stale workers, cancels and queue limits across
+//! processes; results checked against the library's uninterrupted run.
+
+mod api_support;
+
+use api_support::*;
+use raceline::vehicle::Vehicle;
+use serde_json::{json, Value};
+use std::time::{Duration, Instant};
+
+fn job_of(options: &Value) -> Value {
+    json!({"track": "UCB", "vehicle": "f110", "options": options})
+}
+
+/// The sequence numbers of a stream's evaluation events, in order.
+fn seqs(evs: &[SseEvent]) -> Vec<u64> {
+    events_of(evs)
+        .iter()
+        .map(|e| e["seq"].as_u64().expect("seq"))
+        .collect()
+}
+
+fn attempts(s: &Server, id: &str) -> u64 {
+    get_json(s, &format!("/v1/jobs/{id}"), 200)["attempts"]
+        .as_u64()
+        .unwrap_or(0)
+}
+
+fn wait_attempts(s: &Server, id: &str, n: u64, timeout: Duration) {
+    let deadline = Instant::now() + timeout;
+    while attempts(s, id) < n {
+        assert!(Instant::now() < deadline, "job {id} not claimed {n} times");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// The last evaluation id a stream delivered.
+fn last_id(evs: &[SseEvent]) -> Option<u64> {
+    evs.iter()
+        .filter(|e| e.event == "evaluation")
+        .filter_map(|e| e.id.as_deref()?.parse().ok())
+        .next_back()
+}
+
+#[test]
+fn a_job_submitted_to_one_api_node_runs_on_a_worker_and_streams_on_the_other() {
+    let cluster = Cluster::start(2, 2, &[], &[]);
+    let (a, b) = (&cluster.api[0], &cluster.api[1]);
+    let options = small_options(11);
+    let id = submit(a, &job_of(&options));
+    let evs = follow(b, &id, None);
+    assert_eq!(seqs(&evs), (0..8).collect::<Vec<u64>>(), "{evs:?}");
+    assert_eq!(evs.last().map(|e| e.event.as_str()), Some("done"));
+    let job = get_json(a, &format!("/v1/jobs/{id}"), 200);
+    assert_eq!(job["status"], "done", "{job}");
+    assert_eq!(job["attempts"], 1);
+    assert_same_result(&job, &library_result("UCB", Vehicle::f110(), &options));
+    // Both nodes serve the same line.
+    let line_a = get_json(a, &format!("/v1/jobs/{id}/raceline"), 200);
+    let line_b = get_json(b, &format!("/v1/jobs/{id}/raceline"), 200);
+    assert_eq!(line_a, line_b);
+    // A reconnect after the end gets 204 on either node.
+    let r = client()
+        .get(b.at(&format!("/v1/jobs/{id}/events")))
+        .header("Last-Event-ID", "8")
+        .send()
+        .expect("events");
+    assert_eq!(r.status().as_u16(), 204);
+    // An API node runs no jobs and says so.
+    let health = get_json(a, "/healthz", 200);
+    assert_eq!(health["workers"], 0);
+    assert_eq!(health["status"], "ok", "{health}");
+}
+
+#[test]
+fn a_killed_worker_loses_its_lease_and_another_ends_the_job_with_the_uninterrupted_result() {
+    let mut cluster = Cluster::start(1, 1, &[], &["--lease-seconds", "1"]);
+    // EI proposals depend on every stored lap time through the GP fits:
+    // the second worker must re-propose exactly what the first stored.
+    let options = json!({"method": "bo", "acquisition": "ei", "initial": 5, "iterations": 60, "seed": 4, "fine_points": 200});
+    let id = submit(&cluster.api[0], &job_of(&options));
+    let follower = follow_in_background(&cluster.api[0], &id);
+    wait_evaluations(&cluster.api[0], &id, 15, Duration::from_secs(60));
+    cluster.add_worker(&["--lease-seconds", "1"]);
+    cluster.workers[0].kill();
+    let api = &cluster.api[0];
+    let job = wait_terminal(api, &id, Duration::from_secs(180));
+    assert_eq!(job["status"], "done", "{job}\n{}", cluster.logs());
+    assert_eq!(job["attempts"], 2, "killed mid-job, taken over once");
+    assert!(cluster.workers[1].log().contains("resuming job"));
+    assert_same_result(&job, &library_result("UCB", Vehicle::f110(), &options));
+    // The follower, connected before the kill, saw every event exactly once.
+    let followed = follower.join().expect("follower");
+    assert_eq!(seqs(&followed), (0..65).collect::<Vec<u64>>());
+    assert_eq!(followed.last().map(|e| e.event.as_str()), Some("done"));
+    // What was stored before the kill was replayed, not recomputed.
+    let replayed = events_of(&follow(api, &id, None));
+    assert_eq!(replayed, events_of(&followed));
+}
+
+#[test]
+fn a_stale_worker_that_comes_back_after_its_lease_writes_nothing_over_the_new_owner() {
+    let mut cluster = Cluster::start(1, 1, &[], &["--lease-seconds", "1"]);
+    let options = json!({"method": "bo", "acquisition": "random", "initial": 3, "iterations": 300, "seed": 5, "fine_points": 200});
+    let id = submit(&cluster.api[0], &job_of(&options));
+    wait_evaluations(&cluster.api[0], &id, 20, Duration::from_secs(60));
+    cluster.workers[0].signal("STOP");
+    cluster.add_worker(&["--lease-seconds", "1"]);
+    wait_attempts(&cluster.api[0], &id, 2, Duration::from_secs(60));
+    // The first worker wakes up believing it still runs the job.
+    cluster.workers[0].signal("CONT");
+    let api = &cluster.api[0];
+    let job = wait_terminal(api, &id, Duration::from_secs(180));
+    assert_eq!(job["status"], "done", "{job}\n{}", cluster.logs());
+    assert_eq!(job["attempts"], 2);
+    assert_same_result(&job, &library_result("UCB", Vehicle::f110(), &options));
+    let evs = follow(api, &id, None);
+    assert_eq!(seqs(&evs), (0..303).collect::<Vec<u64>>());
+    let stale = cluster.workers[0].log();
+    assert!(
+        stale.contains("lost the lease") || stale.contains("taken over"),
+        "the stale worker noticed: {stale}"
+    );
+}
+
+#[test]
+fn a_cancel_sent_to_one_api_node_stops_the_job_on_its_worker() {
+    let cluster = Cluster::start(2, 1, &[], &[]);
+    let (a, b) = (&cluster.api[0], &cluster.api[1]);
+    let id = submit(a, &long_job(3));
+    let follower = follow_in_background(a, &id);
+    wait_evaluations(a, &id, 5, Duration::from_secs(60));
+    let r = client()
+        .delete(b.at(&format!("/v1/jobs/{id}")))
+        .send()
+        .expect("cancel");
+    let (status, text) = checked("delete", &format!("/v1/jobs/{id}"), r);
+    assert_eq!(status, 202, "{text}");
+    let job = wait_terminal(a, &id, Duration::from_secs(30));
+    assert_eq!(job["status"], "cancelled", "{job}");
+    let evaluations = job["progress"]["evaluations"].as_u64().expect("count");
+    assert!(evaluations < 903, "stopped early: {job}");
+    let evs = follower.join().expect("follower");
+    assert_eq!(evs.last().map(|e| e.event.as_str()), Some("cancelled"));
+    assert_eq!(seqs(&evs), (0..evaluations).collect::<Vec<u64>>());
+}
+
+#[test]
+fn a_client_of_a_killed_api_node_resumes_on_the_other_with_last_event_id() {
+    let mut cluster = Cluster::start(2, 1, &[], &[]);
+    let options = json!({"method": "bo", "acquisition": "random", "initial": 3, "iterations": 200, "seed": 8, "fine_points": 200});
+    let id = submit(&cluster.api[0], &job_of(&options));
+    let follower = follow_in_background(&cluster.api[0], &id);
+    wait_evaluations(&cluster.api[1], &id, 30, Duration::from_secs(60));
+    cluster.api[0].kill();
+    let before = follower.join().expect("follower");
+    assert!(before.iter().all(|e| e.event == "evaluation"));
+    let last = last_id(&before);
+    assert!(last.is_some(), "streamed before the kill");
+    let rest = follow(&cluster.api[1], &id, last);
+    let mut all = seqs(&before);
+    all.extend(seqs(&rest));
+    assert_eq!(
+        all,
+        (0..203).collect::<Vec<u64>>(),
+        "nothing missed, nothing twice"
+    );
+    assert_eq!(rest.last().map(|e| e.event.as_str()), Some("done"));
+    let job = get_json(&cluster.api[1], &format!("/v1/jobs/{id}"), 200);
+    assert_same_result(&job, &library_result("UCB", Vehicle::f110(), &options));
+}
+
+#[test]
+fn the_queue_limit_and_depth_hold_across_api_nodes_and_queued_jobs_wait_for_a_worker() {
+    let mut cluster = Cluster::start(2, 0, &["--queue", "2"], &[]);
+    let body = |seed| job_of(&small_options(seed));
+    let first = submit(&cluster.api[0], &body(1));
+    let second = submit(&cluster.api[1], &body(2));
+    let r = client()
+        .post(cluster.api[1].at("/v1/jobs"))
+        .json(&body(3))
+        .send()
+        .expect("post");
+    assert!(r.headers().get("retry-after").is_some());
+    let (status, text) = checked("post", "/v1/jobs", r);
+    assert_eq!(status, 429, "the other node's job counts: {text}");
+    for node in &cluster.api {
+        let r = client().get(node.at("/metrics")).send().expect("metrics");
+        let text = r.text().expect("text");
+        assert!(
+            text.lines().any(|l| l == "raceline_queue_depth 2"),
+            "{text}"
+        );
+    }
+    // Without workers nothing runs; a worker that joins takes both.
+    cluster.add_worker(&[]);
+    for id in [&first, &second] {
+        let job = wait_terminal(&cluster.api[0], id, Duration::from_secs(60));
+        assert_eq!(job["status"], "done", "{job}");
+    }
+    let metrics = client()
+        .get(cluster.api[1].at("/metrics"))
+        .send()
+        .expect("metrics")
+        .text()
+        .expect("text");
+    assert!(
+        metrics.contains("raceline_jobs{status=\"done\"} 2"),
+        "{metrics}"
+    );
+}
+
+#[test]
+fn a_worker_refuses_an_sqlite_file_and_serve_refuses_a_bad_database_url() {
+    let dir = temp_dir();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_raceline"))
+        .args(["worker", "--db"])
+        .arg(dir.join("x.db"))
+        .output()
+        .expect("run worker");
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("postgres://"));
+    let url = postgres::postgres().url("no_such_database");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_raceline"))
+        .args(["serve", "--addr", "127.0.0.1:0", "--db", &url])
+        .output()
+        .expect("run serve");
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("no_such_database"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
