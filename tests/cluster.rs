@@ -150,22 +150,46 @@ fn a_cancel_sent_to_one_api_node_stops_the_job_on_its_worker() {
 
 #[test]
 fn a_client_of_a_killed_api_node_resumes_on_the_other_with_last_event_id() {
+    use std::io::{BufRead, Read};
     let mut cluster = Cluster::start(2, 1, &[], &[]);
-    let options = json!({"method": "bo", "acquisition": "random", "initial": 3, "iterations": 200, "seed": 8, "fine_points": 200});
+    let options = json!({"method": "bo", "acquisition": "random", "initial": 3, "iterations": 900, "seed": 8, "fine_points": 200});
     let id = submit(&cluster.api[0], &job_of(&options));
-    let follower = follow_in_background(&cluster.api[0], &id);
-    wait_evaluations(&cluster.api[1], &id, 30, Duration::from_secs(60));
+    let r = client()
+        .get(cluster.api[0].at(&format!("/v1/jobs/{id}/events")))
+        .send()
+        .expect("events");
+    assert_eq!(r.status().as_u16(), 200);
+    // Read 30 whole evaluation events, then the node dies under the client.
+    let mut stream = std::io::BufReader::new(r);
+    let (mut text, mut seen) = (String::new(), 0);
+    loop {
+        let mut line = String::new();
+        assert!(
+            stream.read_line(&mut line).expect("stream") > 0,
+            "ended early: {text}"
+        );
+        seen += usize::from(line == "event: evaluation\n");
+        let blank = line == "\n";
+        text.push_str(&line);
+        if blank && seen >= 30 {
+            break;
+        }
+    }
     cluster.api[0].kill();
-    let before = follower.join().expect("follower");
-    assert!(before.iter().all(|e| e.event == "evaluation"));
+    let _ = stream.read_to_string(&mut text);
+    let before = read_sse(text.as_bytes());
+    assert!(
+        before.iter().all(|e| e.event == "evaluation"),
+        "no final event from the killed node"
+    );
     let last = last_id(&before);
-    assert!(last.is_some(), "streamed before the kill");
+    assert!(last.is_some_and(|l| l >= 29), "streamed before the kill");
     let rest = follow(&cluster.api[1], &id, last);
     let mut all = seqs(&before);
     all.extend(seqs(&rest));
     assert_eq!(
         all,
-        (0..203).collect::<Vec<u64>>(),
+        (0..903).collect::<Vec<u64>>(),
         "nothing missed, nothing twice"
     );
     assert_eq!(rest.last().map(|e| e.event.as_str()), Some("done"));

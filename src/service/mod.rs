@@ -216,7 +216,12 @@ async fn run(args: ServeArgs) -> Result<(), String> {
             "--max-connections is close to the open-files limit (ulimit -n)"
         );
     }
-    let store = open_store(&args.db, db_retry)?;
+    // The stores block (PostgreSQL's client runs a runtime of its own): off
+    // the async threads, as every store call.
+    let db = args.db.clone();
+    let store = tokio::task::spawn_blocking(move || open_store(&db, db_retry))
+        .await
+        .map_err(|e| e.to_string())??;
     let described = store.describe();
     let engine = Arc::new(Engine::new(
         store,
@@ -228,7 +233,11 @@ async fn run(args: ServeArgs) -> Result<(), String> {
             lease,
         },
     ));
-    let recovered = engine.recover().map_err(|e| e.to_string())?;
+    let recovering = Arc::clone(&engine);
+    let recovered = tokio::task::spawn_blocking(move || recovering.recover())
+        .await
+        .map_err(|e| e.to_string())?
+        .map_err(|e| e.to_string())?;
     let mut worker_threads = engine.start_workers();
     worker_threads.push(engine.start_store_keeper());
     let (shutdown_tx, shutdown_rx) = tokio::sync::watch::channel(false);

@@ -181,7 +181,12 @@ impl Server {
         let url = line
             .trim()
             .strip_prefix("raceline listening on ")
-            .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
+            .unwrap_or_else(|| {
+                panic!(
+                    "unexpected first line {line:?}: {}",
+                    std::fs::read_to_string(dir.join("server.log")).unwrap_or_default()
+                )
+            })
             .to_string();
         Server {
             url,

@@ -19,7 +19,7 @@ pub use self::sqlite::SqliteStore;
 
 use super::job::{JobEnd, JobRow, JobStatus, NewJob};
 use crate::optimize::Evaluation;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use uuid::Uuid;
 
@@ -80,6 +80,36 @@ pub struct StoreHealth {
     /// The start-up check: `ok`, or the problems found (SQLite's
     /// `PRAGMA quick_check`; PostgreSQL checks its own pages).
     pub quick_check: String,
+}
+
+/// The health a store keeps: set by every write, read by the probes.
+struct HealthCell(Mutex<StoreHealth>);
+
+impl HealthCell {
+    fn new(quick_check: String) -> HealthCell {
+        HealthCell(Mutex::new(StoreHealth {
+            writable: true,
+            error: None,
+            quick_check,
+        }))
+    }
+
+    fn get(&self) -> StoreHealth {
+        self.0.lock().unwrap_or_else(|e| e.into_inner()).clone()
+    }
+
+    /// Records the outcome of a write: None when it succeeded. A change is logged.
+    fn set(&self, error: Option<String>) {
+        let mut h = self.0.lock().unwrap_or_else(|e| e.into_inner());
+        if h.error != error {
+            match &error {
+                Some(e) => tracing::error!(error = %e, "the database cannot be written"),
+                None => tracing::info!("the database takes writes again"),
+            }
+        }
+        h.writable = error.is_none();
+        h.error = error;
+    }
 }
 
 /// The job store: jobs, their evaluations and results.

@@ -9,7 +9,9 @@
 //! losing its lease writes nothing over the new owner. Leases are timed by
 //! the database's clock, so that the machines' clocks need not agree.
 
-use super::{counts_in_order, decode, encode, now_unix, Claim, JobStore, StoreError, StoreHealth};
+use super::{
+    counts_in_order, decode, encode, now_unix, Claim, HealthCell, JobStore, StoreError, StoreHealth,
+};
 use crate::optimize::Evaluation;
 use crate::service::job::{JobEnd, JobRow, JobStatus, NewJob};
 use postgres::{Client, NoTls, Row, Transaction};
@@ -109,7 +111,7 @@ pub struct PgStore {
     idle: Mutex<Vec<Client>>,
     /// How long a call is retried while the database cannot be reached.
     write_budget: Duration,
-    health: Mutex<StoreHealth>,
+    health: HealthCell,
 }
 
 impl PgStore {
@@ -120,11 +122,7 @@ impl PgStore {
             url: url.to_string(),
             idle: Mutex::new(Vec::new()),
             write_budget,
-            health: Mutex::new(StoreHealth {
-                writable: true,
-                error: None,
-                quick_check: "ok".into(),
-            }),
+            health: HealthCell::new("ok".into()),
         };
         store
             .call(|c| {
@@ -173,18 +171,6 @@ impl PgStore {
         Ok(store)
     }
 
-    fn set_health(&self, error: Option<String>) {
-        let mut h = self.health.lock().unwrap_or_else(|e| e.into_inner());
-        if h.error != error {
-            match &error {
-                Some(e) => tracing::error!(error = %e, "the database cannot be reached"),
-                None => tracing::info!("the database answers again"),
-            }
-        }
-        h.writable = error.is_none();
-        h.error = error;
-    }
-
     /// Runs `f` on a connection of the pool; while the database cannot be
     /// reached (or the connection broke), tries again with backoff for up to
     /// the write budget. A statement the database refused is not retried.
@@ -209,8 +195,8 @@ impl PgStore {
             });
             match outcome {
                 Ok(v) => {
-                    if !self.health().writable {
-                        self.set_health(None);
+                    if !self.health.get().writable {
+                        self.health.set(None);
                     }
                     return Ok(v);
                 }
@@ -222,7 +208,7 @@ impl PgStore {
                 }
                 Err(e) => {
                     if e.code().is_none() {
-                        self.set_health(Some(format!("database: {e}")));
+                        self.health.set(Some(format!("database: {e}")));
                     }
                     return Err(db(e));
                 }
@@ -273,10 +259,7 @@ impl JobStore for PgStore {
     }
 
     fn health(&self) -> StoreHealth {
-        self.health
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .clone()
+        self.health.get()
     }
 
     fn probe(&self) -> Result<(), StoreError> {

@@ -7,7 +7,9 @@
 //! every write once the file at its path is no longer the file it opened
 //! (deleted or replaced while the server runs).
 
-use super::{counts_in_order, decode, encode, now_unix, Claim, JobStore, StoreError, StoreHealth};
+use super::{
+    counts_in_order, decode, encode, now_unix, Claim, HealthCell, JobStore, StoreError, StoreHealth,
+};
 use crate::optimize::Evaluation;
 use crate::service::job::{JobEnd, JobRow, JobStatus, NewJob};
 use rusqlite::{params, Connection, ErrorCode, OptionalExtension};
@@ -26,7 +28,7 @@ pub struct SqliteStore {
     file: Option<(PathBuf, (u64, u64))>,
     /// How long a failing write is retried before it is given up (s).
     write_budget: Duration,
-    health: Mutex<StoreHealth>,
+    health: HealthCell,
 }
 
 /// The schema's versions, applied in order; `PRAGMA user_version` counts
@@ -215,11 +217,7 @@ impl SqliteStore {
             read_conn: None,
             file,
             write_budget,
-            health: Mutex::new(StoreHealth {
-                writable: true,
-                error: None,
-                quick_check,
-            }),
+            health: HealthCell::new(quick_check),
         })
     }
 
@@ -234,18 +232,6 @@ impl SqliteStore {
             Some(r) => r.lock().unwrap_or_else(|e| e.into_inner()),
             None => self.conn(),
         }
-    }
-
-    fn set_health(&self, error: Option<String>) {
-        let mut h = self.health.lock().unwrap_or_else(|e| e.into_inner());
-        if h.error != error {
-            match &error {
-                Some(e) => tracing::error!(error = %e, "the database cannot be written"),
-                None => tracing::info!("the database takes writes again"),
-            }
-        }
-        h.writable = error.is_none();
-        h.error = error;
     }
 
     /// The path no longer names the file that was opened: writes would go to
@@ -274,10 +260,10 @@ impl SqliteStore {
         mut f: impl FnMut(&mut Connection) -> rusqlite::Result<T>,
     ) -> DbResult<T> {
         if let Some(e) = self.replaced() {
-            self.set_health(Some(e.clone()));
+            self.health.set(Some(e.clone()));
             return Err(StoreError::Refused(e));
         }
-        let budget = if patient || self.health().writable {
+        let budget = if patient || self.health.get().writable {
             self.write_budget
         } else {
             Duration::ZERO
@@ -288,8 +274,8 @@ impl SqliteStore {
             let outcome = f(&mut self.conn());
             match outcome {
                 Ok(v) => {
-                    if !self.health().writable {
-                        self.set_health(None);
+                    if !self.health.get().writable {
+                        self.health.set(None);
                     }
                     return Ok(v);
                 }
@@ -301,7 +287,7 @@ impl SqliteStore {
                 Err(e) => {
                     let error = StoreError::Database(e.to_string());
                     if is_transient(&e) {
-                        self.set_health(Some(error.to_string()));
+                        self.health.set(Some(error.to_string()));
                     }
                     return Err(error);
                 }
@@ -343,10 +329,7 @@ impl JobStore for SqliteStore {
     }
 
     fn health(&self) -> StoreHealth {
-        self.health
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .clone()
+        self.health.get()
     }
 
     fn probe(&self) -> DbResult<()> {
