@@ -524,14 +524,14 @@ fn a_damaged_database_is_reported_at_start() {
     }
     assert_eq!(probe(&s, "/healthz").2["database"]["quick_check"], "ok");
     assert!(s.terminate(Duration::from_secs(20)));
-    // Everything into the main file, then damage the events table's root page.
+    // Everything into the main file, then damage the evaluations table's root page.
     let db = dir.join("raceline.db");
     let root: i64 = {
         let c = rusqlite::Connection::open(&db).expect("open");
         c.execute_batch("PRAGMA wal_checkpoint(TRUNCATE)")
             .expect("checkpoint");
         c.query_row(
-            "SELECT rootpage FROM sqlite_master WHERE name = 'events'",
+            "SELECT rootpage FROM sqlite_master WHERE name = 'evaluations'",
             [],
             |r| r.get(0),
         )
@@ -541,7 +541,7 @@ fn a_damaged_database_is_reported_at_start() {
     let at = (root as usize - 1) * 4096;
     assert!(
         bytes.len() > at + 4096,
-        "the events table has a page of its own"
+        "the evaluations table has a page of its own"
     );
     for b in &mut bytes[at..at + 64] {
         *b = 0xA5;
