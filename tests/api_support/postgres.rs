@@ -15,6 +15,9 @@ use std::sync::OnceLock;
 pub struct Postgres {
     /// Its port on 127.0.0.1.
     pub port: u16,
+    /// The shell that stops the server once this process is gone (it
+    /// outlives the process by design: nobody waits for it).
+    _watchdog: std::process::Child,
 }
 
 static DATABASES: AtomicUsize = AtomicUsize::new(0);
@@ -134,14 +137,17 @@ fn start() -> Postgres {
         data = data.display(),
         dir = dir.display(),
     );
-    Command::new("sh")
+    let watchdog = Command::new("sh")
         .args(["-c", &stop])
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
         .expect("start the postgres watchdog");
-    Postgres { port }
+    Postgres {
+        port,
+        _watchdog: watchdog,
+    }
 }
 
 impl Postgres {
