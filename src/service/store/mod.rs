@@ -216,6 +216,15 @@ fn decode(id: Uuid, index: u64, data: &str) -> Result<Evaluation, StoreError> {
     })
 }
 
+/// `after` and `limit` of [`JobStore::evaluations_after`] as SQL integers
+/// (`after` -1: from the first evaluation).
+fn sql_window(after: Option<u64>, limit: u64) -> (i64, i64) {
+    (
+        after.map_or(-1, |a| i64::try_from(a).unwrap_or(i64::MAX)),
+        i64::try_from(limit).unwrap_or(i64::MAX),
+    )
+}
+
 /// Every status with its count, zero where none came back.
 fn counts_in_order(rows: &[(String, i64)]) -> Vec<(JobStatus, u64)> {
     JobStatus::ALL

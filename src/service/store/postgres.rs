@@ -10,7 +10,8 @@
 //! the database's clock, so that the machines' clocks need not agree.
 
 use super::{
-    counts_in_order, decode, encode, now_unix, Claim, HealthCell, JobStore, StoreError, StoreHealth,
+    counts_in_order, decode, encode, now_unix, sql_window, Claim, HealthCell, JobStore, StoreError,
+    StoreHealth,
 };
 use crate::optimize::Evaluation;
 use crate::service::job::{JobEnd, JobRow, JobStatus, NewJob};
@@ -461,8 +462,7 @@ impl JobStore for PgStore {
         after: Option<u64>,
         limit: u64,
     ) -> Result<Vec<Evaluation>, StoreError> {
-        let after = after.map_or(-1, |a| i64::try_from(a).unwrap_or(i64::MAX));
-        let limit = i64::try_from(limit).unwrap_or(i64::MAX);
+        let (after, limit) = sql_window(after, limit);
         let rows = self.call(|c| {
             c.query(
                 "SELECT idx, data FROM evaluations WHERE job_id = $1 AND idx > $2 ORDER BY idx LIMIT $3",

@@ -8,7 +8,8 @@
 //! (deleted or replaced while the server runs).
 
 use super::{
-    counts_in_order, decode, encode, now_unix, Claim, HealthCell, JobStore, StoreError, StoreHealth,
+    counts_in_order, decode, encode, now_unix, sql_window, Claim, HealthCell, JobStore, StoreError,
+    StoreHealth,
 };
 use crate::optimize::Evaluation;
 use crate::service::job::{JobEnd, JobRow, JobStatus, NewJob};
@@ -551,8 +552,7 @@ impl JobStore for SqliteStore {
         let mut stmt = db(conn.prepare_cached(
             "SELECT idx, data FROM evaluations WHERE job_id = ?1 AND idx > ?2 ORDER BY idx LIMIT ?3",
         ))?;
-        let after = after.map_or(-1, |a| i64::try_from(a).unwrap_or(i64::MAX));
-        let limit = i64::try_from(limit).unwrap_or(i64::MAX);
+        let (after, limit) = sql_window(after, limit);
         let rows = db(stmt
             .query_map(params![id.to_string(), after, limit], |r| {
                 Ok((r.get::<_, i64>(0)? as u64, r.get::<_, String>(1)?))
