@@ -260,3 +260,136 @@ fn a_worker_refuses_an_sqlite_file_and_serve_refuses_a_bad_database_url() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+mod store {
+    //! The PostgreSQL store itself, under concurrent claims and stale writers.
+
+    use super::api_support::postgres::postgres;
+    use raceline::optimize::Evaluation;
+    use raceline::service::job::{JobEnd, JobStatus, NewJob};
+    use raceline::service::store::{JobStore, PgStore, StoreError};
+    use std::collections::HashSet;
+    use std::sync::{Arc, Mutex};
+    use std::time::Duration;
+    use uuid::Uuid;
+
+    const LEASE: Duration = Duration::from_secs(30);
+
+    fn store() -> PgStore {
+        PgStore::open(&postgres().fresh_database(), Duration::from_secs(5)).expect("open")
+    }
+
+    fn insert(store: &PgStore) -> Uuid {
+        let id = Uuid::new_v4();
+        store
+            .insert_job(&NewJob {
+                id,
+                track: "UCB",
+                vehicle: "F110",
+                request: "{}",
+                total: 3,
+            })
+            .expect("insert");
+        id
+    }
+
+    fn evaluation(index: usize, lap_time_s: f64) -> Evaluation {
+        serde_json::from_value(serde_json::json!({
+            "index": index, "w": [0.1, -0.2], "lap_time_s": lap_time_s, "status": "ok",
+            "solver_status": null, "excursion_m": 0.0, "best_lap_time_s": lap_time_s,
+            "acquisition_value": null, "wall_time_s": 0.5,
+        }))
+        .expect("an evaluation")
+    }
+
+    #[test]
+    fn concurrent_claims_take_every_job_exactly_once() {
+        let store = Arc::new(store());
+        let jobs: HashSet<Uuid> = (0..40).map(|_| insert(&store)).collect();
+        let claimed = Arc::new(Mutex::new(Vec::new()));
+        let threads: Vec<_> = (0..6)
+            .map(|t| {
+                let (store, claimed) = (Arc::clone(&store), Arc::clone(&claimed));
+                std::thread::spawn(move || {
+                    while let Some(c) = store.claim_next(&format!("w{t}"), LEASE).expect("claim") {
+                        claimed.lock().expect("lock").push(c);
+                    }
+                })
+            })
+            .collect();
+        for t in threads {
+            t.join().expect("thread");
+        }
+        let claimed = claimed.lock().expect("lock");
+        assert_eq!(claimed.len(), 40, "each job once");
+        assert_eq!(claimed.iter().map(|c| c.id).collect::<HashSet<_>>(), jobs);
+        assert!(claimed.iter().all(|c| c.attempt == 1));
+        assert_eq!(store.queue_depth().expect("depth"), 0);
+    }
+
+    #[test]
+    fn an_expired_lease_is_taken_over_and_the_stale_attempt_writes_nothing() {
+        let store = store();
+        let id = insert(&store);
+        let short = Duration::from_millis(300);
+        let first = store.claim_next("a", short).expect("claim").expect("job");
+        store
+            .append_evaluation(&first, &evaluation(0, 9.0))
+            .expect("append");
+        // Within the lease nobody else gets it.
+        assert_eq!(store.claim_next("b", LEASE).expect("claim"), None);
+        std::thread::sleep(Duration::from_millis(600));
+        let second = store
+            .claim_next("b", LEASE)
+            .expect("claim")
+            .expect("taken over");
+        assert_eq!((second.id, second.attempt), (id, 2));
+        assert_eq!(
+            store.append_evaluation(&first, &evaluation(1, 1.0)),
+            Err(StoreError::LeaseLost { id, attempt: 1 })
+        );
+        assert!(matches!(
+            store.heartbeat(&first, LEASE),
+            Err(StoreError::LeaseLost { .. })
+        ));
+        let end = JobEnd {
+            status: JobStatus::Done,
+            result: Some("{}".into()),
+            error: None,
+        };
+        assert!(store.finish(id, 1, &end).is_err());
+        let stored = store.evaluations_after(id, None, 100).expect("evaluations");
+        assert_eq!(stored, vec![evaluation(0, 9.0)], "read back as stored");
+        assert!(store.request_cancel(id).expect("cancel request"));
+        assert!(
+            store.heartbeat(&second, LEASE).expect("beat"),
+            "the cancel reaches the owner"
+        );
+        store.finish(id, 2, &end).expect("the owner finishes");
+        let row = store.job(id).expect("job").expect("row");
+        assert_eq!(
+            (row.status, row.attempts, row.evaluations),
+            (JobStatus::Done, 2, 1)
+        );
+    }
+
+    #[test]
+    fn opening_a_migrated_database_again_changes_nothing() {
+        let url = postgres().fresh_database();
+        let first = PgStore::open(&url, Duration::from_secs(5)).expect("open");
+        let id = insert(&first);
+        let again = PgStore::open(&url, Duration::from_secs(5)).expect("reopen");
+        assert_eq!(again.job(id).expect("job").map(|r| r.id), Some(id));
+        let mut c = ::postgres::Client::connect(&url, ::postgres::NoTls).expect("connect");
+        let versions: Vec<i64> = c
+            .query(
+                "SELECT version FROM schema_migrations ORDER BY version",
+                &[],
+            )
+            .expect("versions")
+            .iter()
+            .map(|r| r.get(0))
+            .collect();
+        assert_eq!(versions, vec![1]);
+    }
+}
