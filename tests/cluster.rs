@@ -265,9 +265,11 @@ mod store {
     //! The PostgreSQL store itself, under concurrent claims and stale writers.
 
     use super::api_support::postgres::postgres;
+    use super::api_support::{library_result, small_options};
     use raceline::optimize::Evaluation;
     use raceline::service::job::{JobEnd, JobStatus, NewJob};
     use raceline::service::store::{JobStore, PgStore, StoreError};
+    use raceline::vehicle::Vehicle;
     use std::collections::HashSet;
     use std::sync::{Arc, Mutex};
     use std::time::Duration;
@@ -279,27 +281,23 @@ mod store {
         PgStore::open(&postgres().fresh_database(), Duration::from_secs(5)).expect("open")
     }
 
+    /// A queued job of the small options, stored as the API stores one.
     fn insert(store: &PgStore) -> Uuid {
-        let id = Uuid::new_v4();
-        store
-            .insert_job(&NewJob {
-                id,
-                track: "UCB",
-                vehicle: "F110",
-                request: "{}",
-                total: 3,
-            })
-            .expect("insert");
+        let (id, request) = (Uuid::new_v4(), super::job_of(&small_options(1)).to_string());
+        let job = NewJob {
+            id,
+            track: "UCB",
+            vehicle: "F110",
+            request: &request,
+            total: 8,
+        };
+        store.insert_job(&job).expect("insert");
         id
     }
 
-    fn evaluation(index: usize, lap_time_s: f64) -> Evaluation {
-        serde_json::from_value(serde_json::json!({
-            "index": index, "w": [0.1, -0.2], "lap_time_s": lap_time_s, "status": "ok",
-            "solver_status": null, "excursion_m": 0.0, "best_lap_time_s": lap_time_s,
-            "acquisition_value": null, "wall_time_s": 0.5,
-        }))
-        .expect("an evaluation")
+    /// Real evaluations (with their search state) of a small run.
+    fn evaluations() -> Vec<Evaluation> {
+        library_result("UCB", Vehicle::f110(), &small_options(1)).history
     }
 
     #[test]
@@ -332,9 +330,10 @@ mod store {
         let store = store();
         let id = insert(&store);
         let short = Duration::from_millis(300);
+        let history = evaluations();
         let first = store.claim_next("a", short).expect("claim").expect("job");
         store
-            .append_evaluation(&first, &evaluation(0, 9.0))
+            .append_evaluation(&first, &history[0])
             .expect("append");
         // Within the lease nobody else gets it.
         assert_eq!(store.claim_next("b", LEASE).expect("claim"), None);
@@ -345,7 +344,7 @@ mod store {
             .expect("taken over");
         assert_eq!((second.id, second.attempt), (id, 2));
         assert_eq!(
-            store.append_evaluation(&first, &evaluation(1, 1.0)),
+            store.append_evaluation(&first, &history[1]),
             Err(StoreError::LeaseLost { id, attempt: 1 })
         );
         assert!(matches!(
@@ -359,7 +358,11 @@ mod store {
         };
         assert!(store.finish(id, 1, &end).is_err());
         let stored = store.evaluations_after(id, None, 100).expect("evaluations");
-        assert_eq!(stored, vec![evaluation(0, 9.0)], "read back as stored");
+        assert_eq!(
+            stored,
+            history[..1],
+            "read back as it was, search state included"
+        );
         assert!(store.request_cancel(id).expect("cancel request"));
         assert!(
             store.heartbeat(&second, LEASE).expect("beat"),
