@@ -31,8 +31,10 @@ enum Command {
     /// List the built-in tracks.
     Tracks,
     /// Run the HTTP service (with its own workers, or none: `--workers 0`).
+    #[cfg(feature = "server")]
     Serve(raceline::service::ServeArgs),
     /// Run workers on a shared PostgreSQL store, without HTTP.
+    #[cfg(feature = "server")]
     Worker(raceline::service::WorkerArgs),
 }
 
@@ -135,13 +137,35 @@ struct OptimizeArgs {
     plot: Option<PathBuf>,
 }
 
+/// Logs of `serve` and `worker` to stderr, at `info` unless `RUST_LOG` says
+/// otherwise.
+#[cfg(feature = "server")]
+fn init_tracing() {
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .try_init();
+}
+
 /// Runs a parsed command.
 pub fn run(cli: Cli) -> Result<(), String> {
     match cli.command {
         Command::Laptime(a) => laptime(a),
         Command::Optimize(a) => optimize_cmd(a),
-        Command::Serve(a) => raceline::service::serve(a),
-        Command::Worker(a) => raceline::service::worker::work(a),
+        #[cfg(feature = "server")]
+        Command::Serve(a) => {
+            init_tracing();
+            raceline::service::serve(a)
+        }
+        #[cfg(feature = "server")]
+        Command::Worker(a) => {
+            init_tracing();
+            raceline::service::worker::work(a)
+        }
         Command::Tracks => {
             println!(
                 "{:<12} {:>10} {:>6} {:>6}  source",

@@ -10,6 +10,12 @@
 //! - [`candidate`]: lateral offsets w at the nodes -> a spline path.
 //! - [`laptime`]: Algorithm 1, the minimum time on a fixed path (a
 //!   second-order cone program, after Lipp & Boyd 2014, solved by Clarabel).
+//! - [`offset`]: offset lines p(s) = c(s) + d(s) n(s) on a reference frame,
+//!   the candidate space for any track.
+//! - [`optimize`]: Algorithm 2 (Bayesian optimisation), minimum curvature
+//!   and minimum time, one run ([`optimize::Optimization`]) and comparisons.
+//! - [`request`]: the lap-time request the CLI and the HTTP API share.
+//! - `service` (feature `server`): the HTTP API, the job engine and stores.
 //! - [`plot`]: SVG plots of a run and the drawable track geometry (edges,
 //!   node markers, the lines after 0..40 iterations).
 //!
@@ -29,6 +35,7 @@ pub mod offset;
 pub mod optimize;
 pub mod plot;
 pub mod request;
+#[cfg(feature = "server")]
 pub mod service;
 pub mod track;
 pub mod vehicle;

@@ -29,7 +29,7 @@ pub struct Track {
     /// Distance from the center line to the right edge at every point (m).
     pub width_right: Vec<f64>,
     /// Default node indices into the center line (strictly increasing); empty
-    /// when the track comes without them (see [`Track::place_nodes`]).
+    /// when the track comes without them (see [`crate::candidate::default_nodes`]).
     pub nodes: Vec<usize>,
     /// Fraction of the half-width a node may move (0 < scale <= 1).
     pub scale: f64,

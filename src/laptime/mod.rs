@@ -7,7 +7,7 @@
 //! The path S(theta), theta in [0, 1], is given by N points; b_j is the square
 //! of d theta / dt at point j, a_j = d b / (2 d theta) and the force u_j =
 //! (F_long, F_lat) act on segment j. With S'_j and S''_j from the finite
-//! differences of [`derivatives`], the dynamics `R(phi_j) u_j = m S'_j a_j + m
+//! differences of `derivatives`, the dynamics `R(phi_j) u_j = m S'_j a_j + m
 //! S''_j (b_j + b_{j+1}) / 2` make u_j linear in b, and the lap time
 //! `T = sum_j 2 d / (sqrt(b_j) + sqrt(b_{j+1}))` is convex in b.
 //!

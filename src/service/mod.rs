@@ -136,18 +136,6 @@ fn positive_secs(s: f64, flag: &str) -> Result<Duration, String> {
     }
 }
 
-/// Logs to stderr, at `info` unless `RUST_LOG` says otherwise.
-fn init_tracing() {
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .try_init();
-}
-
 /// Opens the store of `--db`, logging what its start-up check found.
 fn open_store(db: &str, retry: Duration) -> Result<Arc<dyn JobStore>, String> {
     let store = store::open(db, retry).map_err(|e| e.to_string())?;
@@ -161,9 +149,9 @@ fn open_store(db: &str, retry: Duration) -> Result<Arc<dyn JobStore>, String> {
     Ok(store)
 }
 
-/// Runs the server until SIGTERM or Ctrl-C.
+/// Runs the server until SIGTERM or Ctrl-C. It logs through `tracing`; the
+/// `raceline` binary installs the subscriber that writes the logs.
 pub fn serve(args: ServeArgs) -> Result<(), String> {
-    init_tracing();
     tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()

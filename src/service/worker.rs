@@ -3,7 +3,7 @@
 //! share one PostgreSQL database.
 
 use super::jobs::{Engine, Limits};
-use super::{init_tracing, open_store, positive_secs};
+use super::{open_store, positive_secs};
 use clap::Args;
 use std::io::Write;
 use std::sync::Arc;
@@ -36,7 +36,6 @@ pub struct WorkerArgs {
 
 /// Runs workers on the shared store until SIGTERM or Ctrl-C.
 pub fn work(args: WorkerArgs) -> Result<(), String> {
-    init_tracing();
     let workers = args
         .workers
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));

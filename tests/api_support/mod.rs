@@ -113,9 +113,10 @@ pub fn external() -> Option<String> {
 }
 
 impl Server {
-    /// The server at `RACELINE_URL`; else with `RACELINE_TEST_STORE=postgres`
-    /// two API nodes and two worker processes on PostgreSQL behind a
-    /// round-robin proxy; else a new server with default flags on SQLite.
+    /// The server at `RACELINE_URL`; else in the `api_cluster` test binary
+    /// (or with `RACELINE_TEST_STORE=postgres`) two API nodes and two worker
+    /// processes on PostgreSQL behind a round-robin proxy; else a new server
+    /// with default flags on SQLite.
     pub fn shared() -> Server {
         if let Some(url) = external() {
             return Server {
@@ -125,7 +126,11 @@ impl Server {
                 cluster: None,
             };
         }
-        if std::env::var("RACELINE_TEST_STORE").as_deref() == Ok("postgres") {
+        let cluster_binary = std::env::current_exe().ok().is_some_and(|p| {
+            p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with("api_cluster"))
+        });
+        if cluster_binary || std::env::var("RACELINE_TEST_STORE").as_deref() == Ok("postgres") {
             let cluster = Cluster::start(2, 2, &[], &[]);
             return Server {
                 url: round_robin(&cluster.api),
