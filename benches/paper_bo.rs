@@ -6,6 +6,11 @@
 //!
 //! `cargo bench --bench paper_bo` (about two minutes on 2 cores; runs are
 //! sequential, so the wall time per run is that of one run alone).
+//!
+//! `cargo bench --bench paper_bo -- scaling [ei|nei] [evaluations...]`
+//! instead times single runs on ETHZ at growing budgets (default 110, 300,
+//! 1000 evaluations, EI, seed 0): seconds per run, per iteration over the
+//! last ten, the best lap and the process's peak resident memory.
 
 use raceline::optimize::{
     run_trials, Acquisition, ConvergenceBand, Method, Optimization, OptimizeOptions,
@@ -225,7 +230,60 @@ fn raceline_svg(track: &Track, line: &raceline::optimize::RacingLine, title: &st
     s
 }
 
+/// Peak resident memory of this process so far (MiB), from /proc.
+fn peak_memory_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
+}
+
+/// The budget-scaling table (see the crate docs).
+fn scaling(args: &[String]) {
+    let acquisition = if args.iter().any(|a| a == "nei") {
+        Acquisition::Nei
+    } else {
+        Acquisition::Ei
+    };
+    let mut budgets: Vec<usize> = args.iter().filter_map(|a| a.parse().ok()).collect();
+    if budgets.is_empty() {
+        budgets = vec![110, 300, 1000];
+    }
+    let track = Track::builtin("ETHZ").expect("track");
+    let vehicle = Vehicle::orca();
+    println!("| evaluations | acquisition | seconds per run | seconds per iteration (last 10) | best lap (s) | peak memory so far (MiB) |");
+    println!("|---|---|---|---|---|---|");
+    for total in budgets {
+        let options = OptimizeOptions {
+            method: Method::Bo,
+            acquisition,
+            iterations: Some(total.saturating_sub(10)),
+            ..OptimizeOptions::default()
+        };
+        let r = Optimization::new(&track, &vehicle, &options)
+            .run()
+            .expect("run");
+        let h = &r.history;
+        let tail = h.len().min(11);
+        let per_iteration =
+            (h[h.len() - 1].wall_time_s - h[h.len() - tail].wall_time_s) / (tail - 1).max(1) as f64;
+        println!(
+            "| {total} | {} | {:.2} | {:.4} | {:.4} | {:.0} |",
+            name(acquisition),
+            r.wall_time_s,
+            per_iteration,
+            r.lap_time_s,
+            peak_memory_mib().unwrap_or(f64::NAN)
+        );
+    }
+}
+
 fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.iter().any(|a| a == "scaling") {
+        scaling(&args);
+        return;
+    }
     let docs = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs");
     std::fs::create_dir_all(docs.join("bench")).expect("docs dir");
     let paper = paper_curves();

@@ -174,3 +174,35 @@ where
         iterations,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn box_minimiser_solves_a_bounded_rosenbrock() {
+        let f = |x: &[f64]| {
+            let (a, b) = (x[0], x[1]);
+            Some((
+                (1.0 - a).powi(2) + 100.0 * (b - a * a).powi(2),
+                vec![
+                    -2.0 * (1.0 - a) - 400.0 * a * (b - a * a),
+                    200.0 * (b - a * a),
+                ],
+            ))
+        };
+        let m = minimize_box(f, &[-1.2, 1.0], &[-2.0, -2.0], &[2.0, 2.0], 500);
+        assert!(
+            (m.x[0] - 1.0).abs() < 1e-4 && (m.x[1] - 1.0).abs() < 1e-4,
+            "{:?}",
+            m.x
+        );
+        // With the optimum cut off by the box the answer sits on the bound.
+        let m = minimize_box(f, &[-1.2, 1.0], &[-2.0, -2.0], &[0.5, 2.0], 500);
+        assert!(
+            (m.x[0] - 0.5).abs() < 1e-6 && (m.x[1] - 0.25).abs() < 1e-4,
+            "{:?}",
+            m.x
+        );
+    }
+}

@@ -28,7 +28,7 @@
 //!
 //! the priors taken on the parameter value (no Jacobian of the log map, as
 //! GPyTorch does) and dropped of their normalising constants. The search is a
-//! projected L-BFGS ([`minimize_box`]) in a box of log-parameters
+//! projected L-BFGS ([`super::bounded::minimize_box`]) in a box of log-parameters
 //! (ℓ ∈ [1e-3, 1e3], σ_f² ∈ [1e-4, 1e4], σ_n² ∈ [floor, 10], |c| ≤ 10 by
 //! default), from the warm start alone (the search loop refits every
 //! iteration) or, cold, from a default plus a deterministic restart.
@@ -41,6 +41,7 @@
 //! Machine Learning*, MIT Press 2006, ch. 2 and 5 (alg. 2.1, eq. 5.9);
 //! M. Balandat et al., *BoTorch*, NeurIPS 2020 (SingleTaskGP defaults).
 
+use super::bounded::minimize_box;
 use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -187,35 +188,7 @@ struct Data {
 
 impl Data {
     fn new(x: &[Vec<f64>], y: &[f64]) -> Result<(Self, f64, f64), GpError> {
-        let n = x.len();
-        if n == 0 {
-            return Err(GpError::BadInput("no training points".into()));
-        }
-        if y.len() != n {
-            return Err(GpError::BadInput(format!(
-                "{} inputs but {} outputs",
-                n,
-                y.len()
-            )));
-        }
-        let d = x[0].len();
-        if d == 0 {
-            return Err(GpError::BadInput("inputs have zero dimensions".into()));
-        }
-        for (i, xi) in x.iter().enumerate() {
-            if xi.len() != d {
-                return Err(GpError::BadInput(format!(
-                    "input {i} has {} dimensions, expected {d}",
-                    xi.len()
-                )));
-            }
-            if xi.iter().any(|v| !v.is_finite()) {
-                return Err(GpError::BadInput(format!("input {i} is not finite")));
-            }
-        }
-        if let Some(i) = y.iter().position(|v| !v.is_finite()) {
-            return Err(GpError::BadInput(format!("output {i} is not finite")));
-        }
+        let (n, d) = validate(x, y)?;
         let (y_mean, y_std) = standardisation(y);
         let z = DVector::from_iterator(n, y.iter().map(|v| (v - y_mean) / y_std));
         let mut sq_diff = Vec::with_capacity(n * (n.saturating_sub(1)) / 2 * d);
@@ -226,6 +199,41 @@ impl Data {
         }
         Ok((Self { n, d, z, sq_diff }, y_mean, y_std))
     }
+}
+
+/// Number of points and input dimension of training data, or what is wrong
+/// with it (empty, ragged, non-finite).
+fn validate(x: &[Vec<f64>], y: &[f64]) -> Result<(usize, usize), GpError> {
+    let n = x.len();
+    if n == 0 {
+        return Err(GpError::BadInput("no training points".into()));
+    }
+    if y.len() != n {
+        return Err(GpError::BadInput(format!(
+            "{} inputs but {} outputs",
+            n,
+            y.len()
+        )));
+    }
+    let d = x[0].len();
+    if d == 0 {
+        return Err(GpError::BadInput("inputs have zero dimensions".into()));
+    }
+    for (i, xi) in x.iter().enumerate() {
+        if xi.len() != d {
+            return Err(GpError::BadInput(format!(
+                "input {i} has {} dimensions, expected {d}",
+                xi.len()
+            )));
+        }
+        if xi.iter().any(|v| !v.is_finite()) {
+            return Err(GpError::BadInput(format!("input {i} is not finite")));
+        }
+    }
+    if let Some(i) = y.iter().position(|v| !v.is_finite()) {
+        return Err(GpError::BadInput(format!("output {i} is not finite")));
+    }
+    Ok((n, d))
 }
 
 /// Mean and sample standard deviation of `y`, the latter replaced by 1 when it
@@ -321,6 +329,23 @@ fn gamma_log_prior(t: f64, shape: f64, rate: f64) -> (f64, f64) {
     ((shape - 1.0) * t - rate * v, (shape - 1.0) - rate * v)
 }
 
+/// The Gamma log priors of θ (module docs), with their gradient added to `grad`.
+fn add_log_prior(theta: &[f64], d: usize, grad: &mut [f64]) -> f64 {
+    let mut log_prior = 0.0;
+    for j in 0..d {
+        let (lp, g) = gamma_log_prior(theta[j], 3.0, 6.0);
+        log_prior += lp;
+        grad[j] += g;
+    }
+    let (lp, g) = gamma_log_prior(theta[d], 2.0, 0.15);
+    log_prior += lp;
+    grad[d] += g;
+    let (lp, g) = gamma_log_prior(theta[d + 1], 1.1, 0.05);
+    log_prior += lp;
+    grad[d + 1] += g;
+    log_prior
+}
+
 fn check_hyper(h: &Hyperparameters, d: usize) -> Result<(), GpError> {
     if h.log_lengthscales.len() != d {
         return Err(GpError::BadInput(format!(
@@ -411,20 +436,11 @@ fn evaluate(
     };
     grad[d + 2] = alpha.sum();
 
-    let mut log_prior = 0.0;
-    if with_prior {
-        for j in 0..d {
-            let (lp, g) = gamma_log_prior(theta[j], 3.0, 6.0);
-            log_prior += lp;
-            grad[j] += g;
-        }
-        let (lp, g) = gamma_log_prior(theta[d], 2.0, 0.15);
-        log_prior += lp;
-        grad[d] += g;
-        let (lp, g) = gamma_log_prior(theta[d + 1], 1.1, 0.05);
-        log_prior += lp;
-        grad[d + 1] += g;
-    }
+    let log_prior = if with_prior {
+        add_log_prior(theta, d, &mut grad)
+    } else {
+        0.0
+    };
     Ok(Evaluation {
         lml,
         log_prior,
@@ -561,15 +577,12 @@ impl Gp {
         mut hyper: Hyperparameters,
         settings: &GpSettings,
     ) -> Result<Gp, GpError> {
-        let (data, y_mean, y_std) = Data::new(x, y)?;
-        check_hyper(&hyper, data.d)?;
+        let (n, d) = validate(x, y)?;
+        check_hyper(&hyper, d)?;
         let floor = settings.noise_floor.max(0.0);
         if floor > 0.0 && hyper.log_noise < floor.ln() {
             hyper.log_noise = floor.ln();
         }
-        let theta = hyper.to_vec();
-        let e = evaluate(&data, &theta, floor, settings.use_priors)?;
-        let n = data.n;
         let inv_ell2: Vec<f64> = hyper
             .log_lengthscales
             .iter()
@@ -585,29 +598,121 @@ impl Gp {
             k[(a, a)] += noise;
         }
         let (chol, jitter) = cholesky_with_jitter(&k)?;
-        let alpha = chol.solve(&data.z.add_scalar(-hyper.mean));
         let l = chol.l();
         let mut v_train = k;
         for i in 0..n {
             v_train[(i, i)] -= noise;
         }
         l.solve_lower_triangular_unchecked_mut(&mut v_train);
+        Gp::from_factor(x, y, hyper, settings, l, v_train, noise, jitter)
+    }
+
+    /// The model of `x`, `y` given the lower Cholesky factor `l` of its kernel
+    /// matrix (noise and `jitter` included) and `v_train = L⁻¹ K_f`: the
+    /// standardisation, `α`, and the log marginal likelihood and posterior.
+    #[allow(clippy::too_many_arguments)]
+    fn from_factor(
+        x: &[Vec<f64>],
+        y: &[f64],
+        hyper: Hyperparameters,
+        settings: &GpSettings,
+        l: DMatrix<f64>,
+        v_train: DMatrix<f64>,
+        noise: f64,
+        jitter: f64,
+    ) -> Result<Gp, GpError> {
+        let n = x.len();
+        let d = hyper.log_lengthscales.len();
+        let (y_mean, y_std) = standardisation(y);
+        let resid = DVector::from_iterator(n, y.iter().map(|v| (v - y_mean) / y_std - hyper.mean));
+        let mut alpha = resid.clone();
+        l.solve_lower_triangular_unchecked_mut(&mut alpha);
+        l.tr_solve_lower_triangular_unchecked_mut(&mut alpha);
+        let log_det: f64 = 2.0 * l.diagonal().iter().map(|v| v.ln()).sum::<f64>();
+        let lml = -0.5 * resid.dot(&alpha) - 0.5 * log_det - 0.5 * n as f64 * LN_2PI;
+        let log_prior = if settings.use_priors {
+            add_log_prior(&hyper.to_vec(), d, &mut vec![0.0; d + 3])
+        } else {
+            0.0
+        };
+        let inv_ell2 = hyper
+            .log_lengthscales
+            .iter()
+            .map(|t| (-2.0 * t).exp())
+            .collect();
         Ok(Gp {
             x: x.to_vec(),
             y: y.to_vec(),
+            outputscale: hyper.log_outputscale.exp(),
             hyper,
             y_mean,
             y_std,
             inv_ell2,
-            outputscale,
             effective_noise: noise + jitter,
             jitter,
             l,
             v_train,
             alpha,
-            lml: e.lml,
-            log_posterior: e.lml + e.log_prior,
+            lml,
+            log_posterior: lml + log_prior,
         })
+    }
+
+    /// This model conditioned on `x`, `y` with its hyperparameters, where `x`
+    /// starts with this model's inputs: each new point adds one row to the
+    /// Cholesky factor and to `L⁻¹ K_f` (O(n²) a point, against O(n³) for a
+    /// new factorisation), with the jitter of this model. The outputs may all
+    /// differ from this model's (the standardisation is redone). Falls back to
+    /// a new factorisation where `x` does not extend this model's inputs or a
+    /// new pivot is too small for the jitter.
+    ///
+    /// Reference: M. Seeger, "Low rank updates for the Cholesky decomposition",
+    /// 2004 (appending a row).
+    pub fn extended(
+        &self,
+        x: &[Vec<f64>],
+        y: &[f64],
+        settings: &GpSettings,
+    ) -> Result<Gp, GpError> {
+        let n0 = self.x.len();
+        let n = x.len();
+        validate(x, y)?;
+        if n < n0 || x[..n0] != self.x[..] || x[0].len() != self.dim() {
+            return Gp::condition(x, y, self.hyper.clone(), settings);
+        }
+        let noise = self.effective_noise - self.jitter;
+        let diag = self.outputscale + self.effective_noise;
+        let scale = self.outputscale + noise;
+        let mut l = self.l.clone().resize(n, n, 0.0);
+        let mut v = self.v_train.clone().resize(n, n, 0.0);
+        for i in n0..n {
+            let k = DVector::from_iterator(
+                i,
+                x[..i]
+                    .iter()
+                    .map(|xa| self.outputscale * kernel_unit(&x[i], xa, &self.inv_ell2)),
+            );
+            let mut r = k.clone();
+            l.view((0, 0), (i, i))
+                .solve_lower_triangular_unchecked_mut(&mut r);
+            let pivot2 = diag - r.dot(&r);
+            if !(pivot2 > MIN_PIVOT * scale) {
+                return Gp::condition(x, y, self.hyper.clone(), settings);
+            }
+            let pivot = pivot2.sqrt();
+            for a in 0..i {
+                l[(i, a)] = r[a];
+                v[(a, i)] = r[a];
+            }
+            l[(i, i)] = pivot;
+            // Row i of L⁻¹ K_f: (K_f[i, j] − L[i, ..i] V[..i, j]) / L[i, i].
+            let lv = v.view((0, 0), (i, i + 1)).tr_mul(&r);
+            for j in 0..=i {
+                let kf = if j < i { k[j] } else { self.outputscale };
+                v[(i, j)] = (kf - lv[j]) / pivot;
+            }
+        }
+        Gp::from_factor(x, y, self.hyper.clone(), settings, l, v, noise, self.jitter)
     }
 
     /// The hyperparameters the model is conditioned with.
@@ -686,6 +791,29 @@ impl Gp {
             self.y_mean + self.y_std * mean,
             self.y_std * self.y_std * var,
         )
+    }
+
+    /// [`Gp::predict`] at many points: the cross-kernel of all of them with
+    /// the training points in one matrix, one triangular solve with it as
+    /// the right-hand side and one product for the means (seconds, seconds²).
+    pub fn predict_batch(&self, xs: &[Vec<f64>]) -> (Vec<f64>, Vec<f64>) {
+        let n = self.x.len();
+        let mut ks = DMatrix::zeros(n, xs.len());
+        for (c, xc) in xs.iter().enumerate() {
+            for (r, xr) in self.x.iter().enumerate() {
+                ks[(r, c)] = self.outputscale * kernel_unit(xc, xr, &self.inv_ell2);
+            }
+        }
+        let means = ks.tr_mul(&self.alpha);
+        self.l.solve_lower_triangular_unchecked_mut(&mut ks);
+        let s = self.y_std;
+        let mean = means
+            .iter()
+            .map(|m| self.y_mean + s * (self.hyper.mean + m));
+        let var = ks
+            .column_iter()
+            .map(|v| s * s * (self.outputscale - v.dot(&v)).max(0.0));
+        (mean.collect(), var.collect())
     }
 
     /// [`Gp::predict`] plus the gradients of mean and variance with respect to x.
@@ -779,8 +907,6 @@ fn kernel_unit(a: &[f64], b: &[f64], inv_ell2: &[f64]) -> f64 {
     matern52(r2.sqrt()).0
 }
 
-pub use super::bounded::{minimize_box, BoxMinimum};
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -873,6 +999,65 @@ mod tests {
                 assert!((jc[(a, b)] - c).abs() < 1e-9 * sf2);
             }
         }
+    }
+
+    #[test]
+    fn extended_model_equals_a_fresh_factorisation() {
+        let (x, y) = random_data(40, 3, 4);
+        let settings = GpSettings::default();
+        let hyper = some_hyper(3);
+        let mut gp = Gp::fit_fixed(&x[..25], &y[..25], hyper.clone(), &settings).expect("fit");
+        // One point at a time, then the rest at once; the outputs of the
+        // first points change as well (as the search's fallback targets do).
+        let mut y2 = y.clone();
+        y2[3] += 0.5;
+        for n in 26..=30 {
+            gp = gp.extended(&x[..n], &y2[..n], &settings).expect("extend");
+        }
+        let gp = gp.extended(&x, &y2, &settings).expect("extend");
+        let fresh = Gp::fit_fixed(&x, &y2, hyper, &settings).expect("fit");
+        assert_eq!(gp.jitter(), fresh.jitter());
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-10 * (1.0 + b.abs());
+        for (a, b) in gp.l.iter().zip(fresh.l.iter()) {
+            assert!(close(*a, *b), "L: {a} vs {b}");
+        }
+        for (a, b) in gp.v_train.iter().zip(fresh.v_train.iter()) {
+            assert!(close(*a, *b), "V: {a} vs {b}");
+        }
+        assert!(close(
+            gp.log_marginal_likelihood(),
+            fresh.log_marginal_likelihood()
+        ));
+        assert!(close(gp.log_posterior(), fresh.log_posterior()));
+        for t in [vec![0.2, 0.7, 0.1], x[31].clone(), vec![0.9, 0.9, 0.5]] {
+            let (m, v) = gp.predict(&t);
+            let (fm, fv) = fresh.predict(&t);
+            assert!(close(m, fm) && close(v, fv), "{m} {v} vs {fm} {fv}");
+        }
+    }
+
+    #[test]
+    fn batched_prediction_equals_the_per_point_loop() {
+        let (x, y) = random_data(30, 4, 6);
+        let gp = Gp::fit_fixed(&x, &y, some_hyper(4), &GpSettings::default()).expect("fit");
+        let (tests, _) = random_data(25, 4, 7);
+        let (means, vars) = gp.predict_batch(&tests);
+        for (t, (m, v)) in tests.iter().zip(means.iter().zip(&vars)) {
+            let (pm, pv) = gp.predict(t);
+            assert!((m - pm).abs() <= 1e-12 * pm.abs(), "{m} vs {pm}");
+            assert!((v - pv).abs() <= 1e-12 * (1.0 + pv), "{v} vs {pv}");
+        }
+    }
+
+    #[test]
+    fn a_model_extended_by_other_inputs_is_refactorised() {
+        let (x, y) = random_data(12, 2, 5);
+        let settings = GpSettings::default();
+        let gp = Gp::fit_fixed(&x[..6], &y[..6], some_hyper(2), &settings).expect("fit");
+        let other: Vec<Vec<f64>> = x.iter().rev().cloned().collect();
+        let ext = gp.extended(&other, &y, &settings).expect("extend");
+        let fresh = Gp::fit_fixed(&other, &y, some_hyper(2), &settings).expect("fit");
+        assert_eq!(ext.predict(&[0.3, 0.3]), fresh.predict(&[0.3, 0.3]));
     }
 
     #[test]
@@ -1031,62 +1216,5 @@ mod tests {
         let inv = lower_triangular_inverse(&gp.l);
         let err = (&inv * &gp.l - DMatrix::<f64>::identity(9, 9)).abs().max();
         assert!(err < 1e-10, "{err}");
-    }
-
-    #[test]
-    fn box_minimiser_solves_a_bounded_rosenbrock() {
-        let f = |x: &[f64]| {
-            let (a, b) = (x[0], x[1]);
-            Some((
-                (1.0 - a).powi(2) + 100.0 * (b - a * a).powi(2),
-                vec![
-                    -2.0 * (1.0 - a) - 400.0 * a * (b - a * a),
-                    200.0 * (b - a * a),
-                ],
-            ))
-        };
-        let m = minimize_box(f, &[-1.2, 1.0], &[-2.0, -2.0], &[2.0, 2.0], 500);
-        assert!(
-            (m.x[0] - 1.0).abs() < 1e-4 && (m.x[1] - 1.0).abs() < 1e-4,
-            "{:?}",
-            m.x
-        );
-        // With the optimum cut off by the box the answer sits on the bound.
-        let m = minimize_box(f, &[-1.2, 1.0], &[-2.0, -2.0], &[0.5, 2.0], 500);
-        assert!(
-            (m.x[0] - 0.5).abs() < 1e-6 && (m.x[1] - 0.25).abs() < 1e-4,
-            "{:?}",
-            m.x
-        );
-    }
-
-    #[test]
-    #[ignore = "timing report, run with --ignored --nocapture"]
-    fn timing_of_one_fit_at_paper_scale() {
-        let (x, y) = random_data(110, 21, 6);
-        let s = GpSettings::default();
-        let t = std::time::Instant::now();
-        let gp = Gp::fit(&x, &y, &s, None).expect("fit");
-        let cold = t.elapsed();
-        let t = std::time::Instant::now();
-        let _ = Gp::fit(&x, &y, &s, Some(gp.hyperparameters())).expect("fit");
-        println!("fit n=110 d=21: cold {cold:?}, warm {:?}", t.elapsed());
-        let t = std::time::Instant::now();
-        for _ in 0..20 {
-            let _ = log_posterior_and_gradient(&x, &y, gp.hyperparameters(), &s).expect("eval");
-        }
-        println!("one objective evaluation: {:?}", t.elapsed() / 20);
-        let one = GpSettings {
-            restarts: 0,
-            ..GpSettings::default()
-        };
-        let t = std::time::Instant::now();
-        let _ = Gp::fit(&x, &y, &one, Some(gp.hyperparameters())).expect("fit");
-        println!("warm fit without restarts: {:?}", t.elapsed());
-        // The search loop's case: warm start from the fit before the last point.
-        let before = Gp::fit(&x[..109], &y[..109], &s, None).expect("fit");
-        let t = std::time::Instant::now();
-        let _ = Gp::fit(&x, &y, &s, Some(before.hyperparameters())).expect("fit");
-        println!("warm fit after one new point: {:?}", t.elapsed());
     }
 }

@@ -20,15 +20,16 @@ pub mod mincurv;
 pub mod mintime;
 mod run;
 pub mod search;
+pub mod special;
 mod trials;
 
-pub use acquisition::Acquisition;
+pub use acquisition::{Acquisition, AcquisitionFunction, AcquisitionStrategy, Models};
 pub use line::{RacingLine, RacingLinePoint, CSV_HEADER};
 pub use methods::Method;
 pub use run::Optimization;
 pub use search::{
-    optimize, search, EvalStatus, Evaluation, Evaluator, NodeMarker, OptimizeResult, Outcome,
-    Problem, SearchRecord, StopReason,
+    optimize, optimize_with, search, search_with, EvalStatus, Evaluation, Evaluator, NodeMarker,
+    OptimizeResult, Outcome, Problem, SearchRecord, StopReason,
 };
 pub use trials::{mean_ci95, run_trials, ConvergenceBand, TrialRun, TrialsReport};
 

@@ -4,7 +4,8 @@
 //! evaluations of an interrupted run), then [`Optimization::run`]. After
 //! argmin's `Executor`: `Executor::new(problem, solver).add_observer(..).run()`.
 
-use super::search::{optimize, Evaluation, OptimizeResult};
+use super::acquisition::AcquisitionStrategy;
+use super::search::{optimize_with, Evaluation, OptimizeResult};
 use super::{check, OptimizeError, OptimizeOptions};
 use crate::track::Track;
 use crate::vehicle::Vehicle;
@@ -18,6 +19,7 @@ pub struct Optimization<'a> {
     observer: Box<dyn FnMut(&Evaluation) + 'a>,
     cancel: Option<&'a AtomicBool>,
     replay: &'a [Evaluation],
+    strategy: Option<Box<dyn AcquisitionStrategy + 'a>>,
 }
 
 impl<'a> Optimization<'a> {
@@ -30,6 +32,7 @@ impl<'a> Optimization<'a> {
             observer: Box::new(|_| {}),
             cancel: None,
             replay: &[],
+            strategy: None,
         }
     }
 
@@ -54,6 +57,14 @@ impl<'a> Optimization<'a> {
         self
     }
 
+    /// Chooses the candidates of `bo` with `strategy` (an acquisition of the
+    /// caller's own, see [`AcquisitionStrategy`]) instead of
+    /// `options.acquisition`; a resumed run must use the same strategy.
+    pub fn acquisition_strategy(mut self, strategy: impl AcquisitionStrategy + 'a) -> Self {
+        self.strategy = Some(Box::new(strategy));
+        self
+    }
+
     /// The options of the run.
     pub fn options(&self) -> &OptimizeOptions {
         &self.options
@@ -68,10 +79,13 @@ impl<'a> Optimization<'a> {
     pub fn run(mut self) -> Result<OptimizeResult, OptimizeError> {
         let never = AtomicBool::new(false);
         let cancel = self.cancel.unwrap_or(&never);
-        optimize(
+        let builtin = self.options.acquisition;
+        let strategy = self.strategy.as_deref().unwrap_or(&builtin);
+        optimize_with(
             self.track,
             self.vehicle,
             &self.options,
+            strategy,
             &mut *self.observer,
             cancel,
             self.replay,

@@ -2,8 +2,8 @@
 //! iteration from the acquisition, until the budget is spent, the best lap
 //! time stops improving or the run is cancelled.
 
-use super::acquisition::{self, Acquisition, Feasibility, MaximizeSettings};
-use super::gp::{Gp, GpSettings, Hyperparameters};
+use super::acquisition::{self, AcquisitionStrategy, Feasibility, MaximizeSettings, Models};
+use super::gp::{Gp, GpError, GpSettings, Hyperparameters};
 use super::line::RacingLine;
 use super::{OptimizeError, OptimizeOptions};
 use crate::candidate::{default_nodes, CandidateError, CandidateSpace, Containment, TrackEdges};
@@ -81,6 +81,13 @@ pub struct ResumeState {
     pub warm: Option<Hyperparameters>,
     /// Hyperparameters of the edge-distance GP's last fit.
     pub warm_c: Option<Hyperparameters>,
+    /// Training points of the lap-time GP's last hyperparameter fit (the
+    /// models since then extend its factorisation).
+    #[serde(default)]
+    pub fitted_at: Option<usize>,
+    /// Training points of the edge-distance GP's last hyperparameter fit.
+    #[serde(default)]
+    pub fitted_at_c: Option<usize>,
 }
 
 impl Evaluation {
@@ -390,38 +397,108 @@ fn gp_targets(history: &[Evaluation], margin: f64, half_range: f64) -> (Vec<f64>
     (ys, cs)
 }
 
+/// Every hyperparameter fit up to this many training points.
+const REFIT_ALWAYS: usize = 20;
+/// Beyond [`REFIT_ALWAYS`], the hyperparameters are fitted again once the
+/// training points have grown by this fraction since the last fit; in
+/// between, the model keeps them and extends its Cholesky factor by one row
+/// per evaluation (`Gp::extended`). At the paper's budget this is 31 fits
+/// instead of 100, and about 25 per tenfold growth of a longer run.
+const REFIT_GROWTH: f64 = 0.1;
+
+/// Whether a model of `n` points needs a new hyperparameter fit, the last
+/// one having been made at `fitted_at` points.
+fn refit_due(n: usize, fitted_at: usize) -> bool {
+    n <= REFIT_ALWAYS
+        || n < fitted_at
+        || n - fitted_at >= ((fitted_at as f64 * REFIT_GROWTH).ceil() as usize).max(1)
+}
+
+/// One GP of the search (lap time or edge distance) between iterations:
+/// the hyperparameters of its last fit, when that was, and the model.
+#[derive(Default)]
+struct Surrogate {
+    warm: Option<Hyperparameters>,
+    fitted_at: Option<usize>,
+    model: Option<Gp>,
+}
+
+impl Surrogate {
+    /// The model of `xs`, `ys`: a new hyperparameter fit from the last one
+    /// where [`refit_due`], else the last model extended by the new points
+    /// (rebuilt from the inputs of the last fit after a resume, so that a
+    /// resumed run computes what the uninterrupted one did).
+    fn update(
+        &mut self,
+        xs: &[Vec<f64>],
+        ys: &[f64],
+        settings: &GpSettings,
+    ) -> Result<&Gp, GpError> {
+        let n = xs.len();
+        let extended = match (&self.warm, self.fitted_at) {
+            (Some(h), Some(f)) if !refit_due(n, f) => {
+                let base = match self.model.take() {
+                    Some(m) if (f..=n).contains(&m.train_x().len()) => Ok(m),
+                    _ => Gp::fit_fixed(&xs[..f], &ys[..f], h.clone(), settings),
+                };
+                base.and_then(|m| m.extended(xs, ys, settings)).ok()
+            }
+            _ => None,
+        };
+        let gp = match extended {
+            Some(gp) => gp,
+            None => {
+                self.model = None;
+                let gp = Gp::fit(xs, ys, settings, self.warm.as_ref())?;
+                self.warm = Some(gp.hyperparameters().clone());
+                self.fitted_at = Some(n);
+                gp
+            }
+        };
+        Ok(self.model.insert(gp))
+    }
+
+    /// Takes up the stored hyperparameters of a resumed run.
+    fn restore(&mut self, warm: &Option<Hyperparameters>, fitted_at: Option<usize>) {
+        self.warm = warm.clone();
+        self.fitted_at = fitted_at;
+        self.model = None;
+    }
+}
+
 /// Chooses candidates: uniform draws, or the maximiser of the acquisition
 /// over GP models of the lap time and (where lines are kept on the track) of
-/// the containment constraint, refitted each iteration from the last
-/// iteration's hyperparameters.
-struct Proposer {
+/// the containment constraint.
+struct Proposer<'s> {
     rng: ChaCha8Rng,
     dim: usize,
-    acquisition: Acquisition,
+    strategy: &'s dyn AcquisitionStrategy,
     constrained: bool,
     margin: f64,
     constraint_scale: f64,
     gp: GpSettings,
     maximize: MaximizeSettings,
-    warm: Option<Hyperparameters>,
-    warm_c: Option<Hyperparameters>,
+    objective: Surrogate,
+    constraint: Surrogate,
 }
 
-impl Proposer {
+impl Proposer<'_> {
     /// The state to store with an evaluation.
     fn state(&self) -> ResumeState {
         ResumeState {
             rng_word_pos: self.rng.get_word_pos() as u64,
-            warm: self.warm.clone(),
-            warm_c: self.warm_c.clone(),
+            warm: self.objective.warm.clone(),
+            warm_c: self.constraint.warm.clone(),
+            fitted_at: self.objective.fitted_at,
+            fitted_at_c: self.constraint.fitted_at,
         }
     }
 
     /// Takes up a stored state.
     fn restore(&mut self, state: &ResumeState) {
         self.rng.set_word_pos(u128::from(state.rng_word_pos));
-        self.warm = state.warm.clone();
-        self.warm_c = state.warm_c.clone();
+        self.objective.restore(&state.warm, state.fitted_at);
+        self.constraint.restore(&state.warm_c, state.fitted_at_c);
     }
 
     fn uniform(&mut self) -> Vec<f64> {
@@ -436,21 +513,17 @@ impl Proposer {
         best: Option<f64>,
     ) -> (Vec<f64>, Option<f64>) {
         let (ys, cs) = gp_targets(history, self.margin, self.constraint_scale);
-        let gp = match Gp::fit(xs, &ys, &self.gp, self.warm.as_ref()) {
-            Ok(gp) => gp,
-            // A GP that cannot be fitted gives a random candidate rather than
-            // ending the run.
-            Err(_) => return (self.uniform(), None),
+        // A GP that cannot be fitted gives a random candidate rather than
+        // ending the run.
+        let Ok(gp) = self.objective.update(xs, &ys, &self.gp) else {
+            return (self.uniform(), None);
         };
-        self.warm = Some(gp.hyperparameters().clone());
         // A constraint GP that cannot be fitted leaves plain EI.
-        let gp_c = if self.constrained {
-            Gp::fit(xs, &cs, &self.gp, self.warm_c.as_ref()).ok()
-        } else {
-            None
-        };
-        self.warm_c = gp_c.as_ref().map(|g| g.hyperparameters().clone());
-        let feasibility = gp_c.as_ref().map(|g| Feasibility {
+        if self.constrained && self.constraint.update(xs, &cs, &self.gp).is_err() {
+            self.constraint.restore(&None, None);
+        }
+        let gp_c = self.constraint.model.as_ref().filter(|_| self.constrained);
+        let feasibility = gp_c.map(|g| Feasibility {
             gp: g,
             feasible: history.iter().map(Evaluation::is_feasible).collect(),
         });
@@ -461,15 +534,13 @@ impl Proposer {
             (None, Some(_)) => f64::INFINITY,
             (None, None) => ys.iter().copied().fold(f64::INFINITY, f64::min),
         };
-        let p = acquisition::maximize_constrained(
-            &gp,
-            feasibility.as_ref(),
-            self.acquisition,
-            incumbent,
-            self.dim,
-            &mut self.rng,
-            &self.maximize,
-        );
+        let models = Models {
+            objective: gp,
+            feasibility: feasibility.as_ref(),
+            best: incumbent,
+            settings: &self.maximize,
+        };
+        let p = acquisition::propose(self.strategy, &models, &mut self.rng);
         (p.x, Some(p.value))
     }
 }
@@ -488,11 +559,26 @@ pub fn optimize(
     cancel: &AtomicBool,
     replay: &[Evaluation],
 ) -> Result<OptimizeResult, OptimizeError> {
+    let strategy = options.acquisition;
+    optimize_with(track, vehicle, options, &strategy, observer, cancel, replay)
+}
+
+/// [`optimize`] with the candidates of `bo` chosen by `strategy` instead of
+/// `options.acquisition` (the offset-line methods do not use it).
+pub fn optimize_with(
+    track: &Track,
+    vehicle: &Vehicle,
+    options: &OptimizeOptions,
+    strategy: &dyn AcquisitionStrategy,
+    observer: &mut dyn FnMut(&Evaluation),
+    cancel: &AtomicBool,
+    replay: &[Evaluation],
+) -> Result<OptimizeResult, OptimizeError> {
     if options.uses_offset_lines() {
         return super::methods::run(track, vehicle, options, observer, cancel, replay);
     }
     let eval = Evaluator::new(track, vehicle, options)?;
-    let record = search(&eval, options, observer, cancel, replay);
+    let record = search_with(&eval, options, strategy, observer, cancel, replay);
     let start = Instant::now();
     let SearchRecord {
         history,
@@ -580,18 +666,32 @@ pub fn search(
     cancel: &AtomicBool,
     replay: &[Evaluation],
 ) -> SearchRecord {
+    let strategy = options.acquisition;
+    search_with(problem, options, &strategy, observer, cancel, replay)
+}
+
+/// [`search`] with the candidates after the initial design chosen by
+/// `strategy` instead of `options.acquisition`.
+pub fn search_with(
+    problem: &dyn Problem,
+    options: &OptimizeOptions,
+    strategy: &dyn AcquisitionStrategy,
+    observer: &mut dyn FnMut(&Evaluation),
+    cancel: &AtomicBool,
+    replay: &[Evaluation],
+) -> SearchRecord {
     let dim = problem.dim();
     let mut proposer = Proposer {
         rng: ChaCha8Rng::seed_from_u64(options.seed),
         dim,
-        acquisition: options.acquisition,
+        strategy,
         constrained: problem.constrained(),
         margin: problem.margin(),
         constraint_scale: problem.constraint_scale(),
         gp: GpSettings::default(),
         maximize: MaximizeSettings::default(),
-        warm: None,
-        warm_c: None,
+        objective: Surrogate::default(),
+        constraint: Surrogate::default(),
     };
     let stored_by_index: std::collections::HashMap<usize, &Evaluation> =
         replay.iter().map(|e| (e.index, e)).collect();
@@ -634,7 +734,7 @@ pub fn search(
                 .flatten();
             let (x, acquisition_value) = if let Some(x) = fallback {
                 (x, None)
-            } else if index < options.initial || options.acquisition == Acquisition::Random {
+            } else if index < options.initial || !strategy.uses_models() {
                 (proposer.uniform(), None)
             } else {
                 proposer.next(&xs, &history, best.map(|b| b.1))

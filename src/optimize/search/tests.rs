@@ -1,5 +1,6 @@
 use super::*;
 use crate::laptime::LapMode;
+use crate::optimize::acquisition::Acquisition;
 use crate::optimize::Method;
 
 fn quick(acq: Acquisition, seed: u64) -> OptimizeOptions {
@@ -406,4 +407,103 @@ fn without_a_feasible_initial_line_the_center_candidate_is_tried_next() {
     assert!(r.history[4].is_feasible());
     assert_eq!(r.best_index, 4);
     assert!(r.containment.inside());
+}
+
+#[test]
+fn a_run_resumed_between_hyperparameter_fits_ends_as_the_uninterrupted_one() {
+    // 40 evaluations: past REFIT_ALWAYS, the models extend the factor of the
+    // last fit; the run is cut where the last fit is a few points back.
+    let t = Track::builtin("ETHZ").unwrap();
+    let v = Vehicle::orca();
+    let opts = OptimizeOptions {
+        iterations: Some(35),
+        ..quick(Acquisition::Ei, 3)
+    };
+    let full = run(&t, &v, &opts);
+    let state = |i: usize| full.history[i].resume.clone().unwrap();
+    let cut = (24..36)
+        .find(|&i| state(i).fitted_at.is_some_and(|f| f + 1 < i + 1))
+        .expect("an evaluation between fits");
+    let stored: Vec<Evaluation> = full.history[..=cut].to_vec();
+    let resumed = optimize(&t, &v, &opts, &mut |_| {}, &AtomicBool::new(false), &stored).unwrap();
+    assert_eq!(resumed.history.len(), full.history.len());
+    for (a, b) in resumed.history.iter().zip(&full.history) {
+        assert_eq!(a.w, b.w, "evaluation {}", a.index);
+    }
+    assert_eq!(resumed.lap_time_s.to_bits(), full.lap_time_s.to_bits());
+}
+
+/// EI as a user outside the crate would write it, from the public pieces.
+struct UserLogEi<'a> {
+    gp: &'a crate::optimize::gp::Gp,
+    best: f64,
+}
+
+impl acquisition::AcquisitionFunction for UserLogEi<'_> {
+    fn forward(&self, x: &[f64]) -> f64 {
+        let (m, v) = self.gp.predict(x);
+        acquisition::log_expected_improvement(m, v.sqrt().max(1e-12), self.best)
+    }
+
+    fn forward_with_gradient(&self, x: &[f64]) -> Option<(f64, Vec<f64>)> {
+        let (m, s, dm, ds) = acquisition::mean_std_with_gradient(self.gp, x);
+        let (v, dv_dm, dv_ds) =
+            acquisition::log_expected_improvement_with_gradient(m, s, self.best);
+        Some((
+            v,
+            dm.iter()
+                .zip(&ds)
+                .map(|(a, b)| dv_dm * a + dv_ds * b)
+                .collect(),
+        ))
+    }
+
+    fn value(&self, x: &[f64]) -> f64 {
+        let (m, v) = self.gp.predict(x);
+        acquisition::expected_improvement(m, v.sqrt().max(1e-12), self.best)
+    }
+}
+
+struct UserEi;
+
+impl AcquisitionStrategy for UserEi {
+    fn build<'a>(&self, models: &Models<'a>) -> Box<dyn acquisition::AcquisitionFunction + 'a> {
+        models.constrained(Box::new(UserLogEi {
+            gp: models.objective,
+            best: models.best,
+        }))
+    }
+}
+
+#[test]
+fn a_user_strategy_equal_to_ei_reproduces_the_builtin_ei_run_bit_for_bit() {
+    let t = Track::builtin("UCB").unwrap();
+    let v = Vehicle::f110();
+    let opts = OptimizeOptions {
+        iterations: Some(20),
+        ..quick(Acquisition::Ei, 2)
+    };
+    let builtin = run(&t, &v, &opts);
+    let user = crate::optimize::Optimization::new(&t, &v, &opts)
+        .acquisition_strategy(UserEi)
+        .run()
+        .unwrap();
+    assert_eq!(user.history.len(), builtin.history.len());
+    for (a, b) in user.history.iter().zip(&builtin.history) {
+        assert_eq!(a.w, b.w, "evaluation {}", a.index);
+        assert_eq!(
+            a.acquisition_value.map(f64::to_bits),
+            b.acquisition_value.map(f64::to_bits)
+        );
+    }
+    assert_eq!(user.lap_time_s.to_bits(), builtin.lap_time_s.to_bits());
+    // And a different acquisition does change the run.
+    let nei = run(&t, &v, &quick(Acquisition::Nei, 2));
+    assert_ne!(
+        nei.history[6..].iter().map(|e| &e.w).collect::<Vec<_>>(),
+        builtin.history[6..15]
+            .iter()
+            .map(|e| &e.w)
+            .collect::<Vec<_>>()
+    );
 }

@@ -1,0 +1,292 @@
+//! Noisy expected improvement (Letham et al. 2019).
+//!
+//! NEI averages, over S fixed quasi-random draws of the joint posterior of
+//! the latent lap times at the observed points and the candidate, the
+//! improvement `max(0, min_i f_obs,i − f_cand)`. The draws use the block
+//! Cholesky factor of that joint covariance:
+//!
+//! ```text
+//! f_obs = m_o + L_o ε_o,   f_cand = μ + lᵀ ε_o + l_c ε_c,
+//! L_o l = Cov[f_obs, f_cand],   l_c² = σ² − lᵀ l,
+//! ```
+//!
+//! so `L_o` is factorised once per maximisation and a candidate costs O(n² + S n).
+//! The standard normals come from a Halton sequence with fixed pseudo-random
+//! digit permutations (the candidate's ε_c gets base 2), mapped by the inverse
+//! normal CDF: deterministic, and free of the correlations that plain Halton
+//! has in high dimensions.
+//!
+//! Reference: B. Letham et al., "Constrained Bayesian optimization with noisy
+//! experiments", Bayesian Analysis 2019.
+
+use super::AcquisitionFunction;
+use crate::optimize::gp::{cholesky_with_jitter, Gp, GpError};
+use crate::optimize::special::inverse_normal_cdf;
+use nalgebra::{DMatrix, DVector};
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// The first `count` primes.
+fn first_primes(count: usize) -> Vec<u64> {
+    let mut primes: Vec<u64> = Vec::with_capacity(count);
+    let mut c = 2u64;
+    while primes.len() < count {
+        if primes
+            .iter()
+            .take_while(|p| *p * *p <= c)
+            .all(|p| !c.is_multiple_of(*p))
+        {
+            primes.push(c);
+        }
+        c += 1;
+    }
+    primes
+}
+
+/// `count` quasi-random standard normal vectors of length `dims`: a Halton
+/// sequence with fixed random digit permutations (seeded, 0 kept fixed),
+/// centred in its finest stratum, mapped by [`inverse_normal_cdf`]. Row-major:
+/// `result[sample][dim]`. Dimension 0 uses base 2.
+pub fn qmc_normal_samples(count: usize, dims: usize, seed: u64) -> Vec<Vec<f64>> {
+    let primes = first_primes(dims);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut out = vec![vec![0.0; dims]; count];
+    for (j, &base) in primes.iter().enumerate() {
+        let mut perm: Vec<u64> = (0..base).collect();
+        perm[1..].shuffle(&mut rng);
+        // Number of digits needed for `count` indices, for the centring shift.
+        let mut resolution = 1.0;
+        let mut span = 1u64;
+        while span < count as u64 {
+            span = span.saturating_mul(base);
+            resolution /= base as f64;
+        }
+        for (i, row) in out.iter_mut().enumerate() {
+            let mut idx = i as u64;
+            let mut f = 1.0 / base as f64;
+            let mut u = 0.0;
+            while idx > 0 {
+                u += f * perm[(idx % base) as usize] as f64;
+                idx /= base;
+                f /= base as f64;
+            }
+            let u = (u + 0.5 * resolution).fract();
+            row[j] = inverse_normal_cdf(u);
+        }
+    }
+    out
+}
+
+/// Monte-Carlo noisy expected improvement over a fitted GP, with its base
+/// samples and the posterior at the observed points fixed at construction.
+pub struct NoisyEi<'a> {
+    gp: &'a Gp,
+    /// Lower Cholesky factor of the posterior covariance at the observed points.
+    l_obs: DMatrix<f64>,
+    /// ε_o for every sample (S × n).
+    eps_obs: DMatrix<f64>,
+    /// ε_c for every sample.
+    eps_cand: Vec<f64>,
+    /// min_i f_obs,i for every sample (seconds).
+    min_obs: Vec<f64>,
+}
+
+impl<'a> NoisyEi<'a> {
+    /// Prepares NEI with `samples` quasi-random draws from `seed`; fails only if
+    /// the posterior covariance at the observed points cannot be factorised.
+    pub fn new(gp: &'a Gp, samples: usize, seed: u64) -> Result<Self, GpError> {
+        Self::with_baseline(gp, samples, seed, None)
+    }
+
+    /// Like [`NoisyEi::new`], but the improvement is measured against the
+    /// observed points with `baseline[i]` true only (the feasible ones, for
+    /// constrained problems; Letham et al. 2019, section 4). All points when
+    /// `None` or when no point is marked.
+    pub fn with_baseline(
+        gp: &'a Gp,
+        samples: usize,
+        seed: u64,
+        baseline: Option<&[bool]>,
+    ) -> Result<Self, GpError> {
+        let n = gp.train_x().len();
+        let in_base = |i: usize| match baseline {
+            Some(b) if b.iter().any(|&x| x) => b.get(i).copied().unwrap_or(false),
+            _ => true,
+        };
+        let (m_obs, cov) = gp.joint_posterior(gp.train_x());
+        let (chol, _) = cholesky_with_jitter(&cov)?;
+        let l_obs = chol.l();
+        let normals = qmc_normal_samples(samples.max(1), n + 1, seed);
+        let eps_cand: Vec<f64> = normals.iter().map(|r| r[0]).collect();
+        let eps_obs = DMatrix::from_fn(normals.len(), n, |s, i| normals[s][i + 1]);
+        let f_obs = &eps_obs * l_obs.transpose(); // S × n, without the mean
+        let min_obs = (0..normals.len())
+            .map(|s| {
+                (0..n)
+                    .filter(|&i| in_base(i))
+                    .map(|i| m_obs[i] + f_obs[(s, i)])
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .collect();
+        Ok(Self {
+            gp,
+            l_obs,
+            eps_obs,
+            eps_cand,
+            min_obs,
+        })
+    }
+
+    /// Number of Monte-Carlo samples S.
+    pub fn samples(&self) -> usize {
+        self.eps_cand.len()
+    }
+
+    /// NEI at `x`, seconds.
+    pub fn improvement(&self, x: &[f64]) -> f64 {
+        let (mean, var) = self.gp.predict(x);
+        let mut l = self.gp.train_cross_covariance(x);
+        self.l_obs.solve_lower_triangular_unchecked_mut(&mut l);
+        let l_c = (var - l.dot(&l)).max(0.0).sqrt();
+        let a = &self.eps_obs * &l;
+        let total: f64 = (0..self.samples())
+            .map(|s| (self.min_obs[s] - (mean + a[s] + l_c * self.eps_cand[s])).max(0.0))
+            .sum();
+        total / self.samples() as f64
+    }
+
+    /// NEI at `x` (seconds) and its gradient with respect to x.
+    pub fn improvement_with_gradient(&self, x: &[f64]) -> (f64, Vec<f64>) {
+        let (mean, var, dmean, dvar) = self.gp.predict_with_gradient(x);
+        let (mut l, mut dl) = self.gp.train_cross_covariance_with_jacobian(x);
+        self.l_obs.solve_lower_triangular_unchecked_mut(&mut l);
+        self.l_obs.solve_lower_triangular_unchecked_mut(&mut dl);
+        let l_c2 = var - l.dot(&l);
+        let l_c = l_c2.max(0.0).sqrt();
+        let a = &self.eps_obs * &l;
+        let n = l.len();
+        let mut total = 0.0;
+        let mut active = 0.0;
+        let mut eps_obs_sum = DVector::zeros(n);
+        let mut eps_cand_sum = 0.0;
+        for s in 0..self.samples() {
+            let imp = self.min_obs[s] - (mean + a[s] + l_c * self.eps_cand[s]);
+            if imp > 0.0 {
+                total += imp;
+                active += 1.0;
+                eps_obs_sum += self.eps_obs.row(s).transpose();
+                eps_cand_sum += self.eps_cand[s];
+            }
+        }
+        let s_count = self.samples() as f64;
+        let d = x.len();
+        let mut grad = vec![0.0; d];
+        if active > 0.0 {
+            let from_l = dl.tr_mul(&eps_obs_sum);
+            let ltdl = dl.tr_mul(&l);
+            for j in 0..d {
+                let dl_c = if l_c2 > 0.0 && l_c > 0.0 {
+                    (dvar[j] - 2.0 * ltdl[j]) / (2.0 * l_c)
+                } else {
+                    0.0
+                };
+                grad[j] = -(active * dmean[j] + from_l[j] + eps_cand_sum * dl_c) / s_count;
+            }
+        }
+        (total / s_count, grad)
+    }
+}
+
+/// `forward` is ln NEI (−∞ where no draw improves), `value` NEI in seconds.
+impl AcquisitionFunction for NoisyEi<'_> {
+    fn forward(&self, x: &[f64]) -> f64 {
+        self.improvement(x).ln()
+    }
+
+    fn forward_with_gradient(&self, x: &[f64]) -> Option<(f64, Vec<f64>)> {
+        let (v, g) = self.improvement_with_gradient(x);
+        (v > 0.0).then(|| (v.ln(), g.iter().map(|g| g / v).collect()))
+    }
+
+    fn value(&self, x: &[f64]) -> f64 {
+        self.improvement(x)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::optimize::acquisition::expected_improvement;
+    use crate::optimize::gp::{GpSettings, Hyperparameters};
+
+    fn rel(a: f64, b: f64) -> f64 {
+        (a - b).abs() / b.abs()
+    }
+
+    fn sine_gp(noise: f64) -> Gp {
+        let x: Vec<Vec<f64>> = (0..6).map(|i| vec![i as f64 / 5.0]).collect();
+        let y: Vec<f64> = x.iter().map(|p| 20.0 + (6.0 * p[0]).sin()).collect();
+        let settings = GpSettings {
+            noise_floor: noise,
+            ..GpSettings::default()
+        };
+        let hyper = Hyperparameters {
+            log_lengthscales: vec![(0.25f64).ln()],
+            log_outputscale: 0.0,
+            log_noise: noise.ln(),
+            mean: 0.0,
+        };
+        Gp::fit_fixed(&x, &y, hyper, &settings).expect("fit")
+    }
+
+    #[test]
+    fn noisy_ei_approaches_ei_when_noise_vanishes() {
+        let gp = sine_gp(1e-9);
+        let best = gp.train_y().iter().copied().fold(f64::INFINITY, f64::min);
+        // 128 stratified draws resolve EI well where it is not a far-tail
+        // quantity; farther out (t = 0.9, z ≈ −1.9) more draws are needed.
+        let cases: [(usize, &[f64]); 2] = [
+            (128, &[0.7, 0.74, 0.78, 0.82, 0.86]),
+            (2048, &[0.7, 0.74, 0.78, 0.82, 0.86, 0.9]),
+        ];
+        for (samples, points) in cases {
+            let nei = NoisyEi::new(&gp, samples, 7).expect("nei");
+            for &t in points {
+                let (m, v) = gp.predict(&[t]);
+                let ei = expected_improvement(m, v.sqrt(), best);
+                assert!(ei > 1e-3, "test point {t} has too little EI");
+                let value = nei.improvement(&[t]);
+                assert!(rel(value, ei) < 0.05, "t={t} S={samples}: {value} vs {ei}");
+            }
+        }
+    }
+
+    #[test]
+    fn noisy_ei_is_deterministic_and_its_gradient_matches_finite_differences() {
+        let gp = sine_gp(1e-4);
+        let a = NoisyEi::new(&gp, 128, 3).expect("nei");
+        let b = NoisyEi::new(&gp, 128, 3).expect("nei");
+        assert_eq!(a.improvement(&[0.77]), b.improvement(&[0.77]));
+        let (v, g) = a.improvement_with_gradient(&[0.77]);
+        assert!((v - a.improvement(&[0.77])).abs() < 1e-15);
+        let h = 1e-7;
+        let fd = (a.improvement(&[0.77 + h]) - a.improvement(&[0.77 - h])) / (2.0 * h);
+        assert!(rel(g[0], fd) < 1e-3, "{} vs {fd}", g[0]);
+    }
+
+    #[test]
+    fn qmc_normals_have_unit_moments_and_little_cross_correlation() {
+        let s = qmc_normal_samples(512, 60, 1);
+        for j in [0, 1, 30, 59] {
+            let mean = s.iter().map(|r| r[j]).sum::<f64>() / 512.0;
+            let var = s.iter().map(|r| r[j] * r[j]).sum::<f64>() / 512.0;
+            assert!(
+                mean.abs() < 0.05 && (var - 1.0).abs() < 0.1,
+                "dim {j}: {mean} {var}"
+            );
+        }
+        let corr = s.iter().map(|r| r[58] * r[59]).sum::<f64>() / 512.0;
+        assert!(corr.abs() < 0.15, "{corr}");
+    }
+}
