@@ -696,7 +696,7 @@ impl Gp {
             l.view((0, 0), (i, i))
                 .solve_lower_triangular_unchecked_mut(&mut r);
             let pivot2 = diag - r.dot(&r);
-            if !(pivot2 > MIN_PIVOT * scale) {
+            if pivot2.is_nan() || pivot2 <= MIN_PIVOT * scale {
                 return Gp::condition(x, y, self.hyper.clone(), settings);
             }
             let pivot = pivot2.sqrt();

@@ -157,8 +157,8 @@ impl AcquisitionFunction for LogExpectedImprovement<'_> {
 
 #[cfg(test)]
 mod tests {
+    use super::super::maximize::tests::bowl_gp;
     use super::*;
-    use crate::optimize::gp::{GpSettings, Hyperparameters};
 
     fn rel(a: f64, b: f64) -> f64 {
         (a - b).abs() / b.abs()
@@ -224,23 +224,6 @@ mod tests {
             assert!(rel(dm, fm) < 1e-6, "z={z}: {dm} vs {fm}");
             assert!(rel(ds, fs) < 1e-6, "z={z}: {ds} vs {fs}");
         }
-    }
-
-    fn bowl_gp() -> Gp {
-        let x: Vec<Vec<f64>> = (0..16)
-            .map(|i| vec![0.1 + 0.25 * (i % 4) as f64, 0.1 + 0.25 * (i / 4) as f64])
-            .collect();
-        let y: Vec<f64> = x
-            .iter()
-            .map(|p| 5.0 + (p[0] - 0.37).powi(2) + 2.0 * (p[1] - 0.62).powi(2))
-            .collect();
-        let hyper = Hyperparameters {
-            log_lengthscales: vec![(0.4f64).ln(), (0.3f64).ln()],
-            log_outputscale: 0.5,
-            log_noise: (1e-5f64).ln(),
-            mean: 0.0,
-        };
-        Gp::fit_fixed(&x, &y, hyper, &GpSettings::default()).expect("fit")
     }
 
     #[test]

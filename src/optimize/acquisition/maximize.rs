@@ -233,14 +233,15 @@ pub fn maximize_constrained(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::optimize::acquisition::expected_improvement;
     use crate::optimize::gp::{GpSettings, Hyperparameters};
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
 
-    fn bowl_gp() -> Gp {
+    /// A GP of a 2-d quadratic bowl on a 5 × 5 grid.
+    pub(crate) fn bowl_gp() -> Gp {
         let mut x = Vec::new();
         for i in 0..5 {
             for j in 0..5 {
