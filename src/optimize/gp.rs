@@ -797,13 +797,7 @@ impl Gp {
     /// the training points in one matrix, one triangular solve with it as
     /// the right-hand side and one product for the means (seconds, seconds²).
     pub fn predict_batch(&self, xs: &[Vec<f64>]) -> (Vec<f64>, Vec<f64>) {
-        let n = self.x.len();
-        let mut ks = DMatrix::zeros(n, xs.len());
-        for (c, xc) in xs.iter().enumerate() {
-            for (r, xr) in self.x.iter().enumerate() {
-                ks[(r, c)] = self.outputscale * kernel_unit(xc, xr, &self.inv_ell2);
-            }
-        }
+        let mut ks = self.cross_kernel(xs);
         let means = ks.tr_mul(&self.alpha);
         self.l.solve_lower_triangular_unchecked_mut(&mut ks);
         let s = self.y_std;
@@ -814,6 +808,27 @@ impl Gp {
             .column_iter()
             .map(|v| s * s * (self.outputscale - v.dot(&v)).max(0.0));
         (mean.collect(), var.collect())
+    }
+
+    /// [`Gp::train_cross_covariance`] of many points, one per column (n × m,
+    /// seconds²), from one triangular solve and one matrix product.
+    pub fn train_cross_covariance_batch(&self, xs: &[Vec<f64>]) -> DMatrix<f64> {
+        let k = self.cross_kernel(xs);
+        let mut v = k.clone();
+        self.l.solve_lower_triangular_unchecked_mut(&mut v);
+        (k - self.v_train.tr_mul(&v)) * (self.y_std * self.y_std)
+    }
+
+    /// The kernel between the training points (rows) and `xs` (columns),
+    /// standardised units.
+    fn cross_kernel(&self, xs: &[Vec<f64>]) -> DMatrix<f64> {
+        let mut ks = DMatrix::zeros(self.x.len(), xs.len());
+        for (c, xc) in xs.iter().enumerate() {
+            for (r, xr) in self.x.iter().enumerate() {
+                ks[(r, c)] = self.outputscale * kernel_unit(xc, xr, &self.inv_ell2);
+            }
+        }
+        ks
     }
 
     /// [`Gp::predict`] plus the gradients of mean and variance with respect to x.

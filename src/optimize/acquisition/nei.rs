@@ -209,6 +209,27 @@ impl AcquisitionFunction for NoisyEi<'_> {
         (v > 0.0).then(|| (v.ln(), g.iter().map(|g| g / v).collect()))
     }
 
+    /// The posterior of all points at once: one triangular solve and two
+    /// matrix products for the draws of every point, instead of a loop.
+    fn forward_batch(&self, xs: &[Vec<f64>]) -> Vec<f64> {
+        let (means, vars) = self.gp.predict_batch(xs);
+        let mut l = self.gp.train_cross_covariance_batch(xs);
+        self.l_obs.solve_lower_triangular_unchecked_mut(&mut l);
+        let a = &self.eps_obs * &l;
+        let count = self.samples();
+        (0..xs.len())
+            .map(|c| {
+                let l_c = (vars[c] - l.column(c).norm_squared()).max(0.0).sqrt();
+                let total: f64 = (0..count)
+                    .map(|s| {
+                        (self.min_obs[s] - (means[c] + a[(s, c)] + l_c * self.eps_cand[s])).max(0.0)
+                    })
+                    .sum();
+                (total / count as f64).ln()
+            })
+            .collect()
+    }
+
     fn value(&self, x: &[f64]) -> f64 {
         self.improvement(x)
     }
@@ -273,6 +294,20 @@ mod tests {
         let h = 1e-7;
         let fd = (a.improvement(&[0.77 + h]) - a.improvement(&[0.77 - h])) / (2.0 * h);
         assert!(rel(g[0], fd) < 1e-3, "{} vs {fd}", g[0]);
+    }
+
+    #[test]
+    fn batched_noisy_ei_equals_the_per_point_values() {
+        let gp = sine_gp(1e-4);
+        let nei = NoisyEi::new(&gp, 128, 5).expect("nei");
+        let xs: Vec<Vec<f64>> = (0..40).map(|i| vec![i as f64 / 39.0]).collect();
+        for (b, x) in nei.forward_batch(&xs).iter().zip(&xs) {
+            let single = nei.forward(x);
+            assert!(
+                (b - single).abs() <= 1e-9 * (1.0 + single.abs()) || *b == single,
+                "at {x:?}: {b} vs {single}"
+            );
+        }
     }
 
     #[test]
