@@ -30,8 +30,10 @@
 //! GPyTorch does) and dropped of their normalising constants. The search is a
 //! projected L-BFGS ([`super::bounded::minimize_box`]) in a box of log-parameters
 //! (ℓ ∈ [1e-3, 1e3], σ_f² ∈ [1e-4, 1e4], σ_n² ∈ [floor, 10], |c| ≤ 10 by
-//! default), from the warm start alone (the search loop refits every
-//! iteration) or, cold, from a default plus a deterministic restart.
+//! default), from the warm start alone (the search loop refits from its last
+//! fit) or, cold, from a default plus a deterministic restart. Between fits
+//! [`Gp::extended`] conditions on new points with the same hyperparameters
+//! by appending rows to the Cholesky factor.
 //!
 //! Every factorisation adds jitter `(0, 1e-9, …, 1e-3) × mean diag(K)` until
 //! the Cholesky factor exists with pivots above `1e-13 × mean diag(K)`; the
@@ -80,7 +82,7 @@ pub struct GpSettings {
     /// Extra deterministic starts of a cold fit, besides the default (default 1).
     pub restarts: usize,
     /// Extra starts of a warm-started fit, besides the warm start (default 0):
-    /// the search loop refits every iteration from the previous optimum.
+    /// the search loop refits from the previous optimum.
     pub warm_restarts: usize,
     /// Bounds of every length scale ℓ_j, unit-box units (default [1e-3, 1e3]).
     pub lengthscale_bounds: (f64, f64),

@@ -397,15 +397,16 @@ fn gp_targets(history: &[Evaluation], margin: f64, half_range: f64) -> (Vec<f64>
     (ys, cs)
 }
 
-/// Every hyperparameter fit up to this many training points: early on the
-/// hyperparameters move with every point (and with every 10 % growth the
-/// paper benchmark's means got worse).
-const REFIT_ALWAYS: usize = 50;
+/// Every hyperparameter fit up to this many training points, the paper's
+/// budget (10 + 100), where the model's quality decides the line: sparser
+/// schedules (every point up to 20 or 50, then every 10 % or 5 % growth)
+/// made some of the paper benchmark's means worse.
+const REFIT_ALWAYS: usize = 110;
 /// Beyond [`REFIT_ALWAYS`], the hyperparameters are fitted again once the
 /// training points have grown by this fraction since the last fit; in
 /// between, the model keeps them and extends its Cholesky factor by one row
-/// per evaluation (`Gp::extended`). At the paper's budget this is 67 fits
-/// instead of 100, and about 47 per tenfold growth of a longer run.
+/// per evaluation (`Gp::extended`): about 47 fits per tenfold growth of a
+/// longer run.
 const REFIT_GROWTH: f64 = 0.05;
 
 /// Whether a model of `n` points needs a new hyperparameter fit, the last

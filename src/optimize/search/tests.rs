@@ -411,26 +411,28 @@ fn without_a_feasible_initial_line_the_center_candidate_is_tried_next() {
 
 #[test]
 fn a_run_resumed_between_hyperparameter_fits_ends_as_the_uninterrupted_one() {
-    // 40 evaluations: past REFIT_ALWAYS, the models extend the factor of the
-    // last fit; the run is cut where the last fit is a few points back.
-    let t = Track::builtin("ETHZ").unwrap();
-    let v = Vehicle::orca();
+    // Past REFIT_ALWAYS the models extend the factor of the last fit; the
+    // run is cut where the last fit is a few points back.
     let opts = OptimizeOptions {
-        iterations: Some(35),
-        ..quick(Acquisition::Ei, 3)
+        method: Method::Bo,
+        initial: 10,
+        iterations: Some(REFIT_ALWAYS + 15),
+        seed: 4,
+        ..OptimizeOptions::default()
     };
-    let full = run(&t, &v, &opts);
-    let state = |i: usize| full.history[i].resume.clone().unwrap();
-    let cut = (24..36)
-        .find(|&i| state(i).fitted_at.is_some_and(|f| f + 1 < i + 1))
+    let never = AtomicBool::new(false);
+    let full = search(&Synthetic, &opts, &mut |_| {}, &never, &[]);
+    let fitted_at = |i: usize| full.history[i].resume.as_ref().unwrap().fitted_at;
+    let cut = (REFIT_ALWAYS..full.history.len() - 2)
+        .find(|&i| fitted_at(i).is_some_and(|f| f + 2 <= i))
         .expect("an evaluation between fits");
     let stored: Vec<Evaluation> = full.history[..=cut].to_vec();
-    let resumed = optimize(&t, &v, &opts, &mut |_| {}, &AtomicBool::new(false), &stored).unwrap();
+    let resumed = search(&Synthetic, &opts, &mut |_| {}, &never, &stored);
     assert_eq!(resumed.history.len(), full.history.len());
     for (a, b) in resumed.history.iter().zip(&full.history) {
         assert_eq!(a.w, b.w, "evaluation {}", a.index);
     }
-    assert_eq!(resumed.lap_time_s.to_bits(), full.lap_time_s.to_bits());
+    assert_eq!(resumed.best, full.best);
 }
 
 /// EI as a user outside the crate would write it, from the public pieces.
