@@ -1,5 +1,6 @@
 use super::*;
 use crate::laptime::LapMode;
+use crate::optimize::acquisition::Acquisition;
 use crate::optimize::Method;
 
 fn quick(acq: Acquisition, seed: u64) -> OptimizeOptions {
@@ -406,4 +407,105 @@ fn without_a_feasible_initial_line_the_center_candidate_is_tried_next() {
     assert!(r.history[4].is_feasible());
     assert_eq!(r.best_index, 4);
     assert!(r.containment.inside());
+}
+
+#[test]
+fn a_run_resumed_between_hyperparameter_fits_ends_as_the_uninterrupted_one() {
+    // Past REFIT_ALWAYS the models extend the factor of the last fit; the
+    // run is cut where the last fit is a few points back.
+    let opts = OptimizeOptions {
+        method: Method::Bo,
+        initial: 10,
+        iterations: Some(REFIT_ALWAYS + 15),
+        seed: 4,
+        ..OptimizeOptions::default()
+    };
+    let never = AtomicBool::new(false);
+    let full = search(&Synthetic, &opts, &mut |_| {}, &never, &[]);
+    let fitted_at = |i: usize| full.history[i].resume.as_ref().unwrap().fitted_at;
+    let cut = (REFIT_ALWAYS..full.history.len() - 2)
+        .find(|&i| fitted_at(i).is_some_and(|f| f + 2 <= i))
+        .expect("an evaluation between fits");
+    let stored: Vec<Evaluation> = full.history[..=cut].to_vec();
+    let resumed = search(&Synthetic, &opts, &mut |_| {}, &never, &stored);
+    assert_eq!(resumed.history.len(), full.history.len());
+    for (a, b) in resumed.history.iter().zip(&full.history) {
+        assert_eq!(a.w, b.w, "evaluation {}", a.index);
+    }
+    assert_eq!(resumed.best, full.best);
+}
+
+/// EI as a user outside the crate would write it, from the public pieces.
+struct UserLogEi<'a> {
+    gp: &'a crate::optimize::gp::Gp,
+    best: f64,
+}
+
+impl acquisition::AcquisitionFunction for UserLogEi<'_> {
+    fn forward(&self, x: &[f64]) -> f64 {
+        let (m, v) = self.gp.predict(x);
+        acquisition::log_expected_improvement(m, v.sqrt().max(1e-12), self.best)
+    }
+
+    fn forward_with_gradient(&self, x: &[f64]) -> Option<(f64, Vec<f64>)> {
+        let (m, s, dm, ds) = acquisition::mean_std_with_gradient(self.gp, x);
+        let (v, dv_dm, dv_ds) =
+            acquisition::log_expected_improvement_with_gradient(m, s, self.best);
+        Some((
+            v,
+            dm.iter()
+                .zip(&ds)
+                .map(|(a, b)| dv_dm * a + dv_ds * b)
+                .collect(),
+        ))
+    }
+
+    fn value(&self, x: &[f64]) -> f64 {
+        let (m, v) = self.gp.predict(x);
+        acquisition::expected_improvement(m, v.sqrt().max(1e-12), self.best)
+    }
+}
+
+struct UserEi;
+
+impl AcquisitionStrategy for UserEi {
+    fn build<'a>(&self, models: &Models<'a>) -> Box<dyn acquisition::AcquisitionFunction + 'a> {
+        models.constrained(Box::new(UserLogEi {
+            gp: models.objective,
+            best: models.best,
+        }))
+    }
+}
+
+#[test]
+fn a_user_strategy_equal_to_ei_reproduces_the_builtin_ei_run_bit_for_bit() {
+    let t = Track::builtin("UCB").unwrap();
+    let v = Vehicle::f110();
+    let opts = OptimizeOptions {
+        iterations: Some(20),
+        ..quick(Acquisition::Ei, 2)
+    };
+    let builtin = run(&t, &v, &opts);
+    let user = crate::optimize::Optimization::new(&t, &v, &opts)
+        .acquisition_strategy(UserEi)
+        .run()
+        .unwrap();
+    assert_eq!(user.history.len(), builtin.history.len());
+    for (a, b) in user.history.iter().zip(&builtin.history) {
+        assert_eq!(a.w, b.w, "evaluation {}", a.index);
+        assert_eq!(
+            a.acquisition_value.map(f64::to_bits),
+            b.acquisition_value.map(f64::to_bits)
+        );
+    }
+    assert_eq!(user.lap_time_s.to_bits(), builtin.lap_time_s.to_bits());
+    // And a different acquisition does change the run.
+    let nei = run(&t, &v, &quick(Acquisition::Nei, 2));
+    assert_ne!(
+        nei.history[6..].iter().map(|e| &e.w).collect::<Vec<_>>(),
+        builtin.history[6..15]
+            .iter()
+            .map(|e| &e.w)
+            .collect::<Vec<_>>()
+    );
 }
