@@ -193,6 +193,14 @@ paths:
         `/v1/vehicles`) or inline objects; `options` are those of
         `raceline optimize`, every field optional. The job is queued; the
         answer is immediate.
+
+        A comparison (the paper's figures): `options.trials` seeds (seed,
+        seed + 1, ...) for each of `arms`, each arm changing some options
+        of the base `options` (acquisitions, methods, node counts, ...;
+        method `bo` unless the base or the arm says otherwise). Every
+        arm x seed is a run of its own, run one after the other on a
+        worker; `/v1/jobs/{id}/comparison`, `/arms` and
+        `/plots/convergence.svg` give the results.
       operationId: submitJob
       requestBody:
         required: true
@@ -207,6 +215,12 @@ paths:
                   track: {name: square, center_line: [[0, 0], [10, 0], [10, 10], [0, 10]], width: 2}
                   vehicle: {name: kart, mass: 150, lf: 0.5, lr: 0.5, mu: 1.1}
                   options: {acquisition: random, initial: 5, iterations: 20}
+              comparison:
+                value:
+                  track: UCB
+                  vehicle: f110
+                  options: {trials: 10, initial: 10, iterations: 100}
+                  arms: [{options: {acquisition: ei}}, {options: {acquisition: nei}}, {options: {acquisition: random}}]
       responses:
         "202":
           description: Accepted and queued.
@@ -378,6 +392,108 @@ paths:
               example: |
                 # s_m;x_m;y_m;psi_rad;kappa_radpm;vx_mps;ax_mps2
                 0.000000;0.000000;0.000000;-1.799827;0.000000;0.000000;4.716346
+        "400":
+          $ref: "#/components/responses/BadRequest"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+        "406":
+          $ref: "#/components/responses/NotAcceptable"
+        "409":
+          $ref: "#/components/responses/Conflict"
+        "503":
+          $ref: "#/components/responses/Unavailable"
+        default:
+          $ref: "#/components/responses/OtherError"
+  /v1/jobs/{id}/comparison:
+    parameters:
+      - $ref: "#/components/parameters/JobId"
+    get:
+      summary: A comparison job's report as JSON, or its table as CSV (`Accept text/csv` or `format=csv`).
+      description: |
+        Per arm: the mean best lap time against evaluations with its t-based
+        95 % band (index 0: after the initial candidates), the final mean
+        and its 95 % half-width, every run's summary, the seed of the best
+        run and the mean wall time per run; the same numbers as
+        `raceline optimize --trials K --arms ...` for the same seeds. CSV:
+        one row per arm (`track,arm,trials,failures,mean_best_s,ci95_s,fine_mean_s,best_s,best_seed,min_edge_mm,wall_s_per_run`).
+        404 for a job of one run, 409 while the comparison runs.
+      operationId: getComparison
+      parameters:
+        - name: format
+          in: query
+          schema: {type: string, enum: [json, csv]}
+      responses:
+        "200":
+          description: The comparison.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/TrialsReport"}
+            text/csv:
+              schema: {type: string}
+        "400":
+          $ref: "#/components/responses/BadRequest"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+        "406":
+          $ref: "#/components/responses/NotAcceptable"
+        "409":
+          $ref: "#/components/responses/Conflict"
+        "503":
+          $ref: "#/components/responses/Unavailable"
+        default:
+          $ref: "#/components/responses/OtherError"
+  /v1/jobs/{id}/arms:
+    parameters:
+      - $ref: "#/components/parameters/JobId"
+    get:
+      summary: A comparison job's arms, each with its best run over the seeds and the link to its line.
+      description: 404 for a job of one run, 409 while the comparison runs.
+      operationId: listArms
+      responses:
+        "200":
+          description: The arms, in the order asked.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/ArmList"}
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+        "406":
+          $ref: "#/components/responses/NotAcceptable"
+        "409":
+          $ref: "#/components/responses/Conflict"
+        "503":
+          $ref: "#/components/responses/Unavailable"
+        default:
+          $ref: "#/components/responses/OtherError"
+  /v1/jobs/{id}/arms/{arm}/raceline:
+    parameters:
+      - $ref: "#/components/parameters/JobId"
+      - name: arm
+        in: path
+        required: true
+        description: The arm's name (an unknown one is 404).
+        schema: {type: string}
+    get:
+      summary: The best line of one arm of a comparison over its seeds, as JSON or CSV (as `/v1/jobs/{id}/raceline`).
+      operationId: getArmRaceline
+      parameters:
+        - name: format
+          in: query
+          schema: {type: string, enum: [json, csv]}
+      responses:
+        "200":
+          description: The racing line.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/RacingLine"}
+            text/csv:
+              schema: {type: string}
         "400":
           $ref: "#/components/responses/BadRequest"
         "401":
@@ -865,6 +981,99 @@ components:
         containment: {type: boolean, description: "Default true."}
         patience: {type: integer, nullable: true, minimum: 1}
         tolerance_s: {type: number, minimum: 0, description: "Default 0.0001."}
+        trials: {type: integer, minimum: 1, maximum: 100, description: "Jobs only: makes the job a comparison of `arms` (default: the base options alone) over this many seeds: seed, seed + 1, ..."}
+    Arm:
+      type: object
+      additionalProperties: false
+      description: "One arm of a comparison: the options it changes from the job's (any but `seed` and `trials`), under a name."
+      properties:
+        name: {type: string, pattern: "^[A-Za-z0-9._=-]{1,64}$", description: "Its name in results and URLs, unique; default made from its options: `ei` for {acquisition: ei}, `nodes=8_acquisition=random` otherwise, `base` for none."}
+        options: {$ref: "#/components/schemas/OptimizeOptions"}
+    Comparison:
+      type: object
+      additionalProperties: false
+      description: "What a comparison job runs: `trials` seeds of every arm."
+      required: [trials, arms]
+      properties:
+        trials: {type: integer}
+        arms: {type: array, items: {$ref: "#/components/schemas/Arm"}}
+    TrialRun:
+      type: object
+      additionalProperties: false
+      required: [seed, lap_time_s, lap_time_fine_s, min_edge_distance_m, evaluations, wall_time_s]
+      properties:
+        seed: {type: integer}
+        lap_time_s: {type: number}
+        lap_time_fine_s: {type: number}
+        min_edge_distance_m: {type: number}
+        evaluations: {type: integer}
+        wall_time_s: {type: number}
+    ConvergenceBand:
+      type: object
+      additionalProperties: false
+      description: "One arm over its seeds. `mean`, `lower`, `upper`: index i is after the initial candidates and i more evaluations; null where a run had no feasible line yet."
+      required: [arm, options, acquisition, mean, lower, upper, final_mean_s, final_ci95_s, final_fine_mean_s, mean_wall_time_s, runs, best_seed]
+      properties:
+        arm: {type: string}
+        options: {$ref: "#/components/schemas/OptimizeOptions"}
+        acquisition: {type: string, enum: [ei, nei, random]}
+        mean: {type: array, items: {type: number, nullable: true}}
+        lower: {type: array, items: {type: number, nullable: true}}
+        upper: {type: array, items: {type: number, nullable: true}}
+        final_mean_s: {type: number}
+        final_ci95_s: {type: number, description: "Half-width of the t-based 95 % confidence interval of the mean."}
+        final_fine_mean_s: {type: number}
+        mean_wall_time_s: {type: number}
+        runs: {type: array, items: {$ref: "#/components/schemas/TrialRun"}}
+        best_seed: {type: integer}
+        failures: {type: array, items: {type: string}, description: "Runs without a feasible line, left out of the statistics."}
+    TrialsReport:
+      type: object
+      additionalProperties: false
+      required: [track, trials, bands]
+      properties:
+        track: {type: string}
+        trials: {type: integer}
+        bands: {type: array, items: {$ref: "#/components/schemas/ConvergenceBand"}}
+        links:
+          type: object
+          description: "On `/v1/jobs/{id}/comparison` only."
+          properties:
+            job: {type: string}
+            arms: {type: string}
+            convergence: {type: string}
+    ArmList:
+      type: object
+      additionalProperties: false
+      required: [id, arms]
+      properties:
+        id: {type: string, format: uuid}
+        arms:
+          type: array
+          items:
+            type: object
+            additionalProperties: false
+            required: [name, options, trials, final_mean_s, final_ci95_s, best, links]
+            properties:
+              name: {type: string}
+              options: {$ref: "#/components/schemas/OptimizeOptions"}
+              trials: {type: integer, description: "Runs with a feasible line."}
+              final_mean_s: {type: number}
+              final_ci95_s: {type: number}
+              best:
+                type: object
+                additionalProperties: false
+                required: [seed, lap_time_s, lap_time_fine_s, min_edge_distance_m]
+                properties:
+                  seed: {type: integer}
+                  lap_time_s: {type: number}
+                  lap_time_fine_s: {type: number}
+                  min_edge_distance_m: {type: number, nullable: true}
+              links:
+                type: object
+                required: [raceline]
+                properties:
+                  raceline: {type: string}
     TrackRef:
       description: "A built-in track name (see `/v1/tracks`), or an inline track."
       oneOf:
@@ -883,6 +1092,12 @@ components:
         track: {$ref: "#/components/schemas/TrackRef"}
         vehicle: {$ref: "#/components/schemas/VehicleRef"}
         options: {$ref: "#/components/schemas/OptimizeOptions"}
+        arms:
+          type: array
+          minItems: 1
+          maxItems: 16
+          description: "The arms of a comparison (with `options.trials`)."
+          items: {$ref: "#/components/schemas/Arm"}
     Links:
       type: object
       additionalProperties: false
@@ -891,6 +1106,8 @@ components:
         self: {type: string}
         events: {type: string}
         raceline: {type: string}
+        comparison: {type: string, description: "Comparison jobs (on `GET /v1/jobs/{id}`)."}
+        arms: {type: string, description: "Comparison jobs (on `GET /v1/jobs/{id}`)."}
     JobAccepted:
       type: object
       additionalProperties: false
@@ -954,6 +1171,7 @@ components:
         error: {$ref: "#/components/schemas/JobError"}
         links: {$ref: "#/components/schemas/Links"}
         options: {$ref: "#/components/schemas/OptimizeOptions"}
+        comparison: {$ref: "#/components/schemas/Comparison"}
         result: {$ref: "#/components/schemas/JobResult"}
     JobList:
       type: object
@@ -993,7 +1211,7 @@ components:
     JobResult:
       type: object
       nullable: true
-      description: "The optimiser's result without `history` (the events) and `raceline` (its own route); present when done, and for cancelled or timed-out jobs that had found a line."
+      description: "The optimiser's result without `history` (the events) and `raceline` (its own route); present when done, and for cancelled or timed-out jobs that had found a line. For a comparison: the best run over all arms and seeds, with the report under `comparison`."
       required: [lap_time_s, lap_time_fine_s, fine_status, w, nodes, bounds, best_index, containment, node_markers, stop_reason, wall_time_s, options]
       properties:
         lap_time_s: {type: number}
@@ -1009,6 +1227,7 @@ components:
         stop_reason: {type: string, enum: [budget, converged, cancelled]}
         wall_time_s: {type: number}
         options: {$ref: "#/components/schemas/OptimizeOptions"}
+        comparison: {$ref: "#/components/schemas/TrialsReport"}
     Evaluation:
       type: object
       required: [index, w, lap_time_s, status, solver_status, excursion_m, min_edge_distance_m, best_lap_time_s, acquisition_value, wall_time_s]
@@ -1025,6 +1244,16 @@ components:
         wall_time_s: {type: number}
         message: {type: string}
         resume: {$ref: "#/components/schemas/ResumeState"}
+        run: {$ref: "#/components/schemas/RunTag"}
+    RunTag:
+      type: object
+      description: "The run of a comparison an evaluation belongs to; `index` counts within the run (the evaluation's own `index` over the comparison)."
+      required: [arm, trial, seed, index]
+      properties:
+        arm: {type: string}
+        trial: {type: integer}
+        seed: {type: integer}
+        index: {type: integer}
     ResumeState:
       type: object
       description: "The search's state after proposing the candidate (bo): a resumed job takes stored evaluations without proposing them again."
@@ -1052,7 +1281,10 @@ components:
         evaluation: {$ref: "#/components/schemas/Evaluation"}
         lap_time_s: {type: number, nullable: true}
         best_lap_time_s: {type: number, nullable: true}
-        elapsed_s: {type: number, description: "Seconds since the job started (earlier runs of a resumed job included)."}
+        elapsed_s: {type: number, description: "Seconds since the job started (earlier runs of a resumed job included); in a comparison, since its run started."}
+        arm: {type: string, description: "Comparison jobs: the arm of the evaluation's run."}
+        trial: {type: integer, description: "Comparison jobs: its trial."}
+        seed: {type: integer, description: "Comparison jobs: its seed."}
     StreamEvent:
       type: object
       description: "One Server-Sent Event of a job's stream, as an EventSource sees it."

@@ -45,6 +45,32 @@ fn last_id(evs: &[SseEvent]) -> Option<u64> {
         .next_back()
 }
 
+/// Submits `body` to a cluster of one API node and one worker (1 s leases),
+/// starts a second worker and kills the first with SIGKILL after `after`
+/// evaluations, and waits for the job to end: `done`, taken over once.
+/// Returns the cluster, the job id, the job, and a follower that connected
+/// before the kill.
+fn kill_the_worker_mid_job(
+    body: &Value,
+    after: u64,
+) -> (
+    Cluster,
+    String,
+    Value,
+    std::thread::JoinHandle<Vec<SseEvent>>,
+) {
+    let mut cluster = Cluster::start(1, 1, &[], &["--lease-seconds", "1"]);
+    let id = submit(&cluster.api[0], body);
+    let follower = follow_in_background(&cluster.api[0], &id);
+    wait_evaluations(&cluster.api[0], &id, after, Duration::from_secs(60));
+    cluster.add_worker(&["--lease-seconds", "1"]);
+    cluster.workers[0].kill();
+    let job = wait_terminal(&cluster.api[0], &id, Duration::from_secs(180));
+    assert_eq!(job["status"], "done", "{job}\n{}", cluster.logs());
+    assert_eq!(job["attempts"], 2, "killed mid-job, taken over once");
+    (cluster, id, job, follower)
+}
+
 #[test]
 fn a_job_submitted_to_one_api_node_runs_on_a_worker_and_streams_on_the_other() {
     let cluster = Cluster::start(2, 2, &[], &[]);
@@ -77,19 +103,11 @@ fn a_job_submitted_to_one_api_node_runs_on_a_worker_and_streams_on_the_other() {
 
 #[test]
 fn a_killed_worker_loses_its_lease_and_another_ends_the_job_with_the_uninterrupted_result() {
-    let mut cluster = Cluster::start(1, 1, &[], &["--lease-seconds", "1"]);
     // EI proposals depend on every stored lap time through the GP fits:
     // the second worker must re-propose exactly what the first stored.
     let options = json!({"method": "bo", "acquisition": "ei", "initial": 5, "iterations": 60, "seed": 4, "fine_points": 200});
-    let id = submit(&cluster.api[0], &job_of(&options));
-    let follower = follow_in_background(&cluster.api[0], &id);
-    wait_evaluations(&cluster.api[0], &id, 15, Duration::from_secs(60));
-    cluster.add_worker(&["--lease-seconds", "1"]);
-    cluster.workers[0].kill();
+    let (cluster, id, job, follower) = kill_the_worker_mid_job(&job_of(&options), 15);
     let api = &cluster.api[0];
-    let job = wait_terminal(api, &id, Duration::from_secs(180));
-    assert_eq!(job["status"], "done", "{job}\n{}", cluster.logs());
-    assert_eq!(job["attempts"], 2, "killed mid-job, taken over once");
     assert!(cluster.workers[1].log().contains("resuming job"));
     assert_same_result(&job, &library_result("UCB", Vehicle::f110(), &options));
     // The follower, connected before the kill, saw every event exactly once.
@@ -395,4 +413,45 @@ mod store {
             .collect();
         assert_eq!(versions, vec![1]);
     }
+}
+
+#[test]
+fn a_comparison_whose_worker_is_killed_ends_on_another_with_the_librarys_report() {
+    let body = json!({
+        "track": "UCB", "vehicle": "f110",
+        "options": {"trials": 2, "initial": 5, "iterations": 30, "seed": 21, "fine_points": 200},
+        "arms": [{"options": {"acquisition": "ei"}}, {"options": {"acquisition": "random"}}],
+    });
+    // Killed in the second run (EI, seed 22).
+    let (cluster, id, _, follower) = kill_the_worker_mid_job(&body, 50);
+    let api = &cluster.api[0];
+    let base = raceline::optimize::OptimizeOptions {
+        method: raceline::optimize::Method::Bo,
+        initial: 5,
+        iterations: Some(30),
+        seed: 21,
+        fine_points: 200,
+        ..Default::default()
+    };
+    let comparison = raceline::optimize::Comparison {
+        trials: 2,
+        arms: serde_json::from_value(body["arms"].clone()).expect("arms"),
+    };
+    let expected = raceline::optimize::run_comparison(
+        &raceline::track::Track::builtin("UCB").expect("UCB"),
+        &Vehicle::f110(),
+        &base,
+        &comparison,
+        Some(1),
+        &|_, _| {},
+    )
+    .expect("library comparison");
+    let served = get_json(api, &format!("/v1/jobs/{id}/comparison"), 200);
+    assert_eq!(
+        without_wall_times(served),
+        without_wall_times(serde_json::to_value(&expected).expect("report"))
+    );
+    // The follower, connected before the kill, saw every event exactly once.
+    let followed = follower.join().expect("follower");
+    assert_eq!(seqs(&followed), (0..140).collect::<Vec<u64>>());
 }

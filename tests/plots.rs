@@ -18,18 +18,6 @@ fn markers_job() -> Value {
                        "points": 137, "fine_points": 300}})
 }
 
-fn get_text(s: &Server, path: &str) -> (u16, String, String) {
-    let r = client().get(s.at(path)).send().expect("get");
-    let ct = r
-        .headers()
-        .get("content-type")
-        .and_then(|v| v.to_str().ok())
-        .unwrap_or("")
-        .to_string();
-    let (status, body) = checked("get", path, r);
-    (status, ct, body)
-}
-
 /// The point counts of every `<polyline>` of an SVG document.
 fn polylines(doc: &roxmltree::Document) -> Vec<Vec<(f64, f64)>> {
     doc.descendants()

@@ -22,6 +22,9 @@ pub enum OptimizeError {
     /// No offset-line space for this track, margin and node count.
     #[error(transparent)]
     Offset(#[from] crate::offset::OffsetError),
+    /// The best line could not be re-timed at the fine resolution.
+    #[error("the best line could not be re-evaluated at the fine resolution: {0}")]
+    FineEvaluation(String),
     /// An offset-line method failed.
     #[error("{0}")]
     Method(String),

@@ -323,10 +323,18 @@ struct Evaluation {
     grad: Vec<f64>,
 }
 
+/// Gamma prior (shape, rate) of every length scale: mode 1/3 on the unit box
+/// (BoTorch's default for `SingleTaskGP`).
+const LENGTHSCALE_PRIOR: (f64, f64) = (3.0, 6.0);
+/// Gamma prior (shape, rate) of the signal variance on standardised outputs.
+const SIGNAL_VARIANCE_PRIOR: (f64, f64) = (2.0, 0.15);
+/// Gamma prior (shape, rate) of the noise variance: small, but not zero.
+const NOISE_VARIANCE_PRIOR: (f64, f64) = (1.1, 0.05);
+
 /// Gamma(shape, rate) log density of `exp(t)` up to a constant, and its
 /// derivative with respect to `t`.
 #[inline]
-fn gamma_log_prior(t: f64, shape: f64, rate: f64) -> (f64, f64) {
+fn gamma_log_prior(t: f64, (shape, rate): (f64, f64)) -> (f64, f64) {
     let v = t.exp();
     ((shape - 1.0) * t - rate * v, (shape - 1.0) - rate * v)
 }
@@ -335,14 +343,14 @@ fn gamma_log_prior(t: f64, shape: f64, rate: f64) -> (f64, f64) {
 fn add_log_prior(theta: &[f64], d: usize, grad: &mut [f64]) -> f64 {
     let mut log_prior = 0.0;
     for j in 0..d {
-        let (lp, g) = gamma_log_prior(theta[j], 3.0, 6.0);
+        let (lp, g) = gamma_log_prior(theta[j], LENGTHSCALE_PRIOR);
         log_prior += lp;
         grad[j] += g;
     }
-    let (lp, g) = gamma_log_prior(theta[d], 2.0, 0.15);
+    let (lp, g) = gamma_log_prior(theta[d], SIGNAL_VARIANCE_PRIOR);
     log_prior += lp;
     grad[d] += g;
-    let (lp, g) = gamma_log_prior(theta[d + 1], 1.1, 0.05);
+    let (lp, g) = gamma_log_prior(theta[d + 1], NOISE_VARIANCE_PRIOR);
     log_prior += lp;
     grad[d + 1] += g;
     log_prior
@@ -451,9 +459,10 @@ fn evaluate(
 }
 
 /// Log marginal likelihood of the standardised outputs and its gradient with
-/// respect to [`Hyperparameters::to_vec`] (no priors; for testing and
-/// diagnostics).
-pub fn lml_and_gradient(
+/// respect to [`Hyperparameters::to_vec`] (no priors; the tests check the
+/// fit objective's gradient against it).
+#[cfg(test)]
+fn lml_and_gradient(
     x: &[Vec<f64>],
     y: &[f64],
     hyper: &Hyperparameters,
@@ -467,7 +476,8 @@ pub fn lml_and_gradient(
 
 /// The fit objective, log marginal likelihood plus log priors (up to a
 /// constant), and its gradient with respect to [`Hyperparameters::to_vec`].
-pub fn log_posterior_and_gradient(
+#[cfg(test)]
+fn log_posterior_and_gradient(
     x: &[Vec<f64>],
     y: &[f64],
     hyper: &Hyperparameters,

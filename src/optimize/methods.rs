@@ -319,6 +319,7 @@ impl Recorder<'_> {
             wall_time_s: self.start.elapsed().as_secs_f64(),
             message: None,
             resume: None,
+            run: None,
         };
         if index >= self.replay {
             (self.observer)(&e);

@@ -36,6 +36,7 @@ pub use search::{
     OptimizeResult, Outcome, Problem, SearchRecord, StopReason,
 };
 pub use trials::{
-    mean_ci95, run_comparison, run_trials, Arm, Comparison, ComparisonError, ComparisonRun,
-    ConvergenceBand, TrialRun, TrialsReport, COMPARISON_CSV_HEADER, MAX_ARMS, MAX_TRIALS,
+    mean_ci95, run_comparison, run_comparison_resumable, run_trials, Arm, Comparison,
+    ComparisonError, ComparisonOutcome, ComparisonRun, ConvergenceBand, RunTag, TrialRun,
+    TrialsReport, COMPARISON_CSV_HEADER, MAX_ARMS, MAX_TRIALS,
 };

@@ -6,7 +6,7 @@
 //! there are, [`TrialsReport::from_runs`] makes the report from their results,
 //! so both give the same numbers for the same seeds.
 
-use super::search::{Evaluator, OptimizeResult};
+use super::search::{Evaluation, Evaluator, OptimizeResult};
 use super::{Acquisition, Optimization, OptimizeError, OptimizeOptions};
 use crate::track::Track;
 use crate::vehicle::Vehicle;
@@ -395,6 +395,122 @@ fn best_curve(r: &OptimizeResult) -> Vec<Option<f64>> {
         .skip(start)
         .map(|e| e.best_lap_time_s)
         .collect()
+}
+
+/// Which run of a comparison an evaluation belongs to.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunTag {
+    /// The arm's name.
+    pub arm: String,
+    /// The trial (seed `base.seed + trial`).
+    pub trial: usize,
+    /// The run's seed.
+    pub seed: u64,
+    /// The evaluation's index within its run.
+    pub index: usize,
+}
+
+/// The outcome of a comparison run as one job: the report, and per arm the
+/// result of its best run (the best line over all its seeds).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ComparisonOutcome {
+    /// The report, as the CLI gives it.
+    pub report: TrialsReport,
+    /// Per arm, in order, the result of the run with the best line.
+    pub best: Vec<OptimizeResult>,
+}
+
+impl ComparisonOutcome {
+    /// The arm whose best line is the fastest of all.
+    pub fn overall_best(&self) -> usize {
+        (0..self.best.len())
+            .min_by(|&a, &b| self.best[a].lap_time_s.total_cmp(&self.best[b].lap_time_s))
+            .expect("a comparison has an arm")
+    }
+}
+
+/// Runs every run of `comparison` from `base` one after the other on this
+/// thread, as a job does: `observer` gets every new evaluation tagged with
+/// its run ([`Evaluation::run`]) and numbered over the whole comparison;
+/// `stored` are the tagged evaluations of an earlier attempt, which each run
+/// resumes from (so a resumed comparison ends as an uninterrupted one).
+/// Stops with [`OptimizeError::Cancelled`] once `cancel` is raised.
+pub fn run_comparison_resumable(
+    track: &Track,
+    vehicle: &Vehicle,
+    base: &OptimizeOptions,
+    comparison: &Comparison,
+    observer: &mut dyn FnMut(&Evaluation),
+    cancel: &AtomicBool,
+    stored: &[Evaluation],
+) -> Result<ComparisonOutcome, OptimizeError> {
+    comparison.validate(base)?;
+    let runs = comparison.runs(base)?;
+    let names = comparison.arm_names();
+    let mut results = Vec::with_capacity(runs.len());
+    let mut offset = 0;
+    for run in &runs {
+        let seed = run.options.seed;
+        let arm = &names[run.arm];
+        let mine = |e: &&Evaluation| {
+            e.run
+                .as_ref()
+                .is_some_and(|t| &t.arm == arm && t.trial == run.trial)
+        };
+        let replay: Vec<Evaluation> = stored
+            .iter()
+            .filter(mine)
+            .map(|e| {
+                let mut e = e.clone();
+                e.index = e.run.take().map_or(e.index, |t| t.index);
+                e
+            })
+            .collect();
+        let mut count = replay.len();
+        let result = Optimization::new(track, vehicle, &run.options)
+            .observer(|e: &Evaluation| {
+                count = count.max(e.index + 1);
+                let mut tagged = e.clone();
+                tagged.index = offset + e.index;
+                tagged.run = Some(RunTag {
+                    arm: arm.clone(),
+                    trial: run.trial,
+                    seed,
+                    index: e.index,
+                });
+                observer(&tagged);
+            })
+            .cancel_on(cancel)
+            .resume_from(&replay)
+            .run();
+        if cancel.load(std::sync::atomic::Ordering::SeqCst) {
+            return Err(OptimizeError::Cancelled);
+        }
+        offset += match &result {
+            Ok(r) => r.history.len(),
+            Err(_) => count,
+        };
+        results.push(result);
+    }
+    let mut best: Vec<Option<OptimizeResult>> = vec![None; comparison.arms.len()];
+    let mut kept = Vec::with_capacity(results.len());
+    for (run, r) in runs.iter().zip(results) {
+        if let Ok(res) = &r {
+            let slot = &mut best[run.arm];
+            if slot.as_ref().is_none_or(|b| res.lap_time_s < b.lap_time_s) {
+                *slot = Some(res.clone());
+            }
+        }
+        kept.push(r);
+    }
+    let report = TrialsReport::from_runs(&track.name, comparison, &runs, kept)?;
+    Ok(ComparisonOutcome {
+        report,
+        best: best
+            .into_iter()
+            .map(|b| b.expect("the report has a feasible run per arm"))
+            .collect(),
+    })
 }
 
 /// Runs `trials` seeds (options.seed, options.seed + 1, ...) for each

@@ -3,7 +3,7 @@
 
 use super::error::ApiError;
 use super::AppState;
-use crate::optimize::{OptimizeError, OptimizeOptions};
+use crate::optimize::{Arm, Comparison, ComparisonError, Method, OptimizeError, OptimizeOptions};
 use crate::track::{Track, TrackError, TrackSpec};
 use crate::vehicle::Vehicle;
 use axum::extract::{FromRequest, Request};
@@ -287,6 +287,78 @@ pub fn resolve_vehicle(value: &Value, field: &str) -> Result<Vehicle, ApiError> 
     }
 }
 
+/// Takes `trials` out of a job's options and with the body's `arms` makes
+/// the comparison: a comparison job when `trials` is there (arms without
+/// trials are refused; trials without arms run the base options over the
+/// seeds, as one arm).
+fn comparison_of(
+    options: &mut Map<String, Value>,
+    arms: Option<&Value>,
+) -> Result<Option<Comparison>, ApiError> {
+    let arms = arms.filter(|a| !a.is_null()).cloned();
+    let Some(trials) = options.remove("trials").filter(|t| !t.is_null()) else {
+        return match arms {
+            None => Ok(None),
+            Some(_) => Err(ApiError::invalid(
+                "options.trials",
+                "missing: `arms` are compared over `options.trials` seeds; give both",
+            )),
+        };
+    };
+    let trials: usize = parse_at(trials, "options.trials")?;
+    let arms: Vec<Arm> = match arms {
+        None => vec![Arm {
+            name: None,
+            options: Map::new(),
+        }],
+        Some(a) => parse_at(a, "arms")?,
+    };
+    Ok(Some(Comparison { trials, arms }))
+}
+
+/// Checks one run's options (`field`: where they are, `options` or an
+/// arm's) against the server's limit and everything the search itself checks,
+/// before the job is queued.
+fn check_run(
+    track: &Track,
+    vehicle: &Vehicle,
+    options: &OptimizeOptions,
+    field: &str,
+    max_evaluations: usize,
+) -> Result<(), ApiError> {
+    let at = |name: &str| format!("{field}.{name}");
+    in_range(
+        &at("margin_m"),
+        options.margin_m,
+        (0.0, ranges::WIDTH_M.1),
+        " m",
+    )?;
+    let total = options.evaluation_budget();
+    if total > max_evaluations {
+        return Err(ApiError::invalid(
+            at("iterations"),
+            format!(
+                "the run's {total} evaluations exceed this server's limit of {max_evaluations} per job"
+            ),
+        ));
+    }
+    crate::optimize::check(track, vehicle, options).map_err(|e| match e {
+        OptimizeError::Options(o) => ApiError::invalid(at(o.field), o.to_string()),
+        OptimizeError::Vehicle(v) => ApiError::invalid(join("vehicle", v.field), v.to_string()),
+        OptimizeError::Offset(e @ crate::offset::OffsetError::TooNarrow { .. }) => {
+            ApiError::invalid(at("margin_m"), e.to_string())
+        }
+        other => {
+            let field = if options.nodes.is_some() {
+                at("nodes")
+            } else {
+                "track.nodes".to_string()
+            };
+            ApiError::invalid(field, other.to_string())
+        }
+    })
+}
+
 /// A validated job: what a worker needs to run it.
 #[derive(Clone, Debug)]
 pub struct JobSpec {
@@ -296,8 +368,12 @@ pub struct JobSpec {
     pub track_ref: Value,
     /// The vehicle.
     pub vehicle: Vehicle,
-    /// The options.
+    /// The options: of the run, or for a comparison the base options
+    /// (unresolved, as the arms change them) that each arm changes.
     pub options: OptimizeOptions,
+    /// The arms and seeds of a comparison job (`options.trials`,
+    /// `options.arms`); None for a job of one run.
+    pub comparison: Option<Comparison>,
 }
 
 impl JobSpec {
@@ -310,7 +386,7 @@ impl JobSpec {
                 "the body must be a JSON object {track, vehicle, options}",
             ));
         };
-        only_keys(&obj, &["track", "vehicle", "options"], "")?;
+        only_keys(&obj, &["track", "vehicle", "options", "arms"], "")?;
         let missing = |f: &str| ApiError::invalid(f, format!("missing field `{f}`"));
         let (track, track_ref) =
             resolve_track(obj.get("track").ok_or_else(|| missing("track"))?, "track")?;
@@ -318,58 +394,81 @@ impl JobSpec {
             obj.get("vehicle").ok_or_else(|| missing("vehicle"))?,
             "vehicle",
         )?;
-        let options: OptimizeOptions = match obj.get("options") {
-            None | Some(Value::Null) => OptimizeOptions::default(),
-            Some(v @ Value::Object(_)) => parse_at(v.clone(), "options")?,
+        let mut options = match obj.get("options") {
+            None | Some(Value::Null) => Map::new(),
+            Some(Value::Object(o)) => o.clone(),
             Some(_) => return Err(ApiError::invalid("options", "expected an object")),
-        }
-        .resolved();
+        };
+        let comparison = comparison_of(&mut options, obj.get("arms"))?;
+        let given_method = options.get("method").is_some_and(|m| !m.is_null());
+        let options: OptimizeOptions = parse_at(Value::Object(options), "options")?;
+        let options = match &comparison {
+            // A comparison compares Bayesian optimisations unless told
+            // otherwise (as the CLI's --trials); its arms change the
+            // unresolved base, as the CLI's do.
+            Some(_) if !given_method => OptimizeOptions {
+                method: Method::Bo,
+                ..options
+            },
+            Some(_) => options,
+            None => options.resolved(),
+        };
         options
             .validate()
             .map_err(|e| ApiError::invalid(join("options", e.field), e.to_string()))?;
-        in_range(
-            "options.margin_m",
-            options.margin_m,
-            (0.0, ranges::WIDTH_M.1),
-            " m",
-        )?;
-        let total = options.evaluation_budget();
-        if total > max_evaluations {
-            return Err(ApiError::invalid(
-                "options.iterations",
-                format!(
-                    "the run's {total} evaluations exceed this server's limit of {max_evaluations} per job"
-                ),
-            ));
-        }
-        // Everything the search itself checks, before the job is queued.
-        crate::optimize::check(&track, &vehicle, &options).map_err(|e| match e {
-            OptimizeError::Options(o) => ApiError::invalid(join("options", o.field), o.to_string()),
-            OptimizeError::Vehicle(v) => ApiError::invalid(join("vehicle", v.field), v.to_string()),
-            OptimizeError::Offset(e @ crate::offset::OffsetError::TooNarrow { .. }) => {
-                ApiError::invalid("options.margin_m", e.to_string())
-            }
-            other => {
-                let field = if options.nodes.is_some() {
-                    "options.nodes"
-                } else {
-                    "track.nodes"
+        let runs = match &comparison {
+            None => vec![("options".to_string(), options.clone())],
+            Some(c) => {
+                // `trials` is an option; the arms are the body's.
+                let refused = |e: ComparisonError| {
+                    let field = if e.field.starts_with("arms") {
+                        e.field
+                    } else {
+                        join("options", &e.field)
+                    };
+                    ApiError::invalid(field, e.message)
                 };
-                ApiError::invalid(field, other.to_string())
+                c.validate(&options).map_err(refused)?;
+                (0..c.arms.len())
+                    .map(|i| {
+                        let o = c.arm_options(&options, i).map_err(refused)?;
+                        Ok((format!("arms[{i}].options"), o))
+                    })
+                    .collect::<Result<Vec<_>, ApiError>>()?
             }
-        })?;
+        };
+        for (arm, o) in &runs {
+            check_run(&track, &vehicle, o, arm, max_evaluations)?;
+        }
         Ok(JobSpec {
             track,
             track_ref,
             vehicle,
             options,
+            comparison,
         })
+    }
+
+    /// Evaluations the job makes at most: its run's budget, or the sum over
+    /// a comparison's runs.
+    pub fn evaluation_budget(&self) -> usize {
+        match &self.comparison {
+            None => self.options.evaluation_budget(),
+            Some(c) => c
+                .runs(&self.options)
+                .map(|runs| runs.iter().map(|r| r.options.evaluation_budget()).sum())
+                .unwrap_or(0),
+        }
     }
 
     /// The form stored in the database.
     pub fn to_stored(&self) -> String {
-        json!({"track": self.track_ref, "vehicle": self.vehicle, "options": self.options})
-            .to_string()
+        let mut v =
+            json!({"track": self.track_ref, "vehicle": self.vehicle, "options": self.options});
+        if let Some(c) = &self.comparison {
+            v["comparison"] = json!(c);
+        }
+        v.to_string()
     }
 
     /// Reads the stored form back.
@@ -379,11 +478,16 @@ impl JobSpec {
         let vehicle = resolve_vehicle(&v["vehicle"], "vehicle").map_err(|e| e.to_string())?;
         let options: OptimizeOptions =
             serde_json::from_value(v["options"].clone()).map_err(|e| e.to_string())?;
+        let comparison = match v.get("comparison") {
+            None | Some(Value::Null) => None,
+            Some(c) => Some(serde_json::from_value(c.clone()).map_err(|e| e.to_string())?),
+        };
         Ok(JobSpec {
             track,
             track_ref,
             vehicle,
             options,
+            comparison,
         })
     }
 }

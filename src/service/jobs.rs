@@ -6,7 +6,9 @@
 use super::input::JobSpec;
 use super::job::{JobEnd, JobRow, JobStatus, NewJob};
 use super::store::{now_unix, Claim, JobStore, StoreError};
-use crate::optimize::{Evaluation, Optimization, OptimizeError, OptimizeResult};
+use crate::optimize::{
+    run_comparison_resumable, ComparisonOutcome, Evaluation, Optimization, OptimizeError,
+};
 use serde_json::json;
 use std::collections::HashMap;
 use std::panic::AssertUnwindSafe;
@@ -476,7 +478,7 @@ impl Engine {
             track: &spec.track.name,
             vehicle: &spec.vehicle.name,
             request: &request,
-            total: spec.options.evaluation_budget() as u64,
+            total: spec.evaluation_budget() as u64,
         });
         *lock(&self.reserved) -= 1;
         if let Err(e) = inserted {
@@ -682,7 +684,6 @@ impl Engine {
                 Some(("internal".to_string(), "the job panicked".to_string())),
             ),
         };
-        let result = result.and_then(|r| serde_json::to_string(&r).ok());
         tracing::info!(%id, status = status.as_str(), "job ended");
         self.record_end(
             &claim,
@@ -748,11 +749,24 @@ impl Engine {
                 handle.interrupt(Interrupt::TimeLimit);
             }
         };
-        let outcome = Optimization::new(&spec.track, &spec.vehicle, &spec.options)
-            .observer(&mut observer)
-            .cancel_on(&handle.cancel)
-            .resume_from(&replay)
-            .run();
+        let outcome = match &spec.comparison {
+            None => Optimization::new(&spec.track, &spec.vehicle, &spec.options)
+                .observer(&mut observer)
+                .cancel_on(&handle.cancel)
+                .resume_from(&replay)
+                .run()
+                .map(|r| serde_json::to_string(&r)),
+            Some(c) => run_comparison_resumable(
+                &spec.track,
+                &spec.vehicle,
+                &spec.options,
+                c,
+                &mut observer,
+                &handle.cancel,
+                &replay,
+            )
+            .map(|o| comparison_json(&o)),
+        };
         let reason = {
             // Requeued under the handles lock: a client's cancel either gets
             // the lock first (and wins over the shutdown) or finds the job
@@ -787,30 +801,29 @@ impl Engine {
                 ),
             )
         };
-        Ok(match (outcome, reason) {
-            (Ok(r), Interrupt::None) => Finished::done(r),
-            (Ok(r), Interrupt::Cancel) => Finished::ended(JobStatus::Cancelled, Some(r), None),
-            (Ok(r), Interrupt::TimeLimit) => {
-                Finished::ended(JobStatus::Failed, Some(r), Some(limit_error()))
+        // Why the run stopped decides the status; the run gives the line
+        // it had (none when it was stopped before a feasible one).
+        let (status, error) = match reason {
+            Interrupt::None => (JobStatus::Done, None),
+            Interrupt::Cancel => (JobStatus::Cancelled, None),
+            Interrupt::TimeLimit => (JobStatus::Failed, Some(limit_error())),
+            _ => (JobStatus::Failed, Some(storage_error())),
+        };
+        Ok(match outcome {
+            Ok(Ok(r)) => Finished::ended(status, Some(r), error),
+            Ok(Err(e)) => return Err(format!("the result does not serialise: {e}")),
+            // A run stopped for no recorded reason still counts as cancelled.
+            Err(OptimizeError::Cancelled) if status == JobStatus::Done => {
+                Finished::ended(JobStatus::Cancelled, None, None)
             }
-            (Ok(r), _) => Finished::ended(JobStatus::Failed, Some(r), Some(storage_error())),
-            (Err(OptimizeError::Cancelled), Interrupt::TimeLimit) => {
-                Finished::ended(JobStatus::Failed, None, Some(limit_error()))
+            Err(OptimizeError::Cancelled) => Finished::ended(status, None, error),
+            Err(e) => {
+                let code = match e {
+                    OptimizeError::NoFeasibleLine(_) => "no_feasible_line",
+                    _ => "invalid_job",
+                };
+                Finished::ended(JobStatus::Failed, None, Some((code.into(), e.to_string())))
             }
-            (Err(OptimizeError::Cancelled), Interrupt::Storage) => {
-                Finished::ended(JobStatus::Failed, None, Some(storage_error()))
-            }
-            (Err(OptimizeError::Cancelled), _) => Finished::ended(JobStatus::Cancelled, None, None),
-            (Err(e @ OptimizeError::NoFeasibleLine(_)), _) => Finished::ended(
-                JobStatus::Failed,
-                None,
-                Some(("no_feasible_line".into(), e.to_string())),
-            ),
-            (Err(e), _) => Finished::ended(
-                JobStatus::Failed,
-                None,
-                Some(("invalid_job".into(), e.to_string())),
-            ),
         })
     }
 }
@@ -819,7 +832,8 @@ impl Engine {
 enum Finished {
     Ended {
         status: JobStatus,
-        result: Option<Box<OptimizeResult>>,
+        /// The result JSON.
+        result: Option<String>,
         error: Option<(String, String)>,
     },
     /// Interrupted by a shutdown and back in the queue.
@@ -829,33 +843,46 @@ enum Finished {
 }
 
 impl Finished {
-    fn done(r: OptimizeResult) -> Finished {
-        Finished::ended(JobStatus::Done, Some(r), None)
-    }
-
     fn ended(
         status: JobStatus,
-        result: Option<OptimizeResult>,
+        result: Option<String>,
         error: Option<(String, String)>,
     ) -> Finished {
         Finished::Ended {
             status,
-            result: result.map(Box::new),
+            result,
             error,
         }
     }
 }
 
-/// The progress event of one evaluation, as stored and streamed.
+/// The progress event of one evaluation, as stored and streamed; in a
+/// comparison it names the arm, trial and seed of its run.
 pub fn event_json(e: &Evaluation) -> String {
-    json!({
+    let mut v = json!({
         "seq": e.index,
         "evaluation": e,
         "lap_time_s": e.lap_time_s,
         "best_lap_time_s": e.best_lap_time_s,
         "elapsed_s": e.wall_time_s,
-    })
-    .to_string()
+    });
+    if let Some(run) = &e.run {
+        v["arm"] = json!(run.arm);
+        v["trial"] = json!(run.trial);
+        v["seed"] = json!(run.seed);
+    }
+    v.to_string()
+}
+
+/// The stored result of a comparison job: the fastest arm's best run (so
+/// that the routes of a job's line serve the best line over all arms and
+/// seeds), the report under `comparison`, and each arm's best run under
+/// `arm_results`, in the arms' order.
+pub fn comparison_json(o: &ComparisonOutcome) -> Result<String, serde_json::Error> {
+    let mut v = serde_json::to_value(&o.best[o.overall_best()])?;
+    v["comparison"] = serde_json::to_value(&o.report)?;
+    v["arm_results"] = serde_json::to_value(&o.best)?;
+    serde_json::to_string(&v)
 }
 
 #[cfg(test)]

@@ -54,6 +54,21 @@ pub fn assert_same_result(served: &Value, expected: &OptimizeResult) {
     assert_eq!(w, expected.w);
 }
 
+/// The report without what differs between two runs of the same seeds:
+/// wall times.
+pub fn without_wall_times(mut report: Value) -> Value {
+    report.as_object_mut().map(|o| o.remove("links"));
+    for band in report["bands"].as_array_mut().expect("bands") {
+        band.as_object_mut()
+            .expect("band")
+            .remove("mean_wall_time_s");
+        for run in band["runs"].as_array_mut().expect("runs") {
+            run.as_object_mut().expect("run").remove("wall_time_s");
+        }
+    }
+    report
+}
+
 pub fn events_of(evs: &[SseEvent]) -> Vec<Value> {
     evs.iter()
         .filter(|e| e.event == "evaluation")
@@ -464,6 +479,19 @@ pub fn get_json(s: &Server, path: &str, status: u16) -> Value {
     let (got, text) = checked("get", path, r);
     assert_eq!(got, status, "GET {path}: {text}");
     serde_json::from_str(&text).expect("json")
+}
+
+/// GET as text: status, content type and body; the response is validated.
+pub fn get_text(s: &Server, path: &str) -> (u16, String, String) {
+    let r = client().get(s.at(path)).send().expect("get");
+    let ct = r
+        .headers()
+        .get("content-type")
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("")
+        .to_string();
+    let (status, body) = checked("get", path, r);
+    (status, ct, body)
 }
 
 /// Sends raw bytes on a new connection and reads the answer to its end:

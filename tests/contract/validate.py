@@ -25,7 +25,7 @@ from openapi_schema_validator import OAS30Validator, oas30_format_checker
 with open(sys.argv[1], encoding="utf-8") as f:
     spec_dict = yaml.safe_load(f)
 # `/openapi.yaml` is a YAML document: read it as one.
-# The SVG plots and the dashboard's page and assets are text: read them as such.
+# The CSV tables and lines, the SVG plots and the dashboard's page and assets are text: read them as such.
 def text(body, **_parameters):
     return body.decode("utf-8") if isinstance(body, bytes) else body
 
@@ -33,7 +33,7 @@ def text(body, **_parameters):
 config = Config(
     extra_media_type_deserializers={
         "application/yaml": yaml.safe_load,
-        **{m: text for m in ["image/svg+xml", "text/html", "text/javascript", "text/css"]},
+        **{m: text for m in ["image/svg+xml", "text/html", "text/javascript", "text/css", "text/csv"]},
     }
 )
 api = OpenAPI.from_dict(spec_dict, config=config)

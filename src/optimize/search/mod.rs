@@ -68,6 +68,10 @@ pub struct Evaluation {
     /// again (one GP fit for the whole replay, not one per evaluation).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub resume: Option<ResumeState>,
+    /// The run of a comparison this evaluation belongs to (its `index` then
+    /// counts over the comparison's runs); None in a run of its own.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub run: Option<crate::optimize::trials::RunTag>,
 }
 
 /// What a search needs to go on after a stored evaluation as if it had
@@ -599,7 +603,7 @@ pub fn optimize_with(
     let w = history[best_index].w.clone();
     let (raceline, fine, containment) = eval
         .racing_line(&w, options.fine_points)
-        .map_err(|_| OptimizeError::NoFeasibleLine(history.len()))?;
+        .map_err(OptimizeError::FineEvaluation)?;
     let node_markers = node_markers(&history, options.initial);
     let check_points = 4 * options.fine_points;
     let lap_time_check_s = (check_points <= MAX_CHECK_POINTS)
@@ -785,6 +789,7 @@ pub fn search_with(
                     wall_time_s: time_offset + clock.elapsed().as_secs_f64(),
                     message: out.message,
                     resume: Some(state),
+                    run: None,
                 }
             }
         };

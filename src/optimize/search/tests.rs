@@ -192,8 +192,12 @@ fn fine_lap_time_is_the_same_line_at_more_points() {
     let t = Track::builtin("UCB").unwrap();
     let r = run(&t, &Vehicle::f110(), &quick(Acquisition::Random, 9));
     assert_eq!(r.raceline.points.len(), 1000);
-    assert!((r.raceline.lap_time_s - r.lap_time_fine_s).abs() < 1e-12);
-    // The two resolutions agree to a few percent (PAPER.md: up to 3.5 % in hairpins).
+    // The returned points, timed afresh by Algorithm 1, give the fine lap time.
+    let path: Vec<[f64; 2]> = r.raceline.points.iter().map(|p| [p.x_m, p.y_m]).collect();
+    let again = crate::laptime::min_lap_time(&path, &Vehicle::f110(), LapMode::Standing).unwrap();
+    assert!((again.lap_time_s - r.lap_time_fine_s).abs() < 1e-6 * r.lap_time_fine_s);
+    // The same line at 100 and 1000 points: the two resolutions agree to a
+    // few per cent (the paper's code differs by up to 3.5 % in hairpins).
     assert!((r.lap_time_fine_s - r.lap_time_s).abs() < 0.05 * r.lap_time_s);
     assert_eq!(r.node_markers[0].after, 0);
 }

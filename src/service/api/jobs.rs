@@ -1,7 +1,7 @@
 //! `/v1/jobs`: submit, list, poll, cancel, follow the events, fetch the line.
 
 use super::{blocking, job_id, rfc3339};
-use crate::optimize::RacingLine;
+use crate::optimize::{RacingLine, TrialsReport};
 use crate::service::error::ApiError;
 use crate::service::input::{JobSpec, JsonBody};
 use crate::service::job::{JobRow, JobStatus};
@@ -56,11 +56,13 @@ fn job_json(row: &JobRow, detail: Option<Option<Value>>) -> Value {
         "links": links(row.id),
     });
     if let Some(result) = detail {
-        let options = serde_json::from_str::<Value>(&row.request)
-            .ok()
-            .and_then(|r| r.get("options").cloned())
-            .unwrap_or(Value::Null);
-        v["options"] = options;
+        let request = serde_json::from_str::<Value>(&row.request).unwrap_or(Value::Null);
+        v["options"] = request.get("options").cloned().unwrap_or(Value::Null);
+        if let Some(c) = request.get("comparison").filter(|c| !c.is_null()) {
+            v["comparison"] = c.clone();
+            v["links"]["comparison"] = json!(format!("/v1/jobs/{}/comparison", row.id));
+            v["links"]["arms"] = json!(format!("/v1/jobs/{}/arms", row.id));
+        }
         v["result"] = result.unwrap_or(Value::Null);
     }
     v
@@ -73,6 +75,8 @@ fn result_summary(text: &str) -> Result<Value, ApiError> {
     if let Some(obj) = r.as_object_mut() {
         obj.remove("history");
         obj.remove("raceline");
+        // A comparison's per-arm runs are served under `/arms`.
+        obj.remove("arm_results");
     }
     Ok(r)
 }
@@ -195,7 +199,77 @@ pub async fn list(
     })))
 }
 
-/// `GET /v1/jobs/{id}/raceline`: JSON, or CSV with `Accept: text/csv` or `?format=csv`.
+/// Whether a reply is asked for as CSV: `?format=csv` or `Accept: text/csv`
+/// (the query wins).
+fn wants_csv(q: &HashMap<String, String>, headers: &HeaderMap) -> Result<bool, ApiError> {
+    match q.get("format").map(String::as_str) {
+        Some("csv") => Ok(true),
+        Some("json") => Ok(false),
+        Some(_) => Err(bad_param("format", "must be `json` or `csv`")),
+        None => Ok(headers
+            .get(header::ACCEPT)
+            .and_then(|v| v.to_str().ok())
+            .unwrap_or("")
+            .contains("text/csv")),
+    }
+}
+
+/// The stored result of a job, parsed; 409 while it has none.
+fn stored_result(st: &AppState, id: Uuid, what: &str) -> Result<(JobRow, Value), ApiError> {
+    let row = st.engine.job_found(id)?;
+    let Some(text) = st.engine.result(id)? else {
+        return Err(ApiError::Conflict(if row.status.is_terminal() {
+            format!("job {id} ended ({}) without {what}", row.status.as_str())
+        } else {
+            format!(
+                "job {id} is {}; {what} is ready when it is done",
+                row.status.as_str()
+            )
+        }));
+    };
+    let v = serde_json::from_str(&text).map_err(ApiError::internal)?;
+    Ok((row, v))
+}
+
+/// A comparison job's result and arm names; 404 for a job of one run.
+fn comparison_result(st: &AppState, id: Uuid) -> Result<(Value, Vec<String>), ApiError> {
+    let row = st.engine.job_found(id)?;
+    let spec = JobSpec::from_stored(&row.request).map_err(ApiError::internal)?;
+    let Some(c) = spec.comparison else {
+        return Err(ApiError::NotFound(format!(
+            "job {id} is a single run, not a comparison (submit one with `options.trials`)"
+        )));
+    };
+    let (_, v) = stored_result(st, id, "the comparison")?;
+    Ok((v, c.arm_names()))
+}
+
+/// A racing line as JSON, or as CSV named after `name`.
+fn line_reply(line: Value, csv: bool, name: &str) -> Result<Response, ApiError> {
+    if !csv {
+        return Ok(Json(line).into_response());
+    }
+    let line: RacingLine = serde_json::from_value(line).map_err(ApiError::internal)?;
+    Ok(csv_reply(line.to_csv(), name))
+}
+
+/// A CSV download named `name`.csv.
+fn csv_reply(text: String, name: &str) -> Response {
+    (
+        [
+            (header::CONTENT_TYPE, "text/csv; charset=utf-8".to_string()),
+            (
+                header::CONTENT_DISPOSITION,
+                format!("attachment; filename=\"{name}.csv\""),
+            ),
+        ],
+        text,
+    )
+        .into_response()
+}
+
+/// `GET /v1/jobs/{id}/raceline`: JSON, or CSV with `Accept: text/csv` or
+/// `?format=csv`; of a comparison, the best line over all arms and seeds.
 pub async fn raceline(
     State(st): State<Arc<AppState>>,
     Path(id): Path<String>,
@@ -203,56 +277,106 @@ pub async fn raceline(
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let id = job_id(&id)?;
-    let csv = match q.get("format").map(String::as_str) {
-        Some("csv") => true,
-        Some("json") => false,
-        Some(_) => return Err(bad_param("format", "must be `json` or `csv`")),
-        None => {
-            let accept = headers
-                .get(header::ACCEPT)
-                .and_then(|v| v.to_str().ok())
-                .unwrap_or("");
-            accept.contains("text/csv")
-        }
-    };
-    let engine = Arc::clone(&st.engine);
-    let line: Value = blocking(move || {
-        let row = engine.job_found(id)?;
-        let text = match engine.result(id)? {
-            Some(t) => t,
-            None if row.status.is_terminal() => {
-                return Err(ApiError::Conflict(format!(
-                    "job {id} ended ({}) without a racing line",
-                    row.status.as_str()
-                )))
-            }
-            None => {
-                return Err(ApiError::Conflict(format!(
-                    "job {id} is {}; the racing line is ready when it is done",
-                    row.status.as_str()
-                )))
-            }
-        };
-        let mut r: Value = serde_json::from_str(&text).map_err(ApiError::internal)?;
+    let csv = wants_csv(&q, &headers)?;
+    let line = blocking(move || {
+        let (_, mut r) = stored_result(&st, id, "the racing line")?;
         Ok(r["raceline"].take())
     })
     .await?;
-    if csv {
-        let line: RacingLine = serde_json::from_value(line).map_err(ApiError::internal)?;
-        Ok((
-            [
-                (header::CONTENT_TYPE, "text/csv; charset=utf-8".to_string()),
-                (
-                    header::CONTENT_DISPOSITION,
-                    format!("attachment; filename=\"raceline-{id}.csv\""),
-                ),
-            ],
-            line.to_csv(),
-        )
-            .into_response())
-    } else {
-        Ok(Json(line).into_response())
+    line_reply(line, csv, &format!("raceline-{id}"))
+}
+
+/// `GET /v1/jobs/{id}/comparison`: a comparison job's report (per arm the
+/// mean best lap against evaluations with its 95 % band, the runs, the best
+/// seed), or with `?format=csv` / `Accept: text/csv` its table, one row per arm.
+pub async fn comparison(
+    State(st): State<Arc<AppState>>,
+    Path(id): Path<String>,
+    Query(q): Query<HashMap<String, String>>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    let id = job_id(&id)?;
+    let csv = wants_csv(&q, &headers)?;
+    let mut report = blocking(move || {
+        let (mut v, _) = comparison_result(&st, id)?;
+        Ok(v["comparison"].take())
+    })
+    .await?;
+    if !csv {
+        report["links"] = json!({
+            "job": format!("/v1/jobs/{id}"),
+            "arms": format!("/v1/jobs/{id}/arms"),
+            "convergence": format!("/v1/jobs/{id}/plots/convergence.svg"),
+        });
+        return Ok(Json(report).into_response());
     }
+    let report: TrialsReport = serde_json::from_value(report).map_err(ApiError::internal)?;
+    Ok(csv_reply(report.to_csv(), &format!("comparison-{id}")))
+}
+
+/// `GET /v1/jobs/{id}/arms`: a comparison job's arms, each with its best run
+/// (seed, lap times, edge distance) and the link to its line.
+pub async fn arms(
+    State(st): State<Arc<AppState>>,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    let id = job_id(&id)?;
+    blocking(move || {
+        let (v, names) = comparison_result(&st, id)?;
+        let bands = v["comparison"]["bands"]
+            .as_array()
+            .cloned()
+            .unwrap_or_default();
+        let arms: Vec<Value> = names
+            .iter()
+            .enumerate()
+            .map(|(i, name)| {
+                let band = &bands[i];
+                let best = &v["arm_results"][i];
+                json!({
+                    "name": name,
+                    "options": band["options"],
+                    "trials": band["runs"].as_array().map_or(0, Vec::len),
+                    "final_mean_s": band["final_mean_s"],
+                    "final_ci95_s": band["final_ci95_s"],
+                    "best": {
+                        "seed": band["best_seed"],
+                        "lap_time_s": best["lap_time_s"],
+                        "lap_time_fine_s": best["lap_time_fine_s"],
+                        "min_edge_distance_m": best["containment"]["min_edge_distance_m"],
+                    },
+                    "links": {"raceline": format!("/v1/jobs/{id}/arms/{name}/raceline")},
+                })
+            })
+            .collect();
+        Ok(Json(json!({"id": id, "arms": arms})))
+    })
+    .await
+}
+
+/// `GET /v1/jobs/{id}/arms/{arm}/raceline`: the best line of one arm over
+/// its seeds, as `/raceline` serves a job's.
+pub async fn arm_raceline(
+    State(st): State<Arc<AppState>>,
+    Path((id, arm)): Path<(String, String)>,
+    Query(q): Query<HashMap<String, String>>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    let id = job_id(&id)?;
+    let csv = wants_csv(&q, &headers)?;
+    let name = arm.clone();
+    let line = blocking(move || {
+        let (mut v, names) = comparison_result(&st, id)?;
+        let i = names.iter().position(|n| *n == arm).ok_or_else(|| {
+            ApiError::NotFound(format!(
+                "job {id} has no arm `{arm}` (arms: {})",
+                names.join(", ")
+            ))
+        })?;
+        Ok(v["arm_results"][i]["raceline"].take())
+    })
+    .await?;
+    line_reply(line, csv, &format!("raceline-{id}-{name}"))
 }
 
 type SseTx = mpsc::Sender<Result<Event, Infallible>>;

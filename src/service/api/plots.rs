@@ -3,7 +3,7 @@
 //! iterations), and the same drawn server-side as SVG.
 
 use super::{blocking, job_id};
-use crate::optimize::OptimizeResult;
+use crate::optimize::{OptimizeResult, TrialsReport};
 use crate::plot::{PlotKind, TrackGeometry};
 use crate::service::error::ApiError;
 use crate::service::input::JobSpec;
@@ -114,6 +114,15 @@ pub async fn plot(
             };
             return Err(ApiError::Conflict(why));
         };
+        // A comparison's convergence is its bands: per arm the mean best
+        // lap over its seeds and the 95 % band.
+        if kind == PlotKind::Convergence && spec.comparison.is_some() {
+            let text = st.engine.result(id)?.unwrap_or_default();
+            let mut v: Value = serde_json::from_str(&text).map_err(ApiError::internal)?;
+            let report: TrialsReport =
+                serde_json::from_value(v["comparison"].take()).map_err(ApiError::internal)?;
+            return crate::plot::convergence_bands_svg(&report).map_err(ApiError::internal);
+        }
         kind.render(&spec.track, &spec.vehicle, &result)
             .map_err(ApiError::internal)
     })

@@ -418,8 +418,8 @@ impl JobStore for PgStore {
             // for this transaction, and after it this attempt owns nothing.
             let owned = tx.execute(
                 &format!(
-                    "UPDATE jobs SET evaluations = GREATEST(evaluations, $3), best_lap_time_s = $4 \
-                     WHERE {OWNED}"
+                    "UPDATE jobs SET evaluations = GREATEST(evaluations, $3), \
+                     best_lap_time_s = LEAST(best_lap_time_s, $4) WHERE {OWNED}"
                 ),
                 &[&claim.id, &attempt, &count, &e.best_lap_time_s],
             )? == 1;
@@ -443,7 +443,11 @@ impl JobStore for PgStore {
         );
         self.fenced(claim, |tx| {
             let owned = tx.execute(
-                &format!("UPDATE jobs SET evaluations = LEAST(evaluations, $3) WHERE {OWNED}"),
+                &format!(
+                    "UPDATE jobs SET evaluations = LEAST(evaluations, $3), best_lap_time_s = \
+                     (SELECT MIN(best_lap_time_s) FROM evaluations WHERE job_id = $1 AND idx < $3) \
+                     WHERE {OWNED}"
+                ),
                 &[&claim.id, &attempt, &from],
             )? == 1;
             if owned {

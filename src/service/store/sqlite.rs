@@ -185,7 +185,8 @@ impl SqliteStore {
     }
 
     /// A database in memory (tests).
-    pub fn in_memory() -> DbResult<SqliteStore> {
+    #[cfg(test)]
+    pub(crate) fn in_memory() -> DbResult<SqliteStore> {
         SqliteStore::init(
             db(Connection::open_in_memory())?,
             None,
@@ -493,8 +494,9 @@ impl JobStore for SqliteStore {
             let tx = c.transaction()?;
             let owned = tx.execute(
                 &format!(
-                    "UPDATE jobs SET evaluations = MAX(evaluations, ?3), best_lap_time_s = ?4 \
-                     WHERE {OWNED}"
+                    "UPDATE jobs SET evaluations = MAX(evaluations, ?3), best_lap_time_s = \
+                     CASE WHEN ?4 IS NULL THEN best_lap_time_s WHEN best_lap_time_s IS NULL THEN ?4 \
+                     ELSE MIN(best_lap_time_s, ?4) END WHERE {OWNED}"
                 ),
                 params![
                     claim.id.to_string(),
@@ -528,7 +530,11 @@ impl JobStore for SqliteStore {
         self.fenced(claim, |c| {
             let tx = c.transaction()?;
             let owned = tx.execute(
-                &format!("UPDATE jobs SET evaluations = MIN(evaluations, ?3) WHERE {OWNED}"),
+                &format!(
+                    "UPDATE jobs SET evaluations = MIN(evaluations, ?3), best_lap_time_s = \
+                     (SELECT MIN(best_lap_time_s) FROM evaluations WHERE job_id = ?1 AND idx < ?3) \
+                     WHERE {OWNED}"
+                ),
                 params![claim.id.to_string(), claim.attempt as i64, from],
             )? == 1;
             if owned {
