@@ -69,9 +69,13 @@ services:
       - --max-job-seconds=600
       - --lease-seconds=10
       - --drain-seconds=20
-    # No HTTP: the image's health check (curl /healthz) does not apply.
+      # Each worker's own /metrics and /healthz (scrape every replica).
+      - --metrics-addr=0.0.0.0:9100
     healthcheck:
-      disable: true
+      test: ["CMD", "curl", "-fsS", "http://127.0.0.1:9100/healthz"]
+      interval: 10s
+      timeout: 3s
+      retries: 3
 
 volumes:
   raceline-pg:

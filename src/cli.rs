@@ -322,14 +322,7 @@ fn laptime(a: LaptimeArgs) -> Result<(), String> {
 
 fn parse_acquisitions(s: &str) -> Result<Vec<Acquisition>, String> {
     s.split(',')
-        .map(|a| match a.trim().to_ascii_lowercase().as_str() {
-            "ei" => Ok(Acquisition::Ei),
-            "nei" => Ok(Acquisition::Nei),
-            "random" => Ok(Acquisition::Random),
-            other => Err(format!(
-                "--acquisition: `{other}` is not one of ei, nei, random"
-            )),
-        })
+        .map(|a| a.parse().map_err(|e| format!("--acquisition: {e}")))
         .collect()
 }
 

@@ -455,3 +455,98 @@ fn a_comparison_whose_worker_is_killed_ends_on_another_with_the_librarys_report(
     let followed = follower.join().expect("follower");
     assert_eq!(seqs(&followed), (0..140).collect::<Vec<u64>>());
 }
+
+/// The value of an unlabelled metric in a Prometheus text.
+fn metric(text: &str, name: &str) -> u64 {
+    text.lines()
+        .find_map(|l| l.strip_prefix(name)?.strip_prefix(' ')?.parse().ok())
+        .unwrap_or_else(|| panic!("no {name} in {text}"))
+}
+
+#[test]
+fn each_worker_serves_metrics_of_its_own_and_the_queue_depth_of_the_database() {
+    let mut cluster = Cluster::start(1, 0, &[], &[]);
+    for _ in 0..2 {
+        cluster.add_worker(&["--metrics-addr", "127.0.0.1:0"]);
+    }
+    let api = &cluster.api[0];
+    let ids: Vec<String> = (0..3)
+        .map(|k| submit(api, &job_of(&small_options(40 + k))))
+        .collect();
+    for id in &ids {
+        let job = wait_terminal(api, id, Duration::from_secs(60));
+        assert_eq!(job["status"], "done", "{job}");
+    }
+    let texts: Vec<String> = cluster
+        .workers
+        .iter()
+        .map(|w| {
+            let url = w
+                .metrics
+                .as_deref()
+                .expect("a metrics URL on the first line");
+            let r = client().get(url).send().expect("worker metrics");
+            assert_eq!(r.status().as_u16(), 200);
+            r.text().expect("text")
+        })
+        .collect();
+    // Every evaluation was made by one worker or the other, none by the API node.
+    let made: u64 = texts
+        .iter()
+        .map(|t| metric(t, "raceline_evaluations_total"))
+        .sum();
+    assert_eq!(made, 3 * 8, "{texts:?}");
+    let node = client()
+        .get(api.at("/metrics"))
+        .send()
+        .expect("metrics")
+        .text()
+        .expect("text");
+    assert_eq!(metric(&node, "raceline_evaluations_total"), 0);
+    for t in &texts {
+        assert_eq!(metric(t, "raceline_workers"), 1);
+        assert_eq!(metric(t, "raceline_jobs_running"), 0);
+        assert_eq!(metric(t, "raceline_queue_depth"), 0);
+        assert!(t.contains("raceline_jobs{status=\"done\"} 3"), "{t}");
+        assert_eq!(
+            metric(t, "raceline_evaluation_seconds_count"),
+            metric(t, "raceline_evaluations_total")
+        );
+    }
+    // Both workers busy with a long job each, a third job waits: every
+    // worker reads the queue depth from the database and its own running job.
+    let long: Vec<String> = (0..2).map(|k| submit(api, &long_job(60 + k))).collect();
+    for id in &long {
+        wait_evaluations(api, id, 1, Duration::from_secs(30));
+    }
+    let queued = submit(api, &job_of(&small_options(50)));
+    for w in &cluster.workers {
+        let url = w.metrics.as_deref().expect("url");
+        let text = client()
+            .get(url)
+            .send()
+            .expect("metrics")
+            .text()
+            .expect("text");
+        assert_eq!(metric(&text, "raceline_queue_depth"), 1, "{text}");
+        assert_eq!(metric(&text, "raceline_jobs_running"), 1, "{text}");
+    }
+    for id in &long {
+        let r = client()
+            .delete(api.at(&format!("/v1/jobs/{id}")))
+            .send()
+            .expect("cancel");
+        assert_eq!(r.status().as_u16(), 202);
+    }
+    let job = wait_terminal(api, &queued, Duration::from_secs(60));
+    assert_eq!(job["status"], "done");
+    let url = cluster.workers[0].metrics.clone().expect("url");
+    let health: Value = client()
+        .get(url.replace("/metrics", "/healthz"))
+        .send()
+        .expect("healthz")
+        .json()
+        .expect("json");
+    assert_eq!(health["status"], "ok");
+    assert_eq!(health["workers"], 1);
+}

@@ -2,6 +2,7 @@
 //! number of worker processes and API nodes (`raceline serve --workers 0`)
 //! share one PostgreSQL database.
 
+use super::api::health::{exposition, metrics_reply};
 use super::jobs::{Engine, Limits};
 use super::{open_store, positive_secs};
 use clap::Args;
@@ -32,6 +33,12 @@ pub struct WorkerArgs {
     /// How long a database call that cannot reach the database is retried (s).
     #[arg(long, default_value_t = 10.0)]
     pub db_retry_seconds: f64,
+    /// Serve this worker's own metrics (`GET /metrics`, Prometheus text:
+    /// its evaluations and their latency, running jobs, worker threads, and
+    /// the queue depth from the database) and `GET /healthz` on this
+    /// address, e.g. `0.0.0.0:9100` (port 0: any free port; default: none).
+    #[arg(long)]
+    pub metrics_addr: Option<std::net::SocketAddr>,
 }
 
 /// Runs workers on the shared store until SIGTERM or Ctrl-C.
@@ -65,17 +72,47 @@ pub fn work(args: WorkerArgs) -> Result<(), String> {
             lease,
         },
     ));
-    let mut threads = engine.start_workers();
-    threads.push(engine.start_store_keeper());
-    // The first line on stdout says the workers run, for scripts and tests.
-    println!("raceline worker running {workers} workers on {described}");
-    let _ = std::io::stdout().flush();
-    tracing::info!(workers, db = %described, "working");
-    tokio::runtime::Builder::new_current_thread()
+    let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
-        .map_err(|e| format!("cannot start the signal handler: {e}"))?
-        .block_on(super::shutdown_signal());
+        .map_err(|e| format!("cannot start the signal handler: {e}"))?;
+    let metrics = match args.metrics_addr {
+        None => None,
+        Some(addr) => {
+            let listener = runtime
+                .block_on(tokio::net::TcpListener::bind(addr))
+                .map_err(|e| format!("--metrics-addr {addr}: cannot listen: {e}"))?;
+            let bound = listener
+                .local_addr()
+                .map_err(|e| format!("--metrics-addr {addr}: {e}"))?;
+            Some((listener, bound))
+        }
+    };
+    let mut threads = engine.start_workers();
+    threads.push(engine.start_store_keeper());
+    // The first line on stdout says the workers run (and where their
+    // metrics are), for scripts and tests.
+    match &metrics {
+        Some((_, bound)) => println!(
+            "raceline worker running {workers} workers on {described}; metrics at http://{bound}/metrics"
+        ),
+        None => println!("raceline worker running {workers} workers on {described}"),
+    }
+    let _ = std::io::stdout().flush();
+    tracing::info!(workers, db = %described, "working");
+    runtime.block_on(async {
+        match metrics {
+            None => super::shutdown_signal().await,
+            Some((listener, _)) => {
+                let served = axum::serve(listener, metrics_router(Arc::clone(&engine)))
+                    .with_graceful_shutdown(super::shutdown_signal())
+                    .await;
+                if let Err(e) = served {
+                    tracing::error!(error = %e, "the metrics server failed");
+                }
+            }
+        }
+    });
     tracing::info!("shutting down: no new jobs, draining running ones");
     engine.drain(drain);
     for t in threads {
@@ -83,4 +120,33 @@ pub fn work(args: WorkerArgs) -> Result<(), String> {
     }
     tracing::info!("stopped");
     Ok(())
+}
+
+/// `GET /metrics` and `GET /healthz` of a worker process.
+fn metrics_router(engine: Arc<Engine>) -> axum::Router {
+    use axum::extract::State;
+    use axum::http::StatusCode;
+    use axum::response::IntoResponse;
+    async fn metrics(State(engine): State<Arc<Engine>>) -> axum::response::Response {
+        match tokio::task::spawn_blocking(move || exposition(&engine)).await {
+            Ok(Ok(text)) => metrics_reply(text).into_response(),
+            Ok(Err(e)) => (
+                StatusCode::SERVICE_UNAVAILABLE,
+                format!("database unavailable: {e}\n"),
+            )
+                .into_response(),
+            Err(e) => (StatusCode::INTERNAL_SERVER_ERROR, format!("{e}\n")).into_response(),
+        }
+    }
+    async fn healthz(State(engine): State<Arc<Engine>>) -> axum::Json<serde_json::Value> {
+        axum::Json(serde_json::json!({
+            "status": if engine.store().health().writable { "ok" } else { "degraded" },
+            "workers": engine.workers(),
+            "running": engine.running(),
+        }))
+    }
+    axum::Router::new()
+        .route("/metrics", axum::routing::get(metrics))
+        .route("/healthz", axum::routing::get(healthz))
+        .with_state(engine)
 }

@@ -272,6 +272,8 @@ pub struct Worker {
     child: Option<Child>,
     /// The directory of its log.
     pub dir: PathBuf,
+    /// Its metrics URL, when started with `--metrics-addr`.
+    pub metrics: Option<String>,
 }
 
 impl Worker {
@@ -300,9 +302,13 @@ impl Worker {
             "unexpected first line {line:?}: {}",
             std::fs::read_to_string(dir.join("worker.log")).unwrap_or_default()
         );
+        let metrics = line
+            .split_once("; metrics at ")
+            .map(|(_, url)| url.trim().to_string());
         Worker {
             child: Some(child),
             dir: dir.to_path_buf(),
+            metrics,
         }
     }
 

@@ -83,6 +83,36 @@ pub enum Acquisition {
     Random,
 }
 
+impl Acquisition {
+    /// Every built-in acquisition, in the order of the paper's figures.
+    pub const ALL: [Acquisition; 3] = [Acquisition::Ei, Acquisition::Nei, Acquisition::Random];
+
+    /// Its name in JSON, the CLI and results (`ei`, `nei`, `random`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Acquisition::Ei => "ei",
+            Acquisition::Nei => "nei",
+            Acquisition::Random => "random",
+        }
+    }
+}
+
+impl std::str::FromStr for Acquisition {
+    type Err = String;
+
+    /// The acquisition of a name, in any case.
+    fn from_str(s: &str) -> Result<Acquisition, String> {
+        let lower = s.trim().to_ascii_lowercase();
+        Acquisition::ALL
+            .into_iter()
+            .find(|a| a.name() == lower)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Acquisition::ALL.iter().map(|a| a.name()).collect();
+                format!("`{s}` is not one of {}", names.join(", "))
+            })
+    }
+}
+
 /// `ei`: ln EI (Ament et al. 2023). `nei`: ln NEI over the feasible
 /// observations (Letham et al. 2019, section 4), falling back to ln EI
 /// where NEI cannot be set up or is zero at every raw sample. Both times
@@ -127,6 +157,13 @@ mod tests {
             assert_eq!(serde_json::to_value(a).expect("JSON"), n);
             let de: Acquisition = serde_json::from_value(n.into()).expect("known name");
             assert_eq!(de, a);
+            // The CLI's names are serde's.
+            assert_eq!(a.name(), n);
+            assert_eq!(n.to_uppercase().parse::<Acquisition>(), Ok(a));
         }
+        assert!("pi"
+            .parse::<Acquisition>()
+            .unwrap_err()
+            .contains("ei, nei, random"));
     }
 }

@@ -1,7 +1,12 @@
 use super::*;
 use crate::laptime::LapMode;
 use crate::optimize::acquisition::Acquisition;
+use crate::optimize::acquisition::{self, AcquisitionStrategy, Models};
 use crate::optimize::Method;
+use crate::optimize::OptimizeOptions;
+use crate::track::Track;
+use crate::vehicle::Vehicle;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 fn quick(acq: Acquisition, seed: u64) -> OptimizeOptions {
     OptimizeOptions {

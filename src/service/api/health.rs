@@ -5,7 +5,8 @@
 use super::blocking;
 use crate::service::error::ApiError;
 use crate::service::job::JobStatus;
-use crate::service::jobs::LATENCY_BUCKETS_S;
+use crate::service::jobs::{Engine, LATENCY_BUCKETS_S};
+use crate::service::store::StoreError;
 use crate::service::AppState;
 use axum::extract::State;
 use axum::http::header;
@@ -92,12 +93,32 @@ pub async fn openapi() -> impl IntoResponse {
 /// Counters and gauges in the Prometheus text exposition format.
 pub async fn metrics(State(st): State<Arc<AppState>>) -> Result<impl IntoResponse, ApiError> {
     let engine = Arc::clone(&st.engine);
-    let counts = blocking(move || Ok(engine.store().count_by_status()?)).await?;
+    let text = blocking(move || Ok(exposition(&engine)?)).await?;
+    Ok(metrics_reply(text))
+}
+
+/// A `/metrics` answer.
+pub(crate) fn metrics_reply(text: String) -> impl IntoResponse {
+    (
+        [(
+            header::CONTENT_TYPE,
+            "text/plain; version=0.0.4; charset=utf-8",
+        )],
+        text,
+    )
+}
+
+/// The metrics of `engine`'s process in the Prometheus text format: jobs by
+/// status and the queue depth from the database (of every node), this
+/// process's running jobs, worker threads, evaluations and their latency.
+/// Blocking: it reads the store.
+pub(crate) fn exposition(engine: &Engine) -> Result<String, StoreError> {
+    let counts = engine.store().count_by_status()?;
     let queue_depth = counts
         .iter()
         .find(|(s, _)| *s == JobStatus::Queued)
         .map_or(0, |(_, n)| *n);
-    let m = &st.engine.metrics;
+    let m = &engine.metrics;
     let mut out = String::new();
     let _ = writeln!(out, "# HELP raceline_jobs Jobs in the database by status.");
     let _ = writeln!(out, "# TYPE raceline_jobs gauge");
@@ -113,12 +134,12 @@ pub async fn metrics(State(st): State<Arc<AppState>>) -> Result<impl IntoRespons
         (
             "raceline_jobs_running",
             "Jobs being run by this process.",
-            st.engine.running() as u64,
+            engine.running() as u64,
         ),
         (
             "raceline_workers",
             "Worker threads of this process.",
-            st.engine.workers() as u64,
+            engine.workers() as u64,
         ),
     ];
     for (name, help, v) in gauges {
@@ -158,11 +179,5 @@ pub async fn metrics(State(st): State<Arc<AppState>>) -> Result<impl IntoRespons
     let _ = writeln!(out, "{name}_bucket{{le=\"+Inf\"}} {count}");
     let sum = m.latency_sum_us.load(Ordering::Relaxed) as f64 / 1e6;
     let _ = writeln!(out, "{name}_sum {sum}\n{name}_count {count}");
-    Ok((
-        [(
-            header::CONTENT_TYPE,
-            "text/plain; version=0.0.4; charset=utf-8",
-        )],
-        out,
-    ))
+    Ok(out)
 }

@@ -3,7 +3,7 @@
 
 mod catalog;
 mod dashboard;
-mod health;
+pub(crate) mod health;
 mod jobs;
 mod laptime;
 mod plots;

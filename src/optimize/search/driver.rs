@@ -1,0 +1,461 @@
+//! The search loop: a random initial design, then one candidate per
+//! iteration from the acquisition, until the budget is spent, the best lap
+//! time stops improving or the run is cancelled.
+
+use crate::optimize::acquisition::{
+    self, AcquisitionStrategy, Feasibility, MaximizeSettings, Models,
+};
+use crate::optimize::gp::{Gp, GpError, GpSettings, Hyperparameters};
+use crate::optimize::{OptimizeError, OptimizeOptions};
+use crate::track::Track;
+use crate::vehicle::Vehicle;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use super::evaluator::*;
+use super::record::*;
+
+/// GP targets of the history: the lap time of every line that was timed
+/// (on the track or not; failed or inaccurate solves take the worst lap time
+/// so far, so they repel the search without distorting the model's scale),
+/// and where lines are kept on the track the constraint value `margin -
+/// min_edge_distance` (feasible where <= 0, clipped to +-h so that a wild
+/// line does not dominate the model).
+pub(super) fn gp_targets(
+    history: &[Evaluation],
+    margin: f64,
+    half_range: f64,
+) -> (Vec<f64>, Vec<f64>) {
+    let timed = |e: &Evaluation| match (e.status, e.lap_time_s) {
+        (EvalStatus::Ok | EvalStatus::OffTrack, Some(t)) => Some(t),
+        _ => None,
+    };
+    let constraint = |e: &Evaluation| {
+        e.min_edge_distance_m
+            .map(|d| (margin - d).clamp(-half_range, half_range))
+    };
+    let worst_t = history.iter().filter_map(timed).fold(f64::NAN, f64::max);
+    let worst_c = history
+        .iter()
+        .filter_map(constraint)
+        .fold(f64::NAN, f64::max);
+    let or =
+        |v: Option<f64>, fallback: f64| v.unwrap_or(if fallback.is_nan() { 1.0 } else { fallback });
+    let ys = history.iter().map(|e| or(timed(e), worst_t)).collect();
+    let cs = history.iter().map(|e| or(constraint(e), worst_c)).collect();
+    (ys, cs)
+}
+
+/// Every hyperparameter fit up to this many training points, the paper's
+/// budget (10 + 100), where the model's quality decides the line: sparser
+/// schedules (every point up to 20 or 50, then every 10 % or 5 % growth)
+/// made some of the paper benchmark's means worse.
+pub(super) const REFIT_ALWAYS: usize = 110;
+/// Beyond [`REFIT_ALWAYS`], the hyperparameters are fitted again once the
+/// training points have grown by this fraction since the last fit; in
+/// between, the model keeps them and extends its Cholesky factor by one row
+/// per evaluation (`Gp::extended`): about 47 fits per tenfold growth of a
+/// longer run.
+pub(super) const REFIT_GROWTH: f64 = 0.05;
+
+/// Whether a model of `n` points needs a new hyperparameter fit, the last
+/// one having been made at `fitted_at` points.
+pub(super) fn refit_due(n: usize, fitted_at: usize) -> bool {
+    n <= REFIT_ALWAYS
+        || n < fitted_at
+        || n - fitted_at >= ((fitted_at as f64 * REFIT_GROWTH).ceil() as usize).max(1)
+}
+
+/// One GP of the search (lap time or edge distance) between iterations:
+/// the hyperparameters of its last fit, when that was, and the model.
+#[derive(Default)]
+pub(super) struct Surrogate {
+    warm: Option<Hyperparameters>,
+    fitted_at: Option<usize>,
+    model: Option<Gp>,
+}
+
+impl Surrogate {
+    /// The model of `xs`, `ys`: a new hyperparameter fit from the last one
+    /// where [`refit_due`], else the last model extended by the new points
+    /// (rebuilt from the inputs of the last fit after a resume, so that a
+    /// resumed run computes what the uninterrupted one did).
+    fn update(
+        &mut self,
+        xs: &[Vec<f64>],
+        ys: &[f64],
+        settings: &GpSettings,
+    ) -> Result<&Gp, GpError> {
+        let n = xs.len();
+        let extended = match (&self.warm, self.fitted_at) {
+            (Some(h), Some(f)) if !refit_due(n, f) => {
+                let base = match self.model.take() {
+                    Some(m) if (f..=n).contains(&m.train_x().len()) => Ok(m),
+                    _ => Gp::fit_fixed(&xs[..f], &ys[..f], h.clone(), settings),
+                };
+                base.and_then(|m| m.extended(xs, ys, settings)).ok()
+            }
+            _ => None,
+        };
+        let gp = match extended {
+            Some(gp) => gp,
+            None => {
+                self.model = None;
+                let gp = Gp::fit(xs, ys, settings, self.warm.as_ref())?;
+                self.warm = Some(gp.hyperparameters().clone());
+                self.fitted_at = Some(n);
+                gp
+            }
+        };
+        Ok(self.model.insert(gp))
+    }
+
+    /// Takes up the stored hyperparameters of a resumed run.
+    fn restore(&mut self, warm: &Option<Hyperparameters>, fitted_at: Option<usize>) {
+        self.warm = warm.clone();
+        self.fitted_at = fitted_at;
+        self.model = None;
+    }
+}
+
+/// Chooses candidates: uniform draws, or the maximiser of the acquisition
+/// over GP models of the lap time and (where lines are kept on the track) of
+/// the containment constraint.
+pub(super) struct Proposer<'s> {
+    rng: ChaCha8Rng,
+    dim: usize,
+    strategy: &'s dyn AcquisitionStrategy,
+    constrained: bool,
+    margin: f64,
+    constraint_scale: f64,
+    gp: GpSettings,
+    maximize: MaximizeSettings,
+    objective: Surrogate,
+    constraint: Surrogate,
+}
+
+impl Proposer<'_> {
+    /// The state to store with an evaluation.
+    fn state(&self) -> ResumeState {
+        ResumeState {
+            rng_word_pos: self.rng.get_word_pos() as u64,
+            warm: self.objective.warm.clone(),
+            warm_c: self.constraint.warm.clone(),
+            fitted_at: self.objective.fitted_at,
+            fitted_at_c: self.constraint.fitted_at,
+        }
+    }
+
+    /// Takes up a stored state.
+    fn restore(&mut self, state: &ResumeState) {
+        self.rng.set_word_pos(u128::from(state.rng_word_pos));
+        self.objective.restore(&state.warm, state.fitted_at);
+        self.constraint.restore(&state.warm_c, state.fitted_at_c);
+    }
+
+    fn uniform(&mut self) -> Vec<f64> {
+        (0..self.dim).map(|_| self.rng.random::<f64>()).collect()
+    }
+
+    /// The next candidate in the unit box and its acquisition value.
+    fn next(
+        &mut self,
+        xs: &[Vec<f64>],
+        history: &[Evaluation],
+        best: Option<f64>,
+    ) -> (Vec<f64>, Option<f64>) {
+        let (ys, cs) = gp_targets(history, self.margin, self.constraint_scale);
+        // A GP that cannot be fitted gives a random candidate rather than
+        // ending the run.
+        let Ok(gp) = self.objective.update(xs, &ys, &self.gp) else {
+            return (self.uniform(), None);
+        };
+        // A constraint GP that cannot be fitted leaves plain EI.
+        if self.constrained && self.constraint.update(xs, &cs, &self.gp).is_err() {
+            self.constraint.restore(&None, None);
+        }
+        let gp_c = self.constraint.model.as_ref().filter(|_| self.constrained);
+        let feasibility = gp_c.map(|g| Feasibility {
+            gp: g,
+            feasible: history.iter().map(Evaluation::is_feasible).collect(),
+        });
+        // Without a feasible line yet, the constrained search looks for one
+        // (an infinite incumbent: probability of feasibility alone).
+        let incumbent = match (best, &feasibility) {
+            (Some(b), _) => b,
+            (None, Some(_)) => f64::INFINITY,
+            (None, None) => ys.iter().copied().fold(f64::INFINITY, f64::min),
+        };
+        let models = Models {
+            objective: gp,
+            feasibility: feasibility.as_ref(),
+            best: incumbent,
+            settings: &self.maximize,
+        };
+        let p = acquisition::propose(self.strategy, &models, &mut self.rng);
+        (p.x, Some(p.value))
+    }
+}
+
+/// Runs the search. `observer` receives every new evaluation; `cancel` is
+/// checked between evaluations; `replay` holds evaluations of an earlier,
+/// interrupted run with the same options, which are taken instead of being
+/// computed again for as long as they match the candidates this run proposes
+/// (the run is deterministic, so they all do), and are not passed to the
+/// observer again.
+pub fn optimize(
+    track: &Track,
+    vehicle: &Vehicle,
+    options: &OptimizeOptions,
+    observer: &mut dyn FnMut(&Evaluation),
+    cancel: &AtomicBool,
+    replay: &[Evaluation],
+) -> Result<OptimizeResult, OptimizeError> {
+    let strategy = options.acquisition;
+    optimize_with(track, vehicle, options, &strategy, observer, cancel, replay)
+}
+
+/// [`optimize`] with the candidates of `bo` chosen by `strategy` instead of
+/// `options.acquisition` (the offset-line methods do not use it).
+pub fn optimize_with(
+    track: &Track,
+    vehicle: &Vehicle,
+    options: &OptimizeOptions,
+    strategy: &dyn AcquisitionStrategy,
+    observer: &mut dyn FnMut(&Evaluation),
+    cancel: &AtomicBool,
+    replay: &[Evaluation],
+) -> Result<OptimizeResult, OptimizeError> {
+    if options.uses_offset_lines() {
+        return crate::optimize::methods::run(track, vehicle, options, observer, cancel, replay);
+    }
+    let eval = Evaluator::new(track, vehicle, options)?;
+    let record = search_with(&eval, options, strategy, observer, cancel, replay);
+    let start = Instant::now();
+    let SearchRecord {
+        history,
+        best,
+        stop_reason,
+        wall_time_s,
+    } = record;
+    let Some((best_index, lap_time_s)) = best else {
+        return Err(if stop_reason == StopReason::Cancelled {
+            OptimizeError::Cancelled
+        } else {
+            OptimizeError::NoFeasibleLine(history.len())
+        });
+    };
+    let w = history[best_index].w.clone();
+    let (raceline, fine, containment) = eval
+        .racing_line(&w, options.fine_points)
+        .map_err(OptimizeError::FineEvaluation)?;
+    let node_markers = node_markers(&history, options.initial);
+    let check_points = 4 * options.fine_points;
+    let lap_time_check_s = (check_points <= MAX_CHECK_POINTS)
+        .then(|| eval.racing_line(&w, check_points).ok())
+        .flatten()
+        .filter(|(_, p, _)| p.status.is_optimal())
+        .map(|(_, p, _)| p.lap_time_s);
+    Ok(OptimizeResult {
+        lap_time_s,
+        lap_time_fine_s: fine.lap_time_s,
+        lap_time_check_s,
+        fine_status: fine.status,
+        w,
+        nodes: eval.space().nodes().to_vec(),
+        bounds: [eval.space().lower().to_vec(), eval.space().upper().to_vec()],
+        best_index,
+        raceline,
+        containment,
+        history,
+        node_markers,
+        stop_reason,
+        wall_time_s: wall_time_s + start.elapsed().as_secs_f64(),
+        options: options.clone(),
+    })
+}
+
+/// Best feasible w after 0, 10, 20, 30 and 40 evaluations beyond the initial ones.
+pub(super) fn node_markers(history: &[Evaluation], initial: usize) -> Vec<NodeMarker> {
+    MARKERS
+        .iter()
+        .filter(|&&k| initial + k <= history.len())
+        .filter_map(|&k| {
+            history[..initial + k]
+                .iter()
+                .filter(|e| e.is_feasible())
+                .filter_map(|e| e.lap_time_s.map(|t| (t, e)))
+                .min_by(|a, b| a.0.total_cmp(&b.0))
+                .map(|(t, e)| NodeMarker {
+                    after: k,
+                    w: e.w.clone(),
+                    lap_time_s: t,
+                })
+        })
+        .collect()
+}
+
+/// The search loop over any [`Problem`]: `options.initial` uniform draws,
+/// then one candidate per iteration from the acquisition, until the budget
+/// is spent, `patience` runs out or `cancel` is set. Only `initial`,
+/// `iterations`, `seed`, `acquisition`, `patience` and `tolerance_s` of the
+/// options are used here. See [`optimize`] for `observer` and `replay`.
+pub fn search(
+    problem: &dyn Problem,
+    options: &OptimizeOptions,
+    observer: &mut dyn FnMut(&Evaluation),
+    cancel: &AtomicBool,
+    replay: &[Evaluation],
+) -> SearchRecord {
+    let strategy = options.acquisition;
+    search_with(problem, options, &strategy, observer, cancel, replay)
+}
+
+/// [`search`] with the candidates after the initial design chosen by
+/// `strategy` instead of `options.acquisition`.
+pub fn search_with(
+    problem: &dyn Problem,
+    options: &OptimizeOptions,
+    strategy: &dyn AcquisitionStrategy,
+    observer: &mut dyn FnMut(&Evaluation),
+    cancel: &AtomicBool,
+    replay: &[Evaluation],
+) -> SearchRecord {
+    let dim = problem.dim();
+    let mut proposer = Proposer {
+        rng: ChaCha8Rng::seed_from_u64(options.seed),
+        dim,
+        strategy,
+        constrained: problem.constrained(),
+        margin: problem.margin(),
+        constraint_scale: problem.constraint_scale(),
+        gp: GpSettings::default(),
+        maximize: MaximizeSettings::default(),
+        objective: Surrogate::default(),
+        constraint: Surrogate::default(),
+    };
+    let stored_by_index: std::collections::HashMap<usize, &Evaluation> =
+        replay.iter().map(|e| (e.index, e)).collect();
+    let mut history: Vec<Evaluation> = Vec::new();
+    let mut xs: Vec<Vec<f64>> = Vec::new();
+    let mut best: Option<(usize, f64)> = None;
+    let mut replaying = !replay.is_empty();
+    // Wall time: what the replayed evaluations recorded, plus the time since
+    // the replay ended (re-proposing them is not counted twice).
+    let mut time_offset = 0.0;
+    let mut clock = Instant::now();
+    // Patience: the value at the last improvement by more than the tolerance.
+    let mut reference: Option<f64> = None;
+    let mut last_improvement = options.initial.saturating_sub(1);
+    let mut stop_reason = StopReason::Budget;
+    let total = options.evaluation_budget();
+
+    for index in 0..total {
+        if cancel.load(Ordering::Relaxed) {
+            stop_reason = StopReason::Cancelled;
+            break;
+        }
+        // A stored evaluation with the state after its proposal is taken as
+        // it is, without proposing it again.
+        let restored = stored_by_index
+            .get(&index)
+            .copied()
+            .filter(|r| replaying && r.w.len() == dim && r.resume.is_some());
+        let (w, acquisition_value, stored) = if let Some(r) = restored {
+            if let Some(state) = &r.resume {
+                proposer.restore(state);
+            }
+            (r.w.clone(), r.acquisition_value, Some(r))
+        } else {
+            // No line of the initial design stayed on the track: try the
+            // problem's likely-feasible point once, so that the constrained
+            // search has a line to improve on.
+            let fallback = (index == options.initial && best.is_none())
+                .then(|| problem.fallback())
+                .flatten();
+            let (x, acquisition_value) = if let Some(x) = fallback {
+                (x, None)
+            } else if index < options.initial || !strategy.uses_models() {
+                (proposer.uniform(), None)
+            } else {
+                proposer.next(&xs, &history, best.map(|b| b.1))
+            };
+            // A proposal can take longer than an evaluation: look again.
+            if cancel.load(Ordering::Relaxed) {
+                stop_reason = StopReason::Cancelled;
+                break;
+            }
+            let w = problem.params_of_unit(&x);
+            // Take the stored evaluation of an interrupted run while it matches
+            // the candidate proposed now (it does, the run being deterministic;
+            // evaluations stored without a state come this way).
+            let stored = stored_by_index.get(&index).copied().filter(|r| {
+                replaying
+                    && r.w.len() == w.len()
+                    && r.w
+                        .iter()
+                        .zip(&w)
+                        .all(|(a, b)| (a - b).abs() <= 1e-9 * (1.0 + b.abs()))
+            });
+            (w, acquisition_value, stored)
+        };
+        let state = proposer.state();
+        let mut e = match stored {
+            Some(r) => {
+                // The recorded time stands; the clock counts from here on.
+                time_offset = r.wall_time_s;
+                clock = Instant::now();
+                r.clone()
+            }
+            None => {
+                replaying = false;
+                let out = problem.evaluate(&w);
+                Evaluation {
+                    index,
+                    w: w.clone(),
+                    lap_time_s: out.lap_time_s,
+                    status: out.status,
+                    solver_status: out.solver_status,
+                    excursion_m: out.excursion_m,
+                    min_edge_distance_m: out.min_edge_distance_m,
+                    best_lap_time_s: None,
+                    acquisition_value,
+                    wall_time_s: time_offset + clock.elapsed().as_secs_f64(),
+                    message: out.message,
+                    resume: Some(state),
+                    run: None,
+                }
+            }
+        };
+        if let (true, Some(t)) = (e.is_feasible(), e.lap_time_s) {
+            if best.is_none_or(|(_, b)| t < b) {
+                best = Some((index, t));
+            }
+            if reference.is_none_or(|r| t < r - options.tolerance_s) {
+                reference = Some(t);
+                last_improvement = last_improvement.max(index);
+            }
+        }
+        e.best_lap_time_s = best.map(|b| b.1);
+        if stored.is_none() {
+            observer(&e);
+        }
+        xs.push(problem.unit_of_params(&w));
+        history.push(e);
+        // Patience counts only once there is a line to improve on.
+        if let (Some(p), Some(_)) = (options.patience, best) {
+            if index >= options.initial && index - last_improvement >= p {
+                stop_reason = StopReason::Converged;
+                break;
+            }
+        }
+    }
+    SearchRecord {
+        history,
+        best,
+        stop_reason,
+        wall_time_s: time_offset + clock.elapsed().as_secs_f64(),
+    }
+}

@@ -1,0 +1,164 @@
+//! What a run records and returns: every evaluation, the state a resumed
+//! run needs, why it stopped, its result.
+
+use crate::laptime::SolveStatus;
+use crate::optimize::gp::Hyperparameters;
+use crate::optimize::line::RacingLine;
+use crate::optimize::OptimizeOptions;
+use crate::track::Containment;
+use serde::{Deserialize, Serialize};
+
+/// Evaluations after the initial ones at which the best w is recorded (the
+/// paper's node markers).
+pub(super) const MARKERS: [usize; 5] = [0, 10, 20, 30, 40];
+
+/// How one evaluation ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EvalStatus {
+    /// Optimal lap time on a line inside the track.
+    Ok,
+    /// The line leaves the track (edges less the margin).
+    OffTrack,
+    /// The conic solver did not reach an optimal status.
+    SolverNotOptimal,
+    /// The line could not be built or timed.
+    Failed,
+}
+
+/// One evaluation of a candidate.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Evaluation {
+    /// 0-based count of the evaluation in the run.
+    pub index: usize,
+    /// Node offsets (m).
+    pub w: Vec<f64>,
+    /// Lap time (s) where Algorithm 1 gave one.
+    pub lap_time_s: Option<f64>,
+    /// How it ended.
+    pub status: EvalStatus,
+    /// The solver's status, where it ran.
+    pub solver_status: Option<SolveStatus>,
+    /// Distance past the edges less the margin (m), 0 inside.
+    pub excursion_m: f64,
+    /// Smallest distance of the line to either edge (m, negative: outside),
+    /// where the line was built and containment is checked.
+    #[serde(default)]
+    pub min_edge_distance_m: Option<f64>,
+    /// Best feasible lap time so far, this evaluation included (s).
+    pub best_lap_time_s: Option<f64>,
+    /// Acquisition value that chose this candidate (EI in s; None for random).
+    pub acquisition_value: Option<f64>,
+    /// Seconds since the run started when the evaluation finished.
+    pub wall_time_s: f64,
+    /// Why it failed, for `failed`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub message: Option<String>,
+    /// The search's state right after proposing this candidate, so that a
+    /// resumed run takes the stored evaluations without proposing them
+    /// again (one GP fit for the whole replay, not one per evaluation).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub resume: Option<ResumeState>,
+    /// The run of a comparison this evaluation belongs to (its `index` then
+    /// counts over the comparison's runs); None in a run of its own.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub run: Option<crate::optimize::trials::RunTag>,
+}
+
+/// What a search needs to go on after a stored evaluation as if it had
+/// proposed it itself: the position in its random stream and the
+/// warm-start hyperparameters of its two GPs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ResumeState {
+    /// Words of the ChaCha8 stream used so far.
+    pub rng_word_pos: u64,
+    /// Hyperparameters of the lap-time GP's last fit.
+    pub warm: Option<Hyperparameters>,
+    /// Hyperparameters of the edge-distance GP's last fit.
+    pub warm_c: Option<Hyperparameters>,
+    /// Training points of the lap-time GP's last hyperparameter fit (the
+    /// models since then extend its factorisation).
+    #[serde(default)]
+    pub fitted_at: Option<usize>,
+    /// Training points of the edge-distance GP's last hyperparameter fit.
+    #[serde(default)]
+    pub fitted_at_c: Option<usize>,
+}
+
+impl Evaluation {
+    /// Whether this evaluation may be the racing line.
+    pub fn is_feasible(&self) -> bool {
+        self.status == EvalStatus::Ok
+    }
+}
+
+/// Why the run stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    /// The evaluation budget is spent.
+    Budget,
+    /// The best lap time stopped improving (`patience`).
+    Converged,
+    /// Cancelled from outside.
+    Cancelled,
+}
+
+/// The best w after a number of evaluations beyond the initial ones.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NodeMarker {
+    /// Evaluations after the initial ones.
+    pub after: usize,
+    /// Best feasible offsets at that point (m).
+    pub w: Vec<f64>,
+    /// Their lap time (s).
+    pub lap_time_s: f64,
+}
+
+/// The outcome of an optimisation run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OptimizeResult {
+    /// Best lap time found, at `options.points` points (s).
+    pub lap_time_s: f64,
+    /// The same line re-evaluated at the points of `raceline` (s): at
+    /// `options.fine_points` for `bo`; for the offset-line methods at least
+    /// that many, and as many more as the track needs for the time to be
+    /// within [`RESOLUTION_TOLERANCE`] of `lap_time_check_s`.
+    pub lap_time_fine_s: f64,
+    /// The same line on a grid 4x finer than `raceline`'s (s): how far the
+    /// reported time is from the continuous line's. `None` where that grid
+    /// would exceed [`MAX_CHECK_POINTS`].
+    pub lap_time_check_s: Option<f64>,
+    /// Solver status of the fine re-evaluation.
+    pub fine_status: SolveStatus,
+    /// Best offsets (m).
+    pub w: Vec<f64>,
+    /// Node indices the offsets belong to.
+    pub nodes: Vec<usize>,
+    /// Lower and upper offset bounds at the nodes (m).
+    pub bounds: [Vec<f64>; 2],
+    /// Index of the best evaluation.
+    pub best_index: usize,
+    /// The racing line at `fine_points` points.
+    pub raceline: RacingLine,
+    /// How far the fine line stays inside the edges.
+    pub containment: Containment,
+    /// Every evaluation, in order.
+    pub history: Vec<Evaluation>,
+    /// Best w after 0, 10, 20, 30, 40 evaluations beyond the initial ones.
+    pub node_markers: Vec<NodeMarker>,
+    /// Why the run stopped.
+    pub stop_reason: StopReason,
+    /// Wall time of the run (s), replayed evaluations included.
+    pub wall_time_s: f64,
+    /// The options of the run.
+    pub options: OptimizeOptions,
+}
+
+/// Most points of the check of the reported lap time on a 4x finer grid
+/// (Algorithm 1 takes about 2 s at 20 000 points here).
+pub const MAX_CHECK_POINTS: usize = 40_000;
+/// How close the reported lap time of an offset-line method is to the lap
+/// time on a 4x finer grid (relative), where the grids stay below
+/// [`MAX_CHECK_POINTS`].
+pub const RESOLUTION_TOLERANCE: f64 = 1e-3;
