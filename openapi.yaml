@@ -968,7 +968,7 @@ components:
       additionalProperties: false
       description: "Every field optional; defaults as `raceline optimize` (given in the descriptions, not as `default`, so that generated clients keep the fields optional). `fine_points` must be at least `points`."
       properties:
-        method: {type: string, enum: [bo, mincurv, mintime, auto], description: "How the line is found. bo: the paper's Bayesian optimisation of node offsets; mincurv: the minimum-curvature line on offset lines; mintime: minimum lap time by L-BFGS with the exact gradient; auto: mincurv then mintime on a flying lap, bo on a standing start. mincurv and mintime need lap flying. For the offset-line methods `iterations` is the L-BFGS budget, `nodes` the number of B-spline control values (12 to 600), and the path points follow from the track (four per control value). Default auto."}
+        method: {type: string, enum: [bo, mincurv, mintime, auto], description: "How the line is found. bo: the paper's Bayesian optimisation of node offsets; mincurv: the minimum-curvature line on offset lines; mintime: minimum lap time by L-BFGS with the exact gradient; auto: mincurv then mintime on a flying lap, bo on a standing start. mincurv and mintime need lap flying. For the offset-line methods `iterations` is the L-BFGS budget, `nodes` the number of B-spline control values (12 to 600), and the path points follow from the track (four per control value; eight in the polish, the last half of the budget). Default auto."}
         acquisition: {type: string, enum: [ei, nei, random], description: "Default ei."}
         initial: {type: integer, minimum: 1, maximum: 1000, description: "Default 10."}
         iterations: {type: integer, nullable: true, minimum: 0, maximum: 10000, description: "bo: candidates after the initial ones, default 100; the other methods: descent iterations, default 450. A run's evaluations are bounded by the server's --max-evaluations. A stored job reports the value used."}
@@ -1215,7 +1215,7 @@ components:
       required: [lap_time_s, lap_time_fine_s, fine_status, w, nodes, bounds, best_index, containment, node_markers, stop_reason, wall_time_s, options]
       properties:
         lap_time_s: {type: number}
-        lap_time_fine_s: {type: number, description: "The best line re-timed at the points of the returned racing line: fine_points for bo; for the other methods at least 4x the optimised points, and 4x more while the time on a 4x finer grid differs by more than 0.1 % (up to 40000 points)."}
+        lap_time_fine_s: {type: number, description: "The best line re-timed at the points of the returned racing line: fine_points for bo; for the other methods at least 16 points per control value (twice the polish's), and 4x more while the time on a 4x finer grid differs by more than 0.1 % (up to 40000 points)."}
         lap_time_check_s: {type: number, nullable: true, description: "The same line on a grid 4x finer than the returned line's: how far lap_time_fine_s is from the continuous line's time. Null where that grid would exceed 40000 points."}
         fine_status: {$ref: "#/components/schemas/SolveStatus"}
         w: {type: array, items: {type: number}}

@@ -12,7 +12,7 @@
 use raceline::geometry::{Point, Spline2};
 use raceline::laptime::{min_lap_time, LapMode};
 use raceline::offset::TrackRegion;
-use raceline::optimize::methods::SAMPLES_PER_CONTROL;
+use raceline::optimize::methods::POLISH_SAMPLES_PER_CONTROL;
 use raceline::optimize::{Optimization, OptimizeOptions};
 use raceline::track::Track;
 use raceline::vehicle::Vehicle;
@@ -80,10 +80,11 @@ fn main() {
         let result = Optimization::new(&track, &car, &options)
             .run()
             .expect("a line");
-        // N: the optimised points; M: the returned line's (4N, or more
-        // where the time on 4M still differs by more than 0.1 %).
+        // N: the points of the final descent (the polish); M: the returned
+        // line's (16 per control value, or more where the time on 4M still
+        // differs by more than 0.1 %).
         let m = result.raceline.points.len();
-        let n = SAMPLES_PER_CONTROL * result.nodes.len();
+        let n = POLISH_SAMPLES_PER_CONTROL * result.nodes.len();
         let line: Vec<Point> = result
             .raceline
             .points

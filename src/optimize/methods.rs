@@ -197,6 +197,14 @@ const COARSE_LEVELS: usize = 2;
 const COARSEST_CONTROLS: usize = 24;
 /// Share of the iteration budget that each coarse level may use.
 const COARSE_BUDGET_SHARE: f64 = 0.25;
+/// Share of the iteration budget of the polish on the denser grid, taken
+/// from the final level's. Measured on the six circuits (`cargo bench
+/// --bench circuits`, ours / TUM at 4M points): without a polish mean
+/// 0.9944, Hockenheim 1.0022; a third (150 of 450) 0.9929; a half 0.9925,
+/// every circuit faster than TUM's line.
+const POLISH_BUDGET_SHARE: f64 = 0.5;
+/// Path samples per control value of the polish (twice the descent's).
+pub const POLISH_SAMPLES_PER_CONTROL: usize = 2 * SAMPLES_PER_CONTROL;
 
 /// Minimum time on `space` from `z_start`, coarse to fine: first on the
 /// same frame with a half, a quarter, ... of the control values (few, wide
@@ -204,9 +212,11 @@ const COARSE_BUDGET_SHARE: f64 = 0.25;
 /// where the fine space's hundreds of coupled offsets are badly
 /// conditioned), each level starting from the previous level's line fitted
 /// into it. Every level samples the line at the same arc lengths as the
-/// final one, so that all iterations' lap times compare. Returns whether
-/// the final level converged within its budget; the best line is left in
-/// `rec` as control values of `space`.
+/// final one, so that all iterations' lap times compare. Then a polish of
+/// the final space's control values on twice the samples
+/// ([`POLISH_SAMPLES_PER_CONTROL`]), whose best line is the run's. Returns
+/// whether the last descent converged within its budget; the best line is
+/// left in `rec` as control values of `space`.
 fn coarse_to_fine(
     space: &OffsetSpace,
     vehicle: &Vehicle,
@@ -235,6 +245,7 @@ fn coarse_to_fine(
     }
     levels.push(space.clone());
     let final_grid = space.grid(points);
+    let polish = (options.iteration_budget() as f64 * POLISH_BUDGET_SHARE) as usize;
     let mut d = final_grid.offsets(z_start);
     let mut used = 0;
     let mut converged = true;
@@ -255,7 +266,7 @@ fn coarse_to_fine(
             }
         }
         let budget = if k == last {
-            options.iteration_budget() - used
+            (options.iteration_budget() - used).saturating_sub(polish)
         } else {
             ((options.iteration_budget() as f64 * COARSE_BUDGET_SHARE) as usize)
                 .min(options.iteration_budget() - used)
@@ -276,6 +287,34 @@ fn coarse_to_fine(
                 .expect("the best line's level");
             let offsets = coarse.grid(points).offsets(&best.2);
             best.2 = space.fit(&final_grid, &offsets);
+        }
+    }
+    // The polish: the same control values, the line sampled twice as
+    // densely. The coarser grid is optimistic where the line bends fast
+    // (hairpins), and a descent on it exploits that; on the denser grid the
+    // lap times are the line's own to a few hundredths of a per cent, and the
+    // best line is the best of this level (its times do not compare with
+    // the coarser grid's).
+    if !rec.cancelled && polish > 0 {
+        if let Some(coarse_best) = rec.best.clone() {
+            let grid = space.grid(POLISH_SAMPLES_PER_CONTROL * space.dim());
+            rec.best = None;
+            let go_on = rec.record(&coarse_best.2, lap_of(&coarse_best.2, &grid), None);
+            if go_on {
+                let descent = mintime::min_time(
+                    space,
+                    &grid,
+                    vehicle,
+                    &coarse_best.2,
+                    polish,
+                    &mut |_, zi, t| rec.record(zi, Some(t), None),
+                );
+                converged = descent.iterations < polish;
+            }
+            if rec.best.is_none() {
+                // No line could be timed on the denser grid: keep the coarse one.
+                rec.best = Some(coarse_best);
+            }
         }
     }
     Ok(converged)

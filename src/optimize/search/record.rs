@@ -118,7 +118,9 @@ pub struct NodeMarker {
 /// The outcome of an optimisation run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct OptimizeResult {
-    /// Best lap time found, at `options.points` points (s).
+    /// Best lap time found (s), on the grid the search optimised: at
+    /// `options.points` points for `bo`; for the offset-line methods on the
+    /// last descent's (8 samples per control value after a polish, 4 without).
     pub lap_time_s: f64,
     /// The same line re-evaluated at the points of `raceline` (s): at
     /// `options.fine_points` for `bo`; for the offset-line methods at least
