@@ -342,3 +342,39 @@ fn a_bad_comparison_is_refused_naming_the_field() {
         "arms[0].options.lap"
     );
 }
+
+#[test]
+fn a_cancelled_comparison_stops_at_once_and_has_no_report() {
+    let server = Server::own(&["--workers", "1"], &[]);
+    // Long random-search runs: the cancel comes in the first of them.
+    let body = json!({
+        "track": "UCB", "vehicle": "f110",
+        "options": {"trials": 3, "initial": 3, "iterations": 900, "seed": 2, "fine_points": 200},
+        "arms": [{"options": {"acquisition": "random"}}, {"options": {"acquisition": "ei"}}],
+    });
+    let id = submit(&server, &body);
+    wait_evaluations(&server, &id, 20, Duration::from_secs(60));
+    let r = client()
+        .delete(server.at(&format!("/v1/jobs/{id}")))
+        .send()
+        .expect("cancel");
+    let (status, _) = checked("delete", &format!("/v1/jobs/{id}"), r);
+    assert_eq!(status, 202);
+    let job = wait_terminal(&server, &id, Duration::from_secs(60));
+    assert_eq!(job["status"], "cancelled", "{job}");
+    assert!(job["result"].is_null(), "{job}");
+    // Stopped within the first run: the other five never started.
+    let made = job["progress"]["evaluations"]
+        .as_u64()
+        .expect("evaluations");
+    assert!(made < 903, "{made} evaluations");
+    let e = get_json(&server, &format!("/v1/jobs/{id}/comparison"), 409);
+    assert!(e["error"]["message"]
+        .as_str()
+        .unwrap()
+        .contains("without the comparison"));
+    // The stream ends with the `cancelled` event after every stored evaluation.
+    let evs = follow(&server, &id, None);
+    assert_eq!(events_of(&evs).len() as u64, made);
+    assert_eq!(evs.last().map(|e| e.event.as_str()), Some("cancelled"));
+}
