@@ -292,9 +292,9 @@ fn coarse_to_fine(
     // The polish: the same control values, the line sampled twice as
     // densely. The coarser grid is optimistic where the line bends fast
     // (hairpins), and a descent on it exploits that; on the denser grid the
-    // lap times are the line's own to a few hundredths of a per cent, and the
-    // best line is the best of this level (its times do not compare with
-    // the coarser grid's).
+    // lap times are within 0.03-0.2 % of a 4x finer grid's on the circuits
+    // (0.2-0.8 % on the coarser one), and the best line is the best of this
+    // level (its times do not compare with the coarser grid's).
     if !rec.cancelled && polish > 0 {
         if let Some(coarse_best) = rec.best.clone() {
             let grid = space.grid(POLISH_SAMPLES_PER_CONTROL * space.dim());

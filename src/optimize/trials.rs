@@ -448,6 +448,7 @@ pub fn run_comparison_resumable(
     let runs = comparison.runs(base)?;
     let names = comparison.arm_names();
     let mut results = Vec::with_capacity(runs.len());
+    let mut best: Vec<Option<OptimizeResult>> = vec![None; comparison.arms.len()];
     let mut offset = 0;
     for run in &runs {
         let seed = run.options.seed;
@@ -486,24 +487,17 @@ pub fn run_comparison_resumable(
         if cancel.load(std::sync::atomic::Ordering::SeqCst) {
             return Err(OptimizeError::Cancelled);
         }
-        offset += match &result {
-            Ok(r) => r.history.len(),
-            Err(_) => count,
-        };
-        results.push(result);
-    }
-    let mut best: Vec<Option<OptimizeResult>> = vec![None; comparison.arms.len()];
-    let mut kept = Vec::with_capacity(results.len());
-    for (run, r) in runs.iter().zip(results) {
-        if let Ok(res) = &r {
+        // The next run's evaluations are numbered after this one's, stored or new.
+        offset += count;
+        if let Ok(r) = &result {
             let slot = &mut best[run.arm];
-            if slot.as_ref().is_none_or(|b| res.lap_time_s < b.lap_time_s) {
-                *slot = Some(res.clone());
+            if slot.as_ref().is_none_or(|b| r.lap_time_s < b.lap_time_s) {
+                *slot = Some(r.clone());
             }
         }
-        kept.push(r);
+        results.push(result);
     }
-    let report = TrialsReport::from_runs(&track.name, comparison, &runs, kept)?;
+    let report = TrialsReport::from_runs(&track.name, comparison, &runs, results)?;
     Ok(ComparisonOutcome {
         report,
         best: best

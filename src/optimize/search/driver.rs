@@ -14,8 +14,10 @@ use rand_chacha::ChaCha8Rng;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use super::evaluator::*;
-use super::record::*;
+use super::evaluator::{Evaluator, Problem, SearchRecord};
+use super::record::{
+    EvalStatus, Evaluation, NodeMarker, OptimizeResult, ResumeState, StopReason, MAX_CHECK_POINTS,
+};
 
 /// GP targets of the history: the lap time of every line that was timed
 /// (on the track or not; failed or inaccurate solves take the worst lap time
@@ -23,11 +25,7 @@ use super::record::*;
 /// and where lines are kept on the track the constraint value `margin -
 /// min_edge_distance` (feasible where <= 0, clipped to +-h so that a wild
 /// line does not dominate the model).
-pub(super) fn gp_targets(
-    history: &[Evaluation],
-    margin: f64,
-    half_range: f64,
-) -> (Vec<f64>, Vec<f64>) {
+fn gp_targets(history: &[Evaluation], margin: f64, half_range: f64) -> (Vec<f64>, Vec<f64>) {
     let timed = |e: &Evaluation| match (e.status, e.lap_time_s) {
         (EvalStatus::Ok | EvalStatus::OffTrack, Some(t)) => Some(t),
         _ => None,
@@ -58,11 +56,11 @@ pub(super) const REFIT_ALWAYS: usize = 110;
 /// between, the model keeps them and extends its Cholesky factor by one row
 /// per evaluation (`Gp::extended`): about 47 fits per tenfold growth of a
 /// longer run.
-pub(super) const REFIT_GROWTH: f64 = 0.05;
+const REFIT_GROWTH: f64 = 0.05;
 
 /// Whether a model of `n` points needs a new hyperparameter fit, the last
 /// one having been made at `fitted_at` points.
-pub(super) fn refit_due(n: usize, fitted_at: usize) -> bool {
+fn refit_due(n: usize, fitted_at: usize) -> bool {
     n <= REFIT_ALWAYS
         || n < fitted_at
         || n - fitted_at >= ((fitted_at as f64 * REFIT_GROWTH).ceil() as usize).max(1)
@@ -71,7 +69,7 @@ pub(super) fn refit_due(n: usize, fitted_at: usize) -> bool {
 /// One GP of the search (lap time or edge distance) between iterations:
 /// the hyperparameters of its last fit, when that was, and the model.
 #[derive(Default)]
-pub(super) struct Surrogate {
+struct Surrogate {
     warm: Option<Hyperparameters>,
     fitted_at: Option<usize>,
     model: Option<Gp>,
@@ -123,7 +121,7 @@ impl Surrogate {
 /// Chooses candidates: uniform draws, or the maximiser of the acquisition
 /// over GP models of the lap time and (where lines are kept on the track) of
 /// the containment constraint.
-pub(super) struct Proposer<'s> {
+struct Proposer<'s> {
     rng: ChaCha8Rng,
     dim: usize,
     strategy: &'s dyn AcquisitionStrategy,
@@ -278,7 +276,11 @@ pub fn optimize_with(
 }
 
 /// Best feasible w after 0, 10, 20, 30 and 40 evaluations beyond the initial ones.
-pub(super) fn node_markers(history: &[Evaluation], initial: usize) -> Vec<NodeMarker> {
+/// Evaluations after the initial ones at which the best w is recorded (the
+/// paper's node markers).
+const MARKERS: [usize; 5] = [0, 10, 20, 30, 40];
+
+fn node_markers(history: &[Evaluation], initial: usize) -> Vec<NodeMarker> {
     MARKERS
         .iter()
         .filter(|&&k| initial + k <= history.len())

@@ -9,7 +9,7 @@ use crate::track::Track;
 use crate::track::{Containment, TrackEdges};
 use crate::vehicle::Vehicle;
 
-use super::record::*;
+use super::record::{EvalStatus, Evaluation, StopReason};
 
 /// Lap time of one candidate with the containment check: the problem that
 /// the search solves.

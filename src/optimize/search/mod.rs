@@ -17,6 +17,3 @@ pub use record::{
     EvalStatus, Evaluation, NodeMarker, OptimizeResult, ResumeState, StopReason, MAX_CHECK_POINTS,
     RESOLUTION_TOLERANCE,
 };
-#[cfg(test)]
-#[allow(unused_imports)]
-use {driver::*, evaluator::*, record::*};

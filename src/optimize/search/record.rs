@@ -8,10 +8,6 @@ use crate::optimize::OptimizeOptions;
 use crate::track::Containment;
 use serde::{Deserialize, Serialize};
 
-/// Evaluations after the initial ones at which the best w is recorded (the
-/// paper's node markers).
-pub(super) const MARKERS: [usize; 5] = [0, 10, 20, 30, 40];
-
 /// How one evaluation ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

@@ -1,3 +1,4 @@
+use super::driver::REFIT_ALWAYS;
 use super::*;
 use crate::laptime::LapMode;
 use crate::optimize::acquisition::Acquisition;

@@ -214,9 +214,9 @@ fn wants_csv(q: &HashMap<String, String>, headers: &HeaderMap) -> Result<bool, A
     }
 }
 
-/// The stored result of a job, parsed; 409 while it has none.
-fn stored_result(st: &AppState, id: Uuid, what: &str) -> Result<(JobRow, Value), ApiError> {
-    let row = st.engine.job_found(id)?;
+/// The stored result of `row`'s job, parsed; 409 while it has none.
+fn stored_result(st: &AppState, row: &JobRow, what: &str) -> Result<Value, ApiError> {
+    let id = row.id;
     let Some(text) = st.engine.result(id)? else {
         return Err(ApiError::Conflict(if row.status.is_terminal() {
             format!("job {id} ended ({}) without {what}", row.status.as_str())
@@ -227,21 +227,30 @@ fn stored_result(st: &AppState, id: Uuid, what: &str) -> Result<(JobRow, Value),
             )
         }));
     };
-    let v = serde_json::from_str(&text).map_err(ApiError::internal)?;
-    Ok((row, v))
+    serde_json::from_str(&text).map_err(ApiError::internal)
 }
 
-/// A comparison job's result and arm names; 404 for a job of one run.
+/// A comparison job's result and its arms' names (from its report); 404
+/// for a job of one run.
 fn comparison_result(st: &AppState, id: Uuid) -> Result<(Value, Vec<String>), ApiError> {
     let row = st.engine.job_found(id)?;
-    let spec = JobSpec::from_stored(&row.request).map_err(ApiError::internal)?;
-    let Some(c) = spec.comparison else {
+    let request: Value = serde_json::from_str(&row.request).map_err(ApiError::internal)?;
+    if request.get("comparison").is_none_or(Value::is_null) {
         return Err(ApiError::NotFound(format!(
             "job {id} is a single run, not a comparison (submit one with `options.trials`)"
         )));
-    };
-    let (_, v) = stored_result(st, id, "the comparison")?;
-    Ok((v, c.arm_names()))
+    }
+    let v = stored_result(st, &row, "the comparison")?;
+    let names = v["comparison"]["bands"]
+        .as_array()
+        .map(|bands| {
+            bands
+                .iter()
+                .filter_map(|b| b["arm"].as_str().map(str::to_string))
+                .collect()
+        })
+        .unwrap_or_default();
+    Ok((v, names))
 }
 
 /// A racing line as JSON, or as CSV named after `name`.
@@ -279,7 +288,8 @@ pub async fn raceline(
     let id = job_id(&id)?;
     let csv = wants_csv(&q, &headers)?;
     let line = blocking(move || {
-        let (_, mut r) = stored_result(&st, id, "the racing line")?;
+        let row = st.engine.job_found(id)?;
+        let mut r = stored_result(&st, &row, "the racing line")?;
         Ok(r["raceline"].take())
     })
     .await?;
@@ -323,15 +333,11 @@ pub async fn arms(
     let id = job_id(&id)?;
     blocking(move || {
         let (v, names) = comparison_result(&st, id)?;
-        let bands = v["comparison"]["bands"]
-            .as_array()
-            .cloned()
-            .unwrap_or_default();
         let arms: Vec<Value> = names
             .iter()
             .enumerate()
             .map(|(i, name)| {
-                let band = &bands[i];
+                let band = &v["comparison"]["bands"][i];
                 let best = &v["arm_results"][i];
                 json!({
                     "name": name,

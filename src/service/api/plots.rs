@@ -17,8 +17,8 @@ use serde_json::{json, Value};
 use std::sync::Arc;
 use uuid::Uuid;
 
-/// The job's row, its stored request and its result where it has one.
-fn load(st: &AppState, id: Uuid) -> Result<(JobRow, JobSpec, Option<OptimizeResult>), ApiError> {
+/// The job's row, its stored request and its result JSON where it has one.
+fn load(st: &AppState, id: Uuid) -> Result<(JobRow, JobSpec, Option<Value>), ApiError> {
     let row = st.engine.job_found(id)?;
     let spec = JobSpec::from_stored(&row.request).map_err(ApiError::internal)?;
     let result = match st.engine.result(id)? {
@@ -26,6 +26,11 @@ fn load(st: &AppState, id: Uuid) -> Result<(JobRow, JobSpec, Option<OptimizeResu
         None => None,
     };
     Ok((row, spec, result))
+}
+
+/// A stored result as the optimiser's (a comparison's extra keys are ignored).
+fn optimize_result(v: Value) -> Result<OptimizeResult, ApiError> {
+    serde_json::from_value(v).map_err(ApiError::internal)
 }
 
 /// `GET /v1/jobs/{id}/geometry`: the edges, the start, the node markers and
@@ -40,8 +45,8 @@ pub async fn geometry(
     let base = cross_origin_base(&headers);
     blocking(move || {
         let (row, spec, result) = load(&st, id)?;
-        let g = match &result {
-            Some(r) => TrackGeometry::of_result(&spec.track, r),
+        let g = match result {
+            Some(r) => TrackGeometry::of_result(&spec.track, &optimize_result(r)?),
             None => TrackGeometry::of_job(&spec.track, &spec.options),
         };
         let mut v = serde_json::to_value(&g).map_err(ApiError::internal)?;
@@ -103,7 +108,7 @@ pub async fn plot(
         })?;
     let svg = blocking(move || {
         let (row, spec, result) = load(&st, id)?;
-        let Some(result) = result else {
+        let Some(mut result) = result else {
             let why = if row.status.is_terminal() {
                 format!("job {id} ended ({}) without a result", row.status.as_str())
             } else {
@@ -117,13 +122,11 @@ pub async fn plot(
         // A comparison's convergence is its bands: per arm the mean best
         // lap over its seeds and the 95 % band.
         if kind == PlotKind::Convergence && spec.comparison.is_some() {
-            let text = st.engine.result(id)?.unwrap_or_default();
-            let mut v: Value = serde_json::from_str(&text).map_err(ApiError::internal)?;
             let report: TrialsReport =
-                serde_json::from_value(v["comparison"].take()).map_err(ApiError::internal)?;
+                serde_json::from_value(result["comparison"].take()).map_err(ApiError::internal)?;
             return crate::plot::convergence_bands_svg(&report).map_err(ApiError::internal);
         }
-        kind.render(&spec.track, &spec.vehicle, &result)
+        kind.render(&spec.track, &spec.vehicle, &optimize_result(result)?)
             .map_err(ApiError::internal)
     })
     .await?;

@@ -495,8 +495,7 @@ impl JobStore for SqliteStore {
             let owned = tx.execute(
                 &format!(
                     "UPDATE jobs SET evaluations = MAX(evaluations, ?3), best_lap_time_s = \
-                     CASE WHEN ?4 IS NULL THEN best_lap_time_s WHEN best_lap_time_s IS NULL THEN ?4 \
-                     ELSE MIN(best_lap_time_s, ?4) END WHERE {OWNED}"
+                     COALESCE(MIN(best_lap_time_s, ?4), best_lap_time_s, ?4) WHERE {OWNED}"
                 ),
                 params![
                     claim.id.to_string(),
