@@ -17,7 +17,9 @@
 use criterion::{BenchmarkId, Criterion};
 use raceline::candidate::CandidateSpace;
 use raceline::geometry::Point;
-use raceline::laptime::{min_lap_time, LapMode, SpeedProfile};
+use raceline::laptime::{
+    banded_fallbacks, min_lap_time, min_lap_time_with, LapMode, SolverSettings, SpeedProfile,
+};
 use raceline::track::Track;
 use raceline::vehicle::Vehicle;
 use std::hint::black_box;
@@ -143,9 +145,70 @@ fn single_case(case: &str) {
     }
 }
 
+/// The banded interior-point method against Clarabel on every case: lap
+/// times, their relative difference, iterations and milliseconds per solve
+/// (the mean of `repeat` solves after a warm-up), and the solves the banded
+/// method handed to Clarabel.
+fn compare() {
+    let repeat: u32 = std::env::var("LAPTIME_REPEAT")
+        .ok()
+        .and_then(|k| k.parse().ok())
+        .unwrap_or(10);
+    let banded = SolverSettings::default();
+    let clarabel = SolverSettings {
+        banded: false,
+        ..SolverSettings::default()
+    };
+    let mut cases: Vec<(String, Vec<Point>, Vehicle, LapMode)> = Vec::new();
+    for mode in [LapMode::Standing, LapMode::Flying] {
+        for n in ETHZ_POINTS {
+            let name = format!("ETHZ orca {mode:?} N={n}").to_lowercase();
+            cases.push((name, line("ETHZ", n, mode), Vehicle::orca(), mode));
+        }
+    }
+    for n in MONZA_POINTS {
+        let path = line("Monza", n, LapMode::Flying);
+        for (name, vehicle) in monza_vehicles() {
+            let case = format!("Monza {name} flying N={n}");
+            cases.push((case, path.clone(), vehicle, LapMode::Flying));
+        }
+    }
+    println!("| case | lap, Clarabel (s) | lap, banded (s) | relative difference | iterations Clarabel / banded | ms per solve Clarabel / banded | speed-up | fallbacks |");
+    println!("|---|---|---|---|---|---|---|---|");
+    for (name, path, vehicle, mode) in &cases {
+        let timed = |settings: &SolverSettings| {
+            let p = min_lap_time_with(path, vehicle, *mode, settings).expect("solve");
+            let t0 = std::time::Instant::now();
+            for _ in 0..repeat {
+                black_box(
+                    min_lap_time_with(black_box(path), vehicle, *mode, settings).expect("solve"),
+                );
+            }
+            (p, t0.elapsed().as_secs_f64() * 1e3 / f64::from(repeat))
+        };
+        let (pc, tc) = timed(&clarabel);
+        let before = banded_fallbacks();
+        let (pb, tb) = timed(&banded);
+        let fallbacks = banded_fallbacks() - before;
+        println!(
+            "| {name} | {:.7} | {:.7} | {:.1e} | {} / {} | {tc:.2} / {tb:.2} | {:.1}x | {fallbacks} |",
+            pc.lap_time_s,
+            pb.lap_time_s,
+            (pb.lap_time_s - pc.lap_time_s).abs() / pc.lap_time_s,
+            pc.iterations,
+            pb.iterations,
+            tc / tb,
+        );
+    }
+}
+
 fn main() {
     if let Ok(case) = std::env::var("LAPTIME_CASE") {
         single_case(&case);
+        return;
+    }
+    if std::env::args().any(|a| a == "compare") {
+        compare();
         return;
     }
     let mut c = Criterion::default()

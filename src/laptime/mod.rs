@@ -16,6 +16,7 @@
 
 mod derivatives;
 mod dynamics;
+mod ipm;
 mod sensitivity;
 mod socp;
 
@@ -26,7 +27,7 @@ use serde::{Deserialize, Serialize};
 pub use derivatives::PathDerivatives;
 pub use dynamics::{ActiveLimit, ACTIVE_TOLERANCE};
 pub use sensitivity::min_lap_time_with_gradient;
-pub use socp::SolverSettings;
+pub use socp::{banded_fallbacks, SolverSettings};
 
 /// How a lap starts and ends.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]

@@ -18,7 +18,7 @@
 //! fixed path", International Journal of Control 87(6), 2014, section 3.
 
 use super::dynamics::{self, ActiveLimit, SegmentForces};
-use super::{LaptimeError, PathDerivatives, SolveStatus};
+use super::{ipm, LaptimeError, PathDerivatives, SolveStatus};
 use crate::vehicle::Vehicle;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -26,6 +26,16 @@ use clarabel::solver::{
 };
 use std::cell::RefCell;
 use std::collections::HashMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// Solves the banded method gave back to Clarabel, in this process.
+static BANDED_FALLBACKS: AtomicU64 = AtomicU64::new(0);
+
+/// How many convex solves the banded interior-point method handed to Clarabel
+/// (it did not converge) in this process so far.
+pub fn banded_fallbacks() -> u64 {
+    BANDED_FALLBACKS.load(Ordering::Relaxed)
+}
 
 /// Settings of the conic solve.
 #[derive(Clone, Debug, PartialEq)]
@@ -54,6 +64,10 @@ pub struct SolverSettings {
     /// With a power limit: at most this many tangent solves after the first
     /// (default 30).
     pub max_power_iterations: u32,
+    /// Solve with the banded interior-point method of [`super::ipm`]
+    /// (default on); Clarabel where that does not converge, and always
+    /// when off.
+    pub banded: bool,
 }
 
 impl Default for SolverSettings {
@@ -67,6 +81,7 @@ impl Default for SolverSettings {
             reuse_solver: true,
             power_tolerance: 1e-6,
             max_power_iterations: 30,
+            banded: true,
         }
     }
 }
@@ -103,6 +118,44 @@ struct Triplets {
 }
 
 impl Triplets {
+    /// The matrix in compressed columns: a stable counting sort by column
+    /// (the rows are pushed in order, so each column's rows come sorted),
+    /// repeated entries summed. What `CscMatrix::new_from_triplets` gives,
+    /// without its comparison sort (a tenth of a solve at N = 1000).
+    fn into_csc(self, nrows: usize, ncols: usize) -> CscMatrix<f64> {
+        debug_assert!(self.rows.windows(2).all(|w| w[0] <= w[1]));
+        let mut colptr = ipm::bucket_starts(&self.cols, ncols);
+        let mut fill = colptr.clone();
+        let nnz = self.vals.len();
+        let (mut rowval, mut nzval) = (vec![0usize; nnz], vec![0.0; nnz]);
+        for ((&r, &c), &v) in self.rows.iter().zip(&self.cols).zip(&self.vals) {
+            rowval[fill[c]] = r;
+            nzval[fill[c]] = v;
+            fill[c] += 1;
+        }
+        // Sum repeated (row, column) entries, compacting in place.
+        let mut write = 0;
+        let mut start = 0;
+        for c in 0..ncols {
+            let end = colptr[c + 1];
+            let first = write;
+            for k in start..end {
+                if write > first && rowval[write - 1] == rowval[k] {
+                    nzval[write - 1] += nzval[k];
+                } else {
+                    rowval[write] = rowval[k];
+                    nzval[write] = nzval[k];
+                    write += 1;
+                }
+            }
+            start = end;
+            colptr[c + 1] = write;
+        }
+        rowval.truncate(write);
+        nzval.truncate(write);
+        CscMatrix::new(nrows, ncols, colptr, rowval, nzval)
+    }
+
     fn push(&mut self, row: usize, col: Option<usize>, val: f64) {
         if let Some(c) = col {
             self.rows.push(row);
@@ -352,7 +405,7 @@ fn solve_once(
     }
     debug_assert_eq!(r, nrows);
 
-    let amat = CscMatrix::new_from_triplets(nrows, nvar, a.rows, a.cols, a.vals);
+    let amat = a.into_csc(nrows, nvar);
     let pmat = CscMatrix::zeros((nvar, nvar));
     let mut q = vec![0.0; nvar];
     for (j, m) in seg_scale.iter().enumerate() {
@@ -367,7 +420,44 @@ fn solve_once(
         refine: settings.iterative_refinement,
         structure: structure_of(&linear, downforce) << 1 | u64::from(ntop > 0),
     };
-    let (x, z, status, iterations) = with_solver(key, settings, &pmat, &q, &amat, &rhs, &cones)?;
+    let banded = if settings.banded {
+        // Along the path: b, c of a point, then the e of the segment from it;
+        // a closed lap's point 0 (which its last segment couples back to)
+        // as the border.
+        let mut order = Vec::with_capacity(nvar);
+        for p in 0..npts {
+            if let (false, Some(i)) = (closed && p == 0, bv(p)) {
+                order.extend([i, nb + i]);
+            }
+            if p < nseg {
+                order.push(ev(p));
+            }
+        }
+        let border = if closed { 2 } else { 0 };
+        if closed {
+            order.extend([0, nb]);
+        }
+        let mut position = vec![0; nvar];
+        for (k, &v) in order.iter().enumerate() {
+            position[v] = k;
+        }
+        let tolerances = ipm::Tolerances {
+            tolerance: settings.tolerance,
+            max_iter: settings.max_iter,
+        };
+        let answer = ipm::Program::new(&amat, &rhs, &q, &cones, position, border)
+            .and_then(|program| program.solve(&tolerances));
+        if answer.is_none() {
+            BANDED_FALLBACKS.fetch_add(1, Ordering::Relaxed);
+        }
+        answer
+    } else {
+        None
+    };
+    let (x, z, status, iterations) = match banded {
+        Some(a) => (a.x, a.z, SolverStatus::Solved, a.iterations),
+        None => with_solver(key, settings, &pmat, &q, &amat, &rhs, &cones)?,
+    };
     let status = match status {
         SolverStatus::Solved => SolveStatus::Optimal,
         SolverStatus::AlmostSolved => SolveStatus::OptimalInaccurate,

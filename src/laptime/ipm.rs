@@ -1,0 +1,1082 @@
+//! A primal-dual interior-point method for the cone programs of Algorithm 1,
+//! whose normal equations are banded.
+//!
+//! The program is Clarabel's form without the quadratic term,
+//! min q'x  s.t.  G x + s = h,  s in K, with K a product of nonnegative
+//! orthants and second-order cones, and the dual z in K with G'z + q = 0 at
+//! the optimum (the same signs as Clarabel's z, so the sensitivities of
+//! [`super::sensitivity`] read either). The method is Mehrotra's
+//! predictor-corrector with Nesterov-Todd scaling from an infeasible start, as
+//! in CVXOPT's `coneqp` (L. Vandenberghe, "The CVXOPT linear and quadratic
+//! cone program solvers", 2010), without its quadratic term.
+//!
+//! Each iteration solves the normal equations G' W^-2 G dx = r twice (the
+//! predictor and the corrector). On a path every cone couples the variables
+//! of neighbouring points only, so with the variables ordered along the path
+//! the matrix is banded (bandwidth 3 for the programs of [`super::socp`]),
+//! except for a few border variables that a closed lap's last segment couples
+//! back to its first point. A band Cholesky factorisation with a dense border
+//! costs O(N w^2 + N k^2) per iteration for bandwidth w and k border variables,
+//! where Clarabel's general sparse LDL' of the whole KKT system (variables and
+//! rows) does the same order of work with a much larger constant.
+//!
+//! The solver returns `None` where it does not reach the tolerance (an
+//! infeasible or unbounded program, or numerical trouble); the caller then
+//! solves with Clarabel, which diagnoses those cases.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::SupportedConeT;
+
+/// The most entries a row of G has (the rows of [`super::socp`] have at
+/// most three: the segment's e and its two c).
+const ROW_WIDTH: usize = 3;
+
+/// The fraction of the step to the boundary of the cones taken per iteration.
+const STEP_FRACTION: f64 = 0.99;
+
+/// Refinement of the Newton direction against the residual of the whole
+/// linearised system, one step once the relative gap is below this: the
+/// normal equations lose digits as the cones near their boundary (the dual
+/// residual stalls about 1e-7 without it), and one step wins them back.
+const REFINE_BELOW_GAP: f64 = 1e-4;
+
+/// A pivot at or below this fraction of its diagonal is taken as zero and
+/// replaced by a huge one (the direction along it is dropped), as
+/// interior-point codes do for the normal equations near the optimum.
+const PIVOT_FLOOR: f64 = 1e-30;
+const HUGE_PIVOT: f64 = 1e64;
+
+/// One term of the normal matrix of a nonnegative row: H[slot] += (z/s) coef.
+#[derive(Clone, Copy)]
+struct LinearTerm {
+    slot: usize,
+    coef: f64,
+}
+
+/// One entry of the normal matrix that a 3-dimensional second-order cone
+/// touches: H[slot] += sum_k M_k coef_k over the six entries of the cone's
+/// symmetric W^-2 (M00, M11, M22, M01, M02, M12).
+#[derive(Clone, Copy)]
+struct ConeTerm {
+    slot: usize,
+    coef: [f64; 6],
+}
+
+/// The program, its columns replaced by their positions in the band order.
+/// Rows 0..nlin are nonnegative, then come `nsoc` second-order cones of
+/// dimension 3 (the layout of [`super::socp`]'s programs).
+pub(super) struct Program<'a> {
+    q: Vec<f64>,
+    h: &'a [f64],
+    /// G by rows, ROW_WIDTH entries a row (padded with zeros at position 0).
+    row_pos: Vec<usize>,
+    row_val: Vec<f64>,
+    nlin: usize,
+    nsoc: usize,
+    lin_terms: Vec<LinearTerm>,
+    lin_start: Vec<usize>,
+    cone_terms: Vec<ConeTerm>,
+    cone_start: Vec<usize>,
+    /// The position of each variable in the band order.
+    position: Vec<usize>,
+    shape: Shape,
+}
+
+/// The solver's answer.
+pub(super) struct Answer {
+    pub x: Vec<f64>,
+    pub z: Vec<f64>,
+    pub iterations: u32,
+}
+
+/// Settings of a solve.
+pub(super) struct Tolerances {
+    pub tolerance: f64,
+    pub max_iter: u32,
+}
+
+/// The shape of the normal matrix: n positions, the first `nband` banded of
+/// width `width`, the rest a dense border.
+#[derive(Clone, Copy, Debug)]
+struct Shape {
+    n: usize,
+    nband: usize,
+    width: usize,
+}
+
+impl Shape {
+    /// The storage index of entry (i, j), i >= j, if the shape has it.
+    fn slot(&self, i: usize, j: usize) -> Option<usize> {
+        debug_assert!(i >= j);
+        if i < self.nband {
+            (i - j <= self.width).then(|| i * (self.width + 1) + (i - j))
+        } else {
+            Some(self.nband * (self.width + 1) + (i - self.nband) * self.n + j)
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.nband * (self.width + 1) + (self.n - self.nband) * self.n
+    }
+}
+
+impl<'a> Program<'a> {
+    /// The program min q'x s.t. G x + s = h, s in `cones`. `position[v]` is
+    /// variable v's place in the band order; the last `border` positions are
+    /// the dense border. `None` for a layout this solver does not handle
+    /// (other cones, or nonnegative rows after the first second-order cone).
+    pub(super) fn new(
+        g: &CscMatrix<f64>,
+        h: &'a [f64],
+        q: &[f64],
+        cones: &[SupportedConeT<f64>],
+        position: Vec<usize>,
+        border: usize,
+    ) -> Option<Program<'a>> {
+        let (nvar, nrows) = (g.n, g.m);
+        if position.len() != nvar || h.len() != nrows || q.len() != nvar {
+            return None;
+        }
+        let (mut nlin, mut nsoc) = (0, 0);
+        for cone in cones {
+            match *cone {
+                SupportedConeT::NonnegativeConeT(dim) if nsoc == 0 => nlin += dim,
+                SupportedConeT::SecondOrderConeT(3) => nsoc += 1,
+                _ => return None,
+            }
+        }
+        if nlin + 3 * nsoc != nrows {
+            return None;
+        }
+        // G by rows, in positions.
+        let row_start = bucket_starts(&g.rowval, nrows);
+        let mut fill = row_start.clone();
+        let mut row_pos = vec![0usize; g.nzval.len()];
+        let mut row_val = vec![0.0; g.nzval.len()];
+        for (col, &pos) in position.iter().enumerate() {
+            for k in g.colptr[col]..g.colptr[col + 1] {
+                let r = g.rowval[k];
+                row_pos[fill[r]] = pos;
+                row_val[fill[r]] = g.nzval[k];
+                fill[r] += 1;
+            }
+        }
+        let nband = nvar.checked_sub(border)?;
+        if (0..nrows).any(|r| row_start[r + 1] - row_start[r] > ROW_WIDTH) {
+            return None;
+        }
+        let entries = |r: usize| {
+            (row_start[r]..row_start[r + 1])
+                .map(|k| (row_pos[k], row_val[k]))
+                .collect::<Vec<_>>()
+        };
+        // The band's width: the widest coupling of two band positions by one cone.
+        let mut width = 0;
+        let mut widen = |rows: std::ops::Range<usize>| {
+            let band: Vec<usize> = rows
+                .flat_map(|r| entries(r).into_iter().map(|(p, _)| p))
+                .filter(|&p| p < nband)
+                .collect();
+            if let (Some(lo), Some(hi)) = (band.iter().min(), band.iter().max()) {
+                width = width.max(hi - lo);
+            }
+        };
+        (0..nlin).for_each(|r| widen(r..r + 1));
+        (0..nsoc).for_each(|k| widen(nlin + 3 * k..nlin + 3 * k + 3));
+        let shape = Shape {
+            n: nvar,
+            nband,
+            width,
+        };
+        // The terms of the normal matrix, row by row and cone by cone.
+        let mut lin_terms = Vec::new();
+        let mut lin_start = vec![0];
+        for r in 0..nlin {
+            let row = entries(r);
+            for &(pa, va) in &row {
+                for &(pb, vb) in &row {
+                    if pa >= pb {
+                        lin_terms.push(LinearTerm {
+                            slot: shape.slot(pa, pb)?,
+                            coef: va * vb,
+                        });
+                    }
+                }
+            }
+            lin_start.push(lin_terms.len());
+        }
+        let mut cone_terms = Vec::new();
+        let mut cone_start = vec![0];
+        for k in 0..nsoc {
+            let rows: Vec<Vec<(usize, f64)>> = (0..3).map(|a| entries(nlin + 3 * k + a)).collect();
+            let mut local: Vec<usize> = rows.iter().flatten().map(|&(p, _)| p).collect();
+            local.sort_unstable();
+            local.dedup();
+            // g[a][i]: row a's value at local position i.
+            let mut gl = vec![[0.0; 3]; local.len()];
+            for (a, row) in rows.iter().enumerate() {
+                for &(p, v) in row {
+                    let i = local.binary_search(&p).ok()?;
+                    gl[i][a] += v;
+                }
+            }
+            for (i, &pi) in local.iter().enumerate() {
+                for (j, &pj) in local.iter().enumerate().take(i + 1) {
+                    let (u, v) = (gl[i], gl[j]);
+                    let coef = [
+                        u[0] * v[0],
+                        u[1] * v[1],
+                        u[2] * v[2],
+                        u[0] * v[1] + u[1] * v[0],
+                        u[0] * v[2] + u[2] * v[0],
+                        u[1] * v[2] + u[2] * v[1],
+                    ];
+                    cone_terms.push(ConeTerm {
+                        slot: shape.slot(pi, pj)?,
+                        coef,
+                    });
+                }
+            }
+            cone_start.push(cone_terms.len());
+        }
+        let mut q_pos = vec![0.0; nvar];
+        for (v, &p) in position.iter().enumerate() {
+            q_pos[p] = q[v];
+        }
+        let mut padded_pos = vec![0usize; ROW_WIDTH * nrows];
+        let mut padded_val = vec![0.0; ROW_WIDTH * nrows];
+        for r in 0..nrows {
+            for (slot, k) in (row_start[r]..row_start[r + 1]).enumerate() {
+                padded_pos[ROW_WIDTH * r + slot] = row_pos[k];
+                padded_val[ROW_WIDTH * r + slot] = row_val[k];
+            }
+        }
+        Some(Program {
+            q: q_pos,
+            h,
+            row_pos: padded_pos,
+            row_val: padded_val,
+            nlin,
+            nsoc,
+            lin_terms,
+            lin_start,
+            cone_terms,
+            cone_start,
+            position,
+            shape,
+        })
+    }
+
+    fn nrows(&self) -> usize {
+        self.nlin + 3 * self.nsoc
+    }
+
+    fn nvar(&self) -> usize {
+        self.q.len()
+    }
+
+    /// out = G x.
+    fn g_times(&self, x: &[f64], out: &mut [f64]) {
+        for ((o, pos), val) in out
+            .iter_mut()
+            .zip(self.row_pos.chunks_exact(ROW_WIDTH))
+            .zip(self.row_val.chunks_exact(ROW_WIDTH))
+        {
+            *o = val[0] * x[pos[0]] + val[1] * x[pos[1]] + val[2] * x[pos[2]];
+        }
+    }
+
+    /// out = G' z.
+    fn gt_times(&self, z: &[f64], out: &mut [f64]) {
+        out.iter_mut().for_each(|o| *o = 0.0);
+        for ((&zr, pos), val) in z
+            .iter()
+            .zip(self.row_pos.chunks_exact(ROW_WIDTH))
+            .zip(self.row_val.chunks_exact(ROW_WIDTH))
+        {
+            out[pos[0]] += val[0] * zr;
+            out[pos[1]] += val[1] * zr;
+            out[pos[2]] += val[2] * zr;
+        }
+    }
+
+    /// The barrier's degree: each nonnegative row and each cone counts one.
+    fn degree(&self) -> usize {
+        self.nlin + self.nsoc
+    }
+
+    /// H = G' M G into `chol`: M the per-row `diag` (no cone coupling) or,
+    /// with `scaling`, W^-2 of every cone.
+    fn assemble(&self, chol: &mut BandCholesky, diag: Option<&[f64]>, scaling: &Scaling) {
+        chol.clear();
+        let store = &mut chol.data;
+        for r in 0..self.nlin {
+            let m = diag.map_or_else(|| scaling.winv2_lin(r), |d| d[r]);
+            for t in &self.lin_terms[self.lin_start[r]..self.lin_start[r + 1]] {
+                store[t.slot] += m * t.coef;
+            }
+        }
+        for k in 0..self.nsoc {
+            let m = match diag {
+                Some(d) => {
+                    let r = self.nlin + 3 * k;
+                    [d[r], d[r + 1], d[r + 2], 0.0, 0.0, 0.0]
+                }
+                None => scaling.winv2_cone(k),
+            };
+            for t in &self.cone_terms[self.cone_start[k]..self.cone_start[k + 1]] {
+                let c = &t.coef;
+                store[t.slot] += m[0] * c[0]
+                    + m[1] * c[1]
+                    + m[2] * c[2]
+                    + m[3] * c[3]
+                    + m[4] * c[4]
+                    + m[5] * c[5];
+            }
+        }
+    }
+
+    /// Solves the program; `None` if it does not converge.
+    pub(super) fn solve(&self, tol: &Tolerances) -> Option<Answer> {
+        let (n, m) = (self.nvar(), self.nrows());
+        let cones = Cones {
+            nlin: self.nlin,
+            nsoc: self.nsoc,
+        };
+        let mut chol = BandCholesky::new(self.shape);
+        let mut scaling = Scaling::new(cones);
+
+        // Start: x minimises ||G x - h||, s = h - G x; z is the least-norm
+        // solution of G'z + q = 0; both shifted into their cones.
+        self.assemble(&mut chol, Some(&vec![1.0; m]), &scaling);
+        if !chol.factor() {
+            return None;
+        }
+        let mut x = vec![0.0; n];
+        self.gt_times(self.h, &mut x);
+        chol.solve(&mut x);
+        let mut s = vec![0.0; m];
+        self.g_times(&x, &mut s);
+        for (si, hi) in s.iter_mut().zip(self.h) {
+            *si = hi - *si;
+        }
+        let mut y = self.q.clone();
+        chol.solve(&mut y);
+        let mut z = vec![0.0; m];
+        self.g_times(&y, &mut z);
+        z.iter_mut().for_each(|v| *v = -*v);
+        cones.shift_inside(&mut s);
+        cones.shift_inside(&mut z);
+
+        let degree = self.degree() as f64;
+        let norm_h = inf_norm(self.h);
+        let norm_q = inf_norm(&self.q);
+        let mut rx = vec![0.0; n];
+        let mut rz = vec![0.0; m];
+        let mut work = Work::new(n, m);
+        for iteration in 0..tol.max_iter {
+            // Residuals and the stopping test (Clarabel's).
+            self.gt_times(&z, &mut rx);
+            for (r, q) in rx.iter_mut().zip(&self.q) {
+                *r += q;
+            }
+            self.g_times(&x, &mut rz);
+            for ((r, si), hi) in rz.iter_mut().zip(&s).zip(self.h) {
+                *r += si - hi;
+            }
+            let gap = dot(&s, &z);
+            let pcost = dot(&self.q, &x);
+            let dcost = -dot(self.h, &z);
+            let (nx, ns, nz) = (inf_norm(&x), inf_norm(&s), inf_norm(&z));
+            let res_p = inf_norm(&rz) / (norm_h + nx + ns).max(1.0);
+            let res_d = inf_norm(&rx) / (norm_q + nx + nz).max(1.0);
+            let gap_rel = gap / pcost.abs().min(dcost.abs()).max(1e-300);
+            if !(gap.is_finite() && res_p.is_finite() && res_d.is_finite()) {
+                return None;
+            }
+            if res_p <= tol.tolerance
+                && res_d <= tol.tolerance
+                && (gap <= tol.tolerance || gap_rel <= tol.tolerance)
+            {
+                let out = self.position.iter().map(|&p| x[p]).collect();
+                return Some(Answer {
+                    x: out,
+                    z,
+                    iterations: iteration,
+                });
+            }
+            let mu = gap / degree;
+
+            // Scaling and the normal equations at this point.
+            if !scaling.update(&s, &z) {
+                return None;
+            }
+            self.assemble(&mut chol, None, &scaling);
+            if !chol.factor() {
+                return None;
+            }
+
+            // Predictor: complementarity target 0, full residuals.
+            cones.jordan(&scaling.lambda, &scaling.lambda, &mut work.lsq);
+            for (d, l) in work.ds_rhs.iter_mut().zip(&work.lsq) {
+                *d = -l;
+            }
+            for (b, r) in work.bx.iter_mut().zip(&rx) {
+                *b = -r;
+            }
+            for (b, r) in work.bz.iter_mut().zip(&rz) {
+                *b = -r;
+            }
+            let refine = gap_rel < REFINE_BELOW_GAP;
+            self.direction(&scaling, &chol, &mut work, refine);
+            let alpha_aff = cones.max_step(&s, &work.ds, &z, &work.dz).min(1.0);
+            let gap_aff: f64 = s
+                .iter()
+                .zip(&work.ds)
+                .zip(z.iter().zip(&work.dz))
+                .map(|((si, dsi), (zi, dzi))| (si + alpha_aff * dsi) * (zi + alpha_aff * dzi))
+                .sum();
+            let sigma = (gap_aff.max(0.0) / gap).powi(3).clamp(0.0, 1.0);
+
+            // Corrector: the centring term and Mehrotra's second-order term.
+            scaling.apply(&work.ds, &mut work.tmp_s, Power::WInv);
+            scaling.apply(&work.dz, &mut work.tmp_z, Power::W);
+            cones.jordan(&work.tmp_s, &work.tmp_z, &mut work.ds_rhs);
+            for (d, l) in work.ds_rhs.iter_mut().zip(&work.lsq) {
+                *d = -l - *d;
+            }
+            cones.add_identity(sigma * mu, &mut work.ds_rhs);
+            for (b, r) in work.bx.iter_mut().zip(&rx) {
+                *b = -(1.0 - sigma) * r;
+            }
+            for (b, r) in work.bz.iter_mut().zip(&rz) {
+                *b = -(1.0 - sigma) * r;
+            }
+            self.direction(&scaling, &chol, &mut work, refine);
+            let alpha = (STEP_FRACTION * cones.max_step(&s, &work.ds, &z, &work.dz)).min(1.0);
+            if !(alpha.is_finite() && alpha > 1e-10) {
+                return None;
+            }
+            for (xi, d) in x.iter_mut().zip(&work.dx) {
+                *xi += alpha * d;
+            }
+            for (si, d) in s.iter_mut().zip(&work.ds) {
+                *si += alpha * d;
+            }
+            for (zi, d) in z.iter_mut().zip(&work.dz) {
+                *zi += alpha * d;
+            }
+        }
+        None
+    }
+
+    /// The Newton direction for the right-hand sides in `work` (bx of the
+    /// dual rows G'dz = bx, bz of the primal rows G dx + ds = bz, ds_rhs of
+    /// the complementarity lambda o (W dz + W^-1 ds) = ds_rhs): into
+    /// work.dx, dz, ds, refined against the residual of all three.
+    fn direction(&self, scaling: &Scaling, chol: &BandCholesky, work: &mut Work, refine: bool) {
+        let cones = scaling.cones;
+        self.raw_direction(scaling, chol, work);
+        if refine {
+            // Residuals: ex = bx - G'dz, es = ds_rhs - lambda o (W dz + W^-1 ds)
+            // (the primal rows hold by construction).
+            let mut keep = std::mem::take(&mut work.keep);
+            keep.dx.copy_from_slice(&work.dx);
+            keep.dz.copy_from_slice(&work.dz);
+            keep.ds.copy_from_slice(&work.ds);
+            keep.bx.copy_from_slice(&work.bx);
+            keep.bz.copy_from_slice(&work.bz);
+            keep.ds_rhs.copy_from_slice(&work.ds_rhs);
+            self.gt_times(&work.dz, &mut work.tmp_x);
+            for ((b, k), g) in work.bx.iter_mut().zip(&keep.bx).zip(&work.tmp_x) {
+                *b = k - g;
+            }
+            scaling.apply(&work.dz, &mut work.tmp_z, Power::W);
+            scaling.apply(&work.ds, &mut work.tmp_s, Power::WInv);
+            for (a, b) in work.tmp_z.iter_mut().zip(&work.tmp_s) {
+                *a += b;
+            }
+            cones.jordan(&scaling.lambda, &work.tmp_z, &mut work.tmp_s);
+            for ((d, k), j) in work.ds_rhs.iter_mut().zip(&keep.ds_rhs).zip(&work.tmp_s) {
+                *d = k - j;
+            }
+            work.bz.iter_mut().for_each(|b| *b = 0.0);
+            self.raw_direction(scaling, chol, work);
+            for (d, k) in work.dx.iter_mut().zip(&keep.dx) {
+                *d += k;
+            }
+            for (d, k) in work.dz.iter_mut().zip(&keep.dz) {
+                *d += k;
+            }
+            for (d, k) in work.ds.iter_mut().zip(&keep.ds) {
+                *d += k;
+            }
+            work.bx.copy_from_slice(&keep.bx);
+            work.bz.copy_from_slice(&keep.bz);
+            work.ds_rhs.copy_from_slice(&keep.ds_rhs);
+            work.keep = keep;
+        }
+    }
+
+    /// One solve of the linearised system through the normal equations.
+    fn raw_direction(&self, scaling: &Scaling, chol: &BandCholesky, work: &mut Work) {
+        let cones = scaling.cones;
+        // t = lambda \ ds_rhs; u = W t - bz.
+        cones.jordan_div(&scaling.lambda, &work.ds_rhs, &mut work.t);
+        scaling.apply(&work.t, &mut work.u, Power::W);
+        for (u, bz) in work.u.iter_mut().zip(&work.bz) {
+            *u -= bz;
+        }
+        // dx = H^-1 (bx - G' W^-2 u).
+        scaling.apply(&work.u, &mut work.tmp_z, Power::WInv2);
+        self.gt_times(&work.tmp_z, &mut work.dx);
+        for (d, b) in work.dx.iter_mut().zip(&work.bx) {
+            *d = b - *d;
+        }
+        chol.solve(&mut work.dx);
+        // ds from the primal rows (G dx + ds = bz); dz = W^-2 (G dx + u).
+        self.g_times(&work.dx, &mut work.tmp_s);
+        for ((ds, g), bz) in work.ds.iter_mut().zip(&work.tmp_s).zip(&work.bz) {
+            *ds = bz - g;
+        }
+        for (g, u) in work.tmp_s.iter_mut().zip(&work.u) {
+            *g += u;
+        }
+        scaling.apply(&work.tmp_s, &mut work.dz, Power::WInv2);
+    }
+}
+
+/// The cones of a program: `nlin` nonnegative rows, then `nsoc`
+/// second-order cones of dimension 3.
+#[derive(Clone, Copy)]
+struct Cones {
+    nlin: usize,
+    nsoc: usize,
+}
+
+impl Cones {
+    /// out = u o v (the Jordan product of every cone).
+    fn jordan(&self, u: &[f64], v: &[f64], out: &mut [f64]) {
+        let l = self.nlin;
+        for r in 0..l {
+            out[r] = u[r] * v[r];
+        }
+        for ((o, a), b) in out[l..]
+            .chunks_exact_mut(3)
+            .zip(u[l..].chunks_exact(3))
+            .zip(v[l..].chunks_exact(3))
+        {
+            o[0] = a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+            o[1] = a[0] * b[1] + b[0] * a[1];
+            o[2] = a[0] * b[2] + b[0] * a[2];
+        }
+    }
+
+    /// out = x with u o x = d, u inside the cones.
+    fn jordan_div(&self, u: &[f64], d: &[f64], out: &mut [f64]) {
+        let l = self.nlin;
+        for r in 0..l {
+            out[r] = d[r] / u[r];
+        }
+        for ((o, a), b) in out[l..]
+            .chunks_exact_mut(3)
+            .zip(u[l..].chunks_exact(3))
+            .zip(d[l..].chunks_exact(3))
+        {
+            let det = a[0] * a[0] - a[1] * a[1] - a[2] * a[2];
+            let x0 = (a[0] * b[0] - a[1] * b[1] - a[2] * b[2]) / det;
+            o[0] = x0;
+            o[1] = (b[1] - a[1] * x0) / a[0];
+            o[2] = (b[2] - a[2] * x0) / a[0];
+        }
+    }
+
+    /// u += t e (e the identity of every cone).
+    fn add_identity(&self, t: f64, u: &mut [f64]) {
+        let l = self.nlin;
+        u[..l].iter_mut().for_each(|v| *v += t);
+        u[l..].chunks_exact_mut(3).for_each(|c| c[0] += t);
+    }
+
+    /// Moves u into the interior of the cones where it is not: u + (1 + t) e
+    /// with t the most negative eigenvalue (CVXOPT's start).
+    fn shift_inside(&self, u: &mut [f64]) {
+        let l = self.nlin;
+        let lin = u[..l].iter().fold(f64::NEG_INFINITY, |t, v| t.max(-v));
+        let t = u[l..]
+            .chunks_exact(3)
+            .fold(lin, |t, c| t.max(c[1].hypot(c[2]) - c[0]));
+        if t >= -1e-8 * norm(u).max(1.0) {
+            self.add_identity(1.0 + t, u);
+        }
+    }
+
+    /// The largest step alpha with s + alpha ds and z + alpha dz in the
+    /// cones (infinite if none binds).
+    fn max_step(&self, s: &[f64], ds: &[f64], z: &[f64], dz: &[f64]) -> f64 {
+        let l = self.nlin;
+        let mut alpha = f64::INFINITY;
+        for (u, du) in [(s, ds), (z, dz)] {
+            for (a, b) in u[..l].iter().zip(&du[..l]) {
+                if *b < 0.0 {
+                    alpha = alpha.min(-a / b);
+                }
+            }
+            for (a, b) in u[l..].chunks_exact(3).zip(du[l..].chunks_exact(3)) {
+                alpha = alpha.min(soc_step(a, b));
+            }
+        }
+        alpha
+    }
+}
+
+/// The largest alpha with u + alpha du in the 3-dimensional second-order
+/// cone, u inside: the smallest positive root of the J-norm of u + alpha du.
+fn soc_step(u: &[f64], du: &[f64]) -> f64 {
+    let (u0, u1, u2) = (u[0], u[1], u[2]);
+    let (d0, d1, d2) = (du[0], du[1], du[2]);
+    let a = d0 * d0 - d1 * d1 - d2 * d2;
+    if d0 >= 0.0 && a >= 0.0 {
+        // The direction itself is in the cone: it never leaves.
+        return f64::INFINITY;
+    }
+    let b = 2.0 * (u0 * d0 - u1 * d1 - u2 * d2);
+    let c = (u0 * u0 - u1 * u1 - u2 * u2).max(0.0);
+    let disc = b * b - 4.0 * a * c;
+    if (a > 0.0 && b > 0.0) || disc < 0.0 {
+        // No positive root: the direction does not leave the cone.
+        return f64::INFINITY;
+    }
+    if a == 0.0 {
+        return if b < 0.0 { -c / b } else { f64::INFINITY };
+    }
+    let t = -0.5 * (b + b.signum() * disc.sqrt());
+    let (r1, r2) = (c / t, t / a);
+    let pos = |r: f64| if r > 0.0 { r } else { f64::INFINITY };
+    pos(r1).min(pos(r2))
+}
+
+/// The Nesterov-Todd scaling W of every cone at (s, z), and lambda = W z.
+/// A nonnegative row's W is sqrt(s / z); a cone's is
+/// eta [w0 w1'; w1 I + w1 w1'/(1 + w0)] with wbar = (w0, w1) a unit
+/// hyperbolic vector (w0^2 - |w1|^2 = 1).
+struct Scaling {
+    cones: Cones,
+    /// Per row: W of a nonnegative row; wbar of a cone's three rows.
+    w: Vec<f64>,
+    /// Per cone.
+    eta: Vec<f64>,
+    lambda: Vec<f64>,
+}
+
+#[derive(Clone, Copy)]
+enum Power {
+    W,
+    WInv,
+    WInv2,
+}
+
+impl Scaling {
+    fn new(cones: Cones) -> Scaling {
+        let m = cones.nlin + 3 * cones.nsoc;
+        Scaling {
+            cones,
+            w: vec![1.0; m],
+            eta: vec![1.0; cones.nsoc],
+            lambda: vec![0.0; m],
+        }
+    }
+
+    /// The scaling at (s, z), both inside their cones; false if not.
+    fn update(&mut self, s: &[f64], z: &[f64]) -> bool {
+        let l = self.cones.nlin;
+        for r in 0..l {
+            if !(s[r] > 0.0 && z[r] > 0.0) {
+                return false;
+            }
+            self.w[r] = (s[r] / z[r]).sqrt();
+            self.lambda[r] = (s[r] * z[r]).sqrt();
+        }
+        for (k, ((wb, sc), zc)) in self.w[l..]
+            .chunks_exact_mut(3)
+            .zip(s[l..].chunks_exact(3))
+            .zip(z[l..].chunks_exact(3))
+            .enumerate()
+        {
+            let (ts, tz) = (
+                (sc[1] * sc[1] + sc[2] * sc[2]).sqrt(),
+                (zc[1] * zc[1] + zc[2] * zc[2]).sqrt(),
+            );
+            let js = (sc[0] - ts) * (sc[0] + ts);
+            let jz = (zc[0] - tz) * (zc[0] + tz);
+            if !(js > 0.0 && jz > 0.0 && sc[0] > 0.0 && zc[0] > 0.0) {
+                return false;
+            }
+            let (ns, nz) = (js.sqrt(), jz.sqrt());
+            let sz = (sc[0] * zc[0] + sc[1] * zc[1] + sc[2] * zc[2]) / (ns * nz);
+            let gamma = (0.5 * (1.0 + sz)).sqrt();
+            self.eta[k] = (js / jz).sqrt().sqrt();
+            wb[0] = (sc[0] / ns + zc[0] / nz) / (2.0 * gamma);
+            wb[1] = (sc[1] / ns - zc[1] / nz) / (2.0 * gamma);
+            wb[2] = (sc[2] / ns - zc[2] / nz) / (2.0 * gamma);
+        }
+        // lambda = W z (on the nonnegative rows the same as above).
+        let mut lambda = std::mem::take(&mut self.lambda);
+        self.apply(z, &mut lambda, Power::W);
+        self.lambda = lambda;
+        true
+    }
+
+    fn apply(&self, v: &[f64], out: &mut [f64], power: Power) {
+        let l = self.cones.nlin;
+        let (out_lin, out_cones) = out.split_at_mut(l);
+        let lin = self.w[..l].iter().zip(&v[..l]).zip(out_lin);
+        let cones = self.w[l..]
+            .chunks_exact(3)
+            .zip(&self.eta)
+            .zip(v[l..].chunks_exact(3))
+            .zip(out_cones.chunks_exact_mut(3));
+        match power {
+            Power::W => {
+                lin.for_each(|((w, v), o)| *o = v * w);
+                for (((wb, &eta), v), o) in cones {
+                    let w1v1 = wb[1] * v[1] + wb[2] * v[2];
+                    let coef = v[0] + w1v1 / (1.0 + wb[0]);
+                    o[0] = eta * (wb[0] * v[0] + w1v1);
+                    o[1] = eta * (v[1] + coef * wb[1]);
+                    o[2] = eta * (v[2] + coef * wb[2]);
+                }
+            }
+            Power::WInv => {
+                lin.for_each(|((w, v), o)| *o = v / w);
+                for (((wb, &eta), v), o) in cones {
+                    let w1v1 = wb[1] * v[1] + wb[2] * v[2];
+                    let coef = -v[0] + w1v1 / (1.0 + wb[0]);
+                    let scale = 1.0 / eta;
+                    o[0] = scale * (wb[0] * v[0] - w1v1);
+                    o[1] = scale * (v[1] + coef * wb[1]);
+                    o[2] = scale * (v[2] + coef * wb[2]);
+                }
+            }
+            Power::WInv2 => {
+                lin.for_each(|((w, v), o)| *o = v / (w * w));
+                // W^-2 = eta^-2 (2 what what' - J), what = J wbar.
+                for (((wb, &eta), v), o) in cones {
+                    let scale = 1.0 / (eta * eta);
+                    let proj = wb[0] * v[0] - wb[1] * v[1] - wb[2] * v[2];
+                    o[0] = scale * (2.0 * wb[0] * proj - v[0]);
+                    o[1] = scale * (v[1] - 2.0 * wb[1] * proj);
+                    o[2] = scale * (v[2] - 2.0 * wb[2] * proj);
+                }
+            }
+        }
+    }
+
+    /// W^-2 of nonnegative row r.
+    fn winv2_lin(&self, r: usize) -> f64 {
+        1.0 / (self.w[r] * self.w[r])
+    }
+
+    /// The six entries (00, 11, 22, 01, 02, 12) of cone k's W^-2.
+    fn winv2_cone(&self, k: usize) -> [f64; 6] {
+        let r = self.cones.nlin + 3 * k;
+        let wb = &self.w[r..r + 3];
+        let scale = 1.0 / (self.eta[k] * self.eta[k]);
+        let (a, b, c) = (wb[0], -wb[1], -wb[2]);
+        [
+            scale * (2.0 * a * a - 1.0),
+            scale * (2.0 * b * b + 1.0),
+            scale * (2.0 * c * c + 1.0),
+            scale * 2.0 * a * b,
+            scale * 2.0 * a * c,
+            scale * 2.0 * b * c,
+        ]
+    }
+}
+
+/// Work vectors of an iteration.
+struct Work {
+    bx: Vec<f64>,
+    bz: Vec<f64>,
+    ds_rhs: Vec<f64>,
+    lsq: Vec<f64>,
+    t: Vec<f64>,
+    u: Vec<f64>,
+    dx: Vec<f64>,
+    dz: Vec<f64>,
+    ds: Vec<f64>,
+    tmp_x: Vec<f64>,
+    tmp_s: Vec<f64>,
+    tmp_z: Vec<f64>,
+    keep: Kept,
+}
+
+/// A direction and its right-hand sides, kept across a refinement step.
+#[derive(Default)]
+struct Kept {
+    dx: Vec<f64>,
+    dz: Vec<f64>,
+    ds: Vec<f64>,
+    bx: Vec<f64>,
+    bz: Vec<f64>,
+    ds_rhs: Vec<f64>,
+}
+
+impl Work {
+    fn new(n: usize, m: usize) -> Work {
+        let v = |k| vec![0.0; k];
+        Work {
+            bx: v(n),
+            bz: v(m),
+            ds_rhs: v(m),
+            lsq: v(m),
+            t: v(m),
+            u: v(m),
+            dx: v(n),
+            dz: v(m),
+            ds: v(m),
+            tmp_x: v(n),
+            tmp_s: v(m),
+            tmp_z: v(m),
+            keep: Kept {
+                dx: v(n),
+                dz: v(m),
+                ds: v(m),
+                bx: v(n),
+                bz: v(m),
+                ds_rhs: v(m),
+            },
+        }
+    }
+}
+
+/// Where each bucket 0..n starts when `keys` are sorted into buckets by
+/// counting (n + 1 offsets, the last the number of keys).
+pub(super) fn bucket_starts(keys: &[usize], n: usize) -> Vec<usize> {
+    let mut start = vec![0usize; n + 1];
+    for &k in keys {
+        start[k + 1] += 1;
+    }
+    for b in 0..n {
+        start[b + 1] += start[b];
+    }
+    start
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+fn norm(a: &[f64]) -> f64 {
+    dot(a, a).sqrt()
+}
+
+fn inf_norm(a: &[f64]) -> f64 {
+    a.iter().fold(0.0, |m, v| m.max(v.abs()))
+}
+
+/// A symmetric positive definite matrix of a [`Shape`] (band and border)
+/// and, after `factor`, its Cholesky factor L in place.
+struct BandCholesky {
+    shape: Shape,
+    /// Band row i < nband: entries (i, i - d), d = 0..=w, at i (w + 1) + d;
+    /// then border row nband + r: entries (nband + r, j), j < n, at
+    /// nband (w + 1) + r n + j.
+    data: Vec<f64>,
+}
+
+impl BandCholesky {
+    fn new(shape: Shape) -> BandCholesky {
+        BandCholesky {
+            shape,
+            data: vec![0.0; shape.len()],
+        }
+    }
+
+    fn clear(&mut self) {
+        self.data.iter_mut().for_each(|v| *v = 0.0);
+    }
+
+    /// Factors in place; false if the matrix has non-finite entries.
+    fn factor(&mut self) -> bool {
+        let Shape { n, nband, width } = self.shape;
+        let w1 = width + 1;
+        let (band, border) = self.data.split_at_mut(nband * w1);
+        for i in 0..nband {
+            let lo = i.saturating_sub(width);
+            for j in lo..=i {
+                let mut sum = band[i * w1 + (i - j)];
+                for k in lo.max(j.saturating_sub(width))..j {
+                    sum -= band[i * w1 + (i - k)] * band[j * w1 + (j - k)];
+                }
+                if j < i {
+                    band[i * w1 + (i - j)] = sum / band[j * w1];
+                } else {
+                    band[i * w1] = pivot(sum, band[i * w1]);
+                }
+            }
+        }
+        for r in 0..n - nband {
+            let i = nband + r;
+            // Against the band columns.
+            for j in 0..nband {
+                let mut sum = border[r * n + j];
+                for k in j.saturating_sub(width)..j {
+                    sum -= border[r * n + k] * band[j * w1 + (j - k)];
+                }
+                border[r * n + j] = sum / band[j * w1];
+            }
+            // Against the border columns before it, and its pivot.
+            for c in 0..=r {
+                let j = nband + c;
+                let mut sum = border[r * n + j];
+                for k in 0..j {
+                    sum -= border[r * n + k] * border[c * n + k];
+                }
+                if c < r {
+                    border[r * n + j] = sum / border[c * n + j];
+                } else {
+                    border[r * n + i] = pivot(sum, border[r * n + i]);
+                }
+            }
+        }
+        self.data.iter().all(|v| v.is_finite())
+    }
+
+    /// Solves H x = rhs in place with the factor.
+    fn solve(&self, x: &mut [f64]) {
+        let Shape { n, nband, width } = self.shape;
+        let w1 = width + 1;
+        let (band, border) = self.data.split_at(nband * w1);
+        // L y = rhs.
+        for i in 0..nband {
+            let mut sum = x[i];
+            for k in i.saturating_sub(width)..i {
+                sum -= band[i * w1 + (i - k)] * x[k];
+            }
+            x[i] = sum / band[i * w1];
+        }
+        for r in 0..n - nband {
+            let i = nband + r;
+            let row = &border[r * n..r * n + n];
+            x[i] = (x[i] - dot(&row[..i], &x[..i])) / row[i];
+        }
+        // L' x = y.
+        for r in (0..n - nband).rev() {
+            let i = nband + r;
+            let mut sum = x[i];
+            for c in r + 1..n - nband {
+                sum -= border[c * n + i] * x[nband + c];
+            }
+            x[i] = sum / border[r * n + i];
+        }
+        for i in (0..nband).rev() {
+            let mut sum = x[i];
+            for m in i + 1..(i + w1).min(nband) {
+                sum -= band[m * w1 + (m - i)] * x[m];
+            }
+            for r in 0..n - nband {
+                sum -= border[r * n + i] * x[nband + r];
+            }
+            x[i] = sum / band[i * w1];
+        }
+    }
+}
+
+/// The square root of a pivot, or a huge one where it has vanished.
+fn pivot(sum: f64, diag: f64) -> f64 {
+    if sum.is_finite() && sum > PIVOT_FLOOR * diag.abs().max(f64::MIN_POSITIVE) {
+        sum.sqrt()
+    } else {
+        HUGE_PIVOT
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    #[allow(clippy::needless_range_loop)]
+    fn band_cholesky_solves_band_with_border() {
+        for (n, nband, width) in [(12, 10, 3), (9, 9, 2), (7, 4, 1)] {
+            let shape = Shape { n, nband, width };
+            // A diagonally dominant matrix of the shape.
+            let mut h = vec![vec![0.0; n]; n];
+            for i in 0..n {
+                for j in 0..=i {
+                    if shape.slot(i, j).is_some() {
+                        let v = ((i * 7 + j * 3) % 5) as f64 * 0.1 + if i == j { 4.0 } else { 0.0 };
+                        h[i][j] = v;
+                        h[j][i] = v;
+                    }
+                }
+            }
+            let mut chol = BandCholesky::new(shape);
+            for (i, row) in h.iter().enumerate() {
+                for (j, &v) in row.iter().enumerate().take(i + 1) {
+                    if let Some(slot) = shape.slot(i, j) {
+                        chol.data[slot] += v;
+                    }
+                }
+            }
+            assert!(chol.factor());
+            let x_true: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin()).collect();
+            let mut b: Vec<f64> = h.iter().map(|row| dot(row, &x_true)).collect();
+            chol.solve(&mut b);
+            for (a, t) in b.iter().zip(&x_true) {
+                assert!((a - t).abs() < 1e-12, "{a} vs {t}");
+            }
+        }
+    }
+
+    #[test]
+    fn nesterov_todd_scaling_maps_z_to_s() {
+        let cones = Cones { nlin: 1, nsoc: 1 };
+        let s = [0.3, 2.0, 0.5, -0.7];
+        let z = [1.2, 1.5, -0.3, 0.9];
+        let mut sc = Scaling::new(cones);
+        assert!(sc.update(&s, &z));
+        let (mut ws, mut wz, mut back) = ([0.0; 4], [0.0; 4], [0.0; 4]);
+        sc.apply(&s, &mut ws, Power::WInv);
+        sc.apply(&z, &mut wz, Power::W);
+        sc.apply(&s, &mut back, Power::WInv2);
+        for k in 0..4 {
+            assert!((ws[k] - sc.lambda[k]).abs() < 1e-12, "W^-1 s = lambda");
+            assert!((wz[k] - sc.lambda[k]).abs() < 1e-12, "W z = lambda");
+            assert!((back[k] - z[k]).abs() < 1e-12, "W^-2 s = z");
+        }
+        // The entries of W^-2 give the same product.
+        let m = sc.winv2_cone(0);
+        let full = [[m[0], m[3], m[4]], [m[3], m[1], m[5]], [m[4], m[5], m[2]]];
+        for (a, row) in full.iter().enumerate() {
+            let v: f64 = row.iter().zip(&s[1..]).map(|(x, y)| x * y).sum();
+            assert!((v - z[1 + a]).abs() < 1e-12);
+        }
+        assert!((sc.winv2_lin(0) * s[0] - z[0]).abs() < 1e-12);
+    }
+
+    #[test]
+    fn jordan_division_inverts_the_product() {
+        let cones = Cones { nlin: 1, nsoc: 1 };
+        let u = [0.5, 2.0, 0.3, -1.1];
+        let x = [1.7, -0.4, 0.8, 0.25];
+        let mut d = [0.0; 4];
+        cones.jordan(&u, &x, &mut d);
+        let mut back = [0.0; 4];
+        cones.jordan_div(&u, &d, &mut back);
+        for k in 0..4 {
+            assert!((back[k] - x[k]).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn soc_step_reaches_the_boundary() {
+        let u = [2.0, 0.5, 0.0];
+        let du = [-1.0, 0.5, 0.3];
+        let alpha = soc_step(&u, &du);
+        let p: Vec<f64> = u.iter().zip(&du).map(|(a, b)| a + alpha * b).collect();
+        assert!((p[0] - norm(&p[1..])).abs() < 1e-12, "on the boundary");
+        assert_eq!(soc_step(&u, &[1.0, 0.0, 0.0]), f64::INFINITY);
+    }
+}
