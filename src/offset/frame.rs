@@ -141,22 +141,38 @@ impl ReferenceFrame {
         };
         let spline = Spline2::periodic(center);
         let knots = knots_of(center);
+        // The normals meet the edges within about a track width: look there
+        // first, in a grid of the edges' segments (each rebase on thousands
+        // of points against tens of thousands of edge segments), and scan
+        // every segment only where nothing is that close.
+        let widest = (0..self.width_left.len())
+            .map(|i| self.width_left[i] + self.width_right[i])
+            .fold(0.0, f64::max);
+        let reach = 2.0 * widest + 1.0;
+        let (left_grid, right_grid) = (
+            SegmentGrid::new(&left, reach),
+            SegmentGrid::new(&right, reach),
+        );
         let mut left_edge = Vec::with_capacity(center.len());
         let mut right_edge = Vec::with_capacity(center.len());
         for (i, &p) in center.iter().enumerate() {
             let nv = left_normal(&spline, knots[i]);
-            let hit = |edge: &[Point], sign: f64| -> Point {
+            let hit = |grid: &SegmentGrid, sign: f64| -> Point {
                 let dir = [sign * nv[0], sign * nv[1]];
-                let t = ray_hit(edge, p, dir).unwrap_or_else(|| {
-                    // No crossing (a line outside the track): the nearest edge point.
-                    edge.iter()
-                        .map(|e| (e[0] - p[0]).hypot(e[1] - p[1]))
-                        .fold(f64::INFINITY, f64::min)
-                });
+                let edge = grid.poly;
+                let t = grid
+                    .ray_hit_within(p, dir, reach)
+                    .or_else(|| ray_hit(edge, p, dir))
+                    .unwrap_or_else(|| {
+                        // No crossing (a line outside the track): the nearest edge point.
+                        edge.iter()
+                            .map(|e| (e[0] - p[0]).hypot(e[1] - p[1]))
+                            .fold(f64::INFINITY, f64::min)
+                    });
                 [p[0] + t * dir[0], p[1] + t * dir[1]]
             };
-            left_edge.push(hit(&left, 1.0));
-            right_edge.push(hit(&right, -1.0));
+            left_edge.push(hit(&left_grid, 1.0));
+            right_edge.push(hit(&right_grid, -1.0));
         }
         ReferenceFrame::from_edges(center, left_edge, right_edge)
     }
@@ -221,24 +237,117 @@ impl ReferenceFrame {
 
 /// The smallest t >= 0 at which the ray p + t dir crosses the closed polyline.
 fn ray_hit(poly: &[Point], p: Point, dir: Point) -> Option<f64> {
-    let n = poly.len();
-    let mut best: Option<f64> = None;
-    for i in 0..n {
-        let a = poly[i];
-        let b = poly[(i + 1) % n];
-        let e = [b[0] - a[0], b[1] - a[1]];
-        let denom = dir[0] * e[1] - dir[1] * e[0];
-        if denom.abs() < 1e-15 {
-            continue;
-        }
-        let r = [a[0] - p[0], a[1] - p[1]];
-        let t = (r[0] * e[1] - r[1] * e[0]) / denom;
-        let u = (r[0] * dir[1] - r[1] * dir[0]) / denom;
-        if t >= 0.0 && (0.0..=1.0).contains(&u) && best.is_none_or(|b| t < b) {
-            best = Some(t);
-        }
+    (0..poly.len())
+        .filter_map(|i| segment_hit(poly, i, p, dir))
+        .fold(None, |best: Option<f64>, t| {
+            Some(best.map_or(t, |b| b.min(t)))
+        })
+}
+
+/// Where the ray p + t dir (t >= 0) crosses segment i of the closed polyline.
+fn segment_hit(poly: &[Point], i: usize, p: Point, dir: Point) -> Option<f64> {
+    let a = poly[i];
+    let b = poly[(i + 1) % poly.len()];
+    let e = [b[0] - a[0], b[1] - a[1]];
+    let denom = dir[0] * e[1] - dir[1] * e[0];
+    if denom.abs() < 1e-15 {
+        return None;
     }
-    best
+    let r = [a[0] - p[0], a[1] - p[1]];
+    let t = (r[0] * e[1] - r[1] * e[0]) / denom;
+    let u = (r[0] * dir[1] - r[1] * dir[0]) / denom;
+    (t >= 0.0 && (0.0..=1.0).contains(&u)).then_some(t)
+}
+
+/// The segments of a closed polyline in a uniform grid of square cells, each
+/// segment in every cell its bounding box touches.
+struct SegmentGrid<'a> {
+    poly: &'a [Point],
+    origin: Point,
+    cell: f64,
+    nx: usize,
+    ny: usize,
+    /// Segments of cell (ix, iy) at start[iy nx + ix]..start[iy nx + ix + 1].
+    start: Vec<usize>,
+    segments: Vec<usize>,
+}
+
+impl<'a> SegmentGrid<'a> {
+    fn new(poly: &'a [Point], cell: f64) -> SegmentGrid<'a> {
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for p in poly {
+            for k in 0..2 {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+            }
+        }
+        let cell = cell.max(1e-9);
+        let count = |k: usize| (((hi[k] - lo[k]) / cell).floor() as usize + 1).min(4096);
+        let mut grid = SegmentGrid {
+            poly,
+            origin: lo,
+            cell,
+            nx: count(0),
+            ny: count(1),
+            start: Vec::new(),
+            segments: Vec::new(),
+        };
+        let mut cells: Vec<Vec<usize>> = vec![Vec::new(); grid.nx * grid.ny];
+        for i in 0..poly.len() {
+            let (a, b) = (poly[i], poly[(i + 1) % poly.len()]);
+            let ((x0, y0), (x1, y1)) = grid.cell_range(a, b);
+            for iy in y0..=y1 {
+                for ix in x0..=x1 {
+                    cells[iy * grid.nx + ix].push(i);
+                }
+            }
+        }
+        grid.start.push(0);
+        for c in cells {
+            grid.segments.extend(c);
+            grid.start.push(grid.segments.len());
+        }
+        grid
+    }
+
+    /// The cells (clamped to the grid) of the bounding box of a and b.
+    fn cell_range(&self, a: Point, b: Point) -> ((usize, usize), (usize, usize)) {
+        let index = |v: f64, k: usize, n: usize| -> usize {
+            let c = ((v - self.origin[k]) / self.cell).floor();
+            if c.is_nan() || c < 0.0 {
+                0
+            } else {
+                (c as usize).min(n - 1)
+            }
+        };
+        let (x0, x1) = (a[0].min(b[0]), a[0].max(b[0]));
+        let (y0, y1) = (a[1].min(b[1]), a[1].max(b[1]));
+        (
+            (index(x0, 0, self.nx), index(y0, 1, self.ny)),
+            (index(x1, 0, self.nx), index(y1, 1, self.ny)),
+        )
+    }
+
+    /// The smallest t in [0, reach] at which the ray p + t dir crosses the
+    /// polyline, the same as [`ray_hit`] wherever that is at most `reach`.
+    fn ray_hit_within(&self, p: Point, dir: Point, reach: f64) -> Option<f64> {
+        let end = [p[0] + reach * dir[0], p[1] + reach * dir[1]];
+        let ((x0, y0), (x1, y1)) = self.cell_range(p, end);
+        let mut best: Option<f64> = None;
+        for iy in y0..=y1 {
+            for ix in x0..=x1 {
+                let c = iy * self.nx + ix;
+                for &i in &self.segments[self.start[c]..self.start[c + 1]] {
+                    if let Some(t) = segment_hit(self.poly, i, p, dir) {
+                        if t <= reach && best.is_none_or(|b| t < b) {
+                            best = Some(t);
+                        }
+                    }
+                }
+            }
+        }
+        best
+    }
 }
 
 /// Cumulative chord lengths of a closed polygon, the closing one included.
@@ -297,4 +406,46 @@ fn smoothed(raw: &[Point], spacing_m: f64) -> Vec<Point> {
             [x, y]
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grid_ray_hits_equal_the_full_scan() {
+        // A wiggly closed curve and rays from points inside and outside it.
+        let n = 700;
+        let poly: Vec<Point> = (0..n)
+            .map(|i| {
+                let a = std::f64::consts::TAU * i as f64 / n as f64;
+                let r = 50.0 + 8.0 * (7.0 * a).sin();
+                [r * a.cos(), 0.6 * r * a.sin()]
+            })
+            .collect();
+        let reach = 12.0;
+        let grid = SegmentGrid::new(&poly, reach);
+        let (mut within, mut beyond) = (0, 0);
+        for k in 0..2000 {
+            let a = 0.37 * k as f64;
+            let r = 10.0 + (k % 53) as f64;
+            let p = [r * a.cos(), 0.6 * r * a.sin()];
+            let dir = [(1.3 * a).cos(), (1.3 * a).sin()];
+            let full = ray_hit(&poly, p, dir);
+            match full {
+                Some(t) if t <= reach => {
+                    assert_eq!(grid.ray_hit_within(p, dir, reach), Some(t));
+                    within += 1;
+                }
+                _ => {
+                    assert_eq!(grid.ray_hit_within(p, dir, reach), None);
+                    beyond += 1;
+                }
+            }
+        }
+        assert!(
+            within > 200 && beyond > 200,
+            "{within} within, {beyond} beyond"
+        );
+    }
 }
