@@ -71,6 +71,11 @@ pub(super) struct Program<'a> {
     /// G by rows, ROW_WIDTH entries a row (padded with zeros at position 0).
     row_pos: Vec<usize>,
     row_val: Vec<f64>,
+    /// G by columns in position order (G' z as a gather): position p's
+    /// entries at col_start[p]..col_start[p + 1].
+    col_start: Vec<usize>,
+    col_row: Vec<usize>,
+    col_val: Vec<f64>,
     nlin: usize,
     nsoc: usize,
     lin_terms: Vec<LinearTerm>,
@@ -183,6 +188,9 @@ impl<'a> Program<'a> {
         };
         (0..nlin).for_each(|r| widen(r..r + 1));
         (0..nsoc).for_each(|k| widen(nlin + 3 * k..nlin + 3 * k + 3));
+        if width > MAX_WIDTH {
+            return None;
+        }
         let shape = Shape {
             n: nvar,
             nband,
@@ -251,11 +259,27 @@ impl<'a> Program<'a> {
                 padded_val[ROW_WIDTH * r + slot] = row_val[k];
             }
         }
+        // Columns by position.
+        let mut by_position = vec![0usize; nvar];
+        for (v, &p) in position.iter().enumerate() {
+            by_position[p] = v;
+        }
+        let mut col_start = Vec::with_capacity(nvar + 1);
+        let (mut col_row, mut col_val) = (Vec::new(), Vec::new());
+        col_start.push(0);
+        for &v in &by_position {
+            col_row.extend_from_slice(&g.rowval[g.colptr[v]..g.colptr[v + 1]]);
+            col_val.extend_from_slice(&g.nzval[g.colptr[v]..g.colptr[v + 1]]);
+            col_start.push(col_row.len());
+        }
         Some(Program {
             q: q_pos,
             h,
             row_pos: padded_pos,
             row_val: padded_val,
+            col_start,
+            col_row,
+            col_val,
             nlin,
             nsoc,
             lin_terms,
@@ -288,15 +312,13 @@ impl<'a> Program<'a> {
 
     /// out = G' z.
     fn gt_times(&self, z: &[f64], out: &mut [f64]) {
-        out.iter_mut().for_each(|o| *o = 0.0);
-        for ((&zr, pos), val) in z
-            .iter()
-            .zip(self.row_pos.chunks_exact(ROW_WIDTH))
-            .zip(self.row_val.chunks_exact(ROW_WIDTH))
-        {
-            out[pos[0]] += val[0] * zr;
-            out[pos[1]] += val[1] * zr;
-            out[pos[2]] += val[2] * zr;
+        for (p, o) in out.iter_mut().enumerate() {
+            let span = self.col_start[p]..self.col_start[p + 1];
+            let mut sum = 0.0;
+            for (&r, &v) in self.col_row[span.clone()].iter().zip(&self.col_val[span]) {
+                sum += v * z[r];
+            }
+            *o = sum;
         }
     }
 
@@ -902,19 +924,16 @@ impl BandCholesky {
         let Shape { n, nband, width } = self.shape;
         let w1 = width + 1;
         let (band, border) = self.data.split_at_mut(nband * w1);
-        for i in 0..nband {
-            let lo = i.saturating_sub(width);
-            for j in lo..=i {
-                let mut sum = band[i * w1 + (i - j)];
-                for k in lo.max(j.saturating_sub(width))..j {
-                    sum -= band[i * w1 + (i - k)] * band[j * w1 + (j - k)];
-                }
-                if j < i {
-                    band[i * w1 + (i - j)] = sum / band[j * w1];
-                } else {
-                    band[i * w1] = pivot(sum, band[i * w1]);
-                }
-            }
+        match width {
+            0 => factor_band::<0>(band, nband),
+            1 => factor_band::<1>(band, nband),
+            2 => factor_band::<2>(band, nband),
+            3 => factor_band::<3>(band, nband),
+            4 => factor_band::<4>(band, nband),
+            5 => factor_band::<5>(band, nband),
+            6 => factor_band::<6>(band, nband),
+            7 => factor_band::<7>(band, nband),
+            _ => factor_band::<MAX_WIDTH>(band, nband),
         }
         for r in 0..n - nband {
             let i = nband + r;
@@ -949,12 +968,16 @@ impl BandCholesky {
         let w1 = width + 1;
         let (band, border) = self.data.split_at(nband * w1);
         // L y = rhs.
-        for i in 0..nband {
-            let mut sum = x[i];
-            for k in i.saturating_sub(width)..i {
-                sum -= band[i * w1 + (i - k)] * x[k];
-            }
-            x[i] = sum / band[i * w1];
+        match width {
+            0 => forward_band::<0>(band, nband, x),
+            1 => forward_band::<1>(band, nband, x),
+            2 => forward_band::<2>(band, nband, x),
+            3 => forward_band::<3>(band, nband, x),
+            4 => forward_band::<4>(band, nband, x),
+            5 => forward_band::<5>(band, nband, x),
+            6 => forward_band::<6>(band, nband, x),
+            7 => forward_band::<7>(band, nband, x),
+            _ => forward_band::<MAX_WIDTH>(band, nband, x),
         }
         for r in 0..n - nband {
             let i = nband + r;
@@ -970,16 +993,77 @@ impl BandCholesky {
             }
             x[i] = sum / border[r * n + i];
         }
-        for i in (0..nband).rev() {
-            let mut sum = x[i];
-            for m in i + 1..(i + w1).min(nband) {
-                sum -= band[m * w1 + (m - i)] * x[m];
-            }
-            for r in 0..n - nband {
-                sum -= border[r * n + i] * x[nband + r];
-            }
-            x[i] = sum / band[i * w1];
+        let (head, tail) = x.split_at_mut(nband);
+        match width {
+            0 => backward_band::<0>(band, border, n, head, tail),
+            1 => backward_band::<1>(band, border, n, head, tail),
+            2 => backward_band::<2>(band, border, n, head, tail),
+            3 => backward_band::<3>(band, border, n, head, tail),
+            4 => backward_band::<4>(band, border, n, head, tail),
+            5 => backward_band::<5>(band, border, n, head, tail),
+            6 => backward_band::<6>(band, border, n, head, tail),
+            7 => backward_band::<7>(band, border, n, head, tail),
+            _ => backward_band::<MAX_WIDTH>(band, border, n, head, tail),
         }
+    }
+}
+
+/// The widest band the factorisation takes (wider programs go to Clarabel).
+const MAX_WIDTH: usize = 8;
+
+/// The Cholesky factor of the band part in place, for a band of width W
+/// (row i's entries (i, i - d) at band[i (W + 1) + d]).
+fn factor_band<const W: usize>(band: &mut [f64], nband: usize) {
+    let w1 = W + 1;
+    for i in 0..nband {
+        let (prev, rest) = band.split_at_mut(i * w1);
+        let row = &mut rest[..w1];
+        // L(i, i - d) for d = min(i, W) down to 1, then the pivot.
+        for d in (1..=W.min(i)).rev() {
+            let rj = &prev[(i - d) * w1..(i - d + 1) * w1];
+            let mut sum = row[d];
+            for e in d + 1..=W.min(i) {
+                sum -= row[e] * rj[e - d];
+            }
+            row[d] = sum / rj[0];
+        }
+        let sum = row[0] - row[1..=W.min(i)].iter().map(|v| v * v).sum::<f64>();
+        row[0] = pivot(sum, row[0]);
+    }
+}
+
+/// x = L^-1 x on the band part.
+fn forward_band<const W: usize>(band: &[f64], nband: usize, x: &mut [f64]) {
+    let w1 = W + 1;
+    for i in 0..nband {
+        let row = &band[i * w1..(i + 1) * w1];
+        let mut sum = x[i];
+        for e in 1..=W.min(i) {
+            sum -= row[e] * x[i - e];
+        }
+        x[i] = sum / row[0];
+    }
+}
+
+/// x = L'^-1 x on the band part, the border's values `tail` already solved.
+fn backward_band<const W: usize>(
+    band: &[f64],
+    border: &[f64],
+    n: usize,
+    head: &mut [f64],
+    tail: &[f64],
+) {
+    let w1 = W + 1;
+    let nband = head.len();
+    for i in (0..nband).rev() {
+        let mut sum = head[i];
+        for e in 1..=W.min(nband - 1 - i) {
+            sum -= band[(i + e) * w1 + e] * head[i + e];
+        }
+        for (r, &xb) in tail.iter().enumerate() {
+            sum -= border[r * n + i] * xb;
+        }
+        head[i] = sum / band[i * w1];
     }
 }
 
