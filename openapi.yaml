@@ -971,7 +971,7 @@ components:
         method: {type: string, enum: [bo, mincurv, mintime, auto], description: "How the line is found. bo: the paper's Bayesian optimisation of node offsets; mincurv: the minimum-curvature line on offset lines; mintime: minimum lap time by L-BFGS with the exact gradient; auto: mincurv then mintime on a flying lap, bo on a standing start. mincurv and mintime need lap flying. For the offset-line methods `iterations` is the L-BFGS budget, `nodes` the number of B-spline control values (12 to 600), and the path points follow from the track (four per control value; eight in the polish, the last half of the budget). Default auto."}
         acquisition: {type: string, enum: [ei, nei, random], description: "Default ei."}
         initial: {type: integer, minimum: 1, maximum: 1000, description: "Default 10."}
-        iterations: {type: integer, nullable: true, minimum: 0, maximum: 10000, description: "bo: candidates after the initial ones, default 100; the other methods: descent iterations, default 450. A run's evaluations are bounded by the server's --max-evaluations. A stored job reports the value used."}
+        iterations: {type: integer, nullable: true, minimum: 0, maximum: 10000, description: "bo: candidates after the initial ones, default 100; the other methods: descent iterations, default 600. A run's evaluations are bounded by the server's --max-evaluations. A stored job reports the value used."}
         seed: {type: integer, minimum: 0, description: "Default 0."}
         nodes: {type: integer, nullable: true, minimum: 3, maximum: 600, description: "bo: 3 to 60 nodes; offset-line methods: 12 to 600 control values."}
         points: {type: integer, minimum: 10, maximum: 5000, description: "Default 100."}

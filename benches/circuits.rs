@@ -1,12 +1,12 @@
 //! The racing line of the six built-in full-size circuits against TU Munich's
 //! minimum-curvature line (the line teams use today): `method = auto`
 //! (minimum curvature, then minimum time with the exact gradient), flying
-//! lap, margin 0.6 m, a 1250 kg car, the default 450 L-BFGS iterations. Both
+//! lap, margin 0.6 m, a 1250 kg car, the default 600 L-BFGS iterations. Both
 //! lines are timed by Algorithm 1 on the returned line's M points and on 4M;
 //! the edge distance is checked independently (brute force, 10x the
 //! returned points, against the edges made from the track file alone).
 //!
-//! `cargo bench --bench circuits` (about two minutes on 2 cores). Prints the
+//! `cargo bench --bench circuits` (about five minutes on 2 cores; `CIRCUITS_ITERATIONS=k` for another budget). Prints the
 //! README's table and writes `docs/bench/circuits.json`.
 
 use raceline::geometry::{Point, Spline2};
@@ -61,6 +61,9 @@ fn main() {
     // The defaults (method auto, flying lap, 450 iterations) and the margin.
     let options = OptimizeOptions {
         margin_m: 0.6,
+        iterations: std::env::var("CIRCUITS_ITERATIONS")
+            .ok()
+            .and_then(|v| v.parse().ok()),
         ..OptimizeOptions::default()
     };
     println!("| circuit | ours at N (s) | ours at M (s) | ours at 4M (s) | TUM at M (s) | TUM at 4M (s) | ours / TUM (4M) | closest to an edge (m) | points N / M | wall time (s) |");

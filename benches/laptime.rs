@@ -12,7 +12,12 @@
 //! `LAPTIME_CASE=ethz/flying/1000 valgrind --tool=callgrind
 //! --toggle-collect='*measured_solve*' target/release/deps/laptime-HASH`
 //! (cases: `ethz/{standing,flying}/N`, `monza/{plain,gt_convex,gt_power}/N`;
-//! `LAPTIME_REPEAT=k` times k more solves of the case and prints the mean).
+//! `LAPTIME_REPEAT=k` times k more solves of the case and prints the mean;
+//! `LAPTIME_SOLVER=clarabel` solves with Clarabel instead of the banded
+//! interior-point method).
+//!
+//! `cargo bench --bench laptime -- compare`: both solvers on every case, a
+//! table of lap times, iterations and milliseconds per solve.
 
 use criterion::{BenchmarkId, Criterion};
 use raceline::candidate::CandidateSpace;
@@ -100,10 +105,18 @@ fn vehicle_terms(c: &mut Criterion) {
     group.finish();
 }
 
+/// The solver of `LAPTIME_SOLVER` (`clarabel`, or the default banded method).
+fn case_settings() -> SolverSettings {
+    SolverSettings {
+        banded: std::env::var("LAPTIME_SOLVER").map_or(true, |s| s != "clarabel"),
+        ..SolverSettings::default()
+    }
+}
+
 /// The solve that callgrind counts (`--toggle-collect='*measured_solve*'`).
 #[inline(never)]
 fn measured_solve(path: &[Point], vehicle: &Vehicle, mode: LapMode) -> SpeedProfile {
-    min_lap_time(black_box(path), vehicle, mode).expect("solve")
+    min_lap_time_with(black_box(path), vehicle, mode, &case_settings()).expect("solve")
 }
 
 /// One case of `LAPTIME_CASE`: a warm-up solve (the solver cache filled, as
@@ -130,13 +143,16 @@ fn single_case(case: &str) {
         _ => panic!("track is ethz or monza, got {track}"),
     };
     let path = line(track, n, mode);
-    min_lap_time(&path, &vehicle, mode).expect("solve");
+    min_lap_time_with(&path, &vehicle, mode, &case_settings()).expect("solve");
     report(case, &measured_solve(&path, &vehicle, mode));
     if let Ok(k) = std::env::var("LAPTIME_REPEAT") {
         let k: u32 = k.parse().expect("LAPTIME_REPEAT is a count");
         let t0 = std::time::Instant::now();
         for _ in 0..k {
-            black_box(min_lap_time(black_box(&path), &vehicle, mode).expect("solve"));
+            black_box(
+                min_lap_time_with(black_box(&path), &vehicle, mode, &case_settings())
+                    .expect("solve"),
+            );
         }
         eprintln!(
             "{case}: {:.3} ms per solve",

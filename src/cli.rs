@@ -85,7 +85,7 @@ struct OptimizeArgs {
     #[arg(long, default_value_t = OptimizeOptions::default().initial)]
     initial: usize,
     /// Candidates after the initial ones (`bo`, default 100), or descent
-    /// iterations (the other methods, default 450).
+    /// iterations (the other methods, default 600).
     #[arg(long)]
     iterations: Option<usize>,
     /// Seed of the random number generator.

@@ -862,7 +862,10 @@ fn a_job_without_options_runs_auto_on_a_flying_lap_and_reports_the_defaults_it_u
     let job = get_json(&s, &format!("/v1/jobs/{id}"), 200);
     assert_eq!(job["options"]["method"], "auto", "{job}");
     assert_eq!(job["options"]["lap"], "flying");
-    assert_eq!(job["options"]["iterations"], 450);
+    assert_eq!(
+        job["options"]["iterations"],
+        raceline::optimize::OFFSET_ITERATIONS
+    );
     // The paper's method keeps the paper's defaults.
     let bo = submit(
         &s,

@@ -7,7 +7,7 @@ use raceline::laptime::{min_lap_time, LapMode, SolverSettings};
 use raceline::offset::{OffsetSpace, TrackRegion};
 use raceline::optimize::mintime::lap_time_and_gradient;
 use raceline::optimize::{
-    optimize, Evaluation, Method, OptimizeOptions, OptimizeResult, StopReason,
+    optimize, Evaluation, Method, OptimizeOptions, OptimizeResult, StopReason, OFFSET_ITERATIONS,
 };
 use raceline::track::Track;
 use raceline::vehicle::Vehicle;
@@ -350,7 +350,7 @@ fn the_defaults_give_a_flying_racing_line_on_a_full_size_circuit() {
         serde_json::from_str(&std::fs::read_to_string(&out_file).unwrap()).unwrap();
     assert_eq!(r["options"]["method"], "auto");
     assert_eq!(r["options"]["lap"], "flying");
-    assert_eq!(r["options"]["iterations"], 450);
+    assert_eq!(r["options"]["iterations"], OFFSET_ITERATIONS);
     assert_eq!(r["raceline"]["mode"], "flying");
     // Inside the track by brute force, and faster than the center line.
     let track = Track::builtin("Norisring").unwrap();

@@ -309,6 +309,17 @@ impl OffsetSpace {
         self.course_m
     }
 
+    /// The lateral offset d of control values z at arc lengths `s` of the
+    /// reference (m): where a line of this space runs at another space's samples.
+    pub fn offsets_at(&self, z: &[f64], s: &[f64]) -> Vec<f64> {
+        s.iter()
+            .map(|&si| {
+                let b = self.spline.basis(self.u(si));
+                (0..4).map(|j| b.weight[j] * z[b.index[j]]).sum()
+            })
+            .collect()
+    }
+
     /// The control values whose line is closest to the offsets `d` at the
     /// samples of `grid` (a grid of this space) in the least-squares sense,
     /// clamped to the bounds: a line of another space (e.g. one with fewer

@@ -246,7 +246,8 @@ fn coarse_to_fine(
     levels.push(space.clone());
     let final_grid = space.grid(points);
     let polish = (options.iteration_budget() as f64 * POLISH_BUDGET_SHARE) as usize;
-    let mut d = final_grid.offsets(z_start);
+    // The line so far: its space and control values.
+    let mut line: (&OffsetSpace, Vec<f64>) = (space, z_start.to_vec());
     let mut used = 0;
     let mut converged = true;
     let last = levels.len() - 1;
@@ -254,8 +255,14 @@ fn coarse_to_fine(
         if rec.cancelled || used >= options.iteration_budget() {
             break;
         }
-        let grid = level.grid(points);
-        let mut z0 = level.fit(&grid, &d);
+        // A coarse level on its own samples (fewer, and its lap times only
+        // compare among themselves), the final level on the run's.
+        let grid = if k == last {
+            level.grid(points)
+        } else {
+            level.grid(SAMPLES_PER_CONTROL * level.dim())
+        };
+        let mut z0 = level.fit(&grid, &line.0.offsets_at(&line.1, &grid.s));
         if k == last {
             // The line the run started from, where no coarse level improved
             // on it (the fit of a coarse line is then exact or nearly so).
@@ -264,6 +271,12 @@ fn coarse_to_fine(
             if start_lap.is_some_and(|a| fit_lap.is_none_or(|b| a < b)) {
                 z0 = z_start.to_vec();
             }
+        }
+        // Lap times on different grids do not compare: the best line is
+        // the best of the level that ran last, from its start on.
+        rec.best = None;
+        if !rec.record(&z0, lap_of(&z0, &grid), None) {
+            break;
         }
         let budget = if k == last {
             (options.iteration_budget() - used).saturating_sub(polish)
@@ -276,7 +289,7 @@ fn coarse_to_fine(
         });
         used += descent.iterations;
         converged = descent.iterations < budget;
-        d = grid.offsets(&descent.x);
+        line = (level, descent.x);
     }
     // A best line from a coarse level, carried into the final space.
     if let Some(best) = rec.best.as_mut() {
@@ -285,8 +298,7 @@ fn coarse_to_fine(
                 .iter()
                 .find(|l| l.dim() == best.2.len())
                 .expect("the best line's level");
-            let offsets = coarse.grid(points).offsets(&best.2);
-            best.2 = space.fit(&final_grid, &offsets);
+            best.2 = space.fit(&final_grid, &coarse.offsets_at(&best.2, &final_grid.s));
         }
     }
     // The polish: the same control values, the line sampled twice as

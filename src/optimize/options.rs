@@ -11,10 +11,10 @@ use serde::{Deserialize, Serialize};
 /// Candidates after the initial ones of `bo` by default (the paper's).
 pub const BO_ITERATIONS: usize = 100;
 /// Descent iterations of the racing-line methods by default: on the
-/// full-size circuits the lap time still improves by a few tenths of a per
-/// cent per hundred iterations here (`cargo bench --bench circuits`), at
-/// about 40 ms an iteration.
-pub const OFFSET_ITERATIONS: usize = 450;
+/// full-size circuits the lap time still improves by about a tenth of a per
+/// cent per hundred iterations at 450 (`cargo bench --bench circuits`), and
+/// 600 run in about 20-40 s there on this 2-core machine.
+pub const OFFSET_ITERATIONS: usize = 600;
 
 /// Options of one optimisation run (the CLI's and the HTTP API's `options`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
