@@ -118,10 +118,11 @@ fn main() {
     }
     let mean = ratios.iter().sum::<f64>() / ratios.len() as f64;
     println!(
-        "\nmean ours / TUM at 4M points: {mean:.4} ({:+.2} %)",
-        100.0 * (mean - 1.0)
+        "\nmean ours / TUM at 4M points: {mean:.4} ({:+.2} %); conic solves the banded method gave to Clarabel: {}",
+        100.0 * (mean - 1.0),
+        raceline::laptime::banded_fallbacks()
     );
-    let out = json!({"car": car, "margin_m": 0.6, "iterations": 450, "rows": rows, "mean_ratio_4x": mean});
+    let out = json!({"car": car, "margin_m": 0.6, "iterations": options.iteration_budget(), "rows": rows, "mean_ratio_4x": mean});
     if !only.is_empty() {
         return;
     }
