@@ -268,7 +268,7 @@ fn scaling(args: &[String]) {
         let per_iteration =
             (h[h.len() - 1].wall_time_s - h[h.len() - tail].wall_time_s) / (tail - 1).max(1) as f64;
         println!(
-            "| {total} | {} | {:.2} | {:.4} | {:.4} | {:.0} |",
+            "| {total} | {} | {:.2} | {:.4} | {:.6} | {:.0} |",
             name(acquisition),
             r.wall_time_s,
             per_iteration,

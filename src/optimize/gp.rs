@@ -161,6 +161,8 @@ impl Hyperparameters {
 #[derive(Clone, Debug)]
 pub struct Gp {
     x: Vec<Vec<f64>>,
+    /// `x` dimension-major (`j * n + i`), for the kernel against all of it.
+    cols: Vec<f64>,
     y: Vec<f64>,
     hyper: Hyperparameters,
     y_mean: f64,
@@ -178,14 +180,16 @@ pub struct Gp {
     log_posterior: f64,
 }
 
-/// Standardised training data and the hyperparameter-independent pair
-/// distances, shared by all evaluations of one fit.
+/// Standardised training data, shared by all evaluations of one fit.
 struct Data {
     n: usize,
     d: usize,
     z: DVector<f64>,
-    /// `(x_a,j - x_b,j)²` for pairs a < b, pair-major (`pair * d + j`).
-    sq_diff: Vec<f64>,
+    /// The inputs, point-major (`a * d + j`).
+    rows: Vec<f64>,
+    /// The inputs, dimension-major (`j * n + a`), so that the distances of
+    /// one point to all others are computed a dimension at a time.
+    cols: Vec<f64>,
 }
 
 impl Data {
@@ -193,13 +197,55 @@ impl Data {
         let (n, d) = validate(x, y)?;
         let (y_mean, y_std) = standardisation(y);
         let z = DVector::from_iterator(n, y.iter().map(|v| (v - y_mean) / y_std));
-        let mut sq_diff = Vec::with_capacity(n * (n.saturating_sub(1)) / 2 * d);
-        for a in 0..n {
-            for b in (a + 1)..n {
-                sq_diff.extend(x[a].iter().zip(&x[b]).map(|(p, q)| (p - q) * (p - q)));
-            }
+        let rows = x.concat();
+        let cols = dimension_major(x, d);
+        Ok((
+            Self {
+                n,
+                d,
+                z,
+                rows,
+                cols,
+            },
+            y_mean,
+            y_std,
+        ))
+    }
+}
+
+/// The points `x` (each of `d` coordinates) dimension-major: `j * n + a`.
+fn dimension_major(x: &[Vec<f64>], d: usize) -> Vec<f64> {
+    let n = x.len();
+    let mut cols = vec![0.0; n * d];
+    for (a, xa) in x.iter().enumerate() {
+        for (j, v) in xa.iter().enumerate() {
+            cols[j * n + a] = *v;
         }
-        Ok((Self { n, d, z, sq_diff }, y_mean, y_std))
+    }
+    cols
+}
+
+/// `out[b] = Σ_j (p_j − cols[j n + b])² w_j` over `b` in `range`, the
+/// scaled squared distances from `p` to the points of the dimension-major
+/// `cols` (`n` points): the same operations in the same order as
+/// [`kernel_unit`]'s sum for each pair, done for all `b` at once (which
+/// vectorises).
+#[inline]
+fn scaled_sq_dists(
+    p: &[f64],
+    cols: &[f64],
+    n: usize,
+    inv_ell2: &[f64],
+    range: std::ops::Range<usize>,
+    out: &mut [f64],
+) {
+    out.iter_mut().for_each(|v| *v = 0.0);
+    for (j, (pj, w)) in p.iter().zip(inv_ell2).enumerate() {
+        let col = &cols[j * n + range.start..j * n + range.end];
+        for (o, q) in out.iter_mut().zip(col) {
+            let diff = pj - q;
+            *o += diff * diff * w;
+        }
     }
 }
 
@@ -296,21 +342,21 @@ pub fn cholesky_with_jitter(k: &DMatrix<f64>) -> Result<(Cholesky<f64, Dyn>, f64
 fn lower_triangular_inverse(l: &DMatrix<f64>) -> DMatrix<f64> {
     let n = l.nrows();
     let mut inv = DMatrix::zeros(n, n);
-    let mut x = vec![0.0; n];
-    for j in 0..n {
-        x[j..].iter_mut().for_each(|v| *v = 0.0);
-        x[j] = 1.0;
-        for k in j..n {
-            let xk = x[k] / l[(k, k)];
+    let ls = l.as_slice();
+    for (j, column) in inv.as_mut_slice().chunks_exact_mut(n).enumerate() {
+        // Rows j.. of column j of the inverse, computed where they are kept.
+        let x = &mut column[j..];
+        x[0] = 1.0;
+        for k in 0..n - j {
+            let xk = x[k] / ls[(j + k) * n + j + k];
             x[k] = xk;
             if xk != 0.0 {
-                let col = &l.as_slice()[k * n + k + 1..(k + 1) * n];
+                let col = &ls[(j + k) * n + j + k + 1..(j + k + 1) * n];
                 for (xi, lik) in x[k + 1..].iter_mut().zip(col) {
                     *xi -= xk * lik;
                 }
             }
         }
-        inv.view_mut((j, j), (n - j, 1)).copy_from_slice(&x[j..]);
     }
     inv
 }
@@ -385,17 +431,23 @@ fn evaluate(
     let npairs = n * (n - 1) / 2;
     let mut dk_pairs = Vec::with_capacity(npairs);
     let mut k = DMatrix::zeros(n, n);
-    let mut p = 0;
+    let mut r2 = vec![0.0; n];
     for a in 0..n {
         k[(a, a)] = sf2 + sn2;
-        for b in (a + 1)..n {
-            let sq = &data.sq_diff[p * d..(p + 1) * d];
-            let r2: f64 = sq.iter().zip(&inv_ell2).map(|(s, w)| s * w).sum();
-            let (kv, dk) = matern52(r2.sqrt());
+        let row = &mut r2[a + 1..];
+        scaled_sq_dists(
+            &data.rows[a * d..(a + 1) * d],
+            &data.cols,
+            n,
+            &inv_ell2,
+            a + 1..n,
+            row,
+        );
+        for (b, r2ab) in (a + 1..n).zip(row.iter()) {
+            let (kv, dk) = matern52(r2ab.sqrt());
             k[(a, b)] = sf2 * kv;
             k[(b, a)] = sf2 * kv;
             dk_pairs.push(sf2 * dk);
-            p += 1;
         }
     }
     let (chol, _jitter) = cholesky_with_jitter(&k)?;
@@ -427,9 +479,12 @@ fn evaluate(
             // ∂k/∂ln ℓ_j = σ_f² (5/3)(1 + √5 r) e^{−√5 r} Δ_j² / ℓ_j²; the pair
             // appears twice in the trace, cancelling the ½.
             let coef = wab * dk_pairs[p];
-            let sq = &data.sq_diff[p * d..(p + 1) * d];
-            for (g, s) in grad[..d].iter_mut().zip(sq) {
-                *g += coef * s;
+            let (xa, xb) = (
+                &data.rows[a * d..(a + 1) * d],
+                &data.rows[b * d..(b + 1) * d],
+            );
+            for ((g, pa), pb) in grad[..d].iter_mut().zip(xa).zip(xb) {
+                *g += coef * ((pa - pb) * (pa - pb));
             }
             p += 1;
         }
@@ -654,6 +709,7 @@ impl Gp {
             .collect();
         Ok(Gp {
             x: x.to_vec(),
+            cols: dimension_major(x, d),
             y: y.to_vec(),
             outputscale: hyper.log_outputscale.exp(),
             hyper,
@@ -811,7 +867,7 @@ impl Gp {
     pub fn predict_batch(&self, xs: &[Vec<f64>]) -> (Vec<f64>, Vec<f64>) {
         let mut ks = self.cross_kernel(xs);
         let means = ks.tr_mul(&self.alpha);
-        self.l.solve_lower_triangular_unchecked_mut(&mut ks);
+        solve_lower_by_blocks(&self.l, &mut ks);
         let s = self.y_std;
         let mean = means
             .iter()
@@ -827,20 +883,30 @@ impl Gp {
     pub fn train_cross_covariance_batch(&self, xs: &[Vec<f64>]) -> DMatrix<f64> {
         let k = self.cross_kernel(xs);
         let mut v = k.clone();
-        self.l.solve_lower_triangular_unchecked_mut(&mut v);
+        solve_lower_by_blocks(&self.l, &mut v);
         (k - self.v_train.tr_mul(&v)) * (self.y_std * self.y_std)
     }
 
     /// The kernel between the training points (rows) and `xs` (columns),
     /// standardised units.
     fn cross_kernel(&self, xs: &[Vec<f64>]) -> DMatrix<f64> {
-        let mut ks = DMatrix::zeros(self.x.len(), xs.len());
-        for (c, xc) in xs.iter().enumerate() {
-            for (r, xr) in self.x.iter().enumerate() {
-                ks[(r, c)] = self.outputscale * kernel_unit(xc, xr, &self.inv_ell2);
-            }
+        let n = self.x.len();
+        let mut ks = DMatrix::zeros(n, xs.len());
+        for (xc, column) in xs.iter().zip(ks.as_mut_slice().chunks_exact_mut(n)) {
+            self.kernel_std_into(xc, column);
         }
         ks
+    }
+
+    /// The kernel between `x` and every training point into `out` (length
+    /// n), standardised units: equal, bit for bit, to `outputscale ·
+    /// kernel_unit(x, x_i)`.
+    fn kernel_std_into(&self, x: &[f64], out: &mut [f64]) {
+        let n = self.x.len();
+        scaled_sq_dists(x, &self.cols, n, &self.inv_ell2, 0..n, out);
+        for v in out.iter_mut() {
+            *v = self.outputscale * matern52(v.sqrt()).0;
+        }
     }
 
     /// [`Gp::predict`] plus the gradients of mean and variance with respect to x.
@@ -893,33 +959,59 @@ impl Gp {
     }
 
     fn kernel_std(&self, x: &[f64]) -> DVector<f64> {
-        DVector::from_iterator(
-            self.x.len(),
-            self.x
-                .iter()
-                .map(|xi| self.outputscale * kernel_unit(x, xi, &self.inv_ell2)),
-        )
+        let mut k = DVector::zeros(self.x.len());
+        self.kernel_std_into(x, k.as_mut_slice());
+        k
     }
 
     fn kernel_std_with_jacobian(&self, x: &[f64]) -> (DVector<f64>, DMatrix<f64>) {
         let n = self.x.len();
-        let d = self.dim();
-        let mut k = DVector::zeros(n);
-        let mut jac = DMatrix::zeros(n, d);
-        for (i, xi) in self.x.iter().enumerate() {
-            let r2: f64 = x
-                .iter()
-                .zip(xi)
-                .zip(&self.inv_ell2)
-                .map(|((a, b), w)| (a - b) * (a - b) * w)
-                .sum();
-            let (kv, dk) = matern52(r2.sqrt());
-            k[i] = self.outputscale * kv;
-            for (j, ((a, b), w)) in x.iter().zip(xi).zip(&self.inv_ell2).enumerate() {
-                jac[(i, j)] = -self.outputscale * dk * (a - b) * w;
+        let mut k = vec![0.0; n];
+        scaled_sq_dists(x, &self.cols, n, &self.inv_ell2, 0..n, &mut k);
+        // −σ_f² (1/r) dk/dr per training point, then the Jacobian a column
+        // (one input dimension) at a time.
+        let mut scale = vec![0.0; n];
+        for (kv, sc) in k.iter_mut().zip(scale.iter_mut()) {
+            let (v, dk) = matern52(kv.sqrt());
+            *kv = self.outputscale * v;
+            *sc = -self.outputscale * dk;
+        }
+        let mut jac = Vec::with_capacity(n * x.len());
+        for (j, (a, w)) in x.iter().zip(&self.inv_ell2).enumerate() {
+            let col = &self.cols[j * n..(j + 1) * n];
+            jac.extend(col.iter().zip(&scale).map(|(b, sc)| sc * (a - b) * w));
+        }
+        (DVector::from_vec(k), DMatrix::from_vec(n, x.len(), jac))
+    }
+}
+
+/// Columns solved together by [`solve_lower_by_blocks`]: a block of them
+/// (n × 16 values) stays in the first-level cache while L streams past once.
+const SOLVE_BLOCK: usize = 16;
+
+/// `B ← L⁻¹ B` for the lower triangle of `l`: nalgebra's column-by-column
+/// forward substitution (`solve_lower_triangular_unchecked_mut`), the same
+/// operations in the same order for every column, so bit-identical, but
+/// with the columns taken [`SOLVE_BLOCK`] at a time, so that each column of
+/// L is read once per block rather than once per column of B.
+fn solve_lower_by_blocks(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
+    let n = l.nrows();
+    if n == 0 {
+        return;
+    }
+    let ls = l.as_slice();
+    for block in b.as_mut_slice().chunks_mut(n * SOLVE_BLOCK) {
+        for i in 0..n {
+            let diag = ls[i * n + i];
+            let below = &ls[i * n + i + 1..(i + 1) * n];
+            for column in block.chunks_exact_mut(n) {
+                let coeff = column[i] / diag;
+                column[i] = coeff;
+                for (y, x) in column[i + 1..].iter_mut().zip(below) {
+                    *y -= coeff * x;
+                }
             }
         }
-        (k, jac)
     }
 }
 
@@ -1233,6 +1325,85 @@ mod tests {
             let (mb, vb) = gp.predict(&b);
             assert!(((ma - mb) / (2.0 * h) - dm[j]).abs() < 1e-5 * dm[j].abs().max(1.0));
             assert!(((va - vb) / (2.0 * h) - dv[j]).abs() < 1e-5 * dv[j].abs().max(1e-2));
+        }
+    }
+
+    #[test]
+    fn vectorised_kernels_and_blocked_solves_are_bit_identical_to_the_per_pair_loops() {
+        let (x, y) = random_data(37, 5, 8);
+        let gp = Gp::fit_fixed(&x, &y, some_hyper(5), &GpSettings::default()).expect("fit");
+        let (tests, _) = random_data(41, 5, 9);
+        let ks = gp.cross_kernel(&tests);
+        for (c, t) in tests.iter().enumerate() {
+            let (k, jac) = gp.kernel_std_with_jacobian(t);
+            for (r, xr) in x.iter().enumerate() {
+                // The loops these replace, term for term.
+                let r2: f64 = t
+                    .iter()
+                    .zip(xr)
+                    .zip(&gp.inv_ell2)
+                    .map(|((a, b), w)| (a - b) * (a - b) * w)
+                    .sum();
+                let (kv, dk) = matern52(r2.sqrt());
+                assert_eq!(
+                    ks[(r, c)],
+                    gp.outputscale * kernel_unit(t, xr, &gp.inv_ell2)
+                );
+                assert_eq!(k[r], gp.outputscale * kv);
+                for (j, ((a, b), w)) in t.iter().zip(xr).zip(&gp.inv_ell2).enumerate() {
+                    assert_eq!(jac[(r, j)], -gp.outputscale * dk * (a - b) * w);
+                }
+            }
+        }
+        let mut blocked = ks.clone();
+        solve_lower_by_blocks(&gp.l, &mut blocked);
+        let mut columnwise = ks;
+        gp.l.solve_lower_triangular_unchecked_mut(&mut columnwise);
+        assert_eq!(blocked, columnwise);
+    }
+
+    #[test]
+    fn the_fit_objective_equals_the_textbook_formulas() {
+        // The log marginal likelihood and its length-scale gradient from a
+        // dense inverse, against `evaluate` (which forms neither K⁻¹ nor the
+        // pair distances the same way).
+        let (x, y) = random_data(23, 3, 10);
+        let h = some_hyper(3);
+        let (data, _, _) = Data::new(&x, &y).expect("data");
+        let e = evaluate(&data, &h.to_vec(), 1e-6, false).expect("eval");
+        let n = x.len();
+        let ell: Vec<f64> = h.log_lengthscales.iter().map(|v| v.exp()).collect();
+        let (sf2, sn2) = (h.log_outputscale.exp(), h.log_noise.exp());
+        let r = |a: usize, b: usize| {
+            (0..3)
+                .map(|j| ((x[a][j] - x[b][j]) / ell[j]).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        };
+        let kern =
+            |r: f64| sf2 * (1.0 + 5f64.sqrt() * r + 5.0 * r * r / 3.0) * (-(5f64.sqrt()) * r).exp();
+        let k = DMatrix::from_fn(n, n, |a, b| kern(r(a, b)) + if a == b { sn2 } else { 0.0 });
+        let k_inv = k.clone().try_inverse().expect("invertible");
+        let resid = data.z.add_scalar(-h.mean);
+        let alpha = &k_inv * &resid;
+        let lml = -0.5 * resid.dot(&alpha) - 0.5 * k.determinant().ln() - 0.5 * n as f64 * LN_2PI;
+        assert!((e.lml - lml).abs() < 1e-9 * lml.abs(), "{} vs {lml}", e.lml);
+        for j in 0..3 {
+            // ∂K/∂ln ℓ_j = σ_f² (5/3)(1 + √5 r) e^{−√5 r} Δ_j² / ℓ_j².
+            let dk = DMatrix::from_fn(n, n, |a, b| {
+                let rr = r(a, b);
+                sf2 * 5.0 / 3.0
+                    * (1.0 + 5f64.sqrt() * rr)
+                    * (-(5f64.sqrt()) * rr).exp()
+                    * ((x[a][j] - x[b][j]) / ell[j]).powi(2)
+            });
+            let w = &alpha * alpha.transpose() - &k_inv;
+            let g = 0.5 * (w * dk).trace();
+            assert!(
+                (e.grad[j] - g).abs() < 1e-9 * g.abs().max(1.0),
+                "{} vs {g}",
+                e.grad[j]
+            );
         }
     }
 

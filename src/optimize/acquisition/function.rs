@@ -6,8 +6,11 @@
 /// which stays finite and smooth far from the incumbent; [`value`] gives the
 /// acquisition in its own units (EI in seconds) for the record.
 ///
+/// It is `Sync`: the maximiser scores the raw samples and runs its
+/// L-BFGS starts on both cores.
+///
 /// [`value`]: AcquisitionFunction::value
-pub trait AcquisitionFunction {
+pub trait AcquisitionFunction: Sync {
     /// The maximised quantity at `x`; −∞ where the acquisition is zero.
     fn forward(&self, x: &[f64]) -> f64;
 

@@ -3,6 +3,7 @@
 //! points, then projected L-BFGS from the best few.
 
 use super::ei::ExpectedImprovement;
+use super::parallel::{map_in_parallel, pieces};
 use super::{Acquisition, AcquisitionFunction, AcquisitionStrategy, Feasibility, Models};
 use crate::optimize::bounded::minimize_box;
 use crate::optimize::gp::Gp;
@@ -121,7 +122,10 @@ pub fn optimize_acqf(
     settings: &MaximizeSettings,
 ) -> Proposal {
     let d = raw[0].len();
-    let scores = acq.forward_batch(raw);
+    let scores: Vec<f64> = map_in_parallel(&pieces(raw), |piece| acq.forward_batch(piece))
+        .into_iter()
+        .flatten()
+        .collect();
     let mut ranked: Vec<usize> = (0..raw.len()).collect();
     ranked.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]));
     let raw_best = ranked[0];
@@ -130,8 +134,9 @@ pub fn optimize_acqf(
     let upper = vec![1.0; d];
     let mut best_x = raw[raw_best].clone();
     let mut best_score = scores[raw_best];
-    for &i in ranked.iter().take(settings.starts.max(1)) {
-        let m = minimize_box(
+    let starts = &ranked[..settings.starts.max(1).min(ranked.len())];
+    let refined = map_in_parallel(starts, |&i| {
+        minimize_box(
             |x| {
                 acq.forward_with_gradient(x)
                     .map(|(v, g)| (-v, g.iter().map(|g| -g).collect()))
@@ -140,7 +145,9 @@ pub fn optimize_acqf(
             &lower,
             &upper,
             settings.max_iters,
-        );
+        )
+    });
+    for m in refined {
         if -m.value > best_score {
             best_score = -m.value;
             best_x = m.x;

@@ -25,6 +25,7 @@ mod ei;
 mod function;
 mod maximize;
 mod nei;
+pub(crate) mod parallel;
 mod strategy;
 
 pub use constrained::{Constrained, Feasibility, ProbabilityOfFeasibility};

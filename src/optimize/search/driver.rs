@@ -3,7 +3,7 @@
 //! time stops improving or the run is cancelled.
 
 use crate::optimize::acquisition::{
-    self, AcquisitionStrategy, Feasibility, MaximizeSettings, Models,
+    self, parallel, AcquisitionStrategy, Feasibility, MaximizeSettings, Models,
 };
 use crate::optimize::gp::{Gp, GpError, GpSettings, Hyperparameters};
 use crate::optimize::{OptimizeError, OptimizeOptions};
@@ -165,15 +165,39 @@ impl Proposer<'_> {
         best: Option<f64>,
     ) -> (Vec<f64>, Option<f64>) {
         let (ys, cs) = gp_targets(history, self.margin, self.constraint_scale);
-        // A GP that cannot be fitted gives a random candidate rather than
-        // ending the run.
-        let Ok(gp) = self.objective.update(xs, &ys, &self.gp) else {
-            return (self.uniform(), None);
+        // The two models are fitted side by side (they share nothing but
+        // the inputs), each exactly as it would be alone.
+        let before_c = (self.constraint.warm.clone(), self.constraint.fitted_at);
+        let (objective, constraint) = (&mut self.objective, &mut self.constraint);
+        let settings = &self.gp;
+        let (fitted, fitted_c) = if self.constrained && parallel::thread_count() > 1 {
+            std::thread::scope(|s| {
+                let c = s.spawn(|| constraint.update(xs, &cs, settings).is_ok());
+                let o = objective.update(xs, &ys, settings).is_ok();
+                let c = c.join().unwrap_or_else(|p| std::panic::resume_unwind(p));
+                (o, c)
+            })
+        } else {
+            let o = objective.update(xs, &ys, settings).is_ok();
+            (
+                o,
+                o && self.constrained && constraint.update(xs, &cs, settings).is_ok(),
+            )
         };
+        // A GP that cannot be fitted gives a random candidate rather than
+        // ending the run (and the constraint model stays as it was, as if
+        // it had not been fitted either).
+        if !fitted {
+            self.constraint.restore(&before_c.0, before_c.1);
+            return (self.uniform(), None);
+        }
         // A constraint GP that cannot be fitted leaves plain EI.
-        if self.constrained && self.constraint.update(xs, &cs, &self.gp).is_err() {
+        if self.constrained && !fitted_c {
             self.constraint.restore(&None, None);
         }
+        let Some(gp) = self.objective.model.as_ref() else {
+            return (self.uniform(), None);
+        };
         let gp_c = self.constraint.model.as_ref().filter(|_| self.constrained);
         let feasibility = gp_c.map(|g| Feasibility {
             gp: g,
