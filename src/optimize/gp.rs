@@ -44,7 +44,7 @@
 //! M. Balandat et al., *BoTorch*, NeurIPS 2020 (SingleTaskGP defaults).
 
 use super::bounded::minimize_box;
-use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
+use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -310,10 +310,41 @@ fn matern52(r: f64) -> (f64, f64) {
     (k, dk)
 }
 
-/// Cholesky factor of a symmetric matrix with the smallest jitter
+/// Lower Cholesky factor ([`cholesky_lower`]) of a symmetric matrix with the smallest jitter
 /// `(0, 1e-9, …, 1e-3) × mean diagonal` that gives pivots above `1e-13 × mean
 /// diagonal`; returns the factor and the absolute jitter added.
-pub fn cholesky_with_jitter(k: &DMatrix<f64>) -> Result<(Cholesky<f64, Dyn>, f64), GpError> {
+/// The lower Cholesky factor of the symmetric `m` (its lower triangle
+/// read), with a zero upper triangle; `None` where a pivot is not positive.
+/// nalgebra's left-looking algorithm (`Cholesky::new`), the same operations
+/// in the same order, so bit-identical, on contiguous column slices (which
+/// vectorise) instead of its strided generic loops.
+pub fn cholesky_lower(mut m: DMatrix<f64>) -> Option<DMatrix<f64>> {
+    let n = m.nrows();
+    assert_eq!(n, m.ncols(), "the matrix must be square");
+    let s = m.as_mut_slice();
+    for j in 0..n {
+        let (done, rest) = s.split_at_mut(j * n);
+        let col_j = &mut rest[j..n];
+        for k in 0..j {
+            let factor = done[k * n + j];
+            let col_k = &done[k * n + j..(k + 1) * n];
+            for (y, x) in col_j.iter_mut().zip(col_k) {
+                *y -= factor * x;
+            }
+        }
+        let diag = col_j[0];
+        if diag.is_nan() || diag <= 0.0 {
+            return None;
+        }
+        let denom = diag.sqrt();
+        col_j[0] = denom;
+        col_j[1..].iter_mut().for_each(|v| *v /= denom);
+    }
+    m.fill_upper_triangle(0.0, 1);
+    Some(m)
+}
+
+pub fn cholesky_with_jitter(k: &DMatrix<f64>) -> Result<(DMatrix<f64>, f64), GpError> {
     let n = k.nrows();
     let scale = (k.trace() / n as f64).abs().max(f64::MIN_POSITIVE);
     if !k.iter().all(|v| v.is_finite()) {
@@ -325,10 +356,9 @@ pub fn cholesky_with_jitter(k: &DMatrix<f64>) -> Result<(Cholesky<f64, Dyn>, f64
         for i in 0..n {
             m[(i, i)] += jitter;
         }
-        if let Some(chol) = Cholesky::new(m) {
-            let l = chol.l_dirty();
+        if let Some(l) = cholesky_lower(m) {
             if (0..n).all(|i| l[(i, i)] * l[(i, i)] > MIN_PIVOT * scale) {
-                return Ok((chol, jitter));
+                return Ok((l, jitter));
             }
         }
     }
@@ -450,21 +480,18 @@ fn evaluate(
             dk_pairs.push(sf2 * dk);
         }
     }
-    let (chol, _jitter) = cholesky_with_jitter(&k)?;
+    let (l, _jitter) = cholesky_with_jitter(&k)?;
     let resid = data.z.add_scalar(-c);
-    let alpha = chol.solve(&resid);
-    let log_det: f64 = 2.0
-        * chol
-            .l_dirty()
-            .diagonal()
-            .iter()
-            .map(|v| v.ln())
-            .sum::<f64>();
+    // nalgebra's `Cholesky::solve`: forward, then back substitution.
+    let mut alpha = resid.clone();
+    forward_substitution(&l, alpha.as_mut_slice());
+    l.ad_solve_lower_triangular_unchecked_mut(&mut alpha);
+    let log_det: f64 = 2.0 * l.diagonal().iter().map(|v| v.ln()).sum::<f64>();
     let lml = -0.5 * resid.dot(&alpha) - 0.5 * log_det - 0.5 * n as f64 * LN_2PI;
 
     // W = α αᵀ − K⁻¹; ∂L/∂θ = ½ tr(W ∂K/∂θ), Rasmussen & Williams eq. 5.9.
     // K⁻¹ = L⁻ᵀ L⁻¹: a triangular inverse and one (fast) matrix product.
-    let l_inv = lower_triangular_inverse(chol.l_dirty());
+    let l_inv = lower_triangular_inverse(&l);
     let k_inv = l_inv.transpose() * &l_inv;
     let w = |a: usize, b: usize| alpha[a] * alpha[b] - k_inv[(a, b)];
     let mut grad = vec![0.0; d + 3];
@@ -664,13 +691,12 @@ impl Gp {
             }
             k[(a, a)] += noise;
         }
-        let (chol, jitter) = cholesky_with_jitter(&k)?;
-        let l = chol.l();
+        let (l, jitter) = cholesky_with_jitter(&k)?;
         let mut v_train = k;
         for i in 0..n {
             v_train[(i, i)] -= noise;
         }
-        l.solve_lower_triangular_unchecked_mut(&mut v_train);
+        forward_substitution(&l, v_train.as_mut_slice());
         Gp::from_factor(x, y, hyper, settings, l, v_train, noise, jitter)
     }
 
@@ -693,7 +719,7 @@ impl Gp {
         let (y_mean, y_std) = standardisation(y);
         let resid = DVector::from_iterator(n, y.iter().map(|v| (v - y_mean) / y_std - hyper.mean));
         let mut alpha = resid.clone();
-        l.solve_lower_triangular_unchecked_mut(&mut alpha);
+        forward_substitution(&l, alpha.as_mut_slice());
         l.tr_solve_lower_triangular_unchecked_mut(&mut alpha);
         let log_det: f64 = 2.0 * l.diagonal().iter().map(|v| v.ln()).sum::<f64>();
         let lml = -0.5 * resid.dot(&alpha) - 0.5 * log_det - 0.5 * n as f64 * LN_2PI;
@@ -830,7 +856,7 @@ impl Gp {
     pub fn train_cross_covariance(&self, x: &[f64]) -> DVector<f64> {
         let mut v = self.kernel_std(x);
         let k = v.clone();
-        self.l.solve_lower_triangular_unchecked_mut(&mut v);
+        forward_substitution(&self.l, v.as_mut_slice());
         (k - self.v_train.tr_mul(&v)) * (self.y_std * self.y_std)
     }
 
@@ -838,9 +864,9 @@ impl Gp {
     pub fn train_cross_covariance_with_jacobian(&self, x: &[f64]) -> (DVector<f64>, DMatrix<f64>) {
         let (k, jac) = self.kernel_std_with_jacobian(x);
         let mut v = k.clone();
-        self.l.solve_lower_triangular_unchecked_mut(&mut v);
+        forward_substitution(&self.l, v.as_mut_slice());
         let mut vj = jac.clone();
-        self.l.solve_lower_triangular_unchecked_mut(&mut vj);
+        forward_substitution(&self.l, vj.as_mut_slice());
         let s2 = self.y_std * self.y_std;
         (
             (k - self.v_train.tr_mul(&v)) * s2,
@@ -853,7 +879,7 @@ impl Gp {
         let k = self.kernel_std(x);
         let mean = self.hyper.mean + k.dot(&self.alpha);
         let mut v = k;
-        self.l.solve_lower_triangular_unchecked_mut(&mut v);
+        forward_substitution(&self.l, v.as_mut_slice());
         let var = (self.outputscale - v.dot(&v)).max(0.0);
         (
             self.y_mean + self.y_std * mean,
@@ -914,7 +940,7 @@ impl Gp {
         let (k, jac) = self.kernel_std_with_jacobian(x);
         let mean = self.hyper.mean + k.dot(&self.alpha);
         let mut v = k;
-        self.l.solve_lower_triangular_unchecked_mut(&mut v);
+        forward_substitution(&self.l, v.as_mut_slice());
         let raw_var = self.outputscale - v.dot(&v);
         // w = K⁻¹ k; ∂var/∂x = −2 Jᵀ w.
         let mut w = v;
@@ -945,7 +971,7 @@ impl Gp {
         }
         let mean = (ks.tr_mul(&self.alpha)).add_scalar(self.hyper.mean);
         let mut v = ks;
-        self.l.solve_lower_triangular_unchecked_mut(&mut v);
+        forward_substitution(&self.l, v.as_mut_slice());
         let mut cov = DMatrix::zeros(m, m);
         for a in 0..m {
             for b in 0..m {
@@ -995,12 +1021,18 @@ const SOLVE_BLOCK: usize = 16;
 /// with the columns taken [`SOLVE_BLOCK`] at a time, so that each column of
 /// L is read once per block rather than once per column of B.
 fn solve_lower_by_blocks(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
+    forward_substitution(l, b.as_mut_slice());
+}
+
+/// [`solve_lower_by_blocks`] on the columns of `b`, column-major (n values
+/// a column): a vector, a Jacobian or many right-hand sides.
+pub(crate) fn forward_substitution(l: &DMatrix<f64>, b: &mut [f64]) {
     let n = l.nrows();
     if n == 0 {
         return;
     }
     let ls = l.as_slice();
-    for block in b.as_mut_slice().chunks_mut(n * SOLVE_BLOCK) {
+    for block in b.chunks_mut(n * SOLVE_BLOCK) {
         for i in 0..n {
             let diag = ls[i * n + i];
             let below = &ls[i * n + i + 1..(i + 1) * n];
@@ -1355,6 +1387,14 @@ mod tests {
                 }
             }
         }
+        let k = DMatrix::from_fn(37, 37, |a, b| {
+            gp.outputscale * kernel_unit(&x[a], &x[b], &gp.inv_ell2)
+                + if a == b { 1e-3 } else { 0.0 }
+        });
+        let ours = cholesky_lower(k.clone()).expect("positive definite");
+        let theirs = nalgebra::Cholesky::new(k).expect("positive definite").l();
+        assert_eq!(ours, theirs);
+        assert!(cholesky_lower(DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0])).is_none());
         let mut blocked = ks.clone();
         solve_lower_by_blocks(&gp.l, &mut blocked);
         let mut columnwise = ks;

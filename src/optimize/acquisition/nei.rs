@@ -20,7 +20,7 @@
 //! experiments", Bayesian Analysis 2019.
 
 use super::AcquisitionFunction;
-use crate::optimize::gp::{cholesky_with_jitter, Gp, GpError};
+use crate::optimize::gp::{cholesky_with_jitter, forward_substitution, Gp, GpError};
 use crate::optimize::special::inverse_normal_cdf;
 use nalgebra::{DMatrix, DVector};
 use rand::seq::SliceRandom;
@@ -115,8 +115,7 @@ impl<'a> NoisyEi<'a> {
             _ => true,
         };
         let (m_obs, cov) = gp.joint_posterior(gp.train_x());
-        let (chol, _) = cholesky_with_jitter(&cov)?;
-        let l_obs = chol.l();
+        let (l_obs, _) = cholesky_with_jitter(&cov)?;
         let normals = qmc_normal_samples(samples.max(1), n + 1, seed);
         let eps_cand: Vec<f64> = normals.iter().map(|r| r[0]).collect();
         let eps_obs = DMatrix::from_fn(normals.len(), n, |s, i| normals[s][i + 1]);
@@ -147,7 +146,7 @@ impl<'a> NoisyEi<'a> {
     pub fn improvement(&self, x: &[f64]) -> f64 {
         let (mean, var) = self.gp.predict(x);
         let mut l = self.gp.train_cross_covariance(x);
-        self.l_obs.solve_lower_triangular_unchecked_mut(&mut l);
+        forward_substitution(&self.l_obs, l.as_mut_slice());
         let l_c = (var - l.dot(&l)).max(0.0).sqrt();
         let a = &self.eps_obs * &l;
         let total: f64 = (0..self.samples())
@@ -160,8 +159,8 @@ impl<'a> NoisyEi<'a> {
     pub fn improvement_with_gradient(&self, x: &[f64]) -> (f64, Vec<f64>) {
         let (mean, var, dmean, dvar) = self.gp.predict_with_gradient(x);
         let (mut l, mut dl) = self.gp.train_cross_covariance_with_jacobian(x);
-        self.l_obs.solve_lower_triangular_unchecked_mut(&mut l);
-        self.l_obs.solve_lower_triangular_unchecked_mut(&mut dl);
+        forward_substitution(&self.l_obs, l.as_mut_slice());
+        forward_substitution(&self.l_obs, dl.as_mut_slice());
         let l_c2 = var - l.dot(&l);
         let l_c = l_c2.max(0.0).sqrt();
         let a = &self.eps_obs * &l;
@@ -214,7 +213,7 @@ impl AcquisitionFunction for NoisyEi<'_> {
     fn forward_batch(&self, xs: &[Vec<f64>]) -> Vec<f64> {
         let (means, vars) = self.gp.predict_batch(xs);
         let mut l = self.gp.train_cross_covariance_batch(xs);
-        self.l_obs.solve_lower_triangular_unchecked_mut(&mut l);
+        forward_substitution(&self.l_obs, l.as_mut_slice());
         let a = &self.eps_obs * &l;
         let count = self.samples();
         (0..xs.len())
