@@ -54,9 +54,51 @@ pub(super) const REFIT_ALWAYS: usize = 110;
 /// Beyond [`REFIT_ALWAYS`], the hyperparameters are fitted again once the
 /// training points have grown by this fraction since the last fit; in
 /// between, the model keeps them and extends its Cholesky factor by one row
-/// per evaluation (`Gp::extended`): about 47 fits per tenfold growth of a
-/// longer run.
-const REFIT_GROWTH: f64 = 0.05;
+/// per evaluation (`Gp::extended`): about 13 fits per tenfold growth of a
+/// longer run (it was 5 %, 47 fits).
+const REFIT_GROWTH: f64 = 0.2;
+/// Beyond this many training points the hyperparameters are fitted on this
+/// many of them, evenly spaced through the history, and the model is then
+/// conditioned on all of them with those: a fit costs O(FIT_POINTS³) per
+/// L-BFGS step however long the run is.
+const FIT_POINTS: usize = 200;
+/// Beyond [`REFIT_ALWAYS`] training points the maximiser draws this
+/// fraction of its uniform raw samples, `REFIT_ALWAYS / n` (at least
+/// [`MIN_UNIFORM_SAMPLES`]): their posterior costs O(n²) each, so the
+/// raw-sample stage grows as n instead of n² (the perturbations of the best
+/// points are all kept).
+const MIN_UNIFORM_SAMPLES: usize = 256;
+
+/// The maximiser's settings for a model of `n` training points.
+fn maximize_settings(base: &MaximizeSettings, n: usize) -> MaximizeSettings {
+    let mut s = base.clone();
+    if n > REFIT_ALWAYS {
+        s.raw_samples = (base.raw_samples * REFIT_ALWAYS / n)
+            .max(MIN_UNIFORM_SAMPLES)
+            .min(base.raw_samples);
+    }
+    s
+}
+
+/// A hyperparameter fit (from `warm`) for the model of `xs`, `ys`: on all
+/// points up to [`FIT_POINTS`], else on [`FIT_POINTS`] of them evenly spaced,
+/// the model then conditioned on all.
+fn fit_model(
+    xs: &[Vec<f64>],
+    ys: &[f64],
+    settings: &GpSettings,
+    warm: Option<&Hyperparameters>,
+) -> Result<Gp, GpError> {
+    let n = xs.len();
+    if n <= FIT_POINTS {
+        return Gp::fit(xs, ys, settings, warm);
+    }
+    let picked: Vec<usize> = (0..FIT_POINTS).map(|i| i * n / FIT_POINTS).collect();
+    let sub_x: Vec<Vec<f64>> = picked.iter().map(|&i| xs[i].clone()).collect();
+    let sub_y: Vec<f64> = picked.iter().map(|&i| ys[i]).collect();
+    let fitted = Gp::fit(&sub_x, &sub_y, settings, warm)?;
+    Gp::fit_fixed(xs, ys, fitted.hyperparameters().clone(), settings)
+}
 
 /// Whether a model of `n` points needs a new hyperparameter fit, the last
 /// one having been made at `fitted_at` points.
@@ -101,7 +143,7 @@ impl Surrogate {
             Some(gp) => gp,
             None => {
                 self.model = None;
-                let gp = Gp::fit(xs, ys, settings, self.warm.as_ref())?;
+                let gp = fit_model(xs, ys, settings, self.warm.as_ref())?;
                 self.warm = Some(gp.hyperparameters().clone());
                 self.fitted_at = Some(n);
                 gp
@@ -210,11 +252,12 @@ impl Proposer<'_> {
             (None, Some(_)) => f64::INFINITY,
             (None, None) => ys.iter().copied().fold(f64::INFINITY, f64::min),
         };
+        let maximize = maximize_settings(&self.maximize, xs.len());
         let models = Models {
             objective: gp,
             feasibility: feasibility.as_ref(),
             best: incumbent,
-            settings: &self.maximize,
+            settings: &maximize,
         };
         let p = acquisition::propose(self.strategy, &models, &mut self.rng);
         (p.x, Some(p.value))
@@ -483,5 +526,43 @@ pub fn search_with(
         best,
         stop_reason,
         wall_time_s: time_offset + clock.elapsed().as_secs_f64(),
+    }
+}
+
+#[cfg(test)]
+mod schedule_tests {
+    use super::*;
+
+    #[test]
+    fn the_maximiser_keeps_its_raw_samples_within_the_paper_budget_and_scales_them_past_it() {
+        let base = MaximizeSettings::default();
+        for n in [1, 50, REFIT_ALWAYS] {
+            assert_eq!(maximize_settings(&base, n).raw_samples, base.raw_samples);
+        }
+        let at = |n: usize| maximize_settings(&base, n).raw_samples;
+        assert_eq!(at(2 * REFIT_ALWAYS), base.raw_samples / 2);
+        assert_eq!(at(100 * REFIT_ALWAYS), MIN_UNIFORM_SAMPLES);
+        assert!((REFIT_ALWAYS + 1..3000).all(|n| at(n + 1) <= at(n)));
+    }
+
+    #[test]
+    fn a_fit_past_fit_points_conditions_on_all_points_with_the_subset_hyperparameters() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let n = FIT_POINTS + 37;
+        let xs: Vec<Vec<f64>> = (0..n)
+            .map(|_| (0..2).map(|_| rng.random::<f64>()).collect())
+            .collect();
+        let ys: Vec<f64> = xs.iter().map(|x| 5.0 + (3.0 * x[0]).sin() + x[1]).collect();
+        let settings = GpSettings::default();
+        let gp = fit_model(&xs, &ys, &settings, None).expect("fit");
+        assert_eq!(gp.train_x().len(), n);
+        let picked: Vec<usize> = (0..FIT_POINTS).map(|i| i * n / FIT_POINTS).collect();
+        let sub_x: Vec<Vec<f64>> = picked.iter().map(|&i| xs[i].clone()).collect();
+        let sub_y: Vec<f64> = picked.iter().map(|&i| ys[i]).collect();
+        let sub = Gp::fit(&sub_x, &sub_y, &settings, None).expect("fit");
+        assert_eq!(gp.hyperparameters(), sub.hyperparameters());
+        let small = fit_model(&xs[..FIT_POINTS], &ys[..FIT_POINTS], &settings, None).expect("fit");
+        let direct = Gp::fit(&xs[..FIT_POINTS], &ys[..FIT_POINTS], &settings, None).expect("fit");
+        assert_eq!(small.hyperparameters(), direct.hyperparameters());
     }
 }
