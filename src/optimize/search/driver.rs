@@ -69,13 +69,18 @@ const FIT_POINTS: usize = 200;
 /// points are all kept).
 const MIN_UNIFORM_SAMPLES: usize = 256;
 
+/// Beyond [`REFIT_ALWAYS`] training points the maximiser refines this many
+/// of its best raw samples at least, `starts · REFIT_ALWAYS / n` of them:
+/// each L-BFGS step costs O(n²).
+const MIN_STARTS: usize = 2;
+
 /// The maximiser's settings for a model of `n` training points.
 fn maximize_settings(base: &MaximizeSettings, n: usize) -> MaximizeSettings {
     let mut s = base.clone();
     if n > REFIT_ALWAYS {
-        s.raw_samples = (base.raw_samples * REFIT_ALWAYS / n)
-            .max(MIN_UNIFORM_SAMPLES)
-            .min(base.raw_samples);
+        let scaled = |v: usize, floor: usize| (v * REFIT_ALWAYS / n).max(floor).min(v);
+        s.raw_samples = scaled(base.raw_samples, MIN_UNIFORM_SAMPLES);
+        s.starts = scaled(base.starts, MIN_STARTS);
     }
     s
 }
@@ -543,6 +548,11 @@ mod schedule_tests {
         assert_eq!(at(2 * REFIT_ALWAYS), base.raw_samples / 2);
         assert_eq!(at(100 * REFIT_ALWAYS), MIN_UNIFORM_SAMPLES);
         assert!((REFIT_ALWAYS + 1..3000).all(|n| at(n + 1) <= at(n)));
+        assert_eq!(maximize_settings(&base, REFIT_ALWAYS).starts, base.starts);
+        assert_eq!(
+            maximize_settings(&base, 3 * REFIT_ALWAYS).starts,
+            MIN_STARTS
+        );
     }
 
     #[test]
