@@ -10,7 +10,8 @@
 //! `cargo bench --bench paper_bo -- scaling [ei|nei] [evaluations...]`
 //! instead times single runs on ETHZ at growing budgets (default 110, 300,
 //! 1000 evaluations, EI, seed 0): seconds per run, per iteration over the
-//! last ten, the best lap and the process's peak resident memory.
+//! last ten, the best lap and the process's peak resident memory; with
+//! `seeds=N` each budget runs with seeds 0..N and prints their mean best lap.
 
 use raceline::optimize::{
     run_trials, Acquisition, ConvergenceBand, Method, Optimization, OptimizeOptions,
@@ -245,6 +246,11 @@ fn scaling(args: &[String]) {
     } else {
         Acquisition::Ei
     };
+    // `seeds=N`: each budget with seeds 0..N, and their mean best lap.
+    let seeds: u64 = args
+        .iter()
+        .find_map(|a| a.strip_prefix("seeds=")?.parse().ok())
+        .unwrap_or(1);
     let mut budgets: Vec<usize> = args.iter().filter_map(|a| a.parse().ok()).collect();
     if budgets.is_empty() {
         budgets = vec![110, 300, 1000];
@@ -254,27 +260,36 @@ fn scaling(args: &[String]) {
     println!("| evaluations | acquisition | seconds per run | seconds per iteration (last 10) | best lap (s) | peak memory so far (MiB) |");
     println!("|---|---|---|---|---|---|");
     for total in budgets {
-        let options = OptimizeOptions {
-            method: Method::Bo,
-            acquisition,
-            iterations: Some(total.saturating_sub(10)),
-            ..OptimizeOptions::default()
-        };
-        let r = Optimization::new(&track, &vehicle, &options)
-            .run()
-            .expect("run");
-        let h = &r.history;
-        let tail = h.len().min(11);
-        let per_iteration =
-            (h[h.len() - 1].wall_time_s - h[h.len() - tail].wall_time_s) / (tail - 1).max(1) as f64;
-        println!(
-            "| {total} | {} | {:.2} | {:.4} | {:.6} | {:.0} |",
-            name(acquisition),
-            r.wall_time_s,
-            per_iteration,
-            r.lap_time_s,
-            peak_memory_mib().unwrap_or(f64::NAN)
-        );
+        let mut laps = Vec::new();
+        for seed in 0..seeds {
+            let options = OptimizeOptions {
+                method: Method::Bo,
+                acquisition,
+                iterations: Some(total.saturating_sub(10)),
+                seed,
+                ..OptimizeOptions::default()
+            };
+            let r = Optimization::new(&track, &vehicle, &options)
+                .run()
+                .expect("run");
+            let h = &r.history;
+            let tail = h.len().min(11);
+            let per_iteration = (h[h.len() - 1].wall_time_s - h[h.len() - tail].wall_time_s)
+                / (tail - 1).max(1) as f64;
+            println!(
+                "| {total} | {} | {:.2} | {:.4} | {:.6} | {:.0} |",
+                name(acquisition),
+                r.wall_time_s,
+                per_iteration,
+                r.lap_time_s,
+                peak_memory_mib().unwrap_or(f64::NAN)
+            );
+            laps.push(r.lap_time_s);
+        }
+        if seeds > 1 {
+            let mean = laps.iter().sum::<f64>() / laps.len() as f64;
+            println!("mean best lap of {total} evaluations over seeds 0..{seeds}: {mean:.6}");
+        }
     }
 }
 
