@@ -302,6 +302,32 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn scores_of_the_raw_samples_do_not_depend_on_how_they_are_cut() {
+        // The maximiser scores its raw samples in one piece per thread: each
+        // point's score must be the same bits whichever piece it is in.
+        let gp = bowl_gp();
+        let best = gp.train_y().iter().copied().fold(f64::INFINITY, f64::min);
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let settings = MaximizeSettings::default();
+        let raw = raw_samples(&gp, None, &mut rng, &settings);
+        let models = Models {
+            objective: &gp,
+            feasibility: None,
+            best,
+            settings: &settings,
+        };
+        for acq in [Acquisition::Ei, Acquisition::Nei] {
+            let f = acq.build(&models);
+            let whole = f.forward_batch(&raw);
+            for cut in [1, 7, raw.len() / 2, raw.len() - 1] {
+                let mut parts = f.forward_batch(&raw[..cut]);
+                parts.extend(f.forward_batch(&raw[cut..]));
+                assert_eq!(parts, whole, "{acq:?} cut at {cut}");
+            }
+        }
+    }
+
+    #[test]
     fn maximiser_with_nei_and_random_returns_points_in_the_box() {
         let gp = bowl_gp();
         let best = gp.train_y().iter().copied().fold(f64::INFINITY, f64::min);
