@@ -64,7 +64,7 @@ pub struct SolverSettings {
     /// With a power limit: at most this many tangent solves after the first
     /// (default 30).
     pub max_power_iterations: u32,
-    /// Solve with the banded interior-point method of [`super::ipm`]
+    /// Solve with the banded interior-point method (`src/laptime/ipm.rs`)
     /// (default on); Clarabel where that does not converge, and always
     /// when off.
     pub banded: bool,
