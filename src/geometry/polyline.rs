@@ -31,6 +31,11 @@ impl Polyline {
         }
     }
 
+    /// The points.
+    pub fn points(&self) -> &[Point] {
+        &self.points
+    }
+
     /// Cumulative arc length at every point (m), starting at 0.
     pub fn arc_lengths(&self) -> &[f64] {
         &self.theta
@@ -196,13 +201,25 @@ impl SegmentGrid {
         }
     }
 
-    /// The same answer as [`Polyline::project_closed`], faster.
-    pub fn project(&self, p: Point) -> Projection {
+    /// The segments (indices into the closed loop) listed in p's cell, a
+    /// superset of those within `reach` of p; `None` where p is outside the
+    /// grid or the line has no index.
+    pub fn near(&self, p: Point) -> Option<&[u32]> {
         let gx = ((p[0] - self.origin[0]) / self.cell).floor();
         let gy = ((p[1] - self.origin[1]) / self.cell).floor();
-        let indexed = !self.cells.is_empty();
-        if indexed && gx >= 0.0 && gy >= 0.0 && (gx as usize) < self.nx && (gy as usize) < self.ny {
-            let list = &self.cells[gy as usize * self.nx + gx as usize];
+        let inside = gx >= 0.0 && gy >= 0.0 && (gx as usize) < self.nx && (gy as usize) < self.ny;
+        (!self.cells.is_empty() && inside)
+            .then(|| &self.cells[gy as usize * self.nx + gx as usize][..])
+    }
+
+    /// The polyline the grid indexes.
+    pub fn line(&self) -> &Polyline {
+        &self.line
+    }
+
+    /// The same answer as [`Polyline::project_closed`], faster.
+    pub fn project(&self, p: Point) -> Projection {
+        if let Some(list) = self.near(p) {
             let mut best: Option<(f64, Projection)> = None;
             for &i in list {
                 let (d2, proj) = self.line.segment_projection(p, i as usize);

@@ -9,7 +9,7 @@
 //! reference spline is fitted, and the widths are re-measured from the
 //! smoothed curve to the same edge points, so the edges stay where they are.
 
-use crate::geometry::{Point, Spline2};
+use crate::geometry::{Point, Polyline, SegmentGrid, Spline2};
 use crate::track::Track;
 
 /// Control spacing of the least-squares B-spline that smooths a center
@@ -150,8 +150,8 @@ impl ReferenceFrame {
             .fold(0.0, f64::max);
         let reach = 2.0 * widest + 1.0;
         let (left_grid, right_grid) = (
-            SegmentGrid::new(&left, reach),
-            SegmentGrid::new(&right, reach),
+            SegmentGrid::new(&Polyline::new(&left), reach),
+            SegmentGrid::new(&Polyline::new(&right), reach),
         );
         let mut left_edge = Vec::with_capacity(center.len());
         let mut right_edge = Vec::with_capacity(center.len());
@@ -159,9 +159,8 @@ impl ReferenceFrame {
             let nv = left_normal(&spline, knots[i]);
             let hit = |grid: &SegmentGrid, sign: f64| -> Point {
                 let dir = [sign * nv[0], sign * nv[1]];
-                let edge = grid.poly;
-                let t = grid
-                    .ray_hit_within(p, dir, reach)
+                let edge = grid.line().points();
+                let t = ray_hit_near(grid, p, dir, reach)
                     .or_else(|| ray_hit(edge, p, dir))
                     .unwrap_or_else(|| {
                         // No crossing (a line outside the track): the nearest edge point.
@@ -259,95 +258,19 @@ fn segment_hit(poly: &[Point], i: usize, p: Point, dir: Point) -> Option<f64> {
     (t >= 0.0 && (0.0..=1.0).contains(&u)).then_some(t)
 }
 
-/// The segments of a closed polyline in a uniform grid of square cells, each
-/// segment in every cell its bounding box touches.
-struct SegmentGrid<'a> {
-    poly: &'a [Point],
-    origin: Point,
-    cell: f64,
-    nx: usize,
-    ny: usize,
-    /// Segments of cell (ix, iy) at start[iy nx + ix]..start[iy nx + ix + 1].
-    start: Vec<usize>,
-    segments: Vec<usize>,
-}
-
-impl<'a> SegmentGrid<'a> {
-    fn new(poly: &'a [Point], cell: f64) -> SegmentGrid<'a> {
-        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
-        for p in poly {
-            for k in 0..2 {
-                lo[k] = lo[k].min(p[k]);
-                hi[k] = hi[k].max(p[k]);
-            }
-        }
-        let cell = cell.max(1e-9);
-        let count = |k: usize| (((hi[k] - lo[k]) / cell).floor() as usize + 1).min(4096);
-        let mut grid = SegmentGrid {
-            poly,
-            origin: lo,
-            cell,
-            nx: count(0),
-            ny: count(1),
-            start: Vec::new(),
-            segments: Vec::new(),
-        };
-        let mut cells: Vec<Vec<usize>> = vec![Vec::new(); grid.nx * grid.ny];
-        for i in 0..poly.len() {
-            let (a, b) = (poly[i], poly[(i + 1) % poly.len()]);
-            let ((x0, y0), (x1, y1)) = grid.cell_range(a, b);
-            for iy in y0..=y1 {
-                for ix in x0..=x1 {
-                    cells[iy * grid.nx + ix].push(i);
-                }
-            }
-        }
-        grid.start.push(0);
-        for c in cells {
-            grid.segments.extend(c);
-            grid.start.push(grid.segments.len());
-        }
-        grid
-    }
-
-    /// The cells (clamped to the grid) of the bounding box of a and b.
-    fn cell_range(&self, a: Point, b: Point) -> ((usize, usize), (usize, usize)) {
-        let index = |v: f64, k: usize, n: usize| -> usize {
-            let c = ((v - self.origin[k]) / self.cell).floor();
-            if c.is_nan() || c < 0.0 {
-                0
-            } else {
-                (c as usize).min(n - 1)
-            }
-        };
-        let (x0, x1) = (a[0].min(b[0]), a[0].max(b[0]));
-        let (y0, y1) = (a[1].min(b[1]), a[1].max(b[1]));
-        (
-            (index(x0, 0, self.nx), index(y0, 1, self.ny)),
-            (index(x1, 0, self.nx), index(y1, 1, self.ny)),
-        )
-    }
-
-    /// The smallest t in [0, reach] at which the ray p + t dir crosses the
-    /// polyline, the same as [`ray_hit`] wherever that is at most `reach`.
-    fn ray_hit_within(&self, p: Point, dir: Point, reach: f64) -> Option<f64> {
-        let end = [p[0] + reach * dir[0], p[1] + reach * dir[1]];
-        let ((x0, y0), (x1, y1)) = self.cell_range(p, end);
-        let mut best: Option<f64> = None;
-        for iy in y0..=y1 {
-            for ix in x0..=x1 {
-                let c = iy * self.nx + ix;
-                for &i in &self.segments[self.start[c]..self.start[c + 1]] {
-                    if let Some(t) = segment_hit(self.poly, i, p, dir) {
-                        if t <= reach && best.is_none_or(|b| t < b) {
-                            best = Some(t);
-                        }
-                    }
-                }
-            }
-        }
-        best
-    }
+/// The smallest t in [0, reach] at which the ray p + t dir crosses the
+/// grid's polyline, the same as [`ray_hit`] wherever that is at most
+/// `reach` (the grid's own): a segment crossing the ray that close lies
+/// within `reach` of p, so p's cell lists it.
+fn ray_hit_near(grid: &SegmentGrid, p: Point, dir: Point, reach: f64) -> Option<f64> {
+    let poly = grid.line().points();
+    grid.near(p)?
+        .iter()
+        .filter_map(|&i| segment_hit(poly, i as usize, p, dir))
+        .filter(|&t| t <= reach)
+        .fold(None, |best: Option<f64>, t| {
+            Some(best.map_or(t, |b| b.min(t)))
+        })
 }
 
 /// Cumulative chord lengths of a closed polygon, the closing one included.
@@ -424,7 +347,7 @@ mod tests {
             })
             .collect();
         let reach = 12.0;
-        let grid = SegmentGrid::new(&poly, reach);
+        let grid = SegmentGrid::new(&Polyline::new(&poly), reach);
         let (mut within, mut beyond) = (0, 0);
         for k in 0..2000 {
             let a = 0.37 * k as f64;
@@ -434,11 +357,11 @@ mod tests {
             let full = ray_hit(&poly, p, dir);
             match full {
                 Some(t) if t <= reach => {
-                    assert_eq!(grid.ray_hit_within(p, dir, reach), Some(t));
+                    assert_eq!(ray_hit_near(&grid, p, dir, reach), Some(t));
                     within += 1;
                 }
                 _ => {
-                    assert_eq!(grid.ray_hit_within(p, dir, reach), None);
+                    assert_eq!(ray_hit_near(&grid, p, dir, reach), None);
                     beyond += 1;
                 }
             }
