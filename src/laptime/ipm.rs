@@ -170,19 +170,16 @@ impl<'a> Program<'a> {
         if (0..nrows).any(|r| row_start[r + 1] - row_start[r] > ROW_WIDTH) {
             return None;
         }
-        let entries = |r: usize| {
-            (row_start[r]..row_start[r + 1])
-                .map(|k| (row_pos[k], row_val[k]))
-                .collect::<Vec<_>>()
-        };
+        let entries = |r: usize| (row_start[r]..row_start[r + 1]).map(|k| (row_pos[k], row_val[k]));
         // The band's width: the widest coupling of two band positions by one cone.
         let mut width = 0;
         let mut widen = |rows: std::ops::Range<usize>| {
-            let band: Vec<usize> = rows
-                .flat_map(|r| entries(r).into_iter().map(|(p, _)| p))
-                .filter(|&p| p < nband)
-                .collect();
-            if let (Some(lo), Some(hi)) = (band.iter().min(), band.iter().max()) {
+            let (mut lo, mut hi) = (usize::MAX, 0);
+            for (p, _) in rows.flat_map(entries).filter(|&(p, _)| p < nband) {
+                lo = lo.min(p);
+                hi = hi.max(p);
+            }
+            if lo <= hi {
                 width = width.max(hi - lo);
             }
         };
@@ -197,12 +194,12 @@ impl<'a> Program<'a> {
             width,
         };
         // The terms of the normal matrix, row by row and cone by cone.
-        let mut lin_terms = Vec::new();
-        let mut lin_start = vec![0];
+        let mut lin_terms = Vec::with_capacity(nlin * ROW_WIDTH * (ROW_WIDTH + 1) / 2);
+        let mut lin_start = Vec::with_capacity(nlin + 1);
+        lin_start.push(0);
         for r in 0..nlin {
-            let row = entries(r);
-            for &(pa, va) in &row {
-                for &(pb, vb) in &row {
+            for (pa, va) in entries(r) {
+                for (pb, vb) in entries(r) {
                     if pa >= pb {
                         lin_terms.push(LinearTerm {
                             slot: shape.slot(pa, pb)?,
@@ -213,23 +210,34 @@ impl<'a> Program<'a> {
             }
             lin_start.push(lin_terms.len());
         }
-        let mut cone_terms = Vec::new();
-        let mut cone_start = vec![0];
+        let mut cone_terms = Vec::with_capacity(nsoc * 6);
+        let mut cone_start = Vec::with_capacity(nsoc + 1);
+        cone_start.push(0);
         for k in 0..nsoc {
-            let rows: Vec<Vec<(usize, f64)>> = (0..3).map(|a| entries(nlin + 3 * k + a)).collect();
-            let mut local: Vec<usize> = rows.iter().flatten().map(|&(p, _)| p).collect();
-            local.sort_unstable();
-            local.dedup();
-            // g[a][i]: row a's value at local position i.
-            let mut gl = vec![[0.0; 3]; local.len()];
-            for (a, row) in rows.iter().enumerate() {
-                for &(p, v) in row {
-                    let i = local.binary_search(&p).ok()?;
+            // The cone's distinct positions, and g[i][a]: row a's value at
+            // local position i (at most 3 ROW_WIDTH of each).
+            let mut local = [0usize; 3 * ROW_WIDTH];
+            let mut gl = [[0.0; 3]; 3 * ROW_WIDTH];
+            let mut count = 0;
+            for a in 0..3 {
+                for (p, v) in entries(nlin + 3 * k + a) {
+                    let i = match local[..count].iter().position(|&q| q == p) {
+                        Some(i) => i,
+                        None => {
+                            local[count] = p;
+                            count += 1;
+                            count - 1
+                        }
+                    };
                     gl[i][a] += v;
                 }
             }
-            for (i, &pi) in local.iter().enumerate() {
-                for (j, &pj) in local.iter().enumerate().take(i + 1) {
+            for i in 0..count {
+                for j in 0..count {
+                    let (pi, pj) = (local[i], local[j]);
+                    if pj > pi || (pj == pi && j != i) {
+                        continue;
+                    }
                     let (u, v) = (gl[i], gl[j]);
                     let coef = [
                         u[0] * v[0],
@@ -451,7 +459,7 @@ impl<'a> Program<'a> {
             }
             let refine = gap_rel < REFINE_BELOW_GAP;
             self.direction(&scaling, &chol, &mut work, refine);
-            let alpha_aff = cones.max_step(&s, &work.ds, &z, &work.dz).min(1.0);
+            let alpha_aff = cones.max_step(&s, &work.ds, &z, &work.dz, 1.0).min(1.0);
             let gap_aff: f64 = s
                 .iter()
                 .zip(&work.ds)
@@ -475,7 +483,9 @@ impl<'a> Program<'a> {
                 *b = -(1.0 - sigma) * r;
             }
             self.direction(&scaling, &chol, &mut work, refine);
-            let alpha = (STEP_FRACTION * cones.max_step(&s, &work.ds, &z, &work.dz)).min(1.0);
+            let alpha = (STEP_FRACTION
+                * cones.max_step(&s, &work.ds, &z, &work.dz, 1.0 / STEP_FRACTION))
+            .min(1.0);
             if !(alpha.is_finite() && alpha > 1e-10) {
                 return None;
             }
@@ -634,21 +644,42 @@ impl Cones {
     }
 
     /// The largest step alpha with s + alpha ds and z + alpha dz in the
-    /// cones (infinite if none binds).
-    fn max_step(&self, s: &[f64], ds: &[f64], z: &[f64], dz: &[f64]) -> f64 {
+    /// cones where it is below `limit` (infinite where none binds before
+    /// `limit`). A cone that still holds the point at the smallest step so
+    /// far cannot bind before it (the cone is convex): only the others take
+    /// the root of their quadratic.
+    fn max_step(&self, s: &[f64], ds: &[f64], z: &[f64], dz: &[f64], limit: f64) -> f64 {
         let l = self.nlin;
-        let mut alpha = f64::INFINITY;
+        let mut alpha = limit;
+        let mut bound = false;
         for (u, du) in [(s, ds), (z, dz)] {
             for (a, b) in u[..l].iter().zip(&du[..l]) {
-                if *b < 0.0 {
-                    alpha = alpha.min(-a / b);
+                if a + alpha * b < 0.0 {
+                    alpha = -a / b;
+                    bound = true;
                 }
             }
             for (a, b) in u[l..].chunks_exact(3).zip(du[l..].chunks_exact(3)) {
-                alpha = alpha.min(soc_step(a, b));
+                let v = [
+                    a[0] + alpha * b[0],
+                    a[1] + alpha * b[1],
+                    a[2] + alpha * b[2],
+                ];
+                if v[0] > 0.0 && v[0] * v[0] - v[1] * v[1] - v[2] * v[2] > 0.0 {
+                    continue;
+                }
+                let step = soc_step(a, b);
+                if step < alpha {
+                    alpha = step;
+                    bound = true;
+                }
             }
         }
-        alpha
+        if bound {
+            alpha
+        } else {
+            f64::INFINITY
+        }
     }
 }
 
@@ -905,6 +936,8 @@ struct BandCholesky {
     /// then border row nband + r: entries (nband + r, j), j < n, at
     /// nband (w + 1) + r n + j.
     data: Vec<f64>,
+    /// After `factor`: 1 / L(i, i) for every position (the solves multiply).
+    inv: Vec<f64>,
 }
 
 impl BandCholesky {
@@ -912,6 +945,7 @@ impl BandCholesky {
         BandCholesky {
             shape,
             data: vec![0.0; shape.len()],
+            inv: vec![0.0; shape.n],
         }
     }
 
@@ -921,89 +955,35 @@ impl BandCholesky {
 
     /// Factors in place; false if the matrix has non-finite entries.
     fn factor(&mut self) -> bool {
-        let Shape { n, nband, width } = self.shape;
-        let w1 = width + 1;
-        let (band, border) = self.data.split_at_mut(nband * w1);
-        match width {
-            0 => factor_band::<0>(band, nband),
-            1 => factor_band::<1>(band, nband),
-            2 => factor_band::<2>(band, nband),
-            3 => factor_band::<3>(band, nband),
-            4 => factor_band::<4>(band, nband),
-            5 => factor_band::<5>(band, nband),
-            6 => factor_band::<6>(band, nband),
-            7 => factor_band::<7>(band, nband),
-            _ => factor_band::<MAX_WIDTH>(band, nband),
+        let shape = self.shape;
+        let (data, inv) = (&mut self.data[..], &mut self.inv[..]);
+        match shape.width {
+            0 => factor_band::<0>(shape, data, inv),
+            1 => factor_band::<1>(shape, data, inv),
+            2 => factor_band::<2>(shape, data, inv),
+            3 => factor_band::<3>(shape, data, inv),
+            4 => factor_band::<4>(shape, data, inv),
+            5 => factor_band::<5>(shape, data, inv),
+            6 => factor_band::<6>(shape, data, inv),
+            7 => factor_band::<7>(shape, data, inv),
+            _ => factor_band::<MAX_WIDTH>(shape, data, inv),
         }
-        for r in 0..n - nband {
-            let i = nband + r;
-            // Against the band columns.
-            for j in 0..nband {
-                let mut sum = border[r * n + j];
-                for k in j.saturating_sub(width)..j {
-                    sum -= border[r * n + k] * band[j * w1 + (j - k)];
-                }
-                border[r * n + j] = sum / band[j * w1];
-            }
-            // Against the border columns before it, and its pivot.
-            for c in 0..=r {
-                let j = nband + c;
-                let mut sum = border[r * n + j];
-                for k in 0..j {
-                    sum -= border[r * n + k] * border[c * n + k];
-                }
-                if c < r {
-                    border[r * n + j] = sum / border[c * n + j];
-                } else {
-                    border[r * n + i] = pivot(sum, border[r * n + i]);
-                }
-            }
-        }
-        self.data.iter().all(|v| v.is_finite())
+        self.inv.iter().all(|v| v.is_finite()) && self.data.iter().all(|v| v.is_finite())
     }
 
     /// Solves H x = rhs in place with the factor.
     fn solve(&self, x: &mut [f64]) {
-        let Shape { n, nband, width } = self.shape;
-        let w1 = width + 1;
-        let (band, border) = self.data.split_at(nband * w1);
-        // L y = rhs.
-        match width {
-            0 => forward_band::<0>(band, nband, x),
-            1 => forward_band::<1>(band, nband, x),
-            2 => forward_band::<2>(band, nband, x),
-            3 => forward_band::<3>(band, nband, x),
-            4 => forward_band::<4>(band, nband, x),
-            5 => forward_band::<5>(band, nband, x),
-            6 => forward_band::<6>(band, nband, x),
-            7 => forward_band::<7>(band, nband, x),
-            _ => forward_band::<MAX_WIDTH>(band, nband, x),
-        }
-        for r in 0..n - nband {
-            let i = nband + r;
-            let row = &border[r * n..r * n + n];
-            x[i] = (x[i] - dot(&row[..i], &x[..i])) / row[i];
-        }
-        // L' x = y.
-        for r in (0..n - nband).rev() {
-            let i = nband + r;
-            let mut sum = x[i];
-            for c in r + 1..n - nband {
-                sum -= border[c * n + i] * x[nband + c];
-            }
-            x[i] = sum / border[r * n + i];
-        }
-        let (head, tail) = x.split_at_mut(nband);
-        match width {
-            0 => backward_band::<0>(band, border, n, head, tail),
-            1 => backward_band::<1>(band, border, n, head, tail),
-            2 => backward_band::<2>(band, border, n, head, tail),
-            3 => backward_band::<3>(band, border, n, head, tail),
-            4 => backward_band::<4>(band, border, n, head, tail),
-            5 => backward_band::<5>(band, border, n, head, tail),
-            6 => backward_band::<6>(band, border, n, head, tail),
-            7 => backward_band::<7>(band, border, n, head, tail),
-            _ => backward_band::<MAX_WIDTH>(band, border, n, head, tail),
+        let (shape, data, inv) = (self.shape, &self.data[..], &self.inv[..]);
+        match shape.width {
+            0 => solve_band::<0>(shape, data, inv, x),
+            1 => solve_band::<1>(shape, data, inv, x),
+            2 => solve_band::<2>(shape, data, inv, x),
+            3 => solve_band::<3>(shape, data, inv, x),
+            4 => solve_band::<4>(shape, data, inv, x),
+            5 => solve_band::<5>(shape, data, inv, x),
+            6 => solve_band::<6>(shape, data, inv, x),
+            7 => solve_band::<7>(shape, data, inv, x),
+            _ => solve_band::<MAX_WIDTH>(shape, data, inv, x),
         }
     }
 }
@@ -1011,59 +991,133 @@ impl BandCholesky {
 /// The widest band the factorisation takes (wider programs go to Clarabel).
 const MAX_WIDTH: usize = 8;
 
-/// The Cholesky factor of the band part in place, for a band of width W
-/// (row i's entries (i, i - d) at band[i (W + 1) + d]).
-fn factor_band<const W: usize>(band: &mut [f64], nband: usize) {
+/// The Cholesky factor in place, for a band of width W (row i's entries
+/// (i, i - d) at band[i (W + 1) + d]) and its dense border, with the
+/// inverse pivots into `inv`. The rows past the first W have every one of
+/// their W entries, a loop of constant length the compiler unrolls.
+fn factor_band<const W: usize>(shape: Shape, data: &mut [f64], inv: &mut [f64]) {
+    let Shape { n, nband, .. } = shape;
     let w1 = W + 1;
-    for i in 0..nband {
+    let (band, border) = data.split_at_mut(nband * w1);
+    // L(i, i - d) for d = min(i, W) down to 1, then the pivot.
+    let head = W.min(nband);
+    for i in 0..head {
         let (prev, rest) = band.split_at_mut(i * w1);
         let row = &mut rest[..w1];
-        // L(i, i - d) for d = min(i, W) down to 1, then the pivot.
-        for d in (1..=W.min(i)).rev() {
+        for d in (1..=i).rev() {
             let rj = &prev[(i - d) * w1..(i - d + 1) * w1];
             let mut sum = row[d];
-            for e in d + 1..=W.min(i) {
+            for e in d + 1..=i {
                 sum -= row[e] * rj[e - d];
             }
-            row[d] = sum / rj[0];
+            row[d] = sum * inv[i - d];
         }
-        let sum = row[0] - row[1..=W.min(i)].iter().map(|v| v * v).sum::<f64>();
+        let sum = row[0] - row[1..=i].iter().map(|v| v * v).sum::<f64>();
         row[0] = pivot(sum, row[0]);
+        inv[i] = 1.0 / row[0];
+    }
+    for i in head..nband {
+        let (prev, rest) = band.split_at_mut(i * w1);
+        let prev = &prev[(i - W) * w1..];
+        let row = &mut rest[..w1];
+        let mut sq = 0.0;
+        for d in (1..=W).rev() {
+            let rj = &prev[(W - d) * w1..(W - d + 1) * w1];
+            let mut sum = row[d];
+            for e in d + 1..=W {
+                sum -= row[e] * rj[e - d];
+            }
+            let l = sum * inv[i - d];
+            row[d] = l;
+            sq += l * l;
+        }
+        row[0] = pivot(row[0] - sq, row[0]);
+        inv[i] = 1.0 / row[0];
+    }
+    // The border rows: against the band columns, then against the border
+    // columns before them, and their pivots.
+    for r in 0..n - nband {
+        let i = nband + r;
+        let (done, rest) = border.split_at_mut(r * n);
+        let row = &mut rest[..n];
+        for j in 0..nband {
+            let mut sum = row[j];
+            for k in j.saturating_sub(W)..j {
+                sum -= row[k] * band[j * w1 + (j - k)];
+            }
+            row[j] = sum * inv[j];
+        }
+        for c in 0..r {
+            let j = nband + c;
+            let other = &done[c * n..c * n + n];
+            row[j] = (row[j] - dot(&row[..j], &other[..j])) * inv[j];
+        }
+        let sum = row[i] - dot(&row[..i], &row[..i]);
+        row[i] = pivot(sum, row[i]);
+        inv[i] = 1.0 / row[i];
     }
 }
 
-/// x = L^-1 x on the band part.
-fn forward_band<const W: usize>(band: &[f64], nband: usize, x: &mut [f64]) {
+/// x = H^-1 x with the factor of [`factor_band`]: L y = x, then L' x = y.
+fn solve_band<const W: usize>(shape: Shape, data: &[f64], inv: &[f64], x: &mut [f64]) {
+    let Shape { n, nband, .. } = shape;
     let w1 = W + 1;
-    for i in 0..nband {
+    let (band, border) = data.split_at(nband * w1);
+    let head = W.min(nband);
+    for i in 0..head {
         let row = &band[i * w1..(i + 1) * w1];
         let mut sum = x[i];
-        for e in 1..=W.min(i) {
+        for e in 1..=i {
             sum -= row[e] * x[i - e];
         }
-        x[i] = sum / row[0];
+        x[i] = sum * inv[i];
     }
-}
-
-/// x = L'^-1 x on the band part, the border's values `tail` already solved.
-fn backward_band<const W: usize>(
-    band: &[f64],
-    border: &[f64],
-    n: usize,
-    head: &mut [f64],
-    tail: &[f64],
-) {
-    let w1 = W + 1;
-    let nband = head.len();
-    for i in (0..nband).rev() {
-        let mut sum = head[i];
-        for e in 1..=W.min(nband - 1 - i) {
-            sum -= band[(i + e) * w1 + e] * head[i + e];
+    for i in head..nband {
+        let row = &band[i * w1..(i + 1) * w1];
+        let back = &x[i - W..i];
+        let mut sum = x[i];
+        for e in 1..=W {
+            sum -= row[e] * back[W - e];
+        }
+        x[i] = sum * inv[i];
+    }
+    for r in 0..n - nband {
+        let i = nband + r;
+        let row = &border[r * n..r * n + n];
+        x[i] = (x[i] - dot(&row[..i], &x[..i])) * inv[i];
+    }
+    for r in (0..n - nband).rev() {
+        let i = nband + r;
+        let mut sum = x[i];
+        for c in r + 1..n - nband {
+            sum -= border[c * n + i] * x[nband + c];
+        }
+        x[i] = sum * inv[i];
+    }
+    let (head_x, tail) = x.split_at_mut(nband);
+    let nb = tail.len();
+    // The band rows from the last: L(i + e, i) is band[(i + e)(W + 1) + e].
+    let full = nband.saturating_sub(W);
+    for i in (full..nband).rev() {
+        let mut sum = head_x[i];
+        for e in 1..nband - i {
+            sum -= band[(i + e) * w1 + e] * head_x[i + e];
         }
         for (r, &xb) in tail.iter().enumerate() {
             sum -= border[r * n + i] * xb;
         }
-        head[i] = sum / band[i * w1];
+        head_x[i] = sum * inv[i];
+    }
+    for i in (0..full).rev() {
+        let below = &band[(i + 1) * w1..(i + W + 1) * w1];
+        let mut sum = head_x[i];
+        for e in 1..=W {
+            sum -= below[(e - 1) * w1 + e] * head_x[i + e];
+        }
+        for r in 0..nb {
+            sum -= border[r * n + i] * tail[r];
+        }
+        head_x[i] = sum * inv[i];
     }
 }
 
@@ -1083,7 +1137,7 @@ mod tests {
     #[test]
     #[allow(clippy::needless_range_loop)]
     fn band_cholesky_solves_band_with_border() {
-        for (n, nband, width) in [(12, 10, 3), (9, 9, 2), (7, 4, 1)] {
+        for (n, nband, width) in [(12, 10, 3), (9, 9, 2), (7, 4, 1), (4, 2, 3), (30, 28, 8)] {
             let shape = Shape { n, nband, width };
             // A diagonally dominant matrix of the shape.
             let mut h = vec![vec![0.0; n]; n];
