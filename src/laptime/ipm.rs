@@ -69,8 +69,8 @@ pub(super) struct Program<'a> {
     q: Vec<f64>,
     h: &'a [f64],
     /// G by rows, ROW_WIDTH entries a row (padded with zeros at position 0).
-    row_pos: Vec<usize>,
-    row_val: Vec<f64>,
+    row_pos: Vec<[usize; ROW_WIDTH]>,
+    row_val: Vec<[f64; ROW_WIDTH]>,
     /// G by columns in position order (G' z as a gather): position p's
     /// entries at col_start[p]..col_start[p + 1].
     col_start: Vec<usize>,
@@ -219,8 +219,8 @@ impl<'a> Program<'a> {
             let mut local = [0usize; 3 * ROW_WIDTH];
             let mut gl = [[0.0; 3]; 3 * ROW_WIDTH];
             let mut count = 0;
-            for a in 0..3 {
-                for (p, v) in entries(nlin + 3 * k + a) {
+            for (a, row) in (nlin + 3 * k..nlin + 3 * k + 3).enumerate() {
+                for (p, v) in entries(row) {
                     let i = match local[..count].iter().position(|&q| q == p) {
                         Some(i) => i,
                         None => {
@@ -259,12 +259,12 @@ impl<'a> Program<'a> {
         for (v, &p) in position.iter().enumerate() {
             q_pos[p] = q[v];
         }
-        let mut padded_pos = vec![0usize; ROW_WIDTH * nrows];
-        let mut padded_val = vec![0.0; ROW_WIDTH * nrows];
+        let mut padded_pos = vec![[0usize; ROW_WIDTH]; nrows];
+        let mut padded_val = vec![[0.0; ROW_WIDTH]; nrows];
         for r in 0..nrows {
             for (slot, k) in (row_start[r]..row_start[r + 1]).enumerate() {
-                padded_pos[ROW_WIDTH * r + slot] = row_pos[k];
-                padded_val[ROW_WIDTH * r + slot] = row_val[k];
+                padded_pos[r][slot] = row_pos[k];
+                padded_val[r][slot] = row_val[k];
             }
         }
         // Columns by position.
@@ -309,12 +309,8 @@ impl<'a> Program<'a> {
 
     /// out = G x.
     fn g_times(&self, x: &[f64], out: &mut [f64]) {
-        for ((o, pos), val) in out
-            .iter_mut()
-            .zip(self.row_pos.chunks_exact(ROW_WIDTH))
-            .zip(self.row_val.chunks_exact(ROW_WIDTH))
-        {
-            *o = val[0] * x[pos[0]] + val[1] * x[pos[1]] + val[2] * x[pos[2]];
+        for ((o, pos), val) in out.iter_mut().zip(&self.row_pos).zip(&self.row_val) {
+            *o = row_dot(pos, val, x);
         }
     }
 
@@ -405,20 +401,34 @@ impl<'a> Program<'a> {
         let mut rz = vec![0.0; m];
         let mut work = Work::new(n, m);
         for iteration in 0..tol.max_iter {
-            // Residuals and the stopping test (Clarabel's).
+            // Residuals and the stopping test (Clarabel's), the row
+            // quantities in one pass.
             self.gt_times(&z, &mut rx);
             for (r, q) in rx.iter_mut().zip(&self.q) {
                 *r += q;
             }
-            self.g_times(&x, &mut rz);
-            for ((r, si), hi) in rz.iter_mut().zip(&s).zip(self.h) {
-                *r += si - hi;
+            let (mut gap, mut hz) = (0.0, 0.0);
+            let (mut ns, mut nz, mut nrz) = (0.0f64, 0.0f64, 0.0f64);
+            for (((((out, pos), val), &si), &zi), &hi) in rz
+                .iter_mut()
+                .zip(&self.row_pos)
+                .zip(&self.row_val)
+                .zip(&s)
+                .zip(&z)
+                .zip(self.h)
+            {
+                let v = row_dot(pos, val, &x) + si - hi;
+                *out = v;
+                nrz = nrz.max(v.abs());
+                gap += si * zi;
+                hz += hi * zi;
+                ns = ns.max(si.abs());
+                nz = nz.max(zi.abs());
             }
-            let gap = dot(&s, &z);
             let pcost = dot(&self.q, &x);
-            let dcost = -dot(self.h, &z);
-            let (nx, ns, nz) = (inf_norm(&x), inf_norm(&s), inf_norm(&z));
-            let res_p = inf_norm(&rz) / (norm_h + nx + ns).max(1.0);
+            let dcost = -hz;
+            let nx = inf_norm(&x);
+            let res_p = nrz / (norm_h + nx + ns).max(1.0);
             let res_d = inf_norm(&rx) / (norm_q + nx + nz).max(1.0);
             let gap_rel = gap / pcost.abs().min(dcost.abs()).max(1e-300);
             if !(gap.is_finite() && res_p.is_finite() && res_d.is_finite()) {
@@ -458,7 +468,7 @@ impl<'a> Program<'a> {
                 *b = -r;
             }
             let refine = gap_rel < REFINE_BELOW_GAP;
-            self.direction(&scaling, &chol, &mut work, refine);
+            self.direction(&scaling, &chol, &mut work, false);
             let alpha_aff = cones.max_step(&s, &work.ds, &z, &work.dz, 1.0).min(1.0);
             let gap_aff: f64 = s
                 .iter()
@@ -469,13 +479,7 @@ impl<'a> Program<'a> {
             let sigma = (gap_aff.max(0.0) / gap).powi(3).clamp(0.0, 1.0);
 
             // Corrector: the centring term and Mehrotra's second-order term.
-            scaling.apply(&work.ds, &mut work.tmp_s, Power::WInv);
-            scaling.apply(&work.dz, &mut work.tmp_z, Power::W);
-            cones.jordan(&work.tmp_s, &work.tmp_z, &mut work.ds_rhs);
-            for (d, l) in work.ds_rhs.iter_mut().zip(&work.lsq) {
-                *d = -l - *d;
-            }
-            cones.add_identity(sigma * mu, &mut work.ds_rhs);
+            scaling.corrector_rhs(&work.ds, &work.dz, &work.lsq, sigma * mu, &mut work.ds_rhs);
             for (b, r) in work.bx.iter_mut().zip(&rx) {
                 *b = -(1.0 - sigma) * r;
             }
@@ -550,32 +554,92 @@ impl<'a> Program<'a> {
         }
     }
 
-    /// One solve of the linearised system through the normal equations.
+    /// One solve of the linearised system through the normal equations,
+    /// the row quantities of each side of the factor's solve in one pass.
     fn raw_direction(&self, scaling: &Scaling, chol: &BandCholesky, work: &mut Work) {
-        let cones = scaling.cones;
-        // t = lambda \ ds_rhs; u = W t - bz.
-        cones.jordan_div(&scaling.lambda, &work.ds_rhs, &mut work.t);
-        scaling.apply(&work.t, &mut work.u, Power::W);
-        for (u, bz) in work.u.iter_mut().zip(&work.bz) {
-            *u -= bz;
+        let l = self.nlin;
+        let Work {
+            bx,
+            bz,
+            ds_rhs,
+            u,
+            dx,
+            dz,
+            ds,
+            tmp_z,
+            ..
+        } = work;
+        // u = W (lambda \ ds_rhs) - bz, and W^-2 u.
+        for r in 0..l {
+            let w = scaling.w[r];
+            let ur = ds_rhs[r] / scaling.lambda[r] * w - bz[r];
+            u[r] = ur;
+            tmp_z[r] = ur / (w * w);
+        }
+        for (((((uk, tk), rhs), lam), b), (wb, &eta)) in u[l..]
+            .chunks_exact_mut(3)
+            .zip(tmp_z[l..].chunks_exact_mut(3))
+            .zip(ds_rhs[l..].chunks_exact(3))
+            .zip(scaling.lambda[l..].chunks_exact(3))
+            .zip(bz[l..].chunks_exact(3))
+            .zip(scaling.w[l..].chunks_exact(3).zip(&scaling.eta))
+        {
+            let wt = cone_w(wb, eta, jordan_div3(lam, rhs));
+            let v = [wt[0] - b[0], wt[1] - b[1], wt[2] - b[2]];
+            uk.copy_from_slice(&v);
+            tk.copy_from_slice(&cone_winv2(wb, eta, v));
         }
         // dx = H^-1 (bx - G' W^-2 u).
-        scaling.apply(&work.u, &mut work.tmp_z, Power::WInv2);
-        self.gt_times(&work.tmp_z, &mut work.dx);
-        for (d, b) in work.dx.iter_mut().zip(&work.bx) {
+        self.gt_times(tmp_z, dx);
+        for (d, b) in dx.iter_mut().zip(bx.iter()) {
             *d = b - *d;
         }
-        chol.solve(&mut work.dx);
+        chol.solve(dx);
         // ds from the primal rows (G dx + ds = bz); dz = W^-2 (G dx + u).
-        self.g_times(&work.dx, &mut work.tmp_s);
-        for ((ds, g), bz) in work.ds.iter_mut().zip(&work.tmp_s).zip(&work.bz) {
-            *ds = bz - g;
+        let dx = &*dx;
+        let (pos_l, pos_c) = self.row_pos.split_at(l);
+        let (val_l, val_c) = self.row_val.split_at(l);
+        let (ds_l, ds_c) = ds.split_at_mut(l);
+        let (dz_l, dz_c) = dz.split_at_mut(l);
+        for (((((pos, val), dsr), dzr), (ur, br)), w) in pos_l
+            .iter()
+            .zip(val_l)
+            .zip(ds_l)
+            .zip(dz_l)
+            .zip(u[..l].iter().zip(&bz[..l]))
+            .zip(&scaling.w[..l])
+        {
+            let g = row_dot(pos, val, dx);
+            *dsr = br - g;
+            *dzr = (g + ur) / (w * w);
         }
-        for (g, u) in work.tmp_s.iter_mut().zip(&work.u) {
-            *g += u;
+        for ((((((pos, val), dsk), dzk), uk), bk), (wb, &eta)) in pos_c
+            .chunks_exact(3)
+            .zip(val_c.chunks_exact(3))
+            .zip(ds_c.chunks_exact_mut(3))
+            .zip(dz_c.chunks_exact_mut(3))
+            .zip(u[l..].chunks_exact(3))
+            .zip(bz[l..].chunks_exact(3))
+            .zip(scaling.w[l..].chunks_exact(3).zip(&scaling.eta))
+        {
+            let g = [
+                row_dot(&pos[0], &val[0], dx),
+                row_dot(&pos[1], &val[1], dx),
+                row_dot(&pos[2], &val[2], dx),
+            ];
+            for a in 0..3 {
+                dsk[a] = bk[a] - g[a];
+            }
+            let v = [g[0] + uk[0], g[1] + uk[1], g[2] + uk[2]];
+            dzk.copy_from_slice(&cone_winv2(wb, eta, v));
         }
-        scaling.apply(&work.tmp_s, &mut work.dz, Power::WInv2);
     }
+}
+
+/// One row of G (its positions and values) times x.
+#[inline(always)]
+fn row_dot(pos: &[usize; ROW_WIDTH], val: &[f64; ROW_WIDTH], x: &[f64]) -> f64 {
+    val[0] * x[pos[0]] + val[1] * x[pos[1]] + val[2] * x[pos[2]]
 }
 
 /// The cones of a program: `nlin` nonnegative rows, then `nsoc`
@@ -598,28 +662,7 @@ impl Cones {
             .zip(u[l..].chunks_exact(3))
             .zip(v[l..].chunks_exact(3))
         {
-            o[0] = a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-            o[1] = a[0] * b[1] + b[0] * a[1];
-            o[2] = a[0] * b[2] + b[0] * a[2];
-        }
-    }
-
-    /// out = x with u o x = d, u inside the cones.
-    fn jordan_div(&self, u: &[f64], d: &[f64], out: &mut [f64]) {
-        let l = self.nlin;
-        for r in 0..l {
-            out[r] = d[r] / u[r];
-        }
-        for ((o, a), b) in out[l..]
-            .chunks_exact_mut(3)
-            .zip(u[l..].chunks_exact(3))
-            .zip(d[l..].chunks_exact(3))
-        {
-            let det = a[0] * a[0] - a[1] * a[1] - a[2] * a[2];
-            let x0 = (a[0] * b[0] - a[1] * b[1] - a[2] * b[2]) / det;
-            o[0] = x0;
-            o[1] = (b[1] - a[1] * x0) / a[0];
-            o[2] = (b[2] - a[2] * x0) / a[0];
+            o.copy_from_slice(&jordan3([a[0], a[1], a[2]], [b[0], b[1], b[2]]));
         }
     }
 
@@ -709,6 +752,61 @@ fn soc_step(u: &[f64], du: &[f64]) -> f64 {
     pos(r1).min(pos(r2))
 }
 
+/// W v of one cone (wbar, eta).
+#[inline(always)]
+fn cone_w(wb: &[f64], eta: f64, v: [f64; 3]) -> [f64; 3] {
+    let w1v1 = wb[1] * v[1] + wb[2] * v[2];
+    let coef = v[0] + w1v1 / (1.0 + wb[0]);
+    [
+        eta * (wb[0] * v[0] + w1v1),
+        eta * (v[1] + coef * wb[1]),
+        eta * (v[2] + coef * wb[2]),
+    ]
+}
+
+/// W^-1 v of one cone.
+#[inline(always)]
+fn cone_winv(wb: &[f64], eta: f64, v: [f64; 3]) -> [f64; 3] {
+    let w1v1 = wb[1] * v[1] + wb[2] * v[2];
+    let coef = -v[0] + w1v1 / (1.0 + wb[0]);
+    let scale = 1.0 / eta;
+    [
+        scale * (wb[0] * v[0] - w1v1),
+        scale * (v[1] + coef * wb[1]),
+        scale * (v[2] + coef * wb[2]),
+    ]
+}
+
+/// W^-2 v of one cone: eta^-2 (2 what what' - J) v, what = J wbar.
+#[inline(always)]
+fn cone_winv2(wb: &[f64], eta: f64, v: [f64; 3]) -> [f64; 3] {
+    let scale = 1.0 / (eta * eta);
+    let proj = wb[0] * v[0] - wb[1] * v[1] - wb[2] * v[2];
+    [
+        scale * (2.0 * wb[0] * proj - v[0]),
+        scale * (v[1] - 2.0 * wb[1] * proj),
+        scale * (v[2] - 2.0 * wb[2] * proj),
+    ]
+}
+
+/// The Jordan product a o b of one cone.
+#[inline(always)]
+fn jordan3(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[0] * b[0] + a[1] * b[1] + a[2] * b[2],
+        a[0] * b[1] + b[0] * a[1],
+        a[0] * b[2] + b[0] * a[2],
+    ]
+}
+
+/// x with a o x = d for one cone, a inside it.
+#[inline(always)]
+fn jordan_div3(a: &[f64], b: &[f64]) -> [f64; 3] {
+    let det = a[0] * a[0] - a[1] * a[1] - a[2] * a[2];
+    let x0 = (a[0] * b[0] - a[1] * b[1] - a[2] * b[2]) / det;
+    [x0, (b[1] - a[1] * x0) / a[0], (b[2] - a[2] * x0) / a[0]]
+}
+
 /// The Nesterov-Todd scaling W of every cone at (s, z), and lambda = W z.
 /// A nonnegative row's W is sqrt(s / z); a cone's is
 /// eta [w0 w1'; w1 I + w1 w1'/(1 + w0)] with wbar = (w0, w1) a unit
@@ -726,7 +824,6 @@ struct Scaling {
 enum Power {
     W,
     WInv,
-    WInv2,
 }
 
 impl Scaling {
@@ -793,35 +890,40 @@ impl Scaling {
             Power::W => {
                 lin.for_each(|((w, v), o)| *o = v * w);
                 for (((wb, &eta), v), o) in cones {
-                    let w1v1 = wb[1] * v[1] + wb[2] * v[2];
-                    let coef = v[0] + w1v1 / (1.0 + wb[0]);
-                    o[0] = eta * (wb[0] * v[0] + w1v1);
-                    o[1] = eta * (v[1] + coef * wb[1]);
-                    o[2] = eta * (v[2] + coef * wb[2]);
+                    o.copy_from_slice(&cone_w(wb, eta, [v[0], v[1], v[2]]));
                 }
             }
             Power::WInv => {
                 lin.for_each(|((w, v), o)| *o = v / w);
                 for (((wb, &eta), v), o) in cones {
-                    let w1v1 = wb[1] * v[1] + wb[2] * v[2];
-                    let coef = -v[0] + w1v1 / (1.0 + wb[0]);
-                    let scale = 1.0 / eta;
-                    o[0] = scale * (wb[0] * v[0] - w1v1);
-                    o[1] = scale * (v[1] + coef * wb[1]);
-                    o[2] = scale * (v[2] + coef * wb[2]);
+                    o.copy_from_slice(&cone_winv(wb, eta, [v[0], v[1], v[2]]));
                 }
             }
-            Power::WInv2 => {
-                lin.for_each(|((w, v), o)| *o = v / (w * w));
-                // W^-2 = eta^-2 (2 what what' - J), what = J wbar.
-                for (((wb, &eta), v), o) in cones {
-                    let scale = 1.0 / (eta * eta);
-                    let proj = wb[0] * v[0] - wb[1] * v[1] - wb[2] * v[2];
-                    o[0] = scale * (2.0 * wb[0] * proj - v[0]);
-                    o[1] = scale * (v[1] - 2.0 * wb[1] * proj);
-                    o[2] = scale * (v[2] - 2.0 * wb[2] * proj);
-                }
-            }
+        }
+    }
+
+    /// The corrector's complementarity right-hand side,
+    /// -lambda o lambda - (W^-1 ds) o (W dz) + t e, into `out`.
+    fn corrector_rhs(&self, ds: &[f64], dz: &[f64], lsq: &[f64], t: f64, out: &mut [f64]) {
+        let l = self.cones.nlin;
+        for r in 0..l {
+            let w = self.w[r];
+            out[r] = -lsq[r] - (ds[r] / w) * (dz[r] * w) + t;
+        }
+        for ((((o, a), b), q), (wb, &eta)) in out[l..]
+            .chunks_exact_mut(3)
+            .zip(ds[l..].chunks_exact(3))
+            .zip(dz[l..].chunks_exact(3))
+            .zip(lsq[l..].chunks_exact(3))
+            .zip(self.w[l..].chunks_exact(3).zip(&self.eta))
+        {
+            let j = jordan3(
+                cone_winv(wb, eta, [a[0], a[1], a[2]]),
+                cone_w(wb, eta, [b[0], b[1], b[2]]),
+            );
+            o[0] = -q[0] - j[0] + t;
+            o[1] = -q[1] - j[1];
+            o[2] = -q[2] - j[2];
         }
     }
 
@@ -853,7 +955,6 @@ struct Work {
     bz: Vec<f64>,
     ds_rhs: Vec<f64>,
     lsq: Vec<f64>,
-    t: Vec<f64>,
     u: Vec<f64>,
     dx: Vec<f64>,
     dz: Vec<f64>,
@@ -883,7 +984,6 @@ impl Work {
             bz: v(m),
             ds_rhs: v(m),
             lsq: v(m),
-            t: v(m),
             u: v(m),
             dx: v(n),
             dz: v(m),
@@ -1178,7 +1278,8 @@ mod tests {
         let (mut ws, mut wz, mut back) = ([0.0; 4], [0.0; 4], [0.0; 4]);
         sc.apply(&s, &mut ws, Power::WInv);
         sc.apply(&z, &mut wz, Power::W);
-        sc.apply(&s, &mut back, Power::WInv2);
+        back[0] = s[0] / (sc.w[0] * sc.w[0]);
+        back[1..].copy_from_slice(&cone_winv2(&sc.w[1..], sc.eta[0], [s[1], s[2], s[3]]));
         for k in 0..4 {
             assert!((ws[k] - sc.lambda[k]).abs() < 1e-12, "W^-1 s = lambda");
             assert!((wz[k] - sc.lambda[k]).abs() < 1e-12, "W z = lambda");
@@ -1201,10 +1302,10 @@ mod tests {
         let x = [1.7, -0.4, 0.8, 0.25];
         let mut d = [0.0; 4];
         cones.jordan(&u, &x, &mut d);
-        let mut back = [0.0; 4];
-        cones.jordan_div(&u, &d, &mut back);
-        for k in 0..4 {
-            assert!((back[k] - x[k]).abs() < 1e-12);
+        let back = jordan_div3(&u[1..], &d[1..]);
+        assert!((d[0] / u[0] - x[0]).abs() < 1e-12);
+        for k in 0..3 {
+            assert!((back[k] - x[k + 1]).abs() < 1e-12);
         }
     }
 
