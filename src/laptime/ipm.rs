@@ -571,23 +571,23 @@ impl<'a> Program<'a> {
         } = work;
         // u = W (lambda \ ds_rhs) - bz, and W^-2 u.
         for r in 0..l {
-            let w = scaling.w[r];
-            let ur = ds_rhs[r] / scaling.lambda[r] * w - bz[r];
+            let [inv_w2, inv_lam] = scaling.lin_inv[r];
+            let ur = ds_rhs[r] * inv_lam * scaling.w[r] - bz[r];
             u[r] = ur;
-            tmp_z[r] = ur / (w * w);
+            tmp_z[r] = ur * inv_w2;
         }
-        for (((((uk, tk), rhs), lam), b), (wb, &eta)) in u[l..]
+        for (((((uk, tk), rhs), lam), b), (c, inv)) in u[l..]
             .chunks_exact_mut(3)
             .zip(tmp_z[l..].chunks_exact_mut(3))
             .zip(ds_rhs[l..].chunks_exact(3))
             .zip(scaling.lambda[l..].chunks_exact(3))
             .zip(bz[l..].chunks_exact(3))
-            .zip(scaling.w[l..].chunks_exact(3).zip(&scaling.eta))
+            .zip(scaling.cone.iter().zip(&scaling.lambda_inv))
         {
-            let wt = cone_w(wb, eta, jordan_div3(lam, rhs));
+            let wt = cone_w(c, jordan_div3(lam, inv, rhs));
             let v = [wt[0] - b[0], wt[1] - b[1], wt[2] - b[2]];
             uk.copy_from_slice(&v);
-            tk.copy_from_slice(&cone_winv2(wb, eta, v));
+            tk.copy_from_slice(&cone_winv2(c, v));
         }
         // dx = H^-1 (bx - G' W^-2 u).
         self.gt_times(tmp_z, dx);
@@ -601,26 +601,26 @@ impl<'a> Program<'a> {
         let (val_l, val_c) = self.row_val.split_at(l);
         let (ds_l, ds_c) = ds.split_at_mut(l);
         let (dz_l, dz_c) = dz.split_at_mut(l);
-        for (((((pos, val), dsr), dzr), (ur, br)), w) in pos_l
+        for (((((pos, val), dsr), dzr), (ur, br)), inv) in pos_l
             .iter()
             .zip(val_l)
             .zip(ds_l)
             .zip(dz_l)
             .zip(u[..l].iter().zip(&bz[..l]))
-            .zip(&scaling.w[..l])
+            .zip(&scaling.lin_inv)
         {
             let g = row_dot(pos, val, dx);
             *dsr = br - g;
-            *dzr = (g + ur) / (w * w);
+            *dzr = (g + ur) * inv[0];
         }
-        for ((((((pos, val), dsk), dzk), uk), bk), (wb, &eta)) in pos_c
+        for ((((((pos, val), dsk), dzk), uk), bk), c) in pos_c
             .chunks_exact(3)
             .zip(val_c.chunks_exact(3))
             .zip(ds_c.chunks_exact_mut(3))
             .zip(dz_c.chunks_exact_mut(3))
             .zip(u[l..].chunks_exact(3))
             .zip(bz[l..].chunks_exact(3))
-            .zip(scaling.w[l..].chunks_exact(3).zip(&scaling.eta))
+            .zip(&scaling.cone)
         {
             let g = [
                 row_dot(&pos[0], &val[0], dx),
@@ -631,7 +631,7 @@ impl<'a> Program<'a> {
                 dsk[a] = bk[a] - g[a];
             }
             let v = [g[0] + uk[0], g[1] + uk[1], g[2] + uk[2]];
-            dzk.copy_from_slice(&cone_winv2(wb, eta, v));
+            dzk.copy_from_slice(&cone_winv2(c, v));
         }
     }
 }
@@ -752,40 +752,41 @@ fn soc_step(u: &[f64], du: &[f64]) -> f64 {
     pos(r1).min(pos(r2))
 }
 
-/// W v of one cone (wbar, eta).
+/// W v of one cone.
 #[inline(always)]
-fn cone_w(wb: &[f64], eta: f64, v: [f64; 3]) -> [f64; 3] {
+fn cone_w(c: &ConeW, v: [f64; 3]) -> [f64; 3] {
+    let wb = &c.w;
     let w1v1 = wb[1] * v[1] + wb[2] * v[2];
-    let coef = v[0] + w1v1 / (1.0 + wb[0]);
+    let coef = v[0] + w1v1 * c.inv_1pw0;
     [
-        eta * (wb[0] * v[0] + w1v1),
-        eta * (v[1] + coef * wb[1]),
-        eta * (v[2] + coef * wb[2]),
+        c.eta * (wb[0] * v[0] + w1v1),
+        c.eta * (v[1] + coef * wb[1]),
+        c.eta * (v[2] + coef * wb[2]),
     ]
 }
 
 /// W^-1 v of one cone.
 #[inline(always)]
-fn cone_winv(wb: &[f64], eta: f64, v: [f64; 3]) -> [f64; 3] {
+fn cone_winv(c: &ConeW, v: [f64; 3]) -> [f64; 3] {
+    let wb = &c.w;
     let w1v1 = wb[1] * v[1] + wb[2] * v[2];
-    let coef = -v[0] + w1v1 / (1.0 + wb[0]);
-    let scale = 1.0 / eta;
+    let coef = -v[0] + w1v1 * c.inv_1pw0;
     [
-        scale * (wb[0] * v[0] - w1v1),
-        scale * (v[1] + coef * wb[1]),
-        scale * (v[2] + coef * wb[2]),
+        c.inv_eta * (wb[0] * v[0] - w1v1),
+        c.inv_eta * (v[1] + coef * wb[1]),
+        c.inv_eta * (v[2] + coef * wb[2]),
     ]
 }
 
 /// W^-2 v of one cone: eta^-2 (2 what what' - J) v, what = J wbar.
 #[inline(always)]
-fn cone_winv2(wb: &[f64], eta: f64, v: [f64; 3]) -> [f64; 3] {
-    let scale = 1.0 / (eta * eta);
+fn cone_winv2(c: &ConeW, v: [f64; 3]) -> [f64; 3] {
+    let wb = &c.w;
     let proj = wb[0] * v[0] - wb[1] * v[1] - wb[2] * v[2];
     [
-        scale * (2.0 * wb[0] * proj - v[0]),
-        scale * (v[1] - 2.0 * wb[1] * proj),
-        scale * (v[2] - 2.0 * wb[2] * proj),
+        c.inv_eta2 * (2.0 * wb[0] * proj - v[0]),
+        c.inv_eta2 * (v[1] - 2.0 * wb[1] * proj),
+        c.inv_eta2 * (v[2] - 2.0 * wb[2] * proj),
     ]
 }
 
@@ -799,12 +800,11 @@ fn jordan3(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     ]
 }
 
-/// x with a o x = d for one cone, a inside it.
+/// x with a o x = d for one cone, a inside it, given 1 / det(a) and 1 / a_0.
 #[inline(always)]
-fn jordan_div3(a: &[f64], b: &[f64]) -> [f64; 3] {
-    let det = a[0] * a[0] - a[1] * a[1] - a[2] * a[2];
-    let x0 = (a[0] * b[0] - a[1] * b[1] - a[2] * b[2]) / det;
-    [x0, (b[1] - a[1] * x0) / a[0], (b[2] - a[2] * x0) / a[0]]
+fn jordan_div3(a: &[f64], inv: &[f64; 2], b: &[f64]) -> [f64; 3] {
+    let x0 = (a[0] * b[0] - a[1] * b[1] - a[2] * b[2]) * inv[0];
+    [x0, (b[1] - a[1] * x0) * inv[1], (b[2] - a[2] * x0) * inv[1]]
 }
 
 /// The Nesterov-Todd scaling W of every cone at (s, z), and lambda = W z.
@@ -818,6 +818,36 @@ struct Scaling {
     /// Per cone.
     eta: Vec<f64>,
     lambda: Vec<f64>,
+    /// Per cone: W with its inverses precomputed (the Newton solves
+    /// multiply where they would divide).
+    cone: Vec<ConeW>,
+    /// Per cone: 1 / det(lambda) and 1 / lambda_0 (the Jordan division).
+    lambda_inv: Vec<[f64; 2]>,
+    /// Per nonnegative row: 1 / W^2 and 1 / lambda.
+    lin_inv: Vec<[f64; 2]>,
+}
+
+/// The Nesterov-Todd scaling of one cone: wbar, eta and the inverses the
+/// products with W, W^-1 and W^-2 use.
+#[derive(Clone, Copy, Default)]
+struct ConeW {
+    w: [f64; 3],
+    eta: f64,
+    inv_eta: f64,
+    inv_eta2: f64,
+    inv_1pw0: f64,
+}
+
+impl ConeW {
+    fn new(w: [f64; 3], eta: f64) -> ConeW {
+        ConeW {
+            w,
+            eta,
+            inv_eta: 1.0 / eta,
+            inv_eta2: 1.0 / (eta * eta),
+            inv_1pw0: 1.0 / (1.0 + w[0]),
+        }
+    }
 }
 
 #[derive(Clone, Copy)]
@@ -834,6 +864,9 @@ impl Scaling {
             w: vec![1.0; m],
             eta: vec![1.0; cones.nsoc],
             lambda: vec![0.0; m],
+            cone: vec![ConeW::default(); cones.nsoc],
+            lambda_inv: vec![[0.0; 2]; cones.nsoc],
+            lin_inv: vec![[0.0; 2]; cones.nlin],
         }
     }
 
@@ -869,11 +902,22 @@ impl Scaling {
             wb[0] = (sc[0] / ns + zc[0] / nz) / (2.0 * gamma);
             wb[1] = (sc[1] / ns - zc[1] / nz) / (2.0 * gamma);
             wb[2] = (sc[2] / ns - zc[2] / nz) / (2.0 * gamma);
+            self.cone[k] = ConeW::new([wb[0], wb[1], wb[2]], self.eta[k]);
         }
         // lambda = W z (on the nonnegative rows the same as above).
         let mut lambda = std::mem::take(&mut self.lambda);
         self.apply(z, &mut lambda, Power::W);
         self.lambda = lambda;
+        for (r, inv) in self.lin_inv.iter_mut().enumerate() {
+            *inv = [1.0 / (self.w[r] * self.w[r]), 1.0 / self.lambda[r]];
+        }
+        for (inv, a) in self
+            .lambda_inv
+            .iter_mut()
+            .zip(self.lambda[l..].chunks_exact(3))
+        {
+            *inv = [1.0 / (a[0] * a[0] - a[1] * a[1] - a[2] * a[2]), 1.0 / a[0]];
+        }
         true
     }
 
@@ -881,22 +925,22 @@ impl Scaling {
         let l = self.cones.nlin;
         let (out_lin, out_cones) = out.split_at_mut(l);
         let lin = self.w[..l].iter().zip(&v[..l]).zip(out_lin);
-        let cones = self.w[l..]
-            .chunks_exact(3)
-            .zip(&self.eta)
+        let cones = self
+            .cone
+            .iter()
             .zip(v[l..].chunks_exact(3))
             .zip(out_cones.chunks_exact_mut(3));
         match power {
             Power::W => {
                 lin.for_each(|((w, v), o)| *o = v * w);
-                for (((wb, &eta), v), o) in cones {
-                    o.copy_from_slice(&cone_w(wb, eta, [v[0], v[1], v[2]]));
+                for ((c, v), o) in cones {
+                    o.copy_from_slice(&cone_w(c, [v[0], v[1], v[2]]));
                 }
             }
             Power::WInv => {
                 lin.for_each(|((w, v), o)| *o = v / w);
-                for (((wb, &eta), v), o) in cones {
-                    o.copy_from_slice(&cone_winv(wb, eta, [v[0], v[1], v[2]]));
+                for ((c, v), o) in cones {
+                    o.copy_from_slice(&cone_winv(c, [v[0], v[1], v[2]]));
                 }
             }
         }
@@ -910,16 +954,16 @@ impl Scaling {
             let w = self.w[r];
             out[r] = -lsq[r] - (ds[r] / w) * (dz[r] * w) + t;
         }
-        for ((((o, a), b), q), (wb, &eta)) in out[l..]
+        for ((((o, a), b), q), c) in out[l..]
             .chunks_exact_mut(3)
             .zip(ds[l..].chunks_exact(3))
             .zip(dz[l..].chunks_exact(3))
             .zip(lsq[l..].chunks_exact(3))
-            .zip(self.w[l..].chunks_exact(3).zip(&self.eta))
+            .zip(&self.cone)
         {
             let j = jordan3(
-                cone_winv(wb, eta, [a[0], a[1], a[2]]),
-                cone_w(wb, eta, [b[0], b[1], b[2]]),
+                cone_winv(c, [a[0], a[1], a[2]]),
+                cone_w(c, [b[0], b[1], b[2]]),
             );
             o[0] = -q[0] - j[0] + t;
             o[1] = -q[1] - j[1];
@@ -1279,7 +1323,7 @@ mod tests {
         sc.apply(&s, &mut ws, Power::WInv);
         sc.apply(&z, &mut wz, Power::W);
         back[0] = s[0] / (sc.w[0] * sc.w[0]);
-        back[1..].copy_from_slice(&cone_winv2(&sc.w[1..], sc.eta[0], [s[1], s[2], s[3]]));
+        back[1..].copy_from_slice(&cone_winv2(&sc.cone[0], [s[1], s[2], s[3]]));
         for k in 0..4 {
             assert!((ws[k] - sc.lambda[k]).abs() < 1e-12, "W^-1 s = lambda");
             assert!((wz[k] - sc.lambda[k]).abs() < 1e-12, "W z = lambda");
@@ -1302,7 +1346,9 @@ mod tests {
         let x = [1.7, -0.4, 0.8, 0.25];
         let mut d = [0.0; 4];
         cones.jordan(&u, &x, &mut d);
-        let back = jordan_div3(&u[1..], &d[1..]);
+        let a = &u[1..];
+        let inv = [1.0 / (a[0] * a[0] - a[1] * a[1] - a[2] * a[2]), 1.0 / a[0]];
+        let back = jordan_div3(a, &inv, &d[1..]);
         assert!((d[0] / u[0] - x[0]).abs() < 1e-12);
         for k in 0..3 {
             assert!((back[k] - x[k + 1]).abs() < 1e-12);
