@@ -42,7 +42,7 @@ pub fn min_time(
     observer: &mut dyn FnMut(usize, &[f64], f64) -> bool,
 ) -> BoxMinimum {
     let settings = SolverSettings {
-        tolerance: 1e-7,
+        tolerance: DESCENT_TOLERANCE,
         ..SolverSettings::default()
     };
     minimize_box_observed(
@@ -55,6 +55,16 @@ pub fn min_time(
         observer,
     )
 }
+
+/// Tolerance of the conic solves of the descent: the lap times of
+/// successive iterates differ by far more than 1e-6 of a lap, and a 1e-7
+/// solve takes about one interior-point iteration more. Measured on
+/// Monza and Spielberg (`cargo bench --bench circuits`): 10-12 % fewer
+/// interior-point iterations a run (Monza 18 156 to 16 312), the lines
+/// within 1e-4 of the 1e-7 ones at 4x the points (0.9932 to 0.9933,
+/// 0.9967 to 0.9968 of TUM's). The returned line is re-timed at the
+/// default tolerance.
+const DESCENT_TOLERANCE: f64 = 1e-6;
 
 /// L-BFGS correction pairs: hundreds of coupled offsets need more than the
 /// GP fits' 8.
