@@ -34,8 +34,9 @@ const ROW_WIDTH: usize = 3;
 /// The fraction of the step to the boundary of the cones taken per iteration.
 const STEP_FRACTION: f64 = 0.99;
 
-/// Refinement of the Newton direction against the residual of the whole
-/// linearised system, one step once the relative gap is below this: the
+/// Refinement of the corrector's Newton direction (the predictor's only
+/// sets the centring) against the residual of the whole linearised system,
+/// one step once the relative gap is below this: the
 /// normal equations lose digits as the cones near their boundary (the dual
 /// residual stalls about 1e-7 without it), and one step wins them back.
 const REFINE_BELOW_GAP: f64 = 1e-4;
