@@ -223,6 +223,21 @@ impl Spline2 {
         }
     }
 
+    /// Periodic cubic spline through `values` (a closed loop, the first not
+    /// repeated) at the given parameters: `knots[i]` for value i, and
+    /// `knots[n]` where the loop closes.
+    pub fn periodic_at(values: &[Point], knots: &[f64]) -> Spline2 {
+        let mut closed = values.to_vec();
+        closed.push(values[0]);
+        let xs: Vec<f64> = closed.iter().map(|p| p[0]).collect();
+        let ys: Vec<f64> = closed.iter().map(|p| p[1]).collect();
+        Spline2 {
+            x: Spline1::periodic(knots, &xs),
+            y: Spline1::periodic(knots, &ys),
+            periodic: true,
+        }
+    }
+
     /// Total chord length of the parameter range (m).
     pub fn length(&self) -> f64 {
         *self.x.t.last().expect("a spline has knots")

@@ -26,6 +26,13 @@ const KNOT_SPACING_WIDTHS: f64 = 0.02;
 #[derive(Clone, Debug)]
 pub struct ReferenceFrame {
     spline: Spline2,
+    /// The unit normals at the knots, interpolated by a periodic cubic
+    /// spline in arc length: a normal field with a continuous second
+    /// derivative. (The reference spline's own normal has a second
+    /// derivative that jumps at every knot, and so would the curvature of
+    /// every offset line: thousands of small steps that the lap time
+    /// resolves only on grids far finer than the knots.)
+    normals: Spline2,
     /// Arc length of every reference knot (one per center point), then the length.
     knots: Vec<f64>,
     width_left: Vec<f64>,
@@ -98,8 +105,11 @@ impl ReferenceFrame {
             width_left.push(along(left_edge[i]));
             width_right.push(-along(right_edge[i]));
         }
+        let knot_normals: Vec<Point> = (0..n).map(|i| left_normal(&spline, knots[i])).collect();
+        let normals = Spline2::periodic_at(&knot_normals, &knots);
         ReferenceFrame {
             spline,
+            normals,
             knots,
             width_left,
             width_right,
@@ -192,10 +202,12 @@ impl ReferenceFrame {
         let sp = self.spline.eval(s);
         let len = sp.d1[0].hypot(sp.d1[1]);
         let tangent = [sp.d1[0] / len, sp.d1[1] / len];
+        let nv = self.normals.eval(s).pos;
+        let nlen = nv[0].hypot(nv[1]);
         FramePoint {
             pos: sp.pos,
             tangent,
-            normal: [-tangent[1], tangent[0]],
+            normal: [nv[0] / nlen, nv[1] / nlen],
             curvature: sp.curvature(),
         }
     }
@@ -334,6 +346,51 @@ fn smoothed(raw: &[Point], spacing_m: f64) -> Vec<Point> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn normal_field_has_a_continuous_second_derivative_at_the_knots() {
+        // The tangent of a cubic spline has a second derivative that jumps
+        // at every knot; the frame's normal field must not (an offset line
+        // takes its curvature from it). Second differences just left and
+        // just right of knots, for the frame's normal and for the normal
+        // of the reference spline's tangent.
+        let track = Track::builtin("Spielberg").unwrap();
+        let frame = ReferenceFrame::new(&track, true);
+        let knots = frame.knots();
+        let (mut jump_frame, mut jump_tangent) = (0.0f64, 0.0f64);
+        for k in (1..knots.len() - 1).step_by(97) {
+            let h = 1e-3 * (knots[k + 1] - knots[k]).min(knots[k] - knots[k - 1]);
+            let second = |f: &dyn Fn(f64) -> Point, s0: f64| -> Point {
+                let (a, b, c) = (f(s0 - h), f(s0), f(s0 + h));
+                [
+                    (a[0] - 2.0 * b[0] + c[0]) / (h * h),
+                    (a[1] - 2.0 * b[1] + c[1]) / (h * h),
+                ]
+            };
+            let normal = |s: f64| frame.at(s).normal;
+            let of_tangent = |s: f64| {
+                let t = frame.at(s).tangent;
+                [-t[1], t[0]]
+            };
+            let jump = |f: &dyn Fn(f64) -> Point| {
+                let (l, r) = (second(f, knots[k] - 2.0 * h), second(f, knots[k] + 2.0 * h));
+                (l[0] - r[0]).hypot(l[1] - r[1])
+            };
+            jump_frame = jump_frame.max(jump(&normal));
+            jump_tangent = jump_tangent.max(jump(&of_tangent));
+            // At the knots the field is the reference's own normal.
+            let (n, t) = (normal(knots[k]), of_tangent(knots[k]));
+            assert!((n[0] - t[0]).hypot(n[1] - t[1]) < 1e-9);
+        }
+        assert!(
+            jump_tangent > 1e-4,
+            "the tangent's normal jumps: {jump_tangent}"
+        );
+        assert!(
+            jump_frame < 1e-2 * jump_tangent,
+            "frame normal's jump {jump_frame} against {jump_tangent}"
+        );
+    }
 
     #[test]
     fn grid_ray_hits_equal_the_full_scan() {
