@@ -814,12 +814,10 @@ fn jordan_div3(a: &[f64], inv: &[f64; 2], b: &[f64]) -> [f64; 3] {
 /// hyperbolic vector (w0^2 - |w1|^2 = 1).
 struct Scaling {
     cones: Cones,
-    /// Per row: W of a nonnegative row; wbar of a cone's three rows.
+    /// W of every nonnegative row.
     w: Vec<f64>,
-    /// Per cone.
-    eta: Vec<f64>,
     lambda: Vec<f64>,
-    /// Per cone: W with its inverses precomputed (the Newton solves
+    /// W of every cone, with its inverses precomputed (the Newton solves
     /// multiply where they would divide).
     cone: Vec<ConeW>,
     /// Per cone: 1 / det(lambda) and 1 / lambda_0 (the Jordan division).
@@ -862,8 +860,7 @@ impl Scaling {
         let m = cones.nlin + 3 * cones.nsoc;
         Scaling {
             cones,
-            w: vec![1.0; m],
-            eta: vec![1.0; cones.nsoc],
+            w: vec![1.0; cones.nlin],
             lambda: vec![0.0; m],
             cone: vec![ConeW::default(); cones.nsoc],
             lambda_inv: vec![[0.0; 2]; cones.nsoc],
@@ -881,11 +878,11 @@ impl Scaling {
             self.w[r] = (s[r] / z[r]).sqrt();
             self.lambda[r] = (s[r] * z[r]).sqrt();
         }
-        for (k, ((wb, sc), zc)) in self.w[l..]
-            .chunks_exact_mut(3)
+        for ((cone, sc), zc) in self
+            .cone
+            .iter_mut()
             .zip(s[l..].chunks_exact(3))
             .zip(z[l..].chunks_exact(3))
-            .enumerate()
         {
             let (ts, tz) = (
                 (sc[1] * sc[1] + sc[2] * sc[2]).sqrt(),
@@ -899,11 +896,12 @@ impl Scaling {
             let (ns, nz) = (js.sqrt(), jz.sqrt());
             let sz = (sc[0] * zc[0] + sc[1] * zc[1] + sc[2] * zc[2]) / (ns * nz);
             let gamma = (0.5 * (1.0 + sz)).sqrt();
-            self.eta[k] = (js / jz).sqrt().sqrt();
-            wb[0] = (sc[0] / ns + zc[0] / nz) / (2.0 * gamma);
-            wb[1] = (sc[1] / ns - zc[1] / nz) / (2.0 * gamma);
-            wb[2] = (sc[2] / ns - zc[2] / nz) / (2.0 * gamma);
-            self.cone[k] = ConeW::new([wb[0], wb[1], wb[2]], self.eta[k]);
+            let wb = [
+                (sc[0] / ns + zc[0] / nz) / (2.0 * gamma),
+                (sc[1] / ns - zc[1] / nz) / (2.0 * gamma),
+                (sc[2] / ns - zc[2] / nz) / (2.0 * gamma),
+            ];
+            *cone = ConeW::new(wb, (js / jz).sqrt().sqrt());
         }
         // lambda = W z (on the nonnegative rows the same as above).
         let mut lambda = std::mem::take(&mut self.lambda);
@@ -925,7 +923,7 @@ impl Scaling {
     fn apply(&self, v: &[f64], out: &mut [f64], power: Power) {
         let l = self.cones.nlin;
         let (out_lin, out_cones) = out.split_at_mut(l);
-        let lin = self.w[..l].iter().zip(&v[..l]).zip(out_lin);
+        let lin = self.w.iter().zip(&v[..l]).zip(out_lin);
         let cones = self
             .cone
             .iter()
@@ -974,14 +972,16 @@ impl Scaling {
 
     /// W^-2 of nonnegative row r.
     fn winv2_lin(&self, r: usize) -> f64 {
-        1.0 / (self.w[r] * self.w[r])
+        self.lin_inv[r][0]
     }
 
     /// The six entries (00, 11, 22, 01, 02, 12) of cone k's W^-2.
     fn winv2_cone(&self, k: usize) -> [f64; 6] {
-        let r = self.cones.nlin + 3 * k;
-        let wb = &self.w[r..r + 3];
-        let scale = 1.0 / (self.eta[k] * self.eta[k]);
+        let ConeW {
+            w: wb,
+            inv_eta2: scale,
+            ..
+        } = self.cone[k];
         let (a, b, c) = (wb[0], -wb[1], -wb[2]);
         [
             scale * (2.0 * a * a - 1.0),

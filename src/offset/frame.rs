@@ -48,7 +48,9 @@ pub struct FramePoint {
     pub pos: Point,
     /// Unit tangent in the race direction.
     pub tangent: Point,
-    /// Unit normal to the left.
+    /// Unit normal to the left: at the knots the reference's own, between
+    /// them the frame's smooth normal field (so not exactly square to
+    /// `tangent` there).
     pub normal: Point,
     /// Signed curvature (1/m, positive turning left).
     pub curvature: f64,
@@ -96,16 +98,15 @@ impl ReferenceFrame {
         let n = raw.len();
         let spline = Spline2::periodic(raw);
         let knots = knots_of(raw);
+        let knot_normals: Vec<Point> = (0..n).map(|i| left_normal(&spline, knots[i])).collect();
         let mut width_left = Vec::with_capacity(n);
         let mut width_right = Vec::with_capacity(n);
         for i in 0..n {
-            let nv = left_normal(&spline, knots[i]);
-            let c = raw[i];
+            let (nv, c) = (knot_normals[i], raw[i]);
             let along = |e: Point| (e[0] - c[0]) * nv[0] + (e[1] - c[1]) * nv[1];
             width_left.push(along(left_edge[i]));
             width_right.push(-along(right_edge[i]));
         }
-        let knot_normals: Vec<Point> = (0..n).map(|i| left_normal(&spline, knots[i])).collect();
         let normals = Spline2::periodic_at(&knot_normals, &knots);
         ReferenceFrame {
             spline,
