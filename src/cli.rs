@@ -74,8 +74,9 @@ struct OptimizeArgs {
     #[arg(long)]
     vehicle: String,
     /// `bo` (the paper's Bayesian optimisation), `mincurv`, `mintime` or
-    /// `auto` (minimum curvature, then minimum time) on offset lines.
-    /// Default `auto`; `bo` with --trials (which compares acquisitions).
+    /// `auto` (minimum curvature, then minimum time) on offset lines; `auto`
+    /// with `--lap standing` runs `bo` first and descends from the faster
+    /// line. Default `auto`; `bo` with --trials (which compares acquisitions).
     #[arg(long)]
     method: Option<Method>,
     /// `ei`, `nei` or `random`; with --trials a comma-separated list.
@@ -85,7 +86,8 @@ struct OptimizeArgs {
     #[arg(long, default_value_t = OptimizeOptions::default().initial)]
     initial: usize,
     /// Candidates after the initial ones (`bo`, default 100), or descent
-    /// iterations (the other methods, default 600).
+    /// iterations (the other methods, default 600; 200 for `auto` with
+    /// `--lap standing`, after `bo`'s 100).
     #[arg(long)]
     iterations: Option<usize>,
     /// Seed of the random number generator.

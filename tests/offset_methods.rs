@@ -377,3 +377,117 @@ fn the_defaults_give_a_flying_racing_line_on_a_full_size_circuit() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn auto_on_a_standing_start_keeps_the_faster_of_the_search_and_the_descent_and_resumes() {
+    // ETHZ, standing: the paper's search (110 evaluations), then 40
+    // descent iterations from its line on the frame of the minimum-
+    // curvature line.
+    let track = Track::builtin("ETHZ").unwrap();
+    let veh = Vehicle::orca();
+    let opts = OptimizeOptions {
+        method: Method::Auto,
+        lap: Some(LapMode::Standing),
+        iterations: Some(40),
+        margin_m: 0.02,
+        ..OptimizeOptions::default()
+    };
+    let bo = line_of(
+        &track,
+        &veh,
+        &OptimizeOptions {
+            method: Method::Bo,
+            iterations: None,
+            ..opts.clone()
+        },
+    );
+    let never = AtomicBool::new(false);
+    let mut seen: Vec<Evaluation> = Vec::new();
+    let full = optimize(
+        &track,
+        &veh,
+        &opts,
+        &mut |e| seen.push(e.clone()),
+        &never,
+        &[],
+    )
+    .unwrap();
+    // One history: the search's 110 evaluations, then the descent's, in order.
+    assert!(full.history.len() > 110 + 40);
+    assert!(full.history.len() <= opts.evaluation_budget());
+    assert!(full.history.iter().enumerate().all(|(i, e)| e.index == i));
+    assert!(full.history[..110].iter().all(|e| !e.w.is_empty()));
+    assert!(full.history[110..].iter().all(|e| e.w.is_empty()));
+    assert_eq!(seen.len(), full.history.len());
+    // The search's line is the same as a run of `bo` alone, and the line
+    // returned is timed independently here at a finer grid: faster than
+    // the search's line, inside the track, a standing lap.
+    assert_eq!(
+        full.history[109].best_lap_time_s,
+        bo.history[109].best_lap_time_s
+    );
+    let timed = |r: &OptimizeResult| {
+        let pts = line_points(r);
+        let fine: Vec<Point> = Spline2::natural(&pts)
+            .resample_open(4 * pts.len())
+            .iter()
+            .map(|p| p.pos)
+            .collect();
+        min_lap_time(&fine, &veh, LapMode::Standing)
+            .unwrap()
+            .lap_time_s
+    };
+    let (ours, search) = (timed(&full), timed(&bo));
+    assert!(
+        ours < 0.99 * search,
+        "auto {ours} s against the search's {search} s"
+    );
+    assert_eq!(full.raceline.mode, LapMode::Standing);
+    // Inside the edges less the margin, checked by brute force as above
+    // (on the open course).
+    let pts = line_points(&full);
+    let dense: Vec<Point> = Spline2::natural(&pts)
+        .resample_open(10 * pts.len())
+        .iter()
+        .map(|p| p.pos)
+        .collect();
+    for refine in [1, 8] {
+        let d = TrackRegion::of_track(&track, refine).min_edge_distance(&dense);
+        assert!(d > 0.015, "{d} m from the edge, margin 0.02 m");
+    }
+    // The line starts at the track's start, on its center line.
+    let first = &full.raceline.points[0];
+    let start = track.center_line[0];
+    assert!((first.x_m - start[0]).hypot(first.y_m - start[1]) < 1e-3);
+    // Interrupted in the descent, resumed from what was stored: the same line.
+    let cancel = AtomicBool::new(false);
+    let mut stored: Vec<Evaluation> = Vec::new();
+    let _ = optimize(
+        &track,
+        &veh,
+        &opts,
+        &mut |e| {
+            stored.push(e.clone());
+            if stored.len() == 130 {
+                cancel.store(true, Ordering::SeqCst);
+            }
+        },
+        &cancel,
+        &[],
+    );
+    assert_eq!(stored.len(), 130);
+    let mut after: Vec<Evaluation> = Vec::new();
+    let resumed = optimize(
+        &track,
+        &veh,
+        &opts,
+        &mut |e| after.push(e.clone()),
+        &never,
+        &stored,
+    )
+    .unwrap();
+    assert_eq!(resumed.w, full.w);
+    assert_eq!(resumed.lap_time_s.to_bits(), full.lap_time_s.to_bits());
+    assert_eq!(after.first().map(|e| e.index), Some(130));
+    assert_eq!(stored.len() + after.len(), full.history.len());
+}

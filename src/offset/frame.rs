@@ -187,6 +187,57 @@ impl ReferenceFrame {
         ReferenceFrame::from_edges(center, left_edge, right_edge)
     }
 
+    /// The same reference with the arc length counted from s0 of this frame
+    /// (a standing course starts at its start line), on the edges of
+    /// `base`, the frame this one was rebased from (or itself): rebased
+    /// from this one, the edges would move by the re-sampling of its edge
+    /// points.
+    pub fn starting_at(&self, s0: f64, base: &ReferenceFrame) -> ReferenceFrame {
+        let n = self.knots.len() - 1;
+        let step = self.length() / n as f64;
+        let points: Vec<Point> = (0..n).map(|i| self.at(s0 + i as f64 * step).pos).collect();
+        base.rebase(&points)
+    }
+
+    /// Where p lies in the frame: the arc length s within `reach` of
+    /// `around` whose normal line passes through p (the one nearest
+    /// `around` where several do), and p's offset d along that normal.
+    /// Arc lengths are not wrapped (s may leave [0, length]).
+    pub fn locate(&self, p: Point, around: f64, reach: f64) -> (f64, f64) {
+        // Signed distance of p ahead of the normal line at s.
+        let ahead = |s: f64| {
+            let f = self.at(s);
+            let (dx, dy) = (p[0] - f.pos[0], p[1] - f.pos[1]);
+            f.normal[1] * dx - f.normal[0] * dy
+        };
+        let step = self.mean_width() / 20.0;
+        let steps = (reach / step).ceil() as i64;
+        // The nearest bracket of a crossing, searched outwards from `around`.
+        let bracket = (0..steps).find_map(|k| {
+            [around + k as f64 * step, around - (k + 1) as f64 * step]
+                .into_iter()
+                .find(|&a| ahead(a) >= 0.0 && ahead(a + step) <= 0.0)
+        });
+        let s = match bracket {
+            Some(mut lo) => {
+                let mut hi = lo + step;
+                for _ in 0..40 {
+                    let mid = 0.5 * (lo + hi);
+                    if ahead(mid) >= 0.0 {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                    }
+                }
+                0.5 * (lo + hi)
+            }
+            None => around,
+        };
+        let f = self.at(s);
+        let d = (p[0] - f.pos[0]) * f.normal[0] + (p[1] - f.pos[1]) * f.normal[1];
+        (s, d)
+    }
+
     /// Mean track width (m).
     pub fn mean_width(&self) -> f64 {
         let n = self.width_left.len();

@@ -12,4 +12,4 @@ mod space;
 pub use bspline::{Basis, CubicBSpline};
 pub use frame::{FramePoint, ReferenceFrame};
 pub use region::TrackRegion;
-pub use space::{OffsetError, OffsetGrid, OffsetSpace, MAX_CONTROLS};
+pub use space::{standing_course, OffsetError, OffsetGrid, OffsetSpace, MAX_CONTROLS};

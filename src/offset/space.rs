@@ -67,6 +67,8 @@ pub struct OffsetSpace {
     lower: Vec<f64>,
     upper: Vec<f64>,
     margin_m: f64,
+    /// Offsets the standing course starts and ends at (m).
+    ends: [f64; 2],
 }
 
 /// The samples of an offset line at fixed arc lengths, with everything an
@@ -94,8 +96,11 @@ impl OffsetSpace {
         // have kinks that an offset multiplies (UCB, flying lap, auto: 4.31 s
         // unsmoothed, 3.74 s smoothed, at 4x the points).
         let frame = ReferenceFrame::new(track, true);
-        let first = track.nodes.first().map(|&i| frame.knots()[i]);
-        OffsetSpace::on_frame(frame, first, mode, controls, margin_m)
+        if mode == LapMode::Flying {
+            return OffsetSpace::on_frame(frame, None, mode, controls, margin_m);
+        }
+        let (frame, first, ends) = standing_course(track, &frame, &frame);
+        OffsetSpace::on_frame_with_ends(frame, first, mode, controls, margin_m, ends)
     }
 
     /// The offset space on a given frame; `first_node_m`, for a standing
@@ -107,6 +112,21 @@ impl OffsetSpace {
         mode: LapMode,
         controls: Option<usize>,
         margin_m: f64,
+    ) -> Result<OffsetSpace, OffsetError> {
+        OffsetSpace::on_frame_with_ends(frame, first_node_m, mode, controls, margin_m, [0.0, 0.0])
+    }
+
+    /// [`OffsetSpace::on_frame`] with a standing course that starts and
+    /// ends at the offsets `ends` (m) instead of on the reference (for a
+    /// frame whose reference is not the track's center line), each taken
+    /// into its control value's bounds.
+    pub fn on_frame_with_ends(
+        frame: ReferenceFrame,
+        first_node_m: Option<f64>,
+        mode: LapMode,
+        controls: Option<usize>,
+        margin_m: f64,
+        ends: [f64; 2],
     ) -> Result<OffsetSpace, OffsetError> {
         let length = frame.length();
         let course_m = match (mode, first_node_m) {
@@ -201,6 +221,7 @@ impl OffsetSpace {
             lower: vec![f64::NEG_INFINITY; count],
             upper: vec![f64::INFINITY; count],
             margin_m,
+            ends,
         };
         space.bound(grid)?;
         Ok(space)
@@ -244,12 +265,14 @@ impl OffsetSpace {
             }
         }
         if self.mode == LapMode::Standing {
-            // The paper's course starts and ends on the center line.
+            // The paper's course starts and ends on the center line (the
+            // clamped B-spline's ends are its end control values).
             let last = self.lower.len() - 1;
-            for m in [0, last] {
-                if self.lower[m] <= 0.0 && self.upper[m] >= 0.0 {
-                    self.lower[m] = 0.0;
-                    self.upper[m] = 0.0;
+            for (m, end) in [(0, self.ends[0]), (last, self.ends[1])] {
+                if self.lower[m] <= self.upper[m] {
+                    let pin = end.clamp(self.lower[m], self.upper[m]);
+                    self.lower[m] = pin;
+                    self.upper[m] = pin;
                 }
             }
         }
@@ -304,6 +327,11 @@ impl OffsetSpace {
         self.margin_m
     }
 
+    /// Offsets the standing course starts and ends at (m).
+    pub fn ends(&self) -> [f64; 2] {
+        self.ends
+    }
+
     /// Arc length of the course on the reference (m).
     pub fn course_m(&self) -> f64 {
         self.course_m
@@ -347,6 +375,67 @@ impl OffsetSpace {
         };
         (0..n)
             .map(|m| z[m].clamp(self.lower[m], self.upper[m]))
+            .collect()
+    }
+
+    /// The lateral offset of a polyline that runs along the course in order
+    /// (another method's line, e.g. the paper's construction's: from the
+    /// start around the course) at the arc lengths `s` of the course (m).
+    /// Each point of `line` is located on the reference, the point whose
+    /// normal passes through it, searched forward from the previous point's
+    /// position (so that a course that passes its start twice, as the
+    /// paper's standing course does, is followed in order); the offsets
+    /// are interpolated linearly in arc length between the points.
+    pub fn offsets_of_line(&self, line: &[Point], s: &[f64]) -> Vec<f64> {
+        let length = self.frame.length();
+        // The reference as a polyline fine against the track width.
+        let step = (self.frame.mean_width() / 50.0).min(length / 1000.0);
+        let n_ref = (self.course_m / step).ceil() as usize + 1;
+        let step = self.course_m / (n_ref - 1) as f64;
+        let reference: Vec<FramePoint> =
+            (0..n_ref).map(|i| self.frame.at(i as f64 * step)).collect();
+        // Signed distance of p ahead of the normal line at reference point i.
+        let ahead = |i: usize, p: Point| {
+            let f = &reference[i];
+            let (dx, dy) = (p[0] - f.pos[0], p[1] - f.pos[1]);
+            f.normal[1] * dx - f.normal[0] * dy
+        };
+        let mut located: Vec<(f64, f64)> = Vec::with_capacity(line.len());
+        let mut i = 0;
+        for &p in line {
+            // The first reference point past p, looking ahead at most a few
+            // track widths beyond the previous one.
+            let reach = i + (4.0 * self.frame.mean_width() / step).ceil() as usize;
+            let mut k = i;
+            while k + 1 < n_ref.min(reach) && ahead(k + 1, p) > 0.0 {
+                k += 1;
+            }
+            i = k;
+            // Between reference points k and k + 1: the crossing, linear in s.
+            let (a, b) = (ahead(k, p), ahead((k + 1).min(n_ref - 1), p));
+            let f = if a > 0.0 && b < 0.0 { a / (a - b) } else { 0.0 };
+            let last = located.last().map_or(0.0, |l| l.0);
+            let sk = ((k as f64 + f) * step).clamp(last, self.course_m);
+            let r = self.frame.at(sk);
+            let d = (p[0] - r.pos[0]) * r.normal[0] + (p[1] - r.pos[1]) * r.normal[1];
+            located.push((sk, d));
+        }
+        s.iter()
+            .map(|&si| {
+                let j = located.partition_point(|&(sk, _)| sk <= si);
+                match j {
+                    0 => located[0].1,
+                    j if j >= located.len() => located[located.len() - 1].1,
+                    j => {
+                        let ((s0, d0), (s1, d1)) = (located[j - 1], located[j]);
+                        if s1 > s0 {
+                            d0 + (si - s0) / (s1 - s0) * (d1 - d0)
+                        } else {
+                            d1
+                        }
+                    }
+                }
+            })
             .collect()
     }
 
@@ -403,6 +492,33 @@ impl OffsetSpace {
         let frame = s.iter().map(|&si| self.frame.at(si)).collect();
         let basis = s.iter().map(|&si| self.spline.basis(self.u(si))).collect();
         OffsetGrid { s, frame, basis }
+    }
+}
+
+/// The paper's standing course of `track` on `frame` (rebased from `base`,
+/// or `base` itself): the frame with its
+/// arc length counted from the center line's first point (the start), the
+/// arc length of the first node on it (where the course ends, past one
+/// lap), and the offsets of the course's start and end, the center line's
+/// first point and first node (m). Without nodes: no first node, and the
+/// course ends where it starts, after one lap.
+pub fn standing_course(
+    track: &Track,
+    frame: &ReferenceFrame,
+    base: &ReferenceFrame,
+) -> (ReferenceFrame, Option<f64>, [f64; 2]) {
+    let reach = 2.0 * frame.mean_width();
+    let (s0, _) = frame.locate(track.center_line[0], 0.0, reach);
+    let frame = frame.starting_at(s0, base);
+    let (_, start) = frame.locate(track.center_line[0], 0.0, reach);
+    match track.nodes.first() {
+        Some(&i) => {
+            let theta = track.center_polyline().arc_lengths()[i];
+            let around = theta * frame.length() / track.length();
+            let (s, end) = frame.locate(track.center_line[i], around, reach);
+            (frame, Some(s.max(0.0)), [start, end])
+        }
+        None => (frame, None, [start, start]),
     }
 }
 
@@ -508,5 +624,77 @@ mod tests {
         // Offsets outside the bounds are clamped into them.
         let far = fine.fit(&grid, &vec![100.0; points]);
         assert!(far.iter().zip(fine.upper()).all(|(z, u)| z <= u));
+    }
+
+    #[test]
+    fn the_standing_course_starts_at_the_center_lines_start_and_ends_at_its_first_node() {
+        // ETHZ's frame is re-sampled (2000-odd knots for 666 center
+        // points): the first node is found by position, not by index.
+        let track = Track::builtin("ETHZ").unwrap();
+        let space = OffsetSpace::new(&track, LapMode::Standing, None, 0.0).unwrap();
+        let grid = space.grid(400);
+        let z: Vec<f64> = (0..space.dim())
+            .map(|m| 0.5 * (space.lower()[m] + space.upper()[m]))
+            .collect();
+        let path = grid.path(&z);
+        let node = track.center_line[track.nodes[0]];
+        for (p, q) in [(path[0], track.center_line[0]), (path[399], node)] {
+            assert!(
+                (p[0] - q[0]).hypot(p[1] - q[1]) < 1e-6,
+                "{p:?} against {q:?}"
+            );
+        }
+        // Past one lap by the center line's arc length to the node.
+        let theta = track.center_polyline().arc_lengths()[track.nodes[0]];
+        let extra = space.course_m() - space.frame().length();
+        assert!(
+            (extra - theta).abs() < 0.02 * theta,
+            "{extra} m against {theta} m"
+        );
+    }
+
+    #[test]
+    fn offsets_of_a_line_of_the_space_are_its_own() {
+        // A line of the standing course (which passes its start twice),
+        // given as points only, located back in the frame.
+        let track = Track::builtin("UCB").unwrap();
+        let space = OffsetSpace::new(&track, LapMode::Standing, None, 0.0).unwrap();
+        let z: Vec<f64> = (0..space.dim())
+            .map(|m| {
+                let t = (m as f64 * 0.2).sin();
+                let (lo, hi) = (space.lower()[m], space.upper()[m]);
+                0.5 * (lo + hi) + 0.4 * t * (hi - lo)
+            })
+            .collect();
+        let dense = space.grid(8 * space.dim());
+        let line = dense.path(&z);
+        let grid = space.grid(3 * space.dim());
+        let found = space.offsets_of_line(&line, &grid.s);
+        let exact = grid.offsets(&z);
+        let worst = found
+            .iter()
+            .zip(&exact)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        let at = found
+            .iter()
+            .zip(&exact)
+            .position(|(a, b)| (a - b).abs() == worst);
+        assert!(
+            worst < 1e-3 * space.frame().mean_width(),
+            "off by {worst} m at {at:?} of {}",
+            found.len()
+        );
+        // And fitted back into the space: the same control values.
+        let refit = space.fit(&grid, &found);
+        let dz = refit
+            .iter()
+            .zip(&z)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            dz < 1e-2 * space.frame().mean_width(),
+            "controls off by {dz} m"
+        );
     }
 }

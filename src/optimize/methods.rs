@@ -5,6 +5,7 @@
 //! deterministic, so that a resumed run (replaying the evaluations stored by
 //! an interrupted one) ends with the uninterrupted result.
 
+use super::acquisition::AcquisitionStrategy;
 use super::line::RacingLine;
 use super::search::{
     EvalStatus, Evaluation, OptimizeResult, StopReason, MAX_CHECK_POINTS, RESOLUTION_TOLERANCE,
@@ -33,7 +34,8 @@ pub enum Method {
     /// exact gradient of the lap time, from the center line.
     Mintime,
     /// Minimum curvature, then minimum time from that line (flying laps);
-    /// for a standing start, `bo`.
+    /// for a standing start `bo`, then minimum time from the faster of its
+    /// line and the minimum-curvature line, keeping the faster result.
     Auto,
 }
 
@@ -60,8 +62,23 @@ pub const SAMPLES_PER_CONTROL: usize = 4;
 /// Samples per control value of the minimum-curvature line that becomes the
 /// reference of the minimum-time frame.
 const REBASE_SAMPLES_PER_CONTROL: usize = 8;
+/// Samples per control value of the minimum-curvature line that becomes the
+/// reference of the standing course's frame (`auto`). The points of the
+/// line carry a small noise that a spline through them turns into
+/// curvature wiggles at the scale of their spacing (ETHZMobil: the
+/// reference's curvature swings by 0.5 1/m over 3 mm with 8 samples), and
+/// a descent on a coarser grid cannot see them: the lap time of the
+/// returned line then grows with every refinement. Measured on ETHZMobil's
+/// standing lap, the line's time at 4x the points: 4.475 s with 8 samples,
+/// 4.415 s with 4, 4.402 s with 2.
+const STANDING_REBASE_SAMPLES_PER_CONTROL: usize = 2;
 /// QPs of the minimum-curvature line.
 pub(super) const MINCURV_ITERATIONS: usize = 20;
+/// Evaluations an offset-line run records besides its descent iterations
+/// at most: the start, the minimum-curvature QPs, the rebased start, the
+/// start of every coarse-to-fine level and of the polish (and on a standing
+/// start the paper's line carried into the frame).
+pub(super) const RECORDS_BESIDE_DESCENT: usize = 1 + MINCURV_ITERATIONS + 2 + COARSE_LEVELS + 2;
 /// Verification points per returned point for the edge distance.
 const VERIFY_REFINE: usize = 10;
 
@@ -109,6 +126,7 @@ pub(super) fn run(
     let zero = vec![0.0; space.dim()];
     let mut rec = Recorder {
         history: Vec::new(),
+        base: 0,
         best: None,
         cancelled: false,
         start,
@@ -235,12 +253,13 @@ fn coarse_to_fine(
     }
     let mut levels = Vec::new();
     for &c in counts.iter().skip(1).rev() {
-        levels.push(OffsetSpace::on_frame(
+        levels.push(OffsetSpace::on_frame_with_ends(
             space.frame().clone(),
             first_node,
             space.mode(),
             Some(c),
             space.margin_m(),
+            space.ends(),
         )?);
     }
     levels.push(space.clone());
@@ -335,6 +354,8 @@ fn coarse_to_fine(
 /// Collects the iterations of a run and passes new ones to the observer.
 struct Recorder<'a> {
     history: Vec<Evaluation>,
+    /// Index of the first evaluation recorded here in the whole run.
+    base: usize,
     best: Option<(usize, f64, Vec<f64>)>,
     cancelled: bool,
     start: Instant,
@@ -347,7 +368,7 @@ struct Recorder<'a> {
 impl Recorder<'_> {
     /// Records an iteration; returns whether to go on.
     fn record(&mut self, z: &[f64], lap: Option<f64>, value: Option<f64>) -> bool {
-        let index = self.history.len();
+        let index = self.base + self.history.len();
         if let Some(t) = lap {
             if self.best.as_ref().is_none_or(|b| t < b.1) {
                 self.best = Some((index, t, z.to_vec()));
@@ -476,4 +497,216 @@ fn finish(
         wall_time_s: start.elapsed().as_secs_f64(),
         options: options.clone(),
     })
+}
+
+/// The standing course of `track` on the frame rebased on the line `z` of
+/// the flying space `flying`: from the track's start to its first node
+/// (the paper's course), both on the track's center line, located in the
+/// new frame.
+fn standing_space_on(
+    flying: &OffsetSpace,
+    z: &[f64],
+    track: &Track,
+    options: &OptimizeOptions,
+) -> Result<OffsetSpace, OptimizeError> {
+    let line = flying
+        .grid(STANDING_REBASE_SAMPLES_PER_CONTROL * flying.dim())
+        .path(z);
+    let own = flying.frame();
+    let (frame, first, ends) = crate::offset::standing_course(track, &own.rebase(&line), own);
+    Ok(OffsetSpace::on_frame_with_ends(
+        frame,
+        first,
+        LapMode::Standing,
+        options.nodes,
+        options.margin_m,
+        ends,
+    )?)
+}
+
+/// Descent iterations of `auto` on a standing start by default, after the
+/// paper's search.
+pub const STANDING_POLISH_ITERATIONS: usize = 200;
+
+/// `auto` on a standing start: the paper's Bayesian optimisation (its
+/// nodes and budget), then minimum time on offset lines from its best line
+/// (carried into the track's frame), coarse to fine as on a flying lap; the
+/// run's line is the faster of the two at the check resolution. Where the
+/// paper's search finds no line on the track (full-size circuits, whose
+/// nodes a cubic spline cannot follow), the descent starts from the
+/// minimum-curvature line instead. The evaluations are the search's, then
+/// the descent's, in one history.
+pub(super) fn run_standing_auto(
+    track: &Track,
+    vehicle: &Vehicle,
+    options: &OptimizeOptions,
+    strategy: &dyn AcquisitionStrategy,
+    observer: &mut dyn FnMut(&Evaluation),
+    cancel: &AtomicBool,
+    replay: &[Evaluation],
+) -> Result<OptimizeResult, OptimizeError> {
+    options.validate()?;
+    vehicle.validate()?;
+    let start = Instant::now();
+    let bo_options = OptimizeOptions {
+        method: Method::Bo,
+        iterations: Some(super::BO_ITERATIONS),
+        nodes: None,
+        lap: Some(LapMode::Standing),
+        ..options.clone()
+    };
+    // The search's evaluations: those it replays (the stored evaluations
+    // with node offsets) and those it sends.
+    let mut searched = replay.iter().filter(|e| !e.w.is_empty()).count();
+    let bo = super::search::optimize_with(
+        track,
+        vehicle,
+        &bo_options,
+        strategy,
+        &mut |e| {
+            searched = searched.max(e.index + 1);
+            observer(e)
+        },
+        cancel,
+        replay,
+    );
+    let bo = match bo {
+        Ok(r) => Some(r),
+        Err(OptimizeError::Cancelled) => return Err(OptimizeError::Cancelled),
+        // No line of the paper's construction on this track: the descent
+        // alone.
+        Err(_) => None,
+    };
+    if let Some(r) = &bo {
+        searched = r.history.len();
+        if r.stop_reason == StopReason::Cancelled {
+            return bo.ok_or(OptimizeError::Cancelled);
+        }
+    }
+    let lap_of = |z: &[f64], g: &OffsetGrid| {
+        min_lap_time(&g.path(z), vehicle, LapMode::Standing)
+            .ok()
+            .filter(|p| p.status.is_optimal())
+            .map(|p| p.lap_time_s)
+    };
+    // The frame of the descent: rebased on the (flying) minimum-curvature
+    // line, as `auto` on a flying lap does. On the track's own frame the
+    // paper's tracks' lines cut their tight corners near the reference's
+    // center of curvature, where offsets fold (ETHZMobil: the search's line
+    // at 4.455 s is 6.5 s once its offsets are taken into the bounds).
+    let flying = OffsetSpace::new(track, LapMode::Flying, options.nodes, options.margin_m)?;
+    let flying_grid = flying.grid(SAMPLES_PER_CONTROL * flying.dim());
+    let mut rec = Recorder {
+        history: Vec::new(),
+        base: searched,
+        best: None,
+        cancelled: false,
+        start,
+        replay: replay.len(),
+        observer,
+        cancel,
+    };
+    let zero = vec![0.0; flying.dim()];
+    let mut curv = zero.clone();
+    if rec.record(&zero, lap_of(&zero, &flying_grid), None) {
+        curv = mincurv::min_curvature(
+            &flying,
+            &flying_grid,
+            &zero,
+            MINCURV_ITERATIONS,
+            &mut |_, zi, f| rec.record(zi, lap_of(zi, &flying_grid), Some(f)),
+        )
+        .map_err(OptimizeError::Method)?;
+    }
+    // (Where the frame leaves no room, e.g. a margin the minimum-curvature
+    // line already touches, the search's line stands.)
+    let space = match (rec.cancelled, bo.is_some()) {
+        (true, _) => None,
+        (false, true) => standing_space_on(&flying, &curv, track, options).ok(),
+        (false, false) => Some(standing_space_on(&flying, &curv, track, options)?),
+    };
+    let mut converged = true;
+    if let Some(space) = &space {
+        let grid = space.grid(SAMPLES_PER_CONTROL * space.dim());
+        // Its start: the minimum-curvature line itself, or the search's
+        // line carried into the frame, whichever is faster.
+        let z_curv: Vec<f64> = (0..space.dim())
+            .map(|m| 0.0f64.clamp(space.lower()[m], space.upper()[m]))
+            .collect();
+        rec.best = None;
+        let mut z = z_curv;
+        let z_lap = lap_of(&z, &grid);
+        let mut go_on = rec.record(&z, z_lap, None);
+        if let (true, Some(r)) = (go_on, &bo) {
+            let line: Vec<Point> = r.raceline.points.iter().map(|p| [p.x_m, p.y_m]).collect();
+            let z_bo = space.fit(&grid, &space.offsets_of_line(&line, &grid.s));
+            let bo_lap = lap_of(&z_bo, &grid);
+            go_on = rec.record(&z_bo, bo_lap, None);
+            if bo_lap.is_some_and(|b| z_lap.is_none_or(|c| b < c)) {
+                z = z_bo;
+            }
+        }
+        if go_on {
+            converged = coarse_to_fine(space, vehicle, options, &z, &mut rec, &lap_of)?;
+        }
+    }
+    let (history, best, cancelled) = (rec.history, rec.best, rec.cancelled);
+    let stop_reason = if cancelled {
+        StopReason::Cancelled
+    } else if converged {
+        StopReason::Converged
+    } else {
+        StopReason::Budget
+    };
+    let Some(space) = space else {
+        // No descent (cancelled before it, or no frame): the search's line.
+        let mut bo = bo.ok_or(OptimizeError::Cancelled)?;
+        bo.history.extend(history);
+        if cancelled {
+            bo.stop_reason = StopReason::Cancelled;
+        }
+        bo.options = options.clone();
+        return Ok(bo);
+    };
+    let points = SAMPLES_PER_CONTROL * space.dim();
+    let descent = finish(
+        track,
+        vehicle,
+        options,
+        &space,
+        history,
+        best,
+        stop_reason,
+        start,
+        points,
+    );
+    let Some(mut bo) = bo else {
+        return descent;
+    };
+    let descent = match descent {
+        Ok(d) => d,
+        Err(OptimizeError::Cancelled | OptimizeError::NoFeasibleLine(_)) => return Ok(bo),
+        Err(e) => return Err(e),
+    };
+    // Both lines timed where their lap times have converged.
+    let converged_lap = |r: &OptimizeResult| r.lap_time_check_s.unwrap_or(r.lap_time_fine_s);
+    let mut history = std::mem::take(&mut bo.history);
+    if converged_lap(&descent) < converged_lap(&bo) {
+        history.extend(descent.history.iter().cloned());
+        Ok(OptimizeResult {
+            history,
+            wall_time_s: start.elapsed().as_secs_f64(),
+            options: options.clone(),
+            ..descent
+        })
+    } else {
+        history.extend(descent.history);
+        Ok(OptimizeResult {
+            history,
+            wall_time_s: start.elapsed().as_secs_f64(),
+            stop_reason: descent.stop_reason,
+            options: options.clone(),
+            ..bo
+        })
+    }
 }

@@ -86,16 +86,19 @@ pub struct OptionsError {
 }
 
 impl OptimizeOptions {
-    /// Whether the run searches offset lines (`mincurv`, `mintime`, and
-    /// `auto` on a flying lap) rather than the paper's node offsets (`bo`,
-    /// and `auto` on a standing start, where Bayesian optimisation of the
-    /// paper's construction gives the faster line).
+    /// Whether the run's line is an offset line (`mincurv`, `mintime`,
+    /// `auto`) rather than the paper's node offsets (`bo`). (`auto` on a
+    /// standing start runs the paper's search first, on the track's own
+    /// nodes, and descends on offset lines from its best line; `nodes` and
+    /// `iterations` are the descent's.)
     pub fn uses_offset_lines(&self) -> bool {
-        match self.method {
-            Method::Bo => false,
-            Method::Auto => self.lap_mode() == LapMode::Flying,
-            Method::Mincurv | Method::Mintime => true,
-        }
+        self.method != Method::Bo
+    }
+
+    /// Whether the run is `auto` on a standing start: the paper's search,
+    /// then the descent from its line.
+    pub fn searches_then_descends(&self) -> bool {
+        self.method == Method::Auto && self.lap_mode() == LapMode::Standing
     }
 
     /// The lap of the run: `lap`, or the method's own (standing for `bo`,
@@ -109,7 +112,9 @@ impl OptimizeOptions {
 
     /// Iterations of the run: `iterations`, or the method's own default.
     pub fn iteration_budget(&self) -> usize {
-        self.iterations.unwrap_or(if self.uses_offset_lines() {
+        self.iterations.unwrap_or(if self.searches_then_descends() {
+            methods::STANDING_POLISH_ITERATIONS
+        } else if self.uses_offset_lines() {
             OFFSET_ITERATIONS
         } else {
             BO_ITERATIONS
@@ -117,11 +122,14 @@ impl OptimizeOptions {
     }
 
     /// Evaluations a run reports at most (for progress bars): the initial
-    /// and later candidates of `bo`; the start, the minimum-curvature QPs and
-    /// the descent of the offset-line methods.
+    /// and later candidates of `bo`; the start, the minimum-curvature QPs,
+    /// the start of every level and the descent of the offset-line methods
+    /// (and for `auto` on a standing start the paper's search before them).
     pub fn evaluation_budget(&self) -> usize {
-        if self.uses_offset_lines() {
-            self.iteration_budget() + methods::MINCURV_ITERATIONS + 2
+        if self.searches_then_descends() {
+            self.initial + BO_ITERATIONS + self.iteration_budget() + methods::RECORDS_BESIDE_DESCENT
+        } else if self.uses_offset_lines() {
+            self.iteration_budget() + methods::RECORDS_BESIDE_DESCENT
         } else {
             self.initial + self.iteration_budget()
         }

@@ -298,6 +298,13 @@ pub fn optimize_with(
     cancel: &AtomicBool,
     replay: &[Evaluation],
 ) -> Result<OptimizeResult, OptimizeError> {
+    if options.method == crate::optimize::Method::Auto
+        && options.lap_mode() == crate::laptime::LapMode::Standing
+    {
+        return crate::optimize::methods::run_standing_auto(
+            track, vehicle, options, strategy, observer, cancel, replay,
+        );
+    }
     if options.uses_offset_lines() {
         return crate::optimize::methods::run(track, vehicle, options, observer, cancel, replay);
     }
