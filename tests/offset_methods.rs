@@ -237,36 +237,49 @@ fn offset_methods_are_deterministic_and_a_resumed_run_ends_as_the_uninterrupted_
     );
     assert_eq!(seen.len(), full.history.len());
     // Interrupted after 12 evaluations, then resumed with what was stored.
+    resumes_as_uninterrupted(&track, &veh, &opts, 12, &full);
+}
+
+/// Interrupts a run of `opts` after `at` evaluations, resumes it from what
+/// was stored, and checks that it ends with `full`'s line without sending
+/// the stored evaluations again.
+fn resumes_as_uninterrupted(
+    track: &Track,
+    veh: &Vehicle,
+    opts: &OptimizeOptions,
+    at: usize,
+    full: &OptimizeResult,
+) {
     let cancel = AtomicBool::new(false);
     let mut stored: Vec<Evaluation> = Vec::new();
     let _ = optimize(
-        &track,
-        &veh,
-        &opts,
+        track,
+        veh,
+        opts,
         &mut |e| {
             stored.push(e.clone());
-            if stored.len() == 12 {
+            if stored.len() == at {
                 cancel.store(true, Ordering::SeqCst);
             }
         },
         &cancel,
         &[],
     );
-    assert_eq!(stored.len(), 12);
+    assert_eq!(stored.len(), at);
     let mut after: Vec<Evaluation> = Vec::new();
     let resumed = optimize(
-        &track,
-        &veh,
-        &opts,
+        track,
+        veh,
+        opts,
         &mut |e| after.push(e.clone()),
-        &never,
+        &AtomicBool::new(false),
         &stored,
     )
     .unwrap();
     assert_eq!(resumed.w, full.w);
     assert_eq!(resumed.lap_time_s.to_bits(), full.lap_time_s.to_bits());
     // Stored evaluations are not sent again.
-    assert_eq!(after.first().map(|e| e.index), Some(12));
+    assert_eq!(after.first().map(|e| e.index), Some(at));
     assert_eq!(stored.len() + after.len(), full.history.len());
 }
 
@@ -460,34 +473,5 @@ fn auto_on_a_standing_start_keeps_the_faster_of_the_search_and_the_descent_and_r
     let start = track.center_line[0];
     assert!((first.x_m - start[0]).hypot(first.y_m - start[1]) < 1e-3);
     // Interrupted in the descent, resumed from what was stored: the same line.
-    let cancel = AtomicBool::new(false);
-    let mut stored: Vec<Evaluation> = Vec::new();
-    let _ = optimize(
-        &track,
-        &veh,
-        &opts,
-        &mut |e| {
-            stored.push(e.clone());
-            if stored.len() == 130 {
-                cancel.store(true, Ordering::SeqCst);
-            }
-        },
-        &cancel,
-        &[],
-    );
-    assert_eq!(stored.len(), 130);
-    let mut after: Vec<Evaluation> = Vec::new();
-    let resumed = optimize(
-        &track,
-        &veh,
-        &opts,
-        &mut |e| after.push(e.clone()),
-        &never,
-        &stored,
-    )
-    .unwrap();
-    assert_eq!(resumed.w, full.w);
-    assert_eq!(resumed.lap_time_s.to_bits(), full.lap_time_s.to_bits());
-    assert_eq!(after.first().map(|e| e.index), Some(130));
-    assert_eq!(stored.len() + after.len(), full.history.len());
+    resumes_as_uninterrupted(&track, &veh, &opts, 130, &full);
 }

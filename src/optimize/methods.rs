@@ -186,27 +186,8 @@ pub(super) fn run(
         descent_converged = coarse_to_fine(&space2, vehicle, options, &z_start, &mut rec, &lap_of)?;
         final_space = Some(space2);
     }
-    let (history, best, cancelled) = (rec.history, rec.best, rec.cancelled);
     let space = final_space.unwrap_or(space);
-    let points = SAMPLES_PER_CONTROL * space.dim();
-    let stop_reason = if cancelled {
-        StopReason::Cancelled
-    } else if descent_converged {
-        StopReason::Converged
-    } else {
-        StopReason::Budget
-    };
-    finish(
-        track,
-        vehicle,
-        options,
-        &space,
-        history,
-        best,
-        stop_reason,
-        start,
-        points,
-    )
+    rec.finish(track, vehicle, options, &space, descent_converged)
 }
 
 /// Levels of the coarse-to-fine descent below the final control count.
@@ -366,6 +347,37 @@ struct Recorder<'a> {
 }
 
 impl Recorder<'_> {
+    /// The run's result on `space` (where its best line lives), `converged`
+    /// saying whether the last descent ended within its budget.
+    fn finish(
+        self,
+        track: &Track,
+        vehicle: &Vehicle,
+        options: &OptimizeOptions,
+        space: &OffsetSpace,
+        converged: bool,
+    ) -> Result<OptimizeResult, OptimizeError> {
+        let stop_reason = if self.cancelled {
+            StopReason::Cancelled
+        } else if converged {
+            StopReason::Converged
+        } else {
+            StopReason::Budget
+        };
+        let points = SAMPLES_PER_CONTROL * space.dim();
+        finish(
+            track,
+            vehicle,
+            options,
+            space,
+            self.history,
+            self.best,
+            stop_reason,
+            self.start,
+            points,
+        )
+    }
+
     /// Records an iteration; returns whether to go on.
     fn record(&mut self, z: &[f64], lap: Option<f64>, value: Option<f64>) -> bool {
         let index = self.base + self.history.len();
@@ -650,36 +662,17 @@ pub(super) fn run_standing_auto(
             converged = coarse_to_fine(space, vehicle, options, &z, &mut rec, &lap_of)?;
         }
     }
-    let (history, best, cancelled) = (rec.history, rec.best, rec.cancelled);
-    let stop_reason = if cancelled {
-        StopReason::Cancelled
-    } else if converged {
-        StopReason::Converged
-    } else {
-        StopReason::Budget
-    };
     let Some(space) = space else {
         // No descent (cancelled before it, or no frame): the search's line.
         let mut bo = bo.ok_or(OptimizeError::Cancelled)?;
-        bo.history.extend(history);
-        if cancelled {
+        if rec.cancelled {
             bo.stop_reason = StopReason::Cancelled;
         }
+        bo.history.extend(rec.history);
         bo.options = options.clone();
         return Ok(bo);
     };
-    let points = SAMPLES_PER_CONTROL * space.dim();
-    let descent = finish(
-        track,
-        vehicle,
-        options,
-        &space,
-        history,
-        best,
-        stop_reason,
-        start,
-        points,
-    );
+    let descent = rec.finish(track, vehicle, options, &space, converged);
     let Some(mut bo) = bo else {
         return descent;
     };
