@@ -1215,8 +1215,8 @@ components:
       required: [lap_time_s, lap_time_fine_s, fine_status, w, nodes, bounds, best_index, containment, node_markers, stop_reason, wall_time_s, options]
       properties:
         lap_time_s: {type: number}
-        lap_time_fine_s: {type: number, description: "The best line re-timed at the points of the returned racing line: fine_points for bo; for the other methods at least 16 points per control value (twice the polish's), and 4x more while the time on a 4x finer grid differs by more than 0.1 % (up to 40000 points)."}
-        lap_time_check_s: {type: number, nullable: true, description: "The same line on a grid 4x finer than the returned line's: how far lap_time_fine_s is from the continuous line's time. Null where that grid would exceed 40000 points."}
+        lap_time_fine_s: {type: number, description: "The best line re-timed at the points of the returned racing line: fine_points for bo; for the other methods at least 16 points per control value (twice the polish's), and 4x more while the time on a 4x finer grid differs by more than 0.1 % (up to 80000 points)."}
+        lap_time_check_s: {type: number, nullable: true, description: "The same line on a grid 4x finer than the returned line's: how far lap_time_fine_s is from the continuous line's time. Null where that grid would exceed 80000 points."}
         fine_status: {$ref: "#/components/schemas/SolveStatus"}
         w: {type: array, items: {type: number}}
         nodes: {type: array, items: {type: integer}}

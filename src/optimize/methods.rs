@@ -60,18 +60,16 @@ impl std::str::FromStr for Method {
 /// samples stays within a few tenths of a per cent).
 pub const SAMPLES_PER_CONTROL: usize = 4;
 /// Samples per control value of the minimum-curvature line that becomes the
-/// reference of the minimum-time frame.
-const REBASE_SAMPLES_PER_CONTROL: usize = 8;
-/// Samples per control value of the minimum-curvature line that becomes the
-/// reference of the standing course's frame (`auto`). The points of the
-/// line carry a small noise that a spline through them turns into
-/// curvature wiggles at the scale of their spacing (ETHZMobil: the
-/// reference's curvature swings by 0.5 1/m over 3 mm with 8 samples), and
-/// a descent on a coarser grid cannot see them: the lap time of the
-/// returned line then grows with every refinement. Measured on ETHZMobil's
-/// standing lap, the line's time at 4x the points: 4.475 s with 8 samples,
-/// 4.415 s with 4, 4.402 s with 2.
-const STANDING_REBASE_SAMPLES_PER_CONTROL: usize = 2;
+/// reference of the minimum-time frame (`auto`). A spline through denser
+/// samples follows their tiny noise: on ETHZMobil with 8 the reference's
+/// curvature swung by 0.5 1/m over 3 mm, which the descent's grid cannot
+/// see, so the returned line got slower with every refinement. With 2
+/// (measured with `raceline optimize --track T --vehicle orca`, s at 4x the
+/// points, 8 -> 2): flying ETHZMobil 4.372 -> 4.326, ETHZ 5.928 -> 5.907,
+/// UCB 3.653 -> 3.652; standing ETHZMobil 4.475 -> 4.402; and on the
+/// circuits (`cargo bench --bench circuits`, ours / TUM) Norisring 0.9886
+/// -> 0.9826, Spielberg 0.9966 -> 0.9955.
+const REBASE_SAMPLES_PER_CONTROL: usize = 2;
 /// QPs of the minimum-curvature line.
 pub(super) const MINCURV_ITERATIONS: usize = 20;
 /// Evaluations an offset-line run records besides its descent iterations
@@ -522,7 +520,7 @@ fn standing_space_on(
     options: &OptimizeOptions,
 ) -> Result<OffsetSpace, OptimizeError> {
     let line = flying
-        .grid(STANDING_REBASE_SAMPLES_PER_CONTROL * flying.dim())
+        .grid(REBASE_SAMPLES_PER_CONTROL * flying.dim())
         .path(z);
     let own = flying.frame();
     let (frame, first, ends) = crate::offset::standing_course(track, &own.rebase(&line), own);

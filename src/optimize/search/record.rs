@@ -154,8 +154,11 @@ pub struct OptimizeResult {
 }
 
 /// Most points of the check of the reported lap time on a 4x finer grid
-/// (Algorithm 1 takes about 2 s at 20 000 points here).
-pub const MAX_CHECK_POINTS: usize = 40_000;
+/// (the banded solver takes about 1.5 s at 80 000 points here): 4x the
+/// largest `fine_points`, and on the circuits room for the returned line
+/// at 16 000-20 000 points where 5 000 are not within 0.1 % of 4x
+/// (Hockenheim, 0.104 % with a cap of 40 000).
+pub const MAX_CHECK_POINTS: usize = 80_000;
 /// How close the reported lap time of an offset-line method is to the lap
 /// time on a 4x finer grid (relative), where the grids stay below
 /// [`MAX_CHECK_POINTS`].
