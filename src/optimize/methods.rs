@@ -60,16 +60,19 @@ impl std::str::FromStr for Method {
 /// samples stays within a few tenths of a per cent).
 pub const SAMPLES_PER_CONTROL: usize = 4;
 /// Samples per control value of the minimum-curvature line that becomes the
-/// reference of the minimum-time frame (`auto`). A spline through denser
-/// samples follows their tiny noise: on ETHZMobil with 8 the reference's
-/// curvature swung by 0.5 1/m over 3 mm, which the descent's grid cannot
-/// see, so the returned line got slower with every refinement. With 2
-/// (measured with `raceline optimize --track T --vehicle orca`, s at 4x the
-/// points, 8 -> 2): flying ETHZMobil 4.372 -> 4.326, ETHZ 5.928 -> 5.907,
-/// UCB 3.653 -> 3.652; standing ETHZMobil 4.475 -> 4.402; and on the
-/// circuits (`cargo bench --bench circuits`, ours / TUM) Norisring 0.9886
-/// -> 0.9826, Spielberg 0.9966 -> 0.9955.
-const REBASE_SAMPLES_PER_CONTROL: usize = 2;
+/// reference of the minimum-time frame (`auto`), in order of preference:
+/// the second where the first leaves a control value no room (a reference
+/// through so few points can cut a hairpin's inside closer than the
+/// margin: Spielberg with 1). A spline through denser samples follows their
+/// tiny noise: on ETHZMobil with 8 the reference's curvature swung by
+/// 0.5 1/m over 3 mm, which the descent's grid cannot see, so the returned
+/// line got slower with every refinement. Measured with `raceline optimize
+/// --track T --vehicle orca`, s at 4x the points, with 8 / 2 / 1 samples:
+/// flying ETHZMobil 4.372 / 4.326 / 4.283, ETHZ 5.928 / 5.907 / 5.877, UCB
+/// 3.653 / 3.652 / 3.618; standing ETHZMobil (300 iterations) 4.483 /
+/// 4.402 / 4.359; on the circuits (`cargo bench --bench circuits`, ours /
+/// TUM) mean 0.9918 / 0.9898 / 0.9846, Norisring 0.9886 / 0.9826 / 0.9787.
+const REBASE_SAMPLES_PER_CONTROL: [usize; 2] = [1, 2];
 /// QPs of the minimum-curvature line.
 pub(super) const MINCURV_ITERATIONS: usize = 20;
 /// Evaluations an offset-line run records besides its descent iterations
@@ -155,17 +158,15 @@ pub(super) fn run(
     if !rec.cancelled && matches!(options.method, Method::Mintime | Method::Auto) {
         let (space2, z_start) =
             if options.method == Method::Auto && options.lap_mode() == LapMode::Flying {
-                let line = space
-                    .grid(REBASE_SAMPLES_PER_CONTROL * space.dim())
-                    .path(&z);
-                let frame = space.frame().rebase(&line);
-                let s2 = OffsetSpace::on_frame(
-                    frame,
-                    None,
-                    LapMode::Flying,
-                    options.nodes,
-                    options.margin_m,
-                )?;
+                let s2 = rebased(&space, &z, |frame| {
+                    OffsetSpace::on_frame(
+                        frame,
+                        None,
+                        LapMode::Flying,
+                        options.nodes,
+                        options.margin_m,
+                    )
+                })?;
                 let z2: Vec<f64> = (0..s2.dim())
                     .map(|i| 0.0f64.clamp(s2.lower()[i], s2.upper()[i]))
                     .collect();
@@ -203,6 +204,32 @@ const POLISH_BUDGET_SHARE: f64 = 0.5;
 /// Path samples per control value of the polish (twice the descent's).
 pub const POLISH_SAMPLES_PER_CONTROL: usize = 2 * SAMPLES_PER_CONTROL;
 
+/// The levels of the coarse-to-fine descent on `space`: the same frame
+/// with a half, a quarter, ... of the control values (down to
+/// [`COARSEST_CONTROLS`]), coarsest first, then `space` itself.
+fn levels_of(space: &OffsetSpace) -> Result<Vec<OffsetSpace>, crate::offset::OffsetError> {
+    let course_extra = space.course_m() - space.frame().length();
+    let first_node =
+        (space.mode() == LapMode::Standing && course_extra > 0.0).then_some(course_extra);
+    let mut counts = vec![space.dim()];
+    while counts.len() <= COARSE_LEVELS && counts[counts.len() - 1] / 2 >= COARSEST_CONTROLS {
+        counts.push(counts[counts.len() - 1] / 2);
+    }
+    let mut levels = Vec::new();
+    for &c in counts.iter().skip(1).rev() {
+        levels.push(OffsetSpace::on_frame_with_ends(
+            space.frame().clone(),
+            first_node,
+            space.mode(),
+            Some(c),
+            space.margin_m(),
+            space.ends(),
+        )?);
+    }
+    levels.push(space.clone());
+    Ok(levels)
+}
+
 /// Minimum time on `space` from `z_start`, coarse to fine: first on the
 /// same frame with a half, a quarter, ... of the control values (few, wide
 /// B-splines: the long-wave shape of the line converges in few iterations,
@@ -223,25 +250,7 @@ fn coarse_to_fine(
     lap_of: &dyn Fn(&[f64], &OffsetGrid) -> Option<f64>,
 ) -> Result<bool, OptimizeError> {
     let points = SAMPLES_PER_CONTROL * space.dim();
-    let course_extra = space.course_m() - space.frame().length();
-    let first_node =
-        (space.mode() == LapMode::Standing && course_extra > 0.0).then_some(course_extra);
-    let mut counts = vec![space.dim()];
-    while counts.len() <= COARSE_LEVELS && counts[counts.len() - 1] / 2 >= COARSEST_CONTROLS {
-        counts.push(counts[counts.len() - 1] / 2);
-    }
-    let mut levels = Vec::new();
-    for &c in counts.iter().skip(1).rev() {
-        levels.push(OffsetSpace::on_frame_with_ends(
-            space.frame().clone(),
-            first_node,
-            space.mode(),
-            Some(c),
-            space.margin_m(),
-            space.ends(),
-        )?);
-    }
-    levels.push(space.clone());
+    let levels = levels_of(space)?;
     let final_grid = space.grid(points);
     let polish = (options.iteration_budget() as f64 * POLISH_BUDGET_SHARE) as usize;
     // The line so far: its space and control values.
@@ -519,24 +528,42 @@ fn standing_space_on(
     track: &Track,
     options: &OptimizeOptions,
 ) -> Result<OffsetSpace, OptimizeError> {
-    let line = flying
-        .grid(REBASE_SAMPLES_PER_CONTROL * flying.dim())
-        .path(z);
     let own = flying.frame();
-    let (frame, first, ends) = crate::offset::standing_course(track, &own.rebase(&line), own);
-    Ok(OffsetSpace::on_frame_with_ends(
-        frame,
-        first,
-        LapMode::Standing,
-        options.nodes,
-        options.margin_m,
-        ends,
-    )?)
+    rebased(flying, z, |frame| {
+        let (frame, first, ends) = crate::offset::standing_course(track, &frame, own);
+        OffsetSpace::on_frame_with_ends(
+            frame,
+            first,
+            LapMode::Standing,
+            options.nodes,
+            options.margin_m,
+            ends,
+        )
+    })
+}
+
+/// The space that `make` builds on the frame of `space` rebased on its line
+/// `z`, sampled at the first of [`REBASE_SAMPLES_PER_CONTROL`] whose space,
+/// and every coarse level on it, has room everywhere.
+fn rebased(
+    space: &OffsetSpace,
+    z: &[f64],
+    make: impl Fn(crate::offset::ReferenceFrame) -> Result<OffsetSpace, crate::offset::OffsetError>,
+) -> Result<OffsetSpace, OptimizeError> {
+    let mut last = None;
+    for samples in REBASE_SAMPLES_PER_CONTROL {
+        let line = space.grid(samples * space.dim()).path(z);
+        match make(space.frame().rebase(&line)).and_then(|s| levels_of(&s).map(|_| s)) {
+            Ok(s) => return Ok(s),
+            Err(e) => last = Some(e),
+        }
+    }
+    Err(last.expect("at least one sample count").into())
 }
 
 /// Descent iterations of `auto` on a standing start by default, after the
 /// paper's search.
-pub const STANDING_POLISH_ITERATIONS: usize = 200;
+pub const STANDING_POLISH_ITERATIONS: usize = 300;
 
 /// `auto` on a standing start: the paper's Bayesian optimisation (its
 /// nodes and budget), then minimum time on offset lines from its best line
