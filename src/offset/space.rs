@@ -381,44 +381,18 @@ impl OffsetSpace {
     /// The lateral offset of a polyline that runs along the course in order
     /// (another method's line, e.g. the paper's construction's: from the
     /// start around the course) at the arc lengths `s` of the course (m).
-    /// Each point of `line` is located on the reference, the point whose
-    /// normal passes through it, searched forward from the previous point's
-    /// position (so that a course that passes its start twice, as the
-    /// paper's standing course does, is followed in order); the offsets
-    /// are interpolated linearly in arc length between the points.
+    /// Each point of `line` is located on the reference
+    /// ([`ReferenceFrame::locate`]) nearest the previous point's position
+    /// (so that a course that passes its start twice, as the paper's
+    /// standing course does, is followed in order); the offsets are
+    /// interpolated linearly in arc length between the points.
     pub fn offsets_of_line(&self, line: &[Point], s: &[f64]) -> Vec<f64> {
-        let length = self.frame.length();
-        // The reference as a polyline fine against the track width.
-        let step = (self.frame.mean_width() / 50.0).min(length / 1000.0);
-        let n_ref = (self.course_m / step).ceil() as usize + 1;
-        let step = self.course_m / (n_ref - 1) as f64;
-        let reference: Vec<FramePoint> =
-            (0..n_ref).map(|i| self.frame.at(i as f64 * step)).collect();
-        // Signed distance of p ahead of the normal line at reference point i.
-        let ahead = |i: usize, p: Point| {
-            let f = &reference[i];
-            let (dx, dy) = (p[0] - f.pos[0], p[1] - f.pos[1]);
-            f.normal[1] * dx - f.normal[0] * dy
-        };
+        let reach = 4.0 * self.frame.mean_width();
         let mut located: Vec<(f64, f64)> = Vec::with_capacity(line.len());
-        let mut i = 0;
         for &p in line {
-            // The first reference point past p, looking ahead at most a few
-            // track widths beyond the previous one.
-            let reach = i + (4.0 * self.frame.mean_width() / step).ceil() as usize;
-            let mut k = i;
-            while k + 1 < n_ref.min(reach) && ahead(k + 1, p) > 0.0 {
-                k += 1;
-            }
-            i = k;
-            // Between reference points k and k + 1: the crossing, linear in s.
-            let (a, b) = (ahead(k, p), ahead((k + 1).min(n_ref - 1), p));
-            let f = if a > 0.0 && b < 0.0 { a / (a - b) } else { 0.0 };
             let last = located.last().map_or(0.0, |l| l.0);
-            let sk = ((k as f64 + f) * step).clamp(last, self.course_m);
-            let r = self.frame.at(sk);
-            let d = (p[0] - r.pos[0]) * r.normal[0] + (p[1] - r.pos[1]) * r.normal[1];
-            located.push((sk, d));
+            let (sk, d) = self.frame.locate(p, last, reach);
+            located.push((sk.clamp(last, self.course_m), d));
         }
         s.iter()
             .map(|&si| {
@@ -676,14 +650,9 @@ mod tests {
             .zip(&exact)
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
-        let at = found
-            .iter()
-            .zip(&exact)
-            .position(|(a, b)| (a - b).abs() == worst);
         assert!(
             worst < 1e-3 * space.frame().mean_width(),
-            "off by {worst} m at {at:?} of {}",
-            found.len()
+            "off by {worst} m"
         );
         // And fitted back into the space: the same control values.
         let refit = space.fit(&grid, &found);

@@ -109,6 +109,15 @@ fn samples(path: &[Point], mode: LapMode) -> Vec<SplinePoint> {
         .collect()
 }
 
+/// The lap time of the line of z on `grid`, where Algorithm 1 reaches an
+/// optimum.
+fn lap_on(grid: &OffsetGrid, z: &[f64], vehicle: &Vehicle, mode: LapMode) -> Option<f64> {
+    min_lap_time(&grid.path(z), vehicle, mode)
+        .ok()
+        .filter(|p| p.status.is_optimal())
+        .map(|p| p.lap_time_s)
+}
+
 /// One run of an offset-line method.
 pub(super) fn run(
     track: &Track,
@@ -135,12 +144,7 @@ pub(super) fn run(
         observer,
         cancel,
     };
-    let lap_of = |z: &[f64], g: &OffsetGrid| {
-        min_lap_time(&g.path(z), vehicle, options.lap_mode())
-            .ok()
-            .filter(|p| p.status.is_optimal())
-            .map(|p| p.lap_time_s)
-    };
+    let lap_of = |z: &[f64], g: &OffsetGrid| lap_on(g, z, vehicle, options.lap_mode());
     let mut z = zero.clone();
     let go_on = rec.record(&z, lap_of(&z, &grid), None);
     if go_on && matches!(options.method, Method::Mincurv | Method::Auto) {
@@ -616,16 +620,17 @@ pub(super) fn run_standing_auto(
     };
     if let Some(r) = &bo {
         searched = r.history.len();
-        if r.stop_reason == StopReason::Cancelled {
-            return bo.ok_or(OptimizeError::Cancelled);
-        }
     }
-    let lap_of = |z: &[f64], g: &OffsetGrid| {
-        min_lap_time(&g.path(z), vehicle, LapMode::Standing)
-            .ok()
-            .filter(|p| p.status.is_optimal())
-            .map(|p| p.lap_time_s)
-    };
+    if let Some(r) = bo
+        .as_ref()
+        .filter(|r| r.stop_reason == StopReason::Cancelled)
+    {
+        return Ok(OptimizeResult {
+            options: options.clone(),
+            ..r.clone()
+        });
+    }
+    let lap_of = |z: &[f64], g: &OffsetGrid| lap_on(g, z, vehicle, LapMode::Standing);
     // The frame of the descent: rebased on the (flying) minimum-curvature
     // line, as `auto` on a flying lap does. On the track's own frame the
     // paper's tracks' lines cut their tight corners near the reference's
@@ -701,7 +706,7 @@ pub(super) fn run_standing_auto(
     let Some(mut bo) = bo else {
         return descent;
     };
-    let descent = match descent {
+    let mut descent = match descent {
         Ok(d) => d,
         Err(OptimizeError::Cancelled | OptimizeError::NoFeasibleLine(_)) => return Ok(bo),
         Err(e) => return Err(e),
@@ -709,22 +714,17 @@ pub(super) fn run_standing_auto(
     // Both lines timed where their lap times have converged.
     let converged_lap = |r: &OptimizeResult| r.lap_time_check_s.unwrap_or(r.lap_time_fine_s);
     let mut history = std::mem::take(&mut bo.history);
-    if converged_lap(&descent) < converged_lap(&bo) {
-        history.extend(descent.history.iter().cloned());
-        Ok(OptimizeResult {
-            history,
-            wall_time_s: start.elapsed().as_secs_f64(),
-            options: options.clone(),
-            ..descent
-        })
+    history.append(&mut descent.history);
+    let stop_reason = descent.stop_reason;
+    let line = if converged_lap(&descent) < converged_lap(&bo) {
+        descent
     } else {
-        history.extend(descent.history);
-        Ok(OptimizeResult {
-            history,
-            wall_time_s: start.elapsed().as_secs_f64(),
-            stop_reason: descent.stop_reason,
-            options: options.clone(),
-            ..bo
-        })
-    }
+        OptimizeResult { stop_reason, ..bo }
+    };
+    Ok(OptimizeResult {
+        history,
+        wall_time_s: start.elapsed().as_secs_f64(),
+        options: options.clone(),
+        ..line
+    })
 }

@@ -298,9 +298,7 @@ pub fn optimize_with(
     cancel: &AtomicBool,
     replay: &[Evaluation],
 ) -> Result<OptimizeResult, OptimizeError> {
-    if options.method == crate::optimize::Method::Auto
-        && options.lap_mode() == crate::laptime::LapMode::Standing
-    {
+    if options.searches_then_descends() {
         return crate::optimize::methods::run_standing_auto(
             track, vehicle, options, strategy, observer, cancel, replay,
         );
