@@ -22,7 +22,19 @@ use serde_json::{json, Value};
 use std::fmt::Write as _;
 use std::path::Path;
 
+/// Seeds per track and acquisition of the paper table (the paper's 5);
+/// `PAPER_BO_SEEDS=N` runs N instead and then writes nothing to `docs/`
+/// (a wider comparison of two versions' means).
 const TRIALS: usize = 5;
+
+/// The seeds of this run: `PAPER_BO_SEEDS`, else [`TRIALS`].
+fn trials() -> usize {
+    std::env::var("PAPER_BO_SEEDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .filter(|&n| n > 0)
+        .unwrap_or(TRIALS)
+}
 
 fn paper_curves() -> Value {
     let text = std::fs::read_to_string(concat!(
@@ -299,6 +311,11 @@ fn main() {
         scaling(&args);
         return;
     }
+    let trials = trials();
+    let write_docs = trials == TRIALS;
+    if !write_docs {
+        println!("{trials} seeds (PAPER_BO_SEEDS): docs/ is left as it is");
+    }
     let docs = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs");
     std::fs::create_dir_all(docs.join("bench")).expect("docs dir");
     let paper = paper_curves();
@@ -323,7 +340,7 @@ fn main() {
             &vehicle,
             &options,
             &acqs,
-            TRIALS,
+            trials,
             Some(1),
             &|_, _| {},
         )
@@ -347,6 +364,9 @@ fn main() {
                 b.mean_wall_time_s
             );
         }
+        if !write_docs {
+            continue;
+        }
         let svg = convergence_svg(track_name, &r.bands, &paper["tracks"][track_name]);
         std::fs::write(docs.join(format!("convergence_{track_name}.svg")), svg).expect("write svg");
         report.push(json!({"track": track_name, "report": r}));
@@ -366,6 +386,9 @@ fn main() {
             )
             .expect("write svg");
         }
+    }
+    if !write_docs {
+        return;
     }
     std::fs::write(
         docs.join("bench/paper_bo.json"),

@@ -187,9 +187,6 @@ struct Data {
     z: DVector<f64>,
     /// The inputs, point-major (`a * d + j`).
     rows: Vec<f64>,
-    /// The inputs, dimension-major (`j * n + a`), so that the distances of
-    /// one point to all others are computed a dimension at a time.
-    cols: Vec<f64>,
 }
 
 impl Data {
@@ -198,18 +195,7 @@ impl Data {
         let (y_mean, y_std) = standardisation(y);
         let z = DVector::from_iterator(n, y.iter().map(|v| (v - y_mean) / y_std));
         let rows = x.concat();
-        let cols = dimension_major(x, d);
-        Ok((
-            Self {
-                n,
-                d,
-                z,
-                rows,
-                cols,
-            },
-            y_mean,
-            y_std,
-        ))
+        Ok((Self { n, d, z, rows }, y_mean, y_std))
     }
 }
 
@@ -458,26 +444,25 @@ fn evaluate(
     let sn2 = theta[d + 1].exp().max(noise_floor);
     let c = theta[d + 2];
 
-    let npairs = n * (n - 1) / 2;
-    let mut dk_pairs = Vec::with_capacity(npairs);
+    // Squared scaled distances by one Gram product of the scaled inputs
+    // x̃ = x √w: |x̃_a|² + |x̃_b|² − 2 x̃_a·x̃_b (the matrix product
+    // vectorises, the per-pair, per-dimension loop did not).
+    let sqrt_w: Vec<f64> = inv_ell2.iter().map(|w| w.sqrt()).collect();
+    let xs = DMatrix::from_fn(n, d, |a, j| data.rows[a * d + j] * sqrt_w[j]);
+    let sq: Vec<f64> = (0..n).map(|a| xs.row(a).norm_squared()).collect();
+    let gram = &xs * xs.transpose();
     let mut k = DMatrix::zeros(n, n);
-    let mut r2 = vec![0.0; n];
-    for a in 0..n {
-        k[(a, a)] = sf2 + sn2;
-        let row = &mut r2[a + 1..];
-        scaled_sq_dists(
-            &data.rows[a * d..(a + 1) * d],
-            &data.cols,
-            n,
-            &inv_ell2,
-            a + 1..n,
-            row,
-        );
-        for (b, r2ab) in (a + 1..n).zip(row.iter()) {
-            let (kv, dk) = matern52(r2ab.sqrt());
+    // σ_f² · (−(1/r) dk/dr) of each pair, zero on the diagonal.
+    let mut dk = DMatrix::zeros(n, n);
+    for b in 0..n {
+        k[(b, b)] = sf2 + sn2;
+        for a in b + 1..n {
+            let r2 = (sq[a] + sq[b] - 2.0 * gram[(a, b)]).max(0.0);
+            let (kv, dkv) = matern52(r2.sqrt());
             k[(a, b)] = sf2 * kv;
             k[(b, a)] = sf2 * kv;
-            dk_pairs.push(sf2 * dk);
+            dk[(a, b)] = sf2 * dkv;
+            dk[(b, a)] = sf2 * dkv;
         }
     }
     let (l, _jitter) = cholesky_with_jitter(&k)?;
@@ -492,34 +477,44 @@ fn evaluate(
     // W = α αᵀ − K⁻¹; ∂L/∂θ = ½ tr(W ∂K/∂θ), Rasmussen & Williams eq. 5.9.
     // K⁻¹ = L⁻ᵀ L⁻¹: a triangular inverse and one (fast) matrix product.
     let l_inv = lower_triangular_inverse(&l);
-    let k_inv = l_inv.transpose() * &l_inv;
-    let w = |a: usize, b: usize| alpha[a] * alpha[b] - k_inv[(a, b)];
-    let mut grad = vec![0.0; d + 3];
-    let mut tr_w_kf = 0.0;
-    let mut p = 0;
-    for a in 0..n {
-        let waa = w(a, a);
-        tr_w_kf += waa * sf2;
-        for b in (a + 1)..n {
-            let wab = w(a, b);
-            tr_w_kf += 2.0 * wab * k[(a, b)];
-            // ∂k/∂ln ℓ_j = σ_f² (5/3)(1 + √5 r) e^{−√5 r} Δ_j² / ℓ_j²; the pair
-            // appears twice in the trace, cancelling the ½.
-            let coef = wab * dk_pairs[p];
-            let (xa, xb) = (
-                &data.rows[a * d..(a + 1) * d],
-                &data.rows[b * d..(b + 1) * d],
-            );
-            for ((g, pa), pb) in grad[..d].iter_mut().zip(xa).zip(xb) {
-                *g += coef * ((pa - pb) * (pa - pb));
-            }
-            p += 1;
+    let mut w = l_inv.transpose() * &l_inv;
+    for b in 0..n {
+        for a in 0..n {
+            w[(a, b)] = alpha[a] * alpha[b] - w[(a, b)];
         }
     }
-    for (g, w) in grad[..d].iter_mut().zip(&inv_ell2) {
-        *g *= w;
+    let mut tr_w_kf = 0.0;
+    let mut tr_w = 0.0;
+    // C = W ∘ dk (zero diagonal) and its row sums.
+    let mut cw = dk;
+    let mut row_sums = vec![0.0; n];
+    for b in 0..n {
+        for a in 0..n {
+            let wab = w[(a, b)];
+            if a == b {
+                tr_w += wab;
+                tr_w_kf += wab * sf2;
+            } else {
+                tr_w_kf += wab * k[(a, b)];
+                let c = wab * cw[(a, b)];
+                cw[(a, b)] = c;
+                row_sums[a] += c;
+            }
+        }
     }
-    let tr_w: f64 = (0..n).map(|a| w(a, a)).sum();
+    // ∂k/∂ln ℓ_j = σ_f² (5/3)(1 + √5 r) e^{−√5 r} Δ_j² / ℓ_j², each pair
+    // twice in the trace (cancelling the ½): Σ_{a<b} C_ab (x̃_aj − x̃_bj)² =
+    // Σ_a r_a x̃_aj² − Σ_ab x̃_aj C_ab x̃_bj, r the row sums of C.
+    let cx = &cw * &xs;
+    let mut grad = vec![0.0; d + 3];
+    for (j, g) in grad[..d].iter_mut().enumerate() {
+        *g = (0..n)
+            .map(|a| {
+                let v = xs[(a, j)];
+                v * (row_sums[a] * v - cx[(a, j)])
+            })
+            .sum();
+    }
     grad[d] = 0.5 * tr_w_kf;
     grad[d + 1] = if theta[d + 1].exp() >= noise_floor {
         0.5 * sn2 * tr_w
@@ -876,7 +871,12 @@ impl Gp {
 
     /// Posterior mean and variance of the latent f at `x`, seconds and seconds².
     pub fn predict(&self, x: &[f64]) -> (f64, f64) {
-        let k = self.kernel_std(x);
+        self.predict_from_kernel(self.kernel_std(x))
+    }
+
+    /// [`Gp::predict`] at the point whose kernel against the training
+    /// points is `k` ([`Gp::kernel_std`]).
+    pub(crate) fn predict_from_kernel(&self, k: DVector<f64>) -> (f64, f64) {
         let mean = self.hyper.mean + k.dot(&self.alpha);
         let mut v = k;
         forward_substitution(&self.l, v.as_mut_slice());
@@ -891,7 +891,12 @@ impl Gp {
     /// the training points in one matrix, one triangular solve with it as
     /// the right-hand side and one product for the means (seconds, seconds²).
     pub fn predict_batch(&self, xs: &[Vec<f64>]) -> (Vec<f64>, Vec<f64>) {
-        let mut ks = self.cross_kernel(xs);
+        self.predict_batch_from_kernel(self.cross_kernel(xs))
+    }
+
+    /// [`Gp::predict_batch`] at the points whose kernel against the
+    /// training points is `ks` ([`Gp::cross_kernel`]).
+    pub(crate) fn predict_batch_from_kernel(&self, mut ks: DMatrix<f64>) -> (Vec<f64>, Vec<f64>) {
         let means = ks.tr_mul(&self.alpha);
         solve_lower_by_blocks(&self.l, &mut ks);
         let s = self.y_std;
@@ -915,7 +920,7 @@ impl Gp {
 
     /// The kernel between the training points (rows) and `xs` (columns),
     /// standardised units.
-    fn cross_kernel(&self, xs: &[Vec<f64>]) -> DMatrix<f64> {
+    pub(crate) fn cross_kernel(&self, xs: &[Vec<f64>]) -> DMatrix<f64> {
         let n = self.x.len();
         let mut ks = DMatrix::zeros(n, xs.len());
         for (xc, column) in xs.iter().zip(ks.as_mut_slice().chunks_exact_mut(n)) {
@@ -938,8 +943,19 @@ impl Gp {
     /// [`Gp::predict`] plus the gradients of mean and variance with respect to x.
     pub fn predict_with_gradient(&self, x: &[f64]) -> (f64, f64, Vec<f64>, Vec<f64>) {
         let (k, jac) = self.kernel_std_with_jacobian(x);
+        self.predict_with_gradient_from_kernel(&k, &jac)
+    }
+
+    /// [`Gp::predict_with_gradient`] at the point whose kernel against the
+    /// training points is `k`, with Jacobian `jac` (n × d,
+    /// [`Gp::kernel_std_with_jacobian`]).
+    pub(crate) fn predict_with_gradient_from_kernel(
+        &self,
+        k: &DVector<f64>,
+        jac: &DMatrix<f64>,
+    ) -> (f64, f64, Vec<f64>, Vec<f64>) {
         let mean = self.hyper.mean + k.dot(&self.alpha);
-        let mut v = k;
+        let mut v = k.clone();
         forward_substitution(&self.l, v.as_mut_slice());
         let raw_var = self.outputscale - v.dot(&v);
         // w = K⁻¹ k; ∂var/∂x = −2 Jᵀ w.
@@ -950,7 +966,7 @@ impl Gp {
         let dvar: Vec<f64> = if raw_var > 0.0 {
             (jac.tr_mul(&w) * (-2.0 * s * s)).iter().copied().collect()
         } else {
-            vec![0.0; x.len()]
+            vec![0.0; jac.ncols()]
         };
         (
             self.y_mean + s * mean,
@@ -984,13 +1000,26 @@ impl Gp {
         (mean.map(|v| self.y_mean + s * v), cov * (s * s))
     }
 
-    fn kernel_std(&self, x: &[f64]) -> DVector<f64> {
+    /// The noise map `C = s² σ² (K + σ² I)⁻¹` (n × n, seconds²; σ² the
+    /// noise with the jitter, s the output standard deviation), which takes
+    /// the kernel of a point against the training points ([`Gp::kernel_std`])
+    /// to [`Gp::train_cross_covariance`]: `Cov[f(X), f(x)] = k − K_f (K_f +
+    /// σ² I)⁻¹ k = σ² (K_f + σ² I)⁻¹ k`. Formed once, it makes that
+    /// covariance one matrix-vector product, and its Jacobian `C J`.
+    pub(crate) fn noise_map(&self) -> DMatrix<f64> {
+        let l_inv = lower_triangular_inverse(&self.l);
+        l_inv.tr_mul(&l_inv) * (self.effective_noise * self.y_std * self.y_std)
+    }
+
+    /// The kernel between `x` and every training point, standardised units.
+    pub(crate) fn kernel_std(&self, x: &[f64]) -> DVector<f64> {
         let mut k = DVector::zeros(self.x.len());
         self.kernel_std_into(x, k.as_mut_slice());
         k
     }
 
-    fn kernel_std_with_jacobian(&self, x: &[f64]) -> (DVector<f64>, DMatrix<f64>) {
+    /// [`Gp::kernel_std`] and its Jacobian with respect to x (n × d).
+    pub(crate) fn kernel_std_with_jacobian(&self, x: &[f64]) -> (DVector<f64>, DMatrix<f64>) {
         let n = self.x.len();
         let mut k = vec![0.0; n];
         scaled_sq_dists(x, &self.cols, n, &self.inv_ell2, 0..n, &mut k);
@@ -1184,6 +1213,42 @@ mod tests {
             let (m, v) = gp.predict(&t);
             let (fm, fv) = fresh.predict(&t);
             assert!(close(m, fm) && close(v, fv), "{m} {v} vs {fm} {fv}");
+        }
+    }
+
+    #[test]
+    fn the_noise_map_takes_a_kernel_to_the_posterior_cross_covariance() {
+        // C k against k − V' L⁻¹ k, the form without K⁻¹, down to a noise
+        // at the floor, and on an extended model.
+        let (x, y) = random_data(40, 3, 21);
+        for log_noise in [(1e-6f64).ln(), (1e-2f64).ln()] {
+            let hyper = Hyperparameters {
+                log_noise,
+                ..some_hyper(3)
+            };
+            let full = Gp::fit_fixed(&x, &y, hyper.clone(), &GpSettings::default()).expect("fit");
+            let part = Gp::fit_fixed(&x[..30], &y[..30], hyper, &GpSettings::default())
+                .expect("fit")
+                .extended(&x, &y, &GpSettings::default())
+                .expect("extended");
+            for gp in [full, part] {
+                let map = gp.noise_map();
+                for p in [
+                    [0.1, 0.5, 0.9],
+                    [0.33, 0.71, 0.2],
+                    x[7].clone().try_into().expect("3"),
+                ] {
+                    let direct = gp.train_cross_covariance(&p);
+                    let via = &map * gp.kernel_std(&p);
+                    let scale = direct.amax().max(1e-3 * gp.y_std * gp.y_std);
+                    assert!(
+                        (&via - &direct).amax() <= 1e-8 * scale,
+                        "noise {}: {} apart, scale {scale}",
+                        log_noise.exp(),
+                        (&via - &direct).amax()
+                    );
+                }
+            }
         }
     }
 

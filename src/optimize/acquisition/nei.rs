@@ -10,7 +10,9 @@
 //! L_o l = Cov[f_obs, f_cand],   l_c² = σ² − lᵀ l,
 //! ```
 //!
-//! so `L_o` is factorised once per maximisation and a candidate costs O(n² + S n).
+//! so `L_o` is factorised once per maximisation and a candidate costs O(n² + S n):
+//! `l = L_o⁻¹ C k` with the n × n map `L_o⁻¹ C` formed once (C the GP's
+//! [`Gp::noise_map`], k the candidate's kernel against the observed points).
 //! The standard normals come from a Halton sequence with fixed pseudo-random
 //! digit permutations (the candidate's ε_c gets base 2), mapped by the inverse
 //! normal CDF: deterministic, and free of the correlations that plain Halton
@@ -26,6 +28,7 @@ use nalgebra::{DMatrix, DVector};
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use std::sync::{Arc, Mutex, OnceLock};
 
 /// The first `count` primes.
 fn first_primes(count: usize) -> Vec<u64> {
@@ -78,12 +81,42 @@ pub fn qmc_normal_samples(count: usize, dims: usize, seed: u64) -> Vec<Vec<f64>>
     out
 }
 
+/// The normals of [`qmc_normal_samples`] for `count` samples from `seed`,
+/// at least `dims` per sample, from a cache: the samples of fewer
+/// dimensions are a prefix of those of more (the digit permutations are
+/// drawn a dimension at a time), and a search asks for one more dimension
+/// each iteration.
+fn cached_normals(count: usize, dims: usize, seed: u64) -> Arc<Vec<Vec<f64>>> {
+    type Cache = Mutex<Vec<((usize, u64), Arc<Vec<Vec<f64>>>)>>;
+    static CACHE: OnceLock<Cache> = OnceLock::new();
+    let cache = CACHE.get_or_init(|| Mutex::new(Vec::new()));
+    let mut entries = cache
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
+    if let Some((_, normals)) = entries.iter().find(|(key, normals)| {
+        *key == (count, seed) && normals.first().is_some_and(|r| r.len() >= dims)
+    }) {
+        return Arc::clone(normals);
+    }
+    // Room for the next iterations' dimensions too.
+    let normals = Arc::new(qmc_normal_samples(
+        count,
+        dims.max(1).next_power_of_two(),
+        seed,
+    ));
+    entries.retain(|(key, _)| *key != (count, seed));
+    entries.push(((count, seed), Arc::clone(&normals)));
+    normals
+}
+
 /// Monte-Carlo noisy expected improvement over a fitted GP, with its base
 /// samples and the posterior at the observed points fixed at construction.
 pub struct NoisyEi<'a> {
     gp: &'a Gp,
-    /// Lower Cholesky factor of the posterior covariance at the observed points.
-    l_obs: DMatrix<f64>,
+    /// `L_o⁻¹ C`, C the GP's [`Gp::noise_map`]: takes the kernel `k` of a
+    /// candidate against the observed points to `l = L_o⁻¹ Cov[f_obs,
+    /// f_cand]`, and its Jacobian J to `L_o⁻¹ C J`.
+    map: DMatrix<f64>,
     /// ε_o for every sample (S × n).
     eps_obs: DMatrix<f64>,
     /// ε_c for every sample.
@@ -116,7 +149,9 @@ impl<'a> NoisyEi<'a> {
         };
         let (m_obs, cov) = gp.joint_posterior(gp.train_x());
         let (l_obs, _) = cholesky_with_jitter(&cov)?;
-        let normals = qmc_normal_samples(samples.max(1), n + 1, seed);
+        let mut map = gp.noise_map();
+        forward_substitution(&l_obs, map.as_mut_slice());
+        let normals = cached_normals(samples.max(1), n + 1, seed);
         let eps_cand: Vec<f64> = normals.iter().map(|r| r[0]).collect();
         let eps_obs = DMatrix::from_fn(normals.len(), n, |s, i| normals[s][i + 1]);
         let f_obs = &eps_obs * l_obs.transpose(); // S × n, without the mean
@@ -130,7 +165,7 @@ impl<'a> NoisyEi<'a> {
             .collect();
         Ok(Self {
             gp,
-            l_obs,
+            map,
             eps_obs,
             eps_cand,
             min_obs,
@@ -144,9 +179,9 @@ impl<'a> NoisyEi<'a> {
 
     /// NEI at `x`, seconds.
     pub fn improvement(&self, x: &[f64]) -> f64 {
-        let (mean, var) = self.gp.predict(x);
-        let mut l = self.gp.train_cross_covariance(x);
-        forward_substitution(&self.l_obs, l.as_mut_slice());
+        let k = self.gp.kernel_std(x);
+        let l = &self.map * &k;
+        let (mean, var) = self.gp.predict_from_kernel(k);
         let l_c = (var - l.dot(&l)).max(0.0).sqrt();
         let a = &self.eps_obs * &l;
         let total: f64 = (0..self.samples())
@@ -155,12 +190,14 @@ impl<'a> NoisyEi<'a> {
         total / self.samples() as f64
     }
 
-    /// NEI at `x` (seconds) and its gradient with respect to x.
+    /// NEI at `x` (seconds) and its gradient with respect to x. The
+    /// Jacobian of `l` is `M J` (M the map, J the kernel's Jacobian), only
+    /// ever needed times a vector u: `(M J)ᵀ u = Jᵀ (Mᵀ u)`, O(n²) instead
+    /// of the O(n² d) of forming it.
     pub fn improvement_with_gradient(&self, x: &[f64]) -> (f64, Vec<f64>) {
-        let (mean, var, dmean, dvar) = self.gp.predict_with_gradient(x);
-        let (mut l, mut dl) = self.gp.train_cross_covariance_with_jacobian(x);
-        forward_substitution(&self.l_obs, l.as_mut_slice());
-        forward_substitution(&self.l_obs, dl.as_mut_slice());
+        let (k, jac) = self.gp.kernel_std_with_jacobian(x);
+        let (mean, var, dmean, dvar) = self.gp.predict_with_gradient_from_kernel(&k, &jac);
+        let l = &self.map * &k;
         let l_c2 = var - l.dot(&l);
         let l_c = l_c2.max(0.0).sqrt();
         let a = &self.eps_obs * &l;
@@ -182,8 +219,8 @@ impl<'a> NoisyEi<'a> {
         let d = x.len();
         let mut grad = vec![0.0; d];
         if active > 0.0 {
-            let from_l = dl.tr_mul(&eps_obs_sum);
-            let ltdl = dl.tr_mul(&l);
+            let from_l = jac.tr_mul(&self.map.tr_mul(&eps_obs_sum));
+            let ltdl = jac.tr_mul(&self.map.tr_mul(&l));
             for j in 0..d {
                 let dl_c = if l_c2 > 0.0 && l_c > 0.0 {
                     (dvar[j] - 2.0 * ltdl[j]) / (2.0 * l_c)
@@ -211,9 +248,9 @@ impl AcquisitionFunction for NoisyEi<'_> {
     /// The posterior of all points at once: one triangular solve and two
     /// matrix products for the draws of every point, instead of a loop.
     fn forward_batch(&self, xs: &[Vec<f64>]) -> Vec<f64> {
-        let (means, vars) = self.gp.predict_batch(xs);
-        let mut l = self.gp.train_cross_covariance_batch(xs);
-        forward_substitution(&self.l_obs, l.as_mut_slice());
+        let ks = self.gp.cross_kernel(xs);
+        let l = &self.map * &ks;
+        let (means, vars) = self.gp.predict_batch_from_kernel(ks);
         let a = &self.eps_obs * &l;
         let count = self.samples();
         (0..xs.len())
@@ -306,6 +343,69 @@ mod tests {
                 (b - single).abs() <= 1e-9 * (1.0 + single.abs()) || *b == single,
                 "at {x:?}: {b} vs {single}"
             );
+        }
+    }
+
+    #[test]
+    fn cached_normals_are_the_samples_of_their_dimensions() {
+        // Fewer dimensions are a prefix of more: what the cache relies on.
+        let few = qmc_normal_samples(64, 7, 9);
+        let many = qmc_normal_samples(64, 20, 9);
+        for (a, b) in few.iter().zip(&many) {
+            assert_eq!(a[..], b[..7]);
+        }
+        for dims in [7, 20, 3, 33] {
+            let cached = cached_normals(64, dims, 9);
+            let fresh = qmc_normal_samples(64, dims, 9);
+            for (a, b) in cached.iter().zip(&fresh) {
+                assert_eq!(a[..dims], b[..]);
+            }
+        }
+    }
+
+    #[test]
+    fn noisy_ei_gradient_matches_finite_differences_in_three_dimensions() {
+        let x: Vec<Vec<f64>> = (0..25)
+            .map(|i| {
+                let t = i as f64;
+                vec![(0.37 * t).fract(), (0.61 * t).fract(), (0.83 * t).fract()]
+            })
+            .collect();
+        let y: Vec<f64> = x
+            .iter()
+            .map(|p| 6.0 + (p[0] - 0.4).powi(2) + 0.5 * (3.0 * p[1]).sin() * p[2])
+            .collect();
+        let hyper = Hyperparameters {
+            log_lengthscales: vec![(0.3f64).ln(); 3],
+            log_outputscale: 0.0,
+            log_noise: (1e-4f64).ln(),
+            mean: 0.0,
+        };
+        let gp = Gp::fit_fixed(&x, &y, hyper, &GpSettings::default()).expect("fit");
+        let nei = NoisyEi::new(&gp, 128, 4).expect("nei");
+        // Points of a grid near the minimum (x₀ = 0.4, x₂ = 0) where NEI
+        // is positive.
+        let grid = (0..64).map(|i| {
+            let c = |v: usize| (v as f64 + 0.5) / 4.0;
+            [0.2 + 0.4 * c(i % 4), c((i / 4) % 4), 0.3 * c(i / 16)]
+        });
+        let points: Vec<[f64; 3]> = grid.filter(|p| nei.improvement(p) > 1e-4).collect();
+        assert!(points.len() >= 3, "{} points with NEI", points.len());
+        for p in points {
+            let (v, g) = nei.improvement_with_gradient(&p);
+            assert!((v - nei.improvement(&p)).abs() < 1e-12);
+            for j in 0..3 {
+                let h = 1e-6;
+                let (mut hi, mut lo) = (p, p);
+                hi[j] += h;
+                lo[j] -= h;
+                let fd = (nei.improvement(&hi) - nei.improvement(&lo)) / (2.0 * h);
+                assert!(
+                    (g[j] - fd).abs() <= 1e-3 * g.iter().fold(0.0f64, |m, v| m.max(v.abs())),
+                    "{p:?} dim {j}: {} vs {fd}",
+                    g[j]
+                );
+            }
         }
     }
 

@@ -46,16 +46,23 @@ fn gp_targets(history: &[Evaluation], margin: f64, half_range: f64) -> (Vec<f64>
     (ys, cs)
 }
 
-/// Every hyperparameter fit up to this many training points, the paper's
-/// budget (10 + 100), where the model's quality decides the line: sparser
-/// schedules (every point up to 20 or 50, then every 10 % or 5 % growth)
-/// made some of the paper benchmark's means worse.
+/// The paper's budget (10 + 100 evaluations): up to this many training
+/// points the maximiser's settings stay as given, and the hyperparameters
+/// are fitted again every [`REFIT_EVERY`] points.
 pub(super) const REFIT_ALWAYS: usize = 110;
+/// Up to this many training points the hyperparameters are fitted at every
+/// point (they move most while the model knows little).
+const REFIT_EVERY_POINT_UNTIL: usize = 20;
+/// From [`REFIT_EVERY_POINT_UNTIL`] to [`REFIT_ALWAYS`] points, a fit every
+/// this many points; in between, the model keeps the hyperparameters and
+/// extends its Cholesky factor by one row per evaluation (`Gp::extended`,
+/// O(n²) against the fit's O(n³) per L-BFGS step). A fit at every point
+/// was half of a 10 + 100 run; with this, 20-seed means of the paper
+/// benchmark moved within their 95 % bands (README).
+const REFIT_EVERY: usize = 5;
 /// Beyond [`REFIT_ALWAYS`], the hyperparameters are fitted again once the
-/// training points have grown by this fraction since the last fit; in
-/// between, the model keeps them and extends its Cholesky factor by one row
-/// per evaluation (`Gp::extended`): about 13 fits per tenfold growth of a
-/// longer run (it was 5 %, 47 fits).
+/// training points have grown by this fraction since the last fit: about
+/// 13 fits per tenfold growth of a longer run.
 const REFIT_GROWTH: f64 = 0.2;
 /// Beyond this many training points the hyperparameters are fitted on this
 /// many of them, evenly spaced through the history, and the model is then
@@ -67,7 +74,7 @@ const FIT_POINTS: usize = 200;
 /// [`MIN_UNIFORM_SAMPLES`]): their posterior costs O(n²) each, so the
 /// raw-sample stage grows as n instead of n² (the perturbations of the best
 /// points are all kept).
-const MIN_UNIFORM_SAMPLES: usize = 256;
+const MIN_UNIFORM_SAMPLES: usize = 128;
 
 /// Beyond [`REFIT_ALWAYS`] training points the maximiser refines this many
 /// of its best raw samples at least, `starts · REFIT_ALWAYS / n` of them:
@@ -108,9 +115,15 @@ fn fit_model(
 /// Whether a model of `n` points needs a new hyperparameter fit, the last
 /// one having been made at `fitted_at` points.
 fn refit_due(n: usize, fitted_at: usize) -> bool {
-    n <= REFIT_ALWAYS
-        || n < fitted_at
-        || n - fitted_at >= ((fitted_at as f64 * REFIT_GROWTH).ceil() as usize).max(1)
+    if n < fitted_at || n <= REFIT_EVERY_POINT_UNTIL {
+        return true;
+    }
+    let since = n - fitted_at;
+    if n <= REFIT_ALWAYS {
+        since >= REFIT_EVERY
+    } else {
+        since >= ((fitted_at as f64 * REFIT_GROWTH).ceil() as usize).max(1)
+    }
 }
 
 /// One GP of the search (lap time or edge distance) between iterations:

@@ -101,16 +101,12 @@ impl<'a> Evaluator<'a> {
             edges: TrackEdges::new(track),
             space,
             options: options.clone(),
-            // Clarabel, not the banded method: the two agree to 1e-9, but the
-            // search path of a Bayesian optimisation turns on such digits, and
-            // with Clarabel the paper benchmark reproduces bit for bit (with
-            // the banded method its five-seed means moved by up to 0.1 s, as
-            // many better as worse); at the paper's 100 points the solves are
-            // a tenth of a run.
-            solver: SolverSettings {
-                banded: false,
-                ..SolverSettings::default()
-            },
+            // The banded interior-point method, as every other method: it
+            // agrees with Clarabel to 1e-9 and takes a third of its time.
+            // (The search path of a Bayesian optimisation turns on such
+            // digits, so the paper benchmark's runs differ from Clarabel's;
+            // their means over 20 seeds stay within the 95 % bands.)
+            solver: SolverSettings::default(),
         })
     }
 
