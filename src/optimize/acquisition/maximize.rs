@@ -14,17 +14,17 @@ use serde::{Deserialize, Serialize};
 /// Settings of [`maximize`], with documented defaults.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct MaximizeSettings {
-    /// Uniform raw samples in the box (default 256).
+    /// Uniform raw samples in the box (default 128).
     pub raw_samples: usize,
     /// Best training points (lowest lap time) to perturb (default 5).
     pub perturbed_points: usize,
-    /// Perturbations around each of them (default 16).
+    /// Perturbations around each of them (default 32).
     pub perturbations_per_point: usize,
     /// Standard deviation of a perturbation, unit-box units (default 0.05).
     pub perturbation_scale: f64,
-    /// Best raw samples refined by the bounded quasi-Newton search (default 2).
+    /// Best raw samples refined by the bounded quasi-Newton search (default 4).
     pub starts: usize,
-    /// Iteration limit of each refinement (default 25).
+    /// Iteration limit of each refinement (default 40).
     pub max_iters: usize,
     /// Monte-Carlo samples of NEI (default 128).
     pub nei_samples: usize,
@@ -35,12 +35,12 @@ pub struct MaximizeSettings {
 impl Default for MaximizeSettings {
     fn default() -> Self {
         Self {
-            raw_samples: 256,
+            raw_samples: 128,
             perturbed_points: 5,
-            perturbations_per_point: 16,
+            perturbations_per_point: 32,
             perturbation_scale: 0.05,
-            starts: 2,
-            max_iters: 25,
+            starts: 4,
+            max_iters: 40,
             nei_samples: 128,
             nei_seed: 0,
         }

@@ -72,14 +72,25 @@ const FIT_POINTS: usize = 200;
 /// Beyond [`REFIT_ALWAYS`] training points the maximiser draws this
 /// fraction of its uniform raw samples, `REFIT_ALWAYS / n` (at least
 /// [`MIN_UNIFORM_SAMPLES`]): their posterior costs O(n²) each, so the
-/// raw-sample stage grows as n instead of n² (the perturbations of the best
-/// points are all kept).
-const MIN_UNIFORM_SAMPLES: usize = 128;
+/// raw-sample stage grows as n instead of n².
+const MIN_UNIFORM_SAMPLES: usize = 64;
 
 /// Beyond [`REFIT_ALWAYS`] training points the maximiser refines this many
 /// of its best raw samples at least, `starts · REFIT_ALWAYS / n` of them:
 /// each L-BFGS step costs O(n²).
 const MIN_STARTS: usize = 2;
+
+/// Beyond [`REFIT_ALWAYS`] training points each L-BFGS refinement of the
+/// maximiser takes this many iterations at least, `max_iters · REFIT_ALWAYS
+/// / n` of them: each step reads the n × n Cholesky factor twice (8 MB at
+/// 1000 points, out of cache), which made the refinements most of a long
+/// run.
+const MIN_REFINEMENT_ITERATIONS: usize = 10;
+
+/// Beyond [`REFIT_ALWAYS`] training points the maximiser perturbs each of
+/// its best points this many times at least, `perturbations_per_point ·
+/// REFIT_ALWAYS / n`: like the uniform samples, each costs O(n²).
+const MIN_PERTURBATIONS: usize = 8;
 
 /// The maximiser's settings for a model of `n` training points.
 fn maximize_settings(base: &MaximizeSettings, n: usize) -> MaximizeSettings {
@@ -88,6 +99,8 @@ fn maximize_settings(base: &MaximizeSettings, n: usize) -> MaximizeSettings {
         let scaled = |v: usize, floor: usize| (v * REFIT_ALWAYS / n).max(floor).min(v);
         s.raw_samples = scaled(base.raw_samples, MIN_UNIFORM_SAMPLES);
         s.starts = scaled(base.starts, MIN_STARTS);
+        s.max_iters = scaled(base.max_iters, MIN_REFINEMENT_ITERATIONS);
+        s.perturbations_per_point = scaled(base.perturbations_per_point, MIN_PERTURBATIONS);
     }
     s
 }
@@ -571,6 +584,13 @@ mod schedule_tests {
             maximize_settings(&base, 3 * REFIT_ALWAYS).starts,
             MIN_STARTS
         );
+        let iterations = |n: usize| maximize_settings(&base, n).max_iters;
+        assert_eq!(iterations(REFIT_ALWAYS), base.max_iters);
+        assert_eq!(iterations(2 * REFIT_ALWAYS), base.max_iters / 2);
+        assert_eq!(iterations(100 * REFIT_ALWAYS), MIN_REFINEMENT_ITERATIONS);
+        let perturbations = |n: usize| maximize_settings(&base, n).perturbations_per_point;
+        assert_eq!(perturbations(REFIT_ALWAYS), base.perturbations_per_point);
+        assert_eq!(perturbations(100 * REFIT_ALWAYS), MIN_PERTURBATIONS);
     }
 
     #[test]
