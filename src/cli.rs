@@ -86,7 +86,7 @@ struct OptimizeArgs {
     #[arg(long, default_value_t = OptimizeOptions::default().initial)]
     initial: usize,
     /// Candidates after the initial ones (`bo`, default 100), or descent
-    /// iterations (the other methods, default 600; 300 for `auto` with
+    /// iterations (the other methods, default 600; 250 for `auto` with
     /// `--lap standing`, after `bo`'s 100).
     #[arg(long)]
     iterations: Option<usize>,

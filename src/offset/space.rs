@@ -24,6 +24,12 @@ const CORNER_TURN_RAD: f64 = 0.12;
 /// 6.85 s at 4x the points; with 0.5, 6.13 s and 6.32 s. On the full-size
 /// circuits the limit does not bind but on Norisring's hairpin.
 const MAX_FOLD: f64 = 0.5;
+/// Share of its largest weight from which a sample counts as beside a
+/// control value's peak (for [`OffsetSpace::relaxed`]).
+const PEAK_SHARE: f64 = 0.9;
+/// How far inside the room [`OffsetSpace::tighten`] puts a line that left
+/// it (m).
+pub const TIGHTEN_SLACK_M: f64 = 1e-4;
 /// Fewest and most control values.
 const MIN_CONTROLS: usize = 12;
 /// Most control values.
@@ -66,6 +72,15 @@ pub struct OffsetSpace {
     rate: Vec<f64>,
     lower: Vec<f64>,
     upper: Vec<f64>,
+    /// The bounds that keep the whole line inside by the convex hull
+    /// property (the narrowest room over each control value's support):
+    /// `lower`/`upper` unless the space is [`OffsetSpace::relaxed`], and
+    /// never tightened past them.
+    hull: [Vec<f64>; 2],
+    /// The room beside each control value's peak (the samples where its
+    /// weight is at least [`PEAK_SHARE`] of its largest): the bounds of a
+    /// relaxed space.
+    peak: [Vec<f64>; 2],
     margin_m: f64,
     /// Offsets the standing course starts and ends at (m).
     ends: [f64; 2],
@@ -220,6 +235,8 @@ impl OffsetSpace {
             rate,
             lower: vec![f64::NEG_INFINITY; count],
             upper: vec![f64::INFINITY; count],
+            hull: [Vec::new(), Vec::new()],
+            peak: [vec![f64::NEG_INFINITY; count], vec![f64::INFINITY; count]],
             margin_m,
             ends,
         };
@@ -231,22 +248,26 @@ impl OffsetSpace {
     /// where it has weight.
     fn bound(&mut self, grid: usize) -> Result<(), OffsetError> {
         let ds = self.course_m / grid as f64;
-        let sample = |s: f64, space: &mut OffsetSpace| {
-            let (wl, wr) = space.frame.widths(s);
-            let kappa = space.frame.at(s).curvature;
-            let mut hi = wl - space.margin_m;
-            let mut lo = -(wr - space.margin_m);
-            if kappa > 0.0 {
-                hi = hi.min(MAX_FOLD / kappa);
-            } else if kappa < 0.0 {
-                lo = lo.max(MAX_FOLD / kappa);
+        // The largest weight of every control value over the samples.
+        let mut most = vec![0.0f64; self.lower.len()];
+        for i in 0..=grid {
+            let b = self.spline.basis(self.u(i as f64 * ds));
+            for j in 0..4 {
+                most[b.index[j]] = most[b.index[j]].max(b.weight[j]);
             }
+        }
+        let sample = |s: f64, space: &mut OffsetSpace| {
+            let (lo, hi) = space.room(s, space.frame.at(s).curvature);
             let b = space.spline.basis(space.u(s));
             for j in 0..4 {
                 if b.weight[j] > 0.0 {
                     let m = b.index[j];
                     space.upper[m] = space.upper[m].min(hi);
                     space.lower[m] = space.lower[m].max(lo);
+                    if b.weight[j] >= PEAK_SHARE * most[m] {
+                        space.peak[1][m] = space.peak[1][m].min(hi);
+                        space.peak[0][m] = space.peak[0][m].max(lo);
+                    }
                 }
             }
         };
@@ -276,6 +297,16 @@ impl OffsetSpace {
                 }
             }
         }
+        for m in 0..self.lower.len() {
+            // The peak's room contains the support's (and the pinned ends).
+            self.peak[0][m] = self.peak[0][m].min(self.lower[m]);
+            self.peak[1][m] = self.peak[1][m].max(self.upper[m]);
+            if self.mode == LapMode::Standing && (m == 0 || m == self.lower.len() - 1) {
+                self.peak[0][m] = self.lower[m];
+                self.peak[1][m] = self.upper[m];
+            }
+        }
+        self.hull = [self.lower.clone(), self.upper.clone()];
         if let Some(m) = (0..self.lower.len()).find(|&m| self.lower[m] > self.upper[m]) {
             let u = m as f64 / self.lower.len() as f64 * self.spline.spans() as f64;
             let i = self.warp.partition_point(|&w| w < u).min(grid);
@@ -285,6 +316,97 @@ impl OffsetSpace {
             });
         }
         Ok(())
+    }
+
+    /// The room for the offset at arc length s where the reference's
+    /// curvature is `kappa`: (lowest, highest) offset, the edges less the
+    /// margin and no closer to the center of curvature than [`MAX_FOLD`]
+    /// of its radius.
+    fn room(&self, s: f64, kappa: f64) -> (f64, f64) {
+        let (wl, wr) = self.frame.widths(s);
+        let mut hi = wl - self.margin_m;
+        let mut lo = -(wr - self.margin_m);
+        if kappa > 0.0 {
+            hi = hi.min(MAX_FOLD / kappa);
+        } else if kappa < 0.0 {
+            lo = lo.max(MAX_FOLD / kappa);
+        }
+        (lo, hi)
+    }
+
+    /// The same space with each control value bounded only by the room
+    /// beside its peak: looser than the convex-hull bounds (which take the
+    /// narrowest room over the whole support, four spans, so that near an
+    /// apex the reference touches, every control value whose support
+    /// reaches the apex is held to its room), and so no longer a guarantee
+    /// that the line stays inside: [`OffsetSpace::tighten`] restores it
+    /// where a line leaves the room.
+    pub fn relaxed(&self) -> OffsetSpace {
+        let mut space = self.clone();
+        space.lower = self.peak[0].clone();
+        space.upper = self.peak[1].clone();
+        space
+    }
+
+    /// Tightens the bounds where the line of z leaves the room at the
+    /// samples of `grid` (a grid of this space): the control values with
+    /// weight at such a sample get bounds that put the line there just
+    /// inside (by [`TIGHTEN_SLACK_M`]) once z is clamped into them, never
+    /// tighter than the convex-hull bounds (where those stop a control
+    /// value, the line is inside after a few tightenings); with `to_hull` they get the convex-hull bounds themselves
+    /// (after which the line can leave the room there no more). Returns the
+    /// number of samples where the line was outside.
+    pub fn tighten(&mut self, z: &[f64], grid: &OffsetGrid, to_hull: bool) -> usize {
+        let mut outside = 0;
+        for ((&s, f), b) in grid.s.iter().zip(&grid.frame).zip(&grid.basis) {
+            let (lo, hi) = self.room(s, f.curvature);
+            let d: f64 = (0..4).map(|j| b.weight[j] * z[b.index[j]]).sum();
+            let over = d - hi;
+            let under = lo - d;
+            if over <= 0.0 && under <= 0.0 {
+                continue;
+            }
+            outside += 1;
+            // The step each control value takes: the line's excess over the
+            // weight of those that can still move (a pinned end or one at
+            // the hull's bound cannot), so that the line is inside there
+            // once they have all taken it.
+            let movable = |can: &dyn Fn(usize) -> bool| -> f64 {
+                (0..4)
+                    .filter(|&j| b.weight[j] > 0.0 && can(b.index[j]))
+                    .map(|j| b.weight[j])
+                    .sum::<f64>()
+                    .max(1e-3)
+            };
+            let down = (over + TIGHTEN_SLACK_M) / movable(&|m| z[m] > self.hull[1][m]);
+            let up = (under + TIGHTEN_SLACK_M) / movable(&|m| z[m] < self.hull[0][m]);
+            for j in 0..4 {
+                let m = b.index[j];
+                if b.weight[j] <= 0.0 {
+                    continue;
+                }
+                if over > 0.0 {
+                    let cap = if to_hull {
+                        self.hull[1][m]
+                    } else {
+                        z[m] - down
+                    };
+                    self.upper[m] = self.upper[m].min(cap).max(self.hull[1][m]);
+                }
+                if under > 0.0 {
+                    let cap = if to_hull { self.hull[0][m] } else { z[m] + up };
+                    self.lower[m] = self.lower[m].max(cap).min(self.hull[0][m]);
+                }
+            }
+        }
+        outside
+    }
+
+    /// z clamped into the bounds.
+    pub fn clamp(&self, z: &[f64]) -> Vec<f64> {
+        (0..self.dim())
+            .map(|m| z[m].clamp(self.lower[m], self.upper[m]))
+            .collect()
     }
 
     /// The B-spline parameter of arc length s on the course.
@@ -625,6 +747,66 @@ mod tests {
             (extra - theta).abs() < 0.02 * theta,
             "{extra} m against {theta} m"
         );
+    }
+
+    #[test]
+    fn relaxed_bounds_hold_the_hull_and_tightening_brings_a_line_back_inside() {
+        let track = Track::builtin("UCB").unwrap();
+        let margin = 0.03;
+        let space = OffsetSpace::new(&track, LapMode::Standing, None, margin).unwrap();
+        let mut relaxed = space.relaxed();
+        let n = space.dim();
+        // Looser than the convex hull's bounds everywhere, strictly in places
+        // (near the apexes, where the narrowest room of a support is far
+        // below its peak's); the pinned ends stay pinned.
+        assert!((0..n).all(|m| relaxed.lower()[m] <= space.lower()[m]));
+        assert!((0..n).all(|m| relaxed.upper()[m] >= space.upper()[m]));
+        let looser = (0..n)
+            .filter(|&m| relaxed.upper()[m] > space.upper()[m] + 0.01)
+            .count();
+        assert!(looser > n / 10, "{looser} of {n} looser by a centimetre");
+        for m in [0, n - 1] {
+            assert_eq!(relaxed.lower()[m], relaxed.upper()[m]);
+        }
+        // Every control value at its relaxed upper bound: a line that leaves
+        // the room somewhere.
+        let check = relaxed.grid(160 * n);
+        let mut z = relaxed.upper().to_vec();
+        let room = |z: &[f64]| -> f64 {
+            // The room left at every sample, from the frame's widths alone.
+            check
+                .offsets(z)
+                .iter()
+                .zip(&check.s)
+                .map(|(d, &s)| {
+                    let (wl, wr) = space.frame().widths(s);
+                    (wl - margin - d).min(wr - margin + d)
+                })
+                .fold(f64::INFINITY, f64::min)
+        };
+        assert!(room(&z) < -1e-3, "{} m", room(&z));
+        // Tightened and clamped until inside, or until the bounds stop
+        // moving (at the hull's, the line is inside by construction).
+        let mut passes = 0;
+        while relaxed.tighten(&z, &check, false) > 0 {
+            let clamped = relaxed.clamp(&z);
+            if clamped == z {
+                break;
+            }
+            z = clamped;
+            passes += 1;
+            assert!(passes < 50, "still outside after {passes} tightenings");
+        }
+        // Inside at every sample now, and no bound past the hull's.
+        assert!(room(&z) > -1e-9, "{} m", room(&z));
+        assert!((0..n).all(|m| relaxed.upper()[m] >= space.upper()[m]));
+        assert!((0..n).all(|m| relaxed.lower()[m] <= space.lower()[m]));
+        // To the hull: the convex hull's bounds where the line was outside.
+        let mut hulled = space.relaxed();
+        let top = hulled.upper().to_vec();
+        assert!(hulled.tighten(&top, &check, true) > 0);
+        let z = hulled.clamp(&top);
+        assert!(room(&z) > -1e-9, "{} m", room(&z));
     }
 
     #[test]

@@ -77,9 +77,11 @@ const REBASE_SAMPLES_PER_CONTROL: [usize; 2] = [1, 2];
 pub(super) const MINCURV_ITERATIONS: usize = 20;
 /// Evaluations an offset-line run records besides its descent iterations
 /// at most: the start, the minimum-curvature QPs, the rebased start, the
-/// start of every coarse-to-fine level and of the polish (and on a standing
-/// start the paper's line carried into the frame).
-pub(super) const RECORDS_BESIDE_DESCENT: usize = 1 + MINCURV_ITERATIONS + 2 + COARSE_LEVELS + 2;
+/// start of every coarse-to-fine level and of the polish and each of their
+/// restarts after a tightening of the bounds (and on a standing start the
+/// paper's line carried into the frame).
+pub(super) const RECORDS_BESIDE_DESCENT: usize =
+    1 + MINCURV_ITERATIONS + 2 + (COARSE_LEVELS + 2) * (TIGHTEN_ROUNDS + 2);
 /// Verification points per returned point for the edge distance.
 const VERIFY_REFINE: usize = 10;
 
@@ -186,11 +188,154 @@ pub(super) fn run(
             } else {
                 (space.clone(), z.clone())
             };
-        descent_converged = coarse_to_fine(&space2, vehicle, options, &z_start, &mut rec, &lap_of)?;
-        final_space = Some(space2);
+        let (converged, level) = coarse_to_fine(
+            &space2,
+            vehicle,
+            options,
+            &z_start,
+            &mut rec,
+            &lap_of,
+            Bounds::Hull,
+        )?;
+        descent_converged = converged;
+        final_space = Some(level);
     }
     let space = final_space.unwrap_or(space);
     rec.finish(track, vehicle, options, &space, descent_converged)
+}
+
+/// How the descents bound the control values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Bounds {
+    /// The convex-hull bounds of the space: every line inside.
+    Hull,
+    /// Each level relaxed ([`OffsetSpace::relaxed`]), its bounds tightened
+    /// after every descent where the best line leaves the room
+    /// ([`contained_descent`]).
+    Tightened,
+}
+
+/// Iterations a descent keeps, at most, for the descents after its
+/// bounds are tightened.
+const TIGHTEN_RESERVE: usize = 25;
+/// Descents after a tightening of the bounds before the bounds go back
+/// to the convex hull where the line is still outside.
+const TIGHTEN_ROUNDS: usize = 6;
+/// Samples per control value at which a descent's line is checked
+/// against the room (those of the returned line's edge check).
+const CONTAIN_SAMPLES_PER_CONTROL: usize = VERIFY_REFINE * 4 * SAMPLES_PER_CONTROL;
+/// Tightenings by which [`contain`] brings a line inside before it takes
+/// the convex-hull bounds.
+const CONTAIN_PASSES: usize = 8;
+
+/// The line z on `level` brought inside the room at the check samples:
+/// the bounds tightened where it is outside and z clamped into them, a few
+/// times, then (where it is still outside) the convex-hull bounds, under
+/// which it cannot leave the room.
+fn contain(level: &mut OffsetSpace, check: &OffsetGrid, z: &[f64]) -> Vec<f64> {
+    let mut z = z.to_vec();
+    for pass in 0.. {
+        if level.tighten(&z, check, pass >= CONTAIN_PASSES) == 0 {
+            break;
+        }
+        let clamped = level.clamp(&z);
+        if clamped == z {
+            break;
+        }
+        z = clamped;
+    }
+    z
+}
+
+/// Minimum time on `level` from z0 for at most `budget` iterations; with
+/// [`Bounds::Tightened`], after each descent whose best line leaves the
+/// room at the check samples the bounds are tightened there and the
+/// descent goes on from that line clamped into them (its iterations
+/// recorded, the best line reset: a line outside is no result), and after
+/// [`TIGHTEN_ROUNDS`] the convex-hull bounds take over where it is still
+/// outside. Returns the best line's control values (or the last
+/// iterate's), the iterations and whether the last descent converged.
+#[allow(clippy::too_many_arguments)]
+fn contained_descent(
+    level: &mut OffsetSpace,
+    grid: &OffsetGrid,
+    vehicle: &Vehicle,
+    z0: &[f64],
+    budget: usize,
+    bounds: Bounds,
+    rec: &mut Recorder,
+    lap_of: &dyn Fn(&[f64], &OffsetGrid) -> Option<f64>,
+) -> (Vec<f64>, usize, bool) {
+    let mut z = z0.to_vec();
+    let mut used = 0;
+    let check = (bounds == Bounds::Tightened)
+        .then(|| level.grid(CONTAIN_SAMPLES_PER_CONTROL * level.dim()));
+    // The best line known to be inside.
+    let mut inside: Option<(usize, f64, Vec<f64>)> = None;
+    let mut round = 0;
+    let mut was_inside = false;
+    loop {
+        // The first descent takes the budget but a reserve for the
+        // descents after a tightening, each of those half of what is left,
+        // the last (or one from a line inside) all of it.
+        let left = budget - used;
+        let share = match (&check, round) {
+            (None, _) => left,
+            (Some(_), 0) => left - (left / 4).min(TIGHTEN_RESERVE),
+            (Some(_), r) if r >= TIGHTEN_ROUNDS || was_inside => left,
+            (Some(_), _) => left.div_ceil(2),
+        };
+        let descent = mintime::min_time(level, grid, vehicle, &z, share, &mut |_, zi, t| {
+            rec.record(zi, Some(t), None)
+        });
+        used += descent.iterations;
+        let converged = descent.iterations < share;
+        let Some(check) = &check else {
+            return (descent.x, used, converged);
+        };
+        let best = rec.best.as_ref().map_or(descent.x.clone(), |b| b.2.clone());
+        let last = round >= TIGHTEN_ROUNDS || used >= budget || rec.cancelled;
+        let n_out = level.tighten(&best, check, false);
+        if n_out == 0 {
+            if converged || last {
+                return (best, used, converged);
+            }
+            // Inside, with iterations left: on from it.
+            inside = rec.best.clone();
+            was_inside = true;
+            z = best;
+            round += 1;
+            continue;
+        }
+        if last {
+            // Outside at the end: the best line that was inside, or this
+            // one brought inside by the convex hull's bounds (evaluated
+            // unless the run was cancelled).
+            if let Some(b) = inside {
+                let x = b.2.clone();
+                rec.best = Some(b);
+                return (x, used, converged);
+            }
+            z = contain(level, check, &best);
+            if rec.cancelled {
+                // No evaluation after the cancel: no line of this descent.
+                rec.best = None;
+                return (z, used, converged);
+            }
+            rec.best = None;
+            rec.record(&z, lap_of(&z, grid), None);
+            return (z, used, converged);
+        }
+        // Outside: on from the line clamped into the tightened bounds (a
+        // line outside is no result).
+        was_inside = false;
+        z = level.clamp(&best);
+        rec.best = None;
+        if !rec.record(&z, lap_of(&z, grid), None) {
+            return (z, used, converged);
+        }
+        round += 1;
+    }
 }
 
 /// Levels of the coarse-to-fine descent below the final control count.
@@ -252,35 +397,39 @@ fn coarse_to_fine(
     z_start: &[f64],
     rec: &mut Recorder,
     lap_of: &dyn Fn(&[f64], &OffsetGrid) -> Option<f64>,
-) -> Result<bool, OptimizeError> {
+    bounds: Bounds,
+) -> Result<(bool, OffsetSpace), OptimizeError> {
     let points = SAMPLES_PER_CONTROL * space.dim();
-    let levels = levels_of(space)?;
+    let mut levels = levels_of(space)?;
+    if bounds == Bounds::Tightened {
+        levels = levels.iter().map(OffsetSpace::relaxed).collect();
+    }
     let final_grid = space.grid(points);
     let polish = (options.iteration_budget() as f64 * POLISH_BUDGET_SHARE) as usize;
-    // The line so far: its space and control values.
-    let mut line: (&OffsetSpace, Vec<f64>) = (space, z_start.to_vec());
+    // The line so far: its level and control values.
+    let mut line: (usize, Vec<f64>) = (levels.len() - 1, z_start.to_vec());
     let mut used = 0;
     let mut converged = true;
     let last = levels.len() - 1;
-    for (k, level) in levels.iter().enumerate() {
+    for k in 0..levels.len() {
         if rec.cancelled || used >= options.iteration_budget() {
             break;
         }
         // A coarse level on its own samples (fewer, and its lap times only
         // compare among themselves), the final level on the run's.
         let grid = if k == last {
-            level.grid(points)
+            levels[k].grid(points)
         } else {
-            level.grid(SAMPLES_PER_CONTROL * level.dim())
+            levels[k].grid(SAMPLES_PER_CONTROL * levels[k].dim())
         };
-        let mut z0 = level.fit(&grid, &line.0.offsets_at(&line.1, &grid.s));
+        let mut z0 = levels[k].fit(&grid, &levels[line.0].offsets_at(&line.1, &grid.s));
         if k == last {
             // The line the run started from, where no coarse level improved
             // on it (the fit of a coarse line is then exact or nearly so).
             let start_lap = lap_of(z_start, &grid);
             let fit_lap = lap_of(&z0, &grid);
             if start_lap.is_some_and(|a| fit_lap.is_none_or(|b| a < b)) {
-                z0 = z_start.to_vec();
+                z0 = levels[k].clamp(z_start);
             }
         }
         // Lap times on different grids do not compare: the best line is
@@ -295,13 +444,21 @@ fn coarse_to_fine(
             ((options.iteration_budget() as f64 * COARSE_BUDGET_SHARE) as usize)
                 .min(options.iteration_budget() - used)
         };
-        let descent = mintime::min_time(level, &grid, vehicle, &z0, budget, &mut |_, zi, t| {
-            rec.record(zi, Some(t), None)
-        });
-        used += descent.iterations;
-        converged = descent.iterations < budget;
-        line = (level, descent.x);
+        let (x, iterations, done) = contained_descent(
+            &mut levels[k],
+            &grid,
+            vehicle,
+            &z0,
+            budget,
+            bounds,
+            rec,
+            lap_of,
+        );
+        used += iterations;
+        converged = done;
+        line = (k, x);
     }
+    let mut space = levels.pop().expect("the final level");
     // A best line from a coarse level, carried into the final space.
     if let Some(best) = rec.best.as_mut() {
         if best.2.len() != space.dim() {
@@ -310,6 +467,10 @@ fn coarse_to_fine(
                 .find(|l| l.dim() == best.2.len())
                 .expect("the best line's level");
             best.2 = space.fit(&final_grid, &coarse.offsets_at(&best.2, &final_grid.s));
+            if bounds == Bounds::Tightened {
+                let check = space.grid(CONTAIN_SAMPLES_PER_CONTROL * space.dim());
+                best.2 = contain(&mut space, &check, &best.2);
+            }
         }
     }
     // The polish: the same control values, the line sampled twice as
@@ -324,15 +485,17 @@ fn coarse_to_fine(
             rec.best = None;
             let go_on = rec.record(&coarse_best.2, lap_of(&coarse_best.2, &grid), None);
             if go_on {
-                let descent = mintime::min_time(
-                    space,
+                let (_, _, done) = contained_descent(
+                    &mut space,
                     &grid,
                     vehicle,
                     &coarse_best.2,
                     polish,
-                    &mut |_, zi, t| rec.record(zi, Some(t), None),
+                    bounds,
+                    rec,
+                    lap_of,
                 );
-                converged = descent.iterations < polish;
+                converged = done;
             }
             if rec.best.is_none() {
                 // No line could be timed on the denser grid: keep the coarse one.
@@ -340,7 +503,7 @@ fn coarse_to_fine(
             }
         }
     }
-    Ok(converged)
+    Ok((converged, space))
 }
 
 /// Collects the iterations of a run and passes new ones to the observer.
@@ -567,7 +730,7 @@ fn rebased(
 
 /// Descent iterations of `auto` on a standing start by default, after the
 /// paper's search.
-pub const STANDING_POLISH_ITERATIONS: usize = 300;
+pub const STANDING_POLISH_ITERATIONS: usize = 250;
 
 /// `auto` on a standing start: the paper's Bayesian optimisation (its
 /// nodes and budget), then minimum time on offset lines from its best line
@@ -668,6 +831,7 @@ pub(super) fn run_standing_auto(
         (false, false) => Some(standing_space_on(&flying, &curv, track, options)?),
     };
     let mut converged = true;
+    let mut descended = None;
     if let Some(space) = &space {
         let grid = space.grid(SAMPLES_PER_CONTROL * space.dim());
         // Its start: the minimum-curvature line itself, or the search's
@@ -689,9 +853,20 @@ pub(super) fn run_standing_auto(
             }
         }
         if go_on {
-            converged = coarse_to_fine(space, vehicle, options, &z, &mut rec, &lap_of)?;
+            let (done, level) = coarse_to_fine(
+                space,
+                vehicle,
+                options,
+                &z,
+                &mut rec,
+                &lap_of,
+                Bounds::Tightened,
+            )?;
+            converged = done;
+            descended = Some(level);
         }
     }
+    let space = descended.or(space);
     let Some(space) = space else {
         // No descent (cancelled before it, or no frame): the search's line.
         let mut bo = bo.ok_or(OptimizeError::Cancelled)?;
