@@ -4,7 +4,7 @@
 //! `docs/bench/paper_bo.json`, `docs/convergence_<track>.svg` (our mean best
 //! lap against evaluations beside the paper's) and `docs/raceline_ETHZ.svg`.
 //!
-//! `cargo bench --bench paper_bo` (about two minutes on 2 cores; runs are
+//! `cargo bench --bench paper_bo` (about a minute on 2 cores; runs are
 //! sequential, so the wall time per run is that of one run alone).
 //!
 //! `cargo bench --bench paper_bo -- scaling [ei|nei] [evaluations...]`

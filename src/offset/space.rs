@@ -351,7 +351,7 @@ impl OffsetSpace {
     /// Tightens the bounds where the line of z leaves the room at the
     /// samples of `grid` (a grid of this space): the control values with
     /// weight at such a sample get bounds that put the line there just
-    /// inside (by [`TIGHTEN_SLACK_M`]) once z is clamped into them, never
+    /// inside (by `TIGHTEN_SLACK_M`) once z is clamped into them, never
     /// tighter than the convex-hull bounds (where those stop a control
     /// value, the line is inside after a few tightenings); with `to_hull` they get the convex-hull bounds themselves
     /// (after which the line can leave the room there no more). Returns the
