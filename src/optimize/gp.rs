@@ -445,10 +445,16 @@ fn evaluate(
     let c = theta[d + 2];
 
     // Squared scaled distances by one Gram product of the scaled inputs
-    // x̃ = x √w: |x̃_a|² + |x̃_b|² − 2 x̃_a·x̃_b (the matrix product
-    // vectorises, the per-pair, per-dimension loop did not).
+    // x̃ = (x − x̄) √w: |x̃_a|² + |x̃_b|² − 2 x̃_a·x̃_b (the matrix product
+    // vectorises, the per-pair, per-dimension loop did not). Centred, so
+    // that the cancellation between the terms is relative to the spread
+    // of the points, not to their distance from the origin (distances and
+    // the gradient below do not depend on a shift).
     let sqrt_w: Vec<f64> = inv_ell2.iter().map(|w| w.sqrt()).collect();
-    let xs = DMatrix::from_fn(n, d, |a, j| data.rows[a * d + j] * sqrt_w[j]);
+    let centre: Vec<f64> = (0..d)
+        .map(|j| (0..n).map(|a| data.rows[a * d + j]).sum::<f64>() / n as f64)
+        .collect();
+    let xs = DMatrix::from_fn(n, d, |a, j| (data.rows[a * d + j] - centre[j]) * sqrt_w[j]);
     let sq: Vec<f64> = (0..n).map(|a| xs.row(a).norm_squared()).collect();
     let gram = &xs * xs.transpose();
     let mut k = DMatrix::zeros(n, n);
@@ -1000,12 +1006,16 @@ impl Gp {
         (mean.map(|v| self.y_mean + s * v), cov * (s * s))
     }
 
-    /// The noise map `C = s² σ² (K + σ² I)⁻¹` (n × n, seconds²; σ² the
-    /// noise with the jitter, s the output standard deviation), which takes
-    /// the kernel of a point against the training points ([`Gp::kernel_std`])
-    /// to [`Gp::train_cross_covariance`]: `Cov[f(X), f(x)] = k − K_f (K_f +
-    /// σ² I)⁻¹ k = σ² (K_f + σ² I)⁻¹ k`. Formed once, it makes that
-    /// covariance one matrix-vector product, and its Jacobian `C J`.
+    /// The noise map `C = s² (I − K_f (K_f + σ² I)⁻¹) = s² σ² (K_f + σ² I)⁻¹`
+    /// (n × n, seconds²; K_f the noise-free kernel of the training points,
+    /// σ² the noise with the jitter, s the output standard deviation),
+    /// which takes the kernel of a point against the training points
+    /// ([`Gp::kernel_std`]) to [`Gp::train_cross_covariance`]. Formed once,
+    /// it makes that covariance one matrix-vector product, and its Jacobian
+    /// `C J`. Built as `s² σ² L⁻ᵀ L⁻¹`: on clustered points at the noise
+    /// floor it agrees with [`Gp::train_cross_covariance`] more closely than
+    /// `s² (I − Vᵀ L⁻¹)` does (NEI within 1.2e-4 against 8e-4, test in
+    /// `acquisition::nei`).
     pub(crate) fn noise_map(&self) -> DMatrix<f64> {
         let l_inv = lower_triangular_inverse(&self.l);
         l_inv.tr_mul(&l_inv) * (self.effective_noise * self.y_std * self.y_std)
@@ -1471,10 +1481,31 @@ mod tests {
     fn the_fit_objective_equals_the_textbook_formulas() {
         // The log marginal likelihood and its length-scale gradient from a
         // dense inverse, against `evaluate` (which forms neither K⁻¹ nor the
-        // pair distances the same way).
-        let (x, y) = random_data(23, 3, 10);
+        // pair distances the same way): on uniform points, and on points
+        // clustered far from the origin (half of them within 1e-3 of
+        // (0.9, 0.9, 0.9), as a search closing in on its incumbent), where
+        // distances from a Gram product would cancel without centring.
+        let (ux, uy) = random_data(23, 3, 10);
+        let (cx, cy) = random_data(24, 3, 11);
+        let clustered: Vec<Vec<f64>> = cx
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                if i % 2 == 0 {
+                    p.iter().map(|v| 0.9 + 1e-3 * v).collect()
+                } else {
+                    p.clone()
+                }
+            })
+            .collect();
+        for (x, y) in [(ux, uy), (clustered, cy)] {
+            textbook_check(&x, &y);
+        }
+    }
+
+    fn textbook_check(x: &[Vec<f64>], y: &[f64]) {
         let h = some_hyper(3);
-        let (data, _, _) = Data::new(&x, &y).expect("data");
+        let (data, _, _) = Data::new(x, y).expect("data");
         let e = evaluate(&data, &h.to_vec(), 1e-6, false).expect("eval");
         let n = x.len();
         let ell: Vec<f64> = h.log_lengthscales.iter().map(|v| v.exp()).collect();

@@ -87,6 +87,7 @@ pub fn qmc_normal_samples(count: usize, dims: usize, seed: u64) -> Vec<Vec<f64>>
 /// drawn a dimension at a time), and a search asks for one more dimension
 /// each iteration.
 fn cached_normals(count: usize, dims: usize, seed: u64) -> Arc<Vec<Vec<f64>>> {
+    const CACHED_SAMPLE_SETS: usize = 4;
     type Cache = Mutex<Vec<((usize, u64), Arc<Vec<Vec<f64>>>)>>;
     static CACHE: OnceLock<Cache> = OnceLock::new();
     let cache = CACHE.get_or_init(|| Mutex::new(Vec::new()));
@@ -105,6 +106,10 @@ fn cached_normals(count: usize, dims: usize, seed: u64) -> Arc<Vec<Vec<f64>>> {
         seed,
     ));
     entries.retain(|(key, _)| *key != (count, seed));
+    // A few (count, seed) pairs at most (the search uses one).
+    if entries.len() >= CACHED_SAMPLE_SETS {
+        entries.remove(0);
+    }
     entries.push(((count, seed), Arc::clone(&normals)));
     normals
 }
@@ -342,6 +347,69 @@ mod tests {
             assert!(
                 (b - single).abs() <= 1e-9 * (1.0 + single.abs()) || *b == single,
                 "at {x:?}: {b} vs {single}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_map_gives_the_draws_of_the_posterior_on_clustered_points_at_the_noise_floor() {
+        // 80 points in 4-D, half of them within 1e-3 of one another (a
+        // search closing in on its incumbent), the noise at its floor: l
+        // by the map against L_o⁻¹ (k − Vᵀ L⁻¹ k), the form without K⁻¹.
+        let mut x: Vec<Vec<f64>> = (0..40)
+            .map(|i| {
+                let t = i as f64;
+                (1..=4).map(|j| (0.37 * t * j as f64).fract()).collect()
+            })
+            .collect();
+        for i in 0..40 {
+            let t = i as f64;
+            x.push(
+                (1..=4)
+                    .map(|j| 0.6 + 1e-3 * (0.71 * t * j as f64).fract())
+                    .collect(),
+            );
+        }
+        let y: Vec<f64> = x
+            .iter()
+            .map(|p| 6.0 + p.iter().map(|v| (v - 0.6) * (v - 0.6)).sum::<f64>())
+            .collect();
+        let hyper = Hyperparameters {
+            log_lengthscales: vec![(0.2f64).ln(); 4],
+            log_outputscale: 0.0,
+            log_noise: (1e-6f64).ln(),
+            mean: 0.0,
+        };
+        let gp = Gp::fit_fixed(&x, &y, hyper, &GpSettings::default()).expect("fit");
+        let nei = NoisyEi::new(&gp, 128, 2).expect("nei");
+        let (_, cov) = gp.joint_posterior(gp.train_x());
+        let (l_obs, _) = cholesky_with_jitter(&cov).expect("factor");
+        for p in [[0.6005, 0.6002, 0.6008, 0.6001], [0.3, 0.7, 0.1, 0.5]] {
+            let mut direct = gp.train_cross_covariance(&p);
+            forward_substitution(&l_obs, direct.as_mut_slice());
+            let via = &nei.map * gp.kernel_std(&p);
+            // l itself, relative to the posterior standard deviation (L_o⁻¹
+            // amplifies rounding along the posterior's near-null directions
+            // in both forms alike).
+            let (mean, var) = gp.predict(&p);
+            assert!(
+                (&via - &direct).norm() <= 1e-3 * var.sqrt(),
+                "{p:?}: {} apart, sd {}",
+                (&via - &direct).norm(),
+                var.sqrt()
+            );
+            // NEI from the direct l, against NEI by the map (to 0.1 %: at
+            // the clustered point NEI is 2e-7 s, a near-null direction).
+            let a = &nei.eps_obs * &direct;
+            let l_c = (var - direct.dot(&direct)).max(0.0).sqrt();
+            let reference = (0..nei.samples())
+                .map(|s| (nei.min_obs[s] - (mean + a[s] + l_c * nei.eps_cand[s])).max(0.0))
+                .sum::<f64>()
+                / nei.samples() as f64;
+            let value = nei.improvement(&p);
+            assert!(
+                (value - reference).abs() <= 1e-3 * reference.max(1e-12),
+                "{p:?}: NEI {value} against {reference}"
             );
         }
     }

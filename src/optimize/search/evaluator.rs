@@ -102,7 +102,8 @@ impl<'a> Evaluator<'a> {
             space,
             options: options.clone(),
             // The banded interior-point method, as every other method: it
-            // agrees with Clarabel to 1e-9 and takes a third of its time.
+            // agrees with Clarabel to 1e-9 and takes a third to a
+            // half of its time.
             // (The search path of a Bayesian optimisation turns on such
             // digits, so the paper benchmark's runs differ from Clarabel's;
             // their means over 20 seeds stay within the 95 % bands.)

@@ -421,8 +421,10 @@ fn without_a_feasible_initial_line_the_center_candidate_is_tried_next() {
 
 #[test]
 fn a_run_resumed_between_hyperparameter_fits_ends_as_the_uninterrupted_one() {
-    // Past REFIT_ALWAYS the models extend the factor of the last fit; the
-    // run is cut where the last fit is a few points back.
+    // Between fits (every few points from 21 on, and past REFIT_ALWAYS at
+    // 20 % growth) the models extend the factor of the last fit; the run is
+    // cut where the last fit is a few points back, inside the paper's
+    // budget and past it.
     let opts = OptimizeOptions {
         method: Method::Bo,
         initial: 10,
@@ -433,16 +435,19 @@ fn a_run_resumed_between_hyperparameter_fits_ends_as_the_uninterrupted_one() {
     let never = AtomicBool::new(false);
     let full = search(&Synthetic, &opts, &mut |_| {}, &never, &[]);
     let fitted_at = |i: usize| full.history[i].resume.as_ref().unwrap().fitted_at;
-    let cut = (REFIT_ALWAYS..full.history.len() - 2)
-        .find(|&i| fitted_at(i).is_some_and(|f| f + 2 <= i))
-        .expect("an evaluation between fits");
-    let stored: Vec<Evaluation> = full.history[..=cut].to_vec();
-    let resumed = search(&Synthetic, &opts, &mut |_| {}, &never, &stored);
-    assert_eq!(resumed.history.len(), full.history.len());
-    for (a, b) in resumed.history.iter().zip(&full.history) {
-        assert_eq!(a.w, b.w, "evaluation {}", a.index);
+    for range in [25..REFIT_ALWAYS, REFIT_ALWAYS..full.history.len() - 2] {
+        let cut = range
+            .clone()
+            .find(|&i| fitted_at(i).is_some_and(|f| f + 2 <= i))
+            .expect("an evaluation between fits");
+        let stored: Vec<Evaluation> = full.history[..=cut].to_vec();
+        let resumed = search(&Synthetic, &opts, &mut |_| {}, &never, &stored);
+        assert_eq!(resumed.history.len(), full.history.len());
+        for (a, b) in resumed.history.iter().zip(&full.history) {
+            assert_eq!(a.w, b.w, "cut at {cut}: evaluation {}", a.index);
+        }
+        assert_eq!(resumed.best, full.best);
     }
-    assert_eq!(resumed.best, full.best);
 }
 
 /// EI as a user outside the crate would write it, from the public pieces.
