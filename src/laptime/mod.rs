@@ -2,7 +2,8 @@
 //! car on a friction circle (or ellipse) and a rear-drive cap, with the
 //! optional top speed, drag, downforce, engine and brake limits of
 //! the `dynamics` module, as a second-order cone program (Lipp & Boyd 2014) solved by
-//! Clarabel; with a power limit, a short sequence of them.
+//! a banded interior-point method (Clarabel the reference and the fallback);
+//! with a power limit, a short sequence of them.
 //!
 //! The path S(theta), theta in [0, 1], is given by N points; b_j is the square
 //! of d theta / dt at point j, a_j = d b / (2 d theta) and the force u_j =

@@ -62,8 +62,9 @@ pub struct Evaluation {
 }
 
 /// What a search needs to go on after a stored evaluation as if it had
-/// proposed it itself: the position in its random stream and the
-/// warm-start hyperparameters of its two GPs.
+/// proposed it itself: the position in its random stream, the
+/// warm-start hyperparameters of its two GPs and when each was last fitted
+/// (between fits a model is the last fit's, extended by the new points).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ResumeState {
     /// Words of the ChaCha8 stream used so far.
