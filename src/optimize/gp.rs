@@ -861,20 +861,6 @@ impl Gp {
         (k - self.v_train.tr_mul(&v)) * (self.y_std * self.y_std)
     }
 
-    /// [`Gp::train_cross_covariance`] and its Jacobian with respect to x (n × d).
-    pub fn train_cross_covariance_with_jacobian(&self, x: &[f64]) -> (DVector<f64>, DMatrix<f64>) {
-        let (k, jac) = self.kernel_std_with_jacobian(x);
-        let mut v = k.clone();
-        forward_substitution(&self.l, v.as_mut_slice());
-        let mut vj = jac.clone();
-        forward_substitution(&self.l, vj.as_mut_slice());
-        let s2 = self.y_std * self.y_std;
-        (
-            (k - self.v_train.tr_mul(&v)) * s2,
-            (jac - self.v_train.tr_mul(&vj)) * s2,
-        )
-    }
-
     /// Posterior mean and variance of the latent f at `x`, seconds and seconds².
     pub fn predict(&self, x: &[f64]) -> (f64, f64) {
         self.predict_from_kernel(self.kernel_std(x))
@@ -915,15 +901,6 @@ impl Gp {
         (mean.collect(), var.collect())
     }
 
-    /// [`Gp::train_cross_covariance`] of many points, one per column (n × m,
-    /// seconds²), from one triangular solve and one matrix product.
-    pub fn train_cross_covariance_batch(&self, xs: &[Vec<f64>]) -> DMatrix<f64> {
-        let k = self.cross_kernel(xs);
-        let mut v = k.clone();
-        solve_lower_by_blocks(&self.l, &mut v);
-        (k - self.v_train.tr_mul(&v)) * (self.y_std * self.y_std)
-    }
-
     /// The kernel between the training points (rows) and `xs` (columns),
     /// standardised units.
     pub(crate) fn cross_kernel(&self, xs: &[Vec<f64>]) -> DMatrix<f64> {
@@ -949,7 +926,7 @@ impl Gp {
     /// [`Gp::predict`] plus the gradients of mean and variance with respect to x.
     pub fn predict_with_gradient(&self, x: &[f64]) -> (f64, f64, Vec<f64>, Vec<f64>) {
         let (k, jac) = self.kernel_std_with_jacobian(x);
-        self.predict_with_gradient_from_kernel(&k, &jac)
+        self.predict_with_gradient_from_kernel(k, &jac)
     }
 
     /// [`Gp::predict_with_gradient`] at the point whose kernel against the
@@ -957,11 +934,11 @@ impl Gp {
     /// [`Gp::kernel_std_with_jacobian`]).
     pub(crate) fn predict_with_gradient_from_kernel(
         &self,
-        k: &DVector<f64>,
+        k: DVector<f64>,
         jac: &DMatrix<f64>,
     ) -> (f64, f64, Vec<f64>, Vec<f64>) {
         let mean = self.hyper.mean + k.dot(&self.alpha);
-        let mut v = k.clone();
+        let mut v = k;
         forward_substitution(&self.l, v.as_mut_slice());
         let raw_var = self.outputscale - v.dot(&v);
         // w = K⁻¹ k; ∂var/∂x = −2 Jᵀ w.

@@ -317,13 +317,11 @@ fn contained_descent(
                 return (x, used, converged);
             }
             z = contain(level, check, &best);
-            if rec.cancelled {
-                // No evaluation after the cancel: no line of this descent.
-                rec.best = None;
-                return (z, used, converged);
-            }
             rec.best = None;
-            rec.record(&z, lap_of(&z, grid), None);
+            // No evaluation after a cancel: no line of this descent then.
+            if !rec.cancelled {
+                rec.record(&z, lap_of(&z, grid), None);
+            }
             return (z, used, converged);
         }
         // Outside: on from the line clamped into the tightened bounds (a

@@ -201,8 +201,8 @@ impl<'a> NoisyEi<'a> {
     /// of the O(n² d) of forming it.
     pub fn improvement_with_gradient(&self, x: &[f64]) -> (f64, Vec<f64>) {
         let (k, jac) = self.gp.kernel_std_with_jacobian(x);
-        let (mean, var, dmean, dvar) = self.gp.predict_with_gradient_from_kernel(&k, &jac);
         let l = &self.map * &k;
+        let (mean, var, dmean, dvar) = self.gp.predict_with_gradient_from_kernel(k, &jac);
         let l_c2 = var - l.dot(&l);
         let l_c = l_c2.max(0.0).sqrt();
         let a = &self.eps_obs * &l;
