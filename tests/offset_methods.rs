@@ -7,7 +7,8 @@ use raceline::laptime::{min_lap_time, LapMode, SolverSettings};
 use raceline::offset::{OffsetSpace, TrackRegion};
 use raceline::optimize::mintime::lap_time_and_gradient;
 use raceline::optimize::{
-    optimize, Evaluation, Method, OptimizeOptions, OptimizeResult, StopReason, OFFSET_ITERATIONS,
+    methods, optimize, Evaluation, Method, OptimizeOptions, OptimizeResult, StopReason,
+    OFFSET_ITERATIONS,
 };
 use raceline::track::Track;
 use raceline::vehicle::Vehicle;
@@ -474,4 +475,75 @@ fn auto_on_a_standing_start_keeps_the_faster_of_the_search_and_the_descent_and_r
     assert!((first.x_m - start[0]).hypot(first.y_m - start[1]) < 1e-3);
     // Interrupted in the descent, resumed from what was stored: the same line.
     resumes_as_uninterrupted(&track, &veh, &opts, 130, &full);
+}
+
+#[test]
+fn auto_on_a_standing_start_by_default_beats_the_best_known_ucb_line() {
+    // UCB with the F1TENTH car (the paper's pairing), every option at its
+    // default: the descent's budget follows from the track's points, so
+    // UCB's frame of few control values gets more than the floor's 250
+    // iterations. The best line known before (issue 7: 4.230 s, standing,
+    // 1000 points, found with 10-20k evaluations of the paper's
+    // construction) is the bar, timed here on the returned line re-sampled
+    // by a spline of this test at 1000 points, inside the track by brute
+    // force.
+    const BEST_KNOWN_S: f64 = 4.230;
+    let track = Track::builtin("UCB").unwrap();
+    let veh = Vehicle::f110();
+    let opts = OptimizeOptions {
+        method: Method::Auto,
+        lap: Some(LapMode::Standing),
+        ..OptimizeOptions::default()
+    };
+    let r = line_of(&track, &veh, &opts);
+    let descent = r.history.iter().filter(|e| e.w.is_empty()).count();
+    assert!(
+        descent > 2 * methods::STANDING_POLISH_ITERATIONS,
+        "{descent}"
+    );
+    // The result reports the budget it used: the descent's records are its
+    // iterations and the starts of its levels.
+    let used = r.options.iterations.expect("the budget used");
+    assert!(
+        used <= descent && descent < used + 60,
+        "{used} for {descent}"
+    );
+    assert!(r.history.len() <= opts.evaluation_budget());
+    let pts = line_points(&r);
+    let at = |n: usize| -> Vec<Point> {
+        Spline2::natural(&pts)
+            .resample_open(n)
+            .iter()
+            .map(|p| p.pos)
+            .collect()
+    };
+    let lap = min_lap_time(&at(1000), &veh, LapMode::Standing)
+        .unwrap()
+        .lap_time_s;
+    assert!(lap <= BEST_KNOWN_S, "{lap} s at 1000 points");
+    let d = TrackRegion::of_track(&track, 8).min_edge_distance(&at(10 * pts.len()));
+    assert!(d > -1e-3, "{d} m from the edge");
+}
+
+#[test]
+fn the_standing_descent_budget_is_a_fixed_work_between_its_bounds() {
+    // Fewer iterations on more points, never fewer than the floor nor more
+    // than the cap, and between them iterations x points within one
+    // iteration's points of the budget.
+    let mut last = usize::MAX;
+    for points in (100..20_000).step_by(97) {
+        let it = methods::standing_descent_iterations(points);
+        assert!(it <= last, "{points} points: {it} after {last}");
+        assert!(
+            (methods::STANDING_POLISH_ITERATIONS..=methods::STANDING_POLISH_MAX_ITERATIONS)
+                .contains(&it)
+        );
+        if it > methods::STANDING_POLISH_ITERATIONS && it < methods::STANDING_POLISH_MAX_ITERATIONS
+        {
+            let work = it * points;
+            assert!(work <= methods::STANDING_DESCENT_POINT_SOLVES);
+            assert!(work + points > methods::STANDING_DESCENT_POINT_SOLVES);
+        }
+        last = it;
+    }
 }

@@ -727,8 +727,29 @@ fn rebased(
 }
 
 /// Descent iterations of `auto` on a standing start by default, after the
-/// paper's search.
+/// paper's search, at least: the default budget is
+/// [`STANDING_DESCENT_POINT_SOLVES`] path points of Algorithm 1 over the
+/// iterations, between this and [`STANDING_POLISH_MAX_ITERATIONS`]
+/// ([`standing_descent_iterations`]).
 pub const STANDING_POLISH_ITERATIONS: usize = 250;
+
+/// Descent iterations of `auto` on a standing start by default, at most.
+pub const STANDING_POLISH_MAX_ITERATIONS: usize = 800;
+
+/// The default descent budget of `auto` on a standing start in path points
+/// solved (iterations times the descent's points): a descent iteration
+/// costs about its Algorithm 1 solve, linear in the points, so that a track
+/// with few control values gets more iterations in the same time (ETHZ's
+/// 816 points 250 iterations, ETHZMobil's 632 points 322, UCB's 272
+/// points 750).
+pub const STANDING_DESCENT_POINT_SOLVES: usize = 204_000;
+
+/// The default descent iterations of `auto` on a standing start for a
+/// descent on `points` path points.
+pub fn standing_descent_iterations(points: usize) -> usize {
+    (STANDING_DESCENT_POINT_SOLVES / points.max(1))
+        .clamp(STANDING_POLISH_ITERATIONS, STANDING_POLISH_MAX_ITERATIONS)
+}
 
 /// `auto` on a standing start: the paper's Bayesian optimisation (its
 /// nodes and budget), then minimum time on offset lines from its best line
@@ -830,8 +851,16 @@ pub(super) fn run_standing_auto(
     };
     let mut converged = true;
     let mut descended = None;
+    // The descent's budget: `iterations`, or by default the iterations
+    // that solve STANDING_DESCENT_POINT_SOLVES path points.
+    let mut descent_options = options.clone();
     if let Some(space) = &space {
         let grid = space.grid(SAMPLES_PER_CONTROL * space.dim());
+        descent_options.iterations = Some(
+            options
+                .iterations
+                .unwrap_or_else(|| standing_descent_iterations(grid.s.len())),
+        );
         // Its start: the minimum-curvature line itself, or the search's
         // line carried into the frame, whichever is faster.
         let z_curv: Vec<f64> = (0..space.dim())
@@ -854,7 +883,7 @@ pub(super) fn run_standing_auto(
             let (done, level) = coarse_to_fine(
                 space,
                 vehicle,
-                options,
+                &descent_options,
                 &z,
                 &mut rec,
                 &lap_of,
@@ -875,13 +904,19 @@ pub(super) fn run_standing_auto(
         bo.options = options.clone();
         return Ok(bo);
     };
-    let descent = rec.finish(track, vehicle, options, &space, converged);
+    // The run reports the descent's budget it used.
+    let descent = rec.finish(track, vehicle, &descent_options, &space, converged);
     let Some(mut bo) = bo else {
         return descent;
     };
     let mut descent = match descent {
         Ok(d) => d,
-        Err(OptimizeError::Cancelled | OptimizeError::NoFeasibleLine(_)) => return Ok(bo),
+        Err(OptimizeError::Cancelled | OptimizeError::NoFeasibleLine(_)) => {
+            return Ok(OptimizeResult {
+                options: descent_options,
+                ..bo
+            })
+        }
         Err(e) => return Err(e),
     };
     // Both lines timed where their lap times have converged.
@@ -897,7 +932,7 @@ pub(super) fn run_standing_auto(
     Ok(OptimizeResult {
         history,
         wall_time_s: start.elapsed().as_secs_f64(),
-        options: options.clone(),
+        options: descent_options,
         ..line
     })
 }

@@ -110,7 +110,9 @@ impl OptimizeOptions {
         })
     }
 
-    /// Iterations of the run: `iterations`, or the method's own default.
+    /// Iterations of the run: `iterations`, or the method's own default
+    /// (for `auto` on a standing start its least: the run takes more on a
+    /// track of few path points, [`methods::standing_descent_iterations`]).
     pub fn iteration_budget(&self) -> usize {
         self.iterations.unwrap_or(if self.searches_then_descends() {
             methods::STANDING_POLISH_ITERATIONS
@@ -127,7 +129,11 @@ impl OptimizeOptions {
     /// (and for `auto` on a standing start the paper's search before them).
     pub fn evaluation_budget(&self) -> usize {
         if self.searches_then_descends() {
-            self.initial + BO_ITERATIONS + self.iteration_budget() + methods::RECORDS_BESIDE_DESCENT
+            // The descent's default budget follows from the track: its most.
+            let descent = self
+                .iterations
+                .unwrap_or(methods::STANDING_POLISH_MAX_ITERATIONS);
+            self.initial + BO_ITERATIONS + descent + methods::RECORDS_BESIDE_DESCENT
         } else if self.uses_offset_lines() {
             self.iteration_budget() + methods::RECORDS_BESIDE_DESCENT
         } else {
@@ -136,11 +142,18 @@ impl OptimizeOptions {
     }
 
     /// The options with every default that depends on another option made
-    /// explicit (what a stored job reports).
+    /// explicit (what a stored job reports). The descent's default budget
+    /// of `auto` on a standing start depends on the track's frame, not on
+    /// the options: it stays `None` here, and the run's result reports
+    /// the value it used.
     pub fn resolved(&self) -> OptimizeOptions {
         OptimizeOptions {
             lap: Some(self.lap_mode()),
-            iterations: Some(self.iteration_budget()),
+            iterations: if self.searches_then_descends() {
+                self.iterations
+            } else {
+                Some(self.iteration_budget())
+            },
             ..self.clone()
         }
     }
