@@ -90,14 +90,11 @@ impl Polyline {
     /// Squared distance from p to segment i (to point i + 1, cyclically) and
     /// the projection onto it.
     fn segment_projection(&self, p: Point, i: usize) -> (f64, Projection) {
+        let (d2, f) = self.segment_distance2(p, i);
         let n = self.points.len();
         let a = self.points[i];
         let b = self.points[(i + 1) % n];
         let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
-        let len2 = dx * dx + dy * dy;
-        let f = (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0);
-        let q = [a[0] + f * dx, a[1] + f * dy];
-        let d2 = (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2);
         let cross = dx * (p[1] - a[1]) - dy * (p[0] - a[0]);
         let proj = Projection {
             segment: i,
@@ -105,6 +102,21 @@ impl Polyline {
             lateral: d2.sqrt().copysign(cross),
         };
         (d2, proj)
+    }
+
+    /// Squared distance from p to segment i and the fraction of its nearest
+    /// point (the part of [`Polyline::segment_projection`] that ranks
+    /// segments).
+    #[inline]
+    fn segment_distance2(&self, p: Point, i: usize) -> (f64, f64) {
+        let n = self.points.len();
+        let a = self.points[i];
+        let b = self.points[(i + 1) % n];
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let len2 = dx * dx + dy * dy;
+        let f = (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0);
+        let q = [a[0] + f * dx, a[1] + f * dy];
+        ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2), f)
     }
 }
 
@@ -118,6 +130,9 @@ const MAX_GRID_ENTRIES: usize = 8 << 20;
 #[derive(Clone, Debug)]
 pub struct SegmentGrid {
     line: Polyline,
+    /// Every segment's start, direction and squared length (`[ax, ay, dx,
+    /// dy, len2]`), as [`Polyline::segment_distance2`] computes them.
+    segments: Vec<[f64; 5]>,
     origin: Point,
     reach: f64,
     cell: f64,
@@ -190,8 +205,16 @@ impl SegmentGrid {
                 }
             }
         }
+        let segments = (0..n)
+            .map(|i| {
+                let (a, b) = (pts[i], pts[(i + 1) % n]);
+                let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+                [a[0], a[1], dx, dy, dx * dx + dy * dy]
+            })
+            .collect();
         SegmentGrid {
             line: line.clone(),
+            segments,
             origin,
             reach,
             cell,
@@ -220,19 +243,24 @@ impl SegmentGrid {
     /// The same answer as [`Polyline::project_closed`], faster.
     pub fn project(&self, p: Point) -> Projection {
         if let Some(list) = self.near(p) {
-            let mut best: Option<(f64, Projection)> = None;
+            // The nearest listed segment by squared distance alone (the
+            // first of equals, as before); its projection is taken once.
+            let mut best: Option<(f64, u32)> = None;
             for &i in list {
-                let (d2, proj) = self.line.segment_projection(p, i as usize);
+                // Polyline::segment_distance2 on the stored segment.
+                let [ax, ay, dx, dy, len2] = self.segments[i as usize];
+                let f = (((p[0] - ax) * dx + (p[1] - ay) * dy) / len2).clamp(0.0, 1.0);
+                let d2 = (p[0] - (ax + f * dx)).powi(2) + (p[1] - (ay + f * dy)).powi(2);
                 if best.is_none_or(|(b, _)| d2 < b) {
-                    best = Some((d2, proj));
+                    best = Some((d2, i));
                 }
             }
             // Every segment within `reach` of p is listed in p's cell (its box
             // grown by `reach` covers p), so a listed one within reach is the
             // nearest of all.
-            if let Some((d2, proj)) = best {
+            if let Some((d2, i)) = best {
                 if d2.sqrt() <= self.reach {
-                    return proj;
+                    return self.line.segment_projection(p, i as usize).1;
                 }
             }
         }
