@@ -103,7 +103,7 @@ pub(super) struct Tolerances {
 
 /// The shape of the normal matrix: n positions, the first `nband` banded of
 /// width `width`, the rest a dense border.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 struct Shape {
     n: usize,
     nband: usize,
@@ -363,48 +363,78 @@ impl<'a> Program<'a> {
         }
     }
 
-    /// Solves the program; `None` if it does not converge.
+    /// Solves the program; `None` if it does not converge. The buffers of
+    /// the last solve on this thread are taken up where the sizes match
+    /// (an optimisation run solves thousands of programs alike): every
+    /// one is written before it is read, so they start as they are.
     pub(super) fn solve(&self, tol: &Tolerances) -> Option<Answer> {
-        let (n, m) = (self.nvar(), self.nrows());
         let cones = Cones {
             nlin: self.nlin,
             nsoc: self.nsoc,
         };
-        let mut chol = BandCholesky::new(self.shape);
-        let mut scaling = Scaling::new(cones);
+        let (n, m) = (self.nvar(), self.nrows());
+        let mut buffers = BUFFERS
+            .with(|b| b.borrow_mut().take())
+            .filter(|b| b.chol.shape == self.shape && b.scaling.cones == cones)
+            .unwrap_or_else(|| Buffers {
+                chol: BandCholesky::new(self.shape),
+                scaling: Scaling::new(cones),
+                work: Work::new(n, m),
+                x: vec![0.0; n],
+                s: vec![0.0; m],
+                z: vec![0.0; m],
+                rx: vec![0.0; n],
+                rz: vec![0.0; m],
+            });
+        let answer = self.solve_in(tol, &mut buffers);
+        BUFFERS.with(|b| *b.borrow_mut() = Some(buffers));
+        answer
+    }
+
+    /// [`Program::solve`] in `buffers`.
+    fn solve_in(&self, tol: &Tolerances, buffers: &mut Buffers) -> Option<Answer> {
+        let m = self.nrows();
+        let cones = Cones {
+            nlin: self.nlin,
+            nsoc: self.nsoc,
+        };
+        let Buffers {
+            chol,
+            scaling,
+            work,
+            x,
+            s,
+            z,
+            rx,
+            rz,
+        } = buffers;
 
         // Start: x minimises ||G x - h||, s = h - G x; z is the least-norm
         // solution of G'z + q = 0; both shifted into their cones.
-        self.assemble(&mut chol, Some(&vec![1.0; m]), &scaling);
+        self.assemble(chol, Some(&vec![1.0; m]), scaling);
         if !chol.factor() {
             return None;
         }
-        let mut x = vec![0.0; n];
-        self.gt_times(self.h, &mut x);
-        chol.solve(&mut x);
-        let mut s = vec![0.0; m];
-        self.g_times(&x, &mut s);
+        self.gt_times(self.h, x);
+        chol.solve(x);
+        self.g_times(x, s);
         for (si, hi) in s.iter_mut().zip(self.h) {
             *si = hi - *si;
         }
         let mut y = self.q.clone();
         chol.solve(&mut y);
-        let mut z = vec![0.0; m];
-        self.g_times(&y, &mut z);
+        self.g_times(&y, z);
         z.iter_mut().for_each(|v| *v = -*v);
-        cones.shift_inside(&mut s);
-        cones.shift_inside(&mut z);
+        cones.shift_inside(s);
+        cones.shift_inside(z);
 
         let degree = self.degree() as f64;
         let norm_h = inf_norm(self.h);
         let norm_q = inf_norm(&self.q);
-        let mut rx = vec![0.0; n];
-        let mut rz = vec![0.0; m];
-        let mut work = Work::new(n, m);
         for iteration in 0..tol.max_iter {
             // Residuals and the stopping test (Clarabel's), the row
             // quantities in one pass.
-            self.gt_times(&z, &mut rx);
+            self.gt_times(z, rx);
             for (r, q) in rx.iter_mut().zip(&self.q) {
                 *r += q;
             }
@@ -414,11 +444,11 @@ impl<'a> Program<'a> {
                 .iter_mut()
                 .zip(&self.row_pos)
                 .zip(&self.row_val)
-                .zip(&s)
-                .zip(&z)
+                .zip(s.iter())
+                .zip(z.iter())
                 .zip(self.h)
             {
-                let v = row_dot(pos, val, &x) + si - hi;
+                let v = row_dot(pos, val, x) + si - hi;
                 *out = v;
                 nrz = nrz.max(v.abs());
                 gap += si * zi;
@@ -426,11 +456,11 @@ impl<'a> Program<'a> {
                 ns = ns.max(si.abs());
                 nz = nz.max(zi.abs());
             }
-            let pcost = dot(&self.q, &x);
+            let pcost = dot(&self.q, x);
             let dcost = -hz;
-            let nx = inf_norm(&x);
+            let nx = inf_norm(x);
             let res_p = nrz / (norm_h + nx + ns).max(1.0);
-            let res_d = inf_norm(&rx) / (norm_q + nx + nz).max(1.0);
+            let res_d = inf_norm(rx) / (norm_q + nx + nz).max(1.0);
             let gap_rel = gap / pcost.abs().min(dcost.abs()).max(1e-300);
             if !(gap.is_finite() && res_p.is_finite() && res_d.is_finite()) {
                 return None;
@@ -442,17 +472,17 @@ impl<'a> Program<'a> {
                 let out = self.position.iter().map(|&p| x[p]).collect();
                 return Some(Answer {
                     x: out,
-                    z,
+                    z: z.clone(),
                     iterations: iteration,
                 });
             }
             let mu = gap / degree;
 
             // Scaling and the normal equations at this point.
-            if !scaling.update(&s, &z) {
+            if !scaling.update(s, z) {
                 return None;
             }
-            self.assemble(&mut chol, None, &scaling);
+            self.assemble(chol, None, scaling);
             if !chol.factor() {
                 return None;
             }
@@ -462,15 +492,15 @@ impl<'a> Program<'a> {
             for (d, l) in work.ds_rhs.iter_mut().zip(&work.lsq) {
                 *d = -l;
             }
-            for (b, r) in work.bx.iter_mut().zip(&rx) {
+            for (b, r) in work.bx.iter_mut().zip(rx.iter()) {
                 *b = -r;
             }
-            for (b, r) in work.bz.iter_mut().zip(&rz) {
+            for (b, r) in work.bz.iter_mut().zip(rz.iter()) {
                 *b = -r;
             }
             let refine = gap_rel < REFINE_BELOW_GAP;
-            self.direction(&scaling, &chol, &mut work, false);
-            let alpha_aff = cones.max_step(&s, &work.ds, &z, &work.dz, 1.0).min(1.0);
+            self.direction(scaling, chol, work, false);
+            let alpha_aff = cones.max_step(s, &work.ds, z, &work.dz, 1.0).min(1.0);
             let gap_aff: f64 = s
                 .iter()
                 .zip(&work.ds)
@@ -481,15 +511,15 @@ impl<'a> Program<'a> {
 
             // Corrector: the centring term and Mehrotra's second-order term.
             scaling.corrector_rhs(&work.ds, &work.dz, &work.lsq, sigma * mu, &mut work.ds_rhs);
-            for (b, r) in work.bx.iter_mut().zip(&rx) {
+            for (b, r) in work.bx.iter_mut().zip(rx.iter()) {
                 *b = -(1.0 - sigma) * r;
             }
-            for (b, r) in work.bz.iter_mut().zip(&rz) {
+            for (b, r) in work.bz.iter_mut().zip(rz.iter()) {
                 *b = -(1.0 - sigma) * r;
             }
-            self.direction(&scaling, &chol, &mut work, refine);
+            self.direction(scaling, chol, work, refine);
             let alpha = (STEP_FRACTION
-                * cones.max_step(&s, &work.ds, &z, &work.dz, 1.0 / STEP_FRACTION))
+                * cones.max_step(s, &work.ds, z, &work.dz, 1.0 / STEP_FRACTION))
             .min(1.0);
             if !(alpha.is_finite() && alpha > 1e-10) {
                 return None;
@@ -645,7 +675,7 @@ fn row_dot(pos: &[usize; ROW_WIDTH], val: &[f64; ROW_WIDTH], x: &[f64]) -> f64 {
 
 /// The cones of a program: `nlin` nonnegative rows, then `nsoc`
 /// second-order cones of dimension 3.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, PartialEq)]
 struct Cones {
     nlin: usize,
     nsoc: usize,
@@ -992,6 +1022,24 @@ impl Scaling {
             scale * 2.0 * b * c,
         ]
     }
+}
+
+thread_local! {
+    /// The buffers of the last banded solve on this thread ([`Program::solve`]).
+    static BUFFERS: std::cell::RefCell<Option<Buffers>> = const { std::cell::RefCell::new(None) };
+}
+
+/// Everything a solve of one size writes: the factor, the scaling, the
+/// Newton work and the iterate with its residuals.
+struct Buffers {
+    chol: BandCholesky,
+    scaling: Scaling,
+    work: Work,
+    x: Vec<f64>,
+    s: Vec<f64>,
+    z: Vec<f64>,
+    rx: Vec<f64>,
+    rz: Vec<f64>,
 }
 
 /// Work vectors of an iteration.

@@ -59,6 +59,24 @@ pub(crate) fn map_in_parallel<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R
         .collect()
 }
 
+/// `(a(), b())`, `a` on a thread of its own where [`thread_count`] allows
+/// more than one (each computed as it would be alone). A panic in either
+/// is raised again in the caller.
+pub(crate) fn join<A: Send, B>(a: impl FnOnce() -> A + Send, b: impl FnOnce() -> B) -> (A, B) {
+    if thread_count() <= 1 {
+        let first = a();
+        return (first, b());
+    }
+    std::thread::scope(|s| {
+        let handle = s.spawn(a);
+        let second = b();
+        let first = handle
+            .join()
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+        (first, second)
+    })
+}
+
 /// `items` cut into at most [`thread_count`] contiguous pieces of nearly
 /// equal length, for a batched computation in parallel.
 pub(crate) fn pieces<T>(items: &[T]) -> Vec<&[T]> {
@@ -77,6 +95,8 @@ mod tests {
         let squares = map_in_parallel(&items, |v| v * v);
         assert_eq!(squares, items.iter().map(|v| v * v).collect::<Vec<_>>());
         assert!(map_in_parallel(&[] as &[u64], |v| *v).is_empty());
+        let (a, b) = join(|| (0..1000u64).sum::<u64>(), || 7 * 6);
+        assert_eq!((a, b), (499_500, 42));
         let cut = pieces(&items);
         assert_eq!(cut.concat(), items);
         assert!(cut.len() <= thread_count());

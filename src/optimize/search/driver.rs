@@ -349,14 +349,19 @@ pub fn optimize_with(
         });
     };
     let w = history[best_index].w.clone();
-    let (raceline, fine, containment) = eval
-        .racing_line(&w, options.fine_points)
-        .map_err(OptimizeError::FineEvaluation)?;
-    let node_markers = node_markers(&history, options.initial);
+    // The line at the fine resolution and its check at 4x, side by side.
     let check_points = 4 * options.fine_points;
-    let lap_time_check_s = (check_points <= MAX_CHECK_POINTS)
-        .then(|| eval.racing_line(&w, check_points).ok())
-        .flatten()
+    let (check, fine) = parallel::join(
+        || {
+            (check_points <= MAX_CHECK_POINTS)
+                .then(|| eval.racing_line(&w, check_points).ok())
+                .flatten()
+        },
+        || eval.racing_line(&w, options.fine_points),
+    );
+    let (raceline, fine, containment) = fine.map_err(OptimizeError::FineEvaluation)?;
+    let node_markers = node_markers(&history, options.initial);
+    let lap_time_check_s = check
         .filter(|(_, p, _)| p.status.is_optimal())
         .map(|(_, p, _)| p.lap_time_s);
     Ok(OptimizeResult {

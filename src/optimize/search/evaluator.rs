@@ -3,6 +3,7 @@
 
 use crate::candidate::{default_nodes, CandidateError, CandidateSpace, MAX_NODES};
 use crate::laptime::{min_lap_time_with, SolveStatus, SolverSettings, SpeedProfile};
+use crate::optimize::acquisition::parallel;
 use crate::optimize::line::RacingLine;
 use crate::optimize::{OptimizeError, OptimizeOptions};
 use crate::track::Track;
@@ -174,18 +175,25 @@ impl Problem for Evaluator<'_> {
             Err(e) => return failed(e.to_string()),
         };
         let path = line.path();
-        let profile =
-            match min_lap_time_with(&path, self.vehicle, self.options.lap_mode(), &self.solver) {
-                Ok(p) => p,
-                Err(e) => return failed(e.to_string()),
-            };
         // The line is checked as it is returned: at the fine resolution, so
-        // that the spline cannot leave the track between the coarse points.
-        let inside = self.options.containment.then(|| {
-            let fine =
-                CandidateSpace::resample(&line, self.options.fine_points.max(self.options.points));
-            self.edges.containment(&fine.path(), self.options.margin_m)
-        });
+        // that the spline cannot leave the track between the coarse points
+        // (on the other core while Algorithm 1 solves).
+        let (inside, profile) = parallel::join(
+            || {
+                self.options.containment.then(|| {
+                    let fine = CandidateSpace::resample(
+                        &line,
+                        self.options.fine_points.max(self.options.points),
+                    );
+                    self.edges.containment(&fine.path(), self.options.margin_m)
+                })
+            },
+            || min_lap_time_with(&path, self.vehicle, self.options.lap_mode(), &self.solver),
+        );
+        let profile = match profile {
+            Ok(p) => p,
+            Err(e) => return failed(e.to_string()),
+        };
         let excursion_m = inside.map_or(0.0, |c| c.excursion_m);
         let status = if !profile.status.is_optimal() {
             EvalStatus::SolverNotOptimal
