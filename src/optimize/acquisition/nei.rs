@@ -124,6 +124,9 @@ pub struct NoisyEi<'a> {
     map: DMatrix<f64>,
     /// ε_o for every sample (S × n).
     eps_obs: DMatrix<f64>,
+    /// Its transpose (n × S: a sample's ε_o contiguous), for the gradient's
+    /// sum over the improving samples.
+    eps_obs_t: DMatrix<f64>,
     /// ε_c for every sample.
     eps_cand: Vec<f64>,
     /// min_i f_obs,i for every sample (seconds).
@@ -171,6 +174,7 @@ impl<'a> NoisyEi<'a> {
         Ok(Self {
             gp,
             map,
+            eps_obs_t: eps_obs.transpose(),
             eps_obs,
             eps_cand,
             min_obs,
@@ -216,7 +220,10 @@ impl<'a> NoisyEi<'a> {
             if imp > 0.0 {
                 total += imp;
                 active += 1.0;
-                eps_obs_sum += self.eps_obs.row(s).transpose();
+                let column = &self.eps_obs_t.as_slice()[s * n..(s + 1) * n];
+                for (sum, e) in eps_obs_sum.as_mut_slice().iter_mut().zip(column) {
+                    *sum += e;
+                }
                 eps_cand_sum += self.eps_cand[s];
             }
         }
