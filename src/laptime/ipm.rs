@@ -31,6 +31,9 @@ use clarabel::solver::SupportedConeT;
 /// most three: the segment's e and its two c).
 const ROW_WIDTH: usize = 3;
 
+/// Most entries of a column of G that [`Program::gt_times`] pads to.
+const MAX_COL_WIDTH: usize = 8;
+
 /// The fraction of the step to the boundary of the cones taken per iteration.
 const STEP_FRACTION: f64 = 0.99;
 
@@ -77,6 +80,12 @@ pub(super) struct Program<'a> {
     col_start: Vec<usize>,
     col_row: Vec<usize>,
     col_val: Vec<f64>,
+    /// The same columns padded to `col_width` entries each (row 0, value
+    /// 0, after the column's own, so that the sums are the CSC's), where
+    /// no column has more than [`MAX_COL_WIDTH`]: loops of constant length.
+    col_width: usize,
+    col_pad_row: Vec<usize>,
+    col_pad_val: Vec<f64>,
     nlin: usize,
     nsoc: usize,
     lin_terms: Vec<LinearTerm>,
@@ -281,6 +290,18 @@ impl<'a> Program<'a> {
             col_val.extend_from_slice(&g.nzval[g.colptr[v]..g.colptr[v + 1]]);
             col_start.push(col_row.len());
         }
+        let col_width = col_start.windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0);
+        let (mut col_pad_row, mut col_pad_val) = (Vec::new(), Vec::new());
+        if (1..=MAX_COL_WIDTH).contains(&col_width) {
+            col_pad_row = vec![0usize; nvar * col_width];
+            col_pad_val = vec![0.0; nvar * col_width];
+            for p in 0..nvar {
+                for (slot, k) in (col_start[p]..col_start[p + 1]).enumerate() {
+                    col_pad_row[p * col_width + slot] = col_row[k];
+                    col_pad_val[p * col_width + slot] = col_val[k];
+                }
+            }
+        }
         Some(Program {
             q: q_pos,
             h,
@@ -289,6 +310,9 @@ impl<'a> Program<'a> {
             col_start,
             col_row,
             col_val,
+            col_width,
+            col_pad_row,
+            col_pad_val,
             nlin,
             nsoc,
             lin_terms,
@@ -317,6 +341,36 @@ impl<'a> Program<'a> {
 
     /// out = G' z.
     fn gt_times(&self, z: &[f64], out: &mut [f64]) {
+        match self.col_width {
+            1 => self.gt_times_padded::<1>(z, out),
+            2 => self.gt_times_padded::<2>(z, out),
+            3 => self.gt_times_padded::<3>(z, out),
+            4 => self.gt_times_padded::<4>(z, out),
+            5 => self.gt_times_padded::<5>(z, out),
+            6 => self.gt_times_padded::<6>(z, out),
+            7 => self.gt_times_padded::<7>(z, out),
+            8 => self.gt_times_padded::<8>(z, out),
+            _ => self.gt_times_csc(z, out),
+        }
+    }
+
+    /// [`Program::gt_times`] on the padded columns of width W.
+    fn gt_times_padded<const W: usize>(&self, z: &[f64], out: &mut [f64]) {
+        for ((o, rows), vals) in out
+            .iter_mut()
+            .zip(self.col_pad_row.chunks_exact(W))
+            .zip(self.col_pad_val.chunks_exact(W))
+        {
+            let mut sum = 0.0;
+            for k in 0..W {
+                sum += vals[k] * z[rows[k]];
+            }
+            *o = sum;
+        }
+    }
+
+    /// [`Program::gt_times`] on the columns as they are.
+    fn gt_times_csc(&self, z: &[f64], out: &mut [f64]) {
         for (p, o) in out.iter_mut().enumerate() {
             let span = self.col_start[p]..self.col_start[p + 1];
             let mut sum = 0.0;
