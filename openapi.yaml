@@ -1262,6 +1262,8 @@ components:
         rng_word_pos: {type: integer, minimum: 0}
         warm: {$ref: "#/components/schemas/HyperparametersOrNull"}
         warm_c: {$ref: "#/components/schemas/HyperparametersOrNull"}
+        fitted_at: {type: integer, nullable: true, minimum: 0, description: "Training points of the lap-time GP's last hyperparameter fit (the models since extend its factorisation); null before the first fit, or in a job stored before fits were spaced out."}
+        fitted_at_c: {type: integer, nullable: true, minimum: 0, description: "The same for the edge-distance GP."}
     HyperparametersOrNull:
       type: object
       nullable: true
