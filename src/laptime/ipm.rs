@@ -441,7 +441,12 @@ impl<'a> Program<'a> {
                 rz: vec![0.0; m],
             });
         let answer = self.solve_in(tol, &mut buffers);
-        BUFFERS.with(|b| *b.borrow_mut() = Some(buffers));
+        // Kept for the next solve unless large (a check at tens of
+        // thousands of points would hold hundreds of MB on a worker's
+        // thread; its allocations cost little beside its solve).
+        if n + m <= KEEP_BUFFERS_UP_TO {
+            BUFFERS.with(|b| *b.borrow_mut() = Some(buffers));
+        }
         answer
     }
 
@@ -1077,6 +1082,11 @@ impl Scaling {
         ]
     }
 }
+
+/// Variables plus rows of the largest program whose buffers a thread
+/// keeps (about 15 MB of them; N = 3000 is about 42 000 with the plain
+/// car, 51 000 with the GT preset).
+const KEEP_BUFFERS_UP_TO: usize = 64_000;
 
 thread_local! {
     /// The buffers of the last banded solve on this thread ([`Program::solve`]).
