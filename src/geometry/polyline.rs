@@ -109,15 +109,27 @@ impl Polyline {
     /// segments).
     #[inline]
     fn segment_distance2(&self, p: Point, i: usize) -> (f64, f64) {
+        distance2_to(&self.segment(i), p)
+    }
+
+    /// Segment i as `[ax, ay, dx, dy, len2]`: its start, direction and
+    /// squared length.
+    fn segment(&self, i: usize) -> [f64; 5] {
         let n = self.points.len();
         let a = self.points[i];
         let b = self.points[(i + 1) % n];
         let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
-        let len2 = dx * dx + dy * dy;
-        let f = (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0);
-        let q = [a[0] + f * dx, a[1] + f * dy];
-        ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2), f)
+        [a[0], a[1], dx, dy, dx * dx + dy * dy]
     }
+}
+
+/// Squared distance from p to the segment `[ax, ay, dx, dy, len2]`
+/// ([`Polyline::segment`]) and the fraction of its nearest point.
+#[inline]
+fn distance2_to(&[ax, ay, dx, dy, len2]: &[f64; 5], p: Point) -> (f64, f64) {
+    let f = (((p[0] - ax) * dx + (p[1] - ay) * dy) / len2).clamp(0.0, 1.0);
+    let q = [ax + f * dx, ay + f * dy];
+    ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2), f)
 }
 
 /// Most segment entries a [`SegmentGrid`] holds (32 MiB of indices).
@@ -130,8 +142,7 @@ const MAX_GRID_ENTRIES: usize = 8 << 20;
 #[derive(Clone, Debug)]
 pub struct SegmentGrid {
     line: Polyline,
-    /// Every segment's start, direction and squared length (`[ax, ay, dx,
-    /// dy, len2]`), as [`Polyline::segment_distance2`] computes them.
+    /// Every segment as [`Polyline::segment`] gives it.
     segments: Vec<[f64; 5]>,
     origin: Point,
     reach: f64,
@@ -205,13 +216,7 @@ impl SegmentGrid {
                 }
             }
         }
-        let segments = (0..n)
-            .map(|i| {
-                let (a, b) = (pts[i], pts[(i + 1) % n]);
-                let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
-                [a[0], a[1], dx, dy, dx * dx + dy * dy]
-            })
-            .collect();
+        let segments = (0..n).map(|i| line.segment(i)).collect();
         SegmentGrid {
             line: line.clone(),
             segments,
@@ -247,10 +252,7 @@ impl SegmentGrid {
             // first of equals, as before); its projection is taken once.
             let mut best: Option<(f64, u32)> = None;
             for &i in list {
-                // Polyline::segment_distance2 on the stored segment.
-                let [ax, ay, dx, dy, len2] = self.segments[i as usize];
-                let f = (((p[0] - ax) * dx + (p[1] - ay) * dy) / len2).clamp(0.0, 1.0);
-                let d2 = (p[0] - (ax + f * dx)).powi(2) + (p[1] - (ay + f * dy)).powi(2);
+                let (d2, _) = distance2_to(&self.segments[i as usize], p);
                 if best.is_none_or(|(b, _)| d2 < b) {
                     best = Some((d2, i));
                 }

@@ -453,10 +453,7 @@ impl<'a> Program<'a> {
     /// [`Program::solve`] in `buffers`.
     fn solve_in(&self, tol: &Tolerances, buffers: &mut Buffers) -> Option<Answer> {
         let m = self.nrows();
-        let cones = Cones {
-            nlin: self.nlin,
-            nsoc: self.nsoc,
-        };
+        let cones = buffers.scaling.cones;
         let Buffers {
             chol,
             scaling,

@@ -110,12 +110,13 @@ impl OptimizeOptions {
         })
     }
 
-    /// Iterations of the run: `iterations`, or the method's own default
-    /// (for `auto` on a standing start its least: the run takes more on a
-    /// track of few path points, [`methods::standing_descent_iterations`]).
+    /// Iterations of the run at most: `iterations`, or the method's own
+    /// default (for `auto` on a standing start its most: the run takes
+    /// fewer on a track of many path points,
+    /// [`methods::standing_descent_iterations`]).
     pub fn iteration_budget(&self) -> usize {
         self.iterations.unwrap_or(if self.searches_then_descends() {
-            methods::STANDING_POLISH_ITERATIONS
+            methods::STANDING_POLISH_MAX_ITERATIONS
         } else if self.uses_offset_lines() {
             OFFSET_ITERATIONS
         } else {
@@ -129,11 +130,7 @@ impl OptimizeOptions {
     /// (and for `auto` on a standing start the paper's search before them).
     pub fn evaluation_budget(&self) -> usize {
         if self.searches_then_descends() {
-            // The descent's default budget follows from the track: its most.
-            let descent = self
-                .iterations
-                .unwrap_or(methods::STANDING_POLISH_MAX_ITERATIONS);
-            self.initial + BO_ITERATIONS + descent + methods::RECORDS_BESIDE_DESCENT
+            self.initial + BO_ITERATIONS + self.iteration_budget() + methods::RECORDS_BESIDE_DESCENT
         } else if self.uses_offset_lines() {
             self.iteration_budget() + methods::RECORDS_BESIDE_DESCENT
         } else {

@@ -293,6 +293,24 @@ mod tests {
         (a - b).abs() / b.abs()
     }
 
+    /// The GP of x, y with fixed hyperparameters: `lengthscale` in every
+    /// dimension, unit output scale, zero mean, noise `noise`.
+    fn fixed_gp(
+        x: &[Vec<f64>],
+        y: &[f64],
+        lengthscale: f64,
+        noise: f64,
+        settings: &GpSettings,
+    ) -> Gp {
+        let hyper = Hyperparameters {
+            log_lengthscales: vec![lengthscale.ln(); x[0].len()],
+            log_outputscale: 0.0,
+            log_noise: noise.ln(),
+            mean: 0.0,
+        };
+        Gp::fit_fixed(x, y, hyper, settings).expect("fit")
+    }
+
     fn sine_gp(noise: f64) -> Gp {
         let x: Vec<Vec<f64>> = (0..6).map(|i| vec![i as f64 / 5.0]).collect();
         let y: Vec<f64> = x.iter().map(|p| 20.0 + (6.0 * p[0]).sin()).collect();
@@ -300,13 +318,7 @@ mod tests {
             noise_floor: noise,
             ..GpSettings::default()
         };
-        let hyper = Hyperparameters {
-            log_lengthscales: vec![(0.25f64).ln()],
-            log_outputscale: 0.0,
-            log_noise: noise.ln(),
-            mean: 0.0,
-        };
-        Gp::fit_fixed(&x, &y, hyper, &settings).expect("fit")
+        fixed_gp(&x, &y, 0.25, noise, &settings)
     }
 
     #[test]
@@ -381,13 +393,7 @@ mod tests {
             .iter()
             .map(|p| 6.0 + p.iter().map(|v| (v - 0.6) * (v - 0.6)).sum::<f64>())
             .collect();
-        let hyper = Hyperparameters {
-            log_lengthscales: vec![(0.2f64).ln(); 4],
-            log_outputscale: 0.0,
-            log_noise: (1e-6f64).ln(),
-            mean: 0.0,
-        };
-        let gp = Gp::fit_fixed(&x, &y, hyper, &GpSettings::default()).expect("fit");
+        let gp = fixed_gp(&x, &y, 0.2, 1e-6, &GpSettings::default());
         let nei = NoisyEi::new(&gp, 128, 2).expect("nei");
         let (_, cov) = gp.joint_posterior(gp.train_x());
         let (l_obs, _) = cholesky_with_jitter(&cov).expect("factor");
@@ -450,13 +456,7 @@ mod tests {
             .iter()
             .map(|p| 6.0 + (p[0] - 0.4).powi(2) + 0.5 * (3.0 * p[1]).sin() * p[2])
             .collect();
-        let hyper = Hyperparameters {
-            log_lengthscales: vec![(0.3f64).ln(); 3],
-            log_outputscale: 0.0,
-            log_noise: (1e-4f64).ln(),
-            mean: 0.0,
-        };
-        let gp = Gp::fit_fixed(&x, &y, hyper, &GpSettings::default()).expect("fit");
+        let gp = fixed_gp(&x, &y, 0.3, 1e-4, &GpSettings::default());
         let nei = NoisyEi::new(&gp, 128, 4).expect("nei");
         // Points of a grid near the minimum (x₀ = 0.4, x₂ = 0) where NEI
         // is positive.
