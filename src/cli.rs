@@ -154,6 +154,27 @@ fn init_tracing() {
         .try_init();
 }
 
+/// A line on standard output, as `println!`, where a reader that has gone
+/// (`raceline tracks | head -1`) ends the command quietly instead of
+/// panicking, and any other write error ends it with a message.
+macro_rules! say {
+    ($($arg:tt)*) => {
+        emit(format_args!($($arg)*))
+    };
+}
+
+fn emit(line: std::fmt::Arguments) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    if let Err(e) = writeln!(out, "{line}").and_then(|()| out.flush()) {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(0);
+        }
+        eprintln!("error: writing to standard output: {e}");
+        std::process::exit(2);
+    }
+}
+
 /// Runs a parsed command.
 pub fn run(cli: Cli) -> Result<(), String> {
     match cli.command {
@@ -170,14 +191,17 @@ pub fn run(cli: Cli) -> Result<(), String> {
             raceline::service::worker::work(a)
         }
         Command::Tracks => {
-            println!(
+            say!(
                 "{:<12} {:>10} {:>6} {:>6}  source",
-                "name", "length_m", "points", "nodes"
+                "name",
+                "length_m",
+                "points",
+                "nodes"
             );
             for t in Track::builtins() {
                 let nodes = default_nodes(&t, None, LapMode::Standing).len();
                 let mark = if t.nodes.is_empty() { "*" } else { " " };
-                println!(
+                say!(
                     "{:<12} {:>10.2} {:>6} {:>5}{mark}  {}",
                     t.name,
                     t.length(),
@@ -186,7 +210,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
                     t.source
                 );
             }
-            println!("* nodes placed by curvature (the track comes without nodes)");
+            say!("* nodes placed by curvature (the track comes without nodes)");
             Ok(())
         }
     }
@@ -316,7 +340,7 @@ fn laptime(a: LaptimeArgs) -> Result<(), String> {
             _ => e.to_string(),
         }
     })?;
-    println!(
+    say!(
         "{}",
         serde_json::to_string_pretty(&request.report(&answer)).map_err(|e| e.to_string())?
     );
@@ -405,7 +429,7 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
         )
         .map_err(|e| e.to_string())?;
         bar.finish_and_clear();
-        println!(
+        say!(
             "{:<10} {:<7} {:>6} {:>12} {:>10} {:>12} {:>12} {:>12}",
             "track",
             "method",
@@ -417,7 +441,7 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
             "wall_s/run"
         );
         for b in &report.bands {
-            println!(
+            say!(
                 "{:<10} {:<7} {:>6} {:>12.4} {:>10.4} {:>12.4} {:>12.1} {:>12.3}",
                 report.track,
                 b.arm,
@@ -471,7 +495,7 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
         .lap_time_check_s
         .map(|t| format!(", {t:.4} s at 4x"))
         .unwrap_or_default();
-    println!(
+    say!(
         "{}: best lap {:.4} s ({:.4} s at {} points{check}) after {} evaluations, {:.3} m to the nearest edge, {:.2} s",
         track.name,
         result.lap_time_s,

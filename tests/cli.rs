@@ -418,3 +418,25 @@ fn a_path_needs_no_track_and_takes_no_points() {
     assert_ne!(code, 0);
     assert!(err.contains("--track"), "{err}");
 }
+
+#[test]
+fn a_reader_that_goes_away_ends_the_command_quietly() {
+    // `raceline laptime ... | head -c 100`: the reader closes the pipe
+    // before the JSON is written.
+    for args in [
+        &["laptime", "--track", "ethz", "--vehicle", "orca"][..],
+        &["tracks"][..],
+    ] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_raceline"))
+            .args(args)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .expect("run raceline");
+        drop(child.stdout.take());
+        let out = child.wait_with_output().expect("wait for raceline");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(0), "{args:?}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
+    }
+}

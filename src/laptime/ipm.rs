@@ -108,6 +108,17 @@ pub(super) struct Answer {
 pub(super) struct Tolerances {
     pub tolerance: f64,
     pub max_iter: u32,
+    /// Separate step lengths for the primal (x, s) and the dual (z) side,
+    /// each to the boundary of its own cones, instead of one common step.
+    /// Over the circuits' flying laps (fs and open-wheel cars, 300-3000
+    /// points) 2.8 % fewer iterations a convex solve, on the laptime bench's
+    /// 14 flying cases 372 against 382 (ETHZ N = 3000: 14 against 17).
+    /// Standing starts keep the common step, and with it their solutions to
+    /// the bit: on the circuits they too took 2.7 % fewer iterations, on the
+    /// bench's ETHZ cases one more (66 against 65), and the paper
+    /// benchmark's searches (on standing starts) changed path, five of
+    /// their six 20-seed means slower by 0.006-0.018 s (inside their bands).
+    pub separate_steps: bool,
 }
 
 /// The shape of the normal matrix: n positions, the first `nband` banded of
@@ -574,14 +585,19 @@ impl<'a> Program<'a> {
                 *b = -(1.0 - sigma) * r;
             }
             self.direction(scaling, chol, work, refine);
-            // Separate steps for the primal (x, s) and the dual (z) side,
-            // each to the boundary of its own cones: the residuals of each
-            // side shrink by its own step (about 3 % fewer iterations over
-            // the circuits' flying and standing laps than one common step).
+            // The step, or with `separate_steps` one for each side (the
+            // residuals of each side then shrink by its own step).
             let step = |u: &[f64], du: &[f64]| {
                 (STEP_FRACTION * cones.max_step_one(u, du, 1.0 / STEP_FRACTION)).min(1.0)
             };
-            let (alpha_p, alpha_d) = (step(s, &work.ds), step(z, &work.dz));
+            let (alpha_p, alpha_d) = if tol.separate_steps {
+                (step(s, &work.ds), step(z, &work.dz))
+            } else {
+                let alpha = (STEP_FRACTION
+                    * cones.max_step(s, &work.ds, z, &work.dz, 1.0 / STEP_FRACTION))
+                .min(1.0);
+                (alpha, alpha)
+            };
             if !(alpha_p.is_finite() && alpha_p > 1e-10 && alpha_d.is_finite() && alpha_d > 1e-10) {
                 return None;
             }

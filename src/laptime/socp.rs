@@ -444,6 +444,7 @@ fn solve_once(
         let tolerances = ipm::Tolerances {
             tolerance: settings.tolerance,
             max_iter: settings.max_iter,
+            separate_steps: closed,
         };
         let answer = ipm::Program::new(&amat, &rhs, &q, &cones, position, border)
             .and_then(|program| program.solve(&tolerances));
