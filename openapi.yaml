@@ -1123,7 +1123,7 @@ components:
       properties:
         evaluations: {type: integer}
         total: {type: integer}
-        best_lap_time_s: {type: number, nullable: true}
+        best_lap_time_s: {type: number, nullable: true, description: "The best lap of the evaluations so far; once the job has a result, the result line's lap time (a descent's coarse levels time their lines on their own samples, and their records can lie below it)."}
     Timings:
       type: object
       additionalProperties: false
@@ -1303,7 +1303,7 @@ components:
       properties:
         status: {type: string, enum: [done, failed, cancelled]}
         evaluations: {type: integer}
-        best_lap_time_s: {type: number, nullable: true}
+        best_lap_time_s: {type: number, nullable: true, description: "The result line's lap time where the job has a result, else the best lap of its evaluations."}
         error: {$ref: "#/components/schemas/JobError"}
         links: {$ref: "#/components/schemas/Links"}
     RacingLinePoint:

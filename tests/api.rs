@@ -855,6 +855,42 @@ fn physically_absurd_input_is_refused_naming_the_field() {
 }
 
 #[test]
+fn a_descents_best_lap_is_its_result_not_a_coarse_levels_record() {
+    // The coarse levels of `auto`'s descent time their lines on their own
+    // samples, and some of those records lie below the final line's time
+    // (UCB, 200 iterations: 4.2331 s against 4.2337 s). Once the job is
+    // done, its best lap (poll and final event) is the returned line's.
+    let s = Server::shared();
+    let body = json!({"track": "UCB", "vehicle": "f110",
+        "options": {"method": "auto", "lap": "standing", "iterations": 200}});
+    let id = submit(&s, &body);
+    let evs = follow(&s, &id, None);
+    let last = evs.last().expect("events");
+    assert_eq!(last.event, "done", "{evs:?}");
+    let fin: Value = serde_json::from_str(&last.data).expect("final data");
+    let job = get_json(&s, &format!("/v1/jobs/{id}"), 200);
+    let result_lap = job["result"]["lap_time_s"].as_f64().expect("result lap");
+    assert_eq!(
+        job["progress"]["best_lap_time_s"].as_f64(),
+        Some(result_lap)
+    );
+    assert_eq!(fin["best_lap_time_s"].as_f64(), Some(result_lap));
+    // The job list reports the same.
+    let list = get_json(&s, "/v1/jobs?limit=100", 200);
+    let row = list["jobs"]
+        .as_array()
+        .expect("jobs")
+        .iter()
+        .find(|j| j["id"] == id.as_str())
+        .cloned()
+        .expect("the job in the list");
+    assert_eq!(
+        row["progress"]["best_lap_time_s"].as_f64(),
+        Some(result_lap)
+    );
+}
+
+#[test]
 fn a_job_without_options_runs_auto_on_a_flying_lap_and_reports_the_defaults_it_used() {
     let s = Server::shared();
     let car = json!({"mass": 1250, "lf": 1.4, "lr": 1.6, "mu": 1.0});

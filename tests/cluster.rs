@@ -373,6 +373,7 @@ mod store {
             status: JobStatus::Done,
             result: Some("{}".into()),
             error: None,
+            best_lap_time_s: None,
         };
         assert!(store.finish(id, 1, &end).is_err());
         let stored = store.evaluations_after(id, None, 100).expect("evaluations");

@@ -117,4 +117,8 @@ pub struct JobEnd {
     pub result: Option<String>,
     /// Error code and message of a failed job.
     pub error: Option<(String, String)>,
+    /// The lap time of the result's line, where the run gave one: the job's
+    /// best lap from then on. Progress records of a descent's coarse levels
+    /// are timed on their own (coarser) samples and can lie below it.
+    pub best_lap_time_s: Option<f64>,
 }

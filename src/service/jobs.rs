@@ -183,6 +183,9 @@ fn overlay(mut row: JobRow, end: Option<&UnstoredEnd>) -> JobRow {
         row.error_code = end.end.error.as_ref().map(|e| e.0.clone());
         row.error_message = end.end.error.as_ref().map(|e| e.1.clone());
         row.has_result = end.end.result.is_some();
+        if let Some(best) = end.end.best_lap_time_s {
+            row.best_lap_time_s = Some(best);
+        }
     }
     row
 }
@@ -654,7 +657,7 @@ impl Engine {
             drop(stop);
             outcome
         });
-        let (status, result, error) = match outcome {
+        let (status, result, error, best_lap_time_s) = match outcome {
             Ok(Ok(Finished::Requeue)) => {
                 tracing::info!(%id, "job interrupted by shutdown; it resumes from its stored evaluations");
                 // Dropping the handle closes live streams without a final event.
@@ -672,16 +675,19 @@ impl Engine {
                 status,
                 result,
                 error,
-            })) => (status, result, error),
+                best_lap_time_s,
+            })) => (status, result, error, best_lap_time_s),
             Ok(Err(message)) => (
                 JobStatus::Failed,
                 None,
                 Some(("internal".to_string(), message)),
+                None,
             ),
             Err(_) => (
                 JobStatus::Failed,
                 None,
                 Some(("internal".to_string(), "the job panicked".to_string())),
+                None,
             ),
         };
         tracing::info!(%id, status = status.as_str(), "job ended");
@@ -692,6 +698,7 @@ impl Engine {
                 status,
                 result,
                 error,
+                best_lap_time_s,
             },
         );
         self.running.fetch_sub(1, Ordering::SeqCst);
@@ -755,7 +762,7 @@ impl Engine {
                 .cancel_on(&handle.cancel)
                 .resume_from(&replay)
                 .run()
-                .map(|r| serde_json::to_string(&r)),
+                .map(|r| serde_json::to_string(&r).map(|json| (json, Some(r.lap_time_s)))),
             Some(c) => run_comparison_resumable(
                 &spec.track,
                 &spec.vehicle,
@@ -765,7 +772,10 @@ impl Engine {
                 &handle.cancel,
                 &replay,
             )
-            .map(|o| comparison_json(&o)),
+            .map(|o| {
+                let best = o.best[o.overall_best()].lap_time_s;
+                comparison_json(&o).map(|json| (json, Some(best)))
+            }),
         };
         let reason = {
             // Requeued under the handles lock: a client's cancel either gets
@@ -835,6 +845,8 @@ enum Finished {
         /// The result JSON.
         result: Option<String>,
         error: Option<(String, String)>,
+        /// The result line's lap time.
+        best_lap_time_s: Option<f64>,
     },
     /// Interrupted by a shutdown and back in the queue.
     Requeue,
@@ -845,13 +857,15 @@ enum Finished {
 impl Finished {
     fn ended(
         status: JobStatus,
-        result: Option<String>,
+        result: Option<(String, Option<f64>)>,
         error: Option<(String, String)>,
     ) -> Finished {
+        let (result, best_lap_time_s) = result.map_or((None, None), |(r, b)| (Some(r), b));
         Finished::Ended {
             status,
             result,
             error,
+            best_lap_time_s,
         }
     }
 }

@@ -488,7 +488,8 @@ impl JobStore for PgStore {
         let n = self.call(|c| {
             c.execute(
                 "UPDATE jobs SET status = $3, result = $4, error_code = $5, error_message = $6, \
-                 finished_at = $7, lease_owner = NULL \
+                 finished_at = $7, lease_owner = NULL, \
+                 best_lap_time_s = COALESCE($8, best_lap_time_s) \
                  WHERE id = $1 AND attempts = $2 AND status IN ('queued', 'running')",
                 &[
                     &id,
@@ -498,6 +499,7 @@ impl JobStore for PgStore {
                     &code,
                     &message,
                     &finished,
+                    &end.best_lap_time_s,
                 ],
             )
         })?;

@@ -574,7 +574,8 @@ impl JobStore for SqliteStore {
         let owned = self.write(true, |c| {
             c.execute(
                 "UPDATE jobs SET status = ?3, result = ?4, error_code = ?5, error_message = ?6, \
-                 finished_at = ?7, lease_owner = NULL WHERE id = ?1 AND attempts = ?2 \
+                 finished_at = ?7, lease_owner = NULL, \
+                 best_lap_time_s = COALESCE(?8, best_lap_time_s) WHERE id = ?1 AND attempts = ?2 \
                  AND status IN ('queued', 'running')",
                 params![
                     id.to_string(),
@@ -583,7 +584,8 @@ impl JobStore for SqliteStore {
                     end.result,
                     error.map(|e| &e.0),
                     error.map(|e| &e.1),
-                    finished
+                    finished,
+                    end.best_lap_time_s
                 ],
             )
         })? == 1;
@@ -705,6 +707,7 @@ mod tests {
             status: JobStatus::Done,
             result: Some("{}".into()),
             error: None,
+            best_lap_time_s: None,
         };
         assert!(store.finish(id, 1, &end).is_err());
         assert_eq!(
