@@ -13,6 +13,7 @@ use raceline::track::Track;
 use raceline::vehicle::{UnknownVehicle, Vehicle};
 use serde_json::json;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Racing lines by Bayesian optimisation (Jain & Morari, CDC 2020).
 #[derive(Parser, Debug)]
@@ -154,25 +155,41 @@ fn init_tracing() {
         .try_init();
 }
 
-/// A line on standard output, as `println!`, where a reader that has gone
-/// (`raceline tracks | head -1`) ends the command quietly instead of
-/// panicking, and any other write error ends it with a message.
+/// A line on standard output, as `println!`, but a write that fails does
+/// not panic: a reader that has gone (`raceline tracks | head -1`) silences
+/// the rest of the output, any other error (a full disk) is reported once
+/// on standard error and makes the command's exit status 2
+/// ([`stdout_failed`]). Either way the command goes on, so the files it was
+/// asked to write (`--out`, `--csv`, `--plot`) are still written.
 macro_rules! say {
     ($($arg:tt)*) => {
         emit(format_args!($($arg)*))
     };
 }
 
+/// Standard output has failed: nothing more is written to it.
+static STDOUT_CLOSED: AtomicBool = AtomicBool::new(false);
+/// It failed otherwise than by its reader going away.
+static STDOUT_FAILED: AtomicBool = AtomicBool::new(false);
+
 fn emit(line: std::fmt::Arguments) {
     use std::io::Write;
+    if STDOUT_CLOSED.load(Ordering::Relaxed) {
+        return;
+    }
     let mut out = std::io::stdout().lock();
     if let Err(e) = writeln!(out, "{line}").and_then(|()| out.flush()) {
-        if e.kind() == std::io::ErrorKind::BrokenPipe {
-            std::process::exit(0);
+        STDOUT_CLOSED.store(true, Ordering::Relaxed);
+        if e.kind() != std::io::ErrorKind::BrokenPipe {
+            STDOUT_FAILED.store(true, Ordering::Relaxed);
+            let _ = writeln!(std::io::stderr(), "error: writing to standard output: {e}");
         }
-        eprintln!("error: writing to standard output: {e}");
-        std::process::exit(2);
     }
+}
+
+/// Whether writing to standard output failed other than by a closed pipe.
+pub fn stdout_failed() -> bool {
+    STDOUT_FAILED.load(Ordering::Relaxed)
 }
 
 /// Runs a parsed command.

@@ -17,7 +17,11 @@ fn main() {
     }
     let args = cli::Cli::parse();
     if let Err(e) = cli::run(args) {
-        eprintln!("error: {e}");
+        use std::io::Write;
+        let _ = writeln!(std::io::stderr(), "error: {e}");
+        std::process::exit(2);
+    }
+    if cli::stdout_failed() {
         std::process::exit(2);
     }
 }

@@ -870,6 +870,12 @@ fn a_descents_best_lap_is_its_result_not_a_coarse_levels_record() {
     let fin: Value = serde_json::from_str(&last.data).expect("final data");
     let job = get_json(&s, &format!("/v1/jobs/{id}"), 200);
     let result_lap = job["result"]["lap_time_s"].as_f64().expect("result lap");
+    // The case this test is about: a record below the returned line.
+    let least = events_of(&evs)
+        .iter()
+        .filter_map(|p| p["lap_time_s"].as_f64())
+        .fold(f64::INFINITY, f64::min);
+    assert!(least < result_lap, "{least} vs {result_lap}");
     assert_eq!(
         job["progress"]["best_lap_time_s"].as_f64(),
         Some(result_lap)

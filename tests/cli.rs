@@ -427,16 +427,63 @@ fn a_reader_that_goes_away_ends_the_command_quietly() {
         &["laptime", "--track", "ethz", "--vehicle", "orca"][..],
         &["tracks"][..],
     ] {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_raceline"))
-            .args(args)
-            .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::piped())
-            .spawn()
-            .expect("run raceline");
-        drop(child.stdout.take());
-        let out = child.wait_with_output().expect("wait for raceline");
+        let out = with_stdout(args, std::process::Stdio::piped(), true);
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(0), "{args:?}: {stderr}");
         assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
     }
+}
+
+#[test]
+fn a_failing_standard_output_still_writes_the_files_asked_for() {
+    let dir = std::env::temp_dir().join(format!("raceline-cli-out-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let result = dir.join("result.json");
+    let run = |stdout: std::process::Stdio, close: bool| {
+        let _ = std::fs::remove_file(&result);
+        let mut args: Vec<&str> =
+            "optimize --track ucb --vehicle f110 --method bo --initial 2 --iterations 1 \
+             --fine-points 200 --out"
+                .split_whitespace()
+                .collect();
+        args.push(result.to_str().unwrap());
+        let out = with_stdout(&args, stdout, close);
+        let written: Value = serde_json::from_str(&std::fs::read_to_string(&result).unwrap())
+            .expect("the result file");
+        assert!(written["lap_time_s"].as_f64().is_some(), "{written}");
+        out
+    };
+    // `raceline optimize ... --out r.json | head -1`: quiet, status 0.
+    let out = run(std::process::Stdio::piped(), true);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    // A full device: a message and status 2, the file written all the same.
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .expect("/dev/full");
+    let out = run(full.into(), false);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("error: writing to standard output"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
+/// Runs raceline with `stdout`; with `close` the read end of a piped
+/// stdout is closed before the command writes.
+fn with_stdout(args: &[&str], stdout: std::process::Stdio, close: bool) -> std::process::Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_raceline"))
+        .args(args)
+        .stdout(stdout)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("run raceline");
+    if close {
+        drop(child.stdout.take());
+    }
+    child.wait_with_output().expect("wait for raceline")
 }

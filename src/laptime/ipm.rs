@@ -8,7 +8,12 @@
 //! [`super::sensitivity`] read either). The method is Mehrotra's
 //! predictor-corrector with Nesterov-Todd scaling from an infeasible start, as
 //! in CVXOPT's `coneqp` (L. Vandenberghe, "The CVXOPT linear and quadratic
-//! cone program solvers", 2010), without its quadratic term.
+//! cone program solvers", 2010), without its quadratic term. Unlike
+//! `coneqp`, a program may take separate step lengths for its primal (x, s)
+//! and dual (z) iterates ([`Tolerances::separate_steps`], as LP codes do:
+//! S. J. Wright, "Primal-Dual Interior-Point Methods", SIAM 1997, ch. 11);
+//! without a quadratic term the primal residual depends on x and s only and
+//! the dual residual on z only, so each shrinks by its own step.
 //!
 //! Each iteration solves the normal equations G' W^-2 G dx = r twice (the
 //! predictor and the corrector). On a path every cone couples the variables
@@ -109,15 +114,10 @@ pub(super) struct Tolerances {
     pub tolerance: f64,
     pub max_iter: u32,
     /// Separate step lengths for the primal (x, s) and the dual (z) side,
-    /// each to the boundary of its own cones, instead of one common step.
-    /// Over the circuits' flying laps (fs and open-wheel cars, 300-3000
-    /// points) 2.8 % fewer iterations a convex solve, on the laptime bench's
-    /// 14 flying cases 372 against 382 (ETHZ N = 3000: 14 against 17).
-    /// Standing starts keep the common step, and with it their solutions to
-    /// the bit: on the circuits they too took 2.7 % fewer iterations, on the
-    /// bench's ETHZ cases one more (66 against 65), and the paper
-    /// benchmark's searches (on standing starts) changed path, five of
-    /// their six 20-seed means slower by 0.006-0.018 s (inside their bands).
+    /// each to the boundary of its own cones, instead of one common step:
+    /// fewer iterations on flying laps (README, "Benchmarks"). Standing
+    /// starts keep the common step, and with it their solutions to the bit
+    /// (the paper benchmark's searches run on them).
     pub separate_steps: bool,
 }
 
@@ -1462,7 +1462,16 @@ mod tests {
     #[test]
     #[allow(clippy::needless_range_loop)]
     fn band_cholesky_solves_band_with_border() {
-        for (n, nband, width) in [(12, 10, 3), (9, 9, 2), (7, 4, 1), (4, 2, 3), (30, 28, 8)] {
+        for (n, nband, width) in [
+            (12, 10, 3),
+            (9, 9, 2),
+            (7, 4, 1),
+            (4, 2, 3),
+            (30, 28, 8),
+            (40, 37, 3),
+            (5, 3, 0),
+            (3, 0, 2),
+        ] {
             let shape = Shape { n, nband, width };
             // A diagonally dominant matrix of the shape.
             let mut h = vec![vec![0.0; n]; n];
@@ -1489,6 +1498,68 @@ mod tests {
             chol.solve(&mut b);
             for (a, t) in b.iter().zip(&x_true) {
                 assert!((a - t).abs() < 1e-12, "{a} vs {t}");
+            }
+        }
+    }
+
+    #[test]
+    fn all_finite_finds_any_nan_or_infinity_in_every_lane_and_the_rest() {
+        assert!(all_finite(&[]));
+        assert!(all_finite(&[1.0, -2.0, 0.0, 1e300, -1e-300, 5.0, 7.0]));
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            for len in 1..=9 {
+                for at in 0..len {
+                    let mut v = vec![1.5; len];
+                    v[at] = bad;
+                    assert!(!all_finite(&v), "{bad} at {at} of {len}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn dot_wide_is_the_dot_product() {
+        for len in 0..=11 {
+            let a: Vec<f64> = (0..len).map(|i| (i as f64 * 0.7).sin()).collect();
+            let b: Vec<f64> = (0..len).map(|i| (i as f64 * 1.3).cos()).collect();
+            let exact: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+            assert!((dot_wide(&a, &b) - exact).abs() < 1e-14, "{len}");
+        }
+    }
+
+    #[test]
+    fn the_step_of_both_sides_is_the_least_of_each_sides_step() {
+        let cones = Cones { nlin: 2, nsoc: 2 };
+        // Points inside the cones, directions leaving them on one side or
+        // the other or not at all.
+        let s = [1.0, 2.0, 3.0, 0.5, 1.0, 2.0, 1.0, 0.2];
+        let z = [0.5, 1.0, 2.0, 0.1, -0.3, 1.5, 0.4, 0.4];
+        let leaves = [-2.0, 0.5, -1.0, 2.0, 0.0, -4.0, 1.0, 3.0];
+        let stays = [1.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0];
+        for (ds, dz) in [
+            (leaves, stays),
+            (stays, leaves),
+            (leaves, leaves),
+            (stays, stays),
+        ] {
+            let both = cones.max_step(&s, &ds, &z, &dz, 10.0);
+            let each = cones
+                .max_step_one(&s, &ds, 10.0)
+                .min(cones.max_step_one(&z, &dz, 10.0));
+            assert_eq!(both, each);
+            if both.is_finite() {
+                // At the step one of the cones is on its boundary.
+                let at = |u: &[f64], du: &[f64]| -> Vec<f64> {
+                    u.iter().zip(du).map(|(a, b)| a + both * b).collect()
+                };
+                let (sa, za) = (at(&s, &ds), at(&z, &dz));
+                let margin = |u: &[f64]| {
+                    let lin = u[..2].iter().fold(f64::INFINITY, |m, &v| m.min(v));
+                    u[2..]
+                        .chunks(3)
+                        .fold(lin, |m, c| m.min(c[0] - c[1].hypot(c[2])))
+                };
+                assert!(margin(&sa).min(margin(&za)).abs() < 1e-12, "{both}");
             }
         }
     }

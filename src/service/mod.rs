@@ -29,6 +29,7 @@ pub use store::{JobStore, StoreError};
 pub use worker::WorkerArgs;
 
 use clap::Args;
+use std::io::Write;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -249,7 +250,8 @@ async fn run(args: ServeArgs) -> Result<(), String> {
         .map_err(|e| format!("cannot listen on {}: {e}", args.addr))?;
     let local = listener.local_addr().map_err(|e| e.to_string())?;
     // The first line on stdout is the address, for scripts and tests.
-    println!("raceline listening on http://{local}");
+    // Not println!: a closed standard output must not stop the server.
+    let _ = writeln!(std::io::stdout(), "raceline listening on http://{local}");
     tracing::info!(%local, workers, queue = args.queue, db = %described, recovered,
         auth = state.config.token.is_some(), max_connections, "serving");
 

@@ -92,12 +92,15 @@ pub fn work(args: WorkerArgs) -> Result<(), String> {
     threads.push(engine.start_store_keeper());
     // The first line on stdout says the workers run (and where their
     // metrics are), for scripts and tests.
-    match &metrics {
-        Some((_, bound)) => println!(
+    // (Not println!: a closed standard output must not stop the workers.)
+    let mut out = std::io::stdout();
+    let _ = match &metrics {
+        Some((_, bound)) => writeln!(
+            out,
             "raceline worker running {workers} workers on {described}; metrics at http://{bound}/metrics"
         ),
-        None => println!("raceline worker running {workers} workers on {described}"),
-    }
+        None => writeln!(out, "raceline worker running {workers} workers on {described}"),
+    };
     let _ = std::io::stdout().flush();
     tracing::info!(workers, db = %described, "working");
     runtime.block_on(async {
