@@ -90,26 +90,16 @@ impl Polyline {
     /// Squared distance from p to segment i (to point i + 1, cyclically) and
     /// the projection onto it.
     fn segment_projection(&self, p: Point, i: usize) -> (f64, Projection) {
-        let (d2, f) = self.segment_distance2(p, i);
-        let n = self.points.len();
-        let a = self.points[i];
-        let b = self.points[(i + 1) % n];
-        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
-        let cross = dx * (p[1] - a[1]) - dy * (p[0] - a[0]);
+        let segment = self.segment(i);
+        let (d2, f) = distance2_to(&segment, p);
+        let [ax, ay, dx, dy, _] = segment;
+        let cross = dx * (p[1] - ay) - dy * (p[0] - ax);
         let proj = Projection {
             segment: i,
             fraction: f,
             lateral: d2.sqrt().copysign(cross),
         };
         (d2, proj)
-    }
-
-    /// Squared distance from p to segment i and the fraction of its nearest
-    /// point (the part of [`Polyline::segment_projection`] that ranks
-    /// segments).
-    #[inline]
-    fn segment_distance2(&self, p: Point, i: usize) -> (f64, f64) {
-        distance2_to(&self.segment(i), p)
     }
 
     /// Segment i as `[ax, ay, dx, dy, len2]`: its start, direction and

@@ -762,7 +762,7 @@ impl Engine {
                 .cancel_on(&handle.cancel)
                 .resume_from(&replay)
                 .run()
-                .map(|r| serde_json::to_string(&r).map(|json| (json, Some(r.lap_time_s)))),
+                .map(|r| serde_json::to_string(&r).map(|json| (json, r.lap_time_s))),
             Some(c) => run_comparison_resumable(
                 &spec.track,
                 &spec.vehicle,
@@ -774,7 +774,7 @@ impl Engine {
             )
             .map(|o| {
                 let best = o.best[o.overall_best()].lap_time_s;
-                comparison_json(&o).map(|json| (json, Some(best)))
+                comparison_json(&o).map(|json| (json, best))
             }),
         };
         let reason = {
@@ -857,10 +857,10 @@ enum Finished {
 impl Finished {
     fn ended(
         status: JobStatus,
-        result: Option<(String, Option<f64>)>,
+        result: Option<(String, f64)>,
         error: Option<(String, String)>,
     ) -> Finished {
-        let (result, best_lap_time_s) = result.map_or((None, None), |(r, b)| (Some(r), b));
+        let (result, best_lap_time_s) = result.map_or((None, None), |(r, b)| (Some(r), Some(b)));
         Finished::Ended {
             status,
             result,

@@ -101,7 +101,7 @@ pub fn work(args: WorkerArgs) -> Result<(), String> {
         ),
         None => writeln!(out, "raceline worker running {workers} workers on {described}"),
     };
-    let _ = std::io::stdout().flush();
+    let _ = out.flush();
     tracing::info!(workers, db = %described, "working");
     runtime.block_on(async {
         match metrics {
