@@ -380,7 +380,16 @@ paths:
       parameters:
         - name: format
           in: query
-          schema: {type: string, enum: [json, csv]}
+          description: "json; csv or tum: TUM's traj_race_cl (`# s_m;x_m;y_m;psi_rad;kappa_radpm;vx_mps;ax_mps2`, psi 0 = north, a flying lap closed by its first point again at s = length); f1tenth: waypoints `# x_m,y_m,yaw_rad,v_mps` (yaw 0 = east, counter-clockwise)."
+          schema: {type: string, enum: [json, csv, tum, f1tenth]}
+        - name: step
+          in: query
+          description: "CSV at this fixed arc-length step (m, at least 0.001) instead of the line's own points."
+          schema: {type: number, minimum: 0.001}
+        - name: active_limit
+          in: query
+          description: "true: a last column `active_limit` in the tum layout (grip, traction, drive, power, brake, top_speed, none)."
+          schema: {type: boolean}
       responses:
         "200":
           description: The racing line.
@@ -485,7 +494,16 @@ paths:
       parameters:
         - name: format
           in: query
-          schema: {type: string, enum: [json, csv]}
+          description: "json; csv or tum: TUM's traj_race_cl (`# s_m;x_m;y_m;psi_rad;kappa_radpm;vx_mps;ax_mps2`, psi 0 = north, a flying lap closed by its first point again at s = length); f1tenth: waypoints `# x_m,y_m,yaw_rad,v_mps` (yaw 0 = east, counter-clockwise)."
+          schema: {type: string, enum: [json, csv, tum, f1tenth]}
+        - name: step
+          in: query
+          description: "CSV at this fixed arc-length step (m, at least 0.001) instead of the line's own points."
+          schema: {type: number, minimum: 0.001}
+        - name: active_limit
+          in: query
+          description: "true: a last column `active_limit` in the tum layout (grip, traction, drive, power, brake, top_speed, none)."
+          schema: {type: boolean}
       responses:
         "200":
           description: The racing line.
@@ -952,6 +970,7 @@ components:
         drive_force_max: {type: number, nullable: true, minimum: 0.001, maximum: 10000000, description: "Largest driving force at the wheels (N); default none."}
         brake_force_max: {type: number, nullable: true, minimum: 0.001, maximum: 10000000, description: "Largest braking force (N); default none (grip only)."}
         power_max: {type: number, nullable: true, minimum: 0.001, maximum: 1000000000, description: "Largest power at the wheels (W); default none. The lap time is then a short sequence of convex solves (`convex_solves`)."}
+        width: {type: number, nullable: true, minimum: 0.001, maximum: 1000, description: "Overall width of the car (m); default none (a point). A job without `options.margin_m` keeps the line half the width plus 5 % of it from the edges."}
         source: {type: string, nullable: true, description: "Where the figures come from."}
     ActiveLimit:
       type: string
@@ -977,7 +996,8 @@ components:
         points: {type: integer, minimum: 10, maximum: 5000, description: "Default 100."}
         fine_points: {type: integer, minimum: 10, maximum: 20000, description: "Points of the final re-evaluation; at least `points`; default 1000."}
         lap: {type: string, nullable: true, enum: [standing, flying, null], description: "Default standing for bo (the paper's), flying for the other methods. A stored job reports the value used."}
-        margin_m: {type: number, minimum: 0, maximum: 1000, description: "Half the car's width plus a buffer (m); default 0."}
+        margin_m: {type: number, minimum: 0, maximum: 1000, description: "Distance the line keeps from the edges (m); default half the vehicle's `width` plus 5 % of it (the whole car on the track), 0 for a vehicle without a width."}
+        margin_source: {type: string, enum: [options, vehicle_width, none], readOnly: true, description: "Where margin_m comes from (set by the server, refused in a request): given in the options, the vehicle's width, or neither (0)."}
         containment: {type: boolean, description: "Default true."}
         patience: {type: integer, nullable: true, minimum: 1}
         tolerance_s: {type: number, minimum: 0, description: "Default 0.0001."}
@@ -1075,10 +1095,19 @@ components:
                 properties:
                   raceline: {type: string}
     TrackRef:
-      description: "A built-in track name (see `/v1/tracks`), or an inline track."
+      description: "A built-in track name (see `/v1/tracks`), an inline track, or the text of a track CSV."
       oneOf:
         - {type: string}
         - {$ref: "#/components/schemas/TrackSpec"}
+        - {$ref: "#/components/schemas/TrackCsv"}
+    TrackCsv:
+      type: object
+      additionalProperties: false
+      required: [csv]
+      description: "A track file's text as `raceline` reads it: TUM's columns x_m, y_m, w_tr_right_m, w_tr_left_m (by name where there is a header, with or without `#`; `,`, `;` or tab separated; a last row repeating the first point is left out). Stored as the inline track it makes."
+      properties:
+        name: {type: string}
+        csv: {type: string}
     VehicleRef:
       description: "A built-in vehicle name (`orca`, `f110`, `fs`, `gt`, `openwheel`), or an inline vehicle."
       oneOf:
@@ -1216,7 +1245,8 @@ components:
       properties:
         lap_time_s: {type: number}
         lap_time_fine_s: {type: number, description: "The best line re-timed at the points of the returned racing line: fine_points for bo; for the other methods at least 16 points per control value (twice the polish's), and 4x more while the time on a 4x finer grid differs by more than 0.1 % (up to 80000 points)."}
-        lap_time_check_s: {type: number, nullable: true, description: "The same line on a grid 4x finer than the returned line's: how far lap_time_fine_s is from the continuous line's time. Null where that grid would exceed 80000 points."}
+        lap_time_check_s: {type: number, nullable: true, description: "The same line on a grid 4x finer than the returned line's: how far lap_time_fine_s is from the continuous line's time. Null where that grid would exceed 80000 points. The job's `progress.best_lap_time_s` once done is this (else lap_time_fine_s): the lap time to show first."}
+        warnings: {type: array, items: {type: string}, description: "Figures of the vehicle that are possible but unlikely for its class or the track's scale (a unit mistake: power in kW, speed in km/h, a car of another scale)."}
         fine_status: {$ref: "#/components/schemas/SolveStatus"}
         w: {type: array, items: {type: number}}
         nodes: {type: array, items: {type: integer}}
@@ -1371,3 +1401,11 @@ components:
         x_m: {type: array, items: {type: number}}
         y_m: {type: array, items: {type: number}}
         containment: {$ref: "#/components/schemas/Containment"}
+        resolution:
+          type: object
+          description: "The points the path was timed at and why: given (the request's `points`, or a path's own), converged (chosen: within 0.05 % of half as many points), capped (chosen, at 32000 points)."
+          required: [source, points]
+          properties:
+            source: {type: string, enum: [given, converged, capped]}
+            points: {type: integer}
+            change_from_half: {type: number}

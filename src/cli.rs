@@ -2,12 +2,14 @@
 
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use raceline::candidate::{default_nodes, DEFAULT_POINTS};
+use raceline::candidate::default_nodes;
 use raceline::geometry::Point;
 use raceline::laptime::LapMode;
 use raceline::optimize::{
-    run_comparison, Acquisition, Arm, Comparison, Method, Optimization, OptimizeOptions,
+    run_comparison, Acquisition, Arm, Comparison, CsvExport, CsvLayout, MarginSource, Method,
+    Optimization, OptimizeOptions, MIN_STEP_M,
 };
+
 use raceline::request::{LaptimeRequest, PathSource};
 use raceline::track::Track;
 use raceline::vehicle::{UnknownVehicle, Vehicle};
@@ -51,13 +53,19 @@ struct LaptimeArgs {
     /// JSON array of node offsets (m), one per node, positive to the left.
     #[arg(long, conflicts_with = "path")]
     offsets: Option<PathBuf>,
-    /// CSV of path points `x_m,y_m` (a `#` header or comments allowed).
+    /// CSV of path points: columns `x_m`/`y_m` (or `x`/`y`) by name where
+    /// there is a header (with or without `#`), else the first two; `,`,
+    /// `;` or tab separated, so a racing-line CSV this tool wrote reads back.
+    /// A last point equal to the first closes the loop of a flying lap and
+    /// is the finish of a standing start.
     #[arg(long)]
     path: Option<PathBuf>,
     /// Re-sampled points of a candidate line (not with --path: a path is
-    /// timed at its own points).
-    #[arg(long, default_value_t = DEFAULT_POINTS, conflicts_with = "path")]
-    points: usize,
+    /// timed at its own points). Default: chosen from the line, doubling
+    /// from 250 until the lap time changes by less than 0.05 % (at most
+    /// 32 000); the report's `resolution` says which.
+    #[arg(long, conflicts_with = "path")]
+    points: Option<usize>,
     /// `standing` (from standstill, the paper's) or `flying` (closed loop).
     #[arg(long, default_value = "standing")]
     lap: LapMode,
@@ -116,9 +124,11 @@ struct OptimizeArgs {
     /// `standing` or `flying` (default: standing for `bo`, flying otherwise).
     #[arg(long)]
     lap: Option<LapMode>,
-    /// Safety margin to the edges (m): half the car's width plus a buffer.
-    #[arg(long, default_value_t = OptimizeOptions::default().margin_m)]
-    margin: f64,
+    /// Safety margin to the edges (m). Default: half the vehicle's `width`
+    /// plus 5 % of it (the whole car on the track), 0 for a vehicle
+    /// without a width.
+    #[arg(long)]
+    margin: Option<f64>,
     /// Bound only the nodes, as the paper does (for parity runs).
     #[arg(long)]
     no_containment: bool,
@@ -131,10 +141,24 @@ struct OptimizeArgs {
     /// Write the full result (or trials report) as JSON here.
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Write the racing line as CSV (`s_m;x_m;y_m;psi_rad;kappa_radpm;vx_mps;ax_mps2`) here;
-    /// with --trials the comparison table (one row per arm).
+    /// Write the racing line as CSV here (see --csv-format); with --trials
+    /// the comparison table (one row per arm).
     #[arg(long)]
     csv: Option<PathBuf>,
+    /// Columns of --csv: `tum` (TUM's traj_race_cl:
+    /// `s_m;x_m;y_m;psi_rad;kappa_radpm;vx_mps;ax_mps2`, psi 0 = north) or
+    /// `f1tenth` (waypoints `x_m,y_m,yaw_rad,v_mps`, yaw 0 = east).
+    #[arg(long, default_value = "tum")]
+    csv_format: CsvLayout,
+    /// Write --csv at this fixed arc-length step (m) instead of the line's
+    /// own points.
+    #[arg(long)]
+    step: Option<f64>,
+    /// Add the limit that holds the car at each point as a last column
+    /// `active_limit` of a `tum` --csv (grip, traction, drive, power,
+    /// brake, top_speed).
+    #[arg(long)]
+    csv_active_limit: bool,
     /// Write the plots (line, iterations, convergence, speed, gg .svg; with
     /// --trials the convergence bands) into this folder, made if missing.
     #[arg(long)]
@@ -190,6 +214,104 @@ fn emit(line: std::fmt::Arguments) {
 /// Whether writing to standard output failed other than by a closed pipe.
 pub fn stdout_failed() -> bool {
     STDOUT_FAILED.load(Ordering::Relaxed)
+}
+
+/// Progress of a run on stderr: a bar on a terminal; elsewhere (a log file,
+/// CI) a line every [`Progress::EVERY`] (or every `RACELINE_PROGRESS_SECONDS`
+/// seconds, 0: every evaluation). The remaining time is estimated
+/// from the recent pace (the last [`Progress::WINDOW`]), since a
+/// descent's later evaluations cost more than its first.
+struct Progress {
+    bar: Option<ProgressBar>,
+    total: usize,
+    every: std::time::Duration,
+    start: std::time::Instant,
+    last_line: std::time::Instant,
+    /// (time since start, evaluations done) samples of the recent pace.
+    pace: std::collections::VecDeque<(f64, usize)>,
+    best: Option<f64>,
+}
+
+impl Progress {
+    const EVERY: std::time::Duration = std::time::Duration::from_secs(5);
+    const WINDOW: f64 = 15.0;
+
+    fn new(total: usize) -> Progress {
+        let bar = std::io::IsTerminal::is_terminal(&std::io::stderr()).then(|| {
+            let bar = ProgressBar::new(total as u64);
+            bar.set_style(
+                ProgressStyle::with_template("{bar:30} {pos}/{len} evaluations  {msg}")
+                    .expect("template"),
+            );
+            bar
+        });
+        let now = std::time::Instant::now();
+        let every = std::env::var("RACELINE_PROGRESS_SECONDS")
+            .ok()
+            .and_then(|v| v.parse::<f64>().ok())
+            .filter(|s| s.is_finite() && *s >= 0.0)
+            .map_or(Self::EVERY, std::time::Duration::from_secs_f64);
+        Progress {
+            bar,
+            total,
+            every,
+            start: now,
+            last_line: now,
+            pace: std::collections::VecDeque::new(),
+            best: None,
+        }
+    }
+
+    /// The seconds left at the recent pace, if there is one.
+    fn eta_s(&self, done: usize) -> Option<f64> {
+        let (&(t0, n0), &(t1, n1)) = (self.pace.front()?, self.pace.back()?);
+        (n1 > n0 && t1 > t0)
+            .then(|| (self.total.saturating_sub(done)) as f64 * (t1 - t0) / (n1 - n0) as f64)
+    }
+
+    fn update(&mut self, done: usize, best: Option<f64>) {
+        let t = self.start.elapsed().as_secs_f64();
+        self.pace.push_back((t, done));
+        while self.pace.len() > 2 && self.pace.front().is_some_and(|p| t - p.0 > Self::WINDOW) {
+            self.pace.pop_front();
+        }
+        if best.is_some() {
+            self.best = best;
+        }
+        let best = self.best.map_or("-".to_string(), |b| format!("{b:.4} s"));
+        let eta = self
+            .eta_s(done)
+            .map_or(String::new(), |s| format!(", about {s:.0} s left"));
+        match &self.bar {
+            Some(bar) => {
+                bar.set_position(done as u64);
+                bar.set_message(format!("best {best}{eta}"));
+            }
+            None if self.last_line.elapsed() >= self.every => {
+                self.last_line = std::time::Instant::now();
+                eprintln!(
+                    "progress: {done}/{} evaluations, best {best}, {t:.0} s{eta}",
+                    self.total
+                );
+            }
+            None => {}
+        }
+    }
+
+    /// The run ended after `done` evaluations (fewer than the budget when
+    /// it converged): the bar ends full.
+    fn finish(&mut self, done: usize) {
+        if let Some(bar) = &self.bar {
+            bar.set_length(done as u64);
+            bar.set_position(done as u64);
+            bar.finish_and_clear();
+        } else {
+            eprintln!(
+                "progress: done, {done} evaluations in {:.1} s",
+                self.start.elapsed().as_secs_f64()
+            );
+        }
+    }
 }
 
 /// Runs a parsed command.
@@ -285,32 +407,17 @@ fn check_writable_target(path: &Path, flag: &str) -> Result<(), String> {
     }
 }
 
-/// Reads `x_m,y_m` rows (comma or semicolon separated; `#` lines are comments).
-fn read_path_csv(path: &Path) -> Result<Vec<Point>, String> {
+/// Reads a path CSV with the tool's one reader ([`raceline::csv::read_path`]);
+/// a closing point equal to the first is the finish of a standing start.
+fn read_path_csv(path: &Path, lap: LapMode) -> Result<Vec<Point>, String> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-    let mut pts = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        let line = line.trim();
-        if line.is_empty() || line.starts_with('#') {
-            continue;
-        }
-        let cols: Vec<&str> = line.split([',', ';']).map(str::trim).collect();
-        let parse = |c: Option<&&str>| -> Result<f64, String> {
-            c.and_then(|c| c.parse::<f64>().ok()).ok_or_else(|| {
-                format!(
-                    "{} line {}: expected numbers x_m,y_m",
-                    path.display(),
-                    i + 1
-                )
-            })
-        };
-        if i == 0 && cols.first().is_some_and(|c| c.parse::<f64>().is_err()) {
-            continue; // a header line without '#'
-        }
-        pts.push([parse(cols.first())?, parse(cols.get(1))?]);
+    let read = raceline::csv::read_path(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut points = read.points;
+    if read.closed && lap == LapMode::Standing {
+        points.push(points[0]);
     }
-    Ok(pts)
+    Ok(points)
 }
 
 fn laptime(a: LaptimeArgs) -> Result<(), String> {
@@ -321,7 +428,7 @@ fn laptime(a: LaptimeArgs) -> Result<(), String> {
             if !p.exists() {
                 return Err(format!("path file `{}` does not exist", p.display()));
             }
-            PathSource::Points(read_path_csv(p)?)
+            PathSource::Points(read_path_csv(p, a.lap)?)
         }
         (None, Some(f)) => {
             if !f.exists() {
@@ -412,10 +519,28 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
         points: a.points,
         fine_points: a.fine_points,
         lap: a.lap,
-        margin_m: a.margin,
+        margin_m: a.margin.unwrap_or(0.0),
+        margin_source: MarginSource::Options,
         containment: !a.no_containment,
         patience: a.patience,
         tolerance_s: a.tolerance,
+    };
+    let options = if a.margin.is_none() {
+        options.margin_for(&vehicle)
+    } else {
+        options
+    };
+    if let Some(step) = a.step {
+        if !(step.is_finite() && step >= MIN_STEP_M) {
+            return Err(format!(
+                "--step: must be a number of metres of at least {MIN_STEP_M}, got {step}"
+            ));
+        }
+    }
+    let export = CsvExport {
+        layout: a.csv_format,
+        step_m: a.step,
+        active_limit: a.csv_active_limit,
     };
     options.validate().map_err(|e| e.to_string())?;
     if let Some(k) = a.trials {
@@ -490,36 +615,32 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
         return Ok(());
     }
     let options = options.resolved();
-    let total = options.evaluation_budget() as u64;
-    let bar = ProgressBar::new(total);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{bar:30} {pos}/{len} evaluations  best {msg}  {per_sec}  eta {eta}",
-        )
-        .expect("template"),
-    );
+    let warnings = raceline::vehicle::plausibility(&vehicle, &track);
+    for w in &warnings {
+        eprintln!("warning: {w}");
+    }
+    let mut progress = Progress::new(options.evaluation_budget());
     let result = Optimization::new(&track, &vehicle, &options)
-        .observer(|e| {
-            bar.set_position(e.index as u64 + 1);
-            if let Some(b) = e.best_lap_time_s {
-                bar.set_message(format!("{b:.4} s"));
-            }
-        })
+        .observer(|e| progress.update(e.index + 1, e.best_lap_time_s))
         .run()
         .map_err(|e| e.to_string())?;
-    bar.finish_and_clear();
-    let check = result
-        .lap_time_check_s
-        .map(|t| format!(", {t:.4} s at 4x"))
-        .unwrap_or_default();
+    progress.finish(result.history.len());
+    let lap = result.lap_time();
     say!(
-        "{}: best lap {:.4} s ({:.4} s at {} points{check}) after {} evaluations, {:.3} m to the nearest edge, {:.2} s",
+        "{}: lap {:.4} s ({} points{}; {:.4} s on the search's grid) after {} evaluations, {:.3} m to the nearest edge (margin {:.3} m{}), {:.2} s",
         track.name,
+        lap.lap_time_s,
+        lap.points,
+        if lap.converged { ", converged" } else { "" },
         result.lap_time_s,
-        result.lap_time_fine_s,
-        result.raceline.points.len(),
         result.history.len(),
         result.containment.min_edge_distance_m,
+        options.margin_m,
+        match options.margin_source {
+            MarginSource::VehicleWidth => " from the car's width",
+            MarginSource::None => ": the vehicle has no width",
+            MarginSource::Options => "",
+        },
         result.wall_time_s
     );
     if let Some(out) = &a.out {
@@ -530,13 +651,16 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
         v.as_object_mut()
             .expect("object")
             .insert("vehicle".into(), json!(vehicle));
+        v.as_object_mut()
+            .expect("object")
+            .insert("warnings".into(), json!(warnings));
         write_file(
             out,
             &serde_json::to_string_pretty(&v).map_err(|e| e.to_string())?,
         )?;
     }
     if let Some(csv) = &a.csv {
-        write_file(csv, &result.raceline.to_csv())?;
+        write_file(csv, &result.raceline.to_csv_with(&export))?;
     }
     if let Some(dir) = &a.plot {
         for kind in raceline::plot::PlotKind::ALL {

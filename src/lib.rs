@@ -30,6 +30,7 @@
 //! ```
 
 pub mod candidate;
+pub mod csv;
 pub mod geometry;
 pub mod laptime;
 pub mod offset;

@@ -12,6 +12,17 @@ use crate::vehicle::Vehicle;
 /// Fewest re-sampled points of a candidate line that a request may ask for.
 pub const MIN_POINTS: usize = 10;
 
+/// Points a candidate line starts from when its resolution is chosen
+/// ([`LaptimeRequest::points`] `None`).
+pub const AUTO_START_POINTS: usize = 250;
+/// Most points the chosen resolution goes to.
+pub const AUTO_MAX_POINTS: usize = 32_000;
+/// The chosen resolution: the first N whose lap time is within this share
+/// of the time at 2N (then the time at 2N is reported; with the error
+/// falling as N^-2 it is within about a third of this of the continuous
+/// line's).
+pub const AUTO_TOLERANCE: f64 = 5e-4;
+
 /// What is wrong with a request: the field (a JSON path such as
 /// `offsets[3]`, `vehicle.mass` or `path[0]`) and the problem.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -53,8 +64,11 @@ pub struct LaptimeRequest {
     pub vehicle: Vehicle,
     /// The path.
     pub path: PathSource,
-    /// Re-sampled points of a candidate line (not used for a path of points).
-    pub points: usize,
+    /// Re-sampled points of a candidate line (not used for a path of
+    /// points); `None`: chosen from the line, doubling from
+    /// [`AUTO_START_POINTS`] until the lap time changes by less than
+    /// [`AUTO_TOLERANCE`] (at most [`AUTO_MAX_POINTS`]).
+    pub points: Option<usize>,
     /// Standing start or flying lap.
     pub lap: LapMode,
     /// Node count asked for (none: the track's own or placed ones).
@@ -68,7 +82,7 @@ impl LaptimeRequest {
             track: Some(track),
             vehicle,
             path: PathSource::Offsets(None),
-            points: DEFAULT_POINTS,
+            points: Some(DEFAULT_POINTS),
             lap: LapMode::default(),
             nodes: None,
         }
@@ -76,16 +90,25 @@ impl LaptimeRequest {
 
     /// Builds the path and times it.
     pub fn run(&self) -> Result<LaptimeAnswer, RequestError> {
-        let (path, w) = match &self.path {
-            PathSource::Points(p) => (p.clone(), None),
+        let (path, w, resolution) = match &self.path {
+            PathSource::Points(p) => {
+                let mut p = p.clone();
+                // A closed loop written with its closing point: a flying lap
+                // joins the last point to the first by itself.
+                if self.lap == LapMode::Flying && p.len() > 3 && p[0] == p[p.len() - 1] {
+                    p.pop();
+                }
+                let n = p.len();
+                (p, None, Resolution::Given { points: n })
+            }
             PathSource::Offsets(offsets) => {
                 let track = self.track.as_ref().ok_or_else(|| {
                     RequestError::new("track", "a track is needed unless a `path` is given")
                 })?;
-                if self.points < MIN_POINTS {
+                if let Some(points) = self.points.filter(|&p| p < MIN_POINTS) {
                     return Err(RequestError::new(
                         "points",
-                        format!("must be at least {MIN_POINTS}, got {}", self.points),
+                        format!("must be at least {MIN_POINTS}, got {points}"),
                     ));
                 }
                 if let Some(n) = self.nodes {
@@ -96,21 +119,72 @@ impl LaptimeRequest {
                 let space = CandidateSpace::new(track, &nodes)
                     .map_err(|e| RequestError::new("track.nodes", e.to_string()))?;
                 let w = offsets.clone().unwrap_or_else(|| vec![0.0; space.dim()]);
-                let line = space
-                    .line(&w, self.points, self.lap)
-                    .map_err(|e| RequestError::new(offsets_field(&e), e.to_string()))?;
-                (line.path(), Some(w))
+                let path_at = |points: usize| -> Result<Vec<Point>, RequestError> {
+                    let line = space
+                        .line(&w, points, self.lap)
+                        .map_err(|e| RequestError::new(offsets_field(&e), e.to_string()))?;
+                    Ok(line.path())
+                };
+                match self.points {
+                    Some(points) => (path_at(points)?, Some(w), Resolution::Given { points }),
+                    None => {
+                        let (path, profile, resolution) = self.converged(&path_at)?;
+                        let containment = self.track.as_ref().map(|t| containment(t, &path, 0.0));
+                        return Ok(LaptimeAnswer {
+                            profile,
+                            path,
+                            w: Some(w),
+                            containment,
+                            resolution,
+                        });
+                    }
+                }
             }
         };
-        let profile = min_lap_time(&path, &self.vehicle, self.lap)
-            .map_err(|e| RequestError::new(path_field(&e), e.to_string()))?;
+        let profile = self.time(&path)?;
         let containment = self.track.as_ref().map(|t| containment(t, &path, 0.0));
         Ok(LaptimeAnswer {
             profile,
             path,
             w,
             containment,
+            resolution,
         })
+    }
+
+    fn time(&self, path: &[Point]) -> Result<SpeedProfile, RequestError> {
+        min_lap_time(path, &self.vehicle, self.lap)
+            .map_err(|e| RequestError::new(path_field(&e), e.to_string()))
+    }
+
+    /// The line at the first resolution whose lap time is within
+    /// [`AUTO_TOLERANCE`] of twice as many points' (that finer one
+    /// returned), or at [`AUTO_MAX_POINTS`].
+    fn converged(
+        &self,
+        path_at: &dyn Fn(usize) -> Result<Vec<Point>, RequestError>,
+    ) -> Result<(Vec<Point>, SpeedProfile, Resolution), RequestError> {
+        let mut n = AUTO_START_POINTS;
+        let mut path = path_at(n)?;
+        let mut profile = self.time(&path)?;
+        while 2 * n <= AUTO_MAX_POINTS {
+            let finer_path = path_at(2 * n)?;
+            let finer = self.time(&finer_path)?;
+            let change = (profile.lap_time_s - finer.lap_time_s).abs() / finer.lap_time_s;
+            n *= 2;
+            (path, profile) = (finer_path, finer);
+            if change <= AUTO_TOLERANCE {
+                return Ok((
+                    path,
+                    profile,
+                    Resolution::Converged {
+                        points: n,
+                        change_from_half: change,
+                    },
+                ));
+            }
+        }
+        Ok((path, profile, Resolution::Capped { points: n }))
     }
 
     /// The report of `answer`, an answer to this request.
@@ -123,6 +197,7 @@ impl LaptimeRequest {
             x_m: answer.path.iter().map(|p| p[0]).collect(),
             y_m: answer.path.iter().map(|p| p[1]).collect(),
             containment: answer.containment,
+            resolution: answer.resolution,
         }
     }
 }
@@ -157,6 +232,44 @@ pub struct LaptimeAnswer {
     pub w: Option<Vec<f64>>,
     /// Containment in the track's edges (margin 0), where a track was given.
     pub containment: Option<Containment>,
+    /// The points the path was timed at, and why that many.
+    pub resolution: Resolution,
+}
+
+/// The points a lap-time request was timed at, and why.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[serde(tag = "source", rename_all = "snake_case")]
+pub enum Resolution {
+    /// As asked (`points`), or a path's own points.
+    Given {
+        /// Points of the path timed.
+        points: usize,
+    },
+    /// Chosen: the lap time changed by `change_from_half` (relative) from
+    /// half as many points, within [`AUTO_TOLERANCE`].
+    Converged {
+        /// Points of the line timed.
+        points: usize,
+        /// Relative change of the lap time from half the points.
+        change_from_half: f64,
+    },
+    /// Chosen, but still changing by more than [`AUTO_TOLERANCE`] at
+    /// [`AUTO_MAX_POINTS`].
+    Capped {
+        /// Points of the line timed.
+        points: usize,
+    },
+}
+
+impl Resolution {
+    /// Points of the path timed.
+    pub fn points(&self) -> usize {
+        match *self {
+            Resolution::Given { points }
+            | Resolution::Capped { points }
+            | Resolution::Converged { points, .. } => points,
+        }
+    }
 }
 
 /// Algorithm 1's answer on one path as the CLI and the HTTP API report it:
@@ -179,6 +292,8 @@ pub struct LaptimeReport<'a> {
     pub y_m: Vec<f64>,
     /// Containment in the track's edges (margin 0), where a track was given.
     pub containment: Option<Containment>,
+    /// The points timed, and why that many.
+    pub resolution: Resolution,
 }
 
 #[cfg(test)]
@@ -238,7 +353,7 @@ mod tests {
         );
         assert_eq!(
             field(LaptimeRequest {
-                points: 5,
+                points: Some(5),
                 ..ethz()
             }),
             "points"

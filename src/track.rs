@@ -331,49 +331,18 @@ impl Track {
         Track::try_from(spec)
     }
 
-    /// Parses and validates the CSV of racing teams: `x_m,y_m,w_tr_right_m,w_tr_left_m`
-    /// per line, `#` lines are comments, the loop closes implicitly.
+    /// Parses and validates the CSV of racing teams: TUM's
+    /// `x_m,y_m,w_tr_right_m,w_tr_left_m` columns (by name where there is a
+    /// header, with or without `#`; `,`, `;` or tab separated; a closing row
+    /// that repeats the first point is left out: the loop closes implicitly).
+    /// The reader is [`crate::csv::read_track`].
     pub fn from_csv_str(name: &str, text: &str) -> Result<Track, TrackError> {
-        let mut center_line = Vec::new();
-        let mut width_left = Vec::new();
-        let mut width_right = Vec::new();
-        for (lineno, line) in text.lines().enumerate() {
-            let line = line.trim();
-            if line.is_empty() || line.starts_with('#') {
-                continue;
-            }
-            if line.contains(';') {
-                // The `;`-separated CSV of this format family is a racing
-                // line (`s_m;x_m;y_m;psi_rad;...`), not a track.
-                return Err(TrackError::Parse(format!(
-                    "line {}: `;`-separated; a track CSV is comma-separated \
-                     (x_m,y_m,w_tr_right_m,w_tr_left_m), and a `;`-separated file is a racing line",
-                    lineno + 1
-                )));
-            }
-            let cols: Vec<&str> = line.split(',').map(str::trim).collect();
-            if cols.len() != 4 {
-                return Err(TrackError::Parse(format!(
-                    "line {}: expected 4 columns x_m,y_m,w_tr_right_m,w_tr_left_m, got {}",
-                    lineno + 1,
-                    cols.len()
-                )));
-            }
-            let mut v = [0.0; 4];
-            for (k, c) in cols.iter().enumerate() {
-                v[k] = c.parse().map_err(|_| {
-                    TrackError::Parse(format!("line {}: `{c}` is not a number", lineno + 1))
-                })?;
-            }
-            center_line.push([v[0], v[1]]);
-            width_right.push(v[2]);
-            width_left.push(v[3]);
-        }
+        let rows = crate::csv::read_track(text).map_err(|e| TrackError::Parse(e.to_string()))?;
         let track = Track {
             name: name.to_string(),
-            center_line,
-            width_left,
-            width_right,
+            center_line: rows.center_line,
+            width_left: rows.width_left,
+            width_right: rows.width_right,
             nodes: Vec::new(),
             scale: DEFAULT_SCALE,
             source: String::new(),

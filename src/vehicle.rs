@@ -64,10 +64,19 @@ pub struct Vehicle {
     /// Largest power at the wheels (W): F_long v <= power_max (default none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub power_max: Option<f64>,
+    /// Overall width of the car (m): a run keeps the line
+    /// [`Vehicle::default_margin_m`] from the edges unless told otherwise
+    /// (default none: a point, as in the paper).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub width: Option<f64>,
     /// Where the figures come from.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub source: Option<String>,
 }
+
+/// The buffer beside the car's half width in the default margin, as a share
+/// of the width: 5 % (10 cm on a 2 m car, 1.6 cm on a 0.31 m F1TENTH car).
+pub const MARGIN_BUFFER_SHARE: f64 = 0.05;
 
 fn default_mu() -> f64 {
     1.0
@@ -120,6 +129,7 @@ impl Vehicle {
             drive_force_max: None,
             brake_force_max: None,
             power_max: None,
+            width: None,
             source: None,
         };
         v.validate()?;
@@ -183,6 +193,7 @@ impl Vehicle {
             ("drive_force_max", self.drive_force_max),
             ("brake_force_max", self.brake_force_max),
             ("power_max", self.power_max),
+            ("width", self.width),
         ];
         let given = optional
             .iter()
@@ -202,6 +213,13 @@ impl Vehicle {
             }
         }
         Ok(())
+    }
+
+    /// The margin to the track edges a run keeps by default (m): half the
+    /// width plus [`MARGIN_BUFFER_SHARE`] of it, so that the whole car stays
+    /// on the track; 0 for a car without a width.
+    pub fn default_margin_m(&self) -> f64 {
+        self.width.map_or(0.0, |w| (0.5 + MARGIN_BUFFER_SHARE) * w)
     }
 
     /// Longitudinal friction coefficient: `mu_long`, else `mu`.
@@ -254,9 +272,161 @@ impl Vehicle {
     }
 }
 
+/// Warnings about figures that are possible but unlikely for the car's
+/// class or for the track's scale: the likely unit mistakes (power in kW
+/// instead of W, speed in km/h instead of m/s, a force in kN) and a car
+/// whose size does not fit the track (a 1:43 car on a full-size circuit).
+/// Impossible values are errors of [`Vehicle::validate`] and the front
+/// ends' ranges; these only warn, as a class may be unusual.
+pub fn plausibility(v: &Vehicle, track: &crate::track::Track) -> Vec<String> {
+    let mut out = Vec::new();
+    let weight = v.mass * v.g;
+    // Specific power: road and race cars 50-1000 W/kg, RC cars 50-500.
+    if let Some(p) = v.power_max {
+        let per_kg = p / v.mass;
+        if per_kg < 5.0 {
+            out.push(format!(
+                "power_max is {p} W for a {} kg car ({per_kg:.2} W/kg): power is in watts (W), e.g. 400 kW = 400000",
+                v.mass
+            ));
+        } else if per_kg > 5000.0 {
+            out.push(format!(
+                "power_max is {p} W for a {} kg car ({per_kg:.0} W/kg), more than any car's",
+                v.mass
+            ));
+        }
+    }
+    for (name, force) in [
+        ("drive_force_max", v.drive_force_max),
+        ("brake_force_max", v.brake_force_max),
+    ] {
+        if let Some(f) = force {
+            let ratio = f / weight;
+            if ratio < 0.02 {
+                out.push(format!(
+                    "{name} is {f} N, {ratio:.3} times the car's weight: forces are in newtons (N), e.g. 9 kN = 9000"
+                ));
+            } else if ratio > 10.0 {
+                out.push(format!(
+                    "{name} is {f} N, {ratio:.0} times the car's weight"
+                ));
+            }
+        }
+    }
+    if let Some(top) = v.v_max {
+        if top > 120.0 {
+            out.push(format!(
+                "v_max is {top} m/s ({:.0} km/h): speeds are in m/s, e.g. 300 km/h = 83.3",
+                top * 3.6
+            ));
+        }
+    }
+    // Frontal area grows with the car's size, about mass^(2/3).
+    let size2 = v.mass.powf(2.0 / 3.0);
+    for (name, coefficient, most) in [("c_d_a", v.c_d_a, 0.2), ("c_l_a", v.c_l_a, 0.5)] {
+        if let Some(c) = coefficient {
+            if c / size2 > most {
+                out.push(format!(
+                    "{name} is {c} m^2 for a {} kg car: large for its size (a 1300 kg GT3 car has about 1 to 3 m^2)",
+                    v.mass
+                ));
+            }
+        }
+    }
+    if v.mu.max(v.friction_long()).max(v.friction_lat()) > 3.0 {
+        out.push(format!(
+            "a friction coefficient of {} is more than tyres give (1 to 2)",
+            v.mu.max(v.friction_long()).max(v.friction_lat())
+        ));
+    }
+    let n = track.center_line.len().max(1) as f64;
+    let track_width = track
+        .width_left
+        .iter()
+        .zip(&track.width_right)
+        .map(|(l, r)| l + r)
+        .sum::<f64>()
+        / n;
+    if let Some(w) = v.width {
+        let wheelbase = v.lf + v.lr;
+        if !(0.2..=3.0).contains(&(w / wheelbase)) {
+            out.push(format!(
+                "width is {w} m for a wheelbase of {wheelbase} m: a car is about 0.5 to 1.2 times as wide as its wheelbase"
+            ));
+        }
+        if w >= 0.8 * track_width {
+            out.push(format!(
+                "the car ({w} m wide) takes {:.0} % of the track's mean width ({track_width:.3} m)",
+                100.0 * w / track_width
+            ));
+        }
+    }
+    // The car's length scale, mass^(1/3) (about 11 m^(1/3) kg for 1300 kg,
+    // 0.35 for a 41 g ORCA car), against the track's width: full-size cars on
+    // 10 m tracks and 1:43 cars on 0.37 m tracks both give about 1.
+    let scale = track_width / v.mass.cbrt();
+    if !(0.05..=20.0).contains(&scale) {
+        out.push(format!(
+            "a {} kg car on a track {track_width:.3} m wide on average: the car and the track are of different scales (mass in kg, lengths in m?)",
+            v.mass
+        ));
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::track::Track;
+
+    #[test]
+    fn presets_on_their_own_tracks_raise_no_warning_and_unit_mistakes_do() {
+        for (car, track) in [
+            ("orca", "ETHZ"),
+            ("orca", "ETHZMobil"),
+            ("f110", "UCB"),
+            ("fs", "Spielberg"),
+            ("gt", "Monza"),
+            ("openwheel", "Silverstone"),
+        ] {
+            let v = Vehicle::preset(car).unwrap();
+            let t = Track::builtin(track).unwrap();
+            assert_eq!(
+                plausibility(&v, &t),
+                Vec::<String>::new(),
+                "{car} on {track}"
+            );
+        }
+        let monza = Track::builtin("Monza").unwrap();
+        let kw = Vehicle {
+            power_max: Some(400.0),
+            ..Vehicle::preset("gt").unwrap()
+        };
+        let w = plausibility(&kw, &monza);
+        assert!(
+            w.len() == 1 && w[0].contains("power_max") && w[0].contains("watts"),
+            "{w:?}"
+        );
+        let kmh = Vehicle {
+            v_max: Some(290.0),
+            ..Vehicle::preset("gt").unwrap()
+        };
+        assert!(plausibility(&kmh, &monza)[0].contains("km/h"));
+        // A 1:43 car on a full-size circuit, and a GT car on a 1:43 track.
+        assert!(plausibility(&Vehicle::orca(), &monza)
+            .iter()
+            .any(|w| w.contains("different scales")));
+        let ethz = Track::builtin("ETHZ").unwrap();
+        let gt_on_ethz = plausibility(&Vehicle::preset("gt").unwrap(), &ethz);
+        assert!(
+            gt_on_ethz.iter().any(|w| w.contains("different scales")),
+            "{gt_on_ethz:?}"
+        );
+        assert!(
+            gt_on_ethz.iter().any(|w| w.contains("% of the track")),
+            "{gt_on_ethz:?}"
+        );
+    }
 
     #[test]
     fn presets_carry_the_papers_force_limits() {
@@ -271,7 +441,14 @@ mod tests {
         // The paper's cars have none of the optional figures.
         for v in [orca, f110] {
             let plain = Vehicle::new(&v.name, v.mass, v.lf, v.lr).unwrap();
-            assert_eq!(Vehicle { source: None, ..v }, plain);
+            assert_eq!(
+                Vehicle {
+                    source: None,
+                    width: None,
+                    ..v
+                },
+                plain
+            );
         }
     }
 
@@ -306,6 +483,7 @@ mod tests {
             "drive_force_max",
             "brake_force_max",
             "power_max",
+            "width",
         ];
         for field in fields {
             for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
@@ -324,6 +502,7 @@ mod tests {
                     "rho" => v.rho = Some(bad),
                     "drive_force_max" => v.drive_force_max = Some(bad),
                     "brake_force_max" => v.brake_force_max = Some(bad),
+                    "width" => v.width = Some(bad),
                     _ => v.power_max = Some(bad),
                 }
                 let err = v.validate().expect_err("must be rejected");

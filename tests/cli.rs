@@ -39,7 +39,16 @@ fn tmp(name: &str, text: &str) -> std::path::PathBuf {
 
 #[test]
 fn laptime_of_the_center_candidate_matches_the_papers_code() {
-    let (code, out, _) = raceline(&["laptime", "--track", "ethz", "--vehicle", "orca"]);
+    // The paper's code times its lines at 100 points.
+    let (code, out, _) = raceline(&[
+        "laptime",
+        "--track",
+        "ethz",
+        "--vehicle",
+        "orca",
+        "--points",
+        "100",
+    ]);
     assert_eq!(code, 0);
     let v: Value = serde_json::from_str(&out).unwrap();
     let want = reference("ETHZ-nodes-zero")["lap_time_s"].as_f64().unwrap();
@@ -62,6 +71,8 @@ fn laptime_of_given_offsets_and_of_a_given_path_match_the_papers_code() {
         "f110",
         "--offsets",
         w.to_str().unwrap(),
+        "--points",
+        "100",
     ]);
     assert_eq!(code, 0, "{err}");
     let got = serde_json::from_str::<Value>(&out).unwrap()["lap_time_s"]
@@ -108,9 +119,9 @@ fn bad_input_gives_a_message_and_a_non_zero_exit() {
         "bad_power.json",
         r#"{"mass": 2, "lf": 0.1, "lr": 0.1, "power_max": 0}"#,
     );
-    let semicolon = tmp(
-        "semicolon.csv",
-        "# x_m;y_m;w_tr_right_m;w_tr_left_m\n0;0;1;1\n10;0;1;1\n10;10;1;1\n0;10;1;1\n",
+    let no_widths = tmp(
+        "no_widths.csv",
+        "# s_m;x_m;y_m\n0;0;0\n10;10;0\n20;10;10\n30;0;10\n",
     );
     let missing_dir =
         std::env::temp_dir().join(format!("raceline-cli-nowhere-{}", std::process::id()));
@@ -227,8 +238,8 @@ fn bad_input_gives_a_message_and_a_non_zero_exit() {
             ],
             "ei, nei, random",
         ),
-        // A missing file is said to be missing, a `;`-separated track is
-        // refused, and an output folder that does not exist is found before
+        // A missing file is said to be missing, a track file without width
+        // columns is refused naming them, and an output folder that does not exist is found before
         // the run.
         (
             vec!["laptime", "--track", "nope.csv", "--vehicle", "orca"],
@@ -246,11 +257,11 @@ fn bad_input_gives_a_message_and_a_non_zero_exit() {
             vec![
                 "laptime",
                 "--track",
-                semicolon.to_str().unwrap(),
+                no_widths.to_str().unwrap(),
                 "--vehicle",
                 "orca",
             ],
-            "`;`-separated",
+            "no column `w_tr_right_m`",
         ),
         (
             vec![
@@ -361,7 +372,10 @@ fn optimize_writes_a_result_and_a_csv_line_inside_the_track() {
         csv.to_str().unwrap(),
     ]);
     assert_eq!(code, 0, "{err}");
-    assert!(stdout.contains("best lap"));
+    // The headline is the returned line at 4x its points, the search's
+    // grid's time a diagnostic beside it.
+    assert!(stdout.contains("UCB: lap "), "{stdout}");
+    assert!(stdout.contains("on the search's grid"), "{stdout}");
     let r: Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
     assert_eq!(r["history"].as_array().unwrap().len(), 10);
     assert!(r["containment"]["min_edge_distance_m"].as_f64().unwrap() >= 0.0);

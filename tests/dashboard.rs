@@ -91,13 +91,26 @@ fn assert_views_match(s: &Server, report: &Value, job: &Value, token: Option<&st
             .and_then(|v| v.parse().ok())
             .unwrap_or_else(|| panic!("{f} not shown: {n}"))
     };
+    // The lap time shown first is the job's best lap: the line at 4x its
+    // points; the search's grid's time is shown beside it.
+    let lap = job["progress"]["best_lap_time_s"]
+        .as_f64()
+        .expect("best lap");
+    assert_eq!(Some(lap), result["lap_time_check_s"].as_f64());
+    assert_eq!(shown("lap_time"), lap);
+    assert!(
+        n["lap_time"]["text"]
+            .as_str()
+            .is_some_and(|t| t.starts_with(&format!("{lap:.4} ("))),
+        "{n}"
+    );
     assert_eq!(
         shown("lap_time_s"),
         result["lap_time_s"].as_f64().expect("lap")
     );
     assert_eq!(
-        n["lap_time_s"]["text"].as_str(),
-        Some(format!("{:.4}", result["lap_time_s"].as_f64().expect("lap")).as_str())
+        shown("margin_m"),
+        result["options"]["margin_m"].as_f64().expect("margin")
     );
     assert_eq!(
         shown("lap_time_fine_s"),

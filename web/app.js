@@ -53,7 +53,10 @@ function showError(e) {
 
 // ---------- the form ----------
 
-const DEFAULTS = { initial: 10, seed: 0, points: 100, fine_points: 1000, margin_m: 0, tolerance_s: 1e-4 };
+const DEFAULTS = { initial: 10, seed: 0, points: 100, fine_points: 1000, tolerance_s: 1e-4 };
+// Every field of a vehicle JSON, as the form names them (`v_` + field).
+const VEHICLE_FIELDS = ["name", "mass", "lf", "lr", "width", "mu", "g", "mu_long", "mu_lat", "v_max", "c_d_a", "c_l_a", "rho",
+  "drive_force_max", "brake_force_max", "power_max"];
 
 async function loadCatalog() {
   const [t, v] = await Promise.all([getJson("/v1/tracks"), getJson("/v1/vehicles")]);
@@ -68,27 +71,11 @@ async function loadCatalog() {
 function fillVehicle() {
   const v = state.vehicles.find((x) => x.name === $("#vehicle-select").value);
   const form = $("#job-form");
-  for (const k of ["name", "mass", "lf", "lr", "mu", "g"]) {
+  for (const k of VEHICLE_FIELDS) {
     const input = form.elements[`v_${k}`];
-    if (v) input.value = v[k];
+    if (v) input.value = v[k] ?? "";
     input.disabled = Boolean(v);
   }
-}
-
-// A TUM track CSV: `# x_m,y_m,w_tr_right_m,w_tr_left_m` rows.
-function parseTumCsv(name, text) {
-  const center_line = [], widths = [];
-  text.split(/\r?\n/).forEach((line, i) => {
-    const l = line.trim();
-    if (!l || l.startsWith("#")) return;
-    const c = l.split(/[;,]/).map(Number);
-    if (c.length < 4 || c.some((x) => !Number.isFinite(x))) {
-      throw new Error(`${name} line ${i + 1}: expected x_m,y_m,w_tr_right_m,w_tr_left_m`);
-    }
-    center_line.push([c[0], c[1]]);
-    widths.push([c[3], c[2]]);
-  });
-  return { name: name.replace(/\.csv$/i, ""), center_line, widths };
 }
 
 async function readTrackFile() {
@@ -98,8 +85,11 @@ async function readTrackFile() {
   if (!f) return;
   try {
     const text = await f.text();
-    state.uploadedTrack = /\.csv$/i.test(f.name) ? parseTumCsv(f.name, text) : JSON.parse(text);
-    $("#track-file-info").textContent = `${f.name}: ${state.uploadedTrack.center_line?.length ?? "?"} points (used instead of the picker)`;
+    // A CSV goes to the server as it is, read there by the CLI's reader.
+    const rows = (t) => t.split(/\r?\n/).filter((l) => l.trim() && !l.trim().startsWith("#")).length;
+    state.uploadedTrack = /\.csv$/i.test(f.name) ? { name: f.name.replace(/\.csv$/i, ""), csv: text } : JSON.parse(text);
+    const count = state.uploadedTrack.center_line?.length ?? (state.uploadedTrack.csv ? rows(text) : "?");
+    $("#track-file-info").textContent = `${f.name}: ${count} rows (used instead of the picker)`;
     showError(null);
   } catch (e) {
     showError(new Error(`track file ${f.name}: ${e.message}`));
@@ -117,10 +107,11 @@ function formBodies() {
   options.method = form.method.value;
   options.lap = form.lap.value || (options.method === "bo" ? "standing" : "flying");
   options.containment = form.containment.checked;
-  const vehicle = $("#vehicle-select").value || {
-    name: form.v_name.value || "custom", mass: num("v_mass"), lf: num("v_lf"), lr: num("v_lr"),
-    ...(num("v_mu") !== undefined ? { mu: num("v_mu") } : {}), ...(num("v_g") !== undefined ? { g: num("v_g") } : {}),
-  };
+  const custom = { name: form.v_name.value || "custom" };
+  for (const k of VEHICLE_FIELDS.slice(1)) {
+    if (num(`v_${k}`) !== undefined) custom[k] = num(`v_${k}`);
+  }
+  const vehicle = $("#vehicle-select").value || custom;
   const track = state.uploadedTrack || $("#track-select").value;
   const acquisitions = form.acquisition.value.split(",");
   const trials = Math.max(1, num("trials") || 1);
@@ -201,7 +192,7 @@ async function openJob(id) {
   for (const v of ["#track-view", "#iterations-view", "#convergence-view", "#speed-view", "#gg-view"]) $(v).innerHTML = "";
   $("#convergence-view").dataset.points = "0";
   document.querySelectorAll("#numbers dd").forEach((d) => { d.textContent = "–"; delete d.dataset.value; });
-  $("#download-json").disabled = $("#download-csv").disabled = true;
+  $("#download-json").disabled = $("#download-csv").disabled = $("#download-f1tenth").disabled = true;
   $("#svg-links").innerHTML = "";
   try {
     state.job = await getJson(`/v1/jobs/${id}`);
@@ -308,14 +299,20 @@ function showNumbers() {
     dd.textContent = text;
     dd.dataset.value = String(value);
   };
-  set("lap_time_s", r.lap_time_s, fmt(r.lap_time_s, 4));
+  // The lap time shown first is the job's: the line on the finest grid it was timed at.
+  const lap = j.progress.best_lap_time_s;
+  const checked = r.lap_time_check_s != null;
+  set("lap_time", lap, `${fmt(lap, 4)} (${checked ? 4 * state.raceline.points.length : state.raceline.points.length} points)`);
   set("lap_time_fine_s", r.lap_time_fine_s, `${fmt(r.lap_time_fine_s, 4)} (${state.raceline.points.length} points)`);
+  set("lap_time_s", r.lap_time_s, fmt(r.lap_time_s, 4));
+  const why = { vehicle_width: "from the car's width", none: "the car has no width", options: "as given" }[r.options.margin_source] || "";
+  set("margin_m", r.options.margin_m, `${fmt(r.options.margin_m, 3)} (${why})`);
   set("min_edge_distance_m", r.containment.min_edge_distance_m, fmt(r.containment.min_edge_distance_m, 3));
   const method = r.options.method === "bo" ? `bo (${r.options.acquisition})` : r.options.method;
   set("method", method, `${method}, ${r.options.lap}`);
   set("evaluations", j.progress.evaluations, String(j.progress.evaluations));
   set("wall_time_s", r.wall_time_s, fmt(r.wall_time_s, 2));
-  $("#download-json").disabled = $("#download-csv").disabled = false;
+  $("#download-json").disabled = $("#download-csv").disabled = $("#download-f1tenth").disabled = false;
   $("#svg-links").innerHTML = Object.entries(state.geometry.links.plots)
     .map(([name, href]) => `<a href="${href}" target="_blank" rel="noopener" data-plot="${name}">${name}.svg</a>`).join(" ");
 }
@@ -323,11 +320,11 @@ function showNumbers() {
 async function download(kind) {
   try {
     const id = state.job.id;
-    const r = await api(`/v1/jobs/${id}/raceline${kind === "csv" ? "?format=csv" : ""}`);
+    const r = await api(`/v1/jobs/${id}/raceline${kind === "json" ? "" : `?format=${kind === "csv" ? "tum" : kind}`}`);
     const blob = await r.blob();
     const a = document.createElement("a");
     a.href = URL.createObjectURL(blob);
-    a.download = `raceline-${state.job.track}-${id.slice(0, 8)}.${kind}`;
+    a.download = `raceline-${state.job.track}-${id.slice(0, 8)}${kind === "f1tenth" ? "-f1tenth" : ""}.${kind === "json" ? "json" : "csv"}`;
     document.body.append(a); a.click(); a.remove();
     setTimeout(() => URL.revokeObjectURL(a.href), 1000);
   } catch (e) { showError(e); }
@@ -586,6 +583,7 @@ async function start() {
   $("#compare").addEventListener("click", openCompare);
   $("#download-json").addEventListener("click", () => download("json"));
   $("#download-csv").addEventListener("click", () => download("csv"));
+  $("#download-f1tenth").addEventListener("click", () => download("f1tenth"));
   setupZoom();
   await init();
 }

@@ -1,5 +1,12 @@
 //! The racing line handed to a team: the path with its speed profile, as JSON
-//! and as the 7-column CSV of the TUM trajectory format.
+//! and as CSV for a team's stack: TUM's 7-column trajectory format (their
+//! `traj_race_cl`, optionally at a fixed step and with the active limit as
+//! an eighth column) or F1TENTH waypoints (`x_m,y_m,yaw_rad,v_mps`).
+//!
+//! Heading conventions: the JSON's `heading_rad` and F1TENTH's `yaw_rad`
+//! are atan2(dy, dx), 0 along +x (east), counter-clockwise positive (ROS
+//! REP 103); TUM's `psi_rad` is 0 along +y (north), counter-clockwise
+//! positive, so psi = heading - pi/2, wrapped to [-pi, pi).
 
 use crate::candidate::CandidateLine;
 use crate::geometry::SplinePoint;
@@ -9,6 +16,49 @@ use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
 /// Header of the CSV format (TUM global trajectory format).
 pub const CSV_HEADER: &str = "# s_m;x_m;y_m;psi_rad;kappa_radpm;vx_mps;ax_mps2";
+
+/// Header of the F1TENTH waypoint CSV.
+pub const F1TENTH_HEADER: &str = "# x_m,y_m,yaw_rad,v_mps";
+
+/// The column layout of a racing-line CSV.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CsvLayout {
+    /// TUM's trajectory format: `s_m;x_m;y_m;psi_rad;kappa_radpm;vx_mps;ax_mps2`.
+    #[default]
+    Tum,
+    /// F1TENTH waypoints: `x_m,y_m,yaw_rad,v_mps` (yaw 0 along +x).
+    F1tenth,
+}
+
+impl std::str::FromStr for CsvLayout {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.to_ascii_lowercase().as_str() {
+            "tum" | "csv" => Ok(CsvLayout::Tum),
+            "f1tenth" => Ok(CsvLayout::F1tenth),
+            other => Err(format!("unknown CSV layout `{other}` (tum, f1tenth)")),
+        }
+    }
+}
+
+/// How a racing line is written as CSV.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CsvExport {
+    /// The columns.
+    pub layout: CsvLayout,
+    /// Points at this fixed arc-length step (m) instead of the line's own.
+    pub step_m: Option<f64>,
+    /// An extra last column `active_limit` (TUM layout only), the limit that
+    /// holds the car at each point.
+    pub active_limit: bool,
+}
+
+/// Smallest step of a fixed-step export (m).
+pub const MIN_STEP_M: f64 = 1e-3;
+/// Most points of a fixed-step export.
+pub const MAX_STEP_POINTS: usize = 200_000;
 
 /// One point of a racing line.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -108,30 +158,131 @@ impl RacingLine {
     /// kappa_radpm;vx_mps;ax_mps2`, where psi follows that format's convention
     /// (0 = north, i.e. +y, counter-clockwise positive, in [-pi, pi)).
     pub fn to_csv(&self) -> String {
-        let mut out = String::with_capacity(80 * (self.points.len() + 1));
-        out.push_str(CSV_HEADER);
-        out.push('\n');
-        let row = |s_m: f64, p: &RacingLinePoint| {
-            format!(
-                "{:.6};{:.6};{:.6};{:.6};{:.6};{:.6};{:.6}\n",
-                s_m,
-                p.x_m,
-                p.y_m,
-                wrap(p.heading_rad - FRAC_PI_2),
-                p.curvature_radpm,
-                p.speed_mps,
-                p.accel_long_mps2
-            )
+        self.to_csv_with(&CsvExport::default())
+    }
+
+    /// The line as CSV in `export`'s layout, at its step. A flying lap in
+    /// TUM's layout closes the loop as TUM's `traj_race_cl` does: the first
+    /// point again at s = lap length.
+    pub fn to_csv_with(&self, export: &CsvExport) -> String {
+        let line = match export.step_m {
+            Some(step) => std::borrow::Cow::Owned(self.resampled(step)),
+            None => std::borrow::Cow::Borrowed(self),
         };
-        for p in &self.points {
-            out.push_str(&row(p.s_m, p));
-        }
-        // A flying lap closes the loop as TUM's traj_race_cl does: the first
-        // point again at s = lap length.
-        if let (LapMode::Flying, Some(first)) = (self.mode, self.points.first()) {
-            out.push_str(&row(self.length_m, first));
+        let mut out = String::with_capacity(90 * (line.points.len() + 2));
+        match export.layout {
+            CsvLayout::Tum => {
+                out.push_str(CSV_HEADER);
+                if export.active_limit {
+                    out.push_str(";active_limit");
+                }
+                out.push('\n');
+                let row = |out: &mut String, s_m: f64, p: &RacingLinePoint| {
+                    out.push_str(&format!(
+                        "{:.6};{:.6};{:.6};{:.6};{:.6};{:.6};{:.6}",
+                        s_m,
+                        p.x_m,
+                        p.y_m,
+                        wrap(p.heading_rad - FRAC_PI_2),
+                        p.curvature_radpm,
+                        p.speed_mps,
+                        p.accel_long_mps2
+                    ));
+                    if export.active_limit {
+                        out.push(';');
+                        out.push_str(p.active_limit.as_str());
+                    }
+                    out.push('\n');
+                };
+                for p in &line.points {
+                    row(&mut out, p.s_m, p);
+                }
+                if let (LapMode::Flying, Some(first)) = (line.mode, line.points.first()) {
+                    row(&mut out, line.length_m, first);
+                }
+            }
+            CsvLayout::F1tenth => {
+                out.push_str(F1TENTH_HEADER);
+                out.push('\n');
+                for p in &line.points {
+                    out.push_str(&format!(
+                        "{:.6},{:.6},{:.6},{:.6}\n",
+                        p.x_m, p.y_m, p.heading_rad, p.speed_mps
+                    ));
+                }
+            }
         }
         out
+    }
+
+    /// The line at a fixed arc-length step (m): points at s = 0, step,
+    /// 2 step, ... (and at the finish of a standing start), every quantity
+    /// interpolated linearly in s between the two points around (the
+    /// heading along the shorter turn); the active limit is the one of the
+    /// point before. A flying lap interpolates across its closing segment.
+    pub fn resampled(&self, step_m: f64) -> RacingLine {
+        let n = self.points.len();
+        if n < 2 || !(step_m.is_finite() && step_m > 0.0) {
+            return self.clone();
+        }
+        let flying = self.mode == LapMode::Flying;
+        let end = if flying {
+            self.length_m
+        } else {
+            self.points[n - 1].s_m
+        };
+        // The knots in s: a flying lap's first point again at its length.
+        let knot = |j: usize| -> (f64, &RacingLinePoint, f64) {
+            if j == n {
+                (self.length_m, &self.points[0], self.lap_time_s)
+            } else {
+                (self.points[j].s_m, &self.points[j], self.points[j].time_s)
+            }
+        };
+        let last = if flying { n } else { n - 1 };
+        let count = ((end / step_m).floor() as usize).min(MAX_STEP_POINTS);
+        let mut targets: Vec<f64> = (0..=count).map(|k| k as f64 * step_m).collect();
+        if flying {
+            // The closing row at s = length is written by the CSV itself.
+            targets.retain(|&s| s < end - 1e-9);
+        } else if end - targets[targets.len() - 1] > 1e-9 {
+            targets.push(end);
+        }
+        let mut j = 0;
+        let points = targets
+            .iter()
+            .map(|&s| {
+                while j + 1 < last && knot(j + 1).0 <= s {
+                    j += 1;
+                }
+                let (s0, a, t0) = knot(j);
+                let (s1, b, t1) = knot(j + 1);
+                let f = if s1 > s0 {
+                    ((s - s0) / (s1 - s0)).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                let lerp = |x: f64, y: f64| x + f * (y - x);
+                RacingLinePoint {
+                    s_m: s,
+                    x_m: lerp(a.x_m, b.x_m),
+                    y_m: lerp(a.y_m, b.y_m),
+                    heading_rad: wrap(a.heading_rad + f * wrap(b.heading_rad - a.heading_rad)),
+                    curvature_radpm: lerp(a.curvature_radpm, b.curvature_radpm),
+                    speed_mps: lerp(a.speed_mps, b.speed_mps),
+                    time_s: lerp(t0, t1),
+                    accel_long_mps2: lerp(a.accel_long_mps2, b.accel_long_mps2),
+                    accel_lat_mps2: lerp(a.accel_lat_mps2, b.accel_lat_mps2),
+                    active_limit: a.active_limit,
+                }
+            })
+            .collect();
+        RacingLine {
+            mode: self.mode,
+            lap_time_s: self.lap_time_s,
+            length_m: self.length_m,
+            points,
+        }
     }
 }
 

@@ -136,19 +136,13 @@ pub(super) fn run(
     let points = SAMPLES_PER_CONTROL * space.dim();
     let grid = space.grid(points);
     let zero = vec![0.0; space.dim()];
-    let mut rec = Recorder {
-        history: Vec::new(),
-        base: 0,
-        best: None,
-        cancelled: false,
-        start,
-        replay: replay.len(),
-        observer,
-        cancel,
-    };
+    let mut rec = Recorder::new(0, start, replay.len(), observer, cancel);
     let lap_of = |z: &[f64], g: &OffsetGrid| lap_on(g, z, vehicle, options.lap_mode());
+    let reference = reference_points(&space, options);
     let mut z = zero.clone();
-    let go_on = rec.record(&z, lap_of(&z, &grid), None);
+    let zero_lap = lap_of(&z, &grid);
+    rec.start_level(zero_lap, lap_of(&z, &space.grid(reference)));
+    let go_on = rec.record(&z, zero_lap, None);
     if go_on && matches!(options.method, Method::Mincurv | Method::Auto) {
         z = mincurv::min_curvature(&space, &grid, &z, MINCURV_ITERATIONS, &mut |_, zi, f| {
             rec.record(zi, lap_of(zi, &grid), Some(f))
@@ -178,12 +172,9 @@ pub(super) fn run(
                     .collect();
                 // The best line so far lives in the first frame: the new
                 // frame's iterations compete only among themselves.
-                rec.best = None;
-                rec.record(
-                    &z2,
-                    lap_of(&z2, &s2.grid(SAMPLES_PER_CONTROL * s2.dim())),
-                    None,
-                );
+                let lap2 = lap_of(&z2, &s2.grid(SAMPLES_PER_CONTROL * s2.dim()));
+                rec.start_level(lap2, lap_of(&z2, &s2.grid(reference)));
+                rec.record(&z2, lap2, None);
                 (s2, z2)
             } else {
                 (space.clone(), z.clone())
@@ -398,6 +389,7 @@ fn coarse_to_fine(
     bounds: Bounds,
 ) -> Result<(bool, OffsetSpace), OptimizeError> {
     let points = SAMPLES_PER_CONTROL * space.dim();
+    let reference = reference_points(space, options);
     let mut levels = levels_of(space)?;
     if bounds == Bounds::Tightened {
         levels = levels.iter().map(OffsetSpace::relaxed).collect();
@@ -432,8 +424,9 @@ fn coarse_to_fine(
         }
         // Lap times on different grids do not compare: the best line is
         // the best of the level that ran last, from its start on.
-        rec.best = None;
-        if !rec.record(&z0, lap_of(&z0, &grid), None) {
+        let lap0 = lap_of(&z0, &grid);
+        rec.start_level(lap0, lap_of(&z0, &levels[k].grid(reference)));
+        if !rec.record(&z0, lap0, None) {
             break;
         }
         let budget = if k == last {
@@ -480,8 +473,9 @@ fn coarse_to_fine(
     if !rec.cancelled && polish > 0 {
         if let Some(coarse_best) = rec.best.clone() {
             let grid = space.grid(POLISH_SAMPLES_PER_CONTROL * space.dim());
-            rec.best = None;
-            let go_on = rec.record(&coarse_best.2, lap_of(&coarse_best.2, &grid), None);
+            let lap0 = lap_of(&coarse_best.2, &grid);
+            rec.start_level(lap0, lap_of(&coarse_best.2, &space.grid(reference)));
+            let go_on = rec.record(&coarse_best.2, lap0, None);
             if go_on {
                 let (_, _, done) = contained_descent(
                     &mut space,
@@ -504,6 +498,14 @@ fn coarse_to_fine(
     Ok((converged, space))
 }
 
+/// Points of the grid the best lap shown during a run is expressed on: the
+/// first grid [`finish`] times the best line on (4x the final level's
+/// samples, at least `fine_points`), so that the last best shown is close to
+/// the run's reported lap time.
+fn reference_points(space: &OffsetSpace, options: &OptimizeOptions) -> usize {
+    (4 * SAMPLES_PER_CONTROL * space.dim()).max(options.fine_points)
+}
+
 /// Collects the iterations of a run and passes new ones to the observer.
 struct Recorder<'a> {
     history: Vec<Evaluation>,
@@ -516,9 +518,49 @@ struct Recorder<'a> {
     replay: usize,
     observer: &'a mut dyn FnMut(&Evaluation),
     cancel: &'a AtomicBool,
+    /// What the current grid's lap times are short of the reference
+    /// grid's (the finish's), measured on the level's first line: added to
+    /// the best lap shown, so that levels on different grids show times on
+    /// one scale.
+    shift: f64,
+    /// The best lap shown so far (s): never rises.
+    shown: Option<f64>,
 }
 
 impl Recorder<'_> {
+    /// A recorder of a run whose first evaluation is `base` of the whole run.
+    fn new<'a>(
+        base: usize,
+        start: Instant,
+        replay: usize,
+        observer: &'a mut dyn FnMut(&Evaluation),
+        cancel: &'a AtomicBool,
+    ) -> Recorder<'a> {
+        Recorder {
+            history: Vec::new(),
+            base,
+            best: None,
+            cancelled: false,
+            start,
+            replay,
+            observer,
+            cancel,
+            shift: 0.0,
+            shown: None,
+        }
+    }
+
+    /// A new grid or frame starts: its lap times compare only among
+    /// themselves (the best is reset), and the line it starts from timed
+    /// on it (`lap`) and on the reference grid (`reference`) gives the
+    /// shift of the best lap shown.
+    fn start_level(&mut self, lap: Option<f64>, reference: Option<f64>) {
+        self.best = None;
+        if let (Some(l), Some(r)) = (lap, reference) {
+            self.shift = r - l;
+        }
+    }
+
     /// The run's result on `space` (where its best line lives), `converged`
     /// saying whether the last descent ended within its budget.
     fn finish(
@@ -557,6 +599,10 @@ impl Recorder<'_> {
             if self.best.as_ref().is_none_or(|b| t < b.1) {
                 self.best = Some((index, t, z.to_vec()));
             }
+            let shown = t + self.shift;
+            if self.shown.is_none_or(|b| shown < b) {
+                self.shown = Some(shown);
+            }
         }
         let e = Evaluation {
             index,
@@ -570,7 +616,7 @@ impl Recorder<'_> {
             solver_status: None,
             excursion_m: 0.0,
             min_edge_distance_m: None,
-            best_lap_time_s: self.best.as_ref().map(|b| b.1),
+            best_lap_time_s: self.shown,
             acquisition_value: value,
             wall_time_s: self.start.elapsed().as_secs_f64(),
             message: None,
@@ -820,16 +866,7 @@ pub(super) fn run_standing_auto(
     // at 4.455 s is 6.5 s once its offsets are taken into the bounds).
     let flying = OffsetSpace::new(track, LapMode::Flying, options.nodes, options.margin_m)?;
     let flying_grid = flying.grid(SAMPLES_PER_CONTROL * flying.dim());
-    let mut rec = Recorder {
-        history: Vec::new(),
-        base: searched,
-        best: None,
-        cancelled: false,
-        start,
-        replay: replay.len(),
-        observer,
-        cancel,
-    };
+    let mut rec = Recorder::new(searched, start, replay.len(), observer, cancel);
     let zero = vec![0.0; flying.dim()];
     let mut curv = zero.clone();
     if rec.record(&zero, lap_of(&zero, &flying_grid), None) {
@@ -866,9 +903,12 @@ pub(super) fn run_standing_auto(
         let z_curv: Vec<f64> = (0..space.dim())
             .map(|m| 0.0f64.clamp(space.lower()[m], space.upper()[m]))
             .collect();
-        rec.best = None;
         let mut z = z_curv;
         let z_lap = lap_of(&z, &grid);
+        rec.start_level(
+            z_lap,
+            lap_of(&z, &space.grid(reference_points(space, options))),
+        );
         let mut go_on = rec.record(&z, z_lap, None);
         if let (true, Some(r)) = (go_on, &bo) {
             let line: Vec<Point> = r.raceline.points.iter().map(|p| [p.x_m, p.y_m]).collect();

@@ -27,13 +27,18 @@ mod trials;
 
 pub use acquisition::{Acquisition, AcquisitionFunction, AcquisitionStrategy, Models};
 pub use error::OptimizeError;
-pub use line::{RacingLine, RacingLinePoint, CSV_HEADER};
+pub use line::{
+    CsvExport, CsvLayout, RacingLine, RacingLinePoint, CSV_HEADER, F1TENTH_HEADER, MAX_STEP_POINTS,
+    MIN_STEP_M,
+};
 pub use methods::Method;
-pub use options::{check, OptimizeOptions, OptionsError, BO_ITERATIONS, OFFSET_ITERATIONS};
+pub use options::{
+    check, MarginSource, OptimizeOptions, OptionsError, BO_ITERATIONS, OFFSET_ITERATIONS,
+};
 pub use run::Optimization;
 pub use search::{
     optimize, optimize_with, search, search_with, EvalStatus, Evaluation, Evaluator, NodeMarker,
-    OptimizeResult, Outcome, Problem, SearchRecord, StopReason,
+    OptimizeResult, Outcome, Problem, ReportedLap, SearchRecord, StopReason,
 };
 pub use trials::{
     mean_ci95, run_comparison, run_comparison_resumable, run_trials, Arm, Comparison,

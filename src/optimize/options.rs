@@ -43,8 +43,14 @@ pub struct OptimizeOptions {
     /// Standing start (the paper's) or flying lap; `None`: standing for
     /// `bo` (the paper's), flying for the racing-line methods.
     pub lap: Option<LapMode>,
-    /// Safety margin to the track edges (m): half the car's width plus a buffer.
+    /// Safety margin to the track edges (m): half the car's width plus a
+    /// buffer. The CLI and the HTTP API default it to the vehicle's
+    /// [`Vehicle::default_margin_m`] ([`OptimizeOptions::margin_for`]).
     pub margin_m: f64,
+    /// Where `margin_m` comes from: given (`options`), the vehicle's
+    /// `width`, or neither (`none`: 0, the car is a point). Set by the front
+    /// ends; reported with the options of a job and a result.
+    pub margin_source: MarginSource,
     /// Keep lines inside the edges; `false` only for parity with the paper,
     /// which bounds only the nodes.
     pub containment: bool,
@@ -68,11 +74,25 @@ impl Default for OptimizeOptions {
             fine_points: 1000,
             lap: None,
             margin_m: 0.0,
+            margin_source: MarginSource::Options,
             containment: true,
             patience: None,
             tolerance_s: 1e-4,
         }
     }
+}
+
+/// Where the margin of a run comes from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MarginSource {
+    /// `margin_m` as given in the options.
+    #[default]
+    Options,
+    /// Half the vehicle's `width` plus a buffer ([`Vehicle::default_margin_m`]).
+    VehicleWidth,
+    /// Neither a margin nor a vehicle width was given: 0, the car a point.
+    None,
 }
 
 /// Options that make no sense.
@@ -135,6 +155,21 @@ impl OptimizeOptions {
             self.iteration_budget() + methods::RECORDS_BESIDE_DESCENT
         } else {
             self.initial + self.iteration_budget()
+        }
+    }
+
+    /// The options with the margin the vehicle asks for: half its width
+    /// plus the buffer ([`Vehicle::default_margin_m`]), or 0 for a car
+    /// without a width; for the front ends when no margin is given.
+    pub fn margin_for(self, vehicle: &Vehicle) -> OptimizeOptions {
+        let (margin_m, margin_source) = match vehicle.width {
+            Some(_) => (vehicle.default_margin_m(), MarginSource::VehicleWidth),
+            None => (0.0, MarginSource::None),
+        };
+        OptimizeOptions {
+            margin_m,
+            margin_source,
+            ..self
         }
     }
 

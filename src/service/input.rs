@@ -144,6 +144,7 @@ fn check_vehicle_ranges(v: &Vehicle, field: &str) -> Result<(), ApiError> {
         ("drive_force_max", v.drive_force_max, ranges::FORCE_N, " N"),
         ("brake_force_max", v.brake_force_max, ranges::FORCE_N, " N"),
         ("power_max", v.power_max, ranges::POWER_W, " W"),
+        ("width", v.width, ranges::WIDTH_M, " m"),
     ];
     for (name, value, range, unit) in optional {
         if let Some(x) = value {
@@ -251,6 +252,42 @@ pub fn resolve_track(value: &Value, field: &str) -> Result<(Track, Value), ApiEr
                 (t, Value::String(name))
             })
             .ok_or_else(|| ApiError::invalid(field, TrackError::Unknown(name.clone()).to_string())),
+        Value::Object(obj) if obj.contains_key("csv") => {
+            // A track file's text, read by the CLI's reader; stored as the
+            // track object it makes.
+            only_keys(obj, &["name", "csv"], field)?;
+            let text = obj["csv"].as_str().ok_or_else(|| {
+                ApiError::invalid(join(field, "csv"), "expected the text of a track CSV")
+            })?;
+            let name = match obj.get("name") {
+                None | Some(Value::Null) => "uploaded",
+                Some(Value::String(n)) => n.as_str(),
+                Some(_) => return Err(ApiError::invalid(join(field, "name"), "expected a string")),
+            };
+            let track = Track::from_csv_str(name, text).map_err(|e| {
+                ApiError::invalid(join(field, "csv"), format!("invalid track: {e}"))
+            })?;
+            let spec = TrackSpec {
+                name: track.name.clone(),
+                closed: None,
+                center_line: track.center_line.clone(),
+                width: None,
+                widths: Some(
+                    track
+                        .width_left
+                        .iter()
+                        .zip(&track.width_right)
+                        .map(|(l, r)| [*l, *r])
+                        .collect(),
+                ),
+                nodes: Vec::new(),
+                scale: None,
+                source: String::new(),
+                vehicle: None,
+            };
+            let stored = json!(spec);
+            resolve_track(&stored, field)
+        }
         Value::Object(_) => {
             let spec: TrackSpec = parse_at(value.clone(), field)?;
             check_track_ranges(&spec, field)?;
@@ -401,7 +438,20 @@ impl JobSpec {
         };
         let comparison = comparison_of(&mut options, obj.get("arms"))?;
         let given_method = options.get("method").is_some_and(|m| !m.is_null());
+        if options.contains_key("margin_source") {
+            return Err(ApiError::invalid(
+                "options.margin_source",
+                "is set by the server: give `margin_m`, or a vehicle `width` and no `margin_m`",
+            ));
+        }
+        let given_margin = options.get("margin_m").is_some_and(|m| !m.is_null());
         let options: OptimizeOptions = parse_at(Value::Object(options), "options")?;
+        // Without a margin, the whole car stays on the track.
+        let options = if given_margin {
+            options
+        } else {
+            options.margin_for(&vehicle)
+        };
         let options = match &comparison {
             // A comparison compares Bayesian optimisations unless told
             // otherwise (as the CLI's --trials); its arms change the

@@ -9,6 +9,7 @@ use super::store::{now_unix, Claim, JobStore, StoreError};
 use crate::optimize::{
     run_comparison_resumable, ComparisonOutcome, Evaluation, Optimization, OptimizeError,
 };
+use crate::vehicle::plausibility;
 use serde_json::json;
 use std::collections::HashMap;
 use std::panic::AssertUnwindSafe;
@@ -762,7 +763,11 @@ impl Engine {
                 .cancel_on(&handle.cancel)
                 .resume_from(&replay)
                 .run()
-                .map(|r| serde_json::to_string(&r).map(|json| (json, r.lap_time_s))),
+                .map(|r| {
+                    let mut v = serde_json::to_value(&r)?;
+                    v["warnings"] = json!(plausibility(&spec.vehicle, &spec.track));
+                    serde_json::to_string(&v).map(|json| (json, r.lap_time().lap_time_s))
+                }),
             Some(c) => run_comparison_resumable(
                 &spec.track,
                 &spec.vehicle,

@@ -28,8 +28,13 @@ pub fn small_options(seed: u64) -> Value {
 }
 /// The library's result for the same job, computed in-process.
 pub fn library_result(track: &str, vehicle: Vehicle, options: &Value) -> OptimizeResult {
+    let options_json = options;
     let track = Track::builtin(track).expect("built-in track");
-    let options: OptimizeOptions = serde_json::from_value(options.clone()).expect("options");
+    let mut options: OptimizeOptions = serde_json::from_value(options.clone()).expect("options");
+    if options_margin_absent(options_json) {
+        // As the server: the margin from the vehicle's width.
+        options = options.margin_for(&vehicle);
+    }
     optimize(
         &track,
         &vehicle,
@@ -39,6 +44,11 @@ pub fn library_result(track: &str, vehicle: Vehicle, options: &Value) -> Optimiz
         &[],
     )
     .expect("library optimize")
+}
+
+/// Whether a job's options leave the margin to the server.
+fn options_margin_absent(options: &Value) -> bool {
+    options.get("margin_m").is_none_or(Value::is_null)
 }
 
 /// The served result equals the library's: same best lap, offsets, index.

@@ -118,7 +118,7 @@ try {
   Object.assign(report, await page.evaluate(() => {
     const dd = (f) => document.querySelector(`#numbers dd[data-field="${f}"]`);
     const numbers = {};
-    for (const f of ["lap_time_s", "lap_time_fine_s", "min_edge_distance_m", "method", "evaluations", "wall_time_s"]) {
+    for (const f of ["lap_time", "lap_time_s", "lap_time_fine_s", "margin_m", "min_edge_distance_m", "method", "evaluations", "wall_time_s"]) {
       numbers[f] = { text: dd(f).textContent, value: dd(f).dataset.value ?? null };
     }
     const count = (sel) => document.querySelectorAll(sel).length;

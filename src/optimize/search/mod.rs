@@ -14,6 +14,6 @@ mod tests;
 pub use driver::{optimize, optimize_with, search, search_with};
 pub use evaluator::{Evaluator, Outcome, Problem, SearchRecord};
 pub use record::{
-    EvalStatus, Evaluation, NodeMarker, OptimizeResult, ResumeState, StopReason, MAX_CHECK_POINTS,
-    RESOLUTION_TOLERANCE,
+    EvalStatus, Evaluation, NodeMarker, OptimizeResult, ReportedLap, ResumeState, StopReason,
+    MAX_CHECK_POINTS, RESOLUTION_TOLERANCE,
 };

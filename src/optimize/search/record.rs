@@ -154,6 +154,40 @@ pub struct OptimizeResult {
     pub options: OptimizeOptions,
 }
 
+/// The lap time a run reports first: on the finest grid it was timed at.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct ReportedLap {
+    /// Lap time of the returned line (s): at `points`.
+    pub lap_time_s: f64,
+    /// Points of the grid it was timed on.
+    pub points: usize,
+    /// Whether the grid of a quarter of the points gave a time within
+    /// [`RESOLUTION_TOLERANCE`] of it.
+    pub converged: bool,
+}
+
+impl OptimizeResult {
+    /// The lap time to show first (the CLI's summary, a job's best lap):
+    /// `lap_time_check_s`, the returned line on a grid 4x finer than its
+    /// own, where there is one, else `lap_time_fine_s`. `lap_time_s` (the
+    /// search's grid) and `lap_time_fine_s` stay as diagnostics.
+    pub fn lap_time(&self) -> ReportedLap {
+        let fine_points = self.raceline.points.len();
+        match self.lap_time_check_s {
+            Some(t) => ReportedLap {
+                lap_time_s: t,
+                points: 4 * fine_points,
+                converged: (self.lap_time_fine_s - t).abs() <= RESOLUTION_TOLERANCE * t,
+            },
+            None => ReportedLap {
+                lap_time_s: self.lap_time_fine_s,
+                points: fine_points,
+                converged: false,
+            },
+        }
+    }
+}
+
 /// Most points of the check of the reported lap time on a 4x finer grid
 /// (the banded solver takes about 1.5 s at 80 000 points here): 4x the
 /// largest `fine_points`, and on the circuits room for the returned line

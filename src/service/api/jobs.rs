@@ -1,7 +1,7 @@
 //! `/v1/jobs`: submit, list, poll, cancel, follow the events, fetch the line.
 
 use super::{blocking, job_id, rfc3339};
-use crate::optimize::{RacingLine, TrialsReport};
+use crate::optimize::{CsvExport, CsvLayout, RacingLine, TrialsReport, MIN_STEP_M};
 use crate::service::error::ApiError;
 use crate::service::input::{JobSpec, JsonBody};
 use crate::service::job::{JobRow, JobStatus};
@@ -214,6 +214,57 @@ fn wants_csv(q: &HashMap<String, String>, headers: &HeaderMap) -> Result<bool, A
     }
 }
 
+/// How a racing line is asked for: JSON (`None`), or CSV by `?format=csv`
+/// (or `tum`, the same), `?format=f1tenth` or `Accept: text/csv`, with
+/// `?step=M` (a fixed arc-length step, m) and `?active_limit=true` (TUM's
+/// columns and the active limit).
+fn line_export(
+    q: &HashMap<String, String>,
+    headers: &HeaderMap,
+) -> Result<Option<CsvExport>, ApiError> {
+    let layout = match q.get("format").map(String::as_str) {
+        Some("json") => return Ok(None),
+        Some(f) => Some(f.parse::<CsvLayout>().map_err(|_| {
+            bad_param(
+                "format",
+                "must be `json`, `csv` (= `tum`), `tum` or `f1tenth`",
+            )
+        })?),
+        None => wants_csv(q, headers)?.then_some(CsvLayout::Tum),
+    };
+    let Some(layout) = layout else {
+        return Ok(None);
+    };
+    let step_m = match q.get("step") {
+        None => None,
+        Some(v) => match v.parse::<f64>() {
+            Ok(m) if m.is_finite() && m >= MIN_STEP_M => Some(m),
+            _ => {
+                return Err(bad_param(
+                    "step",
+                    &format!("must be a number of metres of at least {MIN_STEP_M}"),
+                ))
+            }
+        },
+    };
+    let active_limit = match q.get("active_limit").map(String::as_str) {
+        None | Some("false") => false,
+        Some("true") if layout == CsvLayout::Tum => true,
+        Some("true") => {
+            return Err(bad_param(
+                "active_limit",
+                "is a column of the `tum` layout only",
+            ))
+        }
+        Some(_) => return Err(bad_param("active_limit", "must be `true` or `false`")),
+    };
+    Ok(Some(CsvExport {
+        layout,
+        step_m,
+        active_limit,
+    }))
+}
+
 /// The stored result of `row`'s job, parsed; 409 while it has none.
 fn stored_result(st: &AppState, row: &JobRow, what: &str) -> Result<Value, ApiError> {
     let id = row.id;
@@ -254,12 +305,12 @@ fn comparison_result(st: &AppState, id: Uuid) -> Result<(Value, Vec<String>), Ap
 }
 
 /// A racing line as JSON, or as CSV named after `name`.
-fn line_reply(line: Value, csv: bool, name: &str) -> Result<Response, ApiError> {
-    if !csv {
+fn line_reply(line: Value, export: Option<CsvExport>, name: &str) -> Result<Response, ApiError> {
+    let Some(export) = export else {
         return Ok(Json(line).into_response());
-    }
+    };
     let line: RacingLine = serde_json::from_value(line).map_err(ApiError::internal)?;
-    Ok(csv_reply(line.to_csv(), name))
+    Ok(csv_reply(line.to_csv_with(&export), name))
 }
 
 /// A CSV download named `name`.csv.
@@ -286,7 +337,7 @@ pub async fn raceline(
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let id = job_id(&id)?;
-    let csv = wants_csv(&q, &headers)?;
+    let csv = line_export(&q, &headers)?;
     let line = blocking(move || {
         let row = st.engine.job_found(id)?;
         let mut r = stored_result(&st, &row, "the racing line")?;
@@ -369,7 +420,7 @@ pub async fn arm_raceline(
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let id = job_id(&id)?;
-    let csv = wants_csv(&q, &headers)?;
+    let csv = line_export(&q, &headers)?;
     let name = arm.clone();
     let line = blocking(move || {
         let (mut v, names) = comparison_result(&st, id)?;

@@ -93,7 +93,7 @@ fn compute(body: Value) -> Result<Value, ApiError> {
         track,
         vehicle,
         path,
-        points,
+        points: Some(points),
         lap,
         nodes,
     };
