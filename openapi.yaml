@@ -384,7 +384,7 @@ paths:
           schema: {type: string, enum: [json, csv, tum, f1tenth]}
         - name: step
           in: query
-          description: "CSV at this fixed arc-length step (m, at least 0.001) instead of the line's own points."
+          description: "The line (JSON or CSV) at this fixed arc-length step (m, at least 0.001), interpolated linearly in s, instead of its own points."
           schema: {type: number, minimum: 0.001}
         - name: active_limit
           in: query
@@ -498,7 +498,7 @@ paths:
           schema: {type: string, enum: [json, csv, tum, f1tenth]}
         - name: step
           in: query
-          description: "CSV at this fixed arc-length step (m, at least 0.001) instead of the line's own points."
+          description: "The line (JSON or CSV) at this fixed arc-length step (m, at least 0.001), interpolated linearly in s, instead of its own points."
           schema: {type: number, minimum: 0.001}
         - name: active_limit
           in: query

@@ -437,7 +437,7 @@ fn the_service_takes_a_width_a_track_csv_and_serves_each_file_layout() {
         "{}",
         &body[..80]
     );
-    assert_eq!(body.lines().count(), 201);
+    assert_eq!(body.lines().count(), 201, "{}", &body[..200]);
     let (code, _, body) = get_text(
         &s,
         &format!("/v1/jobs/{id}/raceline?format=tum&step=0.5&active_limit=true"),
@@ -447,9 +447,14 @@ fn the_service_takes_a_width_a_track_csv_and_serves_each_file_layout() {
     let rows = csv_rows(&body);
     assert!(rows.iter().all(|r| r.len() == 8));
     assert_eq!(rows[1][0], "0.500000");
-    let (code, _, body) = get_text(&s, &format!("/v1/jobs/{id}/raceline?step=0"));
+    let (code, _, body) = get_text(&s, &format!("/v1/jobs/{id}/raceline?format=tum&step=0"));
     assert_eq!(code, 400, "{body}");
     assert!(body.contains("step"));
+    // The JSON at a step: the same points as the CSV's.
+    let stepped = get_json(&s, &format!("/v1/jobs/{id}/raceline?step=0.5"), 200);
+    let points = stepped["points"].as_array().unwrap();
+    assert_eq!(points.len(), rows.len());
+    assert_eq!(points[1]["s_m"].as_f64(), Some(0.5));
 
     // The server refuses what it sets itself, naming the field.
     let r = client()

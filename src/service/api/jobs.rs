@@ -214,16 +214,17 @@ fn wants_csv(q: &HashMap<String, String>, headers: &HeaderMap) -> Result<bool, A
     }
 }
 
-/// How a racing line is asked for: JSON (`None`), or CSV by `?format=csv`
-/// (or `tum`, the same), `?format=f1tenth` or `Accept: text/csv`, with
-/// `?step=M` (a fixed arc-length step, m) and `?active_limit=true` (TUM's
-/// columns and the active limit).
+/// How a racing line is asked for: as JSON (`layout` None), or as CSV by
+/// `?format=csv` (or `tum`, the same), `?format=f1tenth` or `Accept:
+/// text/csv`; `?step=M` resamples it at a fixed arc-length step (m), either
+/// way; `?active_limit=true` adds the limit column to TUM's (the JSON
+/// always has it).
 fn line_export(
     q: &HashMap<String, String>,
     headers: &HeaderMap,
-) -> Result<Option<CsvExport>, ApiError> {
+) -> Result<(Option<CsvLayout>, CsvExport), ApiError> {
     let layout = match q.get("format").map(String::as_str) {
-        Some("json") => return Ok(None),
+        Some("json") => None,
         Some(f) => Some(f.parse::<CsvLayout>().map_err(|_| {
             bad_param(
                 "format",
@@ -231,9 +232,6 @@ fn line_export(
             )
         })?),
         None => wants_csv(q, headers)?.then_some(CsvLayout::Tum),
-    };
-    let Some(layout) = layout else {
-        return Ok(None);
     };
     let step_m = match q.get("step") {
         None => None,
@@ -249,20 +247,23 @@ fn line_export(
     };
     let active_limit = match q.get("active_limit").map(String::as_str) {
         None | Some("false") => false,
-        Some("true") if layout == CsvLayout::Tum => true,
-        Some("true") => {
-            return Err(bad_param(
-                "active_limit",
-                "is a column of the `tum` layout only",
-            ))
-        }
+        Some("true") => true,
         Some(_) => return Err(bad_param("active_limit", "must be `true` or `false`")),
     };
-    Ok(Some(CsvExport {
+    if active_limit && layout == Some(CsvLayout::F1tenth) {
+        return Err(bad_param(
+            "active_limit",
+            "is a column of the `tum` layout, not of `f1tenth`",
+        ));
+    }
+    Ok((
         layout,
-        step_m,
-        active_limit,
-    }))
+        CsvExport {
+            layout: layout.unwrap_or_default(),
+            step_m,
+            active_limit,
+        },
+    ))
 }
 
 /// The stored result of `row`'s job, parsed; 409 while it has none.
@@ -304,12 +305,20 @@ fn comparison_result(st: &AppState, id: Uuid) -> Result<(Value, Vec<String>), Ap
     Ok((v, names))
 }
 
-/// A racing line as JSON, or as CSV named after `name`.
-fn line_reply(line: Value, export: Option<CsvExport>, name: &str) -> Result<Response, ApiError> {
-    let Some(export) = export else {
+/// A racing line as JSON, or as CSV named after `name`, at `export`'s step.
+fn line_reply(
+    line: Value,
+    (layout, export): (Option<CsvLayout>, CsvExport),
+    name: &str,
+) -> Result<Response, ApiError> {
+    if layout.is_none() && export.step_m.is_none() {
         return Ok(Json(line).into_response());
-    };
+    }
     let line: RacingLine = serde_json::from_value(line).map_err(ApiError::internal)?;
+    if layout.is_none() {
+        let stepped = line.resampled(export.step_m.unwrap_or_default());
+        return Ok(Json(stepped).into_response());
+    }
     Ok(csv_reply(line.to_csv_with(&export), name))
 }
 
