@@ -51,7 +51,8 @@ fn a_job_streams_its_progress_and_serves_its_line_as_json_and_csv() {
     check_response("/v1/jobs/{id}", "get", 200, &job);
     assert_eq!(job["status"], "done");
     assert_eq!(job["progress"]["evaluations"], 8);
-    assert_eq!(fin["best_lap_time_s"], job["result"]["lap_time_s"]);
+    // The job's best lap is the returned line's at 4x its points.
+    assert_eq!(fin["best_lap_time_s"], job["result"]["lap_time_check_s"]);
     let expected = library_result("UCB", Vehicle::f110(), &options);
     assert_same_result(&job, &expected);
 
@@ -859,7 +860,8 @@ fn a_descents_best_lap_is_its_result_not_a_coarse_levels_record() {
     // The coarse levels of `auto`'s descent time their lines on their own
     // samples, and some of those records lie below the final line's time
     // (UCB, 200 iterations: 4.2331 s against 4.2337 s). Once the job is
-    // done, its best lap (poll and final event) is the returned line's.
+    // done, its best lap (poll and final event) is the returned line's, at
+    // 4x its points.
     let s = Server::shared();
     let body = json!({"track": "UCB", "vehicle": "f110",
         "options": {"method": "auto", "lap": "standing", "iterations": 200}});
@@ -869,7 +871,9 @@ fn a_descents_best_lap_is_its_result_not_a_coarse_levels_record() {
     assert_eq!(last.event, "done", "{evs:?}");
     let fin: Value = serde_json::from_str(&last.data).expect("final data");
     let job = get_json(&s, &format!("/v1/jobs/{id}"), 200);
-    let result_lap = job["result"]["lap_time_s"].as_f64().expect("result lap");
+    let result_lap = job["result"]["lap_time_check_s"]
+        .as_f64()
+        .expect("result lap");
     // The case this test is about: a record below the returned line.
     let least = events_of(&evs)
         .iter()
