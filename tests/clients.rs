@@ -4,9 +4,10 @@
 //! with their default settings, openapi-fetch). Each submits a job on UCB
 //! with a small budget, polls it to its end and fetches its racing line.
 //!
-//! Needs the packages that `.ci/run` installs: `tests/contract/requirements.txt`
-//! (in `target/contract-venv`, or the Python of `RACELINE_PYTHON`) and
-//! `npm ci --prefix tests/clients/ts`.
+//! Needs the packages that `scripts/setup-tests.sh` installs (the tests run
+//! it: `prerequisites::ensure`): `tests/contract/requirements.txt` (in
+//! `target/contract-venv`, or the Python of `RACELINE_PYTHON`) and
+//! `tests/clients/ts/node_modules`.
 
 mod api_support;
 
@@ -87,10 +88,11 @@ fn a_generated_python_client_submits_polls_and_fetches_a_line() {
 #[test]
 fn a_generated_typescript_client_submits_polls_and_fetches_a_line() {
     let s = Server::own(&["--workers", "1"], &[]);
+    prerequisites::ensure();
     let ts = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/clients/ts");
     assert!(
         ts.join("node_modules/.bin/openapi-typescript").exists(),
-        "run `npm ci --prefix tests/clients/ts` first (.ci/run does)"
+        "run `npm ci --prefix tests/clients/ts` first (scripts/setup-tests.sh does)"
     );
     run(
         Command::new(ts.join("node_modules/.bin/openapi-typescript"))

@@ -5,8 +5,9 @@
 //! no console errors. Screenshots go to `target/dashboard-artifacts/`.
 //!
 //! Needs `/usr/bin/chromium` (or `CHROMIUM`), `node` and
-//! `npm ci --prefix tests/browser`; `.ci/run` installs them. Without them the
-//! tests fail, saying what is missing.
+//! `tests/browser/node_modules`: `scripts/setup-tests.sh` installs them
+//! (`prerequisites::ensure`, before the first page). Without them the tests
+//! fail, saying what is missing.
 
 mod api_support;
 
@@ -36,16 +37,17 @@ fn drive(url: &str, scenario: &str, token: Option<&str>) -> Value {
 
 /// Runs `tests/browser/dashboard.mjs` against `url`; returns what it saw.
 fn drive_page(url: &str, scenario: &str, token: Option<&str>) -> Value {
+    prerequisites::ensure();
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let chromium = std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into());
     assert!(
         Path::new(&chromium).exists(),
-        "{chromium} is missing: install Debian's chromium (`apt-get install -y chromium`, as .ci/run does) or set CHROMIUM"
+        "{chromium} is missing: install Debian's chromium (`apt-get install -y chromium`, as scripts/setup-tests.sh does) or set CHROMIUM"
     );
     assert!(
         root.join("tests/browser/node_modules/playwright-core")
             .exists(),
-        "playwright-core is missing: run `npm ci --prefix tests/browser` (as .ci/run does)"
+        "playwright-core is missing: run `npm ci --prefix tests/browser` (as scripts/setup-tests.sh does)"
     );
     let mut cmd = Command::new("node");
     cmd.arg(root.join("tests/browser/dashboard.mjs"))

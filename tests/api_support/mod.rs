@@ -9,6 +9,7 @@
 #![allow(dead_code)]
 
 pub mod postgres;
+pub use postgres::prerequisites;
 
 use raceline::optimize::{optimize, OptimizeOptions, OptimizeResult};
 use raceline::track::Track;
@@ -643,17 +644,14 @@ pub fn spec() -> Value {
 }
 
 /// The Python that has the contract tools: `RACELINE_PYTHON`, else the
-/// environment `.ci/run` makes (`target/contract-venv`), else `python3`.
+/// environment that `scripts/setup-tests.sh` makes (`target/contract-venv`;
+/// [`prerequisites::ensure`] runs it first).
 pub fn python() -> PathBuf {
+    prerequisites::ensure();
     if let Some(p) = std::env::var_os("RACELINE_PYTHON") {
         return PathBuf::from(p);
     }
-    let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/contract-venv/bin/python");
-    if venv.exists() {
-        venv
-    } else {
-        PathBuf::from("python3")
-    }
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("target/contract-venv/bin/python")
 }
 
 /// The external validator process, started once per test binary.
@@ -693,9 +691,10 @@ fn ask(question: &Value, what: &str) {
     let read = sent.and_then(|_| v.output.read_line(&mut answer));
     if read.is_err() || answer.is_empty() {
         panic!(
-            "the OpenAPI validator (tests/contract/validate.py) did not answer: install its \
-             packages with `pip install -r tests/contract/requirements.txt` (.ci/run puts them \
-             in target/contract-venv) or set RACELINE_PYTHON"
+            "the OpenAPI validator (tests/contract/validate.py, run by {}) did not answer: \
+             its packages are tests/contract/requirements.txt, which scripts/setup-tests.sh \
+             installs into target/contract-venv",
+            python().display()
         );
     }
     let answer = answer.trim_end();

@@ -4,7 +4,14 @@
 //! directory, started at the first use and stopped when the test binary
 //! exits (a watchdog shell waits for the binary's process to end).
 //! PostgreSQL refuses to run as root: as root the server runs as the
-//! `postgres` user. Missing binaries fail the test, with a message saying so.
+//! `postgres` user. `scripts/setup-tests.sh` installs Debian's postgresql
+//! where the binaries are missing; still missing, they fail the test, with a
+//! message saying so.
+
+// Here rather than in mod.rs, which re-exports it: benches/load.rs includes
+// this file alone.
+#[path = "prerequisites.rs"]
+pub mod prerequisites;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -72,6 +79,7 @@ pub fn postgres() -> &'static Postgres {
 }
 
 fn start() -> Postgres {
+    prerequisites::ensure();
     let bin = bin_dir();
     let (initdb, pg_ctl) = (bin.join("initdb"), bin.join("pg_ctl"));
     assert!(
