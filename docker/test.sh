@@ -32,10 +32,9 @@ fail() {
 }
 
 # --- the engine ---------------------------------------------------------------
-if command -v docker >/dev/null 2>&1 && docker info >/dev/null 2>&1; then
+if command -v docker >/dev/null 2>&1 && timeout 20 docker info >/dev/null 2>&1; then
   engine=(docker)
   build_flags=()
-  health_flags=(--health-interval 2s)
 else
   if ! command -v podman >/dev/null 2>&1 || ! command -v runc >/dev/null 2>&1; then
     [ "$(id -u)" = 0 ] || fail "podman and runc are missing: apt-get install -y podman runc (as root)"
@@ -67,14 +66,20 @@ EOF
   engine=(podman --runtime runc)
   # Docker's image format keeps HEALTHCHECK (OCI's has no field for it).
   build_flags=(--format docker)
-  # podman runs health checks from systemd timers; without systemd (as here)
-  # this script runs them itself (`podman healthcheck run`).
-  if [ -S /run/systemd/private ]; then
-    health_flags=(--health-interval 2s)
-  else
-    health_flags=(--health-interval disable)
-  fi
 fi
+# `health_flags ADDR`: the image's health check pointed at ADDR. Docker's
+# --health-cmd runs through a shell, which the image has not: there the
+# script runs the check itself (`exec`). podman takes the exec form; it runs
+# health checks from systemd timers, so without systemd (as here) the
+# script runs them (`podman healthcheck run`).
+health_flags() {
+  if [ "${engine[0]}" = docker ]; then
+    echo --no-healthcheck
+  else
+    printf '%s\n' --health-cmd "[\"raceline-healthcheck\",\"$1\"]" --health-interval
+    if [ -S /run/systemd/private ]; then echo 2s; else echo disable; fi
+  fi
+}
 
 # --- the binary and the image ---------------------------------------------------
 # The test target builds the binary too; after `cargo test --release` (CI)
@@ -108,7 +113,7 @@ say "building the image (RACELINE_ROOTFS=prebuilt: the checkout's binary)"
 "${engine[@]}" build -q "${build_flags[@]}" --build-arg RACELINE_ROOTFS=prebuilt \
   -f docker/Dockerfile -t "$tag" "$work/context" >/dev/null
 size_bytes=$("${engine[@]}" image inspect --format '{{.Size}}' "$tag")
-size="$((size_bytes / 1000000)) MB ($size_bytes bytes)"
+size="$(awk -v b="$size_bytes" 'BEGIN {printf "%.1f MB", b / 1e6}') ($size_bytes bytes)"
 say "image $tag: $size"
 [ "$("${engine[@]}" image inspect --format '{{.Config.User}}' "$tag")" = "10001:10001" ] ||
   fail "the image does not run as the user raceline (10001)"
@@ -129,9 +134,10 @@ run() {
   local name=$1 entrypoint=$2 health=$3
   shift 3
   containers+=("$name")
+  local flags
+  mapfile -t flags < <(health_flags "$health")
   "${engine[@]}" run -d --name "$name" --network host -v "$volume:/var/lib/raceline" \
-    --health-cmd "[\"raceline-healthcheck\", \"$health\"]" "${health_flags[@]}" \
-    --entrypoint "$entrypoint" "$tag" "$@" >/dev/null
+    "${flags[@]}" --entrypoint "$entrypoint" "$tag" "$@" >/dev/null
 }
 
 # `wait_healthy NAME ADDR`: GET /healthz answers 200 and the image's health
