@@ -32,15 +32,22 @@ fail() {
 }
 
 # --- the engine ---------------------------------------------------------------
+# `apt_install PACKAGES...`: Debian packages, as root.
+apt_install() {
+  [ "$(id -u)" = 0 ] || fail "missing: $* (apt-get install -y $*, as root)"
+  say "installing $* (apt-get)"
+  apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "$@" >/dev/null
+}
+for tool in curl jq; do
+  command -v "$tool" >/dev/null 2>&1 || apt_install "$tool"
+done
 if command -v docker >/dev/null 2>&1 && timeout 20 docker info >/dev/null 2>&1; then
   engine=(docker)
   build_flags=()
 else
   if ! command -v podman >/dev/null 2>&1 || ! command -v runc >/dev/null 2>&1; then
-    [ "$(id -u)" = 0 ] || fail "podman and runc are missing: apt-get install -y podman runc (as root)"
-    say "installing podman and runc (apt-get)"
-    apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq podman runc >/dev/null
+    apt_install podman runc
   fi
   conf=/etc/containers/containers.conf
   if ! grep -qs '^default_ulimits = \[\]' "$conf"; then
