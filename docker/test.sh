@@ -249,7 +249,7 @@ run raceline-test-$$-b raceline "$addr" "${serve_args[@]}"
 wait_healthy raceline-test-$$-b "$addr"
 resumed=$(wait_done "$url" "$id")
 [ "$(jq .attempts <<<"$resumed")" = 2 ] || fail "job $id: attempts $(jq .attempts <<<"$resumed"), not 2"
-"${engine[@]}" logs raceline-test-$$-b 2>&1 | grep -q "resuming job" ||
+grep -q "resuming job" <<<"$("${engine[@]}" logs raceline-test-$$-b 2>&1)" ||
   fail "the new container did not say it resumed the job"
 check_events "$url" "$id" "$total"
 # The same job again, uninterrupted, on the same server.
@@ -304,7 +304,7 @@ fi
 say "killed worker $victim (SIGKILL) after at least 10 of the $total evaluations of job $id"
 taken=$(wait_done "$url" "$id")
 [ "$(jq .attempts <<<"$taken")" = 2 ] || fail "cluster job $id: attempts $(jq .attempts <<<"$taken"), not 2"
-"${engine[@]}" logs raceline-test-$$-w$survivor 2>&1 | grep -q "resuming job" ||
+grep -q "resuming job" <<<"$("${engine[@]}" logs raceline-test-$$-w$survivor 2>&1)" ||
   fail "the second worker did not say it resumed the job"
 check_events "$url" "$id" "$total"
 [ "$(result_of <<<"$taken")" = "$(result_of <<<"$uninterrupted")" ] ||
