@@ -38,7 +38,9 @@ fn assert_client_saw_the_job(s: &Server, printed: &str, seed: u64) {
     let id = seen["id"].as_str().expect("id");
     let job = get_json(s, &format!("/v1/jobs/{id}"), 200);
     assert_eq!(seen["lap_time_s"], job["result"]["lap_time_s"]);
-    assert_eq!(seen["w"], job["result"]["w"]);
+    // As numbers: a JavaScript client prints 0.0 as 0.
+    let numbers = |v: &Value| -> Vec<f64> { serde_json::from_value(v.clone()).expect("w") };
+    assert_eq!(numbers(&seen["w"]), numbers(&job["result"]["w"]));
     let options = json!({"method": "bo", "acquisition": "random", "initial": 3, "iterations": 5, "seed": seed, "fine_points": 200});
     let expected = library_result("UCB", Vehicle::f110(), &options);
     assert_same_result(&job, &expected);

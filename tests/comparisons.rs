@@ -230,6 +230,7 @@ fn a_comparison_killed_mid_way_resumes_and_loses_nothing() {
     assert!(second.log().contains("resuming job"), "{}", second.log());
 
     // The library's comparison of the same seeds, uninterrupted.
+    // The server's margin: the F1TENTH car's width.
     let base = OptimizeOptions {
         method: Method::Bo,
         initial: INITIAL,
@@ -237,7 +238,8 @@ fn a_comparison_killed_mid_way_resumes_and_loses_nothing() {
         seed: 11,
         fine_points: 200,
         ..OptimizeOptions::default()
-    };
+    }
+    .margin_for(&Vehicle::f110());
     let arms: Vec<Arm> = serde_json::from_value(
         json!([{"options": {"acquisition": "ei"}}, {"options": {"acquisition": "random"}}]),
     )

@@ -15,7 +15,7 @@ use std::time::Duration;
 fn markers_job() -> Value {
     json!({"track": "UCB", "vehicle": "f110",
            "options": {"method": "bo", "acquisition": "random", "initial": 4, "iterations": 42, "seed": 3,
-                       "points": 137, "fine_points": 300}})
+                       "points": 137, "fine_points": 300, "margin_m": 0.0}})
 }
 
 /// The point counts of every `<polyline>` of an SVG document.

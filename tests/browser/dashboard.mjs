@@ -58,8 +58,10 @@ try {
   } else {
     await page.selectOption("#track-select", "UCB");
     await page.selectOption("#vehicle-select", "F110");
-    // The paper's method on the paper's track (the form's default is auto).
+    // The paper's method on the paper's track (the form's default is auto),
+    // with the paper's point car (margin 0, not the car's width).
     await form.locator("select[name=method]").selectOption("bo");
+    await form.locator("input[name=margin_m]").fill("0");
     if (scenario === "private" || scenario === "trials") {
       await form.locator("select[name=acquisition]").selectOption(scenario === "trials" ? "ei,nei,random" : "random");
       await form.locator("input[name=initial]").fill("3");
