@@ -37,7 +37,7 @@ paths:
   /healthz:
     get:
       summary: "Liveness: the process answers and the database can be read. Never needs the token."
-      description: "`status` is `degraded` while the database does not take writes or failed its start-up check; `database` says why."
+      description: "`status` is `degraded` while the database does not take writes or failed its start-up check (`database` says why), or while the log cannot be written (`log`: its lines are dropped and counted, the server goes on). The database is asked once, without retries: while it cannot be reached the answer is 503 at once."
       operationId: healthz
       security: [{}]
       responses:
@@ -46,7 +46,7 @@ paths:
           content:
             application/json:
               schema: {$ref: "#/components/schemas/Health"}
-              example: {status: ok, version: 0.1.0, uptime_s: 12.5, workers: 2, running: 1, queue_depth: 0, database: {writable: true, error: null, quick_check: ok, unstored_job_ends: 0}}
+              example: {status: ok, version: 0.1.0, uptime_s: 12.5, workers: 2, running: 1, queue_depth: 0, database: {writable: true, error: null, quick_check: ok, unstored_job_ends: 0}, log: {writable: true, dropped_lines: 0}}
         "406":
           $ref: "#/components/responses/NotAcceptable"
         "503":
@@ -168,8 +168,8 @@ paths:
           schema: {type: integer, minimum: 1, maximum: 100, default: 20}
         - name: offset
           in: query
-          description: Jobs to skip.
-          schema: {type: integer, minimum: 0, default: 0}
+          description: Jobs to skip (at most 2^62 - 1; more is 400).
+          schema: {type: integer, minimum: 0, maximum: 4611686018427387903, default: 0}
       responses:
         "200":
           description: One page of jobs.
@@ -335,14 +335,14 @@ paths:
       parameters:
         - name: Last-Event-ID
           in: header
-          description: The last event id received; only later events are sent.
-          schema: {type: integer, minimum: 0}
+          description: The last event id received; only later events are sent (at most 2^63 - 1; more is 400).
+          schema: {type: integer, minimum: 0, maximum: 9223372036854775807}
       responses:
         "200":
           description: An event stream.
           content:
             text/event-stream:
-              schema: {$ref: "#/components/schemas/StreamEvent"}
+              schema: {type: string, description: "The stream as text (`text/event-stream`): events as `StreamEvent` describes them, one after the other, each ended by a blank line."}
               example: |
                 retry: 3000
 
@@ -535,6 +535,8 @@ paths:
           $ref: "#/components/responses/NotFound"
         "406":
           $ref: "#/components/responses/NotAcceptable"
+        "429":
+          $ref: "#/components/responses/QueueFull"
         "503":
           $ref: "#/components/responses/Unavailable"
         default:
@@ -558,7 +560,8 @@ paths:
         counted from 1 with the initial ones. `speed`: speed and
         longitudinal and lateral acceleration against distance. `gg`: the
         GG diagram with the friction circle and the rear-drive limit. 409
-        while the job has no result.
+        while the job has no result. As many geometries and plots are drawn
+        at once as the server has cores, more get 429 `overloaded`.
       operationId: getPlot
       responses:
         "200":
@@ -574,6 +577,8 @@ paths:
           $ref: "#/components/responses/NotAcceptable"
         "409":
           $ref: "#/components/responses/Conflict"
+        "429":
+          $ref: "#/components/responses/QueueFull"
         "503":
           $ref: "#/components/responses/Unavailable"
         default:
@@ -786,15 +791,24 @@ components:
     Health:
       type: object
       additionalProperties: false
-      required: [status, version, uptime_s, workers, running, queue_depth, database]
+      required: [status, version, uptime_s, workers, running, queue_depth, database, log]
       properties:
-        status: {type: string, enum: [ok, degraded, stopping], description: "`degraded`: the database does not take writes, or failed its start-up check."}
+        status: {type: string, enum: [ok, degraded, stopping], description: "`degraded`: the database does not take writes, or failed its start-up check, or the log cannot be written."}
         version: {type: string}
         uptime_s: {type: number}
         workers: {type: integer}
         running: {type: integer}
         queue_depth: {type: integer}
         database: {$ref: "#/components/schemas/DatabaseHealth"}
+        log: {$ref: "#/components/schemas/LogHealth"}
+    LogHealth:
+      type: object
+      additionalProperties: false
+      required: [writable, dropped_lines]
+      description: "The log (standard error), written by a thread of its own: a line it cannot write, or that finds its queue of 4096 lines full, is dropped and counted; no other thread waits for it."
+      properties:
+        writable: {type: boolean, description: "Whether the last line written reached the log."}
+        dropped_lines: {type: integer, minimum: 0, description: "Lines dropped since the process started."}
     DatabaseHealth:
       type: object
       additionalProperties: false
@@ -888,7 +902,7 @@ components:
       properties:
         name: {type: string}
         closed: {type: boolean, nullable: true, description: "Must be true if given."}
-        center_line: {type: array, items: {$ref: "#/components/schemas/Point"}, minItems: 4, description: "At least 4 points, race order; the loop closes implicitly."}
+        center_line: {type: array, items: {$ref: "#/components/schemas/Point"}, minItems: 4, maxItems: 10000, description: "At least 4 points and at most 10,000 (a real circuit has about 1,000; more get 422 naming `track.center_line`), race order; the loop closes implicitly."}
         width: {type: number, minimum: 0.001, maximum: 1000, description: "Constant total width (m); not with `widths`."}
         widths: {type: array, items: {$ref: "#/components/schemas/WidthPair"}, description: "[left, right] distances to the edges at every point (m); not with `width`."}
         nodes: {type: array, items: {type: integer, minimum: 0}, description: "Node indices into the center line, increasing; empty or absent to place them by curvature."}
@@ -1341,7 +1355,7 @@ components:
             - {$ref: "#/components/schemas/TrackRef"}
         vehicle: {$ref: "#/components/schemas/VehicleRef"}
         offsets: {type: array, nullable: true, items: {type: number}, description: "One offset per node (m), positive to the left; not with `path`."}
-        path: {type: array, nullable: true, items: {$ref: "#/components/schemas/Point"}, minItems: 2, maxItems: 2000, description: "The path's points (at most 2000); not with `offsets`."}
+        path: {type: array, nullable: true, items: {$ref: "#/components/schemas/Point"}, minItems: 4, maxItems: 2000, description: "The path's points: at least 4 (6 for a flying lap: the finite differences need them), at most 2000; not with `offsets`."}
         points: {type: integer, nullable: true, minimum: 10, maximum: 2000, description: "Default 100."}
         lap: {type: string, nullable: true, enum: [standing, flying, null], description: "Default standing."}
         nodes: {type: integer, nullable: true, minimum: 3, maximum: 60}

@@ -141,20 +141,6 @@ struct OptimizeArgs {
     plot: Option<PathBuf>,
 }
 
-/// Logs of `serve` and `worker` to stderr, at `info` unless `RUST_LOG` says
-/// otherwise.
-#[cfg(feature = "server")]
-fn init_tracing() {
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .try_init();
-}
-
 /// A line on standard output, as `println!`, but a write that fails does
 /// not panic: a reader that has gone (`raceline tracks | head -1`) silences
 /// the rest of the output, any other error (a full disk) is reported once
@@ -199,12 +185,12 @@ pub fn run(cli: Cli) -> Result<(), String> {
         Command::Optimize(a) => optimize_cmd(a),
         #[cfg(feature = "server")]
         Command::Serve(a) => {
-            init_tracing();
+            raceline::service::logging::init();
             raceline::service::serve(a)
         }
         #[cfg(feature = "server")]
         Command::Worker(a) => {
-            init_tracing();
+            raceline::service::logging::init();
             raceline::service::worker::work(a)
         }
         Command::Tracks => {

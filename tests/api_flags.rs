@@ -195,6 +195,27 @@ fn with_a_token_writes_need_it_and_reads_stay_open_unless_private() {
 }
 
 #[test]
+fn the_bearer_scheme_is_case_insensitive_and_the_token_is_not() {
+    // RFC 9110, section 11.1: the scheme's name is case-insensitive.
+    let p = Server::own(&["--token", "tok", "--private"], &[]);
+    let c = client();
+    let status = |auth: &str| {
+        c.get(p.at("/v1/jobs"))
+            .header("Authorization", auth)
+            .send()
+            .expect("get")
+            .status()
+            .as_u16()
+    };
+    for auth in ["Bearer tok", "bearer tok", "BEARER tok", "bEaReR  tok"] {
+        assert_eq!(status(auth), 200, "{auth}");
+    }
+    for auth in ["Bearer TOK", "bearer to", "Basic tok", "tok", "Bearertok"] {
+        assert_eq!(status(auth), 401, "{auth}");
+    }
+}
+
+#[test]
 fn a_preflight_from_an_allowed_origin_gets_the_cors_headers() {
     let s = Server::own(
         &[

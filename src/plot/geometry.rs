@@ -78,10 +78,13 @@ impl TrackGeometry {
     /// left normal at every point.
     pub fn of_track(track: &Track) -> TrackGeometry {
         let center = track.center_polyline();
+        // The length once: `Track::length` sums the whole center line, and
+        // once per point made the edges cost O(n²) in its points.
+        let eps = 1e-3 * track.length().max(1e-9);
         let normals: Vec<Point> = center
             .arc_lengths()
             .iter()
-            .map(|&theta| center.left_normal(theta, 1e-3 * track.length().max(1e-9)))
+            .map(|&theta| center.left_normal(theta, eps))
             .collect();
         let moved = |i: usize, d: f64| {
             let (p, n) = (track.center_line[i], normals[i]);

@@ -253,6 +253,15 @@ pub fn resolve_track(value: &Value, field: &str) -> Result<(Track, Value), ApiEr
             .ok_or_else(|| ApiError::invalid(field, TrackError::Unknown(name.clone()).to_string())),
         Value::Object(_) => {
             let spec: TrackSpec = parse_at(value.clone(), field)?;
+            if spec.center_line.len() > MAX_TRACK_POINTS {
+                return Err(ApiError::invalid(
+                    join(field, "center_line"),
+                    format!(
+                        "{} points; this server takes at most {MAX_TRACK_POINTS} (a real circuit has about 1,000)",
+                        spec.center_line.len()
+                    ),
+                ));
+            }
             check_track_ranges(&spec, field)?;
             let stored = serde_json::to_value(&spec).map_err(ApiError::internal)?;
             let track = Track::try_from(spec).map_err(|e| {
@@ -266,6 +275,11 @@ pub fn resolve_track(value: &Value, field: &str) -> Result<(Track, Value), ApiEr
         )),
     }
 }
+
+/// Most center line points an inline track may have: 8 times the largest
+/// circuit shipped (about 1,200), a 5 km track at 0.5 m. Past it the work
+/// of a job's geometry, plots and checks is not worth its time.
+pub const MAX_TRACK_POINTS: usize = 10_000;
 
 /// A vehicle given as a preset name or an inline object at `field`.
 pub fn resolve_vehicle(value: &Value, field: &str) -> Result<Vehicle, ApiError> {

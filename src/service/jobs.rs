@@ -5,7 +5,7 @@
 
 use super::input::JobSpec;
 use super::job::{JobEnd, JobRow, JobStatus, NewJob};
-use super::store::{now_unix, Claim, JobStore, StoreError};
+use super::store::{mark_patient_thread, now_unix, Claim, JobStore, StoreError};
 use crate::optimize::{
     run_comparison_resumable, ComparisonOutcome, Evaluation, Optimization, OptimizeError,
 };
@@ -173,6 +173,9 @@ struct UnstoredEnd {
     attempt: u64,
     end: JobEnd,
     finished_at: f64,
+    /// Its worker is storing it: the store keeper leaves it alone (both
+    /// would write it, and the second find it no longer the attempt's).
+    storing: bool,
 }
 
 /// A stored job as it ended, when its end is still in memory.
@@ -351,6 +354,7 @@ impl Engine {
         std::thread::Builder::new()
             .name("raceline-store-keeper".into())
             .spawn(move || loop {
+                mark_patient_thread();
                 let stopping = engine.is_stopping();
                 if !engine.store.health().writable {
                     let _ = engine.store.probe();
@@ -369,6 +373,7 @@ impl Engine {
     fn store_unstored_ends(&self) {
         let pending: Vec<(Uuid, UnstoredEnd)> = lock(&self.unstored)
             .iter()
+            .filter(|(_, e)| !e.storing)
             .map(|(id, e)| (*id, e.clone()))
             .collect();
         for (id, end) in pending {
@@ -398,6 +403,7 @@ impl Engine {
                 attempt: claim.attempt,
                 end: end.clone(),
                 finished_at: now_unix(),
+                storing: true,
             },
         );
         self.end(id, handle, status);
@@ -414,6 +420,7 @@ impl Engine {
                 // A storage failure is what the client sees when the job
                 // had no error of its own.
                 if let Some(kept) = lock(&self.unstored).get_mut(&id) {
+                    kept.storing = false;
                     if kept.end.status == JobStatus::Failed && kept.end.error.is_none() {
                         kept.end.error = Some(("storage".to_string(), e.to_string()));
                     }
@@ -430,6 +437,7 @@ impl Engine {
                 std::thread::Builder::new()
                     .name(format!("raceline-worker-{i}"))
                     .spawn(move || {
+                        mark_patient_thread();
                         while let Some(claim) = engine.next_job() {
                             engine.run(claim);
                         }
@@ -650,7 +658,10 @@ impl Engine {
             let (stop, stopped) = mpsc::channel::<()>();
             if self.store.is_shared() {
                 let (claim, handle) = (&claim, &*handle);
-                scope.spawn(move || self.keep_lease(claim, handle, stopped));
+                scope.spawn(move || {
+                    mark_patient_thread();
+                    self.keep_lease(claim, handle, stopped)
+                });
             }
             let outcome =
                 std::panic::catch_unwind(AssertUnwindSafe(|| self.execute(&claim, &handle)));

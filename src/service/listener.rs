@@ -130,6 +130,173 @@ async fn refuse_request_line(mut stream: TcpStream, uri_limit: usize) {
     }
 }
 
+/// A connection on which the answers that hyper makes itself, without the
+/// application (a request it cannot parse: a garbage request line, a NUL
+/// in a header, a duplicate `Content-Length`, a `Transfer-Encoding` it does
+/// not know, too many headers), get the JSON error body of every other
+/// answer instead of an empty one. Such an answer is recognised as what no
+/// route sends: a 4xx or 5xx head without `content-type` and with
+/// `content-length: 0`, written alone.
+struct JsonErrors<S> {
+    inner: S,
+    /// The replacement being written, how much of it is written, and how
+    /// many bytes of the caller's buffer it stands for.
+    pending: Option<(Vec<u8>, usize, usize)>,
+}
+
+impl<S> JsonErrors<S> {
+    fn new(inner: S) -> JsonErrors<S> {
+        JsonErrors {
+            inner,
+            pending: None,
+        }
+    }
+}
+
+/// The JSON answer that replaces hyper's empty one, when `buf` is one.
+fn json_error_answer(buf: &[u8]) -> Option<Vec<u8>> {
+    let text = std::str::from_utf8(buf).ok()?;
+    let head = text.strip_suffix("\r\n\r\n")?;
+    if head.contains("\r\n\r\n") {
+        return None;
+    }
+    let mut lines = head.split("\r\n");
+    let status_line = lines.next()?;
+    let mut parts = status_line.splitn(3, ' ');
+    let (version, code, reason) = (parts.next()?, parts.next()?, parts.next().unwrap_or(""));
+    let status: u16 = code.parse().ok()?;
+    if !version.starts_with("HTTP/1.") || !(400..600).contains(&status) {
+        return None;
+    }
+    let headers: Vec<(String, &str)> = lines
+        .filter_map(|l| l.split_once(':'))
+        .map(|(k, v)| (k.trim().to_ascii_lowercase(), v.trim()))
+        .collect();
+    let empty = headers
+        .iter()
+        .any(|(k, v)| k == "content-length" && *v == "0");
+    if !empty || headers.iter().any(|(k, _)| k == "content-type") {
+        return None;
+    }
+    let message = match status {
+        431 => "the request has too many header fields, or one too large".to_string(),
+        414 => "the request line is too long".to_string(),
+        505 => "this server speaks HTTP/1.1 (and 1.0)".to_string(),
+        s if s >= 500 => format!("the request could not be served ({status} {reason})"),
+        _ => "the request is not valid HTTP/1.1 (its request line or header fields cannot be read)"
+            .to_string(),
+    };
+    let code = match status {
+        414 => "uri_too_long",
+        s if s >= 500 => "internal",
+        _ => "bad_request",
+    };
+    let body =
+        serde_json::json!({"error": {"code": code, "message": message, "field": null}}).to_string();
+    let mut out = format!("{status_line}\r\n");
+    for (k, v) in &headers {
+        if k != "content-length" {
+            out.push_str(&format!("{k}: {v}\r\n"));
+        }
+    }
+    out.push_str(&format!(
+        "content-type: application/json\r\ncontent-length: {}\r\n\r\n{body}",
+        body.len()
+    ));
+    Some(out.into_bytes())
+}
+
+impl<S: tokio::io::AsyncRead + Unpin> tokio::io::AsyncRead for JsonErrors<S> {
+    fn poll_read(
+        mut self: std::pin::Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+        buf: &mut tokio::io::ReadBuf<'_>,
+    ) -> std::task::Poll<std::io::Result<()>> {
+        std::pin::Pin::new(&mut self.inner).poll_read(cx, buf)
+    }
+}
+
+impl<S: tokio::io::AsyncWrite + Unpin> JsonErrors<S> {
+    /// Writes what is left of the replacement; the caller's bytes it stood
+    /// for once it is all written.
+    fn poll_pending(
+        &mut self,
+        cx: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<std::io::Result<Option<usize>>> {
+        use std::task::Poll;
+        while let Some((bytes, written, stands_for)) = &mut self.pending {
+            if *written == bytes.len() {
+                let n = *stands_for;
+                self.pending = None;
+                return Poll::Ready(Ok(Some(n)));
+            }
+            match std::pin::Pin::new(&mut self.inner).poll_write(cx, &bytes[*written..]) {
+                Poll::Ready(Ok(0)) => {
+                    return Poll::Ready(Err(std::io::ErrorKind::WriteZero.into()))
+                }
+                Poll::Ready(Ok(n)) => *written += n,
+                Poll::Ready(Err(e)) => return Poll::Ready(Err(e)),
+                Poll::Pending => return Poll::Pending,
+            }
+        }
+        Poll::Ready(Ok(None))
+    }
+}
+
+impl<S: tokio::io::AsyncWrite + Unpin> tokio::io::AsyncWrite for JsonErrors<S> {
+    fn poll_write(
+        mut self: std::pin::Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+        buf: &[u8],
+    ) -> std::task::Poll<std::io::Result<usize>> {
+        use std::task::Poll;
+        if self.pending.is_none() {
+            match json_error_answer(buf) {
+                Some(answer) => self.pending = Some((answer, 0, buf.len())),
+                None => return std::pin::Pin::new(&mut self.inner).poll_write(cx, buf),
+            }
+        }
+        match self.poll_pending(cx) {
+            Poll::Ready(Ok(Some(n))) => Poll::Ready(Ok(n)),
+            Poll::Ready(Ok(None)) => Poll::Ready(Ok(0)),
+            Poll::Ready(Err(e)) => Poll::Ready(Err(e)),
+            Poll::Pending => Poll::Pending,
+        }
+    }
+
+    fn poll_flush(
+        mut self: std::pin::Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<std::io::Result<()>> {
+        if let std::task::Poll::Ready(Err(e)) = self.poll_pending(cx) {
+            return std::task::Poll::Ready(Err(e));
+        }
+        if self.pending.is_some() {
+            return std::task::Poll::Pending;
+        }
+        std::pin::Pin::new(&mut self.inner).poll_flush(cx)
+    }
+
+    fn poll_shutdown(
+        mut self: std::pin::Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<std::io::Result<()>> {
+        if let std::task::Poll::Ready(Err(e)) = self.poll_pending(cx) {
+            return std::task::Poll::Ready(Err(e));
+        }
+        if self.pending.is_some() {
+            return std::task::Poll::Pending;
+        }
+        std::pin::Pin::new(&mut self.inner).poll_shutdown(cx)
+    }
+
+    // Not vectored: hyper then writes a head and its (empty) body as one
+    // buffer, which is how an answer of its own is recognised.
+    fn is_write_vectored(&self) -> bool {
+        false
+    }
+}
+
 /// Past the connection cap: the probes answer, everything else gets 503.
 async fn shed(req: Request, next: Next) -> Response {
     let mut resp = if matches!(req.uri().path(), "/healthz" | "/readyz") {
@@ -208,7 +375,7 @@ pub async fn serve(
                 Opening::TooLong => return refuse_request_line(stream, uri_limit).await,
                 Opening::Close => return,
             }
-            let conn = builder.serve_connection(TokioIo::new(stream), service);
+            let conn = builder.serve_connection(TokioIo::new(JsonErrors::new(stream)), service);
             if let Err(e) = watcher.watch(conn).await {
                 tracing::debug!(error = %e, "connection ended with an error");
             }
@@ -220,5 +387,38 @@ pub async fn serve(
         .is_err()
     {
         tracing::info!("connections still open after the grace period; closing them");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::json_error_answer;
+
+    #[test]
+    fn only_hypers_own_empty_error_answers_get_a_json_body() {
+        let hyper = b"HTTP/1.1 431 Request Header Fields Too Large\r\nconnection: close\r\ncontent-length: 0\r\ndate: Mon, 21 Dec 2026 15:29:51 GMT\r\n\r\n";
+        let out = String::from_utf8(json_error_answer(hyper).expect("replaced")).expect("utf-8");
+        let (head, body) = out.split_once("\r\n\r\n").expect("head and body");
+        assert!(head.starts_with("HTTP/1.1 431 "), "{head}");
+        assert!(
+            head.contains("connection: close") && head.contains("content-type: application/json")
+        );
+        assert!(
+            head.contains(&format!("content-length: {}", body.len())),
+            "{head}"
+        );
+        let v: serde_json::Value = serde_json::from_str(body).expect("json");
+        assert_eq!(v["error"]["code"], "bad_request");
+        // An application's answers are left alone: with a type, with a
+        // body, a success, or more than a head.
+        for other in [
+            &b"HTTP/1.1 400 Bad Request\r\ncontent-type: application/json\r\ncontent-length: 0\r\n\r\n"[..],
+            b"HTTP/1.1 400 Bad Request\r\ncontent-length: 2\r\n\r\n",
+            b"HTTP/1.1 204 No Content\r\ncontent-length: 0\r\n\r\n",
+            b"HTTP/1.1 400 Bad Request\r\ncontent-length: 0\r\n\r\nHTTP/1.1 200 OK\r\n\r\n",
+            b"data: {}\n\n",
+        ] {
+            assert_eq!(json_error_answer(other), None, "{}", String::from_utf8_lossy(other));
+        }
     }
 }

@@ -11,6 +11,7 @@
 //! - [`worker`]: `raceline worker`, workers without HTTP.
 //! - [`input`]: size-limited JSON bodies and field-naming validation.
 //! - [`listener`]: the accept loop with its timeouts and connection cap.
+//! - [`logging`]: the log, which drops (and counts) what it cannot write.
 //! - [`error`]: the one HTTP error type.
 
 pub mod api;
@@ -19,6 +20,7 @@ pub mod input;
 pub mod job;
 pub mod jobs;
 pub mod listener;
+pub mod logging;
 pub mod store;
 pub mod worker;
 
@@ -127,6 +129,8 @@ pub struct AppState {
     pub started: Instant,
     /// Bounds concurrent synchronous laptime computations.
     pub laptime_permits: tokio::sync::Semaphore,
+    /// Bounds concurrent geometries and plots (one per core).
+    pub render_permits: tokio::sync::Semaphore,
 }
 
 fn positive_secs(s: f64, flag: &str) -> Result<Duration, String> {
@@ -243,6 +247,9 @@ async fn run(args: ServeArgs) -> Result<(), String> {
         shutdown: shutdown_rx,
         started: Instant::now(),
         laptime_permits: tokio::sync::Semaphore::new(workers.max(1)),
+        render_permits: tokio::sync::Semaphore::new(
+            std::thread::available_parallelism().map_or(1, |n| n.get()),
+        ),
     });
     let app = api::router(Arc::clone(&state))?;
     let listener = tokio::net::TcpListener::bind(args.addr)

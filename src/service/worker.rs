@@ -141,12 +141,34 @@ fn metrics_router(engine: Arc<Engine>) -> axum::Router {
             Err(e) => (StatusCode::INTERNAL_SERVER_ERROR, format!("{e}\n")).into_response(),
         }
     }
-    async fn healthz(State(engine): State<Arc<Engine>>) -> axum::Json<serde_json::Value> {
-        axum::Json(serde_json::json!({
-            "status": if engine.store().health().writable { "ok" } else { "degraded" },
+    /// 200 `ok` while the database answers (one try, no retries) and
+    /// takes writes and the log can be written, 200 `degraded` when it
+    /// answers but does not take writes or the log fails, 503 when it does
+    /// not answer.
+    async fn healthz(State(engine): State<Arc<Engine>>) -> axum::response::Response {
+        let pinging = Arc::clone(&engine);
+        let reached = tokio::task::spawn_blocking(move || pinging.store().ping())
+            .await
+            .unwrap_or_else(|e| Err(super::StoreError::Database(e.to_string())));
+        let log = super::logging::health();
+        let db = engine.store().health();
+        let (code, status) = match &reached {
+            Err(_) => (StatusCode::SERVICE_UNAVAILABLE, "unavailable"),
+            Ok(()) if !db.writable || !log.writable => (StatusCode::OK, "degraded"),
+            Ok(()) => (StatusCode::OK, "ok"),
+        };
+        let body = serde_json::json!({
+            "status": status,
             "workers": engine.workers(),
             "running": engine.running(),
-        }))
+            "database": {
+                "reachable": reached.is_ok(),
+                "writable": db.writable && reached.is_ok(),
+                "error": reached.err().map(|e| e.to_string()).or(db.error),
+            },
+            "log": super::api::health::log_json(&log),
+        });
+        (code, axum::Json(body)).into_response()
     }
     axum::Router::new()
         .route("/metrics", axum::routing::get(metrics))

@@ -180,6 +180,18 @@ impl Server {
             .append(true)
             .open(dir.join("server.log"))
             .expect("log file");
+        Server::spawn_logging_to(db, dir, args, env, Stdio::from(log))
+    }
+
+    /// Starts `raceline serve` on the store `db` with its standard error
+    /// going to `log` (a full device, a pipe nobody reads).
+    pub fn spawn_logging_to(
+        db: &str,
+        dir: &Path,
+        args: &[&str],
+        env: &[(&str, &str)],
+        log: Stdio,
+    ) -> Server {
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_raceline"));
         cmd.arg("serve")
             .args(["--addr", "127.0.0.1:0", "--db", db])
@@ -188,7 +200,7 @@ impl Server {
             .env_remove("RACELINE_DB")
             .env("RUST_LOG", "info")
             .stdout(Stdio::piped())
-            .stderr(Stdio::from(log));
+            .stderr(log);
         for (k, v) in env {
             cmd.env(k, v);
         }
@@ -224,10 +236,17 @@ impl Server {
         }
     }
 
-    /// Sends SIGTERM and waits for the process to exit (at most `timeout`).
-    pub fn terminate(&mut self, timeout: Duration) -> bool {
+    /// The process id (own servers).
+    pub fn pid(&self) -> Option<u32> {
+        self.child.as_ref().map(Child::id)
+    }
+
+    /// Sends SIGTERM and waits for the process to exit (at most `timeout`):
+    /// its exit code, None when it did not exit (then it is killed) or was
+    /// killed by a signal.
+    pub fn terminate_status(&mut self, timeout: Duration) -> Option<i32> {
         let Some(mut c) = self.child.take() else {
-            return false;
+            return None;
         };
         let _ = Command::new("kill")
             .args(["-TERM", &c.id().to_string()])
@@ -235,13 +254,18 @@ impl Server {
         let deadline = Instant::now() + timeout;
         while Instant::now() < deadline {
             if let Ok(Some(status)) = c.try_wait() {
-                return status.success();
+                return status.code();
             }
             std::thread::sleep(Duration::from_millis(20));
         }
         let _ = c.kill();
         let _ = c.wait();
-        false
+        None
+    }
+
+    /// Sends SIGTERM and waits for the process to exit (at most `timeout`).
+    pub fn terminate(&mut self, timeout: Duration) -> bool {
+        self.terminate_status(timeout) == Some(0)
     }
 
     /// The server's log (own servers).

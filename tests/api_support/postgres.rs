@@ -71,7 +71,44 @@ pub fn postgres() -> &'static Postgres {
     PG.get_or_init(start)
 }
 
-fn start() -> Postgres {
+/// A server's files and how to drive it.
+struct Launched {
+    port: u16,
+    dir: PathBuf,
+    data: PathBuf,
+    log: PathBuf,
+    pg_ctl: PathBuf,
+    root: bool,
+    options: String,
+}
+
+impl Launched {
+    /// `pg_ctl <args...>` on this server's data directory; its success.
+    fn pg_ctl(&self, args: &[&str]) -> bool {
+        as_postgres(&self.pg_ctl, self.root)
+            .arg("-D")
+            .arg(&self.data)
+            .args(args)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status()
+            .map(|s| s.success())
+            .unwrap_or(false)
+    }
+
+    fn start(&self) {
+        let log = self.log.to_string_lossy().to_string();
+        let ok = self.pg_ctl(&["-o", &self.options, "-l", &log, "-w", "-t", "60", "start"]);
+        assert!(
+            ok,
+            "pg_ctl start failed: {}",
+            std::fs::read_to_string(&self.log).unwrap_or_default()
+        );
+    }
+}
+
+/// initdb and start in a new directory named by `tag`.
+fn launch(tag: &str) -> Launched {
     let bin = bin_dir();
     let (initdb, pg_ctl) = (bin.join("initdb"), bin.join("pg_ctl"));
     assert!(
@@ -81,7 +118,7 @@ fn start() -> Postgres {
         bin.display()
     );
     let root = is_root();
-    let dir = std::env::temp_dir().join(format!("raceline-pg-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("raceline-pg-{}-{tag}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("postgres temp dir");
     if root {
@@ -113,29 +150,29 @@ fn start() -> Postgres {
         "-p {port} -k {} -h 127.0.0.1 -F -c max_connections=400",
         dir.display()
     );
-    let out = as_postgres(&pg_ctl, root)
-        .arg("-D")
-        .arg(&data)
-        .args(["-o", &options, "-l"])
-        .arg(&log)
-        .args(["-w", "-t", "60", "start"])
-        .stdout(Stdio::null())
-        .output()
-        .expect("run pg_ctl start");
-    assert!(
-        out.status.success(),
-        "pg_ctl start failed: {} {}",
-        String::from_utf8_lossy(&out.stderr),
-        std::fs::read_to_string(&log).unwrap_or_default()
-    );
+    let launched = Launched {
+        port,
+        dir,
+        data,
+        log,
+        pg_ctl,
+        root,
+        options,
+    };
+    launched.start();
+    launched
+}
+
+fn start() -> Postgres {
+    let l = launch("shared");
     // Stops the server and removes its files once this process is gone.
     let stop = format!(
         "while [ -d /proc/{pid} ]; do sleep 0.5; done; {runuser} {pg_ctl} -D {data} -m immediate stop >/dev/null 2>&1; rm -rf {dir}",
         pid = std::process::id(),
-        runuser = if root { "runuser -u postgres --" } else { "" },
-        pg_ctl = pg_ctl.display(),
-        data = data.display(),
-        dir = dir.display(),
+        runuser = if l.root { "runuser -u postgres --" } else { "" },
+        pg_ctl = l.pg_ctl.display(),
+        data = l.data.display(),
+        dir = l.dir.display(),
     );
     let watchdog = Command::new("sh")
         .args(["-c", &stop])
@@ -145,8 +182,73 @@ fn start() -> Postgres {
         .spawn()
         .expect("start the postgres watchdog");
     Postgres {
-        port,
+        port: l.port,
         _watchdog: watchdog,
+    }
+}
+
+/// A PostgreSQL server of one test, which it may stop, start and restart
+/// while jobs run (the shared server of the binary must stay up for the
+/// others); stopped and removed when dropped.
+pub struct OwnPostgres {
+    launched: Launched,
+}
+
+static OWN: AtomicUsize = AtomicUsize::new(0);
+
+impl OwnPostgres {
+    /// A new server on a free port.
+    pub fn start() -> OwnPostgres {
+        OwnPostgres {
+            launched: launch(&format!("own{}", OWN.fetch_add(1, Ordering::SeqCst))),
+        }
+    }
+
+    /// The URL of its `postgres` database.
+    pub fn url(&self) -> String {
+        format!(
+            "postgres://postgres@127.0.0.1:{}/postgres",
+            self.launched.port
+        )
+    }
+
+    /// `pg_ctl stop -m fast`: running sessions are terminated (SQL state
+    /// 57P01), new ones refused while it stops (57P03), then no server.
+    pub fn stop_fast(&self) {
+        assert!(
+            self.launched.pg_ctl(&["-m", "fast", "-w", "stop"]),
+            "pg_ctl stop failed"
+        );
+    }
+
+    /// `pg_ctl start`, waiting until it takes connections.
+    pub fn start_again(&self) {
+        self.launched.start();
+    }
+
+    /// `pg_ctl restart -m fast`.
+    pub fn restart_fast(&self) {
+        let log = self.launched.log.to_string_lossy().to_string();
+        let ok = self.launched.pg_ctl(&[
+            "-m",
+            "fast",
+            "-o",
+            &self.launched.options,
+            "-l",
+            &log,
+            "-w",
+            "-t",
+            "60",
+            "restart",
+        ]);
+        assert!(ok, "pg_ctl restart failed");
+    }
+}
+
+impl Drop for OwnPostgres {
+    fn drop(&mut self) {
+        let _ = self.launched.pg_ctl(&["-m", "immediate", "stop"]);
+        let _ = std::fs::remove_dir_all(&self.launched.dir);
     }
 }
 

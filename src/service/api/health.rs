@@ -6,6 +6,7 @@ use super::blocking;
 use crate::service::error::ApiError;
 use crate::service::job::JobStatus;
 use crate::service::jobs::{Engine, LATENCY_BUCKETS_S};
+use crate::service::logging;
 use crate::service::store::StoreError;
 use crate::service::AppState;
 use axum::extract::State;
@@ -29,9 +30,10 @@ async fn health(st: &Arc<AppState>) -> Result<Value, ApiError> {
     })
     .await?;
     let db = st.engine.store().health();
+    let log = logging::health();
     let status = if st.engine.is_stopping() {
         "stopping"
-    } else if !db.writable || db.quick_check != "ok" {
+    } else if !db.writable || db.quick_check != "ok" || !log.writable {
         "degraded"
     } else {
         "ok"
@@ -49,7 +51,13 @@ async fn health(st: &Arc<AppState>) -> Result<Value, ApiError> {
             "quick_check": db.quick_check,
             "unstored_job_ends": st.engine.unstored_ends(),
         },
+        "log": log_json(&log),
     }))
+}
+
+/// The log's part of a health answer.
+pub(crate) fn log_json(log: &logging::LogHealth) -> Value {
+    json!({"writable": log.writable, "dropped_lines": log.dropped_lines})
 }
 
 /// Liveness: the process answers and its database can be read; the body
@@ -119,6 +127,7 @@ pub(crate) fn exposition(engine: &Engine) -> Result<String, StoreError> {
         .find(|(s, _)| *s == JobStatus::Queued)
         .map_or(0, |(_, n)| *n);
     let m = &engine.metrics;
+    let log = logging::health();
     let mut out = String::new();
     let _ = writeln!(out, "# HELP raceline_jobs Jobs in the database by status.");
     let _ = writeln!(out, "# TYPE raceline_jobs gauge");
@@ -141,6 +150,11 @@ pub(crate) fn exposition(engine: &Engine) -> Result<String, StoreError> {
             "Worker threads of this process.",
             engine.workers() as u64,
         ),
+        (
+            "raceline_log_writable",
+            "1 when the last log line was written, 0 when it failed.",
+            u64::from(log.writable),
+        ),
     ];
     for (name, help, v) in gauges {
         let _ = writeln!(out, "# HELP {name} {help}\n# TYPE {name} gauge\n{name} {v}");
@@ -160,6 +174,11 @@ pub(crate) fn exposition(engine: &Engine) -> Result<String, StoreError> {
             "raceline_jobs_rejected_total",
             "Submissions refused because the queue was full.",
             m.jobs_rejected.load(Ordering::Relaxed),
+        ),
+        (
+            "raceline_log_lines_dropped_total",
+            "Log lines dropped: the log could not be written, or its queue was full.",
+            log.dropped_lines,
         ),
     ];
     for (name, help, v) in counters {

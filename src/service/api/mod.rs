@@ -187,8 +187,7 @@ async fn authorize(State(state): State<Arc<AppState>>, req: Request, next: Next)
                 .headers()
                 .get(header::AUTHORIZATION)
                 .and_then(|v| v.to_str().ok())
-                .and_then(|v| v.strip_prefix("Bearer "))
-                .map(str::trim)
+                .and_then(bearer_token)
                 .unwrap_or("");
             let ok: bool = given.as_bytes().ct_eq(token.as_bytes()).into();
             if !ok {
@@ -197,6 +196,15 @@ async fn authorize(State(state): State<Arc<AppState>>, req: Request, next: Next)
         }
     }
     next.run(req).await
+}
+
+/// The token of an `Authorization: Bearer <token>` value; the scheme's
+/// name is case-insensitive (RFC 9110, section 11.1).
+fn bearer_token(value: &str) -> Option<&str> {
+    let (scheme, token) = value.trim_start().split_once(' ')?;
+    scheme
+        .eq_ignore_ascii_case("bearer")
+        .then_some(token.trim())
 }
 
 /// Runs blocking work (database, optimiser) off the async threads.
@@ -240,7 +248,17 @@ pub(crate) fn rfc3339(unix_s: f64) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::{acceptable, rfc3339};
+    use super::{acceptable, bearer_token, rfc3339};
+
+    #[test]
+    fn the_bearer_scheme_is_read_in_any_case_and_others_are_not_bearer() {
+        for v in ["Bearer tok", "bearer tok", "BEARER  tok ", "bEaReR tok"] {
+            assert_eq!(bearer_token(v), Some("tok"), "{v}");
+        }
+        assert_eq!(bearer_token("Basic dG9rOg=="), None);
+        assert_eq!(bearer_token("Bearertok"), None);
+        assert_eq!(bearer_token("tok"), None);
+    }
 
     #[test]
     fn accept_headers_admit_what_browsers_and_clients_send() {

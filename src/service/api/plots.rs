@@ -28,6 +28,13 @@ fn load(st: &AppState, id: Uuid) -> Result<(JobRow, JobSpec, Option<Value>), Api
     Ok((row, spec, result))
 }
 
+/// One of the permits of concurrent geometries and plots, or 429.
+fn render_permit(st: &AppState) -> Result<tokio::sync::SemaphorePermit<'_>, ApiError> {
+    st.render_permits
+        .try_acquire()
+        .map_err(|_| ApiError::Overloaded(1))
+}
+
 /// A stored result as the optimiser's (a comparison's extra keys are ignored).
 fn optimize_result(v: Value) -> Result<OptimizeResult, ApiError> {
     serde_json::from_value(v).map_err(ApiError::internal)
@@ -44,6 +51,9 @@ pub async fn geometry(
     let id = job_id(&id)?;
     let base = cross_origin_base(&headers);
     blocking(move || {
+        // Taken on the blocking thread: held while the work runs, also
+        // when the client has left.
+        let _permit = render_permit(&st)?;
         let (row, spec, result) = load(&st, id)?;
         let g = match result {
             Some(r) => TrackGeometry::of_result(&spec.track, &optimize_result(r)?),
@@ -107,6 +117,7 @@ pub async fn plot(
             ApiError::NotFound(format!("no plot `{file}` (plots: {})", names.join(", ")))
         })?;
     let svg = blocking(move || {
+        let _permit = render_permit(&st)?;
         let (row, spec, result) = load(&st, id)?;
         let Some(mut result) = result else {
             let why = if row.status.is_terminal() {

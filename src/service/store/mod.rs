@@ -82,33 +82,86 @@ pub struct StoreHealth {
     pub quick_check: String,
 }
 
+/// How long after its last failed write a store is still reported as not
+/// taking writes, however many writes succeed in between: a full disk lets
+/// some writes through (a probe that fits in the WAL file) while others
+/// fail, and readiness should not flap with them.
+const SETTLE: Duration = Duration::from_secs(2);
+
+/// The longest a call from a thread that is not a worker's (an HTTP
+/// request) waits for a database that cannot be reached, while the store
+/// takes writes; once it does not, such a call is tried once. Workers wait
+/// for the whole write budget (`--db-retry-seconds`).
+pub const CLIENT_WAIT: Duration = Duration::from_secs(1);
+
+thread_local! {
+    /// This thread runs jobs (or keeps the store): see [`mark_patient_thread`].
+    static PATIENT: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Marks the calling thread as one of the engine's (a worker, a lease or
+/// store keeper): its store calls wait out an outage for the whole write
+/// budget, so that a job outlives a database restart shorter than it.
+pub fn mark_patient_thread() {
+    PATIENT.with(|p| p.set(true));
+}
+
+/// How long a store call of this thread may retry: the whole `budget` on
+/// the engine's threads; else [`CLIENT_WAIT`] at most while the store takes
+/// writes, and one try while it does not.
+fn caller_budget(budget: Duration, writable: bool) -> Duration {
+    if PATIENT.with(|p| p.get()) {
+        budget
+    } else if writable {
+        budget.min(CLIENT_WAIT)
+    } else {
+        Duration::ZERO
+    }
+}
+
 /// The health a store keeps: set by every write, read by the probes.
-struct HealthCell(Mutex<StoreHealth>);
+struct HealthCell(Mutex<(StoreHealth, Option<std::time::Instant>)>);
 
 impl HealthCell {
     fn new(quick_check: String) -> HealthCell {
-        HealthCell(Mutex::new(StoreHealth {
-            writable: true,
-            error: None,
-            quick_check,
-        }))
+        HealthCell(Mutex::new((
+            StoreHealth {
+                writable: true,
+                error: None,
+                quick_check,
+            },
+            None,
+        )))
     }
 
     fn get(&self) -> StoreHealth {
-        self.0.lock().unwrap_or_else(|e| e.into_inner()).clone()
+        self.0.lock().unwrap_or_else(|e| e.into_inner()).0.clone()
     }
 
-    /// Records the outcome of a write: None when it succeeded. A change is logged.
+    /// Records the outcome of a write (or of one try of it): None when it
+    /// succeeded. A failure counts at once; a success only [`SETTLE`] after
+    /// the last failure. A change is logged.
     fn set(&self, error: Option<String>) {
-        let mut h = self.0.lock().unwrap_or_else(|e| e.into_inner());
-        if h.error != error {
-            match &error {
-                Some(e) => tracing::error!(error = %e, "the database cannot be written"),
-                None => tracing::info!("the database takes writes again"),
+        let mut guard = self.0.lock().unwrap_or_else(|e| e.into_inner());
+        let (h, last_failure) = &mut *guard;
+        match error {
+            Some(e) => {
+                *last_failure = Some(std::time::Instant::now());
+                if h.error.as_ref() != Some(&e) {
+                    tracing::error!(error = %e, "the database cannot be written");
+                }
+                h.writable = false;
+                h.error = Some(e);
+            }
+            None => {
+                if h.writable || last_failure.is_some_and(|t| t.elapsed() < SETTLE) {
+                    return;
+                }
+                tracing::info!("the database takes writes again");
+                h.writable = true;
+                h.error = None;
             }
         }
-        h.writable = error.is_none();
-        h.error = error;
     }
 }
 

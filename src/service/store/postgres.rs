@@ -10,8 +10,8 @@
 //! the database's clock, so that the machines' clocks need not agree.
 
 use super::{
-    counts_in_order, decode, encode, now_unix, sql_window, Claim, HealthCell, JobStore, StoreError,
-    StoreHealth,
+    caller_budget, counts_in_order, decode, encode, now_unix, sql_window, Claim, HealthCell,
+    JobStore, StoreError, StoreHealth,
 };
 use crate::optimize::Evaluation;
 use crate::service::job::{JobEnd, JobRow, JobStatus, NewJob};
@@ -89,18 +89,52 @@ fn row_to_job(r: &Row) -> JobRow {
     }
 }
 
-fn db(e: postgres::Error) -> StoreError {
-    StoreError::Database(match e.as_db_error() {
+/// The error's text: the server's severity, SQL state and message when it
+/// sent one.
+fn describe(e: &postgres::Error) -> String {
+    match e.as_db_error() {
         Some(d) => format!("{} {}: {}", d.severity(), d.code().code(), d.message()),
         None => e.to_string(),
-    })
+    }
 }
+
+fn db(e: postgres::Error) -> StoreError {
+    StoreError::Database(describe(&e))
+}
+
+/// Whether a call that failed may succeed when tried again: the connection
+/// failed (no SQL state), the server went away or is starting or stopping
+/// (class 08; 57P01 terminated by an administrator, as `pg_ctl restart -m
+/// fast` does; 57P02 crash shutdown; 57P03 cannot connect now), it has no
+/// connection slot free (53300), or the transaction lost a race that a
+/// retry wins (40001 serialization failure, 40P01 deadlock).
+fn is_transient(e: &postgres::Error) -> bool {
+    match e.code() {
+        None => true,
+        Some(state) => {
+            let code = state.code();
+            code.starts_with("08")
+                || matches!(
+                    code,
+                    "57P01" | "57P02" | "57P03" | "53300" | "40001" | "40P01"
+                )
+        }
+    }
+}
+
+/// How long opening a connection may take unless the URL says
+/// (`connect_timeout`): a health check answers within about this.
+const CONNECT_TIMEOUT: Duration = Duration::from_secs(1);
 
 /// A new connection. A worker that stalls inside a transaction (stopped,
 /// swapped out) loses it after a few seconds, so that the job's row lock
 /// does not keep the job from the worker that takes it over.
 fn connect(url: &str) -> Result<Client, postgres::Error> {
-    let mut c = Client::connect(url, NoTls)?;
+    let mut config: postgres::Config = url.parse()?;
+    if config.get_connect_timeout().is_none() {
+        config.connect_timeout(CONNECT_TIMEOUT);
+    }
+    let mut c = config.connect(NoTls)?;
     c.batch_execute("SET idle_in_transaction_session_timeout = '5s'")?;
     Ok(c)
 }
@@ -126,7 +160,7 @@ impl PgStore {
             health: HealthCell::new("ok".into()),
         };
         store
-            .call(|c| {
+            .call_within(write_budget, |c| {
                 let mut tx = c.transaction()?;
                 tx.execute("SELECT pg_advisory_xact_lock($1)", &[&MIGRATION_LOCK])?;
                 tx.batch_execute(
@@ -149,7 +183,7 @@ impl PgStore {
                 }
                 Ok(())
             })?;
-        store.call(|c| {
+        store.call_within(write_budget, |c| {
             let mut tx = c.transaction()?;
             tx.execute("SELECT pg_advisory_xact_lock($1)", &[&MIGRATION_LOCK])?;
             let found: i64 = tx
@@ -173,46 +207,59 @@ impl PgStore {
     }
 
     /// Runs `f` on a connection of the pool; while the database cannot be
-    /// reached (or the connection broke), tries again with backoff for up to
-    /// the write budget. A statement the database refused is not retried.
+    /// reached (or the connection broke, or the server is restarting), tries
+    /// again with backoff for as long as the calling thread may wait
+    /// ([`caller_budget`]). A statement the database refused is not retried.
     fn call<T>(
         &self,
+        f: impl FnMut(&mut Client) -> Result<T, postgres::Error>,
+    ) -> Result<T, StoreError> {
+        let budget = caller_budget(self.write_budget, self.health.get().writable);
+        self.call_within(budget, f)
+    }
+
+    /// [`PgStore::call`] with the retries bounded by `budget`.
+    fn call_within<T>(
+        &self,
+        budget: Duration,
         mut f: impl FnMut(&mut Client) -> Result<T, postgres::Error>,
     ) -> Result<T, StoreError> {
         let start = Instant::now();
         let mut pause = Duration::from_millis(10);
         loop {
             let pooled = self.idle.lock().unwrap_or_else(|e| e.into_inner()).pop();
-            let client = match pooled {
-                Some(c) if !c.is_closed() => Ok(c),
-                _ => connect(&self.url),
+            let (client, was_pooled) = match pooled {
+                Some(c) if !c.is_closed() => (Ok(c), true),
+                _ => (connect(&self.url), false),
             };
+            let mut broke = false;
             let outcome = client.and_then(|mut c| {
                 let r = f(&mut c);
-                if !c.is_closed() {
+                if c.is_closed() {
+                    broke = true;
+                } else {
                     self.idle.lock().unwrap_or_else(|e| e.into_inner()).push(c);
                 }
                 r
             });
             match outcome {
                 Ok(v) => {
-                    if !self.health.get().writable {
-                        self.health.set(None);
-                    }
+                    self.health.set(None);
                     return Ok(v);
                 }
-                // No SQL state: the connection failed, not the statement.
-                Err(e) if e.code().is_none() && start.elapsed() + pause <= self.write_budget => {
+                // An idle connection that the server closed (it restarted):
+                // at once on another one, the pool shrinks at each.
+                Err(e) if was_pooled && broke && is_transient(&e) => {}
+                Err(e) if is_transient(&e) => {
+                    self.health.set(Some(format!("database: {}", describe(&e))));
+                    if start.elapsed() + pause > budget {
+                        return Err(db(e));
+                    }
                     tracing::warn!(error = %e, "database call failed; retrying");
                     std::thread::sleep(pause);
                     pause = (pause * 2).min(Duration::from_secs(1));
                 }
-                Err(e) => {
-                    if e.code().is_none() {
-                        self.health.set(Some(format!("database: {e}")));
-                    }
-                    return Err(db(e));
-                }
+                Err(e) => return Err(db(e)),
             }
         }
     }
@@ -243,6 +290,28 @@ impl PgStore {
     }
 }
 
+impl Drop for PgStore {
+    /// Closes the idle connections on a thread of its own: a connection
+    /// runs a runtime of its own to close, which panics on a thread of the
+    /// server's async runtime ("Cannot start a runtime from within a
+    /// runtime"), where the last handle of the store may go.
+    fn drop(&mut self) {
+        let idle = std::mem::take(self.idle.get_mut().unwrap_or_else(|e| e.into_inner()));
+        if idle.is_empty() {
+            return;
+        }
+        match std::thread::Builder::new()
+            .name("raceline-pg-close".into())
+            .spawn(move || drop(idle))
+        {
+            Ok(t) => {
+                let _ = t.join();
+            }
+            Err(e) => tracing::warn!(error = %e, "cannot close the database connections"),
+        }
+    }
+}
+
 impl JobStore for PgStore {
     fn describe(&self) -> String {
         match self.url.parse::<postgres::Config>() {
@@ -264,7 +333,8 @@ impl JobStore for PgStore {
     }
 
     fn probe(&self) -> Result<(), StoreError> {
-        self.call(|c| {
+        // One try: the probes say how the database is now.
+        self.call_within(Duration::ZERO, |c| {
             c.execute(
                 "INSERT INTO probe (id, at) VALUES (1, $1) ON CONFLICT (id) DO UPDATE SET at = excluded.at",
                 &[&now_unix()],
@@ -274,7 +344,8 @@ impl JobStore for PgStore {
     }
 
     fn ping(&self) -> Result<(), StoreError> {
-        self.call(|c| c.simple_query("SELECT 1")).map(|_| ())
+        self.call_within(Duration::ZERO, |c| c.simple_query("SELECT 1"))
+            .map(|_| ())
     }
 
     fn insert_job(&self, job: &NewJob<'_>) -> Result<(), StoreError> {

@@ -32,6 +32,13 @@ pub struct SqliteStore {
     health: HealthCell,
 }
 
+/// Pages in the WAL after which a commit checkpoints it.
+pub const WAL_CHECKPOINT_PAGES: i64 = 64;
+
+/// The free space the store needs besides its rows (bytes): the WAL's size
+/// at most, to which it is cut back after each checkpoint.
+pub const WAL_HEADROOM_BYTES: i64 = 1 << 20;
+
 /// The schema's versions, applied in order; `PRAGMA user_version` counts
 /// those applied.
 const MIGRATIONS: [&str; 2] = [
@@ -205,6 +212,12 @@ impl SqliteStore {
         // a process kill (only an OS crash may lose the last transactions).
         db(conn.pragma_update(None, "journal_mode", "WAL"))?;
         db(conn.pragma_update(None, "synchronous", "NORMAL"))?;
+        // A small WAL: checkpointed every 64 pages (256 KiB, SQLite's
+        // default is 1000 pages, 4 MiB) and cut back to 1 MiB after, so that
+        // the file needs a stated, small headroom ([`WAL_HEADROOM_BYTES`])
+        // besides its rows, not 4 MiB before the first checkpoint.
+        db(conn.pragma_update(None, "wal_autocheckpoint", WAL_CHECKPOINT_PAGES))?;
+        db(conn.pragma_update(None, "journal_size_limit", WAL_HEADROOM_BYTES))?;
         // Page-level damage shows here at start rather than row by row later.
         let quick_check = match conn.prepare("PRAGMA quick_check(20)").and_then(|mut st| {
             st.query_map([], |r| r.get::<_, String>(0))
@@ -276,23 +289,22 @@ impl SqliteStore {
             let outcome = f(&mut self.conn());
             match outcome {
                 Ok(v) => {
-                    if !self.health.get().writable {
-                        self.health.set(None);
-                    }
+                    self.health.set(None);
                     return Ok(v);
                 }
-                Err(e) if is_transient(&e) && start.elapsed() + pause <= budget => {
+                Err(e) if is_transient(&e) => {
+                    // Readiness says so from the first failed try on, not
+                    // only once the budget is spent.
+                    let error = StoreError::Database(e.to_string());
+                    self.health.set(Some(error.to_string()));
+                    if start.elapsed() + pause > budget {
+                        return Err(error);
+                    }
                     tracing::warn!(error = %e, "database write failed; retrying");
                     std::thread::sleep(pause);
                     pause = (pause * 2).min(Duration::from_secs(1));
                 }
-                Err(e) => {
-                    let error = StoreError::Database(e.to_string());
-                    if is_transient(&e) {
-                        self.health.set(Some(error.to_string()));
-                    }
-                    return Err(error);
-                }
+                Err(e) => return Err(StoreError::Database(e.to_string())),
             }
         }
     }
@@ -428,16 +440,23 @@ impl JobStore for SqliteStore {
         // One process owns the file: a running job is never another's to
         // take over, so only queued jobs are claimed.
         let now = now_unix();
+        // In a transaction: an autocommit `UPDATE ... RETURNING` hands out
+        // its row before its commit, whose failure (a full disk) would go
+        // unseen and leave the job queued under a claim.
         let claimed = self.write(true, |c| {
-            c.query_row(
-                "UPDATE jobs SET status = 'running', started_at = COALESCE(started_at, ?1), \
-                 attempts = attempts + 1, lease_owner = ?2, lease_expires_at = ?3 \
-                 WHERE num = (SELECT num FROM jobs WHERE status = 'queued' ORDER BY num LIMIT 1) \
-                 RETURNING id, attempts",
-                params![now, owner, now + lease.as_secs_f64()],
-                |r| Ok((r.get::<_, String>(0)?, r.get::<_, i64>(1)?)),
-            )
-            .optional()
+            let tx = c.transaction()?;
+            let row = tx
+                .query_row(
+                    "UPDATE jobs SET status = 'running', started_at = COALESCE(started_at, ?1), \
+                     attempts = attempts + 1, lease_owner = ?2, lease_expires_at = ?3 \
+                     WHERE num = (SELECT num FROM jobs WHERE status = 'queued' ORDER BY num LIMIT 1) \
+                     RETURNING id, attempts",
+                    params![now, owner, now + lease.as_secs_f64()],
+                    |r| Ok((r.get::<_, String>(0)?, r.get::<_, i64>(1)?)),
+                )
+                .optional()?;
+            tx.commit()?;
+            Ok(row)
         })?;
         Ok(claimed.and_then(|(id, attempt)| {
             Some(Claim {
@@ -449,16 +468,21 @@ impl JobStore for SqliteStore {
 
     fn heartbeat(&self, claim: &Claim, lease: Duration) -> DbResult<bool> {
         let cancel = self.write(true, |c| {
-            c.query_row(
-                &format!("UPDATE jobs SET lease_expires_at = ?3 WHERE {OWNED} RETURNING cancel_requested"),
-                params![
-                    claim.id.to_string(),
-                    claim.attempt as i64,
-                    now_unix() + lease.as_secs_f64()
-                ],
-                |r| r.get::<_, bool>(0),
-            )
-            .optional()
+            // In a transaction, as a claim: the commit's failure is seen.
+            let tx = c.transaction()?;
+            let row = tx
+                .query_row(
+                    &format!("UPDATE jobs SET lease_expires_at = ?3 WHERE {OWNED} RETURNING cancel_requested"),
+                    params![
+                        claim.id.to_string(),
+                        claim.attempt as i64,
+                        now_unix() + lease.as_secs_f64()
+                    ],
+                    |r| r.get::<_, bool>(0),
+                )
+                .optional()?;
+            tx.commit()?;
+            Ok(row)
         })?;
         cancel.ok_or(StoreError::LeaseLost {
             id: claim.id,
