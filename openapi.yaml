@@ -375,7 +375,9 @@ paths:
       description: |
         CSV: the TUM global trajectory format, header
         `# s_m;x_m;y_m;psi_rad;kappa_radpm;vx_mps;ax_mps2`, `;`-separated, psi
-        0 = north.
+        0 = north. A client generated from this contract reads this
+        operation's answer as JSON: for the CSV it calls `getRacelineCsv`
+        (`/v1/jobs/{id}/raceline.csv`).
       operationId: getRaceline
       parameters:
         - name: format
@@ -394,6 +396,31 @@ paths:
                 0.000000;0.000000;0.000000;-1.799827;0.000000;0.000000;4.716346
         "400":
           $ref: "#/components/responses/BadRequest"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+        "406":
+          $ref: "#/components/responses/NotAcceptable"
+        "409":
+          $ref: "#/components/responses/Conflict"
+        "503":
+          $ref: "#/components/responses/Unavailable"
+        default:
+          $ref: "#/components/responses/OtherError"
+  /v1/jobs/{id}/raceline.csv:
+    parameters:
+      - $ref: "#/components/parameters/JobId"
+    get:
+      summary: The job's racing line as CSV (the TUM global trajectory format).
+      description: "The same CSV as `format=csv` on the route without `.csv`, in an operation of one media type: clients generated from this contract read an operation's answer as its first media type."
+      operationId: getRacelineCsv
+      responses:
+        "200":
+          description: The CSV.
+          content:
+            text/csv:
+              schema: {type: string}
         "401":
           $ref: "#/components/responses/Unauthorized"
         "404":
@@ -434,6 +461,31 @@ paths:
               schema: {type: string}
         "400":
           $ref: "#/components/responses/BadRequest"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+        "406":
+          $ref: "#/components/responses/NotAcceptable"
+        "409":
+          $ref: "#/components/responses/Conflict"
+        "503":
+          $ref: "#/components/responses/Unavailable"
+        default:
+          $ref: "#/components/responses/OtherError"
+  /v1/jobs/{id}/comparison.csv:
+    parameters:
+      - $ref: "#/components/parameters/JobId"
+    get:
+      summary: A comparison job's table as CSV, one row per arm.
+      description: "The same CSV as `format=csv` on the route without `.csv`, in an operation of one media type: clients generated from this contract read an operation's answer as its first media type."
+      operationId: getComparisonCsv
+      responses:
+        "200":
+          description: The CSV.
+          content:
+            text/csv:
+              schema: {type: string}
         "401":
           $ref: "#/components/responses/Unauthorized"
         "404":
@@ -496,6 +548,36 @@ paths:
               schema: {type: string}
         "400":
           $ref: "#/components/responses/BadRequest"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+        "406":
+          $ref: "#/components/responses/NotAcceptable"
+        "409":
+          $ref: "#/components/responses/Conflict"
+        "503":
+          $ref: "#/components/responses/Unavailable"
+        default:
+          $ref: "#/components/responses/OtherError"
+  /v1/jobs/{id}/arms/{arm}/raceline.csv:
+    parameters:
+      - $ref: "#/components/parameters/JobId"
+      - name: arm
+        in: path
+        required: true
+        description: The arm's name.
+        schema: {type: string}
+    get:
+      summary: An arm's best line as CSV.
+      description: "The same CSV as `format=csv` on the route without `.csv`, in an operation of one media type: clients generated from this contract read an operation's answer as its first media type."
+      operationId: getArmRacelineCsv
+      responses:
+        "200":
+          description: The CSV.
+          content:
+            text/csv:
+              schema: {type: string}
         "401":
           $ref: "#/components/responses/Unauthorized"
         "404":

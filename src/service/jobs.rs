@@ -658,10 +658,17 @@ impl Engine {
             let (stop, stopped) = mpsc::channel::<()>();
             if self.store.is_shared() {
                 let (claim, handle) = (&claim, &*handle);
-                scope.spawn(move || {
-                    mark_patient_thread();
-                    self.keep_lease(claim, handle, stopped)
-                });
+                let keeper = std::thread::Builder::new()
+                    .name("raceline-lease".into())
+                    .spawn_scoped(scope, move || {
+                        mark_patient_thread();
+                        self.keep_lease(claim, handle, stopped)
+                    });
+                if let Err(e) = keeper {
+                    // Without a heartbeat the lease runs out and another
+                    // worker takes the job over: this one then stops.
+                    tracing::error!(%id, error = %e, "cannot start the lease keeper");
+                }
             }
             let outcome =
                 std::panic::catch_unwind(AssertUnwindSafe(|| self.execute(&claim, &handle)));

@@ -546,3 +546,37 @@ async fn stream_job(
             .data(data.to_string())))
         .await;
 }
+
+/// The query of a `.csv` route: CSV, whatever the `Accept` header says.
+fn as_csv() -> Query<HashMap<String, String>> {
+    Query(HashMap::from([("format".to_string(), "csv".to_string())]))
+}
+
+/// `GET /v1/jobs/{id}/raceline.csv`: the racing line as CSV, as
+/// `?format=csv`; an operation of one media type, which clients generated
+/// from the contract read (they parse an operation's first type).
+pub async fn raceline_csv(
+    st: State<Arc<AppState>>,
+    id: Path<String>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    raceline(st, id, as_csv(), headers).await
+}
+
+/// `GET /v1/jobs/{id}/comparison.csv`: a comparison's table, as `?format=csv`.
+pub async fn comparison_csv(
+    st: State<Arc<AppState>>,
+    id: Path<String>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    comparison(st, id, as_csv(), headers).await
+}
+
+/// `GET /v1/jobs/{id}/arms/{arm}/raceline.csv`: an arm's line, as `?format=csv`.
+pub async fn arm_raceline_csv(
+    st: State<Arc<AppState>>,
+    path: Path<(String, String)>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    arm_raceline(st, path, as_csv(), headers).await
+}

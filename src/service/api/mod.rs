@@ -33,9 +33,15 @@ pub fn router(state: Arc<AppState>) -> Result<Router, String> {
         .route("/v1/jobs/{id}", get(jobs::get).delete(jobs::cancel))
         .route("/v1/jobs/{id}/events", get(jobs::events))
         .route("/v1/jobs/{id}/raceline", get(jobs::raceline))
+        .route("/v1/jobs/{id}/raceline.csv", get(jobs::raceline_csv))
         .route("/v1/jobs/{id}/comparison", get(jobs::comparison))
+        .route("/v1/jobs/{id}/comparison.csv", get(jobs::comparison_csv))
         .route("/v1/jobs/{id}/arms", get(jobs::arms))
         .route("/v1/jobs/{id}/arms/{arm}/raceline", get(jobs::arm_raceline))
+        .route(
+            "/v1/jobs/{id}/arms/{arm}/raceline.csv",
+            get(jobs::arm_raceline_csv),
+        )
         .route("/v1/jobs/{id}/geometry", get(plots::geometry))
         .route("/v1/jobs/{id}/plots/{plot}", get(plots::plot))
         .route("/", get(dashboard::index))
@@ -103,6 +109,8 @@ fn offered(path: &str) -> &'static [&'static str] {
         &["text/event-stream"]
     } else if path.ends_with("/raceline") {
         &["application/json", "text/csv"]
+    } else if path.ends_with(".csv") {
+        &["text/csv"]
     } else if path.contains("/plots/") {
         &["image/svg+xml"]
     } else if path == "/" {
