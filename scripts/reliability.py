@@ -389,13 +389,16 @@ def umount(d):
 
 def fill(directory):
     path = os.path.join(directory, "filler")
-    with open(path, "wb") as f:
-        try:
-            while True:
-                f.write(b"\0" * 4096)
-                f.flush()
-        except OSError:
-            pass
+    f = open(path, "wb", buffering=0)
+    try:
+        while True:
+            f.write(b"\0" * 4096)
+    except OSError:
+        pass
+    try:
+        f.close()
+    except OSError:
+        pass
     return path
 
 
@@ -698,7 +701,7 @@ def main():
         "fault": lambda: fault_run(a.binary, a.lock_seconds),
         "restart": lambda: restart_run(a.binary, a.kill_at),
         "log_full": lambda: log_full_run(a.binary, 4),
-        "disk_full": lambda: disk_full_run(a.binary, 8),
+        "disk_full": lambda: disk_full_run(a.binary, 15),
         "wal": lambda: wal_headroom_run(a.binary),
         "pg_outage": lambda: pg_outage_run(a.binary, a.pg_bin, [float(x) for x in a.outages.split(",")]),
         "pg_sigterm": lambda: pg_sigterm_run(a.binary, a.pg_bin),
