@@ -241,9 +241,27 @@ pub fn only_keys(obj: &Map<String, Value>, allowed: &[&str], prefix: &str) -> Re
     }
 }
 
+/// A track of a request at `field` (a built-in name or an inline object), refused past
+/// [`MAX_TRACK_POINTS`] center line points (422 naming `center_line`).
+pub fn resolve_track(value: &Value, field: &str) -> Result<(Track, Value), ApiError> {
+    let points = value
+        .get("center_line")
+        .and_then(Value::as_array)
+        .map_or(0, Vec::len);
+    if points > MAX_TRACK_POINTS {
+        return Err(ApiError::invalid(
+            join(field, "center_line"),
+            format!(
+                "{points} points; this server takes at most {MAX_TRACK_POINTS} (a real circuit has about 1,000)"
+            ),
+        ));
+    }
+    resolve_any_track(value, field)
+}
+
 /// A track given as a built-in name or an inline object at `field`; returns
 /// it with the form to store (the canonical name, or the object).
-pub fn resolve_track(value: &Value, field: &str) -> Result<(Track, Value), ApiError> {
+fn resolve_any_track(value: &Value, field: &str) -> Result<(Track, Value), ApiError> {
     match value {
         Value::String(name) => Track::builtin(name)
             .map(|t| {
@@ -253,15 +271,6 @@ pub fn resolve_track(value: &Value, field: &str) -> Result<(Track, Value), ApiEr
             .ok_or_else(|| ApiError::invalid(field, TrackError::Unknown(name.clone()).to_string())),
         Value::Object(_) => {
             let spec: TrackSpec = parse_at(value.clone(), field)?;
-            if spec.center_line.len() > MAX_TRACK_POINTS {
-                return Err(ApiError::invalid(
-                    join(field, "center_line"),
-                    format!(
-                        "{} points; this server takes at most {MAX_TRACK_POINTS} (a real circuit has about 1,000)",
-                        spec.center_line.len()
-                    ),
-                ));
-            }
             check_track_ranges(&spec, field)?;
             let stored = serde_json::to_value(&spec).map_err(ApiError::internal)?;
             let track = Track::try_from(spec).map_err(|e| {
@@ -488,7 +497,9 @@ impl JobSpec {
     /// Reads the stored form back.
     pub fn from_stored(text: &str) -> Result<JobSpec, String> {
         let v: Value = serde_json::from_str(text).map_err(|e| e.to_string())?;
-        let (track, track_ref) = resolve_track(&v["track"], "track").map_err(|e| e.to_string())?;
+        // Without the size cap: a job stored before it still runs.
+        let (track, track_ref) =
+            resolve_any_track(&v["track"], "track").map_err(|e| e.to_string())?;
         let vehicle = resolve_vehicle(&v["vehicle"], "vehicle").map_err(|e| e.to_string())?;
         let options: OptimizeOptions =
             serde_json::from_value(v["options"].clone()).map_err(|e| e.to_string())?;
