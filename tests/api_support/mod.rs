@@ -245,9 +245,7 @@ impl Server {
     /// its exit code, None when it did not exit (then it is killed) or was
     /// killed by a signal.
     pub fn terminate_status(&mut self, timeout: Duration) -> Option<i32> {
-        let Some(mut c) = self.child.take() else {
-            return None;
-        };
+        let mut c = self.child.take()?;
         let _ = Command::new("kill")
             .args(["-TERM", &c.id().to_string()])
             .status();
