@@ -6,16 +6,30 @@
 //! the CSV of racing teams (`# x_m,y_m,w_tr_right_m,w_tr_left_m`). Both describe
 //! a closed loop whose last point is joined back to the first.
 
-use crate::geometry::{distance, Point, Polyline};
+use crate::geometry::{distance, Point, Polyline, Spline2};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 mod edges;
 
-pub use edges::{containment, Containment, TrackEdges};
+pub use edges::{containment, Containment, TrackEdges, SECTION_WIDTHS};
 
 /// Default scale of the offset bounds (the paper's 0.95).
 pub const DEFAULT_SCALE: f64 = 0.95;
+
+/// Largest change of direction of the center line at one point (degrees):
+/// more is a line that doubles back on itself, not a bend.
+pub const MAX_TURN_DEG: f64 = 150.0;
+
+/// Largest turn of the center line towards one side within a stretch as
+/// long as the width on that side (degrees). On an arc of radius r the
+/// turn within a width w is w / r rad: the inner edge folds where w > r,
+/// a turn of 57 degrees; a corner drawn with points a width apart turns
+/// by up to 100 degrees within the width where its polygon's inner edge is
+/// still a corner, and a track whose edge folds for real (a 50 m wide track
+/// on a 1 m circle, a hairpin tighter than half its width) turns by 180
+/// degrees or more. The built-in tracks turn by at most 54 degrees.
+pub const MAX_TURN_WITHIN_WIDTH_DEG: f64 = 120.0;
 
 /// A validated race track.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -99,6 +113,37 @@ pub enum TrackError {
         /// That node's point index.
         prev_node: usize,
     },
+    /// The center line turns back on itself at a point (a reversal, as
+    /// collinear points joined into a loop make).
+    #[error(
+        "the center line doubles back at point {index}: it turns by {turn_deg:.0} degrees \
+         there (at most {MAX_TURN_DEG} at one point)"
+    )]
+    DoublesBack {
+        /// The point.
+        index: usize,
+        /// The change of direction there (degrees).
+        turn_deg: f64,
+    },
+    /// The center line turns so sharply towards one side, for the width
+    /// on that side, that the edge there folds over itself (a bend of a
+    /// radius well below the width).
+    #[error(
+        "{field} of point {index} ({width_m} m) is too wide for the bend there: the center \
+         line turns by {turn_deg:.0} degrees within that width (at most {MAX_TURN_WITHIN_WIDTH_DEG}), \
+         so that edge folds over itself"
+    )]
+    EdgeFolds {
+        /// Point index.
+        index: usize,
+        /// `width_left` or `width_right`.
+        field: &'static str,
+        /// The width given (m).
+        width_m: f64,
+        /// How far the center line turns towards that side within a stretch
+        /// as long as the width, centred on the point (degrees).
+        turn_deg: f64,
+    },
     /// The scale is outside (0, 1].
     #[error("scale must be in (0, 1], got {0}")]
     Scale(f64),
@@ -134,8 +179,12 @@ impl TrackError {
                 "x" | "y" => format!("center_line[{index}]"),
                 _ => format!("widths[{index}]"),
             },
-            TrackError::ZeroLengthSegment { index, .. } => format!("center_line[{index}]"),
-            TrackError::NonPositiveWidth { index, .. } => format!("widths[{index}]"),
+            TrackError::ZeroLengthSegment { index, .. } | TrackError::DoublesBack { index, .. } => {
+                format!("center_line[{index}]")
+            }
+            TrackError::NonPositiveWidth { index, .. } | TrackError::EdgeFolds { index, .. } => {
+                format!("widths[{index}]")
+            }
             TrackError::WidthCount { .. } => "widths".into(),
             TrackError::NodeOutOfRange { index, .. }
             | TrackError::NodesNotIncreasing { index, .. } => {
@@ -301,6 +350,7 @@ impl Track {
                 return Err(TrackError::ZeroLengthSegment { index, next });
             }
         }
+        self.check_shape()?;
         for (index, &node) in self.nodes.iter().enumerate() {
             if node >= n {
                 return Err(TrackError::NodeOutOfRange {
@@ -320,6 +370,56 @@ impl Track {
         }
         if !(self.scale > 0.0 && self.scale <= 1.0) {
             return Err(TrackError::Scale(self.scale));
+        }
+        Ok(())
+    }
+
+    /// The rules on the shape of the loop (after the per-point ones): it
+    /// never doubles back at a point ([`MAX_TURN_DEG`]), and it never turns
+    /// so sharply for the width on the inner side that the edge there
+    /// folds over itself ([`MAX_TURN_WITHIN_WIDTH_DEG`]). Both are local: a
+    /// center line that crosses itself (a figure-eight with a bridge) is a
+    /// valid track.
+    fn check_shape(&self) -> Result<(), TrackError> {
+        let p = &self.center_line;
+        let n = p.len();
+        for index in 0..n {
+            let a = p[(index + n - 1) % n];
+            let (b, c) = (p[index], p[(index + 1) % n]);
+            let (u, v) = ([b[0] - a[0], b[1] - a[1]], [c[0] - b[0], c[1] - b[1]]);
+            let turn_deg = (u[0] * v[1] - u[1] * v[0])
+                .atan2(u[0] * v[0] + u[1] * v[1])
+                .abs()
+                .to_degrees();
+            if turn_deg > MAX_TURN_DEG {
+                return Err(TrackError::DoublesBack { index, turn_deg });
+            }
+        }
+        // The turning of the periodic spline through the center line (the
+        // curve whose normals place the edges: `offset::ReferenceFrame`,
+        // `offset::TrackRegion`) over a stretch as long as the width on
+        // each side (over a shorter one the noise of measured center lines
+        // counts: ETHZ's spline has a radius of 9 cm, half its width, at
+        // one kink).
+        let heading = SplineHeading::new(p);
+        let limit = MAX_TURN_WITHIN_WIDTH_DEG.to_radians();
+        for index in 0..n {
+            for (field, width_m, side) in [
+                ("width_left", self.width_left[index], 1.0),
+                ("width_right", self.width_right[index], -1.0),
+            ] {
+                let turn = side * heading.turn_around(index, width_m);
+                // Also where the turn is not finite (a spline through points
+                // that stop and reverse).
+                if turn > limit || !turn.is_finite() {
+                    return Err(TrackError::EdgeFolds {
+                        index,
+                        field,
+                        width_m,
+                        turn_deg: turn.to_degrees(),
+                    });
+                }
+            }
         }
         Ok(())
     }
@@ -503,6 +603,66 @@ impl Track {
                 sum / (2 * half + 1) as f64
             })
             .collect()
+    }
+}
+
+/// The heading of the periodic spline through a closed center line,
+/// accumulated (unwrapped) along its arc length.
+struct SplineHeading {
+    /// Arc length of every center point, then the length.
+    knots: Vec<f64>,
+    /// Arc length and accumulated heading change (rad) at samples of the
+    /// spline, from 0 to the length.
+    samples: Vec<(f64, f64)>,
+}
+
+/// Samples of the spline's heading per center line segment.
+const HEADING_SAMPLES: usize = 8;
+
+impl SplineHeading {
+    fn new(points: &[Point]) -> SplineHeading {
+        let n = points.len();
+        let spline = Spline2::periodic(points);
+        let mut knots = vec![0.0];
+        for i in 0..n {
+            knots.push(knots[i] + distance(points[i], points[(i + 1) % n]));
+        }
+        let mut samples = Vec::with_capacity(n * HEADING_SAMPLES + 1);
+        let mut last = spline.eval(0.0).d1;
+        let mut total = 0.0;
+        samples.push((0.0, 0.0));
+        for i in 0..n {
+            for k in 1..=HEADING_SAMPLES {
+                let s = knots[i] + (knots[i + 1] - knots[i]) * k as f64 / HEADING_SAMPLES as f64;
+                let d = spline.eval(s).d1;
+                total += (last[0] * d[1] - last[1] * d[0]).atan2(last[0] * d[0] + last[1] * d[1]);
+                last = d;
+                samples.push((s, total));
+            }
+        }
+        SplineHeading { knots, samples }
+    }
+
+    /// The accumulated heading at arc length s, on any lap (s may leave
+    /// [0, length]: each lap adds the whole loop's turning).
+    fn at(&self, s: f64) -> f64 {
+        let (length, total) = self.samples[self.samples.len() - 1];
+        let laps = (s / length).floor();
+        let r = s - laps * length;
+        let j = self
+            .samples
+            .partition_point(|&(t, _)| t <= r)
+            .clamp(1, self.samples.len() - 1);
+        let ((t0, h0), (t1, h1)) = (self.samples[j - 1], self.samples[j]);
+        let f = if t1 > t0 { (r - t0) / (t1 - t0) } else { 0.0 };
+        laps * total + h0 + f * (h1 - h0)
+    }
+
+    /// The heading change (rad, positive to the left) over the stretch of
+    /// `length_m` centred on center point `index`.
+    fn turn_around(&self, index: usize, length_m: f64) -> f64 {
+        let s = self.knots[index];
+        self.at(s + 0.5 * length_m) - self.at(s - 0.5 * length_m)
     }
 }
 

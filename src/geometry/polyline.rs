@@ -140,7 +140,14 @@ pub struct SegmentGrid {
     nx: usize,
     ny: usize,
     cells: Vec<Vec<u32>>,
+    /// Arc length of every point along the closed loop, then its length.
+    stations: Vec<f64>,
 }
+
+/// Cosine of the largest angle (25 degrees) between a path's direction and
+/// a segment for the path to be taken as following that segment's branch
+/// ([`SegmentGrid::project_along`]).
+const FOLLOWING_COS: f64 = 0.906;
 
 impl SegmentGrid {
     /// Indexes the segments of `line` taken as a closed loop for queries
@@ -206,7 +213,12 @@ impl SegmentGrid {
                 }
             }
         }
-        let segments = (0..n).map(|i| line.segment(i)).collect();
+        let segments: Vec<[f64; 5]> = (0..n).map(|i| line.segment(i)).collect();
+        let mut stations = Vec::with_capacity(n + 1);
+        stations.push(0.0);
+        for seg in &segments {
+            stations.push(stations[stations.len() - 1] + seg[4].sqrt());
+        }
         SegmentGrid {
             line: line.clone(),
             segments,
@@ -216,6 +228,7 @@ impl SegmentGrid {
             nx,
             ny,
             cells,
+            stations,
         }
     }
 
@@ -257,6 +270,112 @@ impl SegmentGrid {
             }
         }
         self.line.project_closed(p)
+    }
+
+    /// Length of the closed loop (m).
+    pub fn loop_length(&self) -> f64 {
+        self.stations[self.stations.len() - 1]
+    }
+
+    /// Arc length along the closed loop (from its first point) of a
+    /// projection onto it (m).
+    pub fn station(&self, proj: &Projection) -> f64 {
+        let i = proj.segment;
+        self.stations[i] + proj.fraction * (self.stations[i + 1] - self.stations[i])
+    }
+
+    /// Projects the points of a path that runs along the loop, in order,
+    /// each onto the part of the loop near the previous point's projection:
+    /// its nearest segment ([`SegmentGrid::project`]) where that lies
+    /// within `window` (m of arc length, plus the step from the previous
+    /// point) of the previous projection, else the nearest of the segments
+    /// that do. The first point goes to the nearest segment within `reach`
+    /// that runs within 25 degrees of the path's direction (where the loop
+    /// crosses itself, the branch the path follows), else to the nearest.
+    /// A part of the loop that passes near a point but far from it along
+    /// the loop (the other level of a crossing) is never taken.
+    pub fn project_along(&self, path: &[Point], window: f64) -> Vec<Projection> {
+        let mut out: Vec<Projection> = Vec::with_capacity(path.len());
+        for (k, &p) in path.iter().enumerate() {
+            let proj = match out.last() {
+                None => self.project_following(p, path.get(1).map(|q| [q[0] - p[0], q[1] - p[1]])),
+                Some(last) => {
+                    let q = path[k - 1];
+                    let reach = window + (p[0] - q[0]).hypot(p[1] - q[1]);
+                    let around = self.station(last);
+                    let nearest = self.project(p);
+                    if self.along_distance(self.station(&nearest), around) <= reach {
+                        nearest
+                    } else {
+                        self.project_within(p, around, reach)
+                    }
+                }
+            };
+            out.push(proj);
+        }
+        out
+    }
+
+    /// Distance between two arc lengths along the closed loop (m).
+    fn along_distance(&self, a: f64, b: f64) -> f64 {
+        let length = self.loop_length();
+        let d = (a - b).rem_euclid(length);
+        d.min(length - d)
+    }
+
+    /// The nearest segment to p that runs within 25 degrees of `direction`
+    /// and within `reach`, else the nearest ([`SegmentGrid::project_along`]).
+    fn project_following(&self, p: Point, direction: Option<Point>) -> Projection {
+        let nearest = self.project(p);
+        let Some(dir) = direction else {
+            return nearest;
+        };
+        let len = dir[0].hypot(dir[1]);
+        let follows = |i: usize| {
+            let [_, _, dx, dy, len2] = self.segments[i];
+            len > 0.0 && (dx * dir[0] + dy * dir[1]) >= FOLLOWING_COS * len * len2.sqrt()
+        };
+        if follows(nearest.segment) {
+            return nearest;
+        }
+        let all: Vec<u32> = (0..self.segments.len() as u32).collect();
+        let listed = self.near(p).unwrap_or(&all);
+        let mut best: Option<(f64, usize)> = None;
+        for &i in listed {
+            let (d2, _) = distance2_to(&self.segments[i as usize], p);
+            if d2.sqrt() <= self.reach && follows(i as usize) && best.is_none_or(|(b, _)| d2 < b) {
+                best = Some((d2, i as usize));
+            }
+        }
+        best.map_or(nearest, |(_, i)| self.line.segment_projection(p, i).1)
+    }
+
+    /// The nearest to p of the segments that come within `reach` (m of arc
+    /// length) of arc length `around`.
+    fn project_within(&self, p: Point, around: f64, reach: f64) -> Projection {
+        let n = self.segments.len();
+        let length = self.loop_length();
+        if 2.0 * reach >= length {
+            return self.line.project_closed(p);
+        }
+        let from = (around - reach).rem_euclid(length);
+        let first = self.stations.partition_point(|&s| s <= from).clamp(1, n) - 1;
+        let mut best: Option<(f64, usize)> = None;
+        let mut covered = self.stations[first + 1] - from;
+        let mut i = first;
+        loop {
+            let (d2, _) = distance2_to(&self.segments[i], p);
+            if best.is_none_or(|(b, _)| d2 < b) {
+                best = Some((d2, i));
+            }
+            if covered >= 2.0 * reach {
+                break;
+            }
+            i = (i + 1) % n;
+            covered += self.stations[i + 1] - self.stations[i];
+        }
+        let (_, i) = best.expect("at least one segment");
+        self.line.segment_projection(p, i).1
     }
 }
 

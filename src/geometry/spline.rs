@@ -276,6 +276,21 @@ impl Spline2 {
             .map(|i| self.eval(len * i as f64 / n as f64))
             .collect()
     }
+
+    /// Where the points of [`Spline2::resample_closed`] lie among the
+    /// waypoints: for each, the index of the waypoint it follows and the
+    /// fraction of the way to the next (by the chord parameter).
+    pub fn resample_closed_knots(&self, n: usize) -> Vec<(usize, f64)> {
+        let len = self.length();
+        let t = &self.x.t;
+        (0..n)
+            .map(|i| {
+                let s = len * i as f64 / n as f64;
+                let k = self.x.interval(s);
+                (k, (s - t[k]) / (t[k + 1] - t[k]))
+            })
+            .collect()
+    }
 }
 
 #[cfg(test)]

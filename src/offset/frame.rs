@@ -10,7 +10,7 @@
 //! smoothed curve to the same edge points, so the edges stay where they are.
 
 use crate::geometry::{Point, Polyline, SegmentGrid, Spline2};
-use crate::track::Track;
+use crate::track::{Track, SECTION_WIDTHS};
 
 /// Control spacing of the least-squares B-spline that smooths a center
 /// line, in mean track widths: kinks of a few metres go, bends stay.
@@ -18,6 +18,18 @@ const SMOOTHING_SPACING_WIDTHS: f64 = 1.0;
 /// Weight of the second differences of the smoothing spline's control
 /// points against the fit to the center points.
 const SMOOTHING_PENALTY: f64 = 0.05;
+
+/// Fewest center points per control point of the smoothing spline: a
+/// center line given by sparser points (20-100 m apart on a 10 m wide
+/// track) has no kinks finer than a width to smooth, and a spline with
+/// controls a width apart cannot follow its corners (on such a track the
+/// smoothed line left the edges by up to 87 % of the half width at its
+/// points, farther between them). The built-in circuits have 1.8 to 14.
+const MIN_POINTS_PER_CONTROL: f64 = 1.5;
+/// Largest shift of a center point by the smoothing, as a share of the
+/// narrower of its two widths (0.50 on ETHZ, 0.27 at most on the full-size
+/// circuits): where it moves farther, the center line is not smoothed.
+const MAX_SMOOTHING_SHIFT: f64 = 0.75;
 
 /// Largest spacing of the knots of a rebased frame, in mean track widths.
 const KNOT_SPACING_WIDTHS: f64 = 0.02;
@@ -35,6 +47,8 @@ pub struct ReferenceFrame {
     normals: Spline2,
     /// Arc length of every reference knot (one per center point), then the length.
     knots: Vec<f64>,
+    /// The reference points at the knots.
+    center: Vec<Point>,
     width_left: Vec<f64>,
     width_right: Vec<f64>,
     left_edge: Vec<Point>,
@@ -81,7 +95,17 @@ impl ReferenceFrame {
         }
         let frame = ReferenceFrame::from_edges(raw, left_edge, right_edge);
         if smooth {
-            let smooth_center = smoothed(raw, SMOOTHING_SPACING_WIDTHS * frame.mean_width());
+            let spacing = SMOOTHING_SPACING_WIDTHS * frame.mean_width();
+            let smooth_center = smoothed(raw, spacing)
+                .filter(|c| {
+                    (0..n).all(|i| {
+                        let shift = (c[i][0] - raw[i][0]).hypot(c[i][1] - raw[i][1]);
+                        shift <= MAX_SMOOTHING_SHIFT * track.width_left[i].min(track.width_right[i])
+                    })
+                })
+                .unwrap_or_else(|| raw.to_vec());
+            // Rebased in either case, so that the widths are measured at
+            // knots close enough for the curved edges.
             frame.rebase(&smooth_center)
         } else {
             frame
@@ -112,6 +136,7 @@ impl ReferenceFrame {
             spline,
             normals,
             knots,
+            center: raw.to_vec(),
             width_left,
             width_right,
             left_edge,
@@ -121,16 +146,32 @@ impl ReferenceFrame {
 
     /// A frame on a new closed reference line (for example the
     /// minimum-curvature line) with the same edges: each point's widths are
-    /// where its normal meets this frame's edges.
+    /// where its normal meets this frame's edges, the edges of its own
+    /// section: the new line's points are followed along this frame's
+    /// reference ([`SegmentGrid::project_along`]), and only the edges within
+    /// a few track widths of arc length of where a point is count, never
+    /// those of a part of the track that passes over or under it.
     pub fn rebase(&self, center: &[Point]) -> ReferenceFrame {
-        let refine = |pts: &[Point]| -> Vec<Point> {
-            Spline2::periodic(pts)
-                .resample_closed(8 * pts.len())
+        // The refined edges, with the arc length on this frame's reference
+        // of every point (where it lies between the edge points, which sit
+        // beside the knots).
+        let refine = |pts: &[Point]| -> (Vec<Point>, Vec<f64>) {
+            let spline = Spline2::periodic(pts);
+            let count = 8 * pts.len();
+            let points = spline
+                .resample_closed(count)
                 .iter()
                 .map(|p| p.pos)
-                .collect()
+                .collect();
+            let stations = spline
+                .resample_closed_knots(count)
+                .iter()
+                .map(|&(k, f)| self.knots[k] + f * (self.knots[k + 1] - self.knots[k]))
+                .collect();
+            (points, stations)
         };
-        let (left, right) = (refine(&self.left_edge), refine(&self.right_edge));
+        let ((left, left_st), (right, right_st)) =
+            (refine(&self.left_edge), refine(&self.right_edge));
         // The widths are linear between the knots, and an edge that bends
         // between them leaves less room than they say (the sagitta, c^2 / 8R:
         // 5 cm at 2 m knots on a 10 m radius; Norisring's default line, at
@@ -164,25 +205,51 @@ impl ReferenceFrame {
             SegmentGrid::new(&Polyline::new(&left), reach),
             SegmentGrid::new(&Polyline::new(&right), reach),
         );
+        // Where each new point is on this frame's reference, and the arc
+        // length to either side whose edges are its section's.
+        let longest = self
+            .knots
+            .windows(2)
+            .map(|w| w[1] - w[0])
+            .fold(0.0, f64::max);
+        let section = SECTION_WIDTHS * widest + longest;
+        let reference = SegmentGrid::new(&Polyline::new(&self.center), reach);
+        let stations: Vec<f64> = reference
+            .project_along(center, section)
+            .iter()
+            .map(|p| reference.station(p))
+            .collect();
+        let lap = self.length();
         let mut left_edge = Vec::with_capacity(center.len());
         let mut right_edge = Vec::with_capacity(center.len());
         for (i, &p) in center.iter().enumerate() {
             let nv = left_normal(&spline, knots[i]);
-            let hit = |grid: &SegmentGrid, sign: f64| -> Point {
+            let own = |st: f64| {
+                let d = (st - stations[i]).rem_euclid(lap);
+                d.min(lap - d) <= 2.0 * section
+            };
+            let hit = |grid: &SegmentGrid, st: &[f64], sign: f64| -> Point {
                 let dir = [sign * nv[0], sign * nv[1]];
                 let edge = grid.line().points();
-                let t = ray_hit_near(grid, p, dir, reach)
-                    .or_else(|| ray_hit(edge, p, dir))
+                let m = edge.len();
+                let keep = |j: usize| own(st[j]) || own(st[(j + 1) % m]);
+                let back = [-dir[0], -dir[1]];
+                let t = ray_hit_near(grid, p, dir, reach, &keep)
+                    .or_else(|| ray_hit(edge, p, dir, &keep))
+                    // No crossing ahead: the point is beyond that edge,
+                    // which the normal meets behind it (a negative width).
+                    .or_else(|| ray_hit(edge, p, back, &keep).map(|t| -t))
                     .unwrap_or_else(|| {
-                        // No crossing (a line outside the track): the nearest edge point.
-                        edge.iter()
-                            .map(|e| (e[0] - p[0]).hypot(e[1] - p[1]))
+                        // No crossing at all: the nearest edge point.
+                        (0..m)
+                            .filter(|&j| keep(j))
+                            .map(|j| (edge[j][0] - p[0]).hypot(edge[j][1] - p[1]))
                             .fold(f64::INFINITY, f64::min)
                     });
                 [p[0] + t * dir[0], p[1] + t * dir[1]]
             };
-            left_edge.push(hit(&left_grid, 1.0));
-            right_edge.push(hit(&right_grid, -1.0));
+            left_edge.push(hit(&left_grid, &left_st, 1.0));
+            right_edge.push(hit(&right_grid, &right_st, -1.0));
         }
         ReferenceFrame::from_edges(center, left_edge, right_edge)
     }
@@ -298,9 +365,11 @@ impl ReferenceFrame {
     }
 }
 
-/// The smallest t >= 0 at which the ray p + t dir crosses the closed polyline.
-fn ray_hit(poly: &[Point], p: Point, dir: Point) -> Option<f64> {
+/// The smallest t >= 0 at which the ray p + t dir crosses the closed
+/// polyline, over the segments i that `keep` keeps.
+fn ray_hit(poly: &[Point], p: Point, dir: Point, keep: &dyn Fn(usize) -> bool) -> Option<f64> {
     (0..poly.len())
+        .filter(|&i| keep(i))
         .filter_map(|i| segment_hit(poly, i, p, dir))
         .fold(None, |best: Option<f64>, t| {
             Some(best.map_or(t, |b| b.min(t)))
@@ -325,11 +394,18 @@ fn segment_hit(poly: &[Point], i: usize, p: Point, dir: Point) -> Option<f64> {
 /// The smallest t in [0, reach] at which the ray p + t dir crosses the
 /// grid's polyline, the same as [`ray_hit`] wherever that is at most
 /// `reach` (the grid's own): a segment crossing the ray that close lies
-/// within `reach` of p, so p's cell lists it.
-fn ray_hit_near(grid: &SegmentGrid, p: Point, dir: Point, reach: f64) -> Option<f64> {
+/// within `reach` of p, so p's cell lists it. Over the segments `keep` keeps.
+fn ray_hit_near(
+    grid: &SegmentGrid,
+    p: Point,
+    dir: Point,
+    reach: f64,
+    keep: &dyn Fn(usize) -> bool,
+) -> Option<f64> {
     let poly = grid.line().points();
     grid.near(p)?
         .iter()
+        .filter(|&&i| keep(i as usize))
         .filter_map(|&i| segment_hit(poly, i as usize, p, dir))
         .filter(|&t| t <= reach)
         .fold(None, |best: Option<f64>, t| {
@@ -346,13 +422,19 @@ fn knots_of(points: &[Point]) -> Vec<f64> {
 
 /// The center line smoothed by a periodic cubic B-spline fitted by least
 /// squares (control points about `spacing_m` apart, a small penalty on their
-/// second differences), sampled where the center points are.
-fn smoothed(raw: &[Point], spacing_m: f64) -> Vec<Point> {
+/// second differences), sampled where the center points are; `None` where
+/// the points are sparser than [`MIN_POINTS_PER_CONTROL`] per control.
+fn smoothed(raw: &[Point], spacing_m: f64) -> Option<Vec<Point>> {
     use nalgebra::{DMatrix, DVector};
     let n = raw.len();
     let knots = knots_of(raw);
     let length = knots[n];
-    let k = ((length / spacing_m).round() as usize).clamp(8, n);
+    if (n as f64) < MIN_POINTS_PER_CONTROL * length / spacing_m {
+        return None;
+    }
+    // At least 8 control points, at most one per center point (a track of
+    // fewer than 8 points is not smoothed past its own points).
+    let k = ((length / spacing_m).round() as usize).max(8).min(n);
     let basis = super::CubicBSpline::periodic(k);
     let us: Vec<f64> = (0..n).map(|i| k as f64 * knots[i] / length).collect();
     let mut ata = DMatrix::<f64>::zeros(k, k);
@@ -381,18 +463,20 @@ fn smoothed(raw: &[Point], spacing_m: f64) -> Vec<Point> {
         }
     }
     let Some(chol) = ata.cholesky() else {
-        return raw.to_vec();
+        return Some(raw.to_vec());
     };
     let cx = chol.solve(&atx);
     let cy = chol.solve(&aty);
-    us.iter()
+    let points = us
+        .iter()
         .map(|&u| {
             let b = basis.basis(u);
             let x = (0..4).map(|j| b.weight[j] * cx[b.index[j]]).sum();
             let y = (0..4).map(|j| b.weight[j] * cy[b.index[j]]).sum();
             [x, y]
         })
-        .collect()
+        .collect();
+    Some(points)
 }
 
 #[cfg(test)]
@@ -463,14 +547,15 @@ mod tests {
             let r = 10.0 + (k % 53) as f64;
             let p = [r * a.cos(), 0.6 * r * a.sin()];
             let dir = [(1.3 * a).cos(), (1.3 * a).sin()];
-            let full = ray_hit(&poly, p, dir);
+            let all = |_: usize| true;
+            let full = ray_hit(&poly, p, dir, &all);
             match full {
                 Some(t) if t <= reach => {
-                    assert_eq!(ray_hit_near(&grid, p, dir, reach), Some(t));
+                    assert_eq!(ray_hit_near(&grid, p, dir, reach, &all), Some(t));
                     within += 1;
                 }
                 _ => {
-                    assert_eq!(ray_hit_near(&grid, p, dir, reach), None);
+                    assert_eq!(ray_hit_near(&grid, p, dir, reach, &all), None);
                     beyond += 1;
                 }
             }

@@ -2,15 +2,39 @@
 //! two edge polygons, and the distance of a path's points to the nearer edge
 //! by brute force over every edge segment. It shares nothing with the offset
 //! frame's bounds, so it can check them.
+//!
+//! On a track whose center line crosses itself (a figure-eight with a
+//! bridge) the edge polygons cross too, and a point near the crossing is
+//! near the other level's edges: [`TrackRegion::min_edge_distance_along`]
+//! measures each point of a path against its own section only (the edges
+//! within a few track widths of arc length of where the point is on the
+//! center line, followed by brute force along the path).
 
 use crate::geometry::{Point, Spline2};
-use crate::track::Track;
+use crate::track::{Track, SECTION_WIDTHS};
 
 /// The area between a track's left and right edge polygons.
 #[derive(Clone, Debug)]
 pub struct TrackRegion {
     left: Vec<Point>,
     right: Vec<Point>,
+    /// Where the edge points are along the track, for a region of a track.
+    sections: Option<Sections>,
+}
+
+/// The arc length along a track's center line of every edge point of a
+/// [`TrackRegion`], and how far along the line a point's section reaches.
+#[derive(Clone, Debug)]
+struct Sections {
+    center: Vec<Point>,
+    /// Arc length (chord length) of every center point, then the length.
+    knots: Vec<f64>,
+    /// Arc length of every left edge point beside the center line.
+    left: Vec<f64>,
+    /// Arc length of every right edge point beside the center line.
+    right: Vec<f64>,
+    /// Half the length of a section (m).
+    reach: f64,
 }
 
 /// Distance from p to the segment a-b.
@@ -56,6 +80,7 @@ impl TrackRegion {
         TrackRegion {
             left: left.to_vec(),
             right: right.to_vec(),
+            sections: None,
         }
     }
 
@@ -93,11 +118,36 @@ impl TrackRegion {
             let next = track.center_line[(i + 1) % n];
             s += (next[0] - c[0]).hypot(next[1] - c[1]);
         }
-        if refine > 1 {
-            TrackRegion::from_edge_points(&left, &right, refine)
+        let mut knots = chord_knots(&track.center_line);
+        let (mut region, left_st, right_st) = if refine > 1 {
+            // Where every refined point lies between the edge points, which
+            // sit beside the center points.
+            let stations = |pts: &[Point]| -> Vec<f64> {
+                Spline2::periodic(pts)
+                    .resample_closed_knots(pts.len() * refine)
+                    .iter()
+                    .map(|&(k, f)| knots[k] + f * (knots[k + 1] - knots[k]))
+                    .collect()
+            };
+            let (l, r) = (stations(&left), stations(&right));
+            (TrackRegion::from_edge_points(&left, &right, refine), l, r)
         } else {
-            TrackRegion::new(&left, &right)
-        }
+            let st = knots[..n].to_vec();
+            (TrackRegion::new(&left, &right), st.clone(), st)
+        };
+        let widest = (0..n)
+            .map(|i| track.width_left[i] + track.width_right[i])
+            .fold(0.0, f64::max);
+        let longest = knots.windows(2).map(|w| w[1] - w[0]).fold(0.0, f64::max);
+        knots.shrink_to_fit();
+        region.sections = Some(Sections {
+            center: track.center_line.clone(),
+            knots,
+            left: left_st,
+            right: right_st,
+            reach: SECTION_WIDTHS * widest + longest,
+        });
+        region
     }
 
     /// Signed distance of p to the nearer edge (m): positive inside the
@@ -116,6 +166,138 @@ impl TrackRegion {
         path.iter()
             .map(|&p| self.signed_distance(p))
             .fold(f64::INFINITY, f64::min)
+    }
+
+    /// The smallest signed distance over the points of a path that runs
+    /// along the track in race order (m), each point measured against its
+    /// own section of the track ([`TrackRegion::section_distance`]): on a
+    /// track that crosses itself, the level the path is on. A region not
+    /// made by [`TrackRegion::of_track`] knows no sections: the same as
+    /// [`TrackRegion::min_edge_distance`].
+    pub fn min_edge_distance_along(&self, path: &[Point]) -> f64 {
+        let Some(sections) = &self.sections else {
+            return self.min_edge_distance(path);
+        };
+        sections
+            .follow(path)
+            .iter()
+            .zip(path)
+            .map(|(&s, &p)| self.section_distance(p, s))
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// Signed distance of p to the nearer edge of the section of the track
+    /// around arc length s of its center line (m): positive inside the
+    /// polygon of that section (its left edge points in order, then its
+    /// right edge points back), negative outside. Without sections, the
+    /// distance to the whole edges ([`TrackRegion::signed_distance`]).
+    pub fn section_distance(&self, p: Point, s: f64) -> f64 {
+        let Some(sections) = &self.sections else {
+            return self.signed_distance(p);
+        };
+        let left: Vec<Point> = sections
+            .within(&sections.left, s)
+            .map(|j| self.left[j])
+            .collect();
+        let right: Vec<Point> = sections
+            .within(&sections.right, s)
+            .map(|j| self.right[j])
+            .collect();
+        let open_distance = |pts: &[Point]| {
+            pts.windows(2)
+                .map(|w| segment_distance(p, w[0], w[1]))
+                .fold(f64::INFINITY, f64::min)
+        };
+        let d = open_distance(&left).min(open_distance(&right));
+        let polygon: Vec<Point> = left.iter().chain(right.iter().rev()).copied().collect();
+        if inside_polygon(&polygon, p) {
+            d
+        } else {
+            -d
+        }
+    }
+}
+
+/// Cumulative chord lengths of a closed polygon, the closing one included.
+fn chord_knots(points: &[Point]) -> Vec<f64> {
+    let mut closed = points.to_vec();
+    closed.push(points[0]);
+    crate::geometry::chord_lengths(&closed)
+}
+
+impl Sections {
+    /// The indices of the points whose arc length (`stations`, ascending)
+    /// lies within `reach` of s along the closed center line, in order.
+    fn within<'a>(&self, stations: &'a [f64], s: f64) -> impl Iterator<Item = usize> + 'a {
+        let length = self.knots[self.knots.len() - 1];
+        let m = stations.len();
+        let (first, second) = if 2.0 * self.reach >= length {
+            (0..m, 0..0)
+        } else {
+            let from = (s - self.reach).rem_euclid(length);
+            let to = from + 2.0 * self.reach;
+            let lo = stations.partition_point(|&t| t < from);
+            if to <= length {
+                (lo..stations.partition_point(|&t| t <= to), 0..0)
+            } else {
+                (lo..m, 0..stations.partition_point(|&t| t <= to - length))
+            }
+        };
+        first.chain(second)
+    }
+
+    /// The arc length along the center line of every point of a path that
+    /// runs along it, by brute force: each point's nearest center segment
+    /// among those within `reach` (plus the step) of the previous point's,
+    /// the first point's the nearest running within 25 degrees of the
+    /// path's direction (else the nearest).
+    fn follow(&self, path: &[Point]) -> Vec<f64> {
+        let n = self.center.len();
+        let length = self.knots[n];
+        let nearest = |p: Point, admit: &dyn Fn(usize) -> bool| -> Option<f64> {
+            let mut best: Option<(f64, f64)> = None;
+            for i in (0..n).filter(|&i| admit(i)) {
+                let (a, b) = (self.center[i], self.center[(i + 1) % n]);
+                let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+                let len2 = dx * dx + dy * dy;
+                let t = (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0);
+                let d = (p[0] - a[0] - t * dx).hypot(p[1] - a[1] - t * dy);
+                if best.is_none_or(|(bd, _)| d < bd) {
+                    best = Some((d, self.knots[i] + t * (self.knots[i + 1] - self.knots[i])));
+                }
+            }
+            best.map(|b| b.1)
+        };
+        let mut out: Vec<f64> = Vec::with_capacity(path.len());
+        for (k, &p) in path.iter().enumerate() {
+            let s = match out.last() {
+                None => {
+                    let dir = path
+                        .get(1)
+                        .map_or([0.0, 0.0], |q| [q[0] - p[0], q[1] - p[1]]);
+                    let follows = |i: usize| {
+                        let (a, b) = (self.center[i], self.center[(i + 1) % n]);
+                        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+                        dx * dir[0] + dy * dir[1] >= 0.906 * dx.hypot(dy) * dir[0].hypot(dir[1])
+                    };
+                    nearest(p, &|i| follows(i) && dir != [0.0, 0.0])
+                        .or_else(|| nearest(p, &|_| true))
+                        .expect("a center line has segments")
+                }
+                Some(&last) => {
+                    let q = path[k - 1];
+                    let reach = self.reach + (p[0] - q[0]).hypot(p[1] - q[1]);
+                    let close = |t: f64| {
+                        let d = (t - last).rem_euclid(length);
+                        d.min(length - d) <= reach
+                    };
+                    nearest(p, &|i| close(self.knots[i]) || close(self.knots[i + 1]))
+                        .unwrap_or(last)
+                }
+            };
+            out.push(s);
+        }
+        out
     }
 }
 

@@ -23,11 +23,24 @@ impl Containment {
 }
 
 /// The edges of a track, indexed for fast containment checks of many paths.
+///
+/// A path is measured against the section of the track it is on: each of
+/// its points against the part of the center line near the previous
+/// point's (within a few track widths of arc length), never against a part
+/// that passes over or under it (a figure-eight's bridge), however near.
 #[derive(Clone, Debug)]
 pub struct TrackEdges {
     grid: SegmentGrid,
     track: Track,
+    /// How far along the center line (m) a point of a path may be from the
+    /// previous point's place and still be on the same section.
+    section_m: f64,
 }
+
+/// The section of the track a path point is measured on: this many track
+/// widths of arc length to either side of the previous point's place (plus
+/// the longest center line segment and the step between the points).
+pub const SECTION_WIDTHS: f64 = 2.0;
 
 impl TrackEdges {
     /// The edges of `track`: its center line offset by the width to either side.
@@ -37,9 +50,19 @@ impl TrackEdges {
             .iter()
             .chain(&track.width_right)
             .fold(0.0f64, |a, &b| a.max(b));
+        let n = track.center_line.len();
+        let widest_total = (0..n)
+            .map(|i| track.width_left[i] + track.width_right[i])
+            .fold(0.0, f64::max);
+        let longest = (0..n)
+            .map(|i| {
+                crate::geometry::distance(track.center_line[i], track.center_line[(i + 1) % n])
+            })
+            .fold(0.0, f64::max);
         TrackEdges {
             grid: SegmentGrid::new(&track.center_polyline(), 2.0 * widest),
             track: track.clone(),
+            section_m: SECTION_WIDTHS * widest_total + longest,
         }
     }
 
@@ -49,17 +72,33 @@ impl TrackEdges {
         self.grid.project(p)
     }
 
-    /// Checks every point of `path` against the edges with a safety margin (m).
+    /// Checks every point of `path` (in race order) against the edges of
+    /// its own section with a safety margin (m).
     pub fn containment(&self, path: &[Point], margin: f64) -> Containment {
         let mut result = Containment {
             excursion_m: 0.0,
             min_edge_distance_m: f64::INFINITY,
             worst_point: 0,
         };
-        for (i, &p) in path.iter().enumerate() {
-            let proj = self.grid.project(p);
+        let room = |proj: Projection| {
             let (wl, wr) = self.track.widths_at(proj.segment, proj.fraction);
-            let to_edge = (wl - proj.lateral).min(wr + proj.lateral);
+            (wl - proj.lateral).min(wr + proj.lateral)
+        };
+        let along = self.grid.project_along(path, self.section_m);
+        for (i, (&p, own)) in path.iter().zip(along).enumerate() {
+            // A point inside its own section is measured there, never
+            // against another level's edges. Outside it, against the
+            // nearest part of the track, as before: a line that cuts across
+            // onto another part of a flat track counts as inside there
+            // (measured: counting it outside changes the paper's `bo` runs
+            // on ETHZ, whose candidates do, e.g. EI seed 0 6.9443 s to
+            // 6.8841 s).
+            let local = room(own);
+            let to_edge = if local >= 0.0 {
+                local
+            } else {
+                room(self.grid.project(p))
+            };
             if to_edge < result.min_edge_distance_m {
                 result.min_edge_distance_m = to_edge;
                 result.worst_point = i;
