@@ -841,4 +841,50 @@ mod tests {
             .to_string()
             .contains("line 2"));
     }
+
+    #[test]
+    fn a_center_line_that_doubles_back_is_rejected_at_the_point() {
+        let mut s = square(5, 10.0);
+        // Point 7 goes back to point 5's place: a 180 degree turn at 6.
+        s.center_line[7] = s.center_line[5];
+        let e = Track::try_from(s).unwrap_err();
+        assert!(matches!(e, TrackError::DoublesBack { index: 6, .. }), "{e}");
+        assert_eq!(e.field(), "center_line[6]");
+    }
+
+    #[test]
+    fn a_width_past_the_bends_center_folds_the_edge_and_is_rejected() {
+        // A circle of radius 10 m: 9 m to the inside is a track, 11 m is not.
+        let circle = |left: f64| TrackSpec {
+            center_line: (0..60)
+                .map(|i| {
+                    let a = std::f64::consts::TAU * i as f64 / 60.0;
+                    [10.0 * a.cos(), 10.0 * a.sin()]
+                })
+                .collect(),
+            width: None,
+            widths: Some(vec![[left, 1.0]; 60]),
+            nodes: Vec::new(),
+            ..square(1, 1.0)
+        };
+        assert!(Track::try_from(circle(9.0)).is_ok());
+        // 11 m within a 10 m radius: 63 degrees within the width, under
+        // the limit; 25 m: 143 degrees.
+        assert!(Track::try_from(circle(11.0)).is_ok());
+        let e = Track::try_from(circle(25.0)).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                TrackError::EdgeFolds {
+                    index: 0,
+                    field: "width_left",
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        assert_eq!(e.field(), "widths[0]");
+        // The figure-eight, whose center line crosses itself, is a track.
+        assert!(Track::from_json_str(include_str!("../tests/data/figure_eight.json")).is_ok());
+    }
 }

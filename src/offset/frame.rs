@@ -565,4 +565,30 @@ mod tests {
             "{within} within, {beyond} beyond"
         );
     }
+
+    #[test]
+    fn widths_at_a_crossing_are_those_of_the_own_level() {
+        // A figure-eight 8-12 m wide whose branches cross at 60 degrees:
+        // the widths of the frame (rebased on the smoothed center line)
+        // are its own edges' everywhere, not the other branch's at the
+        // crossing (there they were a few metres).
+        let track =
+            Track::from_json_str(include_str!("../../tests/data/figure_eight.json")).unwrap();
+        let frame = ReferenceFrame::new(&track, true);
+        let narrowest = frame
+            .knots()
+            .iter()
+            .map(|&s| {
+                let (wl, wr) = frame.widths(s);
+                wl + wr
+            })
+            .fold(f64::INFINITY, f64::min);
+        let given = (0..track.center_line.len())
+            .map(|i| track.width_left[i] + track.width_right[i])
+            .fold(f64::INFINITY, f64::min);
+        assert!(
+            (narrowest - given).abs() < 0.05,
+            "narrowest {narrowest} m, the file's {given} m"
+        );
+    }
 }

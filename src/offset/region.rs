@@ -322,4 +322,23 @@ mod tests {
         assert!((region.signed_distance([0.0, 13.0]) + 1.0).abs() < 1e-3);
         assert!((region.signed_distance([5.0, 0.0]) + 3.0).abs() < 1e-3);
     }
+
+    #[test]
+    fn along_its_sections_a_figure_eights_center_line_is_half_a_width_inside() {
+        // The center line of a figure-eight, whose half widths are 4 m at
+        // the least: at the crossing it runs through the other level's
+        // edges, which the whole-edge check counts and the check along the
+        // sections does not.
+        let track =
+            Track::from_json_str(include_str!("../../tests/data/figure_eight.json")).unwrap();
+        let half = (0..track.center_line.len())
+            .map(|i| track.width_left[i].min(track.width_right[i]))
+            .fold(f64::INFINITY, f64::min);
+        for refine in [1, 8] {
+            let region = TrackRegion::of_track(&track, refine);
+            let along = region.min_edge_distance_along(&track.center_line);
+            assert!((along - half).abs() < 0.05, "{along} m against {half} m");
+            assert!(region.min_edge_distance(&track.center_line) < 0.0);
+        }
+    }
 }
