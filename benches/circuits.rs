@@ -6,14 +6,19 @@
 //! the edge distance is checked independently (brute force, 10x the
 //! returned points, against the edges made from the track file alone).
 //!
-//! `cargo bench --bench circuits` (about five minutes on 2 cores; `CIRCUITS_ITERATIONS=k` for another budget). Prints the
+//! Then `method = mincurv` (TU Munich's method, item 5 of issue 25) against
+//! the same TUM line at its own 4M points, and with `CIRCUITS_BO=1` the
+//! paper's `bo` (EI, seed 0, flying), which searches offset lines around
+//! the minimum-curvature line on these circuits.
+//!
+//! `cargo bench --bench circuits` (about eight minutes on 2 cores; `CIRCUITS_ITERATIONS=k` for another budget). Prints the
 //! README's table and writes `docs/bench/circuits.json`.
 
 use raceline::geometry::{Point, Spline2};
 use raceline::laptime::{min_lap_time, LapMode};
 use raceline::offset::TrackRegion;
 use raceline::optimize::methods::POLISH_SAMPLES_PER_CONTROL;
-use raceline::optimize::{Optimization, OptimizeOptions};
+use raceline::optimize::{Method, Optimization, OptimizeOptions};
 use raceline::track::Track;
 use raceline::vehicle::Vehicle;
 use serde_json::json;
@@ -116,13 +121,58 @@ fn main() {
             "iterations": result.history.len(), "wall_time_s": result.wall_time_s,
         }));
     }
+    let mut mincurv_ratios = Vec::new();
+    println!("\n| circuit | mincurv at 4M (s) | TUM at 4M (s) | mincurv / TUM | closest to an edge (m) | bo at 4M (s) | bo searched |");
+    println!("|---|---|---|---|---|---|---|");
+    for row in rows.iter_mut() {
+        let name = row["circuit"].as_str().expect("a name").to_string();
+        let track = Track::builtin(&name).expect("built-in circuit");
+        let timed = |method: Method| {
+            let o = OptimizeOptions {
+                method,
+                lap: Some(LapMode::Flying),
+                ..options.clone()
+            };
+            Optimization::new(&track, &car, &o).run().expect("a line")
+        };
+        let mc = timed(Method::Mincurv);
+        let m = mc.raceline.points.len();
+        let line: Vec<Point> = mc.raceline.points.iter().map(|p| [p.x_m, p.y_m]).collect();
+        let edge = TrackRegion::of_track(&track, 8).min_edge_distance(&resample(&line, 10 * m));
+        let tum = min_lap_time(&resample(&tum_line(&name), 4 * m), &car, LapMode::Flying)
+            .expect("TUM line timed")
+            .lap_time_s;
+        let ours = mc.lap_time_check_s.expect("the 4x check");
+        mincurv_ratios.push(ours / tum);
+        let bo = (std::env::var("CIRCUITS_BO").is_ok()).then(|| timed(Method::Bo));
+        let bo_4m = bo.as_ref().and_then(|r| r.lap_time_check_s);
+        let bo_space = bo.as_ref().map(|r| r.search_space);
+        println!(
+            "| {name} | {ours:.3} | {tum:.3} | {:.4} | {edge:.3} | {} | {} |",
+            ours / tum,
+            bo_4m.map_or("-".into(), |t| format!("{t:.3}")),
+            bo_space.map_or("-".into(), |s| format!("{s:?}").to_lowercase()),
+        );
+        row["mincurv_check_s"] = json!(ours);
+        row["mincurv_tum_4x_s"] = json!(tum);
+        row["mincurv_ratio_4x"] = json!(ours / tum);
+        row["mincurv_min_edge_distance_m"] = json!(edge);
+        row["mincurv_wall_time_s"] = json!(mc.wall_time_s);
+        if let Some(r) = &bo {
+            row["bo_check_s"] = json!(r.lap_time_check_s);
+            row["bo_search_space"] = json!(r.search_space);
+            row["bo_wall_time_s"] = json!(r.wall_time_s);
+        }
+    }
     let mean = ratios.iter().sum::<f64>() / ratios.len() as f64;
     println!(
         "\nmean ours / TUM at 4M points: {mean:.4} ({:+.2} %); conic solves the banded method gave to Clarabel: {}",
         100.0 * (mean - 1.0),
         raceline::laptime::banded_fallbacks()
     );
-    let out = json!({"car": car, "margin_m": 0.6, "iterations": options.iteration_budget(), "rows": rows, "mean_ratio_4x": mean});
+    let mincurv_mean = mincurv_ratios.iter().sum::<f64>() / mincurv_ratios.len() as f64;
+    println!("mean mincurv / TUM at 4M points: {mincurv_mean:.4}");
+    let out = json!({"car": car, "margin_m": 0.6, "iterations": options.iteration_budget(), "rows": rows, "mean_ratio_4x": mean, "mincurv_mean_ratio_4x": mincurv_mean});
     if !only.is_empty() {
         return;
     }

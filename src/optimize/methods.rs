@@ -8,7 +8,8 @@
 use super::acquisition::AcquisitionStrategy;
 use super::line::RacingLine;
 use super::search::{
-    EvalStatus, Evaluation, OptimizeResult, StopReason, MAX_CHECK_POINTS, RESOLUTION_TOLERANCE,
+    EvalStatus, Evaluation, OffsetProblem, OptimizeResult, SearchRecord, SearchSpace, StopReason,
+    MAX_CHECK_POINTS, RESOLUTION_TOLERANCE,
 };
 use super::{mincurv, mintime, OptimizeError, OptimizeOptions};
 use crate::geometry::{Point, SplinePoint};
@@ -149,6 +150,19 @@ pub(super) fn run(
     let lap_of = |z: &[f64], g: &OffsetGrid| lap_on(g, z, vehicle, options.lap_mode());
     let mut z = zero.clone();
     let go_on = rec.record(&z, lap_of(&z, &grid), None);
+    if go_on && options.method == Method::Mincurv && options.lap_mode() == LapMode::Flying {
+        let (space, z) = flying_min_curvature(&space, options, cancel, &mut |path, f| {
+            let lap = min_lap_time(path, vehicle, LapMode::Flying)
+                .ok()
+                .filter(|p| p.status.is_optimal())
+                .map(|p| p.lap_time_s);
+            rec.record(&[], lap, Some(f))
+        })?;
+        let grid = space.grid(SAMPLES_PER_CONTROL * space.dim());
+        rec.best = None;
+        rec.record(&z, lap_of(&z, &grid), None);
+        return rec.finish(track, vehicle, options, &space, true);
+    }
     if go_on && matches!(options.method, Method::Mincurv | Method::Auto) {
         z = mincurv::min_curvature(&space, &grid, &z, MINCURV_ITERATIONS, &mut |_, zi, f| {
             rec.record(zi, lap_of(zi, &grid), Some(f))
@@ -202,6 +216,74 @@ pub(super) fn run(
     }
     let space = final_space.unwrap_or(space);
     rec.finish(track, vehicle, options, &space, descent_converged)
+}
+
+/// Spacing of the points of the minimum-curvature line, in mean track
+/// widths: TU Munich's 3 m on their circuits' 12 m. Measured on Spielberg
+/// (flying, margin 0.6 m, s at 4x the points): 3 m 103.738 s, 2 m 103.728 s.
+const MINCURV_SPACING_WIDTHS: f64 = 0.25;
+/// Rounds of the minimum-curvature line, each on a reference re-sampled
+/// along the last one's line (TU Munich's IQP takes at least 3). Spielberg:
+/// 1 round 103.759 s, 3 rounds 103.738 s.
+pub(super) const MINCURV_ROUNDS: usize = 3;
+/// Minimum-curvature QPs on the offset space of the pointwise line, each
+/// after a tightening of the bounds where the line left the room.
+const MINCURV_CONTAIN_ROUNDS: usize = 3;
+
+/// `mincurv` on a flying lap: TU Munich's minimum-curvature line
+/// ([`mincurv::min_curvature_line`]: one offset per point every
+/// [`MINCURV_SPACING_WIDTHS`] track widths, each bounded at its own point),
+/// then carried into the offset space on the frame rebased on it and kept
+/// inside there: from the zero offsets (the line), in the room beside each
+/// control value's peak, minimum-curvature QPs on the control values, the
+/// bounds tightened where the line leaves the room, a few times, then
+/// [`contain`]. (The points are bounded at the points only, and the room
+/// measured along the normals of the previous reference: on Spielberg the
+/// line came to 0.32 m of an edge at margin 0.6 m. Its zero offsets in the
+/// convex-hull bounds, which would pull it off every apex over four
+/// spans, gave 104.110 s, these steps 103.767 s, the points themselves
+/// 103.738 s.) `observer` gets the points and the objective after every
+/// QP of the points, and returns `false` to stop. Returns the space and
+/// the line's control values in it.
+fn flying_min_curvature(
+    space: &OffsetSpace,
+    options: &OptimizeOptions,
+    cancel: &AtomicBool,
+    observer: &mut dyn FnMut(&[Point], f64) -> bool,
+) -> Result<(OffsetSpace, Vec<f64>), OptimizeError> {
+    let frame = space.frame();
+    let line = mincurv::min_curvature_line(
+        frame,
+        options.margin_m,
+        MINCURV_SPACING_WIDTHS * frame.mean_width(),
+        MINCURV_ITERATIONS,
+        MINCURV_ROUNDS,
+        &mut |_, path, f| observer(path, f),
+    )
+    .map_err(OptimizeError::Method)?;
+    let mut space = OffsetSpace::on_frame(
+        frame.rebase(&line),
+        None,
+        LapMode::Flying,
+        options.nodes,
+        options.margin_m,
+    )?
+    .relaxed();
+    let check = space.grid(CONTAIN_SAMPLES_PER_CONTROL * space.dim());
+    let grid = space.grid(SAMPLES_PER_CONTROL * space.dim());
+    let mut z = space.clamp(&vec![0.0; space.dim()]);
+    for _ in 0..MINCURV_CONTAIN_ROUNDS {
+        z = mincurv::min_curvature(&space, &grid, &z, MINCURV_ITERATIONS, &mut |_, _, _| {
+            !cancel.load(Ordering::Relaxed)
+        })
+        .map_err(OptimizeError::Method)?;
+        if space.tighten(&z, &check, false) == 0 {
+            break;
+        }
+        z = space.clamp(&z);
+    }
+    let z = contain(&mut space, &check, &z);
+    Ok((space, z))
 }
 
 /// How the descents bound the control values.
@@ -680,6 +762,7 @@ fn finish(
         stop_reason,
         wall_time_s: start.elapsed().as_secs_f64(),
         options: options.clone(),
+        search_space: SearchSpace::Offsets,
     })
 }
 
@@ -936,3 +1019,91 @@ pub(super) fn run_standing_auto(
         ..line
     })
 }
+
+/// The paper's search (Algorithm 2, its budget and acquisition) on offset
+/// lines, for a track where the node construction has no line on the track
+/// (a full-size circuit): the control values of a cubic B-spline of the
+/// lateral offset from the minimum-curvature line, one per node the
+/// construction would take (`nodes`, or by default one per 0.6 rad of
+/// turning, at least [`BO_OFFSET_MIN_CONTROLS`]), in a box of the room
+/// beside each control value's peak within
+/// [`super::search::OFFSET_SEARCH_REACH_WIDTHS`] track widths of it. The
+/// first evaluation is the minimum-curvature line itself (on the track by
+/// construction), so the search always has a line and returns one at least
+/// as fast; the edge distance is the search's constraint as in the paper's
+/// space. The minimum-curvature QPs are not evaluations: the history is the
+/// search's alone (a resumed run computes them again, deterministically).
+pub(super) fn run_bo_on_offsets(
+    track: &Track,
+    vehicle: &Vehicle,
+    options: &OptimizeOptions,
+    strategy: &dyn AcquisitionStrategy,
+    observer: &mut dyn FnMut(&Evaluation),
+    cancel: &AtomicBool,
+    replay: &[Evaluation],
+) -> Result<OptimizeResult, OptimizeError> {
+    let start = Instant::now();
+    let flying = OffsetSpace::new(track, LapMode::Flying, None, options.margin_m)?;
+    let go_on = |_: &[f64], _: f64| !cancel.load(Ordering::Relaxed);
+    let controls = options
+        .nodes
+        .unwrap_or_else(|| crate::candidate::default_node_count(track).max(BO_OFFSET_MIN_CONTROLS));
+    // The reference: on a flying lap `mincurv`'s line in its space, on a
+    // standing start the minimum-curvature line of the track's offset lines
+    // carried into the standing course's frame (as `auto`'s).
+    let (space, reference) = match options.lap_mode() {
+        LapMode::Flying => {
+            flying_min_curvature(&flying, options, cancel, &mut |_, _| go_on(&[], 0.0))?
+        }
+        LapMode::Standing => {
+            let grid = flying.grid(SAMPLES_PER_CONTROL * flying.dim());
+            let zero = vec![0.0; flying.dim()];
+            let curv = mincurv::min_curvature(
+                &flying,
+                &grid,
+                &zero,
+                MINCURV_ITERATIONS,
+                &mut |_, z, f| go_on(z, f),
+            )
+            .map_err(OptimizeError::Method)?;
+            let space = standing_space_on(&flying, &curv, track, options)?;
+            let z = space.clamp(&vec![0.0; space.dim()]);
+            (space, z)
+        }
+    };
+    let points = SAMPLES_PER_CONTROL * space.dim();
+    let problem = OffsetProblem::new(
+        vehicle,
+        space,
+        reference,
+        controls,
+        points,
+        VERIFY_REFINE * points,
+    );
+    let SearchRecord {
+        history,
+        best,
+        stop_reason,
+        ..
+    } = super::search::search_with(&problem, options, strategy, observer, cancel, replay);
+    let best = best.map(|(i, t)| (i, t, problem.controls(&history[i].w)));
+    let markers = super::search::node_markers(&history, options.initial);
+    let result = finish(
+        track,
+        vehicle,
+        options,
+        problem.space(),
+        history,
+        best,
+        stop_reason,
+        start,
+        points,
+    )?;
+    Ok(OptimizeResult {
+        node_markers: markers,
+        ..result
+    })
+}
+
+/// Fewest control values of `bo` on offset lines.
+pub const BO_OFFSET_MIN_CONTROLS: usize = 12;

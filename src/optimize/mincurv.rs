@@ -11,9 +11,10 @@
 
 use crate::geometry::Point;
 use crate::laptime::LapMode;
-use crate::offset::{OffsetGrid, OffsetSpace};
+use crate::offset::{Basis, FramePoint, OffsetGrid, OffsetSpace, ReferenceFrame};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT};
+use std::collections::BTreeMap;
 
 /// Curvature of the sampled line at every point where it is defined (1/m),
 /// with its derivative with respect to the lateral offsets of the point and
@@ -84,14 +85,33 @@ pub fn curvature_objective(space: &OffsetSpace, grid: &OffsetGrid, z: &[f64]) ->
 /// Largest change of an offset (m) below which the iteration has converged.
 const CONVERGED_M: f64 = 1e-3;
 
+/// The bounds of a minimum-curvature problem: of the control values of an
+/// offset space, or of the offsets at the points of a pointwise grid.
+struct Bounds<'a> {
+    lower: &'a [f64],
+    upper: &'a [f64],
+    mode: LapMode,
+}
+
+impl<'a> Bounds<'a> {
+    fn of(space: &'a OffsetSpace) -> Bounds<'a> {
+        Bounds {
+            lower: space.lower(),
+            upper: space.upper(),
+            mode: space.mode(),
+        }
+    }
+}
+
 /// One QP of Heilmeier et al.: the z that minimises the linearised sum of squared
 /// curvatures around z0 inside the bounds.
-fn qp_step(space: &OffsetSpace, grid: &OffsetGrid, z0: &[f64]) -> Result<Vec<f64>, String> {
-    let k = space.dim();
+fn qp_step(bounds: &Bounds, grid: &OffsetGrid, z0: &[f64]) -> Result<Vec<f64>, String> {
+    let k = bounds.lower.len();
     let path = grid.path(z0);
-    let cv = curvature(grid, &path, space.mode());
-    // Rows of J = dkappa/dz, sparse (each sample has four controls).
-    let mut p = vec![0.0; k * k];
+    let cv = curvature(grid, &path, bounds.mode);
+    // J = dkappa/dz is sparse (each sample has four controls): the upper
+    // triangle of J'J, keyed (column, row), summed in the order of the rows.
+    let mut p: BTreeMap<(usize, usize), f64> = BTreeMap::new();
     let mut q = vec![0.0; k];
     let scale = 1.0 / cv.kappa.iter().map(|x| x * x).sum::<f64>().max(1e-300);
     let mut row: Vec<(usize, f64)> = Vec::with_capacity(12);
@@ -100,7 +120,9 @@ fn qp_step(space: &OffsetSpace, grid: &OffsetGrid, z0: &[f64]) -> Result<Vec<f64
         for t in 0..3 {
             let b = &grid.basis[idx[t]];
             for j in 0..4 {
-                row.push((b.index[j], b.weight[j] * dk[t]));
+                if b.weight[j] != 0.0 {
+                    row.push((b.index[j], b.weight[j] * dk[t]));
+                }
             }
         }
         // Residual at z0 minus J z0, so that kappa(z) ~ J z + (kappa0 - J z0).
@@ -109,34 +131,33 @@ fn qp_step(space: &OffsetSpace, grid: &OffsetGrid, z0: &[f64]) -> Result<Vec<f64
         for &(m1, v1) in &row {
             q[m1] += 2.0 * scale * c * v1;
             for &(m2, v2) in &row {
-                p[m1 * k + m2] += 2.0 * scale * v1 * v2;
+                if m1 <= m2 {
+                    *p.entry((m2, m1)).or_insert(0.0) += 2.0 * scale * v1 * v2;
+                }
             }
         }
     }
     // A little damping keeps the step inside the region where the
     // linearisation holds and the matrix positive definite.
-    let trace: f64 = (0..k).map(|i| p[i * k + i]).sum();
+    let trace: f64 = (0..k).map(|i| p.get(&(i, i)).copied().unwrap_or(0.0)).sum();
     let damping = 1e-6 * trace / k as f64;
     for i in 0..k {
-        p[i * k + i] += 2.0 * damping;
+        *p.entry((i, i)).or_insert(0.0) += 2.0 * damping;
         q[i] -= 2.0 * damping * z0[i];
     }
     let mut cols = Vec::new();
     let mut rows = Vec::new();
     let mut vals = Vec::new();
-    for j in 0..k {
-        for i in 0..=j {
-            let v = p[i * k + j];
-            if v != 0.0 {
-                rows.push(i);
-                cols.push(j);
-                vals.push(v);
-            }
+    for (&(j, i), &v) in &p {
+        if v != 0.0 {
+            rows.push(i);
+            cols.push(j);
+            vals.push(v);
         }
     }
     let pmat = CscMatrix::new_from_triplets(k, k, rows, cols, vals);
     // Pinned controls as equalities, the others as two inequalities.
-    let (lo, hi) = (space.lower(), space.upper());
+    let (lo, hi) = (bounds.lower, bounds.upper);
     let pinned: Vec<usize> = (0..k).filter(|&i| hi[i] - lo[i] <= 1e-12).collect();
     let free: Vec<usize> = (0..k).filter(|&i| hi[i] - lo[i] > 1e-12).collect();
     let nrows = pinned.len() + 2 * free.len();
@@ -200,21 +221,126 @@ pub fn min_curvature(
     iterations: usize,
     observer: &mut dyn FnMut(usize, &[f64], f64) -> bool,
 ) -> Result<Vec<f64>, String> {
+    iterate(&Bounds::of(space), grid, z0, iterations, observer)
+}
+
+fn iterate(
+    bounds: &Bounds,
+    grid: &OffsetGrid,
+    z0: &[f64],
+    iterations: usize,
+    observer: &mut dyn FnMut(usize, &[f64], f64) -> bool,
+) -> Result<Vec<f64>, String> {
     let mut z = z0.to_vec();
     for it in 1..=iterations {
-        let next = qp_step(space, grid, &z)?;
+        let next = qp_step(bounds, grid, &z)?;
         let change = next
             .iter()
             .zip(&z)
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
         z = next;
-        let f = curvature_objective(space, grid, &z);
+        let f = curvature(grid, &grid.path(&z), bounds.mode)
+            .kappa
+            .iter()
+            .map(|k| k * k)
+            .sum();
         if !observer(it, &z, f) || change < CONVERGED_M {
             break;
         }
     }
     Ok(z)
+}
+
+/// Fraction of the radius of curvature the pointwise line may move towards
+/// the center of a bend of the reference (as the offset spaces' bound).
+const POINTWISE_MAX_FOLD: f64 = 0.5;
+
+/// The samples of `frame` every `spacing_m` (at most) with one offset of
+/// their own each, and their bounds: the edges less `margin_m`.
+fn pointwise_grid(
+    frame: &ReferenceFrame,
+    margin_m: f64,
+    spacing_m: f64,
+) -> Result<(OffsetGrid, Vec<f64>, Vec<f64>), String> {
+    let length = frame.length();
+    let n = ((length / spacing_m).ceil() as usize).max(8);
+    let s: Vec<f64> = (0..n).map(|i| i as f64 * length / n as f64).collect();
+    let points: Vec<FramePoint> = s.iter().map(|&si| frame.at(si)).collect();
+    let basis = (0..n)
+        .map(|i| Basis {
+            index: [i; 4],
+            weight: [1.0, 0.0, 0.0, 0.0],
+        })
+        .collect();
+    let (mut lower, mut upper) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    for (&si, f) in s.iter().zip(&points) {
+        let (wl, wr) = frame.widths(si);
+        let (mut lo, mut hi) = (-(wr - margin_m), wl - margin_m);
+        if f.curvature > 0.0 {
+            hi = hi.min(POINTWISE_MAX_FOLD / f.curvature);
+        } else if f.curvature < 0.0 {
+            lo = lo.max(POINTWISE_MAX_FOLD / f.curvature);
+        }
+        if lo > hi {
+            return Err(format!(
+                "the track is narrower than twice the margin ({margin_m} m) near s = {si:.1} m"
+            ));
+        }
+        lower.push(lo);
+        upper.push(hi);
+    }
+    let grid = OffsetGrid {
+        s,
+        frame: points,
+        basis,
+    };
+    Ok((grid, lower, upper))
+}
+
+/// TU Munich's minimum-curvature line of a closed track: the offsets of
+/// points every `spacing_m` along the reference, each bounded by the edges
+/// less the margin at its own point, that minimise the integral of the
+/// squared curvature of the line through them (Gauss-Newton QPs as in
+/// [`min_curvature`], up to `iterations` each); then `rounds - 1` times the
+/// same again on a reference re-sampled along the new line, with its own
+/// normals (their "IQP"), so that the linearisation holds where the line
+/// runs. Returns the line's points. `observer` as in [`min_curvature`],
+/// with the points of the line (the iterations counted over all rounds).
+pub fn min_curvature_line(
+    frame: &ReferenceFrame,
+    margin_m: f64,
+    spacing_m: f64,
+    iterations: usize,
+    rounds: usize,
+    observer: &mut dyn FnMut(usize, &[Point], f64) -> bool,
+) -> Result<Vec<Point>, String> {
+    let mut frame = frame.clone();
+    let mut line = Vec::new();
+    let mut done = 0;
+    for round in 0..rounds.max(1) {
+        let (grid, lower, upper) = pointwise_grid(&frame, margin_m, spacing_m)?;
+        let bounds = Bounds {
+            lower: &lower,
+            upper: &upper,
+            mode: LapMode::Flying,
+        };
+        let z0: Vec<f64> = (0..lower.len())
+            .map(|i| 0.0f64.clamp(lower[i], upper[i]))
+            .collect();
+        let (mut go_on, base) = (true, done);
+        let z = iterate(&bounds, &grid, &z0, iterations, &mut |it, z, f| {
+            done = base + it;
+            go_on = observer(done, &grid.path(z), f);
+            go_on
+        })?;
+        line = grid.path(&z);
+        if !go_on || round + 1 == rounds {
+            break;
+        }
+        frame = frame.rebase(&line);
+    }
+    Ok(line)
 }
 
 #[cfg(test)]

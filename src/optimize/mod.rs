@@ -33,7 +33,7 @@ pub use options::{check, OptimizeOptions, OptionsError, BO_ITERATIONS, OFFSET_IT
 pub use run::Optimization;
 pub use search::{
     optimize, optimize_with, search, search_with, EvalStatus, Evaluation, Evaluator, NodeMarker,
-    OptimizeResult, Outcome, Problem, SearchRecord, StopReason,
+    OptimizeResult, Outcome, Problem, SearchRecord, SearchSpace, StopReason,
 };
 pub use trials::{
     mean_ci95, run_comparison, run_comparison_resumable, run_trials, Arm, Comparison,

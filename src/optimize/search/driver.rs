@@ -16,7 +16,8 @@ use std::time::Instant;
 
 use super::evaluator::{Evaluator, Problem, SearchRecord};
 use super::record::{
-    EvalStatus, Evaluation, NodeMarker, OptimizeResult, ResumeState, StopReason, MAX_CHECK_POINTS,
+    EvalStatus, Evaluation, NodeMarker, OptimizeResult, ResumeState, SearchSpace, StopReason,
+    MAX_CHECK_POINTS,
 };
 
 /// GP targets of the history: the lap time of every line that was timed
@@ -333,6 +334,15 @@ pub fn optimize_with(
         return crate::optimize::methods::run(track, vehicle, options, observer, cancel, replay);
     }
     let eval = Evaluator::new(track, vehicle, options)?;
+    // A track without the paper's nodes whose center candidate leaves it
+    // (a full-size circuit: 40 nodes of a cubic spline cannot follow it)
+    // has no line of the construction to start from: the search runs on
+    // offset lines around the minimum-curvature line instead.
+    if track.nodes.is_empty() && options.containment && !eval.center_on_track() {
+        return crate::optimize::methods::run_bo_on_offsets(
+            track, vehicle, options, strategy, observer, cancel, replay,
+        );
+    }
     let record = search_with(&eval, options, strategy, observer, cancel, replay);
     let start = Instant::now();
     let SearchRecord {
@@ -380,6 +390,7 @@ pub fn optimize_with(
         stop_reason,
         wall_time_s: wall_time_s + start.elapsed().as_secs_f64(),
         options: options.clone(),
+        search_space: SearchSpace::Nodes,
     })
 }
 
@@ -388,7 +399,7 @@ pub fn optimize_with(
 /// paper's node markers).
 const MARKERS: [usize; 5] = [0, 10, 20, 30, 40];
 
-fn node_markers(history: &[Evaluation], initial: usize) -> Vec<NodeMarker> {
+pub(crate) fn node_markers(history: &[Evaluation], initial: usize) -> Vec<NodeMarker> {
     MARKERS
         .iter()
         .filter(|&&k| initial + k <= history.len())
@@ -485,7 +496,8 @@ pub fn search_with(
             let fallback = (index == options.initial && best.is_none())
                 .then(|| problem.fallback())
                 .flatten();
-            let (x, acquisition_value) = if let Some(x) = fallback {
+            let start = (index == 0).then(|| problem.start()).flatten();
+            let (x, acquisition_value) = if let Some(x) = fallback.or(start) {
                 (x, None)
             } else if index < options.initial || !strategy.uses_models() {
                 (proposer.uniform(), None)

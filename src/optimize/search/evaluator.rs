@@ -60,6 +60,11 @@ pub trait Problem {
     fn fallback(&self) -> Option<Vec<f64>> {
         None
     }
+    /// A unit-box point evaluated first, in place of the initial design's
+    /// first draw (default: none, every initial point drawn).
+    fn start(&self) -> Option<Vec<f64>> {
+        None
+    }
 }
 
 /// The record of a search: every evaluation, the best feasible one, why it stopped.
@@ -110,6 +115,22 @@ impl<'a> Evaluator<'a> {
             // their means over 20 seeds stay within the 95 % bands.)
             solver: SolverSettings::default(),
         })
+    }
+
+    /// Whether the center candidate (zero offsets) stays on the track at
+    /// the fine points, the margin kept: where it does not, the paper's
+    /// construction has no line to start from (full-size circuits).
+    pub fn center_on_track(&self) -> bool {
+        let zero = vec![0.0; self.space.dim()];
+        let fine = self.options.fine_points.max(self.options.points);
+        self.space
+            .line(&zero, fine, self.options.lap_mode())
+            .is_ok_and(|l| {
+                self.edges
+                    .containment(&l.path(), self.options.margin_m)
+                    .excursion_m
+                    <= 0.0
+            })
     }
 
     /// The candidate space (nodes, normals, bounds).

@@ -101,6 +101,21 @@ pub enum StopReason {
     Cancelled,
 }
 
+/// The space a run searched: what its `w` are.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SearchSpace {
+    /// The paper's construction: lateral offsets at the track's nodes,
+    /// joined by a cubic spline (`bo` where that has a line on the track).
+    #[default]
+    Nodes,
+    /// Offset lines: control values of a cubic B-spline of the lateral
+    /// offset from a reference curve (the track's smoothed center line, or
+    /// the minimum-curvature line for `auto` and for `bo` on a track whose
+    /// node construction has no line on the track).
+    Offsets,
+}
+
 /// The best w after a number of evaluations beyond the initial ones.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct NodeMarker {
@@ -152,6 +167,10 @@ pub struct OptimizeResult {
     pub wall_time_s: f64,
     /// The options of the run.
     pub options: OptimizeOptions,
+    /// The space the run searched (`w` are its coordinates); results
+    /// stored before the field existed read as `nodes`.
+    #[serde(default)]
+    pub search_space: SearchSpace,
 }
 
 /// Most points of the check of the reported lap time on a 4x finer grid
