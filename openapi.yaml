@@ -1227,6 +1227,7 @@ components:
         stop_reason: {type: string, enum: [budget, converged, cancelled]}
         wall_time_s: {type: number}
         options: {$ref: "#/components/schemas/OptimizeOptions"}
+        search_space: {type: string, enum: [nodes, offsets], description: "The space the run searched: `nodes`, the paper's lateral offsets at the track's nodes (`bo` where its center candidate stays on the track); `offsets`, control values of a cubic B-spline of the lateral offset from a reference curve (mincurv, mintime, auto; and `bo` on a track without the paper's nodes whose center candidate leaves it, e.g. a full-size circuit, searching around the minimum-curvature line)."}
         comparison: {$ref: "#/components/schemas/TrialsReport"}
     Evaluation:
       type: object

@@ -7,8 +7,8 @@ use raceline::laptime::{min_lap_time, LapMode, SolverSettings};
 use raceline::offset::{OffsetSpace, TrackRegion};
 use raceline::optimize::mintime::lap_time_and_gradient;
 use raceline::optimize::{
-    methods, optimize, Evaluation, Method, OptimizeOptions, OptimizeResult, StopReason,
-    OFFSET_ITERATIONS,
+    methods, optimize, run_comparison, Arm, Comparison, Evaluation, Method, OptimizeOptions,
+    OptimizeResult, SearchSpace, StopReason, OFFSET_ITERATIONS,
 };
 use raceline::track::Track;
 use raceline::vehicle::Vehicle;
@@ -545,5 +545,157 @@ fn the_standing_descent_budget_is_a_fixed_work_between_its_bounds() {
             assert!(work + points > methods::STANDING_DESCENT_POINT_SOLVES);
         }
         last = it;
+    }
+}
+
+/// TU Munich's minimum-curvature line of a circuit (`tracks/tumftm/racelines/`).
+fn tum_line(name: &str) -> Vec<Point> {
+    let path = format!(
+        "{}/tracks/tumftm/racelines/{name}_mincurv.csv",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    std::fs::read_to_string(path)
+        .expect("TUM line")
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+        .map(|l| {
+            let v: Vec<f64> = l
+                .split(',')
+                .map(|x| x.trim().parse().expect("number"))
+                .collect();
+            [v[0], v[1]]
+        })
+        .collect()
+}
+
+/// A closed path re-sampled to n points along a periodic chord-length spline.
+fn resampled(points: &[Point], n: usize) -> Vec<Point> {
+    Spline2::periodic(points)
+        .resample_closed(n)
+        .iter()
+        .map(|p| p.pos)
+        .collect()
+}
+
+/// The distance of a result's line to the track file's edges, by brute
+/// force at 10x its points.
+fn independent_edge_distance(track: &Track, result: &OptimizeResult) -> f64 {
+    let line = line_points(result);
+    TrackRegion::of_track(track, 8).min_edge_distance(&resampled(&line, 10 * line.len()))
+}
+
+#[test]
+fn mincurv_is_at_least_as_fast_as_tu_munichs_minimum_curvature_line_on_a_circuit() {
+    // Brands Hatch (the circuits benchmark has all six): both lines timed
+    // by Algorithm 1, flying, at 4x the returned line's points; ours 0.6 m
+    // from the edges (TUM's comes to 0.609 m here). Before TUM's method was
+    // implemented, ours was 107.02 s against TUM's 101.30 s.
+    let track = Track::builtin("BrandsHatch").unwrap();
+    let veh = car();
+    let result = line_of(
+        &track,
+        &veh,
+        &options(Method::Mincurv, OFFSET_ITERATIONS, 0.6),
+    );
+    let m = result.raceline.points.len();
+    let tum = min_lap_time(
+        &resampled(&tum_line("BrandsHatch"), 4 * m),
+        &veh,
+        LapMode::Flying,
+    )
+    .expect("TUM's line timed")
+    .lap_time_s;
+    let ours = result.lap_time_check_s.expect("the 4x check");
+    assert!(ours <= tum, "mincurv {ours} s against TUM's {tum} s");
+    let d = independent_edge_distance(&track, &result);
+    assert!(d > 0.6 - 0.01, "{d} m from an edge");
+}
+
+#[test]
+fn bo_on_a_circuit_searches_offset_lines_and_returns_a_line_inside_the_track() {
+    // The paper's node construction has no line on a full-size circuit
+    // (its center candidate leaves the track): the search runs on offset
+    // lines around the minimum-curvature line and says so.
+    let track = Track::builtin("BrandsHatch").unwrap();
+    let veh = car();
+    let opts = OptimizeOptions {
+        method: Method::Bo,
+        lap: Some(LapMode::Flying),
+        iterations: Some(6),
+        margin_m: 0.6,
+        ..OptimizeOptions::default()
+    };
+    let result = line_of(&track, &veh, &opts);
+    assert_eq!(result.search_space, SearchSpace::Offsets);
+    assert_eq!(result.history.len(), opts.initial + 6);
+    // Its first evaluation is the minimum-curvature line, on the track.
+    assert_eq!(result.history[0].status, raceline::optimize::EvalStatus::Ok);
+    let d = independent_edge_distance(&track, &result);
+    assert!(d > 0.6 - 0.01, "{d} m from an edge");
+    // Faster than the center line, timed the same way.
+    let center = min_lap_time(&resampled(&track.center_line, 4000), &veh, LapMode::Flying)
+        .unwrap()
+        .lap_time_s;
+    assert!(
+        result.lap_time_fine_s < center,
+        "{} s vs center {center} s",
+        result.lap_time_fine_s
+    );
+    // The JSON says which space was searched.
+    let json = serde_json::to_value(&result).unwrap();
+    assert_eq!(json["search_space"], "offsets");
+}
+
+#[test]
+fn bo_on_a_paper_track_keeps_the_papers_node_space() {
+    let track = Track::builtin("ETHZ").unwrap();
+    let veh = Vehicle::orca();
+    let opts = OptimizeOptions {
+        iterations: Some(2),
+        ..OptimizeOptions::default()
+    };
+    let result = line_of(&track, &veh, &opts);
+    assert_eq!(result.search_space, SearchSpace::Nodes);
+    assert_eq!(result.w.len(), result.nodes.len());
+}
+
+#[test]
+fn a_comparison_of_the_four_methods_gives_a_line_for_each_on_a_circuit() {
+    let track = Track::builtin("BrandsHatch").unwrap();
+    let veh = car();
+    let base = OptimizeOptions {
+        lap: Some(LapMode::Flying),
+        margin_m: 0.6,
+        iterations: Some(4),
+        ..OptimizeOptions::default()
+    };
+    let arm = |method: &str| Arm {
+        name: None,
+        options: serde_json::json!({"method": method})
+            .as_object()
+            .unwrap()
+            .clone(),
+    };
+    let comparison = Comparison {
+        trials: 1,
+        arms: ["bo", "mincurv", "mintime", "auto"].map(arm).to_vec(),
+    };
+    let report =
+        run_comparison(&track, &veh, &base, &comparison, Some(1), &|_, _| {}).expect("a report");
+    assert_eq!(report.bands.len(), 4);
+    for band in &report.bands {
+        assert!(
+            band.failures.is_empty(),
+            "{}: {:?}",
+            band.arm,
+            band.failures
+        );
+        assert_eq!(band.runs.len(), 1, "{}", band.arm);
+        assert!(band.final_mean_s.is_finite() && band.final_mean_s > 0.0);
+        assert!(
+            band.runs[0].min_edge_distance_m > 0.6 - 0.01,
+            "{}",
+            band.arm
+        );
     }
 }

@@ -1022,17 +1022,17 @@ pub(super) fn run_standing_auto(
 
 /// The paper's search (Algorithm 2, its budget and acquisition) on offset
 /// lines, for a track where the node construction has no line on the track
-/// (a full-size circuit): the control values of a cubic B-spline of the
-/// lateral offset from the minimum-curvature line, one per node the
-/// construction would take (`nodes`, or by default one per 0.6 rad of
-/// turning, at least [`BO_OFFSET_MIN_CONTROLS`]), in a box of the room
-/// beside each control value's peak within
-/// [`super::search::OFFSET_SEARCH_REACH_WIDTHS`] track widths of it. The
-/// first evaluation is the minimum-curvature line itself (on the track by
-/// construction), so the search always has a line and returns one at least
-/// as fast; the edge distance is the search's constraint as in the paper's
-/// space. The minimum-curvature QPs are not evaluations: the history is the
+/// (a full-size circuit): `nodes` coordinates (by default one per 0.6 rad
+/// of turning, at least [`BO_OFFSET_MIN_CONTROLS`]) spread by a coarse
+/// cubic B-spline over the control values of the minimum-curvature line's
+/// offset space ([`OffsetProblem`]), each within
+/// [`super::search::OFFSET_SEARCH_REACH_WIDTHS`] track widths. The first
+/// evaluation is the minimum-curvature line itself (on the track), so the
+/// search always has a line and returns one at least as fast on its grid;
+/// the edge distance is the search's constraint as in the paper's space.
+/// The minimum-curvature QPs are not evaluations: the history is the
 /// search's alone (a resumed run computes them again, deterministically).
+/// The result's `w` are the line's control values in that space.
 pub(super) fn run_bo_on_offsets(
     track: &Track,
     vehicle: &Vehicle,

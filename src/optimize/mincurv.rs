@@ -1,9 +1,19 @@
 //! The minimum-curvature line: the offsets that minimise the sum of squared
 //! curvatures of the sampled line, inside the bounds, as a sequence of
 //! quadratic programs solved by Clarabel. Each program linearises the
-//! curvature at the current line (Gauss-Newton), as Heilmeier et al. iterate
-//! their QP on the new line; a step that does not lower the true objective
-//! is shortened.
+//! curvature at the current line (Gauss-Newton with S' held, Heilmeier et
+//! al.'s model), as they iterate their QP on the new line.
+//!
+//! Two forms: on the control values of an offset space ([`min_curvature`],
+//! the start of `auto`), and TU Munich's own ([`min_curvature_line`],
+//! `mincurv` on a flying lap): one offset per point a fraction of a track
+//! width apart, each bounded at its own point, the reference re-sampled
+//! along the new line between rounds. The first, with a few hundred
+//! B-spline control values each bounded by the narrowest room over its
+//! four spans, was 3-6 % slower than TUM's published lines on the six
+//! circuits (Spielberg 108.74 s against 104.20 s, its integral of kappa^2
+//! 0.243 against 0.232 1/m): too few control values, and bounds that hold
+//! every apex off the edge; 600 control values still left 1.5-3 %.
 //!
 //! Reference: A. Heilmeier, A. Wischnewski, L. Hermansdorfer, J. Betz,
 //! M. Lienkamp and B. Lohmann, "Minimum curvature trajectory planning and
