@@ -261,17 +261,27 @@ fn flying_min_curvature(
         &mut |_, path, f| observer(path, f),
     )
     .map_err(OptimizeError::Method)?;
-    let mut space = OffsetSpace::on_frame(
+    // Where the frame on the points leaves a control value no room (the
+    // points come closer than the margin between them at a narrow place:
+    // Monza), the QPs run on the track's own offset space from its center
+    // line instead.
+    let (mut space, z0) = match OffsetSpace::on_frame(
         frame.rebase(&line),
         None,
         LapMode::Flying,
         options.nodes,
         options.margin_m,
-    )?
-    .relaxed();
+    ) {
+        Ok(s) => {
+            let s = s.relaxed();
+            let z0 = s.clamp(&vec![0.0; s.dim()]);
+            (s, z0)
+        }
+        Err(_) => (space.clone(), vec![0.0; space.dim()]),
+    };
     let check = space.grid(CONTAIN_SAMPLES_PER_CONTROL * space.dim());
     let grid = space.grid(SAMPLES_PER_CONTROL * space.dim());
-    let mut z = space.clamp(&vec![0.0; space.dim()]);
+    let mut z = z0;
     for _ in 0..MINCURV_CONTAIN_ROUNDS {
         z = mincurv::min_curvature(&space, &grid, &z, MINCURV_ITERATIONS, &mut |_, _, _| {
             !cancel.load(Ordering::Relaxed)
