@@ -38,7 +38,7 @@ pub use options::{
 pub use run::Optimization;
 pub use search::{
     optimize, optimize_with, search, search_with, EvalStatus, Evaluation, Evaluator, NodeMarker,
-    OptimizeResult, Outcome, Problem, ReportedLap, SearchRecord, StopReason,
+    OptimizeResult, Outcome, Problem, ReportedLap, SearchRecord, SearchSpace, StopReason,
 };
 pub use trials::{
     mean_ci95, run_comparison, run_comparison_resumable, run_trials, Arm, Comparison,
