@@ -14,7 +14,7 @@ use super::search::{
 use super::{mincurv, mintime, OptimizeError, OptimizeOptions};
 use crate::geometry::{Point, SplinePoint};
 use crate::laptime::{min_lap_time, LapMode, SpeedProfile};
-use crate::offset::{OffsetGrid, OffsetSpace};
+use crate::offset::{OffsetGrid, OffsetSpace, TrackRegion};
 use crate::track::Containment;
 use crate::track::Track;
 use crate::vehicle::Vehicle;
@@ -251,7 +251,7 @@ fn flying_min_curvature(
     cancel: &AtomicBool,
     observer: &mut dyn FnMut(&[Point], f64) -> bool,
 ) -> Result<(OffsetSpace, Vec<f64>), OptimizeError> {
-    let frame = space.frame();
+    let (own, frame) = (space, space.frame());
     let line = mincurv::min_curvature_line(
         frame,
         options.margin_m,
@@ -293,8 +293,28 @@ fn flying_min_curvature(
         z = space.clamp(&z);
     }
     let z = contain(&mut space, &check, &z);
+    // Checked against the track's own edges by brute force: on a frame
+    // rebased on the points the room is measured along normals that can
+    // cross at a hairpin (Norisring: 0.011 m from an edge at margin 0.6
+    // by this check, 0.6 m by the frame's widths). Such a line gives way
+    // to the QPs on the track's own space.
+    let region = TrackRegion::from_edge_points(frame.left_edge(), frame.right_edge(), 8);
+    if region.min_edge_distance(&check.path(&z)) < options.margin_m - MINCURV_EDGE_SLACK_M {
+        let grid = own.grid(SAMPLES_PER_CONTROL * own.dim());
+        let zero = vec![0.0; own.dim()];
+        let z = mincurv::min_curvature(own, &grid, &zero, MINCURV_ITERATIONS, &mut |_, _, _| {
+            !cancel.load(Ordering::Relaxed)
+        })
+        .map_err(OptimizeError::Method)?;
+        return Ok((own.clone(), z));
+    }
     Ok((space, z))
 }
+
+/// How much closer than the margin the brute-force check of the
+/// minimum-curvature line may find it (m): the interpolation of the edges
+/// between the file's points (tests/offset_methods.rs uses 0.1 m).
+const MINCURV_EDGE_SLACK_M: f64 = 0.05;
 
 /// How the descents bound the control values.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
