@@ -433,7 +433,9 @@ fn a_comparison_whose_worker_is_killed_ends_on_another_with_the_librarys_report(
         seed: 21,
         fine_points: 200,
         ..Default::default()
-    };
+    }
+    // The server's margin: the F1TENTH car's width.
+    .margin_for(&Vehicle::f110());
     let comparison = raceline::optimize::Comparison {
         trials: 2,
         arms: serde_json::from_value(body["arms"].clone()).expect("arms"),

@@ -150,14 +150,18 @@ fn minimum_time_beats_minimum_curvature_which_beats_the_center_line() {
     let track = Track::builtin("Spielberg").unwrap();
     let run = |method| line_of(&track, &car(), &options(method, 60, 0.6));
     let mincurv = run(Method::Mincurv);
-    let auto = run(Method::Auto);
+    // The descent's default budget: mincurv now follows TU Munich's method
+    // and is within 0.05 % of auto's line on this circuit.
+    let auto = line_of(&track, &car(), &options(Method::Auto, 600, 0.6));
     let center = mincurv.history[0].lap_time_s.unwrap();
     assert!(
         mincurv.lap_time_s < center,
         "{} vs {center}",
         mincurv.lap_time_s
     );
-    assert!(auto.lap_time_s < mincurv.lap_time_s);
+    // Both at the resolution they report (their grids differ).
+    let (a, m) = (auto.lap_time().lap_time_s, mincurv.lap_time().lap_time_s);
+    assert!(a < m, "auto {a} s, mincurv {m} s");
     // The lap time never rises along the minimum-time iterations.
     let times: Vec<f64> = auto
         .history
@@ -651,6 +655,7 @@ fn bo_on_a_paper_track_keeps_the_papers_node_space() {
     let track = Track::builtin("ETHZ").unwrap();
     let veh = Vehicle::orca();
     let opts = OptimizeOptions {
+        method: Method::Bo,
         iterations: Some(2),
         ..OptimizeOptions::default()
     };

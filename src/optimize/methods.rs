@@ -154,7 +154,10 @@ pub(super) fn run(
         })?;
         let grid = space.grid(SAMPLES_PER_CONTROL * space.dim());
         let lap = lap_of(&z, &grid);
-        rec.start_level(lap, lap_of(&z, &space.grid(reference_points(&space, options))));
+        rec.start_level(
+            lap,
+            lap_of(&z, &space.grid(reference_points(&space, options))),
+        );
         rec.record(&z, lap, None);
         return rec.finish(track, vehicle, options, &space, true);
     }

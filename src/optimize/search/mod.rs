@@ -19,6 +19,5 @@ pub use evaluator::{Evaluator, Outcome, Problem, SearchRecord};
 pub use offsets::{OffsetProblem, OFFSET_SEARCH_REACH_WIDTHS};
 pub use record::{
     EvalStatus, Evaluation, NodeMarker, OptimizeResult, ReportedLap, ResumeState, SearchSpace,
-    StopReason,
-    MAX_CHECK_POINTS, RESOLUTION_TOLERANCE,
+    StopReason, MAX_CHECK_POINTS, RESOLUTION_TOLERANCE,
 };
