@@ -5,6 +5,8 @@
 //! following A. Jain and M. Morari, "Computing the racing line using Bayesian
 //! optimization", IEEE CDC 2020.
 //!
+//! - [`csv`]: the one reader of the delimited files the tool takes (tracks,
+//!   paths, racing lines).
 //! - [`track`]: center line, widths, nodes; JSON and CSV formats.
 //! - [`vehicle`]: mass, axle distances, friction.
 //! - [`candidate`]: lateral offsets w at the nodes -> a spline path.

@@ -240,7 +240,7 @@ fn line_export(
             _ => {
                 return Err(bad_param(
                     "step",
-                    &format!("must be a number of metres of at least {MIN_STEP_M}"),
+                    format!("must be a number of metres of at least {MIN_STEP_M}"),
                 ))
             }
         },
