@@ -105,7 +105,7 @@ fn a_full_size_car_keeps_its_width_off_the_edges_and_its_files_read_back() {
         d.join("nor.json"),
         d.join("nor.csv"),
         d.join("nor_f1tenth.csv"),
-        d.join("nor_1m.csv"),
+        d.join("nor_half_m.csv"),
     );
     // The GT preset is 2.0 m wide: no --margin, so 1.1 m from the edges
     // (half the width and 5 % of it).
@@ -136,7 +136,7 @@ fn a_full_size_car_keeps_its_width_off_the_edges_and_its_files_read_back() {
         "--csv",
         stepped.to_str().unwrap(),
         "--step",
-        "1",
+        "0.5",
         "--csv-active-limit",
     ]);
     let r = read_json(&out);
@@ -171,7 +171,7 @@ fn a_full_size_car_keeps_its_width_off_the_edges_and_its_files_read_back() {
     assert!(closest >= 1.05, "closest to an edge {closest} m");
 
     // Each file reads back as a path of the same lap, to 0.3 %.
-    for (file, what) in [(&csv, "tum"), (&f1, "f1tenth"), (&stepped, "tum at 1 m")] {
+    for (file, what) in [(&csv, "tum"), (&f1, "f1tenth"), (&stepped, "tum at 0.5 m")] {
         let again = laptime_of(file, "gt", "flying");
         assert!(
             (again - lap).abs() <= 3e-3 * lap,
@@ -179,7 +179,7 @@ fn a_full_size_car_keeps_its_width_off_the_edges_and_its_files_read_back() {
         );
     }
     // TUM's layout closes a flying lap with its first point again; F1TENTH
-    // waypoints do not; the 1 m file has its steps and the limit column.
+    // waypoints do not; the 0.5 m file has its steps and the limit column.
     let first = &rows[0];
     let last = &rows[rows.len() - 1];
     assert_eq!((&first[1], &first[2]), (&last[1], &last[2]));
@@ -207,7 +207,7 @@ fn a_full_size_car_keeps_its_width_off_the_edges_and_its_files_read_back() {
         .collect();
     let length = r["length_m"].as_f64().unwrap_or(s[s.len() - 1]);
     for (k, w) in s.windows(2).enumerate().take(s.len() - 2) {
-        assert!((w[1] - w[0] - 1.0).abs() < 1e-6, "step {k}: {w:?}");
+        assert!((w[1] - w[0] - 0.5).abs() < 1e-6, "step {k}: {w:?}");
     }
     assert!(length > 2000.0);
 }

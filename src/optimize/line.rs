@@ -216,10 +216,11 @@ impl RacingLine {
     }
 
     /// The line at a fixed arc-length step (m): points at s = 0, step,
-    /// 2 step, ... (and at the finish of a standing start), every quantity
-    /// interpolated linearly in s between the two points around (the
-    /// heading along the shorter turn); the active limit is the one of the
-    /// point before. A flying lap interpolates across its closing segment.
+    /// 2 step, ... (and at the finish of a standing start); the position on
+    /// the cubic Hermite curve through the two points around with their
+    /// headings as tangents (the heading its direction), every other
+    /// quantity interpolated linearly in s; the active limit is the one of
+    /// the point before. A flying lap interpolates across its closing segment.
     pub fn resampled(&self, step_m: f64) -> RacingLine {
         let n = self.points.len();
         if n < 2 || !(step_m.is_finite() && step_m > 0.0) {
@@ -263,11 +264,45 @@ impl RacingLine {
                     0.0
                 };
                 let lerp = |x: f64, y: f64| x + f * (y - x);
+                // Position on the cubic Hermite curve through both points
+                // with their headings as tangents (a chord would put kinks
+                // at the line's own points, which Algorithm 1 reads as
+                // curvature), heading along it.
+                let ds = s1 - s0;
+                let (f2, f3) = (f * f, f * f * f);
+                let (h00, h10, h01, h11) = (
+                    2.0 * f3 - 3.0 * f2 + 1.0,
+                    f3 - 2.0 * f2 + f,
+                    -2.0 * f3 + 3.0 * f2,
+                    f3 - f2,
+                );
+                let (d00, d10, d01, d11) = (
+                    6.0 * f2 - 6.0 * f,
+                    3.0 * f2 - 4.0 * f + 1.0,
+                    -6.0 * f2 + 6.0 * f,
+                    3.0 * f2 - 2.0 * f,
+                );
+                let (ta, tb) = (
+                    [ds * a.heading_rad.cos(), ds * a.heading_rad.sin()],
+                    [ds * b.heading_rad.cos(), ds * b.heading_rad.sin()],
+                );
+                let hermite =
+                    |p0: f64, m0: f64, p1: f64, m1: f64| h00 * p0 + h10 * m0 + h01 * p1 + h11 * m1;
+                let slope =
+                    |p0: f64, m0: f64, p1: f64, m1: f64| d00 * p0 + d10 * m0 + d01 * p1 + d11 * m1;
+                let (dx, dy) = (
+                    slope(a.x_m, ta[0], b.x_m, tb[0]),
+                    slope(a.y_m, ta[1], b.y_m, tb[1]),
+                );
                 RacingLinePoint {
                     s_m: s,
-                    x_m: lerp(a.x_m, b.x_m),
-                    y_m: lerp(a.y_m, b.y_m),
-                    heading_rad: wrap(a.heading_rad + f * wrap(b.heading_rad - a.heading_rad)),
+                    x_m: hermite(a.x_m, ta[0], b.x_m, tb[0]),
+                    y_m: hermite(a.y_m, ta[1], b.y_m, tb[1]),
+                    heading_rad: if dx == 0.0 && dy == 0.0 {
+                        wrap(a.heading_rad + f * wrap(b.heading_rad - a.heading_rad))
+                    } else {
+                        dy.atan2(dx)
+                    },
                     curvature_radpm: lerp(a.curvature_radpm, b.curvature_radpm),
                     speed_mps: lerp(a.speed_mps, b.speed_mps),
                     time_s: lerp(t0, t1),
@@ -289,6 +324,48 @@ impl RacingLine {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_line_at_a_fixed_step_stays_on_the_circle_its_points_are_on() {
+        // A flying lap on a circle of radius 50 m, 40 points: resampled at
+        // 0.5 m (a tenth of the spacing) the points stay on the circle to
+        // the Hermite curve's error, and their arc lengths are the steps.
+        let (r, n) = (50.0, 40);
+        let length = TAU * r;
+        let points = (0..n)
+            .map(|k| {
+                let a = TAU * k as f64 / n as f64;
+                RacingLinePoint {
+                    s_m: r * a,
+                    x_m: r * a.cos(),
+                    y_m: r * a.sin(),
+                    heading_rad: wrap(a + FRAC_PI_2),
+                    curvature_radpm: 1.0 / r,
+                    speed_mps: 10.0,
+                    time_s: r * a / 10.0,
+                    accel_long_mps2: 0.0,
+                    accel_lat_mps2: 2.0,
+                    active_limit: ActiveLimit::Grip,
+                }
+            })
+            .collect();
+        let line = RacingLine {
+            mode: LapMode::Flying,
+            lap_time_s: length / 10.0,
+            length_m: length,
+            points,
+        };
+        let stepped = line.resampled(0.5);
+        assert_eq!(stepped.points.len(), (length / 0.5).ceil() as usize);
+        for (k, p) in stepped.points.iter().enumerate() {
+            assert!((p.s_m - 0.5 * k as f64).abs() < 1e-9);
+            let off = p.x_m.hypot(p.y_m) - r;
+            assert!(off.abs() < 2e-3, "point {k}: {off} m off the circle");
+            let tangent = wrap(p.y_m.atan2(p.x_m) + FRAC_PI_2);
+            assert!(wrap(p.heading_rad - tangent).abs() < 1e-3, "point {k}");
+            assert!((p.time_s - p.s_m / 10.0).abs() < 1e-9);
+        }
+    }
     use crate::candidate::CandidateSpace;
     use crate::laptime::min_lap_time;
     use crate::track::Track;
