@@ -42,4 +42,10 @@ venv=$(cd "$venv" && pwd)
 cd "$work"
 "$venv/bin/schemathesis" run "$root/openapi.yaml" --url "$url" \
   --max-examples 50 --seed 1 --workers 1 --request-timeout 30 \
-  --exclude-checks positive_data_acceptance,use_after_free --report-dir "$work/report"
+  --exclude-checks positive_data_acceptance,use_after_free --report-dir "$work/report" \
+  --exclude-operation-id jobEvents
+# jobEvents is left out: its text/event-stream is declared as a string so
+# that generated clients (openapi-python-client) read the stream, and
+# schemathesis checks each event against that schema as an object (ST108).
+# Every event is checked against ProgressEvent / FinalEvent by the Rust
+# tests (tests/api.rs) instead.
