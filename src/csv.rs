@@ -170,7 +170,7 @@ impl Table {
                     CsvError::whole(format!(
                         "{what}: no column `{}` in the header ({})",
                         names[0],
-                        self.header.join(&d_str(self.delimiter))
+                        self.header.join(&self.delimiter.to_string())
                     ))
                 })
             })
@@ -199,10 +199,6 @@ impl Table {
             })
             .collect()
     }
-}
-
-fn d_str(d: char) -> String {
-    d.to_string()
 }
 
 /// A row that reads as prose, not as column names: an empty cell or one

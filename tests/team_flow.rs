@@ -205,11 +205,16 @@ fn a_full_size_car_keeps_its_width_off_the_edges_and_its_files_read_back() {
         .iter()
         .map(|r| r[0].parse().unwrap())
         .collect();
-    let length = r["length_m"].as_f64().unwrap_or(s[s.len() - 1]);
+    // Every step 0.5 m but the last, which closes the lap at its length.
+    let length = r["raceline"]["length_m"].as_f64().unwrap();
     for (k, w) in s.windows(2).enumerate().take(s.len() - 2) {
         assert!((w[1] - w[0] - 0.5).abs() < 1e-6, "step {k}: {w:?}");
     }
-    assert!(length > 2000.0);
+    assert!(
+        (s[s.len() - 1] - length).abs() < 1e-6,
+        "{} vs {length}",
+        s[s.len() - 1]
+    );
 }
 
 #[test]
