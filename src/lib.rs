@@ -22,13 +22,38 @@
 //! - [`plot`]: SVG plots of a run and the drawable track geometry (edges,
 //!   node markers, the lines after 0..40 iterations).
 //!
+//! ## A racing line in ten lines
+//!
+//! A track (built in, or your own: [`track::Track::from_csv_str`] reads
+//! TUM's CSV), a car (a preset, or a [`vehicle::Vehicle`] of your own with
+//! its width, which sets the margin to the edges), one run, the line:
+//!
 //! ```
-//! use raceline::{candidate::CandidateSpace, laptime::{min_lap_time, LapMode}, track::Track, vehicle::Vehicle};
-//! let track = Track::builtin("ETHZ").unwrap();
-//! let space = CandidateSpace::for_track(&track).unwrap();
-//! let line = space.line(&vec![0.0; space.dim()], 100, LapMode::Standing).unwrap();
-//! let profile = min_lap_time(&line.path(), &Vehicle::orca(), LapMode::Standing).unwrap();
-//! assert!((profile.lap_time_s - 8.648).abs() < 0.01);
+//! use raceline::optimize::{Method, Optimization, OptimizeOptions};
+//! use raceline::{track::Track, vehicle::Vehicle};
+//! let track = Track::builtin("UCB").unwrap();
+//! let car = Vehicle::preset("f110").unwrap();
+//! // `auto`, the default, is the fastest; `mincurv` the quickest to run.
+//! let options = OptimizeOptions { method: Method::Mincurv, ..Default::default() }.margin_for(&car);
+//! let result = Optimization::new(&track, &car, &options).run().unwrap();
+//! let lap = result.lap_time(); // the line timed at its check resolution
+//! let planner_file = result.raceline.to_csv(); // TUM's trajectory columns
+//! assert!(lap.lap_time_s > 0.0 && planner_file.starts_with("# s_m;x_m;y_m"));
+//! ```
+//!
+//! Algorithm 1 alone, on a path of your own:
+//!
+//! ```
+//! use raceline::{laptime::{min_lap_time, LapMode}, vehicle::Vehicle};
+//! // A circle of radius 20 m: the car can go no faster than sqrt(mu g R).
+//! let path: Vec<[f64; 2]> = (0..400)
+//!     .map(|i| std::f64::consts::TAU * i as f64 / 400.0)
+//!     .map(|a| [20.0 * a.cos(), 20.0 * a.sin()])
+//!     .collect();
+//! let car = Vehicle::preset("f110").unwrap();
+//! let profile = min_lap_time(&path, &car, LapMode::Flying).unwrap();
+//! let closed_form = std::f64::consts::TAU * 20.0 / (car.mu * car.g * 20.0).sqrt();
+//! assert!((profile.lap_time_s - closed_form).abs() < 1e-3 * closed_form);
 //! ```
 
 pub mod candidate;

@@ -16,8 +16,8 @@ use crate::track::{Track, SECTION_WIDTHS};
 /// The area between a track's left and right edge polygons.
 #[derive(Clone, Debug)]
 pub struct TrackRegion {
-    left: Vec<Point>,
-    right: Vec<Point>,
+    left: EdgeLoop,
+    right: EdgeLoop,
     /// Where the edge points are along the track, for a region of a track.
     sections: Option<Sections>,
 }
@@ -37,49 +37,129 @@ struct Sections {
     reach: f64,
 }
 
-/// Distance from p to the segment a-b.
-fn segment_distance(p: Point, a: Point, b: Point) -> f64 {
+/// Squared distance from p to the segment a-b: a brute-force scan takes the
+/// smallest of these and one root at the end (a root, or `hypot`, per
+/// segment made the check of a 8000-point line against a circuit's refined
+/// edges cost minutes).
+fn segment_distance2(p: Point, a: Point, b: Point) -> f64 {
     let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let (px, py) = (p[0] - a[0], p[1] - a[1]);
     let len2 = dx * dx + dy * dy;
     let t = if len2 > 0.0 {
-        (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0)
+        ((px * dx + py * dy) / len2).clamp(0.0, 1.0)
     } else {
         0.0
     };
-    (p[0] - a[0] - t * dx).hypot(p[1] - a[1] - t * dy)
+    let (ex, ey) = (px - t * dx, py - t * dy);
+    ex * ex + ey * ey
 }
 
 /// Whether p is inside the closed polygon (even-odd rule).
 fn inside_polygon(poly: &[Point], p: Point) -> bool {
-    let n = poly.len();
+    let Some(&last) = poly.last() else {
+        return false;
+    };
     let mut inside = false;
-    for i in 0..n {
-        let a = poly[i];
-        let b = poly[(i + 1) % n];
-        if (a[1] > p[1]) != (b[1] > p[1]) {
-            let x = a[0] + (p[1] - a[1]) / (b[1] - a[1]) * (b[0] - a[0]);
-            if p[0] < x {
-                inside = !inside;
-            }
+    let mut a = last;
+    for &b in poly {
+        if crosses_to_the_right(a, b, p) {
+            inside = !inside;
         }
+        a = b;
     }
     inside
 }
 
-/// Smallest distance from p to the closed polyline.
-fn polyline_distance(poly: &[Point], p: Point) -> f64 {
-    let n = poly.len();
-    (0..n)
-        .map(|i| segment_distance(p, poly[i], poly[(i + 1) % n]))
-        .fold(f64::INFINITY, f64::min)
+/// Whether the ray from p towards +x crosses the segment a-b (the even-odd
+/// rule's test of one segment).
+fn crosses_to_the_right(a: Point, b: Point, p: Point) -> bool {
+    (a[1] > p[1]) != (b[1] > p[1]) && p[0] < a[0] + (p[1] - a[1]) / (b[1] - a[1]) * (b[0] - a[0])
+}
+
+/// Segments of an [`EdgeLoop`] a bounding box covers.
+const CHUNK: usize = 32;
+
+/// A closed edge polyline with the bounding box of every run of [`CHUNK`]
+/// segments: a scan over all segments that skips a run only where its box
+/// shows that no segment of it can matter (farther than the nearest found,
+/// or not crossed by the ray), so every answer is the full scan's.
+#[derive(Clone, Debug)]
+struct EdgeLoop {
+    points: Vec<Point>,
+    /// Per run: the box's lower and upper corners.
+    boxes: Vec<(Point, Point)>,
+}
+
+impl EdgeLoop {
+    fn new(points: Vec<Point>) -> EdgeLoop {
+        let n = points.len();
+        let boxes = (0..n.div_ceil(CHUNK))
+            .map(|c| {
+                let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+                for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
+                    for q in [points[i], points[(i + 1) % n]] {
+                        lo = [lo[0].min(q[0]), lo[1].min(q[1])];
+                        hi = [hi[0].max(q[0]), hi[1].max(q[1])];
+                    }
+                }
+                (lo, hi)
+            })
+            .collect();
+        EdgeLoop { points, boxes }
+    }
+
+    /// Segment i: from point i to the next (the last back to the first).
+    fn segment(&self, i: usize) -> (Point, Point) {
+        let n = self.points.len();
+        (self.points[i], self.points[(i + 1) % n])
+    }
+
+    /// The segments of run c.
+    fn run(&self, c: usize) -> std::ops::Range<usize> {
+        c * CHUNK..((c + 1) * CHUNK).min(self.points.len())
+    }
+
+    /// Smallest distance from p to the loop.
+    fn distance(&self, p: Point) -> f64 {
+        let mut best = f64::INFINITY;
+        for (c, &(lo, hi)) in self.boxes.iter().enumerate() {
+            let dx = (lo[0] - p[0]).max(p[0] - hi[0]).max(0.0);
+            let dy = (lo[1] - p[1]).max(p[1] - hi[1]).max(0.0);
+            if dx * dx + dy * dy >= best {
+                continue;
+            }
+            for i in self.run(c) {
+                let (a, b) = self.segment(i);
+                best = best.min(segment_distance2(p, a, b));
+            }
+        }
+        best.sqrt()
+    }
+
+    /// Whether p is inside the loop (even-odd rule, as [`inside_polygon`]).
+    fn contains(&self, p: Point) -> bool {
+        let mut inside = false;
+        for (c, &(lo, hi)) in self.boxes.iter().enumerate() {
+            if p[1] < lo[1] || p[1] > hi[1] || p[0] > hi[0] {
+                continue;
+            }
+            for i in self.run(c) {
+                let (a, b) = self.segment(i);
+                if crosses_to_the_right(a, b, p) {
+                    inside = !inside;
+                }
+            }
+        }
+        inside
+    }
 }
 
 impl TrackRegion {
     /// The region between two closed edge polylines.
     pub fn new(left: &[Point], right: &[Point]) -> TrackRegion {
         TrackRegion {
-            left: left.to_vec(),
-            right: right.to_vec(),
+            left: EdgeLoop::new(left.to_vec()),
+            right: EdgeLoop::new(right.to_vec()),
             sections: None,
         }
     }
@@ -153,8 +233,8 @@ impl TrackRegion {
     /// Signed distance of p to the nearer edge (m): positive inside the
     /// track (inside exactly one of the two edge polygons), negative outside.
     pub fn signed_distance(&self, p: Point) -> f64 {
-        let d = polyline_distance(&self.left, p).min(polyline_distance(&self.right, p));
-        if inside_polygon(&self.left, p) != inside_polygon(&self.right, p) {
+        let d = self.left.distance(p).min(self.right.distance(p));
+        if self.left.contains(p) != self.right.contains(p) {
             d
         } else {
             -d
@@ -197,16 +277,17 @@ impl TrackRegion {
         };
         let left: Vec<Point> = sections
             .within(&sections.left, s)
-            .map(|j| self.left[j])
+            .map(|j| self.left.points[j])
             .collect();
         let right: Vec<Point> = sections
             .within(&sections.right, s)
-            .map(|j| self.right[j])
+            .map(|j| self.right.points[j])
             .collect();
         let open_distance = |pts: &[Point]| {
             pts.windows(2)
-                .map(|w| segment_distance(p, w[0], w[1]))
+                .map(|w| segment_distance2(p, w[0], w[1]))
                 .fold(f64::INFINITY, f64::min)
+                .sqrt()
         };
         let d = open_distance(&left).min(open_distance(&right));
         let polygon: Vec<Point> = left.iter().chain(right.iter().rev()).copied().collect();
@@ -312,6 +393,45 @@ mod tests {
                 [r * a.cos(), r * a.sin()]
             })
             .collect()
+    }
+
+    #[test]
+    fn the_boxed_scan_answers_as_the_full_scan_over_every_segment() {
+        // A wavy closed loop of 1000 segments (runs of CHUNK with boxes that
+        // overlap and nest) and points inside, outside and on its vertices'
+        // rows: distance and inside-ness against a plain scan of every
+        // segment.
+        use rand::{Rng, SeedableRng};
+        let n = 1000;
+        let points: Vec<Point> = (0..n)
+            .map(|i| {
+                let a = std::f64::consts::TAU * i as f64 / n as f64;
+                let r = 50.0 + 8.0 * (7.0 * a).sin() + 3.0 * (31.0 * a).cos();
+                [r * a.cos(), r * a.sin()]
+            })
+            .collect();
+        let edge = EdgeLoop::new(points.clone());
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut probes: Vec<Point> = (0..2000)
+            .map(|_| [rng.random_range(-70.0..70.0), rng.random_range(-70.0..70.0)])
+            .collect();
+        probes.extend(points.iter().step_by(37).map(|q| [q[0] - 0.5, q[1]]));
+        let (mut inside, mut outside) = (0, 0);
+        for p in probes {
+            let full = (0..n)
+                .map(|i| segment_distance2(p, points[i], points[(i + 1) % n]))
+                .fold(f64::INFINITY, f64::min)
+                .sqrt();
+            assert_eq!(edge.distance(p), full, "{p:?}");
+            let is_in = inside_polygon(&points, p);
+            assert_eq!(edge.contains(p), is_in, "{p:?}");
+            if is_in {
+                inside += 1;
+            } else {
+                outside += 1;
+            }
+        }
+        assert!(inside > 500 && outside > 500, "{inside} / {outside}");
     }
 
     #[test]
