@@ -2,7 +2,7 @@
 # two worker processes, all on one job store: what docker/test.sh runs as
 # containers without compose (its part 3). For users with a registry:
 #   docker compose -f docker/compose.yaml up --build
-# Then: RACELINE_URL=http://127.0.0.1:8080 cargo test --release --test api
+# Then: RACELINE_URL=http://127.0.0.1:8080 cargo test --profile tests --test api
 # A worker killed mid-job (`docker kill -s KILL <project>-worker-1`) loses its
 # lease; the other worker resumes the job from its stored evaluations and ends
 # it with the result its seed gives uninterrupted. More workers:

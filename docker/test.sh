@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # CI's test container: builds the image of docker/Dockerfile from the
 # checkout's release binary (no registry), then
-#  1. runs the black-box HTTP suite (`cargo test --release --test api` with
+#  1. runs the black-box HTTP suite (`cargo test --profile tests --test api` with
 #     RACELINE_URL) against `raceline serve` in a container on a volume;
 #  2. kills that container with SIGKILL while a job runs, starts a new one on
 #     the same volume and checks that the job resumes (second attempt, every
@@ -89,11 +89,11 @@ health_flags() {
 }
 
 # --- the binary and the image ---------------------------------------------------
-# The test target builds the binary too; after `cargo test --release` (CI)
+# The test target builds the binary too; after `cargo test --profile tests` (CI)
 # both are up to date and this builds nothing.
-cargo test --release --test api --no-run >/dev/null 2>&1 ||
-  cargo test --release --test api --no-run
-bin=target/release/raceline
+cargo test --profile tests --test api --no-run >/dev/null 2>&1 ||
+  cargo test --profile tests --test api --no-run
+bin=target/tests/raceline
 [ -x "$bin" ] || fail "$bin was not built"
 
 work=$(mktemp -d)
@@ -229,9 +229,9 @@ wait_healthy raceline-test-$$-a "$addr"
 pid=$("${engine[@]}" inspect --format '{{.State.Pid}}' raceline-test-$$-a)
 uid=$(awk '/^Uid:/ {print $2}' "/proc/$pid/status")
 [ "$uid" = 10001 ] || fail "raceline serve runs as uid $uid, not 10001"
-say "suite: RACELINE_URL=$url cargo test --release --test api"
+say "suite: RACELINE_URL=$url cargo test --profile tests --test api"
 suite_log=$work/suite.log
-if ! RACELINE_URL=$url cargo test --release --test api >"$suite_log" 2>&1; then
+if ! RACELINE_URL=$url cargo test --profile tests --test api >"$suite_log" 2>&1; then
   cat "$suite_log" >&2
   "${engine[@]}" logs raceline-test-$$-a 2>&1 | tail -50 >&2
   fail "the suite failed against the container"

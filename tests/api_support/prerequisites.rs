@@ -2,7 +2,7 @@
 //! packages, the generated clients' npm packages, Chromium for the dashboard,
 //! the PostgreSQL server binaries): `scripts/setup-tests.sh` installs what is
 //! missing, and [`ensure`] runs it once per test binary before the first
-//! use, so that `cargo test --release` in a fresh clone is the whole set-up.
+//! use, so that `cargo test --profile tests` in a fresh clone is the whole set-up.
 //! A second run changes nothing and reaches no network. If it cannot install
 //! something (no network, not root), the test that needed it fails with the
 //! script's message: no test skips.

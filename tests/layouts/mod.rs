@@ -2,7 +2,7 @@
 //! figure-eight whose center line crosses itself (a bridge), a track given
 //! by sparse points, a hairpin. `tests/data/{figure_eight,sparse,hairpin}.json`
 //! are these tracks as written by
-//! `RACELINE_WRITE_LAYOUTS=1 cargo test --release --test track_layouts`;
+//! `RACELINE_WRITE_LAYOUTS=1 cargo test --profile tests --test track_layouts`;
 //! a test checks that the files are what the generator makes.
 
 #![allow(dead_code)]
