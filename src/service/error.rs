@@ -1,7 +1,6 @@
 //! The one error type of the HTTP layer: every handler returns it, and it
 //! becomes a status code with a JSON body `{"error": {"code", "message", "field"}}`.
 
-use super::jobs::EngineError;
 use super::store::StoreError;
 use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
@@ -207,17 +206,5 @@ impl std::error::Error for ApiError {}
 impl From<StoreError> for ApiError {
     fn from(e: StoreError) -> ApiError {
         ApiError::storage(e)
-    }
-}
-
-impl From<EngineError> for ApiError {
-    fn from(e: EngineError) -> ApiError {
-        match e {
-            EngineError::ShuttingDown => ApiError::Unavailable(e.to_string()),
-            EngineError::QueueFull(retry_s) => ApiError::QueueFull(retry_s),
-            EngineError::NotFound(_) => ApiError::NotFound(e.to_string()),
-            EngineError::Ended { .. } => ApiError::Conflict(e.to_string()),
-            EngineError::Store(e) => ApiError::storage(e),
-        }
     }
 }

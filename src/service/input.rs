@@ -2,6 +2,7 @@
 //! tracks, vehicles and options with errors that name the field at fault.
 
 use super::error::ApiError;
+use super::job::JobSpec;
 use super::AppState;
 use crate::optimize::{Arm, Comparison, ComparisonError, Method, OptimizeError, OptimizeOptions};
 use crate::track::{Track, TrackError, TrackSpec};
@@ -417,23 +418,6 @@ fn check_run(
             ApiError::invalid(field, other.to_string())
         }
     })
-}
-
-/// A validated job: what a worker needs to run it.
-#[derive(Clone, Debug)]
-pub struct JobSpec {
-    /// The track.
-    pub track: Track,
-    /// The track as stored: its built-in name or the inline object.
-    pub track_ref: Value,
-    /// The vehicle.
-    pub vehicle: Vehicle,
-    /// The options: of the run, or for a comparison the base options
-    /// (unresolved, as the arms change them) that each arm changes.
-    pub options: OptimizeOptions,
-    /// The arms and seeds of a comparison job (`options.trials`,
-    /// `options.arms`); None for a job of one run.
-    pub comparison: Option<Comparison>,
 }
 
 impl JobSpec {

@@ -1,5 +1,9 @@
 //! A job as the engine and the HTTP layer see it, whichever store keeps it.
 
+use crate::optimize::{Comparison, OptimizeOptions};
+use crate::track::Track;
+use crate::vehicle::Vehicle;
+use serde_json::Value;
 use uuid::Uuid;
 
 /// Where a job is in its life.
@@ -121,4 +125,22 @@ pub struct JobEnd {
     /// best lap from then on. Progress records of a descent's coarse levels
     /// are timed on their own (coarser) samples and can lie below it.
     pub best_lap_time_s: Option<f64>,
+}
+
+/// A validated job: what a worker needs to run it (parsed from a request
+/// and read back from the store in [`super::input`]).
+#[derive(Clone, Debug)]
+pub struct JobSpec {
+    /// The track.
+    pub track: Track,
+    /// The track as stored: its built-in name or the inline object.
+    pub track_ref: Value,
+    /// The vehicle.
+    pub vehicle: Vehicle,
+    /// The options: of the run, or for a comparison the base options
+    /// (unresolved, as the arms change them) that each arm changes.
+    pub options: OptimizeOptions,
+    /// The arms and seeds of a comparison job (`options.trials`,
+    /// `options.arms`); None for a job of one run.
+    pub comparison: Option<Comparison>,
 }

@@ -3,8 +3,7 @@
 //! a heartbeat, cancellation flags, and the broadcast of progress events to
 //! live subscribers of this process.
 
-use super::input::JobSpec;
-use super::job::{JobEnd, JobRow, JobStatus, NewJob};
+use super::job::{JobEnd, JobRow, JobSpec, JobStatus, NewJob};
 use super::store::{mark_patient_thread, now_unix, Claim, JobStore, StoreError};
 use crate::optimize::{
     run_comparison_resumable, ComparisonOutcome, Evaluation, Optimization, OptimizeError,

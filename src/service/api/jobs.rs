@@ -3,7 +3,8 @@
 use super::{blocking, job_id, rfc3339};
 use crate::optimize::{CsvExport, CsvLayout, RacingLine, TrialsReport, MIN_STEP_M};
 use crate::service::error::ApiError;
-use crate::service::input::{JobSpec, JsonBody};
+use crate::service::input::JsonBody;
+use crate::service::job::JobSpec;
 use crate::service::job::{JobRow, JobStatus};
 use crate::service::jobs::Signal;
 use crate::service::AppState;

@@ -9,6 +9,7 @@ mod laptime;
 mod plots;
 
 use super::error::ApiError;
+use super::jobs::EngineError;
 use super::AppState;
 use axum::extract::{Request, State};
 use axum::http::{header, HeaderName, HeaderValue, Method};
@@ -252,6 +253,20 @@ pub(crate) fn rfc3339(unix_s: f64) -> String {
         rem % 3600 / 60,
         rem % 60
     )
+}
+
+/// The job engine's errors as the client sees them, converted here at the
+/// edge (the engine knows nothing of HTTP).
+impl From<EngineError> for ApiError {
+    fn from(e: EngineError) -> ApiError {
+        match e {
+            EngineError::ShuttingDown => ApiError::Unavailable(e.to_string()),
+            EngineError::QueueFull(retry_s) => ApiError::QueueFull(retry_s),
+            EngineError::NotFound(_) => ApiError::NotFound(e.to_string()),
+            EngineError::Ended { .. } => ApiError::Conflict(e.to_string()),
+            EngineError::Store(e) => ApiError::storage(e),
+        }
+    }
 }
 
 #[cfg(test)]
