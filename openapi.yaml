@@ -1127,6 +1127,7 @@ components:
         containment: {type: boolean, description: "Default true."}
         patience: {type: integer, nullable: true, minimum: 1}
         tolerance_s: {type: number, minimum: 0, description: "Default 0.0001."}
+        effort: {type: string, enum: [low, normal, high], description: "Time auto spends for a line closer to the optimum: low, one start (the minimum-curvature line; on a standing start also the paper's search's line); normal, several starts (besides those the center line, the shortest path and Latin-hypercube perturbations of the minimum-curvature line), each a short descent on the coarsest level, the fastest descended in full; high, more starts and longer coarse descents. The result's `search` reports the starts. Default normal."}
         trials: {type: integer, minimum: 1, maximum: 100, description: "Jobs only: makes the job a comparison of `arms` (default: the base options alone) over this many seeds: seed, seed + 1, ..."}
     Arm:
       type: object
@@ -1385,6 +1386,27 @@ components:
         options: {$ref: "#/components/schemas/OptimizeOptions"}
         search_space: {type: string, enum: [nodes, offsets], description: "The space the run searched: `nodes`, the paper's lateral offsets at the track's nodes (`bo` where its center candidate stays on the track); `offsets`, control values of a cubic B-spline of the lateral offset from a reference curve (mincurv, mintime, auto; and `bo` on a track without the paper's nodes whose center candidate leaves it, e.g. a full-size circuit, searching around the minimum-curvature line)."}
         comparison: {$ref: "#/components/schemas/TrialsReport"}
+        search: {$ref: "#/components/schemas/SearchReport"}
+    SearchReport:
+      type: object
+      additionalProperties: false
+      required: [starts, winner, controls, points]
+      description: "The starts of auto's global layer (absent where the run had one start): each start's lap time after its short descent on one coarse grid (they compare among themselves, not with the run's lap time), and the start the full descent went on from."
+      properties:
+        starts:
+          type: array
+          items:
+            type: object
+            additionalProperties: false
+            required: [label, initial_lap_time_s, lap_time_s, evaluations]
+            properties:
+              label: {type: string, description: "mincurv, bo, center, shortest, lhs-1, lhs-2, ..."}
+              initial_lap_time_s: {type: number, nullable: true, description: "Lap time of the start itself on the search's grid (s); null where Algorithm 1 found no optimum."}
+              lap_time_s: {type: number, nullable: true, description: "Lap time after its short descent on the search's grid (s)."}
+              evaluations: {type: integer, minimum: 1, description: "Evaluations it took: its start and its descent's iterations."}
+        winner: {type: string, description: "Label of the start the full descent went on from."}
+        controls: {type: integer, minimum: 1, description: "Control values of the coarse level the starts were descended on."}
+        points: {type: integer, minimum: 1, description: "Path points of that level's grid."}
     Evaluation:
       type: object
       required: [index, w, lap_time_s, status, solver_status, excursion_m, min_edge_distance_m, best_lap_time_s, acquisition_value, wall_time_s]

@@ -6,8 +6,8 @@ use raceline::candidate::default_nodes;
 use raceline::geometry::Point;
 use raceline::laptime::LapMode;
 use raceline::optimize::{
-    run_comparison, Acquisition, Arm, Comparison, CsvExport, CsvLayout, MarginSource, Method,
-    Optimization, OptimizeOptions, MIN_STEP_M,
+    run_comparison, Acquisition, Arm, Comparison, CsvExport, CsvLayout, Effort, MarginSource,
+    Method, Optimization, OptimizeOptions, MIN_STEP_M,
 };
 
 use raceline::request::{LaptimeRequest, PathSource};
@@ -138,6 +138,12 @@ struct OptimizeArgs {
     /// Improvement that counts for --patience (s).
     #[arg(long, default_value_t = OptimizeOptions::default().tolerance_s)]
     tolerance: f64,
+    /// Time traded for quality by the offset-line methods: `low` (half the
+    /// default descent budget), `normal` (the default) or `high` (twice the
+    /// budget and, for `auto`, several starts, each a short coarse descent,
+    /// the fastest descended in full; the summary reports them).
+    #[arg(long, default_value = "normal")]
+    effort: Effort,
     /// Write the full result (or trials report) as JSON here.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -457,6 +463,35 @@ fn laptime(a: LaptimeArgs) -> Result<(), String> {
     Ok(())
 }
 
+/// One line on the starts of `auto`'s global layer: their lap times on the
+/// search's grid, spread and winner.
+fn search_summary(search: &raceline::optimize::SearchReport) -> String {
+    let times: Vec<f64> = search.starts.iter().filter_map(|s| s.lap_time_s).collect();
+    let (lo, hi) = times
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &t| {
+            (a.min(t), b.max(t))
+        });
+    let each: Vec<String> = search
+        .starts
+        .iter()
+        .map(|s| match s.lap_time_s {
+            Some(t) => format!("{} {t:.4}", s.label),
+            None => format!("{} -", s.label),
+        })
+        .collect();
+    format!(
+        "search: {} starts on {} control values ({} points), {:.4} to {:.4} s, won by {}: {}",
+        search.starts.len(),
+        search.controls,
+        search.points,
+        lo,
+        hi,
+        search.winner,
+        each.join(", ")
+    )
+}
+
 fn parse_acquisitions(s: &str) -> Result<Vec<Acquisition>, String> {
     s.split(',')
         .map(|a| a.parse().map_err(|e| format!("--acquisition: {e}")))
@@ -510,6 +545,7 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
         containment: !a.no_containment,
         patience: a.patience,
         tolerance_s: a.tolerance,
+        effort: a.effort,
     };
     let options = if a.margin.is_none() {
         options.margin_for(&vehicle)
@@ -629,6 +665,9 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
         },
         result.wall_time_s
     );
+    if let Some(search) = &result.search {
+        say!("{}", search_summary(search));
+    }
     if let Some(out) = &a.out {
         let mut v = serde_json::to_value(&result).map_err(|e| e.to_string())?;
         v.as_object_mut()

@@ -6,12 +6,13 @@
 //! an interrupted one) ends with the uninterrupted result.
 
 use super::acquisition::AcquisitionStrategy;
+use super::global::{self, SearchReport, StartReport};
 use super::line::RacingLine;
 use super::search::{
     EvalStatus, Evaluation, OffsetProblem, OptimizeResult, SearchRecord, SearchSpace, StopReason,
     MAX_CHECK_POINTS, RESOLUTION_TOLERANCE,
 };
-use super::{mincurv, mintime, OptimizeError, OptimizeOptions};
+use super::{mincurv, mintime, Effort, OptimizeError, OptimizeOptions};
 use crate::geometry::{Point, SplinePoint};
 use crate::laptime::{min_lap_time, LapMode, SpeedProfile};
 use crate::offset::{OffsetGrid, OffsetSpace, TrackRegion};
@@ -133,6 +134,7 @@ pub(super) fn run(
     options.validate()?;
     vehicle.validate()?;
     let start = Instant::now();
+    let options = &with_effort_controls(track, options)?;
     let space = OffsetSpace::new(track, options.lap_mode(), options.nodes, options.margin_m)?;
     let points = SAMPLES_PER_CONTROL * space.dim();
     let grid = space.grid(points);
@@ -173,6 +175,7 @@ pub(super) fn run(
     // keeps the frame of the track.)
     let mut final_space = None;
     let mut descent_converged = true;
+    let mut search = None;
     if !rec.cancelled && matches!(options.method, Method::Mintime | Method::Auto) {
         let (space2, z_start) =
             if options.method == Method::Auto && options.lap_mode() == LapMode::Flying {
@@ -193,6 +196,21 @@ pub(super) fn run(
                 let lap2 = lap_of(&z2, &s2.grid(SAMPLES_PER_CONTROL * s2.dim()));
                 rec.start_level(lap2, lap_of(&z2, &s2.grid(reference)));
                 rec.record(&z2, lap2, None);
+                let z2 = match explore_starts(
+                    &s2,
+                    vehicle,
+                    options,
+                    ("mincurv", z2.clone()),
+                    vec![],
+                    &mut rec,
+                    &lap_of,
+                )? {
+                    Some((report, z)) => {
+                        search = Some(report);
+                        z
+                    }
+                    None => z2,
+                };
                 (s2, z2)
             } else {
                 (space.clone(), z.clone())
@@ -210,7 +228,71 @@ pub(super) fn run(
         final_space = Some(level);
     }
     let space = final_space.unwrap_or(space);
-    rec.finish(track, vehicle, options, &space, descent_converged)
+    let result = rec.finish(track, vehicle, options, &space, descent_converged)?;
+    Ok(OptimizeResult { search, ..result })
+}
+
+/// `options` with the control values of its effort: at [`Effort::High`]
+/// (without `nodes`) twice the track's own count, at most
+/// [`crate::offset::MAX_CONTROLS`], for the descent's methods. Measured on
+/// UCB (standing, F1TENTH, margin 0, `raceline optimize`, s at the check
+/// resolution): 68 control values 750 iterations 4.2299, 136 and 375
+/// 4.2176, 136 and 1500 4.2137, 272 and 3000 4.2087.
+fn with_effort_controls(
+    track: &Track,
+    options: &OptimizeOptions,
+) -> Result<OptimizeOptions, OptimizeError> {
+    if options.effort != Effort::High
+        || options.nodes.is_some()
+        || options.method == Method::Mincurv
+    {
+        return Ok(options.clone());
+    }
+    let own = OffsetSpace::new(track, LapMode::Flying, None, options.margin_m)?.dim();
+    Ok(OptimizeOptions {
+        nodes: Some((2 * own).min(crate::offset::MAX_CONTROLS)),
+        ..options.clone()
+    })
+}
+
+/// The global layer ([`global`]) on `space` from `first` (the frame's
+/// reference line) and `extra` starts, at the run's effort: `None` where
+/// the effort runs one start only or the run was cancelled before a
+/// start was timed; else the report and the winner's control values.
+fn explore_starts(
+    space: &OffsetSpace,
+    vehicle: &Vehicle,
+    options: &OptimizeOptions,
+    first: (&str, Vec<f64>),
+    extra: Vec<(String, Vec<f64>)>,
+    rec: &mut Recorder,
+    lap_of: &dyn Fn(&[f64], &OffsetGrid) -> Option<f64>,
+) -> Result<Option<(SearchReport, Vec<f64>)>, OptimizeError> {
+    let plan = options.effort.search_plan();
+    if plan.starts == 0 || rec.cancelled {
+        return Ok(None);
+    }
+    let list = global::starts(
+        space,
+        (first.0.to_string(), first.1),
+        extra,
+        plan.perturbed,
+        plan.spread,
+        options.seed,
+    );
+    match global::explore(
+        space,
+        vehicle,
+        &list,
+        plan.iterations,
+        rec,
+        lap_of,
+        reference_points(space, options),
+    ) {
+        Ok(found) => Ok(Some(found)),
+        Err(OptimizeError::Cancelled) => Ok(None),
+        Err(e) => Err(e),
+    }
 }
 
 /// Spacing of the points of the minimum-curvature line, in mean track
@@ -461,7 +543,9 @@ pub const POLISH_SAMPLES_PER_CONTROL: usize = 2 * SAMPLES_PER_CONTROL;
 /// The levels of the coarse-to-fine descent on `space`: the same frame
 /// with a half, a quarter, ... of the control values (down to
 /// [`COARSEST_CONTROLS`]), coarsest first, then `space` itself.
-fn levels_of(space: &OffsetSpace) -> Result<Vec<OffsetSpace>, crate::offset::OffsetError> {
+pub(super) fn levels_of(
+    space: &OffsetSpace,
+) -> Result<Vec<OffsetSpace>, crate::offset::OffsetError> {
     let course_extra = space.course_m() - space.frame().length();
     let first_node =
         (space.mode() == LapMode::Standing && course_extra > 0.0).then_some(course_extra);
@@ -623,12 +707,12 @@ fn reference_points(space: &OffsetSpace, options: &OptimizeOptions) -> usize {
 }
 
 /// Collects the iterations of a run and passes new ones to the observer.
-struct Recorder<'a> {
-    history: Vec<Evaluation>,
+pub(super) struct Recorder<'a> {
+    pub(super) history: Vec<Evaluation>,
     /// Index of the first evaluation recorded here in the whole run.
     base: usize,
     best: Option<(usize, f64, Vec<f64>)>,
-    cancelled: bool,
+    pub(super) cancelled: bool,
     start: Instant,
     /// Evaluations an interrupted run stored: not sent again.
     replay: usize,
@@ -670,7 +754,7 @@ impl Recorder<'_> {
     /// themselves (the best is reset), and the line it starts from timed
     /// on it (`lap`) and on the reference grid (`reference`) gives the
     /// shift of the best lap shown.
-    fn start_level(&mut self, lap: Option<f64>, reference: Option<f64>) {
+    pub(super) fn start_level(&mut self, lap: Option<f64>, reference: Option<f64>) {
         self.best = None;
         if let (Some(l), Some(r)) = (lap, reference) {
             self.shift = r - l;
@@ -709,7 +793,7 @@ impl Recorder<'_> {
     }
 
     /// Records an iteration; returns whether to go on.
-    fn record(&mut self, z: &[f64], lap: Option<f64>, value: Option<f64>) -> bool {
+    pub(super) fn record(&mut self, z: &[f64], lap: Option<f64>, value: Option<f64>) -> bool {
         let index = self.base + self.history.len();
         if let Some(t) = lap {
             if self.best.as_ref().is_none_or(|b| t < b.1) {
@@ -843,6 +927,7 @@ fn finish(
         wall_time_s: start.elapsed().as_secs_f64(),
         options: options.clone(),
         search_space: SearchSpace::Offsets,
+        search: None,
     })
 }
 
@@ -981,6 +1066,7 @@ pub(super) fn run_standing_auto(
     // paper's tracks' lines cut their tight corners near the reference's
     // center of curvature, where offsets fold (ETHZMobil: the search's line
     // at 4.455 s is 6.5 s once its offsets are taken into the bounds).
+    let options = &with_effort_controls(track, options)?;
     let flying = OffsetSpace::new(track, LapMode::Flying, options.nodes, options.margin_m)?;
     let flying_grid = flying.grid(SAMPLES_PER_CONTROL * flying.dim());
     let mut rec = Recorder::new(searched, start, replay.len(), observer, cancel);
@@ -1005,16 +1091,16 @@ pub(super) fn run_standing_auto(
     };
     let mut converged = true;
     let mut descended = None;
+    let mut search = None;
     // The descent's budget: `iterations`, or by default the iterations
     // that solve STANDING_DESCENT_POINT_SOLVES path points.
     let mut descent_options = options.clone();
     if let Some(space) = &space {
         let grid = space.grid(SAMPLES_PER_CONTROL * space.dim());
-        descent_options.iterations = Some(
-            options
-                .iterations
-                .unwrap_or_else(|| standing_descent_iterations(grid.s.len())),
-        );
+        descent_options.iterations = Some(options.iterations.unwrap_or_else(|| {
+            let n = standing_descent_iterations(grid.s.len());
+            (n as f64 * options.effort.descent_scale()).round() as usize
+        }));
         // Its start: the minimum-curvature line itself, or the search's
         // line carried into the frame, whichever is faster.
         let z_curv: Vec<f64> = (0..space.dim())
@@ -1027,14 +1113,46 @@ pub(super) fn run_standing_auto(
             lap_of(&z, &space.grid(reference_points(space, options))),
         );
         let mut go_on = rec.record(&z, z_lap, None);
+        let mut extra = Vec::new();
+        let start = |label: &str, lap| StartReport {
+            label: label.to_string(),
+            initial_lap_time_s: lap,
+            lap_time_s: lap,
+            evaluations: 1,
+        };
         if let (true, Some(r)) = (go_on, &bo) {
             let line: Vec<Point> = r.raceline.points.iter().map(|p| [p.x_m, p.y_m]).collect();
             let z_bo = space.fit(&grid, &space.offsets_of_line(&line, &grid.s));
             let bo_lap = lap_of(&z_bo, &grid);
             go_on = rec.record(&z_bo, bo_lap, None);
-            if bo_lap.is_some_and(|b| z_lap.is_none_or(|c| b < c)) {
-                z = z_bo;
+            let bo_wins = bo_lap.is_some_and(|b| z_lap.is_none_or(|c| b < c));
+            if bo_wins {
+                z = z_bo.clone();
             }
+            // The two starts of the descent, timed on its grid.
+            search = Some(SearchReport {
+                starts: vec![start("mincurv", z_lap), start("bo", bo_lap)],
+                winner: if bo_wins { "bo" } else { "mincurv" }.to_string(),
+                controls: space.dim(),
+                points: grid.len(),
+            });
+            extra.push(("bo".to_string(), z_bo));
+        }
+        if go_on {
+            let first = space.clamp(&vec![0.0; space.dim()]);
+            if let Some((report, zw)) = explore_starts(
+                space,
+                vehicle,
+                options,
+                ("mincurv", first),
+                extra,
+                &mut rec,
+                &lap_of,
+            )? {
+                search = Some(report);
+                z = zw;
+            }
+            go_on = !rec.cancelled;
         }
         if go_on {
             let (done, level) = coarse_to_fine(
@@ -1062,7 +1180,9 @@ pub(super) fn run_standing_auto(
         return Ok(bo);
     };
     // The run reports the descent's budget it used.
-    let descent = rec.finish(track, vehicle, &descent_options, &space, converged);
+    let descent = rec
+        .finish(track, vehicle, &descent_options, &space, converged)
+        .map(|r| OptimizeResult { search, ..r });
     let Some(mut bo) = bo else {
         return descent;
     };
@@ -1081,6 +1201,7 @@ pub(super) fn run_standing_auto(
     let mut history = std::mem::take(&mut bo.history);
     history.append(&mut descent.history);
     let stop_reason = descent.stop_reason;
+    let search = descent.search.clone();
     let line = if converged_lap(&descent) < converged_lap(&bo) {
         descent
     } else {
@@ -1090,6 +1211,7 @@ pub(super) fn run_standing_auto(
         history,
         wall_time_s: start.elapsed().as_secs_f64(),
         options: descent_options,
+        search,
         ..line
     })
 }

@@ -14,6 +14,7 @@
 pub mod acquisition;
 pub mod bounded;
 mod error;
+pub mod global;
 pub mod gp;
 mod line;
 pub mod methods;
@@ -27,13 +28,15 @@ mod trials;
 
 pub use acquisition::{Acquisition, AcquisitionFunction, AcquisitionStrategy, Models};
 pub use error::OptimizeError;
+pub use global::{SearchReport, StartReport};
 pub use line::{
     CsvExport, CsvLayout, RacingLine, RacingLinePoint, CSV_HEADER, F1TENTH_HEADER, MAX_STEP_POINTS,
     MIN_STEP_M,
 };
 pub use methods::Method;
 pub use options::{
-    check, MarginSource, OptimizeOptions, OptionsError, BO_ITERATIONS, OFFSET_ITERATIONS,
+    check, Effort, MarginSource, OptimizeOptions, OptionsError, SearchPlan, BO_ITERATIONS,
+    OFFSET_ITERATIONS,
 };
 pub use run::Optimization;
 pub use search::{

@@ -59,6 +59,111 @@ pub struct OptimizeOptions {
     pub patience: Option<usize>,
     /// Improvement that counts for `patience` (s).
     pub tolerance_s: f64,
+    /// How much time `auto` spends for a line closer to the optimum: the
+    /// starts of its global layer ([`Effort::search_plan`]).
+    pub effort: Effort,
+}
+
+/// How much time `auto` spends for a line closer to the optimum.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Effort {
+    /// Half the default descent budget: a first look in half the time.
+    Low,
+    /// The default budget, one start: the minimum-curvature line (on a
+    /// standing start the faster of it and the paper's search's line).
+    #[default]
+    Normal,
+    /// Twice the default budget, and the global layer: several starts,
+    /// each a short coarse descent, the fastest descended in full.
+    High,
+}
+
+impl std::str::FromStr for Effort {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Effort, String> {
+        match s.to_ascii_lowercase().as_str() {
+            "low" => Ok(Effort::Low),
+            "normal" => Ok(Effort::Normal),
+            "high" => Ok(Effort::High),
+            _ => Err(format!(
+                "effort must be one of low, normal, high; got `{s}`"
+            )),
+        }
+    }
+}
+
+/// The global layer's plan at one effort ([`crate::optimize::global`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SearchPlan {
+    /// Whether there is a search over several starts at all.
+    pub starts: usize,
+    /// Latin-hypercube perturbations of the minimum-curvature line.
+    pub perturbed: usize,
+    /// Their spread: the share of each control value's range (0 to 1).
+    pub spread: f64,
+    /// Descent iterations of each start on the coarsest level.
+    pub iterations: usize,
+}
+
+impl SearchPlan {
+    /// Evaluations the plan records at most: every start (the reference,
+    /// the paper's line, the center line, the shortest path and the
+    /// perturbations), its own and its descent's.
+    pub fn records(&self) -> usize {
+        if self.starts == 0 {
+            0
+        } else {
+            (4 + self.perturbed) * (self.iterations + 1)
+        }
+    }
+}
+
+impl Effort {
+    /// The factor on the default descent budget of the offset-line
+    /// methods (`iterations` given: that).
+    pub fn descent_scale(&self) -> f64 {
+        match self {
+            Effort::Low => 0.5,
+            Effort::Normal => 1.0,
+            Effort::High => 2.0,
+        }
+    }
+
+    /// The global layer's plan at this effort.
+    pub fn search_plan(&self) -> SearchPlan {
+        let env = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok());
+        let mut plan = match self {
+            Effort::Low | Effort::Normal => SearchPlan {
+                starts: 0,
+                perturbed: 0,
+                spread: 0.0,
+                iterations: 0,
+            },
+            Effort::High => SearchPlan {
+                starts: 1,
+                perturbed: 4,
+                spread: 0.5,
+                iterations: 30,
+            },
+        };
+        if *self == Effort::High {
+            if let Some(v) = env("RL_PERTURBED") {
+                plan.perturbed = v as usize;
+            }
+            if let Some(v) = env("RL_EXPLORE_IT") {
+                plan.iterations = v as usize;
+            }
+            if let Some(v) = env("RL_SPREAD") {
+                plan.spread = v;
+            }
+            if env("RL_NOSEARCH").is_some() {
+                plan.starts = 0;
+            }
+        }
+        plan
+    }
 }
 
 impl Default for OptimizeOptions {
@@ -78,6 +183,7 @@ impl Default for OptimizeOptions {
             containment: true,
             patience: None,
             tolerance_s: 1e-4,
+            effort: Effort::Normal,
         }
     }
 }
@@ -133,12 +239,14 @@ impl OptimizeOptions {
     /// Iterations of the run at most: `iterations`, or the method's own
     /// default (for `auto` on a standing start its most: the run takes
     /// fewer on a track of many path points,
-    /// [`methods::standing_descent_iterations`]).
+    /// [`methods::standing_descent_iterations`]); the offset-line methods'
+    /// default scaled by the effort ([`Effort::descent_scale`]).
     pub fn iteration_budget(&self) -> usize {
+        let scaled = |n: usize| (n as f64 * self.effort.descent_scale()).round() as usize;
         self.iterations.unwrap_or(if self.searches_then_descends() {
-            methods::STANDING_POLISH_MAX_ITERATIONS
+            scaled(methods::STANDING_POLISH_MAX_ITERATIONS)
         } else if self.uses_offset_lines() {
-            OFFSET_ITERATIONS
+            scaled(OFFSET_ITERATIONS)
         } else {
             BO_ITERATIONS
         })
@@ -149,10 +257,19 @@ impl OptimizeOptions {
     /// the start of every level and the descent of the offset-line methods
     /// (and for `auto` on a standing start the paper's search before them).
     pub fn evaluation_budget(&self) -> usize {
+        let search = if self.method == Method::Auto {
+            self.effort.search_plan().records()
+        } else {
+            0
+        };
         if self.searches_then_descends() {
-            self.initial + BO_ITERATIONS + self.iteration_budget() + methods::RECORDS_BESIDE_DESCENT
+            self.initial
+                + BO_ITERATIONS
+                + self.iteration_budget()
+                + methods::RECORDS_BESIDE_DESCENT
+                + search
         } else if self.uses_offset_lines() {
-            self.iteration_budget() + methods::RECORDS_BESIDE_DESCENT
+            self.iteration_budget() + methods::RECORDS_BESIDE_DESCENT + search
         } else {
             self.initial + self.iteration_budget()
         }

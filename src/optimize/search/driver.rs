@@ -391,6 +391,7 @@ pub fn optimize_with(
         wall_time_s: wall_time_s + start.elapsed().as_secs_f64(),
         options: options.clone(),
         search_space: SearchSpace::Nodes,
+        search: None,
     })
 }
 

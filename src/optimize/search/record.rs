@@ -171,6 +171,11 @@ pub struct OptimizeResult {
     /// stored before the field existed read as `nodes`.
     #[serde(default)]
     pub search_space: SearchSpace,
+    /// The starts of `auto`'s global layer, their lap times and the
+    /// winner ([`crate::optimize::SearchReport`]); absent where the run
+    /// had one start.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub search: Option<crate::optimize::SearchReport>,
 }
 
 /// The lap time a run reports first: on the finest grid it was timed at.

@@ -1,0 +1,255 @@
+//! The global layer over the descent of `auto`: several starting lines,
+//! each descended briefly on the coarsest level of the coarse-to-fine
+//! descent (few control values, so a descent of a few dozen iterations
+//! settles a line's long-wave shape), and the fastest of them handed to
+//! the full descent. The starts are the minimum-curvature line (the
+//! frame's reference), the track's center line, the shortest path, on a
+//! standing start the paper's search's line, and lines perturbed from the
+//! minimum-curvature line by a Latin hypercube over the coarse control
+//! values (a seeded RNG: the same seed, the same starts).
+//!
+//! The lap times of the starts compare among themselves (one grid); the
+//! run's report ([`SearchReport`]) says how many there were, their spread
+//! and which one won.
+//!
+//! Reference: M. D. McKay, R. J. Beckman and W. J. Conover, "A comparison
+//! of three methods for selecting values of input variables in the
+//! analysis of output from a computer code", Technometrics 21(2), 1979.
+
+use super::bounded::minimize_box;
+use super::methods::{levels_of, Recorder, SAMPLES_PER_CONTROL};
+use super::mintime;
+use super::OptimizeError;
+use crate::geometry::Point;
+use crate::laptime::LapMode;
+use crate::offset::{OffsetGrid, OffsetSpace};
+use crate::vehicle::Vehicle;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// How the search went: every start, its lap time after its short descent,
+/// and the winner. `None` in a result where the run had one start only.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SearchReport {
+    /// The starts in the order they ran.
+    pub starts: Vec<StartReport>,
+    /// The label of the start the full descent went on from.
+    pub winner: String,
+    /// Control values of the level the starts were descended on.
+    pub controls: usize,
+    /// Path points of that level's grid (the starts' lap times are on it).
+    pub points: usize,
+}
+
+/// One start of the search.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StartReport {
+    /// What the start is: `mincurv`, `center`, `shortest`, `bo`, `lhs-1`, ...
+    pub label: String,
+    /// Lap time of the start itself on the search's grid (s), `None` where
+    /// Algorithm 1 found no optimum.
+    pub initial_lap_time_s: Option<f64>,
+    /// Lap time after its short descent on the search's grid (s).
+    pub lap_time_s: Option<f64>,
+    /// Evaluations it took (its start and its descent's iterations).
+    pub evaluations: usize,
+}
+
+/// The starting lines of a search on `space` (control values of `space`):
+/// `first` (the frame's reference, labelled by the caller) and any others
+/// the caller has (`extra`), then the center line, the shortest path and
+/// `perturbed` Latin-hypercube perturbations of `first` spread over
+/// `spread` of each control value's range.
+pub(super) fn starts(
+    space: &OffsetSpace,
+    first: (String, Vec<f64>),
+    extra: Vec<(String, Vec<f64>)>,
+    perturbed: usize,
+    spread: f64,
+    seed: u64,
+) -> Vec<(String, Vec<f64>)> {
+    let grid = space.grid(SAMPLES_PER_CONTROL * space.dim());
+    let frame = space.frame();
+    let center: Vec<f64> = grid
+        .s
+        .iter()
+        .map(|&s| {
+            let (wl, wr) = frame.widths(s);
+            0.5 * (wl - wr)
+        })
+        .collect();
+    let z_center = space.fit(&grid, &center);
+    let z_short = shortest_path(space, &grid, &first.1);
+    let mut out = vec![first.clone()];
+    out.extend(extra);
+    out.push(("center".to_string(), z_center));
+    out.push(("shortest".to_string(), z_short));
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ LHS_SEED_SALT);
+    let n = space.dim();
+    // Latin hypercube: for every control value a random permutation of
+    // the strata, one stratum per start.
+    let strata: Vec<Vec<usize>> = (0..n)
+        .map(|_| {
+            let mut p: Vec<usize> = (0..perturbed).collect();
+            for i in (1..p.len()).rev() {
+                p.swap(i, rng.random_range(0..=i));
+            }
+            p
+        })
+        .collect();
+    for k in 0..perturbed {
+        let z: Vec<f64> = (0..n)
+            .map(|m| {
+                let u = (strata[m][k] as f64 + rng.random::<f64>()) / perturbed as f64;
+                let (lo, hi) = (space.lower()[m], space.upper()[m]);
+                let z = first.1[m] + spread * (u - 0.5) * (hi - lo);
+                z.clamp(lo, hi)
+            })
+            .collect();
+        out.push((format!("lhs-{}", k + 1), z));
+    }
+    out
+}
+
+/// Salt of the Latin hypercube's RNG, so that its stream differs from the
+/// paper's search's for the same seed.
+const LHS_SEED_SALT: u64 = 0x6c68_735f_7374_6172;
+
+/// The shortest line of `space` (its control values, from z0): the path
+/// length's exact gradient pulled back to the control values, minimised
+/// over the box by L-BFGS.
+fn shortest_path(space: &OffsetSpace, grid: &OffsetGrid, z0: &[f64]) -> Vec<f64> {
+    let closed = space.mode() == LapMode::Flying;
+    let length = |z: &[f64]| {
+        let p = grid.path(z);
+        let (value, g) = path_length_gradient(&p, closed);
+        Some((value, grid.pull_back(&g, space.dim())))
+    };
+    minimize_box(
+        length,
+        z0,
+        space.lower(),
+        space.upper(),
+        SHORTEST_ITERATIONS,
+    )
+    .x
+}
+
+/// L-BFGS iterations of the shortest path (a smooth convex-like problem:
+/// it settles in a few dozen).
+const SHORTEST_ITERATIONS: usize = 200;
+
+/// The length of a path (closed or open) and its gradient in the points.
+fn path_length_gradient(p: &[Point], closed: bool) -> (f64, Vec<Point>) {
+    let n = p.len();
+    let mut g = vec![[0.0, 0.0]; n];
+    let mut length = 0.0;
+    let segments = if closed { n } else { n.saturating_sub(1) };
+    for i in 0..segments {
+        let j = (i + 1) % n;
+        let (dx, dy) = (p[j][0] - p[i][0], p[j][1] - p[i][1]);
+        let l = dx.hypot(dy).max(1e-12);
+        length += l;
+        let u = [dx / l, dy / l];
+        g[j][0] += u[0];
+        g[j][1] += u[1];
+        g[i][0] -= u[0];
+        g[i][1] -= u[1];
+    }
+    (length, g)
+}
+
+/// Descends every start for `iterations` on the coarsest level of the
+/// coarse-to-fine descent on `space` (its convex-hull bounds: every line
+/// inside), every iteration recorded in `rec`; returns the report and the
+/// winner's line carried into `space`.
+pub(super) fn explore(
+    space: &OffsetSpace,
+    vehicle: &Vehicle,
+    starts: &[(String, Vec<f64>)],
+    iterations: usize,
+    rec: &mut Recorder,
+    lap_of: &dyn Fn(&[f64], &OffsetGrid) -> Option<f64>,
+    reference_points: usize,
+) -> Result<(SearchReport, Vec<f64>), OptimizeError> {
+    let coarse = levels_of(space)?.swap_remove(0);
+    let grid = coarse.grid(SAMPLES_PER_CONTROL * coarse.dim());
+    let mut reports = Vec::with_capacity(starts.len());
+    let mut best: Option<(usize, f64, Vec<f64>)> = None;
+    for (k, (label, z)) in starts.iter().enumerate() {
+        if rec.cancelled {
+            break;
+        }
+        let z0 = coarse.fit(&grid, &space.offsets_at(z, &grid.s));
+        let lap0 = lap_of(&z0, &grid);
+        if k == 0 {
+            // One grid for every start: the shift of the best lap shown
+            // from the first.
+            rec.start_level(lap0, lap_of(&z0, &coarse.grid(reference_points)));
+        }
+        let mut evaluations = 1;
+        let mut go_on = rec.record(&z0, lap0, None);
+        let (mut x, mut lap) = (z0.clone(), lap0);
+        if go_on && lap0.is_some() && iterations > 0 {
+            let d = mintime::min_time(&coarse, &grid, vehicle, &z0, iterations, &mut |_, zi, t| {
+                evaluations += 1;
+                go_on = rec.record(zi, Some(t), None);
+                go_on
+            });
+            if d.value.is_finite() {
+                (x, lap) = (d.x, Some(d.value));
+            }
+        }
+        if let Some(t) = lap {
+            if best.as_ref().is_none_or(|b| t < b.1) {
+                best = Some((k, t, x));
+            }
+        }
+        reports.push(StartReport {
+            label: label.clone(),
+            initial_lap_time_s: lap0,
+            lap_time_s: lap,
+            evaluations,
+        });
+    }
+    let Some((k, _, x)) = best else {
+        return Err(if rec.cancelled {
+            OptimizeError::Cancelled
+        } else {
+            OptimizeError::NoFeasibleLine(rec.history.len())
+        });
+    };
+    let fine = space.grid(SAMPLES_PER_CONTROL * space.dim());
+    let z = space.fit(&fine, &coarse.offsets_at(&x, &fine.s));
+    Ok((
+        SearchReport {
+            starts: reports,
+            winner: starts[k].0.clone(),
+            controls: coarse.dim(),
+            points: grid.len(),
+        },
+        z,
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_length_gradient_of_a_path_matches_finite_differences() {
+        let p: Vec<Point> = vec![[0.0, 0.0], [1.0, 0.2], [2.0, -0.1], [1.5, 1.0]];
+        for closed in [true, false] {
+            let (l, g) = path_length_gradient(&p, closed);
+            for i in 0..p.len() {
+                for c in 0..2 {
+                    let mut q = p.clone();
+                    q[i][c] += 1e-7;
+                    let fd = (path_length_gradient(&q, closed).0 - l) / 1e-7;
+                    assert!((fd - g[i][c]).abs() < 1e-5, "{i} {c}: {fd} vs {}", g[i][c]);
+                }
+            }
+        }
+    }
+}
