@@ -11,7 +11,7 @@
 //! paper's `bo` (EI, seed 0, flying), which searches offset lines around
 //! the minimum-curvature line on these circuits.
 //!
-//! `cargo bench --bench circuits` (about eight minutes on 2 cores; `CIRCUITS_ITERATIONS=k` for another budget). Prints the
+//! `cargo bench --bench circuits` (about eight minutes on 2 cores; `CIRCUITS_ITERATIONS=k` for another budget, `CIRCUITS_EFFORT=low|normal|high` for another effort). Prints the
 //! README's table and writes `docs/bench/circuits.json`.
 
 use raceline::geometry::{Point, Spline2};
@@ -69,6 +69,10 @@ fn main() {
         iterations: std::env::var("CIRCUITS_ITERATIONS")
             .ok()
             .and_then(|v| v.parse().ok()),
+        effort: std::env::var("CIRCUITS_EFFORT")
+            .ok()
+            .map(|v| v.parse().expect("CIRCUITS_EFFORT: low, normal or high"))
+            .unwrap_or_default(),
         ..OptimizeOptions::default()
     };
     println!("| circuit | ours at N (s) | ours at M (s) | ours at 4M (s) | TUM at M (s) | TUM at 4M (s) | ours / TUM (4M) | closest to an edge (m) | points N / M | wall time (s) |");
@@ -119,6 +123,7 @@ fn main() {
             "lap_time_check_s": ours_4m, "tum_s": tum_m, "tum_4x_s": tum_4m, "ratio_4x": ratio,
             "min_edge_distance_m": edge, "points": n, "fine_points": m,
             "iterations": result.history.len(), "wall_time_s": result.wall_time_s,
+            "search": result.search,
         }));
     }
     let mut mincurv_ratios = Vec::new();

@@ -12,9 +12,13 @@
 //! 1000 evaluations, EI, seed 0): seconds per run, per iteration over the
 //! last ten, the best lap and the process's peak resident memory; with
 //! `seeds=N` each budget runs with seeds 0..N and prints their mean best lap.
+//!
+//! `cargo bench --bench paper_bo -- standing [low|normal|high]` runs `auto`
+//! on the paper's standing start instead, at each effort (all three by
+//! default, then written to `docs/bench/standing.json`).
 
 use raceline::optimize::{
-    run_trials, Acquisition, ConvergenceBand, Method, Optimization, OptimizeOptions,
+    run_trials, Acquisition, ConvergenceBand, Effort, Method, Optimization, OptimizeOptions,
 };
 use raceline::track::Track;
 use raceline::vehicle::Vehicle;
@@ -305,10 +309,74 @@ fn scaling(args: &[String]) {
     }
 }
 
+/// `auto` on the paper's standing start (the paper's cars, margin 0, every
+/// other option at its default) on the three tracks at each effort given
+/// (default all three): the lap time at the check resolution, the CPU-bound
+/// wall time and the search's starts. Writes `docs/bench/standing.json`
+/// when run with all three efforts.
+fn standing(args: &[String]) {
+    let mut efforts: Vec<Effort> = args.iter().filter_map(|a| a.parse().ok()).collect();
+    let write = efforts.is_empty();
+    if write {
+        efforts = vec![Effort::Low, Effort::Normal, Effort::High];
+    }
+    println!("| track | effort | lap at the check resolution (s) | wall time (s) | evaluations | starts (lap after its coarse descent, s) | winner |");
+    println!("|---|---|---|---|---|---|---|");
+    let mut rows = Vec::new();
+    for (track_name, vehicle) in [
+        ("ETHZ", Vehicle::orca()),
+        ("ETHZMobil", Vehicle::orca()),
+        ("UCB", Vehicle::f110()),
+    ] {
+        let track = Track::builtin(track_name).expect("track");
+        for &effort in &efforts {
+            let options = OptimizeOptions {
+                method: Method::Auto,
+                lap: Some(raceline::laptime::LapMode::Standing),
+                effort,
+                ..OptimizeOptions::default()
+            };
+            let r = Optimization::new(&track, &vehicle, &options)
+                .run()
+                .expect("a line");
+            let lap = r.lap_time().lap_time_s;
+            let starts = r.search.as_ref().map_or(String::new(), |s| {
+                s.starts
+                    .iter()
+                    .map(|t| format!("{} {:.4}", t.label, t.lap_time_s.unwrap_or(f64::NAN)))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            });
+            let winner = r.search.as_ref().map_or("", |s| s.winner.as_str());
+            println!(
+                "| {track_name} | {effort:?} | {lap:.4} | {:.1} | {} | {starts} | {winner} |",
+                r.wall_time_s,
+                r.history.len()
+            );
+            rows.push(json!({
+                "track": track_name, "effort": effort, "lap_time_s": lap,
+                "wall_time_s": r.wall_time_s, "evaluations": r.history.len(), "search": r.search,
+            }));
+        }
+    }
+    if write {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/bench/standing.json");
+        std::fs::write(
+            &path,
+            serde_json::to_string_pretty(&json!({ "rows": rows })).unwrap(),
+        )
+        .expect("docs/bench/standing.json");
+    }
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     if args.iter().any(|a| a == "scaling") {
         scaling(&args);
+        return;
+    }
+    if args.iter().any(|a| a == "standing") {
+        standing(&args);
         return;
     }
     let trials = trials();

@@ -144,6 +144,15 @@ struct OptimizeArgs {
     /// the fastest descended in full; the summary reports them).
     #[arg(long, default_value = "normal")]
     effort: Effort,
+    /// TU Munich's ggv diagram (`ggv.csv`: v_mps, ax_max_mps2,
+    /// ay_max_mps2) as the car's grip, with --ax-max-machines; the vehicle
+    /// gives the mass, axles, drag, top speed and width.
+    #[arg(long, requires = "ax_max_machines")]
+    ggv: Option<PathBuf>,
+    /// TU Munich's `ax_max_machines.csv` (v_mps, ax_max_machines_mps2) as
+    /// the car's driving limit (a force, then a power), with --ggv.
+    #[arg(long, requires = "ggv")]
+    ax_max_machines: Option<PathBuf>,
     /// Write the full result (or trials report) as JSON here.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -524,7 +533,27 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
             .map_err(|e| format!("--plot {}: cannot make the folder: {e}", dir.display()))?;
     }
     let track = load_track(&a.track)?;
-    let vehicle = load_vehicle(&a.vehicle)?;
+    let mut vehicle = load_vehicle(&a.vehicle)?;
+    if let (Some(ggv), Some(machines)) = (&a.ggv, &a.ax_max_machines) {
+        let read = |p: &PathBuf, flag: &str| {
+            std::fs::read_to_string(p).map_err(|e| format!("{flag} {}: {e}", p.display()))
+        };
+        let (v, fit) = vehicle
+            .with_ggv(&read(ggv, "--ggv")?, &read(machines, "--ax-max-machines")?)
+            .map_err(|e| match e.field {
+                "ggv" => format!("--ggv {}: a row of three non-negative numbers (v_mps, ax_max_mps2, ay_max_mps2), at least two rows", ggv.display()),
+                "ax_max_machines" => format!("--ax-max-machines {}: a row of two non-negative numbers (v_mps, ax_max_machines_mps2), at least two rows", machines.display()),
+                _ => e.to_string(),
+            })?;
+        eprintln!(
+            "ggv vehicle: {}; worst error over the files' rows ax {:.3}, ay {:.3}, machine {:.3} m/s^2",
+            v.source.as_deref().unwrap_or_default(),
+            fit.ax_error_mps2,
+            fit.ay_error_mps2,
+            fit.machine_error_mps2
+        );
+        vehicle = v;
+    }
     let acquisitions = parse_acquisitions(&a.acquisition)?;
     let options = OptimizeOptions {
         method: a.method.unwrap_or(if a.trials.is_some() {

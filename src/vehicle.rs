@@ -8,6 +8,9 @@
 
 use serde::{Deserialize, Serialize};
 
+pub mod ggv;
+pub use ggv::GgvFit;
+
 /// Standard gravity used by the paper (m/s^2).
 pub const GRAVITY: f64 = 9.81;
 

@@ -7,8 +7,8 @@ use raceline::laptime::{min_lap_time, LapMode, SolverSettings};
 use raceline::offset::{OffsetSpace, TrackRegion};
 use raceline::optimize::mintime::lap_time_and_gradient;
 use raceline::optimize::{
-    methods, optimize, run_comparison, Arm, Comparison, Evaluation, Method, OptimizeOptions,
-    OptimizeResult, SearchSpace, StopReason, OFFSET_ITERATIONS,
+    methods, optimize, run_comparison, Arm, Comparison, Effort, Evaluation, Method,
+    OptimizeOptions, OptimizeResult, SearchSpace, StopReason, OFFSET_ITERATIONS,
 };
 use raceline::track::Track;
 use raceline::vehicle::Vehicle;
@@ -316,7 +316,63 @@ fn flying_lap_csv_closes_the_loop_and_the_cli_takes_a_method() {
         .unwrap();
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("method"));
+    let bad = optimize_command("ucb", "f110")
+        .args(["--effort", "extreme"])
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--effort"));
     std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn at_high_effort_auto_descends_the_fastest_of_its_starts_and_reports_them() {
+    // UCB flying, 30 iterations after the starts: every start descended on
+    // the coarsest level, the winner the fastest of them there, the line
+    // inside, and the CLI's summary names the starts.
+    let track = Track::builtin("UCB").unwrap();
+    let opts = OptimizeOptions {
+        effort: Effort::High,
+        ..options(Method::Auto, 30, 0.05)
+    };
+    let r = line_of(&track, &Vehicle::f110(), &opts);
+    let search = r.search.as_ref().expect("a search report");
+    let labels: Vec<&str> = search.starts.iter().map(|s| s.label.as_str()).collect();
+    for l in ["mincurv", "center", "shortest", "lhs-1"] {
+        assert!(labels.contains(&l), "{labels:?}");
+    }
+    let times: Vec<f64> = search
+        .starts
+        .iter()
+        .map(|s| s.lap_time_s.unwrap())
+        .collect();
+    let fastest = times.iter().cloned().fold(f64::INFINITY, f64::min);
+    let winner = search
+        .starts
+        .iter()
+        .find(|s| s.label == search.winner)
+        .unwrap();
+    assert_eq!(winner.lap_time_s, Some(fastest));
+    // Each short descent only improves its start, and their evaluations
+    // are in the run's history, within the budget it announces.
+    for s in &search.starts {
+        assert!(s.lap_time_s.unwrap() <= s.initial_lap_time_s.unwrap() + 1e-12);
+    }
+    let explored: usize = search.starts.iter().map(|s| s.evaluations).sum();
+    assert!(explored + 30 <= r.history.len());
+    assert!(r.history.len() <= opts.evaluation_budget());
+    let d = TrackRegion::of_track(&track, 8).min_edge_distance(&densified(&line_points(&r)));
+    assert!(d > 0.05 - 0.005, "{d} m from the edge");
+    let out = optimize_command("ucb", "f110")
+        .args(["--effort", "high", "--iterations", "10"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("search: ") && text.contains("won by "),
+        "{text}"
+    );
 }
 
 #[test]

@@ -236,6 +236,52 @@ pub(super) fn explore(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::track::Track;
+
+    /// A circle of radius r (m), counter-clockwise, half-width w each side.
+    fn circle(r: f64, w: f64) -> Track {
+        let n = 120;
+        let pts: Vec<String> = (0..n)
+            .map(|i| {
+                let a = std::f64::consts::TAU * i as f64 / n as f64;
+                format!("[{}, {}]", r * a.cos(), r * a.sin())
+            })
+            .collect();
+        let widths = vec![format!("[{w}, {w}]"); n];
+        Track::from_json_str(&format!(
+            r#"{{"name": "circle", "center_line": [{}], "widths": [{}]}}"#,
+            pts.join(","),
+            widths.join(",")
+        ))
+        .unwrap()
+    }
+
+    #[test]
+    fn on_a_circle_the_shortest_start_is_the_inner_edge_and_the_center_start_the_center() {
+        let (r, w, margin) = (30.0, 4.0, 0.5);
+        let space = OffsetSpace::new(&circle(r, w), LapMode::Flying, None, margin).unwrap();
+        let zero = vec![0.0; space.dim()];
+        let list = starts(&space, ("mincurv".into(), zero), vec![], 3, 0.5, 7);
+        let labels: Vec<&str> = list.iter().map(|s| s.0.as_str()).collect();
+        assert_eq!(
+            labels,
+            ["mincurv", "center", "shortest", "lhs-1", "lhs-2", "lhs-3"]
+        );
+        let grid = space.grid(4 * space.dim());
+        let radii =
+            |z: &[f64]| -> Vec<f64> { grid.path(z).iter().map(|p| p[0].hypot(p[1])).collect() };
+        for rad in radii(&list[2].1) {
+            assert!((rad - (r - w + margin)).abs() < 0.01, "shortest at {rad} m");
+        }
+        for rad in radii(&list[1].1) {
+            assert!((rad - r).abs() < 0.01, "center at {rad} m");
+        }
+        // Perturbed starts stay in the box and differ from each other.
+        for (_, z) in &list[3..] {
+            assert!((0..z.len()).all(|m| space.lower()[m] <= z[m] && z[m] <= space.upper()[m]));
+        }
+        assert_ne!(list[3].1, list[4].1);
+    }
 
     #[test]
     fn the_length_gradient_of_a_path_matches_finite_differences() {

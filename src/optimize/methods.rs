@@ -12,7 +12,7 @@ use super::search::{
     EvalStatus, Evaluation, OffsetProblem, OptimizeResult, SearchRecord, SearchSpace, StopReason,
     MAX_CHECK_POINTS, RESOLUTION_TOLERANCE,
 };
-use super::{mincurv, mintime, Effort, OptimizeError, OptimizeOptions};
+use super::{mincurv, mintime, OptimizeError, OptimizeOptions};
 use crate::geometry::{Point, SplinePoint};
 use crate::laptime::{min_lap_time, LapMode, SpeedProfile};
 use crate::offset::{OffsetGrid, OffsetSpace, TrackRegion};
@@ -134,7 +134,6 @@ pub(super) fn run(
     options.validate()?;
     vehicle.validate()?;
     let start = Instant::now();
-    let options = &with_effort_controls(track, options)?;
     let space = OffsetSpace::new(track, options.lap_mode(), options.nodes, options.margin_m)?;
     let points = SAMPLES_PER_CONTROL * space.dim();
     let grid = space.grid(points);
@@ -230,29 +229,6 @@ pub(super) fn run(
     let space = final_space.unwrap_or(space);
     let result = rec.finish(track, vehicle, options, &space, descent_converged)?;
     Ok(OptimizeResult { search, ..result })
-}
-
-/// `options` with the control values of its effort: at [`Effort::High`]
-/// (without `nodes`) twice the track's own count, at most
-/// [`crate::offset::MAX_CONTROLS`], for the descent's methods. Measured on
-/// UCB (standing, F1TENTH, margin 0, `raceline optimize`, s at the check
-/// resolution): 68 control values 750 iterations 4.2299, 136 and 375
-/// 4.2176, 136 and 1500 4.2137, 272 and 3000 4.2087.
-fn with_effort_controls(
-    track: &Track,
-    options: &OptimizeOptions,
-) -> Result<OptimizeOptions, OptimizeError> {
-    if options.effort != Effort::High
-        || options.nodes.is_some()
-        || options.method == Method::Mincurv
-    {
-        return Ok(options.clone());
-    }
-    let own = OffsetSpace::new(track, LapMode::Flying, None, options.margin_m)?.dim();
-    Ok(OptimizeOptions {
-        nodes: Some((2 * own).min(crate::offset::MAX_CONTROLS)),
-        ..options.clone()
-    })
 }
 
 /// The global layer ([`global`]) on `space` from `first` (the frame's
@@ -1066,7 +1042,6 @@ pub(super) fn run_standing_auto(
     // paper's tracks' lines cut their tight corners near the reference's
     // center of curvature, where offsets fold (ETHZMobil: the search's line
     // at 4.455 s is 6.5 s once its offsets are taken into the bounds).
-    let options = &with_effort_controls(track, options)?;
     let flying = OffsetSpace::new(track, LapMode::Flying, options.nodes, options.margin_m)?;
     let flying_grid = flying.grid(SAMPLES_PER_CONTROL * flying.dim());
     let mut rec = Recorder::new(searched, start, replay.len(), observer, cancel);

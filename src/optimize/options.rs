@@ -75,7 +75,11 @@ pub enum Effort {
     #[default]
     Normal,
     /// Twice the default budget, and the global layer: several starts,
-    /// each a short coarse descent, the fastest descended in full.
+    /// each a short coarse descent, the fastest descended in full. (Twice
+    /// the control values too was measured and left out: UCB standing
+    /// 4.2132 s against 4.2299, but ETHZ 6.6163 against 6.4908 and
+    /// ETHZMobil 4.3344 against 4.3311, the finer descent converging
+    /// slower within the budget.)
     High,
 }
 
