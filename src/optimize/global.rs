@@ -99,9 +99,11 @@ pub(super) fn starts(
         })
         .collect();
     for k in 0..perturbed {
-        let z: Vec<f64> = (0..n)
-            .map(|m| {
-                let u = (strata[m][k] as f64 + rng.random::<f64>()) / perturbed as f64;
+        let z: Vec<f64> = strata
+            .iter()
+            .enumerate()
+            .map(|(m, stratum)| {
+                let u = (stratum[k] as f64 + rng.random::<f64>()) / perturbed as f64;
                 let (lo, hi) = (space.lower()[m], space.upper()[m]);
                 let z = first.1[m] + spread * (u - 0.5) * (hi - lo);
                 z.clamp(lo, hi)

@@ -245,7 +245,7 @@ fn explore_starts(
     lap_of: &dyn Fn(&[f64], &OffsetGrid) -> Option<f64>,
 ) -> Result<Option<(SearchReport, Vec<f64>)>, OptimizeError> {
     let plan = options.effort.search_plan();
-    if plan.starts == 0 || rec.cancelled {
+    if !plan.search || rec.cancelled {
         return Ok(None);
     }
     let list = global::starts(

@@ -102,7 +102,7 @@ impl std::str::FromStr for Effort {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SearchPlan {
     /// Whether there is a search over several starts at all.
-    pub starts: usize,
+    pub search: bool,
     /// Latin-hypercube perturbations of the minimum-curvature line.
     pub perturbed: usize,
     /// Their spread: the share of each control value's range (0 to 1).
@@ -116,7 +116,7 @@ impl SearchPlan {
     /// the paper's line, the center line, the shortest path and the
     /// perturbations), its own and its descent's.
     pub fn records(&self) -> usize {
-        if self.starts == 0 {
+        if !self.search {
             0
         } else {
             (4 + self.perturbed) * (self.iterations + 1)
@@ -137,36 +137,20 @@ impl Effort {
 
     /// The global layer's plan at this effort.
     pub fn search_plan(&self) -> SearchPlan {
-        let env = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok());
-        let mut plan = match self {
+        match self {
             Effort::Low | Effort::Normal => SearchPlan {
-                starts: 0,
+                search: false,
                 perturbed: 0,
                 spread: 0.0,
                 iterations: 0,
             },
             Effort::High => SearchPlan {
-                starts: 1,
+                search: true,
                 perturbed: 4,
                 spread: 0.5,
                 iterations: 30,
             },
-        };
-        if *self == Effort::High {
-            if let Some(v) = env("RL_PERTURBED") {
-                plan.perturbed = v as usize;
-            }
-            if let Some(v) = env("RL_EXPLORE_IT") {
-                plan.iterations = v as usize;
-            }
-            if let Some(v) = env("RL_SPREAD") {
-                plan.spread = v;
-            }
-            if env("RL_NOSEARCH").is_some() {
-                plan.starts = 0;
-            }
         }
-        plan
     }
 }
 
