@@ -6,8 +6,8 @@ use raceline::candidate::default_nodes;
 use raceline::geometry::Point;
 use raceline::laptime::LapMode;
 use raceline::optimize::{
-    run_comparison, Acquisition, Arm, Comparison, CsvExport, CsvLayout, MarginSource, Method,
-    Optimization, OptimizeOptions, MIN_STEP_M,
+    run_comparison, Acquisition, Arm, Comparison, CsvExport, CsvLayout, Effort, MarginSource,
+    Method, Optimization, OptimizeOptions, MIN_STEP_M,
 };
 
 use raceline::request::{LaptimeRequest, PathSource};
@@ -138,6 +138,21 @@ struct OptimizeArgs {
     /// Improvement that counts for --patience (s).
     #[arg(long, default_value_t = OptimizeOptions::default().tolerance_s)]
     tolerance: f64,
+    /// Time traded for quality by the offset-line methods: `low` (half the
+    /// default descent budget), `normal` (the default) or `high` (twice the
+    /// budget and, for `auto`, several starts, each a short coarse descent,
+    /// the fastest descended in full; the summary reports them).
+    #[arg(long, default_value = "normal")]
+    effort: Effort,
+    /// TU Munich's ggv diagram (`ggv.csv`: v_mps, ax_max_mps2,
+    /// ay_max_mps2) as the car's grip, with --ax-max-machines; the vehicle
+    /// gives the mass, axles, drag, top speed and width.
+    #[arg(long, requires = "ax_max_machines")]
+    ggv: Option<PathBuf>,
+    /// TU Munich's `ax_max_machines.csv` (v_mps, ax_max_machines_mps2) as
+    /// the car's driving limit (a force, then a power), with --ggv.
+    #[arg(long, requires = "ggv")]
+    ax_max_machines: Option<PathBuf>,
     /// Write the full result (or trials report) as JSON here.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -457,6 +472,35 @@ fn laptime(a: LaptimeArgs) -> Result<(), String> {
     Ok(())
 }
 
+/// One line on the starts of `auto`'s global layer: their lap times on the
+/// search's grid, spread and winner.
+fn search_summary(search: &raceline::optimize::SearchReport) -> String {
+    let times: Vec<f64> = search.starts.iter().filter_map(|s| s.lap_time_s).collect();
+    let (lo, hi) = times
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &t| {
+            (a.min(t), b.max(t))
+        });
+    let each: Vec<String> = search
+        .starts
+        .iter()
+        .map(|s| match s.lap_time_s {
+            Some(t) => format!("{} {t:.4}", s.label),
+            None => format!("{} -", s.label),
+        })
+        .collect();
+    format!(
+        "search: {} starts on {} control values ({} points), {:.4} to {:.4} s, won by {}: {}",
+        search.starts.len(),
+        search.controls,
+        search.points,
+        lo,
+        hi,
+        search.winner,
+        each.join(", ")
+    )
+}
+
 fn parse_acquisitions(s: &str) -> Result<Vec<Acquisition>, String> {
     s.split(',')
         .map(|a| a.parse().map_err(|e| format!("--acquisition: {e}")))
@@ -489,7 +533,27 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
             .map_err(|e| format!("--plot {}: cannot make the folder: {e}", dir.display()))?;
     }
     let track = load_track(&a.track)?;
-    let vehicle = load_vehicle(&a.vehicle)?;
+    let mut vehicle = load_vehicle(&a.vehicle)?;
+    if let (Some(ggv), Some(machines)) = (&a.ggv, &a.ax_max_machines) {
+        let read = |p: &PathBuf, flag: &str| {
+            std::fs::read_to_string(p).map_err(|e| format!("{flag} {}: {e}", p.display()))
+        };
+        let (v, fit) = vehicle
+            .with_ggv(&read(ggv, "--ggv")?, &read(machines, "--ax-max-machines")?)
+            .map_err(|e| match e.field {
+                "ggv" => format!("--ggv {}: a row of three non-negative numbers (v_mps, ax_max_mps2, ay_max_mps2), at least two rows", ggv.display()),
+                "ax_max_machines" => format!("--ax-max-machines {}: a row of two non-negative numbers (v_mps, ax_max_machines_mps2), at least two rows", machines.display()),
+                _ => e.to_string(),
+            })?;
+        eprintln!(
+            "ggv vehicle: {}; worst error over the files' rows ax {:.3}, ay {:.3}, machine {:.3} m/s^2",
+            v.source.as_deref().unwrap_or_default(),
+            fit.ax_error_mps2,
+            fit.ay_error_mps2,
+            fit.machine_error_mps2
+        );
+        vehicle = v;
+    }
     let acquisitions = parse_acquisitions(&a.acquisition)?;
     let options = OptimizeOptions {
         method: a.method.unwrap_or(if a.trials.is_some() {
@@ -510,6 +574,7 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
         containment: !a.no_containment,
         patience: a.patience,
         tolerance_s: a.tolerance,
+        effort: a.effort,
     };
     let options = if a.margin.is_none() {
         options.margin_for(&vehicle)
@@ -629,6 +694,9 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
         },
         result.wall_time_s
     );
+    if let Some(search) = &result.search {
+        say!("{}", search_summary(search));
+    }
     if let Some(out) = &a.out {
         let mut v = serde_json::to_value(&result).map_err(|e| e.to_string())?;
         v.as_object_mut()
