@@ -651,7 +651,8 @@ paths:
         `auto` on a flying lap) and, once the job has a result, the best line
         after 0, 10, 20, 30 and 40 iterations with the points where it crosses
         the nodes (the paper's figure; those the run reached). Also the
-        vehicle (for the friction circle) and links to the plots.
+        vehicle, its GG envelope at a few of the line's speeds (`gg`) and
+        links to the plots (no `iterations` for an offset-line job).
       operationId: getGeometry
       responses:
         "200":
@@ -689,8 +690,9 @@ paths:
         evaluation's lap time and the best lap so far against evaluations,
         counted from 1 with the initial ones. `speed`: speed and
         longitudinal and lateral acceleration against distance. `gg`: the
-        GG diagram with the friction circle and the rear-drive limit. 409
-        while the job has no result. As many geometries and plots are drawn
+        GG diagram with the car's envelope at a few speeds, points and
+        envelopes coloured by speed. `iterations` of an offset-line job is
+        404 (it has no node markers). 409 while the job has no result. As many geometries and plots are drawn
         at once as the server has cores, more get 429 `overloaded`.
       operationId: getPlot
       responses:
@@ -750,6 +752,99 @@ paths:
           $ref: "#/components/responses/Invalid"
         "429":
           $ref: "#/components/responses/QueueFull"
+        default:
+          $ref: "#/components/responses/OtherError"
+  /v1/compare:
+    get:
+      summary: Two finished jobs' lines on the same track compared along its center line.
+      description: |
+        Every point of both racing lines is projected onto the track's
+        center line, so that both are timed on one distance axis (the center
+        line's arc length from the start, 0 to its closed length). Gives
+        both lines, the cumulative delta (time of `b` minus time of `a` at
+        the same distance: 0 at the start, the lap-time difference at the
+        end), the sector times (at the `sectors` boundaries, else equal
+        thirds; each line's sectors sum to its lap time) and both speed
+        traces, at 501 distances. Jobs on different tracks are 422 (field
+        `b`); a job without a result is 409.
+      operationId: compareLines
+      parameters:
+        - {name: a, in: query, required: true, description: "The reference job's id.", schema: {type: string, format: uuid}}
+        - {name: b, in: query, required: true, description: "The job compared with it.", schema: {type: string, format: uuid}}
+        - {name: sectors, in: query, required: false, description: "Sector boundaries along the center line (m), comma-separated, increasing strictly inside the lap; default: equal thirds.", schema: {type: string}, example: "120,260"}
+      responses:
+        "200":
+          description: The comparison.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/LineComparison"}
+        "400":
+          $ref: "#/components/responses/BadRequest"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+        "406":
+          $ref: "#/components/responses/NotAcceptable"
+        "409":
+          $ref: "#/components/responses/Conflict"
+        "422":
+          $ref: "#/components/responses/Invalid"
+        "429":
+          $ref: "#/components/responses/QueueFull"
+        default:
+          $ref: "#/components/responses/OtherError"
+  /v1/compare.svg:
+    get:
+      summary: The comparison of /v1/compare drawn as SVG (delta with sectors, speed traces).
+      operationId: compareLinesSvg
+      parameters:
+        - {name: a, in: query, required: true, description: "The reference job's id.", schema: {type: string, format: uuid}}
+        - {name: b, in: query, required: true, description: "The job compared with it.", schema: {type: string, format: uuid}}
+        - {name: sectors, in: query, required: false, description: "As for /v1/compare.", schema: {type: string}}
+      responses:
+        "200":
+          description: The plot.
+          content:
+            image/svg+xml:
+              schema: {type: string}
+        "400":
+          $ref: "#/components/responses/BadRequest"
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "404":
+          $ref: "#/components/responses/NotFound"
+        "406":
+          $ref: "#/components/responses/NotAcceptable"
+        "409":
+          $ref: "#/components/responses/Conflict"
+        "422":
+          $ref: "#/components/responses/Invalid"
+        "429":
+          $ref: "#/components/responses/QueueFull"
+        default:
+          $ref: "#/components/responses/OtherError"
+  /v1/defaults:
+    get:
+      summary: The options a job runs with where it gives none, per method (the dashboard's placeholders).
+      description: |
+        Each method's options with every default made explicit, as the
+        server resolves them, with the iteration and evaluation budgets.
+        `margin_m` follows from the vehicle (half its width plus 5 %, 0
+        without one) and is shown as 0 here; for the offset-line methods
+        `fine_points` is a lower bound (the line is checked at four times
+        the descent's path points, often several thousand).
+      operationId: getDefaults
+      responses:
+        "200":
+          description: The defaults.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Defaults"}
+        "401":
+          $ref: "#/components/responses/Unauthorized"
+        "406":
+          $ref: "#/components/responses/NotAcceptable"
         default:
           $ref: "#/components/responses/OtherError"
   /v1/tracks:
@@ -1001,6 +1096,33 @@ components:
               node_points: {type: array, items: {$ref: "#/components/schemas/XY"}}
               line: {type: array, items: {$ref: "#/components/schemas/XY"}}
         vehicle: {$ref: "#/components/schemas/Vehicle"}
+        gg:
+          type: object
+          additionalProperties: false
+          description: "Once the job has a result: the car's GG envelope (Vehicle::gg_envelope: downforce, drag, the friction ellipse, traction, drive, power and brake forces) at four speeds from the line's slowest to its fastest."
+          required: [speed_range_mps, envelopes]
+          properties:
+            speed_range_mps: {type: array, items: {type: number}, minItems: 2, maxItems: 2}
+            envelopes:
+              type: array
+              items:
+                type: object
+                additionalProperties: false
+                required: [speed_mps, points]
+                properties:
+                  speed_mps: {type: number}
+                  points: {type: array, description: "A closed polygon of [lateral, longitudinal] accelerations (m/s^2).", items: {$ref: "#/components/schemas/XY"}}
+        braking_points:
+          type: array
+          description: "Once the job has a result: where the line's braking zones start (runs of falling speed that lose at least 2 m/s or 5 %, 10 % below 10 m/s)."
+          items:
+            type: object
+            additionalProperties: false
+            required: [index, s_m, speed_mps]
+            properties:
+              index: {type: integer, minimum: 0, description: "Index into the racing line's points."}
+              s_m: {type: number}
+              speed_mps: {type: number}
         links:
           type: object
           additionalProperties: false
@@ -1011,6 +1133,84 @@ components:
             plots:
               type: object
               additionalProperties: {type: string}
+    LineSide:
+      type: object
+      additionalProperties: false
+      required: [id, track, vehicle, method, acquisition, margin_m, mode, lap_time_s, length_m, line]
+      properties:
+        id: {type: string, format: uuid}
+        track: {type: string}
+        vehicle: {type: string}
+        method: {type: string, enum: [bo, mincurv, mintime, auto]}
+        acquisition: {type: string, enum: [ei, nei, random]}
+        margin_m: {type: number}
+        mode: {type: string, enum: [standing, flying]}
+        lap_time_s: {type: number, description: "Lap time along the line's own points (s)."}
+        length_m: {type: number}
+        line: {type: array, description: "The line's points in race order.", items: {$ref: "#/components/schemas/XY"}}
+    LineComparison:
+      type: object
+      additionalProperties: false
+      required: [track, track_length_m, distance_m, delta_s, speed_a_mps, speed_b_mps, lap_time_a_s, lap_time_b_s, sectors, a, b, links]
+      properties:
+        track: {type: string}
+        track_length_m: {type: number, description: "Length of the center line's closed loop (m)."}
+        distance_m: {type: array, description: "The common axis: 501 distances along the center line, 0 to track_length_m.", items: {type: number}}
+        delta_s: {type: array, description: "Time of b minus time of a at each distance (s): positive where b is behind.", items: {type: number}}
+        speed_a_mps: {type: array, items: {type: number}}
+        speed_b_mps: {type: array, items: {type: number}}
+        lap_time_a_s: {type: number}
+        lap_time_b_s: {type: number}
+        sectors:
+          type: array
+          items:
+            type: object
+            additionalProperties: false
+            required: [from_m, to_m, a_s, b_s, delta_s]
+            properties:
+              from_m: {type: number}
+              to_m: {type: number}
+              a_s: {type: number}
+              b_s: {type: number}
+              delta_s: {type: number}
+        a: {$ref: "#/components/schemas/LineSide"}
+        b: {$ref: "#/components/schemas/LineSide"}
+        links:
+          type: object
+          additionalProperties: false
+          required: [svg, a, b]
+          properties:
+            svg: {type: string}
+            a: {type: string}
+            b: {type: string}
+    Defaults:
+      type: object
+      additionalProperties: false
+      required: [method, methods]
+      properties:
+        method: {type: string, description: "The method of a job that names none."}
+        methods:
+          type: object
+          description: "Per method (bo, auto, mincurv, mintime): its resolved options with `iterations` the budget and `evaluations` the most a run reports."
+          additionalProperties:
+            type: object
+            required: [method, initial, iterations, seed, points, fine_points, lap, tolerance_s, evaluations]
+            properties:
+              method: {type: string}
+              acquisition: {type: string}
+              initial: {type: integer}
+              iterations: {type: integer}
+              evaluations: {type: integer}
+              seed: {type: integer}
+              nodes: {type: integer, nullable: true}
+              points: {type: integer}
+              fine_points: {type: integer}
+              lap: {type: string}
+              margin_m: {type: number}
+              margin_source: {type: string}
+              containment: {type: boolean}
+              patience: {type: integer, nullable: true}
+              tolerance_s: {type: number}
     Point:
       type: array
       description: "[x, y] (m), each within ±1e7 m."
@@ -1311,6 +1511,17 @@ components:
         attempts: {type: integer, description: "Times a worker started the job (more than 1 after a restart)."}
         error: {$ref: "#/components/schemas/JobError"}
         links: {$ref: "#/components/schemas/Links"}
+        summary: {$ref: "#/components/schemas/JobSummaryLine"}
+    JobSummaryLine:
+      type: object
+      additionalProperties: false
+      description: "What tells a job from its neighbours in a list."
+      properties:
+        method: {type: string, nullable: true, description: "Its method (of a comparison: the base options'; its arms may change it)."}
+        acquisition: {type: string, nullable: true}
+        margin_m: {type: number, nullable: true}
+        arms: {type: array, nullable: true, description: "A comparison's arm names; null for a single run.", items: {type: string}}
+        trials: {type: integer, nullable: true}
     Job:
       type: object
       additionalProperties: false
@@ -1325,6 +1536,7 @@ components:
         attempts: {type: integer}
         error: {$ref: "#/components/schemas/JobError"}
         links: {$ref: "#/components/schemas/Links"}
+        summary: {$ref: "#/components/schemas/JobSummaryLine"}
         options: {$ref: "#/components/schemas/OptimizeOptions"}
         comparison: {$ref: "#/components/schemas/Comparison"}
         result: {$ref: "#/components/schemas/JobResult"}

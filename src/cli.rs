@@ -650,6 +650,9 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
     }
     if let Some(dir) = &a.plot {
         for kind in raceline::plot::PlotKind::ALL {
+            if !kind.applies_to(&result) {
+                continue;
+            }
             let svg = kind
                 .render(&track, &vehicle, &result)
                 .map_err(|e| e.to_string())?;

@@ -32,6 +32,7 @@
 //! ```
 
 pub mod candidate;
+pub mod compare;
 pub mod csv;
 pub mod geometry;
 pub mod laptime;

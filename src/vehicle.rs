@@ -270,6 +270,51 @@ impl Vehicle {
     pub fn max_acceleration(&self) -> f64 {
         self.max_drive_force() / self.mass
     }
+
+    /// The accelerations the car can reach at `speed_mps`: a closed polygon
+    /// of `points` (lateral, longitudinal) pairs (m/s^2, lateral positive to
+    /// the left), empty above `v_max`. It has the constraints of the speed
+    /// program (`crate::laptime`'s `dynamics` module) at that speed: the
+    /// normal force m g + downforce, the tyre force m a_long + drag inside
+    /// the friction ellipse, traction (the rear share of mu_long times the
+    /// normal force), drive and brake forces, and power P / v.
+    pub fn gg_envelope(&self, speed_mps: f64, points: usize) -> Vec<[f64; 2]> {
+        if self.v_max.is_some_and(|v| speed_mps > v) || points < 4 {
+            return Vec::new();
+        }
+        let v2 = speed_mps * speed_mps;
+        let normal = self.mass * self.g + self.downforce_per_speed2() * v2;
+        let drag = self.drag_per_speed2() * v2;
+        let (mu_long, mu_lat) = (self.friction_long(), self.friction_lat());
+        let mut drive = self.rear_share() * mu_long * normal;
+        if let Some(f) = self.drive_force_max {
+            drive = drive.min(f);
+        }
+        if let (Some(p), true) = (self.power_max, speed_mps > 0.0) {
+            drive = drive.min(p / speed_mps);
+        }
+        let brake = self.brake_force_max.unwrap_or(f64::INFINITY);
+        let lat_max = mu_lat * normal;
+        let half = points / 2;
+        // Upper side left to right, lower side right to left: one loop.
+        let mut out = Vec::with_capacity(2 * half + 1);
+        // The lateral tyre force at step k and the longitudinal force the
+        // ellipse leaves beside it.
+        let at = |k: usize| {
+            let f_lat = lat_max * (std::f64::consts::PI * k as f64 / half as f64).cos();
+            let f_long = mu_long * (normal * normal - (f_lat / mu_lat).powi(2)).max(0.0).sqrt();
+            (-f_lat / self.mass, f_long)
+        };
+        for k in 0..=half {
+            let (a_lat, f_long) = at(k);
+            out.push([a_lat, (f_long.min(drive) - drag) / self.mass]);
+        }
+        for k in (0..=half).rev() {
+            let (a_lat, f_long) = at(k);
+            out.push([a_lat, (-f_long.min(brake) - drag) / self.mass]);
+        }
+        out
+    }
 }
 
 /// Warnings about figures that are possible but unlikely for the car's
@@ -378,6 +423,45 @@ pub fn plausibility(v: &Vehicle, track: &crate::track::Track) -> Vec<String> {
 mod tests {
     use super::*;
     use crate::track::Track;
+
+    #[test]
+    fn a_paper_cars_gg_envelope_is_its_friction_circle_cut_at_the_rear_drive_limit() {
+        let v = Vehicle::f110();
+        let limit = v.mu * v.g;
+        for speed in [0.0, 3.0, 8.0] {
+            let env = v.gg_envelope(speed, 180);
+            assert_eq!(env.len(), 182);
+            for [lat, long] in &env {
+                assert!(lat.hypot(*long) <= limit * (1.0 + 1e-12), "{lat} {long}");
+                assert!(*long <= v.rear_share() * limit + 1e-12);
+            }
+            // Full braking and full cornering reach the circle.
+            let low = env.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
+            let wide = env.iter().map(|p| p[0]).fold(0.0, f64::max);
+            assert!((low + limit).abs() < 1e-9 && (wide - limit).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn a_gt_cars_gg_envelope_grows_with_downforce_and_ends_at_its_top_speed() {
+        let v = Vehicle::preset("gt").unwrap();
+        let at = |speed: f64| {
+            let env = v.gg_envelope(speed, 120);
+            let wide = env.iter().map(|p| p[0]).fold(0.0, f64::max);
+            (env, wide)
+        };
+        let speed = 60.0;
+        let downforce = 0.5 * v.air_density() * v.c_l_a.unwrap() * speed * speed;
+        let (env, wide) = at(speed);
+        assert!((wide - v.friction_lat() * (v.g + downforce / v.mass)).abs() < 1e-9);
+        assert!(wide > v.mu * v.g * 1.5, "{wide}");
+        // Flat out it pulls no more than its power allows, less the drag.
+        let drag = 0.5 * v.air_density() * v.c_d_a.unwrap() * speed * speed;
+        let top = env.iter().map(|p| p[1]).fold(f64::NEG_INFINITY, f64::max);
+        let power = v.power_max.unwrap() / speed;
+        assert!(top <= (power - drag) / v.mass + 1e-9);
+        assert!(at(v.v_max.unwrap() + 1.0).0.is_empty());
+    }
 
     #[test]
     fn presets_on_their_own_tracks_raise_no_warning_and_unit_mistakes_do() {

@@ -25,7 +25,12 @@ fn artifacts() -> PathBuf {
 /// Runs `tests/browser/dashboard.mjs` against `url`; returns what it saw,
 /// after checking that the page showed no error and logged none.
 fn drive(url: &str, scenario: &str, token: Option<&str>) -> Value {
-    let report = drive_page(url, scenario, token);
+    drive_with(url, scenario, token, &[])
+}
+
+/// [`drive`] with `env` set for the browser script.
+fn drive_with(url: &str, scenario: &str, token: Option<&str>, env: &[(&str, &str)]) -> Value {
+    let report = drive_page(url, scenario, token, env);
     assert_eq!(
         report["console_errors"],
         Value::Array(vec![]),
@@ -36,7 +41,7 @@ fn drive(url: &str, scenario: &str, token: Option<&str>) -> Value {
 }
 
 /// Runs `tests/browser/dashboard.mjs` against `url`; returns what it saw.
-fn drive_page(url: &str, scenario: &str, token: Option<&str>) -> Value {
+fn drive_page(url: &str, scenario: &str, token: Option<&str>, env: &[(&str, &str)]) -> Value {
     prerequisites::ensure();
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let chromium = std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into());
@@ -54,7 +59,8 @@ fn drive_page(url: &str, scenario: &str, token: Option<&str>) -> Value {
         .arg(url)
         .arg(artifacts())
         .arg(scenario)
-        .env("CHROMIUM", &chromium);
+        .env("CHROMIUM", &chromium)
+        .envs(env.iter().copied());
     if let Some(t) = token {
         cmd.arg(t);
     }
@@ -165,14 +171,49 @@ fn assert_views_match(s: &Server, report: &Value, job: &Value, token: Option<&st
         "speed and accelerations"
     );
     assert_eq!(report["gg_points"].as_u64(), Some(points));
-    assert_eq!(report["gg_circle"].as_u64(), Some(1));
-    assert_eq!(report["plot_links"].as_array().map(Vec::len), Some(5));
-    // Zoom and pan move the view.
+    assert!(
+        report["gg_envelopes"].as_u64() >= Some(1),
+        "the car's envelope"
+    );
+    // Every server plot that applies: no iterations plot of an offset line.
+    let mut req = client().get(s.at(&format!("/v1/jobs/{id}/geometry")));
+    if let Some(t) = token {
+        req = req.bearer_auth(t);
+    }
+    let g: Value = req.send().expect("geometry").json().expect("json");
+    let nodes = g["iterations"].as_array().is_some_and(|i| !i.is_empty());
+    let plots = if nodes { 5 } else { 4 };
+    assert_eq!(report["plot_links"].as_array().map(Vec::len), Some(plots));
+    assert_eq!(report["iterations_hidden"], !nodes);
+    // A permalink to the view.
+    assert_eq!(
+        report["search"].as_str(),
+        Some(format!("?job={id}").as_str())
+    );
+    // Zoom and pan move the view; the point under the pointer stays put.
     assert!(
         report["zoom"]["k"].as_f64() > Some(1.0),
         "{}",
         report["zoom"]
     );
+    // A drag of (40, 20) px pans by as much.
+    let pan = &report["pan"];
+    assert!(
+        (pan["dx"].as_f64().expect("dx") - 40.0).abs() < 1.0,
+        "{pan}"
+    );
+    assert!(
+        (pan["dy"].as_f64().expect("dy") - 20.0).abs() < 1.0,
+        "{pan}"
+    );
+    let drifts = report["zoom_drift_px"].as_array().expect("drifts");
+    assert_eq!(drifts.len(), 5);
+    for d in drifts {
+        assert!(
+            d.as_f64().is_some_and(|d| d < 1.0),
+            "drift per notch: {drifts:?}"
+        );
+    }
 }
 
 /// A server of its own, the page driven through `scenario`, and the JSON of
@@ -250,11 +291,11 @@ fn the_dashboard_draws_a_full_size_circuit_found_by_method_auto() {
     assert_eq!(job["options"]["lap"], "flying");
     assert_eq!(job["options"]["margin_m"], 0.6);
     assert_views_match(&s, &report, &job, None);
-    // No node markers for an offset-line method: the view says so.
+    // No node markers for an offset-line method: no paper's figure, and
+    // no dashed end of random initial lines it never had.
     assert_eq!(report["iteration_lines"].as_u64(), Some(0));
-    assert!(report["iterations_note"]
-        .as_str()
-        .is_some_and(|t| t.contains("no node markers")));
+    let caption = report["convergence_caption"].as_str().expect("caption");
+    assert!(caption.contains("no random initial lines"), "{caption}");
 }
 
 #[test]
@@ -312,53 +353,225 @@ fn the_page_and_its_assets_come_from_the_binary_and_fetch_nothing_elsewhere() {
 }
 
 #[test]
-fn the_dashboard_compares_trials_with_the_mean_best_lap_and_its_95_band_per_method() {
+fn the_dashboard_submits_trials_as_one_comparison_job_and_draws_each_arm_from_its_report() {
     let s = Server::own(&["--workers", "2"], &[]);
     let report = drive(&s.url, "trials", None);
     let c = &report["compare"];
-    let ids: Vec<&str> = c["ids"]
-        .as_array()
-        .expect("ids")
-        .iter()
-        .map(|v| v.as_str().expect("id"))
-        .collect();
-    assert_eq!(ids.len(), 6, "2 seeds for each of 3 methods: {c}");
-    assert_eq!(c["methods"].as_u64(), Some(3));
-    assert_eq!(c["band_paths"].as_u64(), Some(3), "one band per method");
-    let jobs: Vec<Value> = ids
-        .iter()
-        .map(|id| get_json(&s, &format!("/v1/jobs/{id}"), 200))
-        .collect();
-    for row in c["rows"].as_array().expect("rows") {
-        let method = row[0].as_str().expect("method");
-        let laps: Vec<f64> = jobs
-            .iter()
-            .filter(|j| j["options"]["acquisition"] == method)
-            .map(|j| j["result"]["lap_time_s"].as_f64().expect("lap"))
-            .collect();
-        assert_eq!(laps.len(), 2, "{method}");
-        assert_eq!(row[1].as_str(), Some("2"));
-        let mean = laps.iter().sum::<f64>() / 2.0;
-        let sd = ((laps[0] - mean).powi(2) + (laps[1] - mean).powi(2)).sqrt();
-        // The two-sided 95 % Student t quantile of one degree of freedom.
-        let half = 12.706 * sd / 2f64.sqrt();
+    let id = c["job_id"].as_str().expect("the comparison job");
+    assert_eq!(
+        get_json(&s, "/v1/jobs", 200)["total"],
+        1,
+        "one job, not six"
+    );
+    let job = get_json(&s, &format!("/v1/jobs/{id}"), 200);
+    assert_eq!(job["status"], "done", "{job}");
+    assert_eq!(job["comparison"]["trials"], 2);
+    assert_eq!(c["search"].as_str(), Some(format!("?job={id}").as_str()));
+    // Titled by its arms, not by one run's method.
+    let title = c["title"].as_str().expect("title");
+    assert!(
+        title.contains("ei vs nei vs random over 2 seeds"),
+        "{title}"
+    );
+    assert!(!title.contains("bo (ei)"), "{title}");
+    // One band and one mean per arm, never runs joined; each arm's best line.
+    assert_eq!(c["arms"].as_u64(), Some(3));
+    assert_eq!(c["band_paths"].as_u64(), Some(3));
+    assert_eq!(c["mean_paths"].as_u64(), Some(3));
+    assert_eq!(c["arm_lines"].as_u64(), Some(3));
+    // The table is the server's report, arm by arm.
+    let arms = get_json(&s, &format!("/v1/jobs/{id}/arms"), 200);
+    let rows = c["rows"].as_array().expect("rows");
+    assert_eq!(rows.len(), 3);
+    for (row, arm) in rows.iter().zip(arms["arms"].as_array().expect("arms")) {
+        let cell = |k: usize| row[k].as_str().expect("cell").to_string();
+        assert_eq!(cell(0), arm["name"].as_str().expect("name"));
+        assert_eq!(cell(1), "2");
+        let f = |v: &Value, d: usize| format!("{:.*}", d, v.as_f64().expect("number"));
+        assert_eq!(cell(2), f(&arm["final_mean_s"], 4));
+        assert_eq!(cell(3), format!("±{}", f(&arm["final_ci95_s"], 4)));
+        assert_eq!(cell(4), f(&arm["best"]["lap_time_s"], 4));
+        assert_eq!(cell(5), arm["best"]["seed"].to_string());
+    }
+}
+
+#[test]
+fn the_gg_diagram_of_the_gt_car_reaches_past_mu_g_and_the_page_works_at_390_px() {
+    let (s, report, job) = submitted_through_the_page("gt");
+    assert_eq!(job["status"], "done", "{job}");
+    assert_eq!(job["vehicle"], "GT");
+    assert_views_match(&s, &report, &job, None);
+    // The placeholders are the server's defaults for bo.
+    let d = get_json(&s, "/v1/defaults", 200);
+    for k in ["initial", "iterations", "seed", "points", "tolerance_s"] {
         assert_eq!(
-            row[2].as_str(),
-            Some(format!("{mean:.4}").as_str()),
-            "{method}"
-        );
-        assert_eq!(
-            row[3].as_str(),
-            Some(format!("±{half:.4}").as_str()),
-            "{method}"
+            report["placeholders"][k].as_str(),
+            Some(d["methods"]["bo"][k].to_string().as_str()),
+            "{k}"
         );
     }
+    // The envelope at the line's top speed: downforce takes it past mu g,
+    // as far as the server's envelope goes.
+    let id = job["id"].as_str().expect("id");
+    let g = get_json(&s, &format!("/v1/jobs/{id}/geometry"), 200);
+    let reach = g["gg"]["envelopes"]
+        .as_array()
+        .expect("envelopes")
+        .iter()
+        .flat_map(|e| {
+            e["points"]
+                .as_array()
+                .expect("points")
+                .iter()
+                .map(|p| p[0].as_f64().expect("lat").abs())
+        })
+        .fold(0.0, f64::max);
+    let gg = &report["gg"];
+    assert_eq!(gg["envelopes"].as_u64(), Some(4));
+    let mu_g = gg["mu_g"].as_f64().expect("mu g");
+    assert!((mu_g - 1.5 * 9.81).abs() < 1e-9, "{gg}");
+    assert!(gg["reach"].as_f64().expect("reach") > 1.2 * mu_g, "{gg}");
+    assert!((gg["reach"].as_f64().expect("reach") - reach).abs() < 1e-9);
+    assert!(
+        gg["point_colours"].as_u64() > Some(10),
+        "points coloured by speed: {gg}"
+    );
+    // The speed plot: a band per run of one limit, the server's braking points.
+    let sp = &report["speed"];
+    assert!(sp["limit_bands"].as_u64() >= Some(2), "{sp}");
+    assert_eq!(sp["band_rects"], sp["limit_bands"]);
+    let brakes = g["braking_points"]
+        .as_array()
+        .expect("braking points")
+        .len() as u64;
+    assert!(brakes >= 1, "Spielberg has braking zones");
+    assert_eq!(sp["braking_points"].as_u64(), Some(brakes));
+    assert_eq!(sp["braking_marks"].as_u64(), Some(brakes));
+    // At 390 px: no horizontal scroll, every figure drawn inside the page.
+    let phone = &report["phone"];
+    assert_eq!(phone["inner_width"].as_u64(), Some(390));
+    assert!(phone["scroll_width"].as_u64() <= Some(390), "{phone}");
+    assert!(phone["form_right"].as_f64() <= Some(390.0), "{phone}");
+    let figures = phone["figures"].as_array().expect("figures");
+    // Track, convergence, speed, GG (this short run recorded no line after
+    // some iterations: no paper's figure).
+    assert_eq!(figures.len(), 4, "{phone}");
+    for f in figures {
+        assert!(f["svgs"].as_u64() >= Some(1), "{f}");
+        assert!(f["marks"].as_u64() > Some(10), "{f}");
+        assert!(f["widest"].as_f64() <= Some(390.0), "{f}");
+    }
+}
+
+/// A finished bo job of 3 + `iterations` random evaluations on `track`.
+fn small_job(s: &Server, track: &str, seed: u64, iterations: u64) -> String {
+    let id = submit(
+        s,
+        &serde_json::json!({"track": track, "vehicle": "f110", "options": {"method": "bo", "acquisition": "random",
+            "initial": 3, "iterations": iterations, "seed": seed, "points": 60, "fine_points": 200, "margin_m": 0.0}}),
+    );
+    let job = wait_terminal(s, &id, std::time::Duration::from_secs(60));
+    assert_eq!(job["status"], "done", "{job}");
+    id
+}
+
+#[test]
+fn two_checked_lines_of_one_track_are_compared_with_their_delta_and_of_two_tracks_refused() {
+    let s = Server::own(&["--workers", "2"], &[]);
+    let (a, b, c) = (
+        small_job(&s, "UCB", 2, 0),
+        small_job(&s, "UCB", 5, 3),
+        small_job(&s, "ETHZ", 1, 0),
+    );
+    let ids = format!("{a},{b},{c}");
+    let report = drive_with(&s.url, "lines", None, &[("RACELINE_LINES", &ids)]);
+    let refused = report["refused"].as_str().expect("why not");
+    assert!(
+        refused.contains("different tracks") && refused.contains("ETHZ"),
+        "{refused}"
+    );
+    assert_eq!(report["refused_view_shown"], false);
+    let l = &report["lines"];
+    assert_eq!(l["search"].as_str(), Some(format!("?a={a}&b={b}").as_str()));
+    let compared = get_json(&s, &format!("/v1/compare?a={a}&b={b}"), 200);
+    let delta = compared["delta_s"].as_array().expect("delta");
+    assert_eq!(l["delta_points"].as_u64(), Some(delta.len() as u64));
+    assert_eq!(l["delta_end"].as_f64(), delta[delta.len() - 1].as_f64());
+    assert_eq!(l["delta_paths"].as_u64(), Some(1));
+    assert_eq!(l["line_paths"].as_u64(), Some(2), "both lines on the track");
+    assert_eq!(l["speed_paths"].as_u64(), Some(2), "both speed traces");
+    let rows = l["sectors"].as_array().expect("sectors");
+    assert_eq!(rows.len(), 3, "thirds by default");
+    for (row, sector) in rows
+        .iter()
+        .zip(compared["sectors"].as_array().expect("sectors"))
+    {
+        assert_eq!(
+            row[5]
+                .as_str()
+                .map(|t| t.trim_start_matches('+').to_string()),
+            Some(format!("{:.3}", sector["delta_s"].as_f64().expect("delta")))
+        );
+    }
+    assert!(l["svg_link"]
+        .as_str()
+        .is_some_and(|h| h.starts_with("/v1/compare.svg?")));
+    // The user's sectors: in the table and the permalink.
+    let rows = report["user_sectors"].as_array().expect("user sectors");
+    assert_eq!(rows.len(), 3);
+    assert_eq!(rows[1][1].as_str(), Some("4.0"));
+    assert_eq!(rows[2][1].as_str(), Some("9.5"));
+    assert!(
+        report["user_search"]
+            .as_str()
+            .is_some_and(|q| q.ends_with("&sectors=4%2C9.5")),
+        "{}",
+        report["user_search"]
+    );
+}
+
+#[test]
+fn a_rejected_upload_clears_the_file_blocks_submit_and_runs_no_track() {
+    let s = Server::own(&["--workers", "1"], &[]);
+    let report = drive_page(&s.url, "upload", None, &[]);
+    assert!(report["failure"].is_null(), "{}", report["failure"]);
+    let client_side = &report["client_refused"];
+    assert_eq!(client_side["file"], "", "{client_side}");
+    assert_eq!(client_side["files"], 0);
+    assert_eq!(client_side["submit_disabled"], true);
+    assert!(
+        client_side["info"]
+            .as_str()
+            .is_some_and(|t| t.contains("rejected") && t.contains("3 columns")),
+        "{client_side}"
+    );
+    assert_eq!(client_side["jobs_added"], 0);
+    let server_side = &report["server_refused"];
+    assert_eq!(server_side["file"], "", "{server_side}");
+    assert_eq!(server_side["submit_disabled"], true);
+    assert!(
+        server_side["error"]
+            .as_str()
+            .is_some_and(|e| e.starts_with("422")),
+        "{server_side}"
+    );
+    assert_eq!(server_side["jobs_added"], 0);
+    assert_eq!(report["picked_again"]["submit_disabled"], false);
+    assert_eq!(get_json(&s, "/v1/jobs", 200)["total"], 0);
+    // The browser logs the refused request, and nothing else.
+    let errors = report["console_errors"].as_array().expect("console errors");
+    assert!(
+        errors
+            .iter()
+            .all(|e| e.as_str().is_some_and(|e| e.contains("422"))),
+        "{errors:?}"
+    );
 }
 
 #[test]
 fn the_dashboard_shows_the_error_that_names_a_bad_field_and_submits_nothing() {
     let s = Server::own(&["--workers", "1"], &[]);
-    let report = drive_page(&s.url, "invalid", None);
+    let report = drive_page(&s.url, "invalid", None, &[]);
     let shown = report["error_shown"].as_str().expect("an error is shown");
     assert!(shown.starts_with("422 invalid"), "{shown}");
     assert!(shown.contains("(field: options.iterations)"), "{shown}");

@@ -85,6 +85,32 @@ fn plots_are_svg_documents_with_the_series_of_the_job() {
         lines.iter().any(|p| p.len() == n_line),
         "no polyline of {n_line} points"
     );
+    // At sub-pixel precision: one affine map per axis takes every point of
+    // the served line to its pixel within the 1/100 px it is written to.
+    let px = lines.iter().find(|p| p.len() == n_line).expect("the line");
+    let pts = line["points"].as_array().expect("points");
+    let data = |i: usize, k: &str| pts[i][k].as_f64().expect("coordinate");
+    let (far, _) = (1..n_line)
+        .map(|i| {
+            (
+                i,
+                (data(i, "x_m") - data(0, "x_m"))
+                    .abs()
+                    .min((data(i, "y_m") - data(0, "y_m")).abs()),
+            )
+        })
+        .fold((1, 0.0), |best, c| if c.1 > best.1 { c } else { best });
+    let sx = (px[far].0 - px[0].0) / (data(far, "x_m") - data(0, "x_m"));
+    let sy = (px[far].1 - px[0].1) / (data(far, "y_m") - data(0, "y_m"));
+    for (i, (x, y)) in px.iter().enumerate() {
+        let ex = px[0].0 + sx * (data(i, "x_m") - data(0, "x_m"));
+        let ey = px[0].1 + sy * (data(i, "y_m") - data(0, "y_m"));
+        assert!(
+            (x - ex).abs() < 0.02 && (y - ey).abs() < 0.02,
+            "point {i}: ({x}, {y}) against ({ex}, {ey})"
+        );
+    }
+    assert!(px.iter().any(|p| p.0.fract() != 0.0), "whole pixels only");
     assert!(
         texts(&doc).iter().any(|t| t.1 == "speed (m/s)"),
         "colour bar"
@@ -134,12 +160,12 @@ fn plots_are_svg_documents_with_the_series_of_the_job() {
     let full = polylines(&doc).iter().filter(|p| p.len() == n_line).count();
     assert!(full >= 3, "{full} polylines of {n_line} points");
 
-    // GG: the friction circle and a dot per point (plus one in the legend).
+    // GG: the car's envelope and a dot per point (plus one in the legend).
     let text = svg_of(&s, &id, "gg");
     let doc = roxmltree::Document::parse(&text).expect("gg.svg is XML");
     assert!(polylines(&doc)
         .iter()
-        .any(|p| p.len() == raceline::plot::FRICTION_CIRCLE_POINTS));
+        .any(|p| p.len() == raceline::plot::GG_ENVELOPE_POINTS + 2));
     let dots = doc
         .descendants()
         .filter(|n| n.has_tag_name("circle"))
@@ -243,8 +269,15 @@ fn an_offset_line_job_has_edges_but_no_node_markers() {
     let g = get_json(&s, &format!("/v1/jobs/{id}/geometry"), 200);
     assert_eq!(g["nodes"], json!([]));
     assert_eq!(g["iterations"], json!([]));
-    let text = svg_of(&s, &id, "iterations");
-    assert!(text.contains("no node markers"));
+    // No iterations plot: not linked, and asked for, a 404 that says why.
+    assert!(g["links"]["plots"]["line"].is_string());
+    assert!(g["links"]["plots"].get("iterations").is_none(), "{g}");
+    let r = client()
+        .get(s.at(&format!("/v1/jobs/{id}/plots/iterations.svg")))
+        .send()
+        .expect("iterations.svg");
+    assert_eq!(r.status().as_u16(), 404);
+    assert!(r.text().expect("body").contains("no node markers"));
     roxmltree::Document::parse(&svg_of(&s, &id, "line")).expect("line.svg is XML");
 }
 
@@ -303,11 +336,14 @@ fn optimize_writes_the_plots_into_the_plot_folder() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    for name in ["line", "iterations", "convergence", "speed", "gg"] {
+    for name in ["line", "convergence", "speed", "gg"] {
         let text = std::fs::read_to_string(dir.join(format!("{name}.svg"))).expect(name);
         let doc = roxmltree::Document::parse(&text).expect("an SVG document");
         assert_eq!(doc.root_element().tag_name().name(), "svg", "{name}");
     }
+    // The default method (auto) moves an offset line: no node markers, so
+    // no paper's figure of them.
+    assert!(!dir.join("iterations.svg").exists());
     // A file where the folder should be: a message, exit code 2.
     let file = dir.join("line.svg");
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_raceline"))

@@ -4,8 +4,8 @@
 
 use super::draw::{axes, legend, padded, range, render_svg, Ticks};
 use super::kind::{backend, PlotError};
+use crate::laptime::ActiveLimit;
 use crate::optimize::{EvalStatus, Evaluation, RacingLine, TrialsReport};
-use crate::vehicle::Vehicle;
 use plotters::prelude::*;
 
 const WIDTH: u32 = 900;
@@ -25,10 +25,11 @@ const BAND_COLOURS: [RGBColor; 3] = [
 
 /// Every evaluation's lap time (filled: inside the edges; hollow red: outside
 /// or failed after timing), the best feasible lap so far, and the end of the
-/// initial design; x counts evaluations from 1.
+/// random initial lines of the paper's search where the run has them
+/// (`initial`); x counts evaluations from 1.
 pub fn convergence_svg(
     history: &[Evaluation],
-    initial: usize,
+    initial: Option<usize>,
     title: &str,
 ) -> Result<String, PlotError> {
     let n = history.len();
@@ -58,7 +59,7 @@ pub fn convergence_svg(
             (EVALUATION_AXIS, "lap time (s)"),
             Ticks::Integer,
         )?;
-        if initial < n {
+        if let Some(initial) = initial.filter(|&k| k < n) {
             let x = initial as f64 + 0.5;
             chart
                 .draw_series(DashedLineSeries::new(
@@ -68,7 +69,7 @@ pub fn convergence_svg(
                     RGBColor(120, 120, 120).into(),
                 ))
                 .map_err(backend)?
-                .label(format!("end of the {initial} initial lines"))
+                .label(format!("end of the {initial} random initial lines"))
                 .legend(|(x, y)| {
                     PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(120, 120, 120))
                 });
@@ -174,8 +175,47 @@ pub fn convergence_bands_svg(report: &TrialsReport) -> Result<String, PlotError>
     })
 }
 
-/// Speed (top) and longitudinal and lateral acceleration (bottom) against
-/// the distance along the line.
+/// Where braking zones start: the first point (index) of each run of
+/// falling speed that loses at least 2 m/s or 5 % of its speed (10 % below
+/// 10 m/s, for small cars).
+pub fn braking_points(line: &RacingLine) -> Vec<usize> {
+    let v: Vec<f64> = line.points.iter().map(|p| p.speed_mps).collect();
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i + 1 < v.len() {
+        if v[i + 1] < v[i] {
+            let mut j = i;
+            while j + 1 < v.len() && v[j + 1] <= v[j] {
+                j += 1;
+            }
+            let drop = v[i] - v[j];
+            if drop >= (0.05 * v[i]).max(2.0) || (v[i] < 10.0 && drop >= 0.1 * v[i]) {
+                out.push(i);
+            }
+            i = j;
+        } else {
+            i += 1;
+        }
+    }
+    out
+}
+
+/// The colour of a limit's band in the speed plot.
+fn limit_colour(limit: ActiveLimit) -> RGBColor {
+    match limit {
+        ActiveLimit::Grip => RGBColor(158, 202, 225),
+        ActiveLimit::Traction => RGBColor(253, 208, 162),
+        ActiveLimit::Drive => RGBColor(253, 174, 107),
+        ActiveLimit::Power => RGBColor(188, 189, 220),
+        ActiveLimit::Brake => RGBColor(252, 187, 161),
+        ActiveLimit::TopSpeed => RGBColor(199, 233, 192),
+        ActiveLimit::None => RGBColor(238, 238, 238),
+    }
+}
+
+/// Speed (top) over bands of the limit that holds the car, with the braking
+/// points marked, and longitudinal and lateral acceleration (bottom)
+/// against the distance along the line.
 pub fn speed_svg(line: &RacingLine, title: &str) -> Result<String, PlotError> {
     if line.points.is_empty() {
         return Err(PlotError("the racing line has no points".into()));
@@ -192,19 +232,55 @@ pub fn speed_svg(line: &RacingLine, title: &str) -> Result<String, PlotError> {
     let speed = series(|p| p.speed_mps);
     let along = series(|p| p.accel_long_mps2);
     let across = series(|p| p.accel_lat_mps2);
+    // Runs of one limit: (from, to, limit).
+    let mut runs: Vec<(f64, f64, ActiveLimit)> = Vec::new();
+    for (i, p) in line.points.iter().enumerate() {
+        let to = line.points.get(i + 1).map_or(s_end, |q| q.s_m);
+        match runs.last_mut() {
+            Some(r) if r.2 == p.active_limit => r.1 = to,
+            _ => runs.push((p.s_m, to, p.active_limit)),
+        }
+    }
     render_svg((WIDTH, 2 * HEIGHT - 100), title, |body| {
         let (top, bottom) = body.split_vertically(HEIGHT - 80);
-        let vr = padded(range(speed.iter().map(|p| p.1)).unwrap_or((0.0, 1.0)), 0.05);
+        let vmax = range(speed.iter().map(|p| p.1)).map_or(1.0, |r| r.1) * 1.05;
         let mut chart = axes(
             &top,
             0.0..s_end,
-            vr,
+            0.0..vmax,
             ("distance along the line (m)", "speed (m/s)"),
             Ticks::Decimal,
         )?;
+        for limit in ActiveLimit::ALL {
+            if !runs.iter().any(|r| r.2 == limit) {
+                continue;
+            }
+            let colour = limit_colour(limit);
+            chart
+                .draw_series(
+                    runs.iter()
+                        .filter(|r| r.2 == limit)
+                        .map(|r| Rectangle::new([(r.0, 0.0), (r.1, vmax)], colour.filled())),
+                )
+                .map_err(backend)?
+                .label(format!("held by {}", limit.as_str().replace('_', " ")))
+                .legend(move |(x, y)| {
+                    Rectangle::new([(x, y - 5), (x + 14, y + 5)], colour.filled())
+                });
+        }
         chart
             .draw_series(LineSeries::new(speed, FEASIBLE.stroke_width(2)))
             .map_err(backend)?;
+        let brakes = braking_points(line);
+        chart
+            .draw_series(brakes.iter().map(|&i| {
+                let p = &line.points[i];
+                TriangleMarker::new((p.s_m, p.speed_mps), 6, OUTSIDE.filled())
+            }))
+            .map_err(backend)?
+            .label(format!("braking point ({})", brakes.len()))
+            .legend(|(x, y)| TriangleMarker::new((x + 7, y), 6, OUTSIDE.filled()));
+        legend(&mut chart, SeriesLabelPosition::LowerRight)?;
         let ar = padded(
             range(along.iter().chain(&across).map(|p| p.1)).unwrap_or((0.0, 1.0)),
             0.05,
@@ -219,7 +295,7 @@ pub fn speed_svg(line: &RacingLine, title: &str) -> Result<String, PlotError> {
         chart
             .draw_series(LineSeries::new(along, OUTSIDE.stroke_width(2)))
             .map_err(backend)?
-            .label("longitudinal")
+            .label("longitudinal: d(v²)/2ds of the speed (it swings where the grip limit of the line's curvature does)")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], OUTSIDE.stroke_width(2)));
         chart
             .draw_series(LineSeries::new(across, BAND_COLOURS[2].stroke_width(2)))
@@ -229,76 +305,6 @@ pub fn speed_svg(line: &RacingLine, title: &str) -> Result<String, PlotError> {
                 PathElement::new(vec![(x, y), (x + 20, y)], BAND_COLOURS[2].stroke_width(2))
             });
         legend(&mut chart, SeriesLabelPosition::LowerRight)?;
-        Ok(())
-    })
-}
-
-/// Points of the friction circle's polyline.
-pub const FRICTION_CIRCLE_POINTS: usize = 181;
-
-/// The GG diagram: lateral against longitudinal acceleration at every point
-/// of the line, the friction circle |a| = mu g and the rear-drive limit
-/// a_long = lf / (lf + lr) mu g, with one metre per second squared the same
-/// length on both axes.
-pub fn gg_svg(line: &RacingLine, vehicle: &Vehicle, title: &str) -> Result<String, PlotError> {
-    if line.points.is_empty() {
-        return Err(PlotError("the racing line has no points".into()));
-    }
-    let limit = vehicle.mu * vehicle.g;
-    let reach = line
-        .points
-        .iter()
-        .map(|p| p.accel_lat_mps2.abs().max(p.accel_long_mps2.abs()))
-        .filter(|a| a.is_finite())
-        .fold(limit, f64::max)
-        * 1.1;
-    let drive = vehicle.lf / (vehicle.lf + vehicle.lr) * limit;
-    let side = 640;
-    render_svg((side + 10, side + 40), title, |body| {
-        let mut chart = axes(
-            body,
-            -reach..reach,
-            -reach..reach,
-            (
-                "lateral acceleration (m/s², positive: to the left)",
-                "longitudinal acceleration (m/s²)",
-            ),
-            Ticks::Decimal,
-        )?;
-        let circle: Vec<(f64, f64)> = (0..FRICTION_CIRCLE_POINTS)
-            .map(|i| {
-                let a = std::f64::consts::TAU * i as f64 / (FRICTION_CIRCLE_POINTS - 1) as f64;
-                (limit * a.cos(), limit * a.sin())
-            })
-            .collect();
-        chart
-            .draw_series(LineSeries::new(circle, BLACK.stroke_width(2)))
-            .map_err(backend)?
-            .label(format!("friction circle, mu g = {limit:.2} m/s²"))
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
-        let half = (limit * limit - drive * drive).max(0.0).sqrt();
-        chart
-            .draw_series(DashedLineSeries::new(
-                vec![(-half, drive), (half, drive)],
-                6,
-                4,
-                RGBColor(120, 120, 120).stroke_width(2),
-            ))
-            .map_err(backend)?
-            .label(format!("rear-drive limit, {drive:.2} m/s²"))
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(120, 120, 120)));
-        chart
-            .draw_series(line.points.iter().map(|p| {
-                Circle::new(
-                    (p.accel_lat_mps2, p.accel_long_mps2),
-                    2,
-                    FEASIBLE.mix(0.6).filled(),
-                )
-            }))
-            .map_err(backend)?
-            .label("points of the line")
-            .legend(|(x, y)| Circle::new((x + 10, y), 3, FEASIBLE.filled()));
-        legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
         Ok(())
     })
 }

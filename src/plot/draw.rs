@@ -104,6 +104,115 @@ pub(super) fn legend<'a, 'b: 'a>(
         .map_err(backend)
 }
 
+/// A chart's map from data to pixels without plotters' rounding to whole
+/// pixels (plotters maps `limit.0 + length * fraction` and floors it): the
+/// series drawn through it keep sub-pixel precision, so that a line zoomed
+/// into is no staircase.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct FloatMap {
+    x: (f64, f64, f64, f64),
+    y: (f64, f64, f64, f64),
+}
+
+impl FloatMap {
+    /// The map of `chart`: its ranges' ends are whole pixels in plotters' map too.
+    pub fn of(chart: &Chart<'_, '_>) -> FloatMap {
+        let (xr, yr) = (chart.x_range(), chart.y_range());
+        let p0 = chart.backend_coord(&(xr.start, yr.start));
+        let p1 = chart.backend_coord(&(xr.end, yr.end));
+        FloatMap {
+            x: (xr.start, xr.end, f64::from(p0.0), f64::from(p1.0)),
+            y: (yr.start, yr.end, f64::from(p0.1), f64::from(p1.1)),
+        }
+    }
+
+    /// The pixel of the data point (x, y), to 1/100 px.
+    pub fn px(&self, x: f64, y: f64) -> (f64, f64) {
+        let map = |v: f64, (a, b, pa, pb): (f64, f64, f64, f64)| {
+            let f = if b != a { (v - a) / (b - a) } else { 0.5 };
+            ((pa + f * (pb - pa)) * 100.0).round() / 100.0
+        };
+        (map(x, self.x), map(y, self.y))
+    }
+
+    /// `points` as SVG path data: `M x,y L x,y ...` (`Z` closes it).
+    pub fn path(&self, points: impl IntoIterator<Item = (f64, f64)>, close: bool) -> String {
+        let mut d = String::new();
+        for (i, (x, y)) in points.into_iter().enumerate() {
+            let (px, py) = self.px(x, y);
+            d.push_str(&format!("{}{px},{py}", if i == 0 { "M" } else { "L" }));
+        }
+        if close && !d.is_empty() {
+            d.push('Z');
+        }
+        d
+    }
+
+    /// A `<polyline>` through `points`.
+    pub fn polyline(
+        &self,
+        points: impl IntoIterator<Item = (f64, f64)>,
+        colour: RGBColor,
+        width: f64,
+    ) -> String {
+        let pts: Vec<String> = points
+            .into_iter()
+            .map(|(x, y)| {
+                let (px, py) = self.px(x, y);
+                format!("{px},{py}")
+            })
+            .collect();
+        format!(
+            r#"<polyline fill="none" stroke="{}" stroke-width="{width}" stroke-linejoin="round" stroke-linecap="round" points="{}"/>"#,
+            hex(colour),
+            pts.join(" ")
+        )
+    }
+}
+
+/// `#rrggbb` of a colour.
+pub(super) fn hex(c: RGBColor) -> String {
+    format!("#{:02x}{:02x}{:02x}", c.0, c.1, c.2)
+}
+
+/// The text a [`FloatLayer`] holds the place of in plotters' output.
+const LAYER_MARK: &str = "raceline-float-layer";
+
+/// Markup drawn with a [`FloatMap`], put where plotters drew a marker (so
+/// that what plotters draws after it stays on top).
+#[derive(Default)]
+pub(super) struct FloatLayer {
+    layers: Vec<String>,
+}
+
+impl FloatLayer {
+    /// Adds `markup` as the next layer and draws its marker on `chart`.
+    pub fn add(&mut self, chart: &mut Chart<'_, '_>, markup: String) -> Result<(), PlotError> {
+        let at = (chart.x_range().start, chart.y_range().start);
+        let mark = format!("{LAYER_MARK}-{}-end", self.layers.len());
+        chart
+            .draw_series(std::iter::once(Text::new(mark, at, ("sans-serif", 1))))
+            .map_err(backend)?;
+        self.layers.push(markup);
+        Ok(())
+    }
+
+    /// `svg` with each marker's `<text>` element replaced by its layer.
+    pub fn fill(&self, mut svg: String) -> String {
+        for (i, layer) in self.layers.iter().enumerate() {
+            // plotters writes the text on a line of its own inside <text>.
+            let mark = format!("{LAYER_MARK}-{i}-end");
+            let Some(at) = svg.find(&mark) else { continue };
+            let start = svg[..at].rfind("<text").unwrap_or(at);
+            let end = svg[at..]
+                .find("</text>")
+                .map_or(at, |e| at + e + "</text>".len());
+            svg.replace_range(start..end, &format!("<g>{layer}</g>"));
+        }
+        svg
+    }
+}
+
 /// Tick labels and axis descriptions.
 pub(super) const LABELS: (&str, u32) = ("sans-serif", 14);
 

@@ -56,6 +56,17 @@ impl PlotKind {
         PlotKind::ALL.into_iter().find(|k| k.name() == name)
     }
 
+    /// Whether this plot shows something of `result`: the iterations plot
+    /// only of a run of the paper's search on nodes that recorded its best
+    /// line after some iterations (an offset-line method moves B-spline
+    /// control values, which have no node markers).
+    pub fn applies_to(self, result: &OptimizeResult) -> bool {
+        self != PlotKind::Iterations
+            || !(result.options.uses_offset_lines()
+                || result.nodes.is_empty()
+                || result.node_markers.is_empty())
+    }
+
     /// Draws this plot of `result` on `track` for `vehicle`.
     pub fn render(
         self,
@@ -83,7 +94,11 @@ impl PlotKind {
                 }
             }
             PlotKind::Convergence => {
-                convergence_svg(&result.history, result.options.initial, &title)
+                // Only the paper's search starts with random lines.
+                let o = &result.options;
+                let initial =
+                    (!o.uses_offset_lines() || o.searches_then_descends()).then_some(o.initial);
+                convergence_svg(&result.history, initial, &title)
             }
             PlotKind::Speed => speed_svg(&result.raceline, &title),
             PlotKind::Gg => gg_svg(&result.raceline, vehicle, &title),

@@ -9,16 +9,19 @@
 //! optimization", IEEE CDC 2020, figures 2-4.
 
 mod charts;
+mod compare;
 mod draw;
 mod geometry;
+mod gg;
 mod kind;
 mod track;
 
 pub use charts::{
-    convergence_bands_svg, convergence_svg, gg_svg, speed_svg, EVALUATION_AXIS,
-    FRICTION_CIRCLE_POINTS,
+    braking_points, convergence_bands_svg, convergence_svg, speed_svg, EVALUATION_AXIS,
 };
+pub use compare::compare_svg;
 pub use draw::viridis;
 pub use geometry::{IterationLine, NodeMarkerLine, StartMarker, TrackGeometry};
+pub use gg::{gg_envelopes, gg_svg, GgEnvelope, GG_ENVELOPE_POINTS};
 pub use kind::{PlotError, PlotKind};
 pub use track::{iterations_svg, line_svg};

@@ -2,7 +2,9 @@
 //! the start and the direction of travel) and the paper's figure of the best
 //! lines after 0, 10, 20, 30, 40 iterations with their node markers.
 
-use super::draw::{legend, padded, range, render_svg, viridis, Chart, LABELS};
+use super::draw::{
+    hex, legend, padded, range, render_svg, viridis, Chart, FloatLayer, FloatMap, LABELS,
+};
 use super::kind::{backend, PlotError};
 use super::TrackGeometry;
 use crate::geometry::Point;
@@ -31,16 +33,6 @@ const ITERATION_COLOURS: [RGBColor; 5] = [
     RGBColor(148, 103, 189),
 ];
 
-/// Twice the signed area of a closed polygon (positive counter-clockwise).
-fn signed_area(p: &[Point]) -> f64 {
-    (0..p.len())
-        .map(|i| {
-            let (a, b) = (p[i], p[(i + 1) % p.len()]);
-            a[0] * b[1] - b[0] * a[1]
-        })
-        .sum()
-}
-
 /// Height (px) and ranges that give one metre the same length on both axes
 /// in a plotting area `plot_w` px wide.
 fn equal_scale(
@@ -67,7 +59,7 @@ fn equal_scale(
 /// Stroke width (px) of the racing line: half the track's mean width at
 /// `px_per_m`, from 1 to 4 px, so that the line stays inside the drawn track
 /// of a 5 km circuit.
-fn line_width(g: &TrackGeometry, px_per_m: f64) -> u32 {
+fn line_width(g: &TrackGeometry, px_per_m: f64) -> f64 {
     let k = g.left_edge.len().max(1) as f64;
     let mean_width = g
         .left_edge
@@ -76,16 +68,18 @@ fn line_width(g: &TrackGeometry, px_per_m: f64) -> u32 {
         .map(|(l, r)| (l[0] - r[0]).hypot(l[1] - r[1]))
         .sum::<f64>()
         / k;
-    (0.5 * mean_width * px_per_m).clamp(1.0, 4.0).round() as u32
+    ((0.5 * mean_width * px_per_m).clamp(1.0, 4.0) * 10.0).round() / 10.0
 }
 
-/// The track, filled between its edges, on a chart in metres.
+/// The track, filled between its edges, on a chart in metres, its surface,
+/// edges and node markers drawn at sub-pixel precision into `layer`.
 fn draw_track<'a, 'b>(
     area: &'a DrawingArea<SVGBackend<'b>, Shift>,
     g: &TrackGeometry,
     xr: std::ops::Range<f64>,
     yr: std::ops::Range<f64>,
-) -> Result<Chart<'a, 'b>, PlotError> {
+    layer: &mut FloatLayer,
+) -> Result<(Chart<'a, 'b>, FloatMap), PlotError> {
     let mut chart = ChartBuilder::on(area)
         .margin(MARGIN)
         .x_label_area_size(X_LABELS)
@@ -101,38 +95,29 @@ fn draw_track<'a, 'b>(
         .y_desc("y (m)")
         .draw()
         .map_err(backend)?;
-    let (outer, inner) = if signed_area(&g.left_edge).abs() >= signed_area(&g.right_edge).abs() {
-        (&g.left_edge, &g.right_edge)
-    } else {
-        (&g.right_edge, &g.left_edge)
-    };
-    let surface = RGBColor(210, 210, 210);
+    let map = FloatMap::of(&chart);
     let tuples = |p: &[Point]| p.iter().map(|q| (q[0], q[1])).collect::<Vec<_>>();
-    chart
-        .draw_series([
-            Polygon::new(tuples(outer), surface.filled()),
-            Polygon::new(tuples(inner), WHITE.filled()),
-        ])
-        .map_err(backend)?;
-    for edge in [&g.left_edge, &g.right_edge] {
-        let mut closed = tuples(edge);
-        closed.extend(closed.first().copied());
-        chart
-            .draw_series(LineSeries::new(
-                closed,
-                RGBColor(60, 60, 60).stroke_width(1),
-            ))
-            .map_err(backend)?;
-    }
-    chart
-        .draw_series(g.nodes.iter().map(|n| {
-            PathElement::new(
-                vec![(n.right[0], n.right[1]), (n.left[0], n.left[1])],
-                RGBColor(110, 110, 110).stroke_width(1),
+    // Both edges as one even-odd path: the surface between them.
+    let surface = format!(
+        r#"<path fill="{}" fill-rule="evenodd" stroke="{}" stroke-width="1" d="{}{}"/>"#,
+        hex(RGBColor(210, 210, 210)),
+        hex(RGBColor(60, 60, 60)),
+        map.path(tuples(&g.left_edge), true),
+        map.path(tuples(&g.right_edge), true)
+    );
+    let nodes: String = g
+        .nodes
+        .iter()
+        .map(|n| {
+            map.polyline(
+                [(n.right[0], n.right[1]), (n.left[0], n.left[1])],
+                RGBColor(110, 110, 110),
+                1.0,
             )
-        }))
-        .map_err(backend)?;
-    Ok(chart)
+        })
+        .collect();
+    layer.add(&mut chart, surface + &nodes)?;
+    Ok((chart, map))
 }
 
 /// An arrow at `at` pointing along `heading_rad`, labelled `start`.
@@ -174,35 +159,37 @@ pub fn line_svg(g: &TrackGeometry, line: &RacingLine, title: &str) -> Result<Str
     let stroke = line_width(g, plot_w / (xr.end - xr.start));
     let (vmin, vmax) = range(line.points.iter().map(|p| p.speed_mps)).unwrap_or((0.0, 1.0));
     let span = (vmax - vmin).max(1e-9);
-    render_svg((WIDTH, height), title, |body| {
+    let mut layer = FloatLayer::default();
+    let svg = render_svg((WIDTH, height), title, |body| {
         let (left, bar) = body.split_horizontally(WIDTH - BAR_WIDTH);
-        let mut chart = draw_track(&left, g, xr, yr)?;
-        let xy: Vec<(f64, f64)> = line.points.iter().map(|p| (p.x_m, p.y_m)).collect();
-        chart
-            .draw_series(LineSeries::new(
-                xy.clone(),
-                RGBColor(30, 30, 30).stroke_width(stroke + 2),
-            ))
-            .map_err(backend)?;
+        let (mut chart, map) = draw_track(&left, g, xr, yr, &mut layer)?;
+        let mut xy: Vec<(f64, f64)> = line.points.iter().map(|p| (p.x_m, p.y_m)).collect();
         let n = xy.len();
-        let segments = match line.mode {
-            LapMode::Flying => n,
-            LapMode::Standing => n - 1,
-        };
-        chart
-            .draw_series((0..segments).map(|i| {
-                let (r, gr, b) = viridis((line.points[i].speed_mps - vmin) / span);
-                PathElement::new(
-                    vec![xy[i], xy[(i + 1) % n]],
-                    RGBColor(r, gr, b).stroke_width(stroke),
-                )
-            }))
-            .map_err(backend)?;
+        // A dark casing under the whole line, then the line in runs of one
+        // colour (viridis in 64 steps), each run's last point the next's first.
+        let mut markup = map.polyline(xy.clone(), RGBColor(30, 30, 30), stroke + 2.0);
+        if line.mode == LapMode::Flying {
+            xy.push(xy[0]);
+        }
+        let step = |i: usize| ((line.points[i % n].speed_mps - vmin) / span * 63.0).round() / 63.0;
+        let mut i = 0;
+        while i + 1 < xy.len() {
+            let level = step(i);
+            let mut j = i + 1;
+            while j + 1 < xy.len() && step(j) == level {
+                j += 1;
+            }
+            let (r, gr, b) = viridis(level);
+            markup.push_str(&map.polyline(xy[i..=j].iter().copied(), RGBColor(r, gr, b), stroke));
+            i = j;
+        }
+        layer.add(&mut chart, markup)?;
         let p0 = &line.points[0];
         draw_start(&mut chart, (p0.x_m, p0.y_m), p0.heading_rad)?;
         colour_bar(&bar, vmin, vmax)?;
         Ok(())
-    })
+    })?;
+    Ok(layer.fill(svg))
 }
 
 /// A vertical colour bar of the speed from `vmin` to `vmax` (m/s).
@@ -252,13 +239,23 @@ fn colour_bar(
 pub fn iterations_svg(g: &TrackGeometry, title: &str) -> Result<String, PlotError> {
     let plot_w = f64::from(WIDTH - 2 * MARGIN - Y_LABELS);
     let (height, xr, yr) = equal_scale(g, plot_w);
-    render_svg((WIDTH, height), title, |body| {
-        let mut chart = draw_track(body, g, xr, yr)?;
+    let mut layer = FloatLayer::default();
+    let svg = render_svg((WIDTH, height), title, |body| {
+        let (mut chart, map) = draw_track(body, g, xr, yr, &mut layer)?;
+        let mut markup = String::new();
         for (k, it) in g.iterations.iter().enumerate() {
             let colour = ITERATION_COLOURS[k % ITERATION_COLOURS.len()];
-            let xy: Vec<(f64, f64)> = it.line.iter().map(|p| (p[0], p[1])).collect();
+            markup.push_str(&map.polyline(it.line.iter().map(|p| (p[0], p[1])), colour, 2.0));
+            for p in &it.node_points {
+                let (cx, cy) = map.px(p[0], p[1]);
+                markup.push_str(&format!(
+                    r#"<circle cx="{cx}" cy="{cy}" r="3" fill="{}"/>"#,
+                    hex(colour)
+                ));
+            }
+            // The legend's entry (an empty series carries it).
             chart
-                .draw_series(LineSeries::new(xy, colour.stroke_width(2)))
+                .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
                 .map_err(backend)?
                 .label(format!(
                     "after {} iterations ({} evaluations): {:.3} s",
@@ -267,26 +264,13 @@ pub fn iterations_svg(g: &TrackGeometry, title: &str) -> Result<String, PlotErro
                 .legend(move |(x, y)| {
                     PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
                 });
-            chart
-                .draw_series(
-                    it.node_points
-                        .iter()
-                        .map(|p| Circle::new((p[0], p[1]), 3, colour.filled())),
-                )
-                .map_err(backend)?;
         }
+        layer.add(&mut chart, markup)?;
         draw_start(&mut chart, (g.start.x_m, g.start.y_m), g.start.heading_rad)?;
-        if g.iterations.is_empty() {
-            chart
-                .draw_series(std::iter::once(Text::new(
-                    "no node markers: this method moves B-spline control values, not the paper's nodes",
-                    (chart.x_range().start, chart.y_range().end),
-                    ("sans-serif", 15),
-                )))
-                .map_err(backend)?;
-        } else {
+        if !g.iterations.is_empty() {
             legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         }
         Ok(())
-    })
+    })?;
+    Ok(layer.fill(svg))
 }

@@ -55,8 +55,9 @@ fn job_json(row: &JobRow, detail: Option<Option<Value>>) -> Value {
         })),
         "links": links(row.id),
     });
+    let request = serde_json::from_str::<Value>(&row.request).unwrap_or(Value::Null);
+    v["summary"] = summary(&request);
     if let Some(result) = detail {
-        let request = serde_json::from_str::<Value>(&row.request).unwrap_or(Value::Null);
         v["options"] = request.get("options").cloned().unwrap_or(Value::Null);
         if let Some(c) = request.get("comparison").filter(|c| !c.is_null()) {
             v["comparison"] = c.clone();
@@ -66,6 +67,26 @@ fn job_json(row: &JobRow, detail: Option<Option<Value>>) -> Value {
         v["result"] = result.unwrap_or(Value::Null);
     }
     v
+}
+
+/// What tells a job from its neighbours in a list: its method (and
+/// acquisition), margin, and for a comparison its arms and trials.
+fn summary(request: &Value) -> Value {
+    let o = &request["options"];
+    let c = &request["comparison"];
+    let arms = c["arms"].as_array().map(|arms| {
+        arms.iter()
+            .filter_map(|a| serde_json::from_value::<crate::optimize::Arm>(a.clone()).ok())
+            .map(|a| a.label())
+            .collect::<Vec<_>>()
+    });
+    json!({
+        "method": o["method"],
+        "acquisition": o["acquisition"],
+        "margin_m": o["margin_m"],
+        "arms": arms,
+        "trials": c["trials"],
+    })
 }
 
 /// The result without the bulky parts served elsewhere (history: the events;

@@ -2,6 +2,7 @@
 //! CORS around them.
 
 mod catalog;
+mod compare;
 mod dashboard;
 pub(crate) mod health;
 mod jobs;
@@ -47,6 +48,9 @@ pub fn router(state: Arc<AppState>) -> Result<Router, String> {
         .route("/", get(dashboard::index))
         .route("/dashboard/{file}", get(dashboard::asset))
         .route("/v1/laptime", post(laptime::laptime))
+        .route("/v1/compare", get(compare::compare))
+        .route("/v1/compare.svg", get(compare::compare_svg))
+        .route("/v1/defaults", get(compare::defaults))
         .route("/v1/tracks", get(catalog::tracks))
         .route("/v1/tracks/{name}", get(catalog::track))
         .route("/v1/vehicles", get(catalog::vehicles))
@@ -111,7 +115,7 @@ fn offered(path: &str) -> &'static [&'static str] {
         &["application/json", "text/csv"]
     } else if path.ends_with(".csv") {
         &["text/csv"]
-    } else if path.contains("/plots/") {
+    } else if path.contains("/plots/") || path.ends_with(".svg") {
         &["image/svg+xml"]
     } else if path == "/" {
         &["text/html"]

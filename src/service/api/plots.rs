@@ -18,7 +18,7 @@ use std::sync::Arc;
 use uuid::Uuid;
 
 /// The job's row, its stored request and its result JSON where it has one.
-fn load(st: &AppState, id: Uuid) -> Result<(JobRow, JobSpec, Option<Value>), ApiError> {
+pub(super) fn load(st: &AppState, id: Uuid) -> Result<(JobRow, JobSpec, Option<Value>), ApiError> {
     let row = st.engine.job_found(id)?;
     let spec = JobSpec::from_stored(&row.request).map_err(ApiError::internal)?;
     let result = match st.engine.result(id)? {
@@ -29,14 +29,14 @@ fn load(st: &AppState, id: Uuid) -> Result<(JobRow, JobSpec, Option<Value>), Api
 }
 
 /// One of the permits of concurrent geometries and plots, or 429.
-fn render_permit(st: &AppState) -> Result<tokio::sync::SemaphorePermit<'_>, ApiError> {
+pub(super) fn render_permit(st: &AppState) -> Result<tokio::sync::SemaphorePermit<'_>, ApiError> {
     st.render_permits
         .try_acquire()
         .map_err(|_| ApiError::Overloaded(1))
 }
 
 /// A stored result as the optimiser's (a comparison's extra keys are ignored).
-fn optimize_result(v: Value) -> Result<OptimizeResult, ApiError> {
+pub(super) fn optimize_result(v: Value) -> Result<OptimizeResult, ApiError> {
     serde_json::from_value(v).map_err(ApiError::internal)
 }
 
@@ -55,20 +55,31 @@ pub async fn geometry(
         // when the client has left.
         let _permit = render_permit(&st)?;
         let (row, spec, result) = load(&st, id)?;
-        let g = match result {
-            Some(r) => TrackGeometry::of_result(&spec.track, &optimize_result(r)?),
+        let result = result.map(optimize_result).transpose()?;
+        let g = match &result {
+            Some(r) => TrackGeometry::of_result(&spec.track, r),
             None => TrackGeometry::of_job(&spec.track, &spec.options),
         };
         let mut v = serde_json::to_value(&g).map_err(ApiError::internal)?;
+        // The GG diagram's envelopes at a few of the line's speeds.
+        if let Some(r) = &result {
+            let (envelopes, (lo, hi)) = crate::plot::gg_envelopes(&spec.vehicle, &r.raceline);
+            v["gg"] = json!({"speed_range_mps": [lo, hi], "envelopes": envelopes});
+            let line = &r.raceline;
+            v["braking_points"] = json!(crate::plot::braking_points(line)
+                .into_iter()
+                .map(|i| json!({"index": i, "s_m": line.points[i].s_m, "speed_mps": line.points[i].speed_mps}))
+                .collect::<Vec<_>>());
+        }
         v["id"] = json!(id);
         v["status"] = json!(row.status.as_str());
-        // The GG diagram's friction circle and drive limit come from it.
         v["vehicle"] = serde_json::to_value(&spec.vehicle).map_err(ApiError::internal)?;
         v["links"] = json!({
             "self": format!("{base}/v1/jobs/{id}/geometry"),
             "job": format!("{base}/v1/jobs/{id}"),
             "plots": PlotKind::ALL
                 .iter()
+                .filter(|k| result.as_ref().is_none_or(|r| k.applies_to(r)) && (**k != PlotKind::Iterations || !g.iterations.is_empty()))
                 .map(|k| (k.name().to_string(), json!(format!("{base}/v1/jobs/{id}/plots/{}.svg", k.name()))))
                 .collect::<serde_json::Map<_, _>>(),
         });
@@ -137,16 +148,28 @@ pub async fn plot(
                 serde_json::from_value(result["comparison"].take()).map_err(ApiError::internal)?;
             return crate::plot::convergence_bands_svg(&report).map_err(ApiError::internal);
         }
-        kind.render(&spec.track, &spec.vehicle, &optimize_result(result)?)
+        let result = optimize_result(result)?;
+        if !kind.applies_to(&result) {
+            return Err(ApiError::NotFound(format!(
+                "job {id} (method `{}`) has no node markers after some iterations, so no {file}: an offset-line method has no nodes, and a paper's search records its best line after 0, 10, 20, ... iterations; its line is line.svg",
+                serde_json::to_value(result.options.method).unwrap_or_default().as_str().unwrap_or("?")
+            )));
+        }
+        kind.render(&spec.track, &spec.vehicle, &result)
             .map_err(ApiError::internal)
     })
     .await?;
-    Ok((
+    Ok(svg_reply(svg))
+}
+
+/// An SVG document as a reply.
+pub(super) fn svg_reply(svg: String) -> Response {
+    (
         [
             (header::CONTENT_TYPE, "image/svg+xml"),
             (header::CACHE_CONTROL, "no-cache"),
         ],
         svg,
     )
-        .into_response())
+        .into_response()
 }
