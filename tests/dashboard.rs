@@ -463,13 +463,24 @@ fn the_gg_diagram_of_the_gt_car_reaches_past_mu_g_and_the_page_works_at_390_px()
     }
 }
 
-/// A finished bo job of 3 + `iterations` random evaluations on `track`.
+/// A finished bo job of 3 + `iterations` random evaluations on UCB, or on
+/// an uploaded circle of radius 20 m named `track`.
 fn small_job(s: &Server, track: &str, seed: u64, iterations: u64) -> String {
-    let id = submit(
-        s,
-        &serde_json::json!({"track": track, "vehicle": "f110", "options": {"method": "bo", "acquisition": "random",
-            "initial": 3, "iterations": iterations, "seed": seed, "points": 60, "fine_points": 200, "margin_m": 0.0}}),
-    );
+    let body = if track == "UCB" {
+        serde_json::json!({"track": track, "vehicle": "f110", "options": {"method": "bo", "acquisition": "random",
+            "initial": 3, "iterations": iterations, "seed": seed, "points": 60, "fine_points": 200, "margin_m": 0.0}})
+    } else {
+        // Another track: an uploaded circle of radius 20 m.
+        let csv: String = (0..40)
+            .map(|i| {
+                let a = std::f64::consts::TAU * f64::from(i) / 40.0;
+                format!("{:.4},{:.4},3,3\n", 20.0 * a.cos(), 20.0 * a.sin())
+            })
+            .collect();
+        serde_json::json!({"track": {"name": track, "csv": csv}, "vehicle": "f110", "options": {"method": "bo",
+            "acquisition": "random", "initial": 3, "iterations": 0, "points": 60, "fine_points": 200, "margin_m": 0.0}})
+    };
+    let id = submit(s, &body);
     let job = wait_terminal(s, &id, std::time::Duration::from_secs(60));
     assert_eq!(job["status"], "done", "{job}");
     id
@@ -481,7 +492,7 @@ fn two_checked_lines_of_one_track_are_compared_with_their_delta_and_of_two_track
     let (a, b, c) = (
         small_job(&s, "UCB", 2, 0),
         small_job(&s, "UCB", 5, 3),
-        small_job(&s, "ETHZ", 1, 0),
+        small_job(&s, "circle", 1, 0),
     );
     let ids = format!("{a},{b},{c}");
     let report = drive_with(&s.url, "lines", None, &[("RACELINE_LINES", &ids)]);

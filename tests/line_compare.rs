@@ -24,6 +24,24 @@ fn finished(s: &Server, track: &str, seed: u64, iterations: u64) -> String {
     id
 }
 
+/// A finished job on an uploaded circle of radius 20 m: another track.
+fn on_a_circle(s: &Server) -> String {
+    let csv: String = (0..40)
+        .map(|i| {
+            let a = std::f64::consts::TAU * f64::from(i) / 40.0;
+            format!("{:.4},{:.4},3,3\n", 20.0 * a.cos(), 20.0 * a.sin())
+        })
+        .collect();
+    let id = submit(
+        s,
+        &json!({"track": {"name": "circle", "csv": csv}, "vehicle": "f110", "options": {"method": "bo",
+               "acquisition": "random", "initial": 3, "iterations": 0, "points": 60, "fine_points": 200, "margin_m": 0.0}}),
+    );
+    let job = wait_terminal(s, &id, Duration::from_secs(60));
+    assert_eq!(job["status"], "done", "{job}");
+    id
+}
+
 fn numbers(v: &Value) -> Vec<f64> {
     v.as_array()
         .expect("an array")
@@ -134,12 +152,13 @@ fn the_delta_of_two_lines_ends_at_their_lap_time_difference() {
 #[test]
 fn lines_of_different_tracks_unknown_jobs_and_bad_sectors_are_refused_naming_the_field() {
     let s = Server::shared();
-    let (ucb, ethz) = (finished(&s, "UCB", 3, 0), finished(&s, "ETHZ", 3, 0));
+    let ucb = finished(&s, "UCB", 3, 0);
+    let other = on_a_circle(&s);
     let refused = |path: &str, status: u16, field: &str| {
         let v = get_json(&s, path, status);
         assert_eq!(v["error"]["field"], field, "{path}: {v}");
     };
-    refused(&format!("/v1/compare?a={ucb}&b={ethz}"), 422, "b");
+    refused(&format!("/v1/compare?a={ucb}&b={other}"), 422, "b");
     refused(&format!("/v1/compare?a={ucb}"), 400, "b");
     refused(&format!("/v1/compare?a=nope&b={ucb}"), 400, "a");
     refused(
