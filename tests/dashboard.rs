@@ -498,7 +498,7 @@ fn two_checked_lines_of_one_track_are_compared_with_their_delta_and_of_two_track
     let report = drive_with(&s.url, "lines", None, &[("RACELINE_LINES", &ids)]);
     let refused = report["refused"].as_str().expect("why not");
     assert!(
-        refused.contains("different tracks") && refused.contains("ETHZ"),
+        refused.contains("different tracks") && refused.contains("circle"),
         "{refused}"
     );
     assert_eq!(report["refused_view_shown"], false);
