@@ -26,7 +26,7 @@ pub struct GgEnvelope {
     pub points: Vec<[f64; 2]>,
 }
 
-/// The envelopes of `vehicle` at [`ENVELOPE_SPEEDS`] speeds from the
+/// The envelopes of `vehicle` at four speeds from the
 /// slowest to the fastest of `line` (rounded to 0.1 m/s), and the range
 /// of the line's speeds that colours them.
 pub fn gg_envelopes(vehicle: &Vehicle, line: &RacingLine) -> (Vec<GgEnvelope>, (f64, f64)) {
