@@ -7,7 +7,7 @@ use super::{blocking, job_id};
 use crate::compare::{compare_lines, LineComparison};
 use crate::optimize::{Method, OptimizeOptions, OptimizeResult};
 use crate::service::error::ApiError;
-use crate::service::input::JobSpec;
+use crate::service::job::JobSpec;
 use crate::service::AppState;
 use axum::extract::{Query, State};
 use axum::response::Response;
