@@ -1,5 +1,5 @@
-//! Algorithm 1 on the ETHZ center-line candidate at N = 100, 200, 400, 1000,
-//! 3000 path points, standing start and flying lap (the paper's car); and on
+//! Algorithm 1 on the ETHZ center-line candidate at N = 100, 1000, 3000,
+//! 10 000, 40 000 path points, standing start and flying lap (the paper's car); and on
 //! a Monza line, flying, at N = 200, 1000, 3000 for a plain full-size car,
 //! the GT preset without its power limit (drag, downforce, top speed,
 //! ellipse, force caps: one convex solve) and the GT preset with it (a
@@ -13,8 +13,10 @@
 //! --toggle-collect='*measured_solve*' target/release/deps/laptime-HASH`
 //! (cases: `ethz/{standing,flying}/N`, `monza/{plain,gt_convex,gt_power}/N`;
 //! `LAPTIME_REPEAT=k` times k more solves of the case and prints the mean;
-//! `LAPTIME_SOLVER=clarabel` solves with Clarabel instead of the banded
-//! interior-point method).
+//! `LAPTIME_SOLVER=banded` solves with the banded interior-point method of
+//! the conic program, `LAPTIME_SOLVER=clarabel` with Clarabel, instead of
+//! the reduced method (the default); the reduced method's starting sweep
+//! alone is `reduced::Program::sweep` in callgrind's inclusive counts).
 //!
 //! `cargo bench --bench laptime -- compare`: both solvers on every case, a
 //! table of lap times, iterations and milliseconds per solve.
@@ -30,7 +32,7 @@ use raceline::vehicle::Vehicle;
 use std::hint::black_box;
 use std::time::Duration;
 
-const ETHZ_POINTS: [usize; 5] = [100, 200, 400, 1000, 3000];
+const ETHZ_POINTS: [usize; 5] = [100, 1000, 3000, 10_000, 40_000];
 const MONZA_POINTS: [usize; 3] = [200, 1000, 3000];
 
 /// A fixed, feasible, non-trivial line: alternate offsets at half the bound.
@@ -77,7 +79,13 @@ fn algorithm1(c: &mut Criterion) {
             let path = line("ETHZ", n, mode);
             let p = min_lap_time(&path, &vehicle, mode).expect("solve");
             report(&format!("ETHZ {mode:?} N={n}"), &p);
-            group.sample_size(if n >= 1000 { 20 } else { 50 });
+            group.sample_size(if n >= 10_000 {
+                10
+            } else if n >= 1000 {
+                20
+            } else {
+                50
+            });
             group.bench_with_input(
                 BenchmarkId::new(format!("{mode:?}").to_lowercase(), n),
                 &path,
@@ -105,10 +113,13 @@ fn vehicle_terms(c: &mut Criterion) {
     group.finish();
 }
 
-/// The solver of `LAPTIME_SOLVER` (`clarabel`, or the default banded method).
+/// The solver of `LAPTIME_SOLVER` (`clarabel`, `banded`, or the default
+/// reduced method).
 fn case_settings() -> SolverSettings {
+    let solver = std::env::var("LAPTIME_SOLVER").unwrap_or_default();
     SolverSettings {
-        banded: std::env::var("LAPTIME_SOLVER").map_or(true, |s| s != "clarabel"),
+        banded: solver != "clarabel",
+        reduced: solver != "clarabel" && solver != "banded",
         ..SolverSettings::default()
     }
 }

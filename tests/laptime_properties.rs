@@ -4,7 +4,9 @@
 
 use raceline::candidate::CandidateSpace;
 use raceline::geometry::Point;
-use raceline::laptime::{min_lap_time, LapMode, LaptimeError, SpeedProfile};
+use raceline::laptime::{
+    min_lap_time, min_lap_time_with_gradient, LapMode, LaptimeError, SolverSettings, SpeedProfile,
+};
 use raceline::track::Track;
 use raceline::vehicle::Vehicle;
 use rand::{Rng, SeedableRng};
@@ -232,3 +234,59 @@ fn speeds_converge_to_the_friction_limit_of_the_splines_own_curvature() {
         }
     }
 }
+
+/// The reduced method (the default) against the conic program's banded
+/// interior-point method solved tightly, on every built-in track's candidate
+/// line at a third of the bounds, every preset car (drag, downforce,
+/// ellipse, top speed, force caps, power's tangent sequence), standing and
+/// flying: the same lap time and the same exact gradient.
+#[test]
+fn the_reduced_solver_matches_the_conic_program_on_every_track_car_and_lap() {
+    let conic = SolverSettings {
+        reduced: false,
+        tolerance: 1e-10,
+        ..SolverSettings::default()
+    };
+    for track in Track::builtins() {
+        let cs = CandidateSpace::for_track(&track).unwrap();
+        let w: Vec<f64> = (0..cs.dim())
+            .map(|i| 0.3 * cs.upper()[i] * ((i as f64) * 0.7).sin())
+            .collect();
+        for veh in Vehicle::presets() {
+            for (mode, n) in [(LapMode::Standing, 100), (LapMode::Flying, 160)] {
+                let path = cs.line(&w, n, mode).unwrap().path();
+                let case = format!("{} {} {mode:?} N={n}", track.name, veh.name);
+                let (fast, g_fast) =
+                    min_lap_time_with_gradient(&path, &veh, mode, &SolverSettings::default())
+                        .unwrap();
+                let (slow, g_slow) = min_lap_time_with_gradient(&path, &veh, mode, &conic).unwrap();
+                assert!(fast.status.is_optimal(), "{case}: {:?}", fast.status);
+                let rel = (fast.lap_time_s - slow.lap_time_s).abs() / slow.lap_time_s;
+                assert!(
+                    rel <= 1e-6,
+                    "{case}: lap {} vs {}",
+                    fast.lap_time_s,
+                    slow.lap_time_s
+                );
+                assert_eq!(
+                    fast.convex_solves, slow.convex_solves,
+                    "{case}: power sequence"
+                );
+                let scale = g_slow.iter().map(|g| g[0].hypot(g[1])).fold(0.0, f64::max);
+                let worst = g_fast
+                    .iter()
+                    .zip(&g_slow)
+                    .map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1]))
+                    .fold(0.0, f64::max);
+                assert!(
+                    worst <= GRADIENT_TOLERANCE * scale,
+                    "{case}: gradient off by {worst} of {scale}"
+                );
+            }
+        }
+    }
+}
+
+/// Largest difference of the two gradients at any point, relative to the
+/// largest gradient.
+const GRADIENT_TOLERANCE: f64 = 5e-4;

@@ -18,6 +18,7 @@
 mod derivatives;
 mod dynamics;
 mod ipm;
+mod reduced;
 mod sensitivity;
 mod socp;
 
@@ -28,7 +29,7 @@ use serde::{Deserialize, Serialize};
 pub use derivatives::PathDerivatives;
 pub use dynamics::{ActiveLimit, ACTIVE_TOLERANCE};
 pub use sensitivity::min_lap_time_with_gradient;
-pub use socp::{banded_fallbacks, SolverSettings};
+pub use socp::{banded_fallbacks, reduced_fallbacks, SolverSettings};
 
 /// How a lap starts and ends.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]

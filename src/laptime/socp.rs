@@ -18,7 +18,7 @@
 //! fixed path", International Journal of Control 87(6), 2014, section 3.
 
 use super::dynamics::{self, ActiveLimit, SegmentForces};
-use super::{ipm, LaptimeError, PathDerivatives, SolveStatus};
+use super::{ipm, reduced, LaptimeError, PathDerivatives, SolveStatus};
 use crate::vehicle::Vehicle;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -27,6 +27,22 @@ use clarabel::solver::{
 use std::cell::RefCell;
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, Ordering};
+
+/// Solves the reduced method gave back to the conic methods, in this process.
+static REDUCED_FALLBACKS: AtomicU64 = AtomicU64::new(0);
+
+/// The reduced method's tolerance: relative gap, primal and dual residuals
+/// (lap times within about 1e-10 relative of the optimum).
+const REDUCED_TOLERANCE: f64 = 1e-10;
+
+/// The reduced method's iteration limit; past it the conic method solves.
+const REDUCED_MAX_ITER: u32 = 80;
+
+/// How many convex solves the reduced method (`src/laptime/reduced.rs`)
+/// handed to the conic methods (no certificate) in this process so far.
+pub fn reduced_fallbacks() -> u64 {
+    REDUCED_FALLBACKS.load(Ordering::Relaxed)
+}
 
 /// Solves the banded method gave back to Clarabel, in this process.
 static BANDED_FALLBACKS: AtomicU64 = AtomicU64::new(0);
@@ -68,6 +84,10 @@ pub struct SolverSettings {
     /// (default on); Clarabel where that does not converge, and always
     /// when off.
     pub banded: bool,
+    /// Solve first with the reduced method in b alone
+    /// (`src/laptime/reduced.rs`), keeping its answer where its KKT
+    /// certificate holds (default on); the conic methods otherwise.
+    pub reduced: bool,
 }
 
 impl Default for SolverSettings {
@@ -82,6 +102,7 @@ impl Default for SolverSettings {
             power_tolerance: 1e-6,
             max_power_iterations: 30,
             banded: true,
+            reduced: true,
         }
     }
 }
@@ -108,6 +129,9 @@ pub(super) struct Solution {
     /// The scale of b (b = beta b~): the lap time is 2 d / sqrt(beta) times
     /// the program's optimal value.
     pub beta: f64,
+    /// Solves whose reduced method's certificate failed (solved by the
+    /// conic methods instead).
+    pub fallbacks: u32,
 }
 
 /// Triplets of a sparse matrix under construction.
@@ -250,7 +274,7 @@ pub(super) fn solve(
         return Ok(sol);
     }
     let mut previous = f64::INFINITY;
-    let (mut iterations, mut solves) = (sol.iterations, 1);
+    let (mut iterations, mut solves, mut fallbacks) = (sol.iterations, 1, sol.fallbacks);
     for _ in 0..settings.max_power_iterations {
         let floor = 1e-12 * sol.beta;
         let tangent: Vec<f64> = (0..nseg)
@@ -259,6 +283,7 @@ pub(super) fn solve(
         sol = solve_once(der, vehicle, settings, Some(tangent))?;
         iterations += sol.iterations;
         solves += 1;
+        fallbacks += sol.fallbacks;
         let t = lap_time(der, &sol.b);
         let done = (previous - t).abs() <= settings.power_tolerance * t;
         previous = t;
@@ -268,6 +293,7 @@ pub(super) fn solve(
     }
     sol.iterations = iterations;
     sol.solves = solves;
+    sol.fallbacks = fallbacks;
     Ok(sol)
 }
 
@@ -307,6 +333,29 @@ fn solve_once(
     let forces: Vec<SegmentForces<f64>> = (0..nseg)
         .map(|j| dynamics::forces(vehicle, &der.segment(j)))
         .collect();
+    if settings.reduced {
+        let program = reduced::Program::new(der, vehicle, &forces, beta, power_tangent.as_deref());
+        match program.solve(REDUCED_TOLERANCE, REDUCED_MAX_ITER) {
+            Some(answer) => {
+                let b: Vec<f64> = answer.x.iter().map(|x| beta * x).collect();
+                return Ok(Solution {
+                    b,
+                    status: SolveStatus::Optimal,
+                    iterations: answer.iterations,
+                    solves: 1,
+                    z: answer.z,
+                    linear_rows: program.linear_rows(),
+                    top_speed_rows: program.top_speed_rows(),
+                    power_tangent,
+                    beta,
+                    fallbacks: 0,
+                });
+            }
+            None => {
+                REDUCED_FALLBACKS.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
     let mut linear = Vec::new();
     dynamics::linear_rows(
         vehicle,
@@ -502,6 +551,7 @@ fn solve_once(
         top_speed_rows: ntop,
         power_tangent,
         beta,
+        fallbacks: u32::from(settings.reduced),
     })
 }
 

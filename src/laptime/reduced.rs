@@ -1,0 +1,716 @@
+//! Algorithm 1's program in the squared path speeds alone, solved by a
+//! primal-dual interior-point method whose Newton matrix is tridiagonal.
+//!
+//! The conic program of [`super::socp`] carries, besides b~ = b / beta, the
+//! auxiliary c~ = sqrt(b~) and e~ = 1 / (c~_j + c~_{j+1}) of every point and
+//! segment, and three cones each. Eliminated, what is left is the same
+//! program in b~ only:
+//!
+//! min V(b~) = sum_j 1 / (sqrt(b~_j) + sqrt(b~_{j+1}))  (lap time = 2 d /
+//! sqrt(beta) V), s.t. on every segment the linear rows of
+//! [`super::dynamics::linear_rows`], the friction ellipse
+//! `|(long, lat)|^2 / (1 + normal) - (1 + normal) <= 0` (a
+//! quadratic-over-linear function: convex and smooth, where the cone's norm
+//! is not at zero force, and the same set since 1 + normal > 0), and the
+//! top speed `c b~_p <= 1` of every free point.
+//!
+//! V is smooth and strictly convex for b~ > 0 and every constraint touches
+//! the two ends of one segment (or one point), so the Hessian of the
+//! Lagrangian plus the barrier term J' (lambda / s) J is tridiagonal (with a
+//! corner on a flying lap): one Newton step costs O(N) with a small
+//! constant, a few hundred instructions a point, where the conic method's
+//! costs some 5 k. The method is Mehrotra's predictor-corrector for
+//! nonlinear programs with slacks, g(b~) + s = 0, s, lambda >= 0 (J. Nocedal
+//! and S. J. Wright, *Numerical Optimization*, 2nd ed., 2006, ch. 19).
+//!
+//! The answer is checked before it is used (a KKT certificate on the
+//! returned point itself, not on the iterates' slacks): primal feasibility
+//! of every row, lambda >= 0, the stationarity residual and the
+//! complementarity gap, each to a tolerance. Where the check fails the
+//! caller solves with the conic method. The duals are returned in the
+//! layout of the conic program's z (linear rows, top speed, ellipse as a
+//! cone: z = lambda (|u|^2 / t^2 + 1, -2 u / t) with t = 1 + normal), so that
+//! [`super::sensitivity`] reads them unchanged.
+//!
+//! Reference: J. Nocedal and S. J. Wright, *Numerical Optimization* (2006),
+//! sections 19.2-19.3; T. Lipp and S. Boyd (2014) for the program.
+
+use super::dynamics::{self, LinearRow, SegmentForces};
+use super::PathDerivatives;
+use crate::vehicle::Vehicle;
+
+/// The fraction of the step to the boundary taken per iteration.
+const STEP_FRACTION: f64 = 0.99;
+
+/// The program: the rows of every segment and point, in b~ = b / beta.
+pub(super) struct Program {
+    /// Whether the path is a closed lap (no fixed point).
+    closed: bool,
+    /// Points (= free points on a closed lap; one more than the free ones
+    /// on an open path, whose point 0 is the fixed b_0 = 0).
+    npts: usize,
+    /// Linear rows per segment.
+    nlin: usize,
+    /// (c0, c1, rhs) of the linear rows, segment by segment.
+    linear: Vec<[f64; 3]>,
+    /// (long c0, long c1, lat c0, lat c1, normal c0, normal c1) of the
+    /// friction ellipse of every segment.
+    ellipse: Vec<[f64; 6]>,
+    /// The top-speed coefficient c of every free point (or none).
+    top: Vec<f64>,
+}
+
+/// The solver's answer.
+pub(super) struct Answer {
+    /// b~ at every point (0 at a standing start's first point).
+    pub x: Vec<f64>,
+    /// The duals in the layout of the conic program's z (module docs); the
+    /// auxiliary cones' entries are zero.
+    pub z: Vec<f64>,
+    /// Newton iterations.
+    pub iterations: u32,
+}
+
+/// One constraint's value and gradient in the two b~ of its segment (one
+/// for a point row: its second entry is zero).
+#[derive(Clone, Copy, Default)]
+struct Row {
+    value: f64,
+    grad: [f64; 2],
+}
+
+impl Program {
+    /// The program of a path: the same rows as the conic program's.
+    pub(super) fn new(
+        der: &PathDerivatives,
+        vehicle: &Vehicle,
+        forces: &[SegmentForces<f64>],
+        beta: f64,
+        power_tangent: Option<&[f64]>,
+    ) -> Program {
+        let nseg = der.segments();
+        let closed = der.closed;
+        let npts = if closed { nseg } else { nseg + 1 };
+        let mut rows: Vec<LinearRow<f64>> = Vec::new();
+        let mut linear = Vec::new();
+        let mut ellipse = Vec::with_capacity(nseg);
+        let mut nlin = 0;
+        for (j, f) in forces.iter().enumerate() {
+            dynamics::linear_rows(vehicle, f, beta, power_tangent.map(|t| t[j]), &mut rows);
+            nlin = rows.len();
+            linear.extend(rows.iter().map(|r| [r.form.c0, r.form.c1, r.rhs]));
+            let e = dynamics::ellipse_row(vehicle, f, beta);
+            ellipse.push([
+                e.long.c0,
+                e.long.c1,
+                e.lat.c0,
+                e.lat.c1,
+                e.normal.c0,
+                e.normal.c1,
+            ]);
+        }
+        let first_free = usize::from(!closed);
+        let top = match vehicle.v_max {
+            Some(vmax) => (first_free..npts)
+                .map(|p| beta * dynamics::top_speed_coefficient(vmax, der.point_scale(p)))
+                .collect(),
+            None => Vec::new(),
+        };
+        Program {
+            closed,
+            npts,
+            nlin,
+            linear,
+            ellipse,
+            top,
+        }
+    }
+
+    /// Linear rows per segment.
+    pub(super) fn linear_rows(&self) -> usize {
+        self.nlin
+    }
+
+    /// Top-speed rows (one per free point, or none).
+    pub(super) fn top_speed_rows(&self) -> usize {
+        self.top.len()
+    }
+
+    fn nseg(&self) -> usize {
+        self.ellipse.len()
+    }
+
+    fn first_free(&self) -> usize {
+        usize::from(!self.closed)
+    }
+
+    /// Free variables.
+    fn nvar(&self) -> usize {
+        self.npts - self.first_free()
+    }
+
+    /// Rows: per segment its linear rows and its ellipse, then the top speeds.
+    fn nrows(&self) -> usize {
+        self.nseg() * (self.nlin + 1) + self.top.len()
+    }
+
+    /// The points (indices into x over all points) of segment j's two ends.
+    fn ends(&self, j: usize) -> (usize, usize) {
+        (j, (j + 1) % self.npts)
+    }
+
+    /// Every row's value and gradient at x (over all points); with `lambda`,
+    /// also adds lambda times the ellipses' Hessians to `hess` (per segment:
+    /// (d00, d01, d11)).
+    fn rows(&self, x: &[f64], out: &mut [Row], mut hess: Option<(&[f64], &mut [[f64; 3]])>) {
+        let per = self.nlin + 1;
+        for j in 0..self.nseg() {
+            let (p0, p1) = self.ends(j);
+            let (x0, x1) = (x[p0], x[p1]);
+            for (k, r) in self.linear[j * self.nlin..(j + 1) * self.nlin]
+                .iter()
+                .enumerate()
+            {
+                out[j * per + k] = Row {
+                    value: r[0] * x0 + r[1] * x1 - r[2],
+                    grad: [r[0], r[1]],
+                };
+            }
+            let e = &self.ellipse[j];
+            let long = e[0] * x0 + e[1] * x1;
+            let lat = e[2] * x0 + e[3] * x1;
+            let t = 1.0 + e[4] * x0 + e[5] * x1;
+            let (ql, qa) = (long / t, lat / t);
+            let q = ql * ql + qa * qa;
+            // d(|u|^2 / t - t) = 2 u / t du - (|u|^2 / t^2 + 1) dt.
+            let dt = q + 1.0;
+            out[j * per + self.nlin] = Row {
+                value: (long * ql + lat * qa) - t,
+                grad: [
+                    2.0 * (ql * e[0] + qa * e[2]) - dt * e[4],
+                    2.0 * (ql * e[1] + qa * e[3]) - dt * e[5],
+                ],
+            };
+            if let Some((lambda, h)) = hess.as_mut() {
+                // Hessian (2 / t) (wl wl' + wa wa'), w = du - (u / t) dt.
+                let c = 2.0 * lambda[j * per + self.nlin] / t;
+                let wl = [e[0] - ql * e[4], e[1] - ql * e[5]];
+                let wa = [e[2] - qa * e[4], e[3] - qa * e[5]];
+                h[j][0] += c * (wl[0] * wl[0] + wa[0] * wa[0]);
+                h[j][1] += c * (wl[0] * wl[1] + wa[0] * wa[1]);
+                h[j][2] += c * (wl[1] * wl[1] + wa[1] * wa[1]);
+            }
+        }
+        let base = self.nseg() * per;
+        let ff = self.first_free();
+        for (i, &c) in self.top.iter().enumerate() {
+            out[base + i] = Row {
+                value: c * x[ff + i] - 1.0,
+                grad: [c, 0.0],
+            };
+        }
+    }
+
+    /// The points a row touches: its segment's two ends, or its point.
+    fn row_points(&self, i: usize) -> (usize, usize) {
+        let per = self.nlin + 1;
+        let base = self.nseg() * per;
+        if i < base {
+            self.ends(i / per)
+        } else {
+            let p = self.first_free() + i - base;
+            (p, p)
+        }
+    }
+
+    /// V, its gradient (over all points) and its Hessian per segment.
+    fn objective(&self, x: &[f64], grad: &mut [f64], hess: &mut [[f64; 3]]) -> f64 {
+        grad.iter_mut().for_each(|g| *g = 0.0);
+        let mut v = 0.0;
+        let ff = self.first_free();
+        for j in 0..self.nseg() {
+            let (p0, p1) = self.ends(j);
+            let (r0, r1) = (x[p0].sqrt(), x[p1].sqrt());
+            let sum = r0 + r1;
+            let h = 1.0 / sum;
+            v += h;
+            let h2 = h * h;
+            let h3 = h2 * h;
+            // d/dx of 1 / (r0 + r1) = -h^2 / (2 r).
+            let mut hj = [0.0; 3];
+            if p0 >= ff {
+                grad[p0] -= 0.5 * h2 / r0;
+                hj[0] = 0.5 * h3 / x[p0] + 0.25 * h2 / (x[p0] * r0);
+            }
+            grad[p1] -= 0.5 * h2 / r1;
+            hj[2] = 0.5 * h3 / x[p1] + 0.25 * h2 / (x[p1] * r1);
+            if p0 >= ff {
+                hj[1] = 0.5 * h3 / (r0 * r1);
+            }
+            hess[j] = hj;
+        }
+        v
+    }
+
+    /// The most b~ that segment j's rows allow at a steady speed
+    /// (b~_j = b~_{j+1}), at most `cap`: the rows hold on the whole diagonal
+    /// up to it, since they hold at 0 (no force) and are convex.
+    fn steady_most(&self, j: usize, cap: f64) -> f64 {
+        let mut m = cap;
+        for r in &self.linear[j * self.nlin..(j + 1) * self.nlin] {
+            let c = r[0] + r[1];
+            if c > 0.0 {
+                m = m.min(r[2] / c);
+            }
+        }
+        let e = &self.ellipse[j];
+        let u = (e[0] + e[1]).hypot(e[2] + e[3]);
+        let n = e[4] + e[5];
+        if u > n {
+            m = m.min(1.0 / (u - n));
+        }
+        m
+    }
+
+    /// The most b~ at one end of segment j that its rows allow with `other`
+    /// at the other end (`forward`: the end j + 1 given b~_j), at most `cap`.
+    fn most_at_end(&self, j: usize, other: f64, forward: bool, cap: f64) -> f64 {
+        // (k_other, k_free) of a form c0 b_j + c1 b_{j+1}.
+        let split = |c0: f64, c1: f64| if forward { (c0, c1) } else { (c1, c0) };
+        let mut m = cap;
+        for r in &self.linear[j * self.nlin..(j + 1) * self.nlin] {
+            let (ko, kf) = split(r[0], r[1]);
+            if kf > 0.0 {
+                m = m.min((r[2] - ko * other) / kf);
+            }
+        }
+        // |(l0 + l1 y, a0 + a1 y)|^2 <= (t0 + n1 y)^2: A y^2 + B y + C <= 0.
+        let e = &self.ellipse[j];
+        let (lo, lf) = split(e[0], e[1]);
+        let (ao, af) = split(e[2], e[3]);
+        let (no, nf) = split(e[4], e[5]);
+        let (l, a, t) = (lo * other, ao * other, 1.0 + no * other);
+        let qa = lf * lf + af * af - nf * nf;
+        let qb = 2.0 * (lf * l + af * a - nf * t);
+        let qc = l * l + a * a - t * t;
+        if qa > 0.0 {
+            let disc = qb * qb - 4.0 * qa * qc;
+            if disc < 0.0 {
+                return 0.0;
+            }
+            let q = -0.5 * (qb + qb.signum() * disc.sqrt());
+            let root = if q != 0.0 { (q / qa).max(qc / q) } else { 0.0 };
+            m = m.min(root);
+        }
+        m.max(0.0)
+    }
+
+    /// A starting point near the optimum: the forward-backward sweep on the
+    /// program's own rows. Every point is capped by the steady speed of the
+    /// segments either side and its top speed; a forward pass takes the
+    /// most each segment allows from the point before, a backward pass the
+    /// most it allows before the point after (a closed lap: both passes
+    /// twice round from the most tightly capped point).
+    #[inline(never)]
+    fn sweep(&self) -> Vec<f64> {
+        let cap = 1e6;
+        let n = self.npts;
+        let nseg = self.nseg();
+        let ff = self.first_free();
+        let mut most = vec![cap; n];
+        for j in 0..nseg {
+            let m = self.steady_most(j, cap);
+            let (p0, p1) = self.ends(j);
+            most[p0] = most[p0].min(m);
+            most[p1] = most[p1].min(m);
+        }
+        for (i, &c) in self.top.iter().enumerate() {
+            most[ff + i] = most[ff + i].min(1.0 / c);
+        }
+        let mut x = most.clone();
+        if !self.closed {
+            x[0] = 0.0;
+            for j in 0..nseg {
+                x[j + 1] = self.most_at_end(j, x[j], true, most[j + 1]);
+            }
+            for j in (1..nseg).rev() {
+                x[j] = x[j].min(self.most_at_end(j, x[j + 1], false, most[j]));
+            }
+        } else {
+            let first = (0..n)
+                .min_by(|&a, &b| most[a].total_cmp(&most[b]))
+                .unwrap_or(0);
+            for k in 0..2 * n {
+                let j = (first + k) % n;
+                let p1 = (j + 1) % n;
+                x[p1] = x[p1].min(self.most_at_end(j, x[j], true, most[p1]));
+            }
+            for k in 0..2 * n {
+                let j = (first + 2 * n - 1 - k) % n;
+                x[j] = x[j].min(self.most_at_end(j, x[(j + 1) % n], false, most[j]));
+            }
+        }
+        x
+    }
+
+    /// Solves to relative accuracy `tolerance`, at most `max_iter` Newton
+    /// iterations; `None` where it does not converge or the certificate
+    /// fails.
+    pub(super) fn solve(&self, tolerance: f64, max_iter: u32) -> Option<Answer> {
+        let n = self.npts;
+        let m = self.nrows();
+        let nseg = self.nseg();
+        let ff = self.first_free();
+        let nvar = self.nvar();
+        if nvar < 3 {
+            return None;
+        }
+        let mut x = self.sweep();
+        // Back off the sweep's profile into the interior; slacks of at
+        // least 1 and lambda = mu / s with the mu closest to stationarity
+        // (least squares): about as few iterations as any warm start tried
+        // (slacks of 1e-3 to 1, mu 0.1 to 10 times that), on ETHZ and Monza.
+        for v in x.iter_mut().skip(ff) {
+            *v = (*v * 0.99).max(1e-12);
+        }
+        let mut rows = vec![Row::default(); m];
+        self.rows(&x, &mut rows, None);
+        let s: Vec<f64> = rows.iter().map(|r| (-r.value).max(1.0)).collect();
+        let mut s = s;
+        let mut lambda = {
+            let mut grad_v = vec![0.0; n];
+            let mut hess = vec![[0.0; 3]; nseg];
+            self.objective(&x, &mut grad_v, &mut hess);
+            let mut jt = vec![0.0; n];
+            for (i, r) in rows.iter().enumerate() {
+                let (p0, p1) = self.row_points(i);
+                jt[p0] += r.grad[0] / s[i];
+                if p1 != p0 {
+                    jt[p1] += r.grad[1] / s[i];
+                }
+            }
+            let num: f64 = grad_v[ff..].iter().zip(&jt[ff..]).map(|(g, j)| g * j).sum();
+            let den: f64 = jt[ff..].iter().map(|j| j * j).sum();
+            let mu = (-num / den).max(1e-12);
+            s.iter().map(|s| mu / s).collect::<Vec<f64>>()
+        };
+        let mut grad_v = vec![0.0; n];
+        let mut hess = vec![[0.0; 3]; nseg];
+        let mut system = Tridiagonal::new(nvar);
+        let mut rd = vec![0.0; n];
+        let mut rhs = vec![0.0; n];
+        let mut dx = vec![0.0; n];
+        let (mut ds, mut dl) = (vec![0.0; m], vec![0.0; m]);
+        let (mut ds_aff, mut dl_aff) = (vec![0.0; m], vec![0.0; m]);
+        let mut rc = vec![0.0; m];
+        for iter in 0..max_iter {
+            let v = self.objective(&x, &mut grad_v, &mut hess);
+            self.rows(&x, &mut rows, Some((&lambda, &mut hess)));
+            // Dual residual rd = grad V + J' lambda; primal rp = g + s.
+            rd.copy_from_slice(&grad_v);
+            for (i, r) in rows.iter().enumerate() {
+                let (p0, p1) = self.row_points(i);
+                rd[p0] += lambda[i] * r.grad[0];
+                if p1 != p0 {
+                    rd[p1] += lambda[i] * r.grad[1];
+                }
+            }
+            let gap: f64 = s.iter().zip(&lambda).map(|(s, l)| s * l).sum();
+            let rp_max = rows
+                .iter()
+                .zip(&s)
+                .map(|(r, s)| (r.value + s).abs())
+                .fold(0.0, f64::max);
+            let gscale = grad_v[ff..].iter().fold(0.0f64, |a, g| a.max(g.abs()));
+            let rd_max = rd[ff..].iter().fold(0.0f64, |a, g| a.max(g.abs()));
+            if gap <= tolerance * v && rp_max <= tolerance && rd_max <= tolerance * gscale {
+                return self.certify(&x, &lambda, tolerance, iter);
+            }
+            if !(v.is_finite() && gap.is_finite()) {
+                return None;
+            }
+            let mu = gap / m as f64;
+            // The Newton matrix: Hessian of the Lagrangian + J' (lambda / s) J.
+            system.clear();
+            for (j, h) in hess.iter().enumerate() {
+                let (p0, p1) = self.ends(j);
+                system.add(p0, p1, ff, *h);
+            }
+            for (i, r) in rows.iter().enumerate() {
+                let w = lambda[i] / s[i];
+                let (p0, p1) = self.row_points(i);
+                if p0 == p1 {
+                    system.add(p0, p0, ff, [w * r.grad[0] * r.grad[0], 0.0, 0.0]);
+                } else {
+                    system.add(
+                        p0,
+                        p1,
+                        ff,
+                        [
+                            w * r.grad[0] * r.grad[0],
+                            w * r.grad[0] * r.grad[1],
+                            w * r.grad[1] * r.grad[1],
+                        ],
+                    );
+                }
+            }
+            if !system.factor() {
+                return None;
+            }
+            // Predictor: rc = s o lambda.
+            for i in 0..m {
+                rc[i] = s[i] * lambda[i];
+            }
+            self.newton(
+                &rows,
+                &s,
+                &lambda,
+                &rd,
+                &rc,
+                &system,
+                &mut rhs,
+                &mut dx,
+                &mut ds_aff,
+                &mut dl_aff,
+            );
+            let a_aff = self.max_step(&x, &dx, &s, &ds_aff, &lambda, &dl_aff);
+            let gap_aff: f64 = (0..m)
+                .map(|i| (s[i] + a_aff * ds_aff[i]) * (lambda[i] + a_aff * dl_aff[i]))
+                .sum();
+            let sigma = (gap_aff / gap).clamp(0.0, 1.0).powi(3);
+            // Corrector: rc = s o lambda + ds_aff o dl_aff - sigma mu.
+            for i in 0..m {
+                rc[i] = s[i] * lambda[i] + ds_aff[i] * dl_aff[i] - sigma * mu;
+            }
+            self.newton(
+                &rows, &s, &lambda, &rd, &rc, &system, &mut rhs, &mut dx, &mut ds, &mut dl,
+            );
+            let alpha = (STEP_FRACTION * self.max_step(&x, &dx, &s, &ds, &lambda, &dl)).min(1.0);
+            for p in ff..n {
+                x[p] += alpha * dx[p];
+            }
+            for i in 0..m {
+                s[i] += alpha * ds[i];
+                lambda[i] += alpha * dl[i];
+            }
+        }
+        None
+    }
+
+    /// The Newton direction for the complementarity residual rc: dx from the
+    /// tridiagonal system, then dlambda and ds.
+    #[allow(clippy::too_many_arguments)]
+    fn newton(
+        &self,
+        rows: &[Row],
+        s: &[f64],
+        lambda: &[f64],
+        rd: &[f64],
+        rc: &[f64],
+        system: &Tridiagonal,
+        rhs: &mut [f64],
+        dx: &mut [f64],
+        ds: &mut [f64],
+        dl: &mut [f64],
+    ) {
+        // (H + J' D J) dx = -rd - J' (D rp - rc / s), D = lambda / s.
+        for (r, g) in rhs.iter_mut().zip(rd) {
+            *r = -g;
+        }
+        for (i, r) in rows.iter().enumerate() {
+            let rp = r.value + s[i];
+            let y = (lambda[i] * rp - rc[i]) / s[i];
+            let (p0, p1) = self.row_points(i);
+            rhs[p0] -= r.grad[0] * y;
+            if p1 != p0 {
+                rhs[p1] -= r.grad[1] * y;
+            }
+        }
+        let ff = self.first_free();
+        dx[..ff].iter_mut().for_each(|d| *d = 0.0);
+        system.solve(&rhs[ff..], &mut dx[ff..]);
+        for (i, r) in rows.iter().enumerate() {
+            let (p0, p1) = self.row_points(i);
+            let jdx = r.grad[0] * dx[p0] + if p1 != p0 { r.grad[1] * dx[p1] } else { 0.0 };
+            let rp = r.value + s[i];
+            // dlambda = D (J dx + rp) - rc / s; ds = -(rc + s dlambda) / lambda.
+            dl[i] = (lambda[i] * (jdx + rp) - rc[i]) / s[i];
+            ds[i] = -(rc[i] + s[i] * dl[i]) / lambda[i];
+        }
+    }
+
+    /// The largest step in (0, 1 / STEP_FRACTION] keeping x, s, lambda positive.
+    fn max_step(&self, x: &[f64], dx: &[f64], s: &[f64], ds: &[f64], l: &[f64], dl: &[f64]) -> f64 {
+        let mut a: f64 = 1.0 / STEP_FRACTION;
+        for (v, d) in x.iter().zip(dx).skip(self.first_free()) {
+            if *d < 0.0 {
+                a = a.min(-v / d);
+            }
+        }
+        for (v, d) in s.iter().zip(ds).chain(l.iter().zip(dl)) {
+            if *d < 0.0 {
+                a = a.min(-v / d);
+            }
+        }
+        a
+    }
+
+    /// The KKT certificate at x itself: every row within `tolerance` of
+    /// feasible, the stationarity residual and the complementarity gap
+    /// (lambda' max(-g, 0)) within `tolerance` relative; then the duals in
+    /// the conic layout.
+    fn certify(&self, x: &[f64], lambda: &[f64], tolerance: f64, iter: u32) -> Option<Answer> {
+        let n = self.npts;
+        let m = self.nrows();
+        let ff = self.first_free();
+        let mut rows = vec![Row::default(); m];
+        let mut grad_v = vec![0.0; n];
+        let mut hess = vec![[0.0; 3]; self.nseg()];
+        let v = self.objective(x, &mut grad_v, &mut hess);
+        self.rows(x, &mut rows, None);
+        let mut rd = grad_v.clone();
+        let mut gap = 0.0;
+        for (i, r) in rows.iter().enumerate() {
+            if r.value > tolerance || lambda[i] < 0.0 {
+                return None;
+            }
+            gap += lambda[i] * (-r.value).max(0.0);
+            let (p0, p1) = self.row_points(i);
+            rd[p0] += lambda[i] * r.grad[0];
+            if p1 != p0 {
+                rd[p1] += lambda[i] * r.grad[1];
+            }
+        }
+        let gscale = grad_v[ff..].iter().fold(0.0f64, |a, g| a.max(g.abs()));
+        let rd_max = rd[ff..].iter().fold(0.0f64, |a, g| a.max(g.abs()));
+        if !(gap <= 10.0 * tolerance * v && rd_max <= 10.0 * tolerance * gscale) {
+            return None;
+        }
+        if x[ff..].iter().any(|&b| !(b.is_finite() && b > 0.0)) {
+            return None;
+        }
+        // The conic layout: linear rows of every segment, top speeds, then
+        // three ellipse rows per segment; the auxiliary cones after them.
+        let nseg = self.nseg();
+        let nlin = self.nlin;
+        let per = nlin + 1;
+        let ntop = self.top.len();
+        let nb = self.nvar();
+        let mut z = vec![0.0; nlin * nseg + ntop + 3 * nseg + 3 * nb + 3 * nseg];
+        for j in 0..nseg {
+            z[nlin * j..nlin * (j + 1)].copy_from_slice(&lambda[j * per..j * per + nlin]);
+        }
+        z[nlin * nseg..nlin * nseg + ntop].copy_from_slice(&lambda[nseg * per..]);
+        let base = nlin * nseg + ntop;
+        for j in 0..nseg {
+            let (p0, p1) = self.ends(j);
+            let e = &self.ellipse[j];
+            let t = 1.0 + e[4] * x[p0] + e[5] * x[p1];
+            let ql = (e[0] * x[p0] + e[1] * x[p1]) / t;
+            let qa = (e[2] * x[p0] + e[3] * x[p1]) / t;
+            let l = lambda[j * per + nlin];
+            z[base + 3 * j] = l * (ql * ql + qa * qa + 1.0);
+            z[base + 3 * j + 1] = -2.0 * l * ql;
+            z[base + 3 * j + 2] = -2.0 * l * qa;
+        }
+        Some(Answer {
+            x: x.to_vec(),
+            z,
+            iterations: iter,
+        })
+    }
+}
+
+/// A symmetric positive definite tridiagonal matrix, with a corner entry
+/// (0, n-1) on a closed lap, and its LDL' factors: the elimination in order
+/// fills the last column only.
+struct Tridiagonal {
+    /// Diagonal, then the pivots.
+    diag: Vec<f64>,
+    /// (i, i+1) for i < n - 2.
+    off: Vec<f64>,
+    /// (i, n-1) for i < n - 1 (the corner at 0, the band at n - 2, and
+    /// the fill).
+    last: Vec<f64>,
+}
+
+impl Tridiagonal {
+    fn new(n: usize) -> Tridiagonal {
+        Tridiagonal {
+            diag: vec![0.0; n],
+            off: vec![0.0; n.saturating_sub(2)],
+            last: vec![0.0; n - 1],
+        }
+    }
+
+    fn clear(&mut self) {
+        self.diag.iter_mut().for_each(|v| *v = 0.0);
+        self.off.iter_mut().for_each(|v| *v = 0.0);
+        self.last.iter_mut().for_each(|v| *v = 0.0);
+    }
+
+    /// Adds a 2x2 block (h00, h01, h11) at points (p0, p1) (p0 == p1: h00
+    /// only), points below `ff` being fixed.
+    fn add(&mut self, p0: usize, p1: usize, ff: usize, h: [f64; 3]) {
+        let n = self.diag.len();
+        if p0 >= ff {
+            self.diag[p0 - ff] += h[0];
+        }
+        if p1 == p0 {
+            return;
+        }
+        self.diag[p1 - ff] += h[2];
+        if p0 < ff {
+            return;
+        }
+        let (i, k) = (p0 - ff, p1 - ff);
+        let (lo, hi) = if i < k { (i, k) } else { (k, i) };
+        if hi == n - 1 {
+            self.last[lo] += h[1];
+        } else {
+            debug_assert_eq!(hi, lo + 1);
+            self.off[lo] += h[1];
+        }
+    }
+
+    /// Factors in place; false at a pivot that is not positive.
+    fn factor(&mut self) -> bool {
+        let n = self.diag.len();
+        for i in 0..n - 1 {
+            let d = self.diag[i];
+            if !(d > 0.0 && d.is_finite()) {
+                return false;
+            }
+            if i + 2 < n {
+                let l = self.off[i] / d;
+                self.diag[i + 1] -= l * self.off[i];
+                self.last[i + 1] -= l * self.last[i];
+            }
+            let m = self.last[i] / d;
+            self.diag[n - 1] -= m * self.last[i];
+        }
+        let d = self.diag[n - 1];
+        d > 0.0 && d.is_finite()
+    }
+
+    /// Solves with the factors.
+    fn solve(&self, rhs: &[f64], x: &mut [f64]) {
+        let n = self.diag.len();
+        x.copy_from_slice(rhs);
+        for i in 0..n - 1 {
+            let y = x[i] / self.diag[i];
+            if i + 2 < n {
+                x[i + 1] -= self.off[i] * y;
+            }
+            x[n - 1] -= self.last[i] * y;
+        }
+        x[n - 1] /= self.diag[n - 1];
+        for i in (0..n - 1).rev() {
+            let mut v = x[i] - self.last[i] * x[n - 1];
+            if i + 2 < n {
+                v -= self.off[i] * x[i + 1];
+            }
+            x[i] = v / self.diag[i];
+        }
+    }
+}
