@@ -58,6 +58,8 @@ pub(super) struct Program {
     ellipse: Vec<[f64; 6]>,
     /// The top-speed coefficient c of every free point (or none).
     top: Vec<f64>,
+    /// The two points every row touches (the same twice for a point's row).
+    row_points: Vec<[usize; 2]>,
 }
 
 /// The solver's answer.
@@ -116,14 +118,22 @@ impl Program {
                 .collect(),
             None => Vec::new(),
         };
-        Program {
+        let mut program = Program {
             closed,
             npts,
             nlin,
             linear,
             ellipse,
             top,
-        }
+            row_points: Vec::new(),
+        };
+        program.row_points = (0..program.nrows())
+            .map(|i| {
+                let (p0, p1) = program.points_of_row(i);
+                [p0, p1]
+            })
+            .collect();
+        program
     }
 
     /// Linear rows per segment.
@@ -211,8 +221,15 @@ impl Program {
         }
     }
 
-    /// The points a row touches: its segment's two ends, or its point.
+    /// The points row i touches (from the table).
+    #[inline]
     fn row_points(&self, i: usize) -> (usize, usize) {
+        let [p0, p1] = self.row_points[i];
+        (p0, p1)
+    }
+
+    /// The points a row touches: its segment's two ends, or its point.
+    fn points_of_row(&self, i: usize) -> (usize, usize) {
         let per = self.nlin + 1;
         let base = self.nseg() * per;
         if i < base {
@@ -228,7 +245,7 @@ impl Program {
         grad.iter_mut().for_each(|g| *g = 0.0);
         let mut v = 0.0;
         let ff = self.first_free();
-        for j in 0..self.nseg() {
+        for (j, hess_j) in hess.iter_mut().enumerate() {
             let (p0, p1) = self.ends(j);
             let (r0, r1) = (x[p0].sqrt(), x[p1].sqrt());
             let sum = r0 + r1;
@@ -247,7 +264,7 @@ impl Program {
             if p0 >= ff {
                 hj[1] = 0.5 * h3 / (r0 * r1);
             }
-            hess[j] = hj;
+            *hess_j = hj;
         }
         v
     }
@@ -403,6 +420,7 @@ impl Program {
         let (mut ds, mut dl) = (vec![0.0; m], vec![0.0; m]);
         let (mut ds_aff, mut dl_aff) = (vec![0.0; m], vec![0.0; m]);
         let mut rc = vec![0.0; m];
+        let (mut inv_s, mut inv_l) = (vec![0.0; m], vec![0.0; m]);
         for iter in 0..max_iter {
             let v = self.objective(&x, &mut grad_v, &mut hess);
             self.rows(&x, &mut rows, Some((&lambda, &mut hess)));
@@ -431,13 +449,17 @@ impl Program {
             }
             let mu = gap / m as f64;
             // The Newton matrix: Hessian of the Lagrangian + J' (lambda / s) J.
+            for i in 0..m {
+                inv_s[i] = 1.0 / s[i];
+                inv_l[i] = 1.0 / lambda[i];
+            }
             system.clear();
             for (j, h) in hess.iter().enumerate() {
                 let (p0, p1) = self.ends(j);
                 system.add(p0, p1, ff, *h);
             }
             for (i, r) in rows.iter().enumerate() {
-                let w = lambda[i] / s[i];
+                let w = lambda[i] * inv_s[i];
                 let (p0, p1) = self.row_points(i);
                 if p0 == p1 {
                     system.add(p0, p0, ff, [w * r.grad[0] * r.grad[0], 0.0, 0.0]);
@@ -463,8 +485,8 @@ impl Program {
             }
             self.newton(
                 &rows,
-                &s,
-                &lambda,
+                (&s, &inv_s),
+                (&lambda, &inv_l),
                 &rd,
                 &rc,
                 &system,
@@ -483,7 +505,16 @@ impl Program {
                 rc[i] = s[i] * lambda[i] + ds_aff[i] * dl_aff[i] - sigma * mu;
             }
             self.newton(
-                &rows, &s, &lambda, &rd, &rc, &system, &mut rhs, &mut dx, &mut ds, &mut dl,
+                &rows,
+                (&s, &inv_s),
+                (&lambda, &inv_l),
+                &rd,
+                &rc,
+                &system,
+                &mut rhs,
+                &mut dx,
+                &mut ds,
+                &mut dl,
             );
             let alpha = (STEP_FRACTION * self.max_step(&x, &dx, &s, &ds, &lambda, &dl)).min(1.0);
             for p in ff..n {
@@ -503,8 +534,8 @@ impl Program {
     fn newton(
         &self,
         rows: &[Row],
-        s: &[f64],
-        lambda: &[f64],
+        (s, inv_s): (&[f64], &[f64]),
+        (lambda, inv_l): (&[f64], &[f64]),
         rd: &[f64],
         rc: &[f64],
         system: &Tridiagonal,
@@ -519,7 +550,7 @@ impl Program {
         }
         for (i, r) in rows.iter().enumerate() {
             let rp = r.value + s[i];
-            let y = (lambda[i] * rp - rc[i]) / s[i];
+            let y = (lambda[i] * rp - rc[i]) * inv_s[i];
             let (p0, p1) = self.row_points(i);
             rhs[p0] -= r.grad[0] * y;
             if p1 != p0 {
@@ -534,8 +565,8 @@ impl Program {
             let jdx = r.grad[0] * dx[p0] + if p1 != p0 { r.grad[1] * dx[p1] } else { 0.0 };
             let rp = r.value + s[i];
             // dlambda = D (J dx + rp) - rc / s; ds = -(rc + s dlambda) / lambda.
-            dl[i] = (lambda[i] * (jdx + rp) - rc[i]) / s[i];
-            ds[i] = -(rc[i] + s[i] * dl[i]) / lambda[i];
+            dl[i] = (lambda[i] * (jdx + rp) - rc[i]) * inv_s[i];
+            ds[i] = -(rc[i] + s[i] * dl[i]) * inv_l[i];
         }
     }
 
