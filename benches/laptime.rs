@@ -13,9 +13,9 @@
 //! --toggle-collect='*measured_solve*' target/release/deps/laptime-HASH`
 //! (cases: `ethz/{standing,flying}/N`, `monza/{plain,gt_convex,gt_power}/N`;
 //! `LAPTIME_REPEAT=k` times k more solves of the case and prints the mean;
-//! `LAPTIME_SOLVER=banded` solves with the banded interior-point method of
-//! the conic program, `LAPTIME_SOLVER=clarabel` with Clarabel, instead of
-//! the reduced method (the default); the reduced method's starting sweep
+//! `LAPTIME_SOLVER=reduced` solves with the reduced method of
+//! `src/laptime/reduced.rs`, `LAPTIME_SOLVER=clarabel` with Clarabel,
+//! instead of the banded interior-point method (the default); the reduced method's starting sweep
 //! alone is `reduced::Program::sweep` in callgrind's inclusive counts).
 //!
 //! `cargo bench --bench laptime -- compare`: both solvers on every case, a
@@ -113,13 +113,13 @@ fn vehicle_terms(c: &mut Criterion) {
     group.finish();
 }
 
-/// The solver of `LAPTIME_SOLVER` (`clarabel`, `banded`, or the default
-/// reduced method).
+/// The solver of `LAPTIME_SOLVER` (`clarabel`, `reduced`, or the default
+/// banded method).
 fn case_settings() -> SolverSettings {
     let solver = std::env::var("LAPTIME_SOLVER").unwrap_or_default();
     SolverSettings {
         banded: solver != "clarabel",
-        reduced: solver != "clarabel" && solver != "banded",
+        reduced: solver == "reduced",
         ..SolverSettings::default()
     }
 }

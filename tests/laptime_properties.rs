@@ -235,7 +235,7 @@ fn speeds_converge_to_the_friction_limit_of_the_splines_own_curvature() {
     }
 }
 
-/// The reduced method (the default) against the conic program's banded
+/// The reduced method against the conic program's banded
 /// interior-point method solved tightly, on every built-in track's candidate
 /// line at a third of the bounds, every preset car (drag, downforce,
 /// ellipse, top speed, force caps, power's tangent sequence), standing and
@@ -245,6 +245,10 @@ fn the_reduced_solver_matches_the_conic_program_on_every_track_car_and_lap() {
     let conic = SolverSettings {
         reduced: false,
         tolerance: 1e-10,
+        ..SolverSettings::default()
+    };
+    let reduced = SolverSettings {
+        reduced: true,
         ..SolverSettings::default()
     };
     for track in Track::builtins() {
@@ -257,8 +261,7 @@ fn the_reduced_solver_matches_the_conic_program_on_every_track_car_and_lap() {
                 let path = cs.line(&w, n, mode).unwrap().path();
                 let case = format!("{} {} {mode:?} N={n}", track.name, veh.name);
                 let (fast, g_fast) =
-                    min_lap_time_with_gradient(&path, &veh, mode, &SolverSettings::default())
-                        .unwrap();
+                    min_lap_time_with_gradient(&path, &veh, mode, &reduced).unwrap();
                 let (slow, g_slow) = min_lap_time_with_gradient(&path, &veh, mode, &conic).unwrap();
                 assert!(fast.status.is_optimal(), "{case}: {:?}", fast.status);
                 let rel = (fast.lap_time_s - slow.lap_time_s).abs() / slow.lap_time_s;

@@ -221,6 +221,19 @@ impl Program {
         }
     }
 
+    /// The size of row i's terms at x, 1 + |grad| . |x| (the rows' right-hand
+    /// sides are of order 1): primal residuals are relative to it, since
+    /// the rows' coefficients grow with N (the acceleration's 1 / (2 d)).
+    fn row_scale(&self, i: usize, r: &Row, x: &[f64]) -> f64 {
+        let [p0, p1] = self.row_points[i];
+        let second = if p1 != p0 {
+            (r.grad[1] * x[p1]).abs()
+        } else {
+            0.0
+        };
+        1.0 + (r.grad[0] * x[p0]).abs() + second
+    }
+
     /// The points row i touches (from the table).
     #[inline]
     fn row_points(&self, i: usize) -> (usize, usize) {
@@ -436,8 +449,8 @@ impl Program {
             let gap: f64 = s.iter().zip(&lambda).map(|(s, l)| s * l).sum();
             let rp_max = rows
                 .iter()
-                .zip(&s)
-                .map(|(r, s)| (r.value + s).abs())
+                .enumerate()
+                .map(|(i, r)| (r.value + s[i]).abs() / self.row_scale(i, r, &x))
                 .fold(0.0, f64::max);
             let gscale = grad_v[ff..].iter().fold(0.0f64, |a, g| a.max(g.abs()));
             let rd_max = rd[ff..].iter().fold(0.0f64, |a, g| a.max(g.abs()));
@@ -602,7 +615,7 @@ impl Program {
         let mut rd = grad_v.clone();
         let mut gap = 0.0;
         for (i, r) in rows.iter().enumerate() {
-            if r.value > tolerance || lambda[i] < 0.0 {
+            if r.value > tolerance * self.row_scale(i, r, x) || lambda[i] < 0.0 {
                 return None;
             }
             gap += lambda[i] * (-r.value).max(0.0);

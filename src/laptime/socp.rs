@@ -86,7 +86,10 @@ pub struct SolverSettings {
     pub banded: bool,
     /// Solve first with the reduced method in b alone
     /// (`src/laptime/reduced.rs`), keeping its answer where its KKT
-    /// certificate holds (default on); the conic methods otherwise.
+    /// certificate holds (default off: its lap times agree with the conic
+    /// program's to about 1e-9, but that moves the Bayesian optimisation's
+    /// path: the paper benchmark's EI seed 0 on ETHZ ends at 7.006 s
+    /// instead of 6.944302 s); the conic methods otherwise.
     pub reduced: bool,
 }
 
@@ -102,7 +105,7 @@ impl Default for SolverSettings {
             power_tolerance: 1e-6,
             max_power_iterations: 30,
             banded: true,
-            reduced: true,
+            reduced: false,
         }
     }
 }
