@@ -215,8 +215,11 @@ check_events() {
 
 # EI proposals depend on every stored lap time through the Gaussian process:
 # a resumed job must re-propose exactly what it stored to end alike.
-job='{"track": "UCB", "vehicle": "f110", "options": {"method": "bo", "acquisition": "ei", "initial": 5, "iterations": 60, "seed": 4, "fine_points": 200}}'
-total=65
+# About 2.5 s of work (125 evaluations at 1000 points): a job of 0.3 s (60
+# iterations at 100 points) could end between the 15th evaluation seen and
+# the kill landing.
+job='{"track": "UCB", "vehicle": "f110", "options": {"method": "bo", "acquisition": "ei", "initial": 5, "iterations": 120, "seed": 4, "points": 1000, "fine_points": 1000}}'
+total=125
 
 # --- 1. the black-box suite against the container --------------------------------
 "${engine[@]}" volume create "$volume" >/dev/null
