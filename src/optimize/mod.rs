@@ -1,15 +1,26 @@
-//! Algorithm 2: the racing line by Bayesian optimisation over the node
-//! offsets w, with uniform random search as the baseline.
+//! Finding the racing line: one entry ([`Optimization`], its
+//! [`OptimizeOptions`] and the [`OptimizeResult`] with the [`RacingLine`]
+//! handed out) over two kinds of optimiser.
 //!
-//! The split follows argmin's: the *problem* ([`search::Evaluator`]: w ->
-//! lap time with Algorithm 1 and the containment check), the *solver*
-//! ([`acquisition`]: which w to try next), the *executor* ([`search::optimize`]:
-//! initial design, loop, termination, replay of stored evaluations) and the
-//! *observer* (a callback that receives every evaluation); [`Optimization`]
-//! puts them together for one run.
+//! - **The paper's Algorithm 2**, Bayesian optimisation over the node
+//!   offsets w with uniform random search as the baseline (`method: bo`):
+//!   the *problem* ([`search::Evaluator`]: w -> lap time with Algorithm 1 and
+//!   the containment check), the *solver* ([`acquisition`] over the Gaussian
+//!   process of [`gp`]: which w to try next), the *executor*
+//!   ([`search::optimize`]: initial design, loop, termination, replay of
+//!   stored evaluations) and the *observer* (a callback that receives every
+//!   evaluation), after argmin's split. Reference: A. Jain and M. Morari,
+//!   "Computing the racing line using Bayesian optimization", IEEE CDC 2020,
+//!   section IV-C.
+//! - **The offset-line methods** on the B-spline offsets of
+//!   [`crate::offset`]: minimum curvature ([`mincurv`], after Heilmeier et
+//!   al. 2020), minimum time by projected L-BFGS ([`bounded`]) with the
+//!   exact gradient of Algorithm 1 ([`mintime`]), `auto` and the standing
+//!   start's combination with `bo` ([`methods`]), and the starts of
+//!   `--effort high` ([`global`]).
 //!
-//! Reference: A. Jain and M. Morari, "Computing the racing line using Bayesian
-//! optimization", IEEE CDC 2020, section IV-C.
+//! Beside them: comparisons of arms x seeds ([`Comparison`], [`run_comparison`]) and the special
+//! functions the acquisition needs ([`special`]).
 
 pub mod acquisition;
 pub mod bounded;
