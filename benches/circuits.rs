@@ -38,18 +38,8 @@ fn tum_line(name: &str) -> Vec<Point> {
         "{}/tracks/tumftm/racelines/{name}_mincurv.csv",
         env!("CARGO_MANIFEST_DIR")
     );
-    std::fs::read_to_string(path)
-        .expect("TUM line")
-        .lines()
-        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
-        .map(|l| {
-            let v: Vec<f64> = l
-                .split(',')
-                .map(|x| x.trim().parse().expect("number"))
-                .collect();
-            [v[0], v[1]]
-        })
-        .collect()
+    let text = std::fs::read_to_string(path).expect("TUM line");
+    raceline::csv::read_path(&text).expect("TUM line").points
 }
 
 /// Re-samples a closed path to n points along a periodic chord-length spline.

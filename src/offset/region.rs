@@ -92,12 +92,16 @@ struct EdgeLoop {
 
 impl EdgeLoop {
     fn new(points: Vec<Point>) -> EdgeLoop {
-        let n = points.len();
-        let boxes = (0..n.div_ceil(CHUNK))
+        let mut edge = EdgeLoop {
+            points,
+            boxes: Vec::new(),
+        };
+        edge.boxes = (0..edge.points.len().div_ceil(CHUNK))
             .map(|c| {
                 let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
-                for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
-                    for q in [points[i], points[(i + 1) % n]] {
+                for i in edge.run(c) {
+                    let (a, b) = edge.segment(i);
+                    for q in [a, b] {
                         lo = [lo[0].min(q[0]), lo[1].min(q[1])];
                         hi = [hi[0].max(q[0]), hi[1].max(q[1])];
                     }
@@ -105,7 +109,7 @@ impl EdgeLoop {
                 (lo, hi)
             })
             .collect();
-        EdgeLoop { points, boxes }
+        edge
     }
 
     /// Segment i: from point i to the next (the last back to the first).
