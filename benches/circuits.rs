@@ -17,7 +17,7 @@
 use raceline::geometry::{Point, Spline2};
 use raceline::laptime::{min_lap_time, LapMode};
 use raceline::offset::TrackRegion;
-use raceline::optimize::methods::POLISH_SAMPLES_PER_CONTROL;
+use raceline::optimize::offset_line::POLISH_SAMPLES_PER_CONTROL;
 use raceline::optimize::{Method, Optimization, OptimizeOptions};
 use raceline::track::Track;
 use raceline::vehicle::Vehicle;

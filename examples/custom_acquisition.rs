@@ -14,9 +14,9 @@
 //! an arbitrary multipeak curve in the presence of noise", J. Basic Eng.
 //! 1964 (probability of improvement).
 
-use raceline::optimize::acquisition::{mean_std_with_gradient, AcquisitionFunction};
-use raceline::optimize::gp::Gp;
-use raceline::optimize::special::log_normal_cdf;
+use raceline::optimize::bayesopt::acquisition::{mean_std_with_gradient, AcquisitionFunction};
+use raceline::optimize::bayesopt::gp::Gp;
+use raceline::optimize::bayesopt::special::log_normal_cdf;
 use raceline::optimize::{AcquisitionStrategy, Method, Models, Optimization, OptimizeOptions};
 use raceline::track::Track;
 use raceline::vehicle::Vehicle;

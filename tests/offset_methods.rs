@@ -5,9 +5,9 @@
 use raceline::geometry::{Point, Spline2};
 use raceline::laptime::{min_lap_time, LapMode, SolverSettings};
 use raceline::offset::{OffsetSpace, TrackRegion};
-use raceline::optimize::mintime::lap_time_and_gradient;
+use raceline::optimize::offset_line::mintime::lap_time_and_gradient;
 use raceline::optimize::{
-    methods, optimize, run_comparison, Arm, Comparison, Effort, Evaluation, Method,
+    offset_line, optimize, run_comparison, Arm, Comparison, Effort, Evaluation, Method,
     OptimizeOptions, OptimizeResult, SearchSpace, StopReason, OFFSET_ITERATIONS,
 };
 use raceline::track::Track;
@@ -558,7 +558,7 @@ fn auto_on_a_standing_start_by_default_beats_the_best_known_ucb_line() {
     let r = line_of(&track, &veh, &opts);
     let descent = r.history.iter().filter(|e| e.w.is_empty()).count();
     assert!(
-        descent > 2 * methods::STANDING_POLISH_ITERATIONS,
+        descent > 2 * offset_line::STANDING_POLISH_ITERATIONS,
         "{descent}"
     );
     // The result reports the budget it used: the descent's records are its
@@ -592,17 +592,17 @@ fn the_standing_descent_budget_is_a_fixed_work_between_its_bounds() {
     // iteration's points of the budget.
     let mut last = usize::MAX;
     for points in (100..20_000).step_by(97) {
-        let it = methods::standing_descent_iterations(points);
+        let it = offset_line::standing_descent_iterations(points);
         assert!(it <= last, "{points} points: {it} after {last}");
-        assert!(
-            (methods::STANDING_POLISH_ITERATIONS..=methods::STANDING_POLISH_MAX_ITERATIONS)
-                .contains(&it)
-        );
-        if it > methods::STANDING_POLISH_ITERATIONS && it < methods::STANDING_POLISH_MAX_ITERATIONS
+        assert!((offset_line::STANDING_POLISH_ITERATIONS
+            ..=offset_line::STANDING_POLISH_MAX_ITERATIONS)
+            .contains(&it));
+        if it > offset_line::STANDING_POLISH_ITERATIONS
+            && it < offset_line::STANDING_POLISH_MAX_ITERATIONS
         {
             let work = it * points;
-            assert!(work <= methods::STANDING_DESCENT_POINT_SOLVES);
-            assert!(work + points > methods::STANDING_DESCENT_POINT_SOLVES);
+            assert!(work <= offset_line::STANDING_DESCENT_POINT_SOLVES);
+            assert!(work + points > offset_line::STANDING_DESCENT_POINT_SOLVES);
         }
         last = it;
     }

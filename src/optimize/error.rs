@@ -1,6 +1,6 @@
-//! Why an optimisation could not run.
+//! Why an optimisation could not run, and what is wrong with a comparison.
 
-use super::{trials, OptionsError};
+use super::options::OptionsError;
 
 /// Why an optimisation could not run.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -30,8 +30,19 @@ pub enum OptimizeError {
     Method(String),
     /// A comparison that makes no sense.
     #[error(transparent)]
-    Comparison(#[from] trials::ComparisonError),
+    Comparison(#[from] ComparisonError),
     /// Cancelled before any feasible line was found.
     #[error("cancelled")]
     Cancelled,
+}
+
+/// What is wrong with a comparison: the field (`trials`, `arms[1].options.nodes`)
+/// and the problem.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{field}: {message}")]
+pub struct ComparisonError {
+    /// The field at fault.
+    pub field: String,
+    /// What is wrong with it.
+    pub message: String,
 }

@@ -1,10 +1,10 @@
 //! The options of one run: what the CLI and the HTTP API take, their
 //! defaults, the defaults that depend on other options, and their checks.
 
-use super::methods::{self, Method};
-use super::{search, Acquisition, OptimizeError};
+use super::bayesopt::acquisition::Acquisition;
+use super::method::Method;
+use super::offset_line::budget;
 use crate::laptime::LapMode;
-use crate::track::Track;
 use crate::vehicle::Vehicle;
 use serde::{Deserialize, Serialize};
 
@@ -98,7 +98,7 @@ impl std::str::FromStr for Effort {
     }
 }
 
-/// The global layer's plan at one effort ([`crate::optimize::global`]).
+/// The global layer's plan at one effort ([`crate::optimize::offset_line::global`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SearchPlan {
     /// Whether there is a search over several starts at all.
@@ -227,12 +227,12 @@ impl OptimizeOptions {
     /// Iterations of the run at most: `iterations`, or the method's own
     /// default (for `auto` on a standing start its most: the run takes
     /// fewer on a track of many path points,
-    /// [`methods::standing_descent_iterations`]); the offset-line methods'
+    /// [`budget::standing_descent_iterations`]); the offset-line methods'
     /// default scaled by the effort ([`Effort::descent_scale`]).
     pub fn iteration_budget(&self) -> usize {
         let scaled = |n: usize| (n as f64 * self.effort.descent_scale()).round() as usize;
         self.iterations.unwrap_or(if self.searches_then_descends() {
-            scaled(methods::STANDING_POLISH_MAX_ITERATIONS)
+            scaled(budget::STANDING_POLISH_MAX_ITERATIONS)
         } else if self.uses_offset_lines() {
             scaled(OFFSET_ITERATIONS)
         } else {
@@ -254,10 +254,10 @@ impl OptimizeOptions {
             self.initial
                 + BO_ITERATIONS
                 + self.iteration_budget()
-                + methods::RECORDS_BESIDE_DESCENT
+                + budget::RECORDS_BESIDE_DESCENT
                 + search
         } else if self.uses_offset_lines() {
-            self.iteration_budget() + methods::RECORDS_BESIDE_DESCENT + search
+            self.iteration_budget() + budget::RECORDS_BESIDE_DESCENT + search
         } else {
             self.initial + self.iteration_budget()
         }
@@ -353,27 +353,5 @@ impl OptimizeOptions {
             return err("patience", "must be at least 1");
         }
         Ok(())
-    }
-}
-
-/// Checks everything a run of `options` on `track` and `vehicle` would
-/// refuse, without running it (the service's check before it queues a job).
-pub fn check(
-    track: &Track,
-    vehicle: &Vehicle,
-    options: &OptimizeOptions,
-) -> Result<(), OptimizeError> {
-    if options.uses_offset_lines() {
-        options.validate()?;
-        vehicle.validate()?;
-        crate::offset::OffsetSpace::new(
-            track,
-            options.lap_mode(),
-            options.nodes,
-            options.margin_m,
-        )?;
-        Ok(())
-    } else {
-        search::Evaluator::new(track, vehicle, options).map(|_| ())
     }
 }

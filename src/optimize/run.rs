@@ -4,9 +4,12 @@
 //! evaluations of an interrupted run), then [`Optimization::run`]. After
 //! argmin's `Executor`: `Executor::new(problem, solver).add_observer(..).run()`.
 
-use super::acquisition::AcquisitionStrategy;
-use super::search::{optimize_with, Evaluation, OptimizeResult};
-use super::{check, OptimizeError, OptimizeOptions};
+use super::bayesopt::acquisition::AcquisitionStrategy;
+use super::bayesopt::search::Evaluator;
+use super::error::OptimizeError;
+use super::offset_line;
+use super::options::OptimizeOptions;
+use super::result::{Evaluation, OptimizeResult};
 use crate::track::Track;
 use crate::vehicle::Vehicle;
 use std::sync::atomic::AtomicBool;
@@ -90,5 +93,65 @@ impl<'a> Optimization<'a> {
             cancel,
             self.replay,
         )
+    }
+}
+
+/// Checks everything a run of `options` on `track` and `vehicle` would
+/// refuse, without running it (the service's check before it queues a job).
+pub fn check(
+    track: &Track,
+    vehicle: &Vehicle,
+    options: &OptimizeOptions,
+) -> Result<(), OptimizeError> {
+    if options.uses_offset_lines() {
+        options.validate()?;
+        vehicle.validate()?;
+        crate::offset::OffsetSpace::new(
+            track,
+            options.lap_mode(),
+            options.nodes,
+            options.margin_m,
+        )?;
+        Ok(())
+    } else {
+        Evaluator::new(track, vehicle, options).map(|_| ())
+    }
+}
+
+/// Runs the optimisation of `options` (any method). `observer` receives
+/// every new evaluation; `cancel` is checked between evaluations; `replay`
+/// holds evaluations of an earlier, interrupted run with the same options,
+/// which are taken instead of being computed again for as long as they match
+/// the candidates this run proposes (the run is deterministic, so they all
+/// do), and are not passed to the observer again.
+pub fn optimize(
+    track: &Track,
+    vehicle: &Vehicle,
+    options: &OptimizeOptions,
+    observer: &mut dyn FnMut(&Evaluation),
+    cancel: &AtomicBool,
+    replay: &[Evaluation],
+) -> Result<OptimizeResult, OptimizeError> {
+    let strategy = options.acquisition;
+    optimize_with(track, vehicle, options, &strategy, observer, cancel, replay)
+}
+
+/// [`optimize`] with the candidates of `bo` chosen by `strategy` instead of
+/// `options.acquisition` (the offset-line methods do not use it).
+pub fn optimize_with(
+    track: &Track,
+    vehicle: &Vehicle,
+    options: &OptimizeOptions,
+    strategy: &dyn AcquisitionStrategy,
+    observer: &mut dyn FnMut(&Evaluation),
+    cancel: &AtomicBool,
+    replay: &[Evaluation],
+) -> Result<OptimizeResult, OptimizeError> {
+    if options.searches_then_descends() {
+        offset_line::run_standing_auto(track, vehicle, options, strategy, observer, cancel, replay)
+    } else if options.uses_offset_lines() {
+        offset_line::run(track, vehicle, options, observer, cancel, replay)
+    } else {
+        offset_line::run_bo(track, vehicle, options, strategy, observer, cancel, replay)
     }
 }

@@ -6,8 +6,13 @@
 //! there are, [`TrialsReport::from_runs`] makes the report from their results,
 //! so both give the same numbers for the same seeds.
 
-use super::search::{Evaluation, Evaluator, OptimizeResult};
-use super::{Acquisition, Optimization, OptimizeError, OptimizeOptions};
+use super::bayesopt::acquisition::Acquisition;
+use super::bayesopt::search::Evaluator;
+use super::error::{ComparisonError, OptimizeError};
+use super::options::OptimizeOptions;
+use super::result::RunTag;
+use super::result::{Evaluation, OptimizeResult};
+use super::run::Optimization;
 use crate::track::Track;
 use crate::vehicle::Vehicle;
 use serde::{Deserialize, Serialize};
@@ -72,17 +77,6 @@ impl Arm {
             .collect::<Vec<_>>()
             .join("_")
     }
-}
-
-/// What is wrong with a comparison: the field (`trials`, `arms[1].options.nodes`)
-/// and the problem.
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-#[error("{field}: {message}")]
-pub struct ComparisonError {
-    /// The field at fault.
-    pub field: String,
-    /// What is wrong with it.
-    pub message: String,
 }
 
 /// Runs of several arms with the same seeds: trial k of every arm runs with
@@ -395,19 +389,6 @@ fn best_curve(r: &OptimizeResult) -> Vec<Option<f64>> {
         .skip(start)
         .map(|e| e.best_lap_time_s)
         .collect()
-}
-
-/// Which run of a comparison an evaluation belongs to.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct RunTag {
-    /// The arm's name.
-    pub arm: String,
-    /// The trial (seed `base.seed + trial`).
-    pub trial: usize,
-    /// The run's seed.
-    pub seed: u64,
-    /// The evaluation's index within its run.
-    pub index: usize,
 }
 
 /// The outcome of a comparison run as one job: the report, and per arm the

@@ -2,20 +2,19 @@
 //! iteration from the acquisition, until the budget is spent, the best lap
 //! time stops improving or the run is cancelled.
 
-use crate::optimize::acquisition::{
+use crate::optimize::bayesopt::acquisition::{
     self, parallel, AcquisitionStrategy, Feasibility, MaximizeSettings, Models,
 };
-use crate::optimize::gp::{Gp, GpError, GpSettings, Hyperparameters};
-use crate::optimize::{OptimizeError, OptimizeOptions};
-use crate::track::Track;
-use crate::vehicle::Vehicle;
+use crate::optimize::bayesopt::gp::{Gp, GpError, GpSettings, Hyperparameters};
+use crate::optimize::error::OptimizeError;
+use crate::optimize::options::OptimizeOptions;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use super::evaluator::{Evaluator, Problem, SearchRecord};
-use super::record::{
+use crate::optimize::result::{
     EvalStatus, Evaluation, NodeMarker, OptimizeResult, ResumeState, SearchSpace, StopReason,
     MAX_CHECK_POINTS,
 };
@@ -296,54 +295,22 @@ impl Proposer<'_> {
     }
 }
 
-/// Runs the search. `observer` receives every new evaluation; `cancel` is
-/// checked between evaluations; `replay` holds evaluations of an earlier,
-/// interrupted run with the same options, which are taken instead of being
-/// computed again for as long as they match the candidates this run proposes
-/// (the run is deterministic, so they all do), and are not passed to the
-/// observer again.
-pub fn optimize(
-    track: &Track,
-    vehicle: &Vehicle,
-    options: &OptimizeOptions,
-    observer: &mut dyn FnMut(&Evaluation),
-    cancel: &AtomicBool,
-    replay: &[Evaluation],
-) -> Result<OptimizeResult, OptimizeError> {
-    let strategy = options.acquisition;
-    optimize_with(track, vehicle, options, &strategy, observer, cancel, replay)
-}
-
-/// [`optimize`] with the candidates of `bo` chosen by `strategy` instead of
-/// `options.acquisition` (the offset-line methods do not use it).
-pub fn optimize_with(
-    track: &Track,
-    vehicle: &Vehicle,
+/// The paper's search on the nodes of `eval` (`bo`), and its result: the
+/// best line re-timed at the fine resolution and checked at 4x. `observer`
+/// receives every new evaluation; `cancel` is checked between evaluations;
+/// `replay` holds evaluations of an earlier, interrupted run with the same
+/// options, which are taken instead of being computed again for as long as
+/// they match the candidates this run proposes (the run is deterministic, so
+/// they all do), and are not passed to the observer again.
+pub fn optimize_nodes(
+    eval: &Evaluator,
     options: &OptimizeOptions,
     strategy: &dyn AcquisitionStrategy,
     observer: &mut dyn FnMut(&Evaluation),
     cancel: &AtomicBool,
     replay: &[Evaluation],
 ) -> Result<OptimizeResult, OptimizeError> {
-    if options.searches_then_descends() {
-        return crate::optimize::methods::run_standing_auto(
-            track, vehicle, options, strategy, observer, cancel, replay,
-        );
-    }
-    if options.uses_offset_lines() {
-        return crate::optimize::methods::run(track, vehicle, options, observer, cancel, replay);
-    }
-    let eval = Evaluator::new(track, vehicle, options)?;
-    // A track without the paper's nodes whose center candidate leaves it
-    // (a full-size circuit: 40 nodes of a cubic spline cannot follow it)
-    // has no line of the construction to start from: the search runs on
-    // offset lines around the minimum-curvature line instead.
-    if track.nodes.is_empty() && options.containment && !eval.center_on_track() {
-        return crate::optimize::methods::run_bo_on_offsets(
-            track, vehicle, options, strategy, observer, cancel, replay,
-        );
-    }
-    let record = search_with(&eval, options, strategy, observer, cancel, replay);
+    let record = search_with(eval, options, strategy, observer, cancel, replay);
     let start = Instant::now();
     let SearchRecord {
         history,
@@ -423,7 +390,7 @@ pub(crate) fn node_markers(history: &[Evaluation], initial: usize) -> Vec<NodeMa
 /// then one candidate per iteration from the acquisition, until the budget
 /// is spent, `patience` runs out or `cancel` is set. Only `initial`,
 /// `iterations`, `seed`, `acquisition`, `patience` and `tolerance_s` of the
-/// options are used here. See [`optimize`] for `observer` and `replay`.
+/// options are used here. See [`optimize_nodes`] for `observer` and `replay`.
 pub fn search(
     problem: &dyn Problem,
     options: &OptimizeOptions,

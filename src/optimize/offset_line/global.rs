@@ -16,45 +16,19 @@
 //! of three methods for selecting values of input variables in the
 //! analysis of output from a computer code", Technometrics 21(2), 1979.
 
-use super::bounded::minimize_box;
-use super::methods::{levels_of, Recorder, SAMPLES_PER_CONTROL};
+use super::continuation::levels_of;
 use super::mintime;
-use super::OptimizeError;
+use super::record::Recorder;
+use super::sampling::SAMPLES_PER_CONTROL;
 use crate::geometry::Point;
 use crate::laptime::LapMode;
 use crate::offset::{OffsetGrid, OffsetSpace};
+use crate::optimize::bounded::minimize_box;
+use crate::optimize::error::OptimizeError;
+use crate::optimize::result::{SearchReport, StartReport};
 use crate::vehicle::Vehicle;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde::{Deserialize, Serialize};
-
-/// How the search went: every start, its lap time after its short descent,
-/// and the winner. `None` in a result where the run had one start only.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct SearchReport {
-    /// The starts in the order they ran.
-    pub starts: Vec<StartReport>,
-    /// The label of the start the full descent went on from.
-    pub winner: String,
-    /// Control values of the level the starts were descended on.
-    pub controls: usize,
-    /// Path points of that level's grid (the starts' lap times are on it).
-    pub points: usize,
-}
-
-/// One start of the search.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct StartReport {
-    /// What the start is: `mincurv`, `center`, `shortest`, `bo`, `lhs-1`, ...
-    pub label: String,
-    /// Lap time of the start itself on the search's grid (s), `None` where
-    /// Algorithm 1 found no optimum.
-    pub initial_lap_time_s: Option<f64>,
-    /// Lap time after its short descent on the search's grid (s).
-    pub lap_time_s: Option<f64>,
-    /// Evaluations it took (its start and its descent's iterations).
-    pub evaluations: usize,
-}
 
 /// The starting lines of a search on `space` (control values of `space`):
 /// `first` (the frame's reference, labelled by the caller) and any others

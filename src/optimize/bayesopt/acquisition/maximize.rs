@@ -5,9 +5,9 @@
 use super::ei::ExpectedImprovement;
 use super::parallel::{map_in_parallel, pieces};
 use super::{Acquisition, AcquisitionFunction, AcquisitionStrategy, Feasibility, Models};
+use crate::optimize::bayesopt::gp::Gp;
+use crate::optimize::bayesopt::special::inverse_normal_cdf;
 use crate::optimize::bounded::minimize_box;
-use crate::optimize::gp::Gp;
-use crate::optimize::special::inverse_normal_cdf;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -242,8 +242,8 @@ pub fn maximize_constrained(
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::optimize::acquisition::expected_improvement;
-    use crate::optimize::gp::{GpSettings, Hyperparameters};
+    use crate::optimize::bayesopt::acquisition::expected_improvement;
+    use crate::optimize::bayesopt::gp::{GpSettings, Hyperparameters};
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
 

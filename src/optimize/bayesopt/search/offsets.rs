@@ -8,9 +8,9 @@
 //! distance to the edges the search's constraint.
 
 use super::evaluator::{Outcome, Problem};
-use super::record::EvalStatus;
 use crate::laptime::{min_lap_time, LapMode};
 use crate::offset::{Basis, CubicBSpline, OffsetGrid, OffsetSpace};
+use crate::optimize::result::EvalStatus;
 use crate::vehicle::Vehicle;
 
 /// Reach of every search coordinate from the reference line on either

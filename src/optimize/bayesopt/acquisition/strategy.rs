@@ -5,7 +5,7 @@ use super::{
     AcquisitionFunction, Constrained, Feasibility, LogExpectedImprovement, MaximizeSettings,
     NoisyEi, ProbabilityOfFeasibility,
 };
-use crate::optimize::gp::Gp;
+use crate::optimize::bayesopt::gp::Gp;
 use serde::{Deserialize, Serialize};
 
 /// What an iteration's acquisition is built from.

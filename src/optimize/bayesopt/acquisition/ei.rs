@@ -8,7 +8,7 @@
 //! ln EI = ln h(z) + ln σ
 //! ```
 //!
-//! with `ln h` from [`crate::optimize::special::log_h`], finite far below the
+//! with `ln h` from [`crate::optimize::bayesopt::special::log_h`], finite far below the
 //! incumbent.
 //!
 //! Reference: D. R. Jones, M. Schonlau and W. J. Welch, "Efficient global
@@ -17,8 +17,8 @@
 //! Bayesian optimization", NeurIPS 2023 (log-EI).
 
 use super::AcquisitionFunction;
-use crate::optimize::gp::Gp;
-use crate::optimize::special::{log_h, log_normal_cdf, normal_cdf, normal_pdf};
+use crate::optimize::bayesopt::gp::Gp;
+use crate::optimize::bayesopt::special::{log_h, log_normal_cdf, normal_cdf, normal_pdf};
 
 /// Posterior standard deviations below this (seconds) are treated as this.
 pub(crate) const MIN_STD: f64 = 1e-12;

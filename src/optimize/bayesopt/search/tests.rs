@@ -1,8 +1,10 @@
 use super::driver::REFIT_ALWAYS;
 use super::*;
 use crate::laptime::LapMode;
-use crate::optimize::acquisition::Acquisition;
-use crate::optimize::acquisition::{self, AcquisitionStrategy, Models};
+use crate::optimize::bayesopt::acquisition::Acquisition;
+use crate::optimize::bayesopt::acquisition::{self, AcquisitionStrategy, Models};
+use crate::optimize::optimize;
+use crate::optimize::result::*;
 use crate::optimize::Method;
 use crate::optimize::OptimizeOptions;
 use crate::track::Track;
@@ -452,7 +454,7 @@ fn a_run_resumed_between_hyperparameter_fits_ends_as_the_uninterrupted_one() {
 
 /// EI as a user outside the crate would write it, from the public pieces.
 struct UserLogEi<'a> {
-    gp: &'a crate::optimize::gp::Gp,
+    gp: &'a crate::optimize::bayesopt::gp::Gp,
     best: f64,
 }
 

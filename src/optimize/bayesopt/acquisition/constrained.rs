@@ -3,8 +3,8 @@
 
 use super::ei::{mean_std_with_gradient, MIN_STD};
 use super::AcquisitionFunction;
-use crate::optimize::gp::Gp;
-use crate::optimize::special::log_normal_cdf;
+use crate::optimize::bayesopt::gp::Gp;
+use crate::optimize::bayesopt::special::log_normal_cdf;
 
 /// A constraint c(x) <= 0 modelled by its own GP, and which training points
 /// satisfy it. The acquisition is multiplied by the probability of

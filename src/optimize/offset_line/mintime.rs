@@ -8,9 +8,9 @@
 //! algorithm for bound constrained optimization", SIAM J. Sci. Comput. 16(5),
 //! 1995; T. Lipp and S. Boyd (2014) for the lap time.
 
-use super::bounded::{minimize_box_observed, BoxMinimum};
 use crate::laptime::{min_lap_time_with_gradient, SolverSettings};
 use crate::offset::{OffsetGrid, OffsetSpace};
+use crate::optimize::bounded::{minimize_box_observed, BoxMinimum};
 use crate::vehicle::Vehicle;
 
 /// The lap time of the line of z on `grid` and its gradient with respect to

@@ -2,9 +2,9 @@
 //! run needs, why it stopped, its result.
 
 use crate::laptime::SolveStatus;
-use crate::optimize::gp::Hyperparameters;
+use crate::optimize::bayesopt::gp::Hyperparameters;
 use crate::optimize::line::RacingLine;
-use crate::optimize::OptimizeOptions;
+use crate::optimize::options::OptimizeOptions;
 use crate::track::Containment;
 use serde::{Deserialize, Serialize};
 
@@ -58,7 +58,7 @@ pub struct Evaluation {
     /// The run of a comparison this evaluation belongs to (its `index` then
     /// counts over the comparison's runs); None in a run of its own.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub run: Option<crate::optimize::trials::RunTag>,
+    pub run: Option<RunTag>,
 }
 
 /// What a search needs to go on after a stored evaluation as if it had
@@ -172,10 +172,10 @@ pub struct OptimizeResult {
     #[serde(default)]
     pub search_space: SearchSpace,
     /// The starts of `auto`'s global layer, their lap times and the
-    /// winner ([`crate::optimize::SearchReport`]); absent where the run
+    /// winner ([`SearchReport`]); absent where the run
     /// had one start.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub search: Option<crate::optimize::SearchReport>,
+    pub search: Option<SearchReport>,
 }
 
 /// The lap time a run reports first: on the finest grid it was timed at.
@@ -222,3 +222,44 @@ pub const MAX_CHECK_POINTS: usize = 80_000;
 /// time on a 4x finer grid (relative), where the grids stay below
 /// [`MAX_CHECK_POINTS`].
 pub const RESOLUTION_TOLERANCE: f64 = 1e-3;
+
+/// Which run of a comparison an evaluation belongs to.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunTag {
+    /// The arm's name.
+    pub arm: String,
+    /// The trial (seed `base.seed + trial`).
+    pub trial: usize,
+    /// The run's seed.
+    pub seed: u64,
+    /// The evaluation's index within its run.
+    pub index: usize,
+}
+
+/// How the search went: every start, its lap time after its short descent,
+/// and the winner. `None` in a result where the run had one start only.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SearchReport {
+    /// The starts in the order they ran.
+    pub starts: Vec<StartReport>,
+    /// The label of the start the full descent went on from.
+    pub winner: String,
+    /// Control values of the level the starts were descended on.
+    pub controls: usize,
+    /// Path points of that level's grid (the starts' lap times are on it).
+    pub points: usize,
+}
+
+/// One start of the search.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StartReport {
+    /// What the start is: `mincurv`, `center`, `shortest`, `bo`, `lhs-1`, ...
+    pub label: String,
+    /// Lap time of the start itself on the search's grid (s), `None` where
+    /// Algorithm 1 found no optimum.
+    pub initial_lap_time_s: Option<f64>,
+    /// Lap time after its short descent on the search's grid (s).
+    pub lap_time_s: Option<f64>,
+    /// Evaluations it took (its start and its descent's iterations).
+    pub evaluations: usize,
+}

@@ -3,14 +3,15 @@
 
 use crate::candidate::{default_nodes, CandidateError, CandidateSpace, MAX_NODES};
 use crate::laptime::{min_lap_time_with, SolveStatus, SolverSettings, SpeedProfile};
-use crate::optimize::acquisition::parallel;
+use crate::optimize::bayesopt::acquisition::parallel;
+use crate::optimize::error::OptimizeError;
 use crate::optimize::line::RacingLine;
-use crate::optimize::{OptimizeError, OptimizeOptions};
+use crate::optimize::options::OptimizeOptions;
 use crate::track::Track;
 use crate::track::{Containment, TrackEdges};
 use crate::vehicle::Vehicle;
 
-use super::record::{EvalStatus, Evaluation, StopReason};
+use crate::optimize::result::{EvalStatus, Evaluation, StopReason};
 
 /// Lap time of one candidate with the containment check: the problem that
 /// the search solves.

@@ -22,8 +22,8 @@
 //! experiments", Bayesian Analysis 2019.
 
 use super::AcquisitionFunction;
-use crate::optimize::gp::{cholesky_with_jitter, forward_substitution, Gp, GpError};
-use crate::optimize::special::inverse_normal_cdf;
+use crate::optimize::bayesopt::gp::{cholesky_with_jitter, forward_substitution, Gp, GpError};
+use crate::optimize::bayesopt::special::inverse_normal_cdf;
 use nalgebra::{DMatrix, DVector};
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
@@ -286,8 +286,8 @@ impl AcquisitionFunction for NoisyEi<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::optimize::acquisition::expected_improvement;
-    use crate::optimize::gp::{GpSettings, Hyperparameters};
+    use crate::optimize::bayesopt::acquisition::expected_improvement;
+    use crate::optimize::bayesopt::gp::{GpSettings, Hyperparameters};
 
     fn rel(a: f64, b: f64) -> f64 {
         (a - b).abs() / b.abs()

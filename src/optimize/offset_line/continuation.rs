@@ -1,0 +1,187 @@
+//! The coarse-to-fine descent: levels of fewer control values, each
+//! started from the last one's line, then a polish on denser samples.
+
+use super::budget::COARSE_LEVELS;
+use super::contain::contain;
+use super::contain::contained_descent;
+use super::contain::Bounds;
+use super::contain::CONTAIN_SAMPLES_PER_CONTROL;
+use super::record::reference_points;
+use super::record::Recorder;
+use super::sampling::SAMPLES_PER_CONTROL;
+use crate::optimize::error::OptimizeError;
+use crate::optimize::options::OptimizeOptions;
+
+use crate::laptime::LapMode;
+use crate::offset::{OffsetGrid, OffsetSpace};
+use crate::vehicle::Vehicle;
+/// Fewest control values of a coarse level.
+pub(super) const COARSEST_CONTROLS: usize = 24;
+/// Share of the iteration budget that each coarse level may use.
+pub(super) const COARSE_BUDGET_SHARE: f64 = 0.25;
+/// Share of the iteration budget of the polish on the denser grid, taken
+/// from the final level's. Measured on the six circuits (`cargo bench
+/// --bench circuits`, ours / TUM at 4M points): without a polish mean
+/// 0.9944, Hockenheim 1.0022; a third (150 of 450) 0.9929; a half 0.9925,
+/// every circuit faster than TUM's line.
+pub(super) const POLISH_BUDGET_SHARE: f64 = 0.5;
+/// Path samples per control value of the polish (twice the descent's).
+pub const POLISH_SAMPLES_PER_CONTROL: usize = 2 * SAMPLES_PER_CONTROL;
+
+/// The levels of the coarse-to-fine descent on `space`: the same frame
+/// with a half, a quarter, ... of the control values (down to
+/// [`COARSEST_CONTROLS`]), coarsest first, then `space` itself.
+pub(crate) fn levels_of(
+    space: &OffsetSpace,
+) -> Result<Vec<OffsetSpace>, crate::offset::OffsetError> {
+    let course_extra = space.course_m() - space.frame().length();
+    let first_node =
+        (space.mode() == LapMode::Standing && course_extra > 0.0).then_some(course_extra);
+    let mut counts = vec![space.dim()];
+    while counts.len() <= COARSE_LEVELS && counts[counts.len() - 1] / 2 >= COARSEST_CONTROLS {
+        counts.push(counts[counts.len() - 1] / 2);
+    }
+    let mut levels = Vec::new();
+    for &c in counts.iter().skip(1).rev() {
+        levels.push(OffsetSpace::on_frame_with_ends(
+            space.frame().clone(),
+            first_node,
+            space.mode(),
+            Some(c),
+            space.margin_m(),
+            space.ends(),
+        )?);
+    }
+    levels.push(space.clone());
+    Ok(levels)
+}
+
+/// Minimum time on `space` from `z_start`, coarse to fine: first on the
+/// same frame with a half, a quarter, ... of the control values (few, wide
+/// B-splines: the long-wave shape of the line converges in few iterations,
+/// where the fine space's hundreds of coupled offsets are badly
+/// conditioned), each level starting from the previous level's line fitted
+/// into it. Every level samples the line at the same arc lengths as the
+/// final one, so that all iterations' lap times compare. Then a polish of
+/// the final space's control values on twice the samples
+/// ([`POLISH_SAMPLES_PER_CONTROL`]), whose best line is the run's. Returns
+/// whether the last descent converged within its budget; the best line is
+/// left in `rec` as control values of `space`.
+pub(super) fn coarse_to_fine(
+    space: &OffsetSpace,
+    vehicle: &Vehicle,
+    options: &OptimizeOptions,
+    z_start: &[f64],
+    rec: &mut Recorder,
+    lap_of: &dyn Fn(&[f64], &OffsetGrid) -> Option<f64>,
+    bounds: Bounds,
+) -> Result<(bool, OffsetSpace), OptimizeError> {
+    let points = SAMPLES_PER_CONTROL * space.dim();
+    let reference = reference_points(space, options);
+    let mut levels = levels_of(space)?;
+    if bounds == Bounds::Tightened {
+        levels = levels.iter().map(OffsetSpace::relaxed).collect();
+    }
+    let final_grid = space.grid(points);
+    let polish = (options.iteration_budget() as f64 * POLISH_BUDGET_SHARE) as usize;
+    // The line so far: its level and control values.
+    let mut line: (usize, Vec<f64>) = (levels.len() - 1, z_start.to_vec());
+    let mut used = 0;
+    let mut converged = true;
+    let last = levels.len() - 1;
+    for k in 0..levels.len() {
+        if rec.cancelled || used >= options.iteration_budget() {
+            break;
+        }
+        // A coarse level on its own samples (fewer, and its lap times only
+        // compare among themselves), the final level on the run's.
+        let grid = if k == last {
+            levels[k].grid(points)
+        } else {
+            levels[k].grid(SAMPLES_PER_CONTROL * levels[k].dim())
+        };
+        let mut z0 = levels[k].fit(&grid, &levels[line.0].offsets_at(&line.1, &grid.s));
+        if k == last {
+            // The line the run started from, where no coarse level improved
+            // on it (the fit of a coarse line is then exact or nearly so).
+            let start_lap = lap_of(z_start, &grid);
+            let fit_lap = lap_of(&z0, &grid);
+            if start_lap.is_some_and(|a| fit_lap.is_none_or(|b| a < b)) {
+                z0 = levels[k].clamp(z_start);
+            }
+        }
+        // Lap times on different grids do not compare: the best line is
+        // the best of the level that ran last, from its start on.
+        let lap0 = lap_of(&z0, &grid);
+        rec.start_level(lap0, lap_of(&z0, &levels[k].grid(reference)));
+        if !rec.record(&z0, lap0, None) {
+            break;
+        }
+        let budget = if k == last {
+            (options.iteration_budget() - used).saturating_sub(polish)
+        } else {
+            ((options.iteration_budget() as f64 * COARSE_BUDGET_SHARE) as usize)
+                .min(options.iteration_budget() - used)
+        };
+        let (x, iterations, done) = contained_descent(
+            &mut levels[k],
+            &grid,
+            vehicle,
+            &z0,
+            budget,
+            bounds,
+            rec,
+            lap_of,
+        );
+        used += iterations;
+        converged = done;
+        line = (k, x);
+    }
+    let mut space = levels.pop().expect("the final level");
+    // A best line from a coarse level, carried into the final space.
+    if let Some(best) = rec.best.as_mut() {
+        if best.2.len() != space.dim() {
+            let coarse = levels
+                .iter()
+                .find(|l| l.dim() == best.2.len())
+                .expect("the best line's level");
+            best.2 = space.fit(&final_grid, &coarse.offsets_at(&best.2, &final_grid.s));
+            if bounds == Bounds::Tightened {
+                let check = space.grid(CONTAIN_SAMPLES_PER_CONTROL * space.dim());
+                best.2 = contain(&mut space, &check, &best.2);
+            }
+        }
+    }
+    // The polish: the same control values, the line sampled twice as
+    // densely. The coarser grid is optimistic where the line bends fast
+    // (hairpins), and a descent on it exploits that; on the denser grid the
+    // lap times are within 0.03-0.2 % of a 4x finer grid's on the circuits
+    // (0.2-0.8 % on the coarser one), and the best line is the best of this
+    // level (its times do not compare with the coarser grid's).
+    if !rec.cancelled && polish > 0 {
+        if let Some(coarse_best) = rec.best.clone() {
+            let grid = space.grid(POLISH_SAMPLES_PER_CONTROL * space.dim());
+            let lap0 = lap_of(&coarse_best.2, &grid);
+            rec.start_level(lap0, lap_of(&coarse_best.2, &space.grid(reference)));
+            let go_on = rec.record(&coarse_best.2, lap0, None);
+            if go_on {
+                let (_, _, done) = contained_descent(
+                    &mut space,
+                    &grid,
+                    vehicle,
+                    &coarse_best.2,
+                    polish,
+                    bounds,
+                    rec,
+                    lap_of,
+                );
+                converged = done;
+            }
+            if rec.best.is_none() {
+                // No line could be timed on the denser grid: keep the coarse one.
+                rec.best = Some(coarse_best);
+            }
+        }
+    }
+    Ok((converged, space))
+}
