@@ -55,6 +55,7 @@
 //! let closed_form = std::f64::consts::TAU * 20.0 / (car.mu * car.g * 20.0).sqrt();
 //! assert!((profile.lap_time_s - closed_form).abs() < 1e-3 * closed_form);
 //! ```
+#![warn(missing_docs)]
 
 pub mod candidate;
 pub mod compare;
