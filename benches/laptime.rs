@@ -14,7 +14,9 @@
 //! (cases: `ethz/{standing,flying}/N`, `monza/{plain,gt_convex,gt_power}/N`;
 //! `LAPTIME_REPEAT=k` times k more solves of the case and prints the mean;
 //! `LAPTIME_SOLVER=reduced` solves with the reduced method of
-//! `src/laptime/reduced.rs`, `LAPTIME_SOLVER=clarabel` with Clarabel,
+//! `src/laptime/reduced.rs`, `LAPTIME_SOLVER=crossover` with it finished by
+//! the active-set crossover of `src/laptime/active_set.rs` (the reporting
+//! settings), `LAPTIME_SOLVER=clarabel` with Clarabel,
 //! instead of the banded interior-point method (the default); the reduced method's starting sweep
 //! alone is `reduced::Program::sweep` in callgrind's inclusive counts).
 //!
@@ -120,6 +122,7 @@ fn case_settings() -> SolverSettings {
     SolverSettings {
         banded: solver != "clarabel",
         reduced: solver == "reduced",
+        active_set: solver == "crossover",
         ..SolverSettings::default()
     }
 }

@@ -5,7 +5,8 @@
 use raceline::candidate::CandidateSpace;
 use raceline::geometry::Point;
 use raceline::laptime::{
-    min_lap_time, min_lap_time_with_gradient, LapMode, LaptimeError, SolverSettings, SpeedProfile,
+    active_set_fallbacks, min_lap_time, min_lap_time_with_gradient, LapMode, LaptimeError,
+    SolverSettings, SpeedProfile,
 };
 use raceline::track::Track;
 use raceline::vehicle::Vehicle;
@@ -235,11 +236,13 @@ fn speeds_converge_to_the_friction_limit_of_the_splines_own_curvature() {
     }
 }
 
-/// The reduced method against the conic program's banded
-/// interior-point method solved tightly, on every built-in track's candidate
-/// line at a third of the bounds, every preset car (drag, downforce,
-/// ellipse, top speed, force caps, power's tangent sequence), standing and
-/// flying: the same lap time and the same exact gradient.
+/// The reduced method, alone and finished by the active-set crossover (the
+/// reporting settings), against the conic program's banded interior-point
+/// method solved tightly, on every built-in track's candidate line at a
+/// third of the bounds, every preset car (drag, downforce, ellipse, top
+/// speed, force caps, power's tangent sequence), standing and flying: the
+/// same lap time (the crossover's exact optimum to 1e-9) and the same
+/// exact gradient.
 #[test]
 fn the_reduced_solver_matches_the_conic_program_on_every_track_car_and_lap() {
     let conic = SolverSettings {
@@ -251,6 +254,8 @@ fn the_reduced_solver_matches_the_conic_program_on_every_track_car_and_lap() {
         reduced: true,
         ..SolverSettings::default()
     };
+    let crossover = SolverSettings::reporting();
+    let (mut cases, fallbacks_before) = (0, active_set_fallbacks());
     for track in Track::builtins() {
         let cs = CandidateSpace::for_track(&track).unwrap();
         let w: Vec<f64> = (0..cs.dim())
@@ -259,35 +264,49 @@ fn the_reduced_solver_matches_the_conic_program_on_every_track_car_and_lap() {
         for veh in Vehicle::presets() {
             for (mode, n) in [(LapMode::Standing, 100), (LapMode::Flying, 160)] {
                 let path = cs.line(&w, n, mode).unwrap().path();
-                let case = format!("{} {} {mode:?} N={n}", track.name, veh.name);
-                let (fast, g_fast) =
-                    min_lap_time_with_gradient(&path, &veh, mode, &reduced).unwrap();
                 let (slow, g_slow) = min_lap_time_with_gradient(&path, &veh, mode, &conic).unwrap();
-                assert!(fast.status.is_optimal(), "{case}: {:?}", fast.status);
-                let rel = (fast.lap_time_s - slow.lap_time_s).abs() / slow.lap_time_s;
-                assert!(
-                    rel <= 1e-6,
-                    "{case}: lap {} vs {}",
-                    fast.lap_time_s,
-                    slow.lap_time_s
-                );
-                assert_eq!(
-                    fast.convex_solves, slow.convex_solves,
-                    "{case}: power sequence"
-                );
-                let scale = g_slow.iter().map(|g| g[0].hypot(g[1])).fold(0.0, f64::max);
-                let worst = g_fast
-                    .iter()
-                    .zip(&g_slow)
-                    .map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1]))
-                    .fold(0.0, f64::max);
-                assert!(
-                    worst <= GRADIENT_TOLERANCE * scale,
-                    "{case}: gradient off by {worst} of {scale}"
-                );
+                for (solver, settings, lap_tolerance) in
+                    [("reduced", &reduced, 1e-6), ("crossover", &crossover, 1e-9)]
+                {
+                    let case = format!("{} {} {mode:?} N={n} {solver}", track.name, veh.name);
+                    let (fast, g_fast) =
+                        min_lap_time_with_gradient(&path, &veh, mode, settings).unwrap();
+                    assert!(fast.status.is_optimal(), "{case}: {:?}", fast.status);
+                    let rel = (fast.lap_time_s - slow.lap_time_s).abs() / slow.lap_time_s;
+                    assert!(
+                        rel <= lap_tolerance,
+                        "{case}: lap {} vs {}",
+                        fast.lap_time_s,
+                        slow.lap_time_s
+                    );
+                    assert_eq!(
+                        fast.convex_solves, slow.convex_solves,
+                        "{case}: power sequence"
+                    );
+                    let scale = g_slow.iter().map(|g| g[0].hypot(g[1])).fold(0.0, f64::max);
+                    let worst = g_fast
+                        .iter()
+                        .zip(&g_slow)
+                        .map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1]))
+                        .fold(0.0, f64::max);
+                    assert!(
+                        worst <= GRADIENT_TOLERANCE * scale,
+                        "{case}: gradient off by {worst} of {scale}"
+                    );
+                }
+                cases += 1;
             }
         }
     }
+    // The crossover certifies nearly every convex solve itself (the conic
+    // methods take over where it does not, so the asserts above hold either
+    // way); no other test of this binary uses it.
+    let fallbacks = active_set_fallbacks() - fallbacks_before;
+    eprintln!("crossover fallbacks: {fallbacks} over {cases} cases");
+    assert!(
+        fallbacks * 20 <= cases,
+        "{fallbacks} fallbacks in {cases} cases"
+    );
 }
 
 /// Largest difference of the two gradients at any point, relative to the

@@ -15,6 +15,7 @@
 //! Reference: T. Lipp and S. Boyd, "Minimum-time speed optimisation over a
 //! fixed path", International Journal of Control 87(6), 2014.
 
+mod active_set;
 mod derivatives;
 mod dynamics;
 mod ipm;
@@ -29,7 +30,7 @@ use serde::{Deserialize, Serialize};
 pub use derivatives::PathDerivatives;
 pub use dynamics::{ActiveLimit, ACTIVE_TOLERANCE};
 pub use sensitivity::min_lap_time_with_gradient;
-pub use socp::{banded_fallbacks, reduced_fallbacks, SolverSettings};
+pub use socp::{active_set_fallbacks, banded_fallbacks, reduced_fallbacks, SolverSettings};
 
 /// How a lap starts and ends.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]

@@ -35,9 +35,13 @@
 //! Reference: J. Nocedal and S. J. Wright, *Numerical Optimization* (2006),
 //! sections 19.2-19.3; T. Lipp and S. Boyd (2014) for the program.
 
+use super::active_set;
 use super::dynamics::{self, LinearRow, SegmentForces};
 use super::PathDerivatives;
 use crate::vehicle::Vehicle;
+
+/// The Newton steps of one active-set finish (`crossover`).
+const CROSSOVER_STEPS: u32 = 4;
 
 /// The fraction of the step to the boundary taken per iteration.
 const STEP_FRACTION: f64 = 0.99;
@@ -45,19 +49,19 @@ const STEP_FRACTION: f64 = 0.99;
 /// The program: the rows of every segment and point, in b~ = b / beta.
 pub(super) struct Program {
     /// Whether the path is a closed lap (no fixed point).
-    closed: bool,
+    pub closed: bool,
     /// Points (= free points on a closed lap; one more than the free ones
     /// on an open path, whose point 0 is the fixed b_0 = 0).
-    npts: usize,
+    pub npts: usize,
     /// Linear rows per segment.
-    nlin: usize,
+    pub nlin: usize,
     /// (c0, c1, rhs) of the linear rows, segment by segment.
     linear: Vec<[f64; 3]>,
     /// (long c0, long c1, lat c0, lat c1, normal c0, normal c1) of the
     /// friction ellipse of every segment.
     ellipse: Vec<[f64; 6]>,
     /// The top-speed coefficient c of every free point (or none).
-    top: Vec<f64>,
+    pub top: Vec<f64>,
     /// The two points every row touches (the same twice for a point's row).
     row_points: Vec<[usize; 2]>,
 }
@@ -76,9 +80,9 @@ pub(super) struct Answer {
 /// One constraint's value and gradient in the two b~ of its segment (one
 /// for a point row: its second entry is zero).
 #[derive(Clone, Copy, Default)]
-struct Row {
-    value: f64,
-    grad: [f64; 2],
+pub(super) struct Row {
+    pub value: f64,
+    pub grad: [f64; 2],
 }
 
 impl Program {
@@ -146,33 +150,38 @@ impl Program {
         self.top.len()
     }
 
-    fn nseg(&self) -> usize {
+    pub(super) fn nseg(&self) -> usize {
         self.ellipse.len()
     }
 
-    fn first_free(&self) -> usize {
+    pub(super) fn first_free(&self) -> usize {
         usize::from(!self.closed)
     }
 
     /// Free variables.
-    fn nvar(&self) -> usize {
+    pub(super) fn nvar(&self) -> usize {
         self.npts - self.first_free()
     }
 
     /// Rows: per segment its linear rows and its ellipse, then the top speeds.
-    fn nrows(&self) -> usize {
+    pub(super) fn nrows(&self) -> usize {
         self.nseg() * (self.nlin + 1) + self.top.len()
     }
 
     /// The points (indices into x over all points) of segment j's two ends.
-    fn ends(&self, j: usize) -> (usize, usize) {
+    pub(super) fn ends(&self, j: usize) -> (usize, usize) {
         (j, (j + 1) % self.npts)
     }
 
     /// Every row's value and gradient at x (over all points); with `lambda`,
     /// also adds lambda times the ellipses' Hessians to `hess` (per segment:
     /// (d00, d01, d11)).
-    fn rows(&self, x: &[f64], out: &mut [Row], mut hess: Option<(&[f64], &mut [[f64; 3]])>) {
+    pub(super) fn rows(
+        &self,
+        x: &[f64],
+        out: &mut [Row],
+        mut hess: Option<(&[f64], &mut [[f64; 3]])>,
+    ) {
         let per = self.nlin + 1;
         for j in 0..self.nseg() {
             let (p0, p1) = self.ends(j);
@@ -224,7 +233,7 @@ impl Program {
     /// The size of row i's terms at x, 1 + |grad| . |x| (the rows' right-hand
     /// sides are of order 1): primal residuals are relative to it, since
     /// the rows' coefficients grow with N (the acceleration's 1 / (2 d)).
-    fn row_scale(&self, i: usize, r: &Row, x: &[f64]) -> f64 {
+    pub(super) fn row_scale(&self, i: usize, r: &Row, x: &[f64]) -> f64 {
         let [p0, p1] = self.row_points[i];
         let second = if p1 != p0 {
             (r.grad[1] * x[p1]).abs()
@@ -236,7 +245,7 @@ impl Program {
 
     /// The points row i touches (from the table).
     #[inline]
-    fn row_points(&self, i: usize) -> (usize, usize) {
+    pub(super) fn row_points(&self, i: usize) -> (usize, usize) {
         let [p0, p1] = self.row_points[i];
         (p0, p1)
     }
@@ -254,7 +263,7 @@ impl Program {
     }
 
     /// V, its gradient (over all points) and its Hessian per segment.
-    fn objective(&self, x: &[f64], grad: &mut [f64], hess: &mut [[f64; 3]]) -> f64 {
+    pub(super) fn objective(&self, x: &[f64], grad: &mut [f64], hess: &mut [[f64; 3]]) -> f64 {
         grad.iter_mut().for_each(|g| *g = 0.0);
         let mut v = 0.0;
         let ff = self.first_free();
@@ -342,7 +351,7 @@ impl Program {
     /// most it allows before the point after (a closed lap: both passes
     /// twice round from the most tightly capped point).
     #[inline(never)]
-    fn sweep(&self) -> Vec<f64> {
+    pub(super) fn sweep(&self) -> Vec<f64> {
         let cap = 1e6;
         let n = self.npts;
         let nseg = self.nseg();
@@ -386,7 +395,17 @@ impl Program {
     /// Solves to relative accuracy `tolerance`, at most `max_iter` Newton
     /// iterations; `None` where it does not converge or the certificate
     /// fails.
-    pub(super) fn solve(&self, tolerance: f64, max_iter: u32) -> Option<Answer> {
+    ///
+    /// With `crossover` = Some(c), once the complementarity gap is within
+    /// c of V the iterate is handed to the active-set Newton finish of
+    /// [`super::active_set::finish`]; where that gives no certificate the
+    /// iterations go on, and it is tried again at a gap 100 times smaller.
+    pub(super) fn solve(
+        &self,
+        tolerance: f64,
+        max_iter: u32,
+        crossover: Option<f64>,
+    ) -> Option<Answer> {
         let n = self.npts;
         let m = self.nrows();
         let nseg = self.nseg();
@@ -434,6 +453,7 @@ impl Program {
         let (mut ds_aff, mut dl_aff) = (vec![0.0; m], vec![0.0; m]);
         let mut rc = vec![0.0; m];
         let (mut inv_s, mut inv_l) = (vec![0.0; m], vec![0.0; m]);
+        let mut crossover_gap = crossover;
         for iter in 0..max_iter {
             let v = self.objective(&x, &mut grad_v, &mut hess);
             self.rows(&x, &mut rows, Some((&lambda, &mut hess)));
@@ -459,6 +479,17 @@ impl Program {
             }
             if !(v.is_finite() && gap.is_finite()) {
                 return None;
+            }
+            if let Some(c) = crossover_gap {
+                if gap <= c * v {
+                    let iterate = (&x[..], &s[..], &lambda[..]);
+                    let finished =
+                        active_set::finish(self, iterate, tolerance, CROSSOVER_STEPS, iter);
+                    if finished.is_some() {
+                        return finished;
+                    }
+                    crossover_gap = Some(0.01 * c);
+                }
             }
             let mu = gap / m as f64;
             // The Newton matrix: Hessian of the Lagrangian + J' (lambda / s) J.
@@ -603,7 +634,13 @@ impl Program {
     /// feasible, the stationarity residual and the complementarity gap
     /// (lambda' max(-g, 0)) within `tolerance` relative; then the duals in
     /// the conic layout.
-    fn certify(&self, x: &[f64], lambda: &[f64], tolerance: f64, iter: u32) -> Option<Answer> {
+    pub(super) fn certify(
+        &self,
+        x: &[f64],
+        lambda: &[f64],
+        tolerance: f64,
+        iter: u32,
+    ) -> Option<Answer> {
         let n = self.npts;
         let m = self.nrows();
         let ff = self.first_free();

@@ -44,6 +44,21 @@ pub fn reduced_fallbacks() -> u64 {
     REDUCED_FALLBACKS.load(Ordering::Relaxed)
 }
 
+/// Solves the reduced method with the active-set crossover gave back to
+/// the conic methods, in this process.
+static ACTIVE_SET_FALLBACKS: AtomicU64 = AtomicU64::new(0);
+
+/// The reduced method's iterations hand over to the active-set finish at
+/// this complementarity gap, relative to the objective.
+const CROSSOVER_GAP: f64 = 1e-3;
+
+/// How many convex solves the reduced method with the active-set
+/// crossover (`src/laptime/active_set.rs`) handed to the conic methods (no
+/// certificate) in this process so far.
+pub fn active_set_fallbacks() -> u64 {
+    ACTIVE_SET_FALLBACKS.load(Ordering::Relaxed)
+}
+
 /// Solves the banded method gave back to Clarabel, in this process.
 static BANDED_FALLBACKS: AtomicU64 = AtomicU64::new(0);
 
@@ -91,6 +106,14 @@ pub struct SolverSettings {
     /// path: the paper benchmark's EI seed 0 on ETHZ ends at 7.006 s
     /// instead of 6.944302 s); the conic methods otherwise.
     pub reduced: bool,
+    /// Solve first with the reduced method finished by an active-set
+    /// Newton crossover (`src/laptime/active_set.rs`): its iterations stop
+    /// at a loose gap, the rows it holds tight become the active set, and
+    /// Newton's method on their KKT conditions gives the exact optimum,
+    /// kept where its certificate holds; the conic methods otherwise
+    /// (default off, like `reduced`: the searches keep the banded method's
+    /// bits; on in [`SolverSettings::reporting`]).
+    pub active_set: bool,
 }
 
 impl Default for SolverSettings {
@@ -106,6 +129,21 @@ impl Default for SolverSettings {
             max_power_iterations: 30,
             banded: true,
             reduced: false,
+            active_set: false,
+        }
+    }
+}
+
+impl SolverSettings {
+    /// The settings for a lap time that is only reported, not searched
+    /// over (`raceline laptime`, `/v1/laptime`, the re-timing of a result at
+    /// its check resolution): the active-set method first. Its lap times
+    /// agree with the default's to about 1e-9 relative (the default's
+    /// tolerance), at a few times a sweep's cost.
+    pub fn reporting() -> SolverSettings {
+        SolverSettings {
+            active_set: true,
+            ..SolverSettings::default()
         }
     }
 }
@@ -132,8 +170,8 @@ pub(super) struct Solution {
     /// The scale of b (b = beta b~): the lap time is 2 d / sqrt(beta) times
     /// the program's optimal value.
     pub beta: f64,
-    /// Solves whose reduced method's certificate failed (solved by the
-    /// conic methods instead).
+    /// Solves whose first method's certificate failed (active-set or
+    /// reduced: solved by a later method instead).
     pub fallbacks: u32,
 }
 
@@ -336,9 +374,21 @@ fn solve_once(
     let forces: Vec<SegmentForces<f64>> = (0..nseg)
         .map(|j| dynamics::forces(vehicle, &der.segment(j)))
         .collect();
-    if settings.reduced {
+    let mut fallbacks = 0;
+    if settings.reduced || settings.active_set {
         let program = reduced::Program::new(der, vehicle, &forces, beta, power_tangent.as_deref());
-        match program.solve(REDUCED_TOLERANCE, REDUCED_MAX_ITER) {
+        let crossover = settings.active_set.then_some(CROSSOVER_GAP);
+        let answer = program.solve(REDUCED_TOLERANCE, REDUCED_MAX_ITER, crossover);
+        if answer.is_none() {
+            let counter = if settings.active_set {
+                &ACTIVE_SET_FALLBACKS
+            } else {
+                &REDUCED_FALLBACKS
+            };
+            counter.fetch_add(1, Ordering::Relaxed);
+            fallbacks = 1;
+        }
+        match answer {
             Some(answer) => {
                 let b: Vec<f64> = answer.x.iter().map(|x| beta * x).collect();
                 return Ok(Solution {
@@ -351,12 +401,10 @@ fn solve_once(
                     top_speed_rows: program.top_speed_rows(),
                     power_tangent,
                     beta,
-                    fallbacks: 0,
+                    fallbacks,
                 });
             }
-            None => {
-                REDUCED_FALLBACKS.fetch_add(1, Ordering::Relaxed);
-            }
+            None => fallbacks = 1,
         }
     }
     let mut linear = Vec::new();
@@ -554,7 +602,7 @@ fn solve_once(
         top_speed_rows: ntop,
         power_tangent,
         beta,
-        fallbacks: u32::from(settings.reduced),
+        fallbacks,
     })
 }
 
