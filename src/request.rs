@@ -5,7 +5,7 @@
 
 use crate::candidate::{default_nodes, CandidateError, CandidateSpace, DEFAULT_POINTS};
 use crate::geometry::Point;
-use crate::laptime::{min_lap_time_with, LapMode, LaptimeError, SolverSettings, SpeedProfile};
+use crate::laptime::{min_lap_time, LapMode, LaptimeError, SpeedProfile};
 use crate::track::{containment, Containment, Track};
 use crate::vehicle::Vehicle;
 
@@ -153,8 +153,7 @@ impl LaptimeRequest {
     }
 
     fn time(&self, path: &[Point]) -> Result<SpeedProfile, RequestError> {
-        // Reported, not searched over: the exact crossover solver.
-        min_lap_time_with(path, &self.vehicle, self.lap, &SolverSettings::reporting())
+        min_lap_time(path, &self.vehicle, self.lap)
             .map_err(|e| RequestError::new(path_field(&e), e.to_string()))
     }
 

@@ -153,6 +153,12 @@ pub(super) fn finish(
                 worst = (0.0, usize::MAX);
             }
         }
+        // From a good iterate the set settles at once; where it still
+        // changes after the first step the iterate is not near enough, and
+        // the interior-point iterations go on (a failed finish is cheap).
+        if changes > 0 && iter > 0 {
+            return None;
+        }
         if changes == 0 && alpha == 1.0 && moved <= CONVERGED_STEP {
             return program.certify(&x, &lambda, tolerance, done + iter + 1);
         }

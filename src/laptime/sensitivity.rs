@@ -169,7 +169,20 @@ mod tests {
             max_power_iterations: 200,
             ..SolverSettings::default()
         };
-        let (_, grad) = min_lap_time_with_gradient(path, veh, mode, &settings).unwrap();
+        check_solver(path, veh, mode, h, tol, &settings);
+    }
+
+    /// The gradient of a solve with `settings` against central differences
+    /// of the conic program's lap times (at 1e-11).
+    fn check_solver(
+        path: &[Point],
+        veh: &Vehicle,
+        mode: LapMode,
+        h: f64,
+        tol: (f64, f64),
+        settings: &SolverSettings,
+    ) {
+        let (_, grad) = min_lap_time_with_gradient(path, veh, mode, settings).unwrap();
         let scale = grad.iter().map(|g| g[0].hypot(g[1])).fold(0.0f64, f64::max);
         assert!(scale > 0.0);
         let n = path.len();
@@ -196,6 +209,26 @@ mod tests {
                 let path = space.line(&w, 120, mode).unwrap().path();
                 let h = 1e-6 * track.length();
                 check_against_finite_differences(&path, &veh, mode, h);
+            }
+        }
+    }
+
+    #[test]
+    fn the_crossover_solvers_gradient_matches_finite_differences_on_the_paper_tracks() {
+        // The reporting settings: the reduced method finished by the
+        // active-set crossover, whose multipliers are those of its active
+        // set (a vertex of the multiplier set where that is not unique).
+        for (name, veh) in [("ETHZ", Vehicle::orca()), ("UCB", Vehicle::f110())] {
+            let track = Track::builtin(name).unwrap();
+            let space = CandidateSpace::for_track(&track).unwrap();
+            let w: Vec<f64> = (0..space.dim())
+                .map(|i| 0.4 * space.upper()[i] * ((i as f64) * 1.3).sin())
+                .collect();
+            for mode in [LapMode::Standing, LapMode::Flying] {
+                let path = space.line(&w, 120, mode).unwrap().path();
+                let h = 1e-6 * track.length();
+                let settings = SolverSettings::reporting();
+                check_solver(&path, &veh, mode, h, (2e-4, 1e-3), &settings);
             }
         }
     }

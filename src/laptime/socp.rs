@@ -50,7 +50,7 @@ static ACTIVE_SET_FALLBACKS: AtomicU64 = AtomicU64::new(0);
 
 /// The reduced method's iterations hand over to the active-set finish at
 /// this complementarity gap, relative to the objective.
-const CROSSOVER_GAP: f64 = 1e-3;
+const CROSSOVER_GAP: f64 = 1e-5;
 
 /// How many convex solves the reduced method with the active-set
 /// crossover (`src/laptime/active_set.rs`) handed to the conic methods (no
@@ -135,11 +135,12 @@ impl Default for SolverSettings {
 }
 
 impl SolverSettings {
-    /// The settings for a lap time that is only reported, not searched
-    /// over (`raceline laptime`, `/v1/laptime`, the re-timing of a result at
-    /// its check resolution): the active-set method first. Its lap times
-    /// agree with the default's to about 1e-9 relative (the default's
-    /// tolerance), at a few times a sweep's cost.
+    /// The settings meant for a lap time that is only reported, not
+    /// searched over: the reduced method finished by the active-set
+    /// crossover. Its lap times are the exact optimum (within about 1e-10
+    /// of the conic program at tolerance 1e-10), so they differ from the
+    /// default's by its tolerance, up to about 1e-8 relative; nothing in
+    /// the command line or the server uses it yet.
     pub fn reporting() -> SolverSettings {
         SolverSettings {
             active_set: true,
