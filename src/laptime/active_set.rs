@@ -64,6 +64,8 @@ const PROXIMAL: f64 = 1e-9;
 /// the rows with lambda_i > s_i are taken as active, then at most
 /// `max_iter` Newton steps; the certified answer, or `None`. `done` is the
 /// count of interior-point iterations before, for the answer's total.
+// Index loops: several arrays of the same points or rows at once.
+#[allow(clippy::needless_range_loop)]
 pub(super) fn finish(
     program: &Program,
     (x, s, lambda): (&[f64], &[f64], &[f64]),
@@ -193,6 +195,7 @@ struct Kkt {
 
 impl Kkt {
     /// Assembles and solves the Newton system; false where it is singular.
+    #[allow(clippy::needless_range_loop)]
     fn solve(
         &mut self,
         program: &Program,
@@ -493,6 +496,7 @@ impl BandLu {
     }
 
     /// Solves with the factors, in place.
+    #[allow(clippy::needless_range_loop)]
     fn solve(&self, y: &mut [f64]) {
         let (n, w) = (self.n, self.width);
         for k in 0..n {
@@ -529,7 +533,7 @@ mod tests {
             if r.abs_diff(c) > w {
                 0.0
             } else if r == c {
-                if r % 3 == 0 {
+                if r.is_multiple_of(3) {
                     0.0
                 } else {
                     1.0 + r as f64 * 0.1
