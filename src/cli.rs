@@ -546,8 +546,9 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
                 _ => e.to_string(),
             })?;
         eprintln!(
-            "ggv vehicle: {}; worst error over the files' rows ax {:.3}, ay {:.3}, machine {:.3} m/s^2",
+            "ggv vehicle: {}; worst error up to {:.1} m/s ax {:.3}, ay {:.3}, machine {:.3} m/s^2",
             v.source.as_deref().unwrap_or_default(),
+            fit.top_speed_mps,
             fit.ax_error_mps2,
             fit.ay_error_mps2,
             fit.machine_error_mps2

@@ -6,23 +6,36 @@
 //! mu (g + 0.5 rho c_l_a v^2 / m) on each axis (a diagram constant in
 //! speed is exact, one that grows with v^2 is exact, others are fitted by
 //! least squares), and the machine as min(F / m, P / (m v)) (a driving
-//! force, then a power). The fit's worst error over the files' rows is
-//! reported, so that a diagram the point mass cannot follow is seen.
+//! force, then a power). Only the rows the car drives count (speeds up to
+//! its `v_max`); the worst error over them is reported, so that a diagram
+//! the point mass cannot follow is seen.
+//!
+//! What the point mass does not follow: TU Munich's velocity-profile
+//! calculator (`trajectory_planning_helpers.calc_vel_profile`) combines the two
+//! accelerations by `dyn_model_exp` (TUM's default 1.0, a diamond
+//! |ax|/ax_max + |ay|/ay_max <= 1, where Algorithm 1 has the ellipse of
+//! exponent 2), and its machine limit is a table, where a power falls as
+//! 1/v (TUM's default table falls faster above 40 m/s).
+//! docs/tum-comparison.md measures what each costs.
 //!
 //! Reference: TUM FTM, global_racetrajectory_optimization,
 //! `inputs/veh_dyn_info/` (the files' layout).
 
 use super::{Vehicle, VehicleError};
 
-/// How closely the vehicle follows the files (m/s^2, the worst row).
+/// How closely the vehicle follows the files (m/s^2): the worst error over
+/// the rows the car can drive (speeds up to `top_speed_mps`).
 #[derive(Clone, Debug, PartialEq)]
 pub struct GgvFit {
-    /// Worst error of the longitudinal grip over the ggv's rows.
+    /// Worst error of the longitudinal grip.
     pub ax_error_mps2: f64,
-    /// Worst error of the lateral grip over the ggv's rows.
+    /// Worst error of the lateral grip.
     pub ay_error_mps2: f64,
-    /// Worst error of the machine's acceleration over its rows.
+    /// Worst error of the machine's acceleration.
     pub machine_error_mps2: f64,
+    /// The fastest speed fitted (m/s): the vehicle's `v_max`, else the
+    /// last row of the shorter table.
+    pub top_speed_mps: f64,
 }
 
 /// Rows of numbers of a TUM vehicle file (`#` comments and blank lines
@@ -62,12 +75,20 @@ fn line_fit(x: &[f64], y: &[f64]) -> (f64, f64) {
     (my - b * mx, b)
 }
 
+/// The rows of a table the car can drive: those up to `top` (m/s).
+fn driven(rows: &[Vec<f64>], top: f64) -> Vec<Vec<f64>> {
+    rows.iter().filter(|r| r[0] <= top).cloned().collect()
+}
+
 impl Vehicle {
     /// This vehicle (its mass, axles, drag, top speed, width) with the
     /// grip of the ggv diagram `ggv_csv` and the driving limit of
     /// `machines_csv` (TU Munich's files; module docs), and how closely it
-    /// follows them. The error names the file (`ggv` or
-    /// `ax_max_machines`) of a malformed row.
+    /// follows them. Both tables are fitted over the rows the car can
+    /// drive: up to its `v_max`, else up to the last row of the shorter
+    /// table (speeds must increase from row to row, one row at least up
+    /// to the top speed). The error names the file (`ggv` or
+    /// `ax_max_machines`) of a malformed table.
     pub fn with_ggv(
         &self,
         ggv_csv: &str,
@@ -75,7 +96,31 @@ impl Vehicle {
     ) -> Result<(Vehicle, GgvFit), VehicleError> {
         let ggv = rows(ggv_csv, 3, "ggv")?;
         let machines = rows(machines_csv, 2, "ax_max_machines")?;
-        let v2: Vec<f64> = ggv.iter().map(|r| r[0] * r[0]).collect();
+        for (table, field) in [(&ggv, "ggv"), (&machines, "ax_max_machines")] {
+            if let Some(w) = table.windows(2).find(|w| w[1][0] <= w[0][0]) {
+                return Err(VehicleError {
+                    field,
+                    value: w[1][0],
+                });
+            }
+        }
+        let last = |t: &[Vec<f64>]| t[t.len() - 1][0];
+        let top = self
+            .v_max
+            .unwrap_or_else(|| last(&ggv).min(last(&machines)));
+        let (ggv, machines) = (driven(&ggv, top), driven(&machines, top));
+        if ggv.is_empty() || machines.is_empty() {
+            return Err(VehicleError {
+                field: if ggv.is_empty() {
+                    "ggv"
+                } else {
+                    "ax_max_machines"
+                },
+                value: top,
+            });
+        }
+        let grid: Vec<f64> = ggv.iter().map(|r| r[0]).collect();
+        let v2: Vec<f64> = grid.iter().map(|v| v * v).collect();
         let ax: Vec<f64> = ggv.iter().map(|r| r[1]).collect();
         let ay: Vec<f64> = ggv.iter().map(|r| r[2]).collect();
         // a(v) = mu g + mu k v^2, with one k = 0.5 rho c_l_a / m for both
@@ -93,17 +138,18 @@ impl Vehicle {
         let (mu_long, mu_lat) = (ax0 / g, ay0 / g);
         let rho = self.air_density();
         let c_l_a = (k > 1e-12).then(|| 2.0 * self.mass * k * g / rho);
-        let grip = |mu: f64, v2: f64| mu * (g + k * g * v2);
+        let grip = |mu: f64, v: f64| mu * (g + k * g * v * v);
         // The machine: F / m from the slowest row, P / m by least squares
-        // over the rows below it.
+        // of P / (m v) over the rows below F / m.
         let f_per_m = machines[0][1];
-        let fall: Vec<&Vec<f64>> = machines
+        let table: Vec<(f64, f64)> = machines.iter().map(|r| (r[0], r[1])).collect();
+        let fall: Vec<&(f64, f64)> = table
             .iter()
-            .filter(|r| r[0] > 0.0 && r[1] < f_per_m - 1e-9)
+            .filter(|(v, a)| *v > 0.0 && *a < f_per_m - 1e-9)
             .collect();
         let p_per_m = (!fall.is_empty()).then(|| {
-            let num: f64 = fall.iter().map(|r| r[1] / r[0]).sum();
-            let den: f64 = fall.iter().map(|r| 1.0 / (r[0] * r[0])).sum();
+            let num: f64 = fall.iter().map(|(v, a)| a / v).sum();
+            let den: f64 = fall.iter().map(|(v, _)| 1.0 / (v * v)).sum();
             num / den
         });
         let machine = |v: f64| match p_per_m {
@@ -112,9 +158,10 @@ impl Vehicle {
         };
         let worst = |it: &mut dyn Iterator<Item = f64>| it.fold(0.0f64, |m, e| m.max(e.abs()));
         let fit = GgvFit {
-            ax_error_mps2: worst(&mut ggv.iter().map(|r| grip(mu_long, r[0] * r[0]) - r[1])),
-            ay_error_mps2: worst(&mut ggv.iter().map(|r| grip(mu_lat, r[0] * r[0]) - r[2])),
-            machine_error_mps2: worst(&mut machines.iter().map(|r| machine(r[0]) - r[1])),
+            ax_error_mps2: worst(&mut grid.iter().zip(&ax).map(|(&v, a)| grip(mu_long, v) - a)),
+            ay_error_mps2: worst(&mut grid.iter().zip(&ay).map(|(&v, a)| grip(mu_lat, v) - a)),
+            machine_error_mps2: worst(&mut table.iter().map(|&(v, a)| machine(v) - a)),
+            top_speed_mps: top,
         };
         let vehicle = Vehicle {
             mu: mu_long.max(mu_lat),
@@ -205,11 +252,101 @@ mod tests {
         assert_eq!(v.power_max, None);
     }
 
+    /// The machine's acceleration of a fitted vehicle at speed v (m/s^2).
+    fn machine_of(v: &Vehicle, speed: f64) -> f64 {
+        let f = v.drive_force_max.unwrap();
+        v.power_max.map_or(f, |p| f.min(p / speed)) / v.mass
+    }
+
+    #[test]
+    fn rows_beyond_the_top_speed_do_not_count() {
+        // A force then a power up to 40 m/s, nonsense beyond: with a top
+        // speed of 40 the fit is exact; without one it is not.
+        let p = 5.0 * 30.0;
+        let machines: String = (0..16)
+            .map(|i| {
+                let v = 4.0 * i as f64;
+                let a = if v > 40.0 { 0.2 } else { 5.0f64.min(p / v) };
+                format!("{v},{a}\n")
+            })
+            .collect();
+        let ggv = "0,12,12\n60,12,12\n";
+        let capped = Vehicle {
+            v_max: Some(40.0),
+            ..base()
+        };
+        let (v, fit) = capped.with_ggv(ggv, &machines).unwrap();
+        assert!((v.power_max.unwrap() - 1200.0 * p).abs() < 1e-6);
+        assert!(fit.machine_error_mps2 < 1e-9, "{fit:?}");
+        assert_eq!(fit.top_speed_mps, 40.0);
+        let (_, open) = base().with_ggv(ggv, &machines).unwrap();
+        assert_eq!(open.top_speed_mps, 60.0);
+        assert!(open.machine_error_mps2 > 0.5, "{open:?}");
+    }
+
+    #[test]
+    fn the_reported_error_is_the_worst_driven_row_and_the_power_is_least_squares() {
+        // A table shaped like TU Munich's default (flat, then falling
+        // faster than 1/v), on a car with a top speed of 70 m/s.
+        let table: Vec<[f64; 2]> = (0..19)
+            .map(|i| {
+                let v = 4.0 * i as f64;
+                let a = if v <= 36.0 {
+                    5.3
+                } else {
+                    5.3 * 36.0 / v - 0.0015 * (v - 36.0) * (v - 36.0)
+                };
+                [v, a]
+            })
+            .collect();
+        let text: String = table
+            .iter()
+            .map(|r| format!("{},{}\n", r[0], r[1]))
+            .collect();
+        let car = Vehicle {
+            v_max: Some(70.0),
+            ..base()
+        };
+        let (v, fit) = car.with_ggv("0,12,12\n72,12,12\n", &text).unwrap();
+        // Independent: the rows up to the top speed, and none beyond.
+        let driven: Vec<[f64; 2]> = table.iter().copied().filter(|r| r[0] <= 70.0).collect();
+        let seen = driven
+            .iter()
+            .map(|r| (machine_of(&v, r[0]) - r[1]).abs())
+            .fold(0.0f64, f64::max);
+        assert!(
+            (seen - fit.machine_error_mps2).abs() < 1e-12,
+            "{seen} vs {fit:?}"
+        );
+        assert!(seen > 0.3, "the table falls faster than 1/v: {seen}");
+        // The power minimises the squared error over the falling rows: 1 %
+        // either way is worse.
+        let sse = |p: f64| -> f64 {
+            driven
+                .iter()
+                .filter(|r| r[1] < 5.3 - 1e-9)
+                .map(|r| (p / (1200.0 * r[0]) - r[1]).powi(2))
+                .sum()
+        };
+        let p = v.power_max.unwrap();
+        assert!(sse(p) < sse(1.01 * p) && sse(p) < sse(0.99 * p));
+        assert!((v.drive_force_max.unwrap() - 1200.0 * 5.3).abs() < 1e-9);
+    }
+
     #[test]
     fn malformed_files_name_the_file() {
         let e = base().with_ggv("0,12\n", "0,5\n10,5\n").unwrap_err();
         assert_eq!(e.field, "ggv");
         let e = base().with_ggv("0,12,12\n8,12,12\n", "0,x\n").unwrap_err();
+        assert_eq!(e.field, "ax_max_machines");
+        // Speeds must increase from row to row.
+        let e = base()
+            .with_ggv("0,12,12\n8,12,12\n8,11,11\n", "0,5\n10,5\n")
+            .unwrap_err();
+        assert_eq!(e.field, "ggv");
+        let e = base()
+            .with_ggv("0,12,12\n8,12,12\n", "10,5\n0,5\n")
+            .unwrap_err();
         assert_eq!(e.field, "ax_max_machines");
     }
 }
