@@ -9,9 +9,19 @@
 //! (TRACK a built-in name or a track file). A standing course is the
 //! paper's (the center line's first point, one lap, on to the first node),
 //! sampled with both ends; a flying lap without repeating the start.
+//!
+//! With a fourth argument `LINE.csv` (and optionally a fifth, K), the frame
+//! is rebased on that closed line, re-sampled at K points (default 200) by
+//! a periodic spline (`ReferenceFrame::rebase`: the same edges, the widths
+//! measured along the new normals), as `auto` rebases on its
+//! minimum-curvature line.
+//!
+//! `frame_samples edge TRACK PATH.csv` prints the smallest distance (m) of
+//! the path's points to the edges of the track file, by brute force against
+//! the edges alone (`TrackRegion::of_track`, as the circuits bench checks).
 
 use raceline::laptime::LapMode;
-use raceline::offset::OffsetSpace;
+use raceline::offset::{standing_course, OffsetSpace, ReferenceFrame, TrackRegion};
 use raceline::track::Track;
 
 fn main() {
@@ -25,6 +35,14 @@ fn main() {
         eprintln!("frame_samples: {e}");
         std::process::exit(2)
     };
+    if track == "edge" {
+        let track = Track::resolve(mode).unwrap_or_else(|e| fail(e.to_string()));
+        let text = std::fs::read_to_string(n).unwrap_or_else(|e| fail(format!("{n}: {e}")));
+        let path = raceline::csv::read_path(&text).unwrap_or_else(|e| fail(e.to_string()));
+        let d = TrackRegion::of_track(&track, 8).min_edge_distance(&path.points);
+        println!("{d:.9}");
+        return;
+    }
     let track = Track::resolve(track).unwrap_or_else(|e| fail(e.to_string()));
     let mode: LapMode = mode.parse().unwrap_or_else(|e: String| fail(e));
     let n: usize = n
@@ -32,7 +50,32 @@ fn main() {
         .ok()
         .filter(|&n| n >= 6)
         .unwrap_or_else(|| fail(format!("N must be an integer >= 6, got {n}")));
-    let space = OffsetSpace::new(&track, mode, None, 0.0).unwrap_or_else(|e| fail(e.to_string()));
+    let space = match args.get(4) {
+        None => OffsetSpace::new(&track, mode, None, 0.0),
+        Some(file) => {
+            let text =
+                std::fs::read_to_string(file).unwrap_or_else(|e| fail(format!("{file}: {e}")));
+            let line = raceline::csv::read_path(&text).unwrap_or_else(|e| fail(e.to_string()));
+            let k: usize = args.get(5).map_or(200, |k| {
+                k.parse().unwrap_or_else(|_| fail(format!("K: {k}")))
+            });
+            let points: Vec<[f64; 2]> = raceline::geometry::Spline2::periodic(&line.points)
+                .resample_closed(k)
+                .iter()
+                .map(|p| p.pos)
+                .collect();
+            let own = ReferenceFrame::new(&track, true);
+            let frame = own.rebase(&points);
+            match mode {
+                LapMode::Flying => OffsetSpace::on_frame(frame, None, mode, None, 0.0),
+                LapMode::Standing => {
+                    let (frame, first, ends) = standing_course(&track, &frame, &own);
+                    OffsetSpace::on_frame_with_ends(frame, first, mode, None, 0.0, ends)
+                }
+            }
+        }
+    }
+    .unwrap_or_else(|e| fail(e.to_string()));
     let course = space.course_m();
     let frame = space.frame();
     let [start, end] = space.ends();

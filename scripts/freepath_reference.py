@@ -114,13 +114,13 @@ def periodic_spline(pts):
     return CubicSpline(t, closed, bc_type="periodic"), t
 
 
-def frame_samples(binary, track, mode, count):
+def frame_samples(binary, track, mode, count, rebase=()):
     """raceline's own reference frame of the offset-line methods (the
     smoothed reference, its smooth normal field and the widths to the
     track's edges) at `count` equally spaced arc lengths of the course
     (examples/frame_samples.rs): s, points, normals, widths, and the course
     length and end offsets."""
-    out = subprocess.run([binary, track, mode, str(count)], capture_output=True, text=True)
+    out = subprocess.run([binary, track, mode, str(count), *rebase], capture_output=True, text=True)
     if out.returncode != 0:
         sys.exit(out.stderr)
     lines = out.stdout.splitlines()
@@ -259,7 +259,14 @@ def build_nlp(r, l, veh, standing, bounds, fixed_alpha, basis=None):
 
 # ---------------------------------------------------------------- starts
 def read_line(path):
-    """x, y of a line CSV (TUM's `;` columns, or `,` with x_m/y_m names, or the first two)."""
+    """x, y of a line: a result JSON of `raceline optimize --out` (its
+    `raceline.points`, at full precision: the CSV's micrometres are noise
+    that a spline through 3000 points turns into curvature, ETHZ 6.49 s at
+    the points, 6.55 s at 4x), or a CSV (TUM's `;` columns, or `,` with
+    x_m/y_m names, or the first two)."""
+    if path.endswith(".json"):
+        pts = np.array([[p["x_m"], p["y_m"]] for p in json.load(open(path))["raceline"]["points"]])
+        return dedupe(pts)
     text = open(path).read().splitlines()
     sep = ";" if ";" in text[0] or (len(text) > 1 and ";" in text[1]) else ","
     header = text[0].lstrip("# ").split(sep)
@@ -272,36 +279,55 @@ def read_line(path):
         iy = names.index("y_m") if "y_m" in names else 1
         body = text[1:]
     pts = np.array([[float(r.split(sep)[ix]), float(r.split(sep)[iy])] for r in body if r.strip()])
+    return dedupe(pts)
+
+
+def dedupe(pts):
+    keep = np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 1e-12])
+    pts = pts[keep]
+    if len(pts) > 2 and np.hypot(*(pts[-1] - pts[0])) < 1e-12:
+        pts = pts[:-1]  # a closing point repeated
     return pts
 
 
-def offsets_of_line(line, c, nv, u_frac, closed):
-    """Where the polyline `line` (in race order) crosses the normal of the
-    reference at every station: the offset there (m), searched in a window
-    of the line around the station's share of the course."""
+def offsets_of_line(line, c, nv, width, closed):
+    """Where the polyline `line` (in race order, starting where the course
+    starts) crosses the normal of the reference at every station: the
+    offset there (m). The stations are followed along the line in order,
+    each searched from the previous one's crossing on, so that a part of
+    the track that passes close by is never taken for this one."""
+    # Crossed on a chord-length cubic spline through the line's points, 16
+    # samples per point: on the polyline itself a start has a kink at every
+    # point of the line, which the finite differences see as curvature
+    # (UCB: 5.33 s at the stations for a line of 4.23 s).
+    line = resample(line, 16, closed)
     m = len(line)
+    nseg = m if closed else m - 1
     seg_a = line
     seg_b = np.roll(line, -1, axis=0)
-    last = m if closed else m - 1  # an open line has no closing segment
     out = np.empty(len(c))
+    prev = 0
+    reach = max(8, m // 20)
+    width = np.asarray(width)
     for j in range(len(c)):
         e = nv[j]
         t = np.array([e[1], -e[0]])
-        centre = int(u_frac[j] * last)
-        idx = np.arange(centre - m // 10, centre + m // 10)
-        idx = np.mod(idx, m) if closed else idx[(idx >= 0) & (idx < last)]
+        idx = np.arange(prev - 2, prev + reach)
+        idx = np.mod(idx, m) if closed else idx[(idx >= 0) & (idx < nseg)]
         a_al = (seg_a[idx] - c[j]) @ t
         b_al = (seg_b[idx] - c[j]) @ t
-        cross = np.where((a_al <= 0) != (b_al <= 0))[0]
-        best, best_d = 0.0, np.inf
-        for q_i in cross:
+        found = None
+        for q_i in np.where((a_al <= 0) != (b_al <= 0))[0]:
             f = a_al[q_i] / (a_al[q_i] - b_al[q_i])
             q = seg_a[idx[q_i]] + f * (seg_b[idx[q_i]] - seg_a[idx[q_i]])
             off = (q - c[j]) @ e
-            dist = abs(idx[q_i] - centre) + abs(off)
-            if dist < best_d:
-                best, best_d = off, dist
-        out[j] = best
+            if abs(off) <= 1.5 * width[j]:
+                found = (off, idx[q_i])
+                break
+        if found is None:
+            out[j] = out[j - 1] if j > 0 else 0.0
+        else:
+            out[j], prev = found
     return out
 
 
@@ -364,8 +390,14 @@ def main():
                     help="B-spline control spacing along the center line (m); 0: a free alpha at every point")
     ap.add_argument("--start", action="append", default=[], help="CSV of a starting line (repeatable)")
     ap.add_argument("--no-center-start", action="store_true")
+    ap.add_argument("--rebase", nargs="+", default=[], metavar=("LINE", "K"),
+                    help="rebase the frame on this closed line at K points (default 200), as auto does on "
+                    "its minimum-curvature line: on tracks whose hairpins fold the track's own frame")
     ap.add_argument("--out", required=True, help="prefix of the outputs: PREFIX.csv, PREFIX.json")
     ap.add_argument("--check", default="1,2,4", help="re-time at these multiples of the points")
+    ap.add_argument("--check-points", default="",
+                    help="re-time the line (the B-spline of its offsets) at these numbers of points, e.g. "
+                    "the defaults' check resolution")
     ap.add_argument("--binary", default=os.path.join(ROOT, "target", "release", "raceline"))
     ap.add_argument("--max-iter", type=int, default=3000)
     a = ap.parse_args()
@@ -386,7 +418,7 @@ def main():
     frame_bin = os.path.join(os.path.dirname(a.binary), "examples", "frame_samples")
 
     def stations(count):
-        f = frame_samples(frame_bin, track_arg, lap, count)
+        f = frame_samples(frame_bin, track_arg, lap, count, a.rebase)
         return f["s"], f["c"], f["n"], f["wl"], f["wr"], f
 
     u, r, nv, wlu, wru, fr = stations(n)
@@ -439,8 +471,7 @@ def main():
         starts.append(("center", np.zeros(n)))
     for path in a.start:
         line = read_line(path)
-        frac = u / (course_m if not standing else u[-1])
-        starts.append((os.path.basename(path), offsets_of_line(line, r, nv, frac, not standing)))
+        starts.append((os.path.basename(path), offsets_of_line(line, r, nv, wlu + wru, not standing)))
     results = []
     for label, a0 in starts:
         z0 = z_of(np.clip(a0, lo_a, hi_a))
@@ -485,18 +516,22 @@ def main():
         "points": n,
         "controls": nz if basis is not None else None,
         "spacing_m": a.spacing or None,
+        "rebase": a.rebase or None,
         "course_m": course_m,
         "starts": [{k: v for k, v in x.items() if k != "z"} for x in results],
         "best": best["start"],
         "nlp_lap_time_s": best["nlp_lap_time_s"],
+        "offsets_m": alpha_of(z).tolist(),
         "check": [],
     }
-    for k in [int(x) for x in a.check.split(",") if x]:
+    counts = [(k, k * (n - 1) + 1 if standing else k * n) for k in [int(x) for x in a.check.split(",") if x]]
+    if basis is not None:
+        counts += [(int(m) / n, int(m)) for m in a.check_points.split(",") if m]
+    for k, m in counts:
         if k == 1:
             p = pts
         elif basis is not None:
-            # The same line (the B-spline of alpha) at k times the stations.
-            m = k * (n - 1) + 1 if standing else k * n
+            # The same line (the B-spline of its offsets) at m points.
             uk, ck, nk, _, _, _ = stations(m)
             p = ck + (bspline_basis(uk, course_m, nz, not standing) @ z)[:, None] * nk
         else:
@@ -504,12 +539,17 @@ def main():
         prof = laptime(a.binary, track_arg, a.vehicle, lap, p)
         row = {"factor": k, "points": len(p), "lap_time_s": prof["lap_time_s"],
                "status": prof["status"], "containment": prof.get("containment")}
-        if k > 1:
-            with open(f"{a.out}_x{k}.csv", "w") as f:
+        name = a.out + ".csv"
+        if k != 1:
+            name = f"{a.out}_{m}.csv"
+            with open(name, "w") as f:
                 write_csv(f, p)
+        edge = subprocess.run([frame_bin, "edge", track_arg, name], capture_output=True, text=True)
+        row["track_file_edge_distance_m"] = float(edge.stdout) if edge.returncode == 0 else None
         report["check"].append(row)
         print(f"  re-timed by raceline at {len(p)} points: {prof['lap_time_s']:.6f} s ({prof['status']}), "
-              f"containment {prof.get('containment')}", flush=True)
+              f"containment {prof.get('containment')}, edges of the track file {row['track_file_edge_distance_m']}",
+              flush=True)
     json.dump(report, open(a.out + ".json", "w"), indent=1)
 
 

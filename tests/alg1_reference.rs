@@ -188,3 +188,46 @@ fn the_banded_solver_agrees_with_clarabel_on_every_reference_path() {
         "every solve converged in the banded solver"
     );
 }
+
+/// `docs/bench/freepath/NAME.csv` and `.json`: a line of the free-path
+/// reference (`scripts/freepath_reference.py`, IPOPT on the program of
+/// Algorithm 1 with the line's offsets free) and its report.
+fn freepath(name: &str) -> (Vec<[f64; 2]>, Value) {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/bench/freepath/");
+    let text = std::fs::read_to_string(format!("{dir}{name}.csv")).unwrap();
+    let path = raceline::csv::read_path(&text).unwrap().points;
+    let report = std::fs::read_to_string(format!("{dir}{name}.json")).unwrap();
+    (path, serde_json::from_str(&report).unwrap())
+}
+
+#[test]
+fn the_free_path_reference_line_timed_by_algorithm_1_gives_the_nlps_lap_time_inside_the_track() {
+    // For a fixed path the NLP's program in the speeds is Algorithm 1's
+    // (the same finite differences, friction circle and rear-drive cap):
+    // IPOPT's optimum over path and speeds, timed again on its own points
+    // by our solver, must give the NLP's lap time. A difference means the
+    // two programs differ (a stencil, a limit, the course's ends).
+    let (path, report) = freepath("ucb_paper");
+    assert_eq!(report["course"], "paper");
+    assert_eq!(path.len() as u64, report["points"].as_u64().unwrap());
+    let track = Track::builtin("UCB").unwrap();
+    let profile = min_lap_time(&path, &vehicle("f110"), LapMode::Standing).unwrap();
+    assert!(profile.status.is_optimal());
+    let nlp = report["nlp_lap_time_s"].as_f64().unwrap();
+    assert!(
+        rel(profile.lap_time_s, nlp) < 1e-6,
+        "Algorithm 1 {} s, the NLP {nlp} s",
+        profile.lap_time_s
+    );
+    // The paper's course: from the center line's start to its first node.
+    let dist = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+    assert!(dist(path[0], track.center_line[0]) < 1e-6);
+    let end = track.center_line[track.nodes[0]];
+    assert!(dist(path[path.len() - 1], end) < 1e-6);
+    // Inside the edges, by the CLI's check and by brute force against the
+    // edges of the track file.
+    let inside = raceline::track::containment(&track, &path, 0.0);
+    assert!(inside.inside(), "{inside:?}");
+    let region = raceline::offset::TrackRegion::of_track(&track, 8);
+    assert!(region.min_edge_distance(&path) >= 0.0);
+}
