@@ -4,14 +4,15 @@ line of a track as one nonlinear program, solved by IPOPT (through CasADi)
 from several starting lines, on exactly the discretisation of Algorithm 1
 (src/laptime/, /work/shared/PAPER.md):
 
-- the line is N points P_j = c(u_j) + w(u_j) n(u_j) on the reference (the
-  alpha_j (L_j - R_j) with R_j, L_j the right and left edge at station j
-  (the track's edges as raceline builds them: each center point plus or
-  minus its widths along the normal of the periodic chord-length spline
-  through the center line, the edge points joined by periodic chord-length
-  splines, a station's two edge points at the same fraction of their knot
-  interval), alpha_j in [m_j, 1 - m_j] with m_j the margin over the
-  station's width: every point inside the track less the margin;
+- the line is N points P_j = c(s_j) + d(s_j) n(s_j) on raceline's own
+  offset frame (the smoothed reference c, its smooth normal field n and the
+  widths to the track's edges, at N equally spaced arc lengths s_j of the
+  course, printed by examples/frame_samples.rs; optionally rebased on a
+  given closed line, as `auto` rebases on its minimum-curvature line), the
+  offset d a cubic B-spline with control values --spacing metres apart
+  (periodic on a closed lap, clamped with both ends fixed on a standing
+  course), bounded at every point by the widths less the margin (and
+  --slack): every point inside the track less the margin;
 - S'_j and S''_j by the finite differences of src/laptime/derivatives.rs
   (theta step d = 1/(N-1) on a standing course, 1/N on a closed lap; the
   paper's six-point stencil, shorter ones at the ends of an open path);
@@ -27,20 +28,26 @@ point, one lap and on to the first node's center point, both ends on the
 center line), `onelap` (standing, from the first center point back to it),
 `flying` (a closed lap).
 
-Starting lines: the center line, and every CSV given by --start (e.g. the
-line of `raceline optimize ... --csv`), each put onto the stations by where
-it crosses them; the speeds of a start are Algorithm 1's on it (from
-`raceline laptime --path`). The best local optimum is written as CSV
-(x_m, y_m at full precision) with a JSON report; --check re-times it with
-`raceline laptime --path` at its own points and resampled at k times the
-points (a chord-length cubic spline through the NLP's points) and reports
-raceline's containment of the line.
+Starting lines: the frame's reference (offset 0; `center` in the report),
+and every line given by --start (a result JSON of `raceline optimize
+--out`, whose points are at full precision, or a CSV), each carried onto
+the points by where it crosses their normals; the speeds of a start are
+97 % of Algorithm 1's on it (from `raceline laptime --path`). The fastest
+local optimum is written as CSV (x_m, y_m at full precision) with a JSON
+report; the checks re-time it with `raceline laptime --track T --path` at
+its own points, at multiples of them (--check) and at given point counts
+(--check-points, e.g. the defaults' check resolution), each the same
+B-spline evaluated there, with raceline's containment and the
+brute-force distance to the track file's edges (`frame_samples edge`).
 
 Not run by CI. Needs `pip install casadi scipy`.
 
+Needs `cargo build --release --example frame_samples` besides the CLI.
+
 usage: python3 scripts/freepath_reference.py --track UCB --vehicle f110
-           --course paper --points 2000 --start auto.csv --out ref/ucb
-           [--margin 0] [--check 1,2,4] [--binary target/release/raceline]
+           --course paper --points 3208 --spacing 0.05 --start ucb_auto.json
+           --out ref_ucb [--margin 0] [--check 1,2] [--check-points 4352]
+           [--rebase mincurv.csv 204] [--binary target/release/raceline]
 """
 
 import argparse
