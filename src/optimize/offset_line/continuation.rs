@@ -10,7 +10,7 @@ use super::record::reference_points;
 use super::record::Recorder;
 use super::sampling::SAMPLES_PER_CONTROL;
 use crate::optimize::error::OptimizeError;
-use crate::optimize::options::OptimizeOptions;
+use crate::optimize::options::{Effort, OptimizeOptions};
 
 use crate::laptime::LapMode;
 use crate::offset::{OffsetGrid, OffsetSpace};
@@ -34,26 +34,35 @@ pub const POLISH_SAMPLES_PER_CONTROL: usize = 2 * SAMPLES_PER_CONTROL;
 pub(crate) fn levels_of(
     space: &OffsetSpace,
 ) -> Result<Vec<OffsetSpace>, crate::offset::OffsetError> {
-    let course_extra = space.course_m() - space.frame().length();
-    let first_node =
-        (space.mode() == LapMode::Standing && course_extra > 0.0).then_some(course_extra);
     let mut counts = vec![space.dim()];
     while counts.len() <= COARSE_LEVELS && counts[counts.len() - 1] / 2 >= COARSEST_CONTROLS {
         counts.push(counts[counts.len() - 1] / 2);
     }
     let mut levels = Vec::new();
     for &c in counts.iter().skip(1).rev() {
-        levels.push(OffsetSpace::on_frame_with_ends(
-            space.frame().clone(),
-            first_node,
-            space.mode(),
-            Some(c),
-            space.margin_m(),
-            space.ends(),
-        )?);
+        levels.push(level_with(space, c)?);
     }
     levels.push(space.clone());
     Ok(levels)
+}
+
+/// The space on `space`'s frame, course and ends with `controls` control
+/// values.
+fn level_with(
+    space: &OffsetSpace,
+    controls: usize,
+) -> Result<OffsetSpace, crate::offset::OffsetError> {
+    let course_extra = space.course_m() - space.frame().length();
+    let first_node =
+        (space.mode() == LapMode::Standing && course_extra > 0.0).then_some(course_extra);
+    OffsetSpace::on_frame_with_ends(
+        space.frame().clone(),
+        first_node,
+        space.mode(),
+        Some(controls),
+        space.margin_m(),
+        space.ends(),
+    )
 }
 
 /// Minimum time on `space` from `z_start`, coarse to fine: first on the
@@ -158,6 +167,13 @@ pub(super) fn coarse_to_fine(
     // lap times are within 0.03-0.2 % of a 4x finer grid's on the circuits
     // (0.2-0.8 % on the coarser one), and the best line is the best of this
     // level (its times do not compare with the coarser grid's).
+    // At `--effort high` half the polish's budget is the finer polish's
+    // ([`fine_polish`]).
+    let fine_share = if options.effort == Effort::High {
+        polish / 2
+    } else {
+        0
+    };
     if !rec.cancelled && polish > 0 {
         if let Some(coarse_best) = rec.best.clone() {
             let grid = space.grid(POLISH_SAMPLES_PER_CONTROL * space.dim());
@@ -165,16 +181,17 @@ pub(super) fn coarse_to_fine(
             rec.start_level(lap0, lap_of(&coarse_best.2, &space.grid(reference)));
             let go_on = rec.record(&coarse_best.2, lap0, None);
             if go_on {
-                let (_, _, done) = contained_descent(
+                let (_, iterations, done) = contained_descent(
                     &mut space,
                     &grid,
                     vehicle,
                     &coarse_best.2,
-                    polish,
+                    polish - fine_share,
                     bounds,
                     rec,
                     lap_of,
                 );
+                used += iterations;
                 converged = done;
             }
             if rec.best.is_none() {
@@ -183,5 +200,68 @@ pub(super) fn coarse_to_fine(
             }
         }
     }
+    // `--effort high`: the budget the descents left (the finer polish's
+    // share and what the others did not use).
+    let fine_budget = options.iteration_budget().saturating_sub(used);
+    if fine_share > 0 && !rec.cancelled && fine_budget > 0 {
+        if let Some(fine) = fine_polish(&space, vehicle, options, fine_budget, rec, lap_of)? {
+            return Ok((converged, fine));
+        }
+    }
     Ok((converged, space))
+}
+
+/// `--effort high`'s last polish: the best line carried into twice the
+/// control values on the same frame, whose bounds are the room at the
+/// check samples ([`Bounds::Tightened`], also on a flying lap), so that
+/// the line can reach the edges at the apexes that the hull bounds of
+/// wide B-splines keep it off; `budget` iterations (what the run's budget
+/// has left) on the same samples as the polish. Its line is the run's (the
+/// finer space returned) only
+/// where it is faster than the polished line at the reference resolution;
+/// otherwise `rec` keeps the polished line and None is returned.
+fn fine_polish(
+    space: &OffsetSpace,
+    vehicle: &Vehicle,
+    options: &OptimizeOptions,
+    budget: usize,
+    rec: &mut Recorder,
+    lap_of: &dyn Fn(&[f64], &OffsetGrid) -> Option<f64>,
+) -> Result<Option<OffsetSpace>, OptimizeError> {
+    let Some(polished) = rec.best.clone() else {
+        return Ok(None);
+    };
+    let reference = reference_points(space, options);
+    let Some(before) = lap_of(&polished.2, &space.grid(reference)) else {
+        return Ok(None);
+    };
+    let mut fine = level_with(space, 2 * space.dim())?.relaxed();
+    let grid = fine.grid(POLISH_SAMPLES_PER_CONTROL * space.dim());
+    let check = fine.grid(CONTAIN_SAMPLES_PER_CONTROL * fine.dim());
+    let z0 = fine.fit(&grid, &space.offsets_at(&polished.2, &grid.s));
+    let z0 = contain(&mut fine, &check, &z0);
+    let lap0 = lap_of(&z0, &grid);
+    rec.start_level(lap0, lap_of(&z0, &fine.grid(reference)));
+    if rec.record(&z0, lap0, None) {
+        contained_descent(
+            &mut fine,
+            &grid,
+            vehicle,
+            &z0,
+            budget,
+            Bounds::Tightened,
+            rec,
+            lap_of,
+        );
+    }
+    let after = rec
+        .best
+        .as_ref()
+        .filter(|b| b.2.len() == fine.dim())
+        .and_then(|b| lap_of(&b.2, &fine.grid(reference)));
+    if after.is_some_and(|a| a < before) {
+        return Ok(Some(fine));
+    }
+    rec.best = Some(polished);
+    Ok(None)
 }
