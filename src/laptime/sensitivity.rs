@@ -197,8 +197,11 @@ mod tests {
         }
     }
 
-    #[test]
-    fn lap_time_gradient_matches_finite_differences_on_the_paper_tracks() {
+    /// Lines on the paper's tracks (ETHZ with the ORCA car, UCB with the
+    /// F1TENTH car) at 120 points, standing and flying, with offsets at 0.4
+    /// of the bounds, and the finite-difference step for each.
+    fn paper_track_lines() -> Vec<(Vec<Point>, Vehicle, LapMode, f64)> {
+        let mut lines = Vec::new();
         for (name, veh) in [("ETHZ", Vehicle::orca()), ("UCB", Vehicle::f110())] {
             let track = Track::builtin(name).unwrap();
             let space = CandidateSpace::for_track(&track).unwrap();
@@ -207,9 +210,16 @@ mod tests {
                 .collect();
             for mode in [LapMode::Standing, LapMode::Flying] {
                 let path = space.line(&w, 120, mode).unwrap().path();
-                let h = 1e-6 * track.length();
-                check_against_finite_differences(&path, &veh, mode, h);
+                lines.push((path, veh.clone(), mode, 1e-6 * track.length()));
             }
+        }
+        lines
+    }
+
+    #[test]
+    fn lap_time_gradient_matches_finite_differences_on_the_paper_tracks() {
+        for (path, veh, mode, h) in paper_track_lines() {
+            check_against_finite_differences(&path, &veh, mode, h);
         }
     }
 
@@ -218,18 +228,9 @@ mod tests {
         // The reporting settings: the reduced method finished by the
         // active-set crossover, whose multipliers are those of its active
         // set (a vertex of the multiplier set where that is not unique).
-        for (name, veh) in [("ETHZ", Vehicle::orca()), ("UCB", Vehicle::f110())] {
-            let track = Track::builtin(name).unwrap();
-            let space = CandidateSpace::for_track(&track).unwrap();
-            let w: Vec<f64> = (0..space.dim())
-                .map(|i| 0.4 * space.upper()[i] * ((i as f64) * 1.3).sin())
-                .collect();
-            for mode in [LapMode::Standing, LapMode::Flying] {
-                let path = space.line(&w, 120, mode).unwrap().path();
-                let h = 1e-6 * track.length();
-                let settings = SolverSettings::reporting();
-                check_solver(&path, &veh, mode, h, (2e-4, 1e-3), &settings);
-            }
+        let settings = SolverSettings::reporting();
+        for (path, veh, mode, h) in paper_track_lines() {
+            check_solver(&path, &veh, mode, h, (2e-4, 1e-3), &settings);
         }
     }
 

@@ -179,7 +179,7 @@ impl RacingLine {
                 out.push('\n');
                 let row = |out: &mut String, s_m: f64, p: &RacingLinePoint| {
                     out.push_str(&format!(
-                        "{:.6};{:.6};{:.6};{:.6};{:.6};{:.6};{:.6}",
+                        "{:.6};{:.9};{:.9};{:.6};{:.6};{:.6};{:.6}",
                         s_m,
                         p.x_m,
                         p.y_m,
@@ -206,7 +206,7 @@ impl RacingLine {
                 out.push('\n');
                 for p in &line.points {
                     out.push_str(&format!(
-                        "{:.6},{:.6},{:.6},{:.6}\n",
+                        "{:.9},{:.9},{:.6},{:.6}\n",
                         p.x_m, p.y_m, p.heading_rad, p.speed_mps
                     ));
                 }
