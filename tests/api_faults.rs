@@ -257,6 +257,12 @@ fn a_full_database_volume_stops_claims_without_spinning_says_so_and_loses_no_job
         status == 200 && h["status"] == "degraded" && h["database"]["writable"] == false
     });
     assert!(honest < Duration::from_secs(1), "degraded after {honest:?}");
+    let (_, health) = try_get(&s, "/healthz", Duration::from_secs(5)).expect("healthz");
+    let why = health["database"]["error"].as_str().unwrap_or("");
+    assert!(
+        why.contains("full"),
+        "the health does not say why: {health}"
+    );
     let (status, body) = try_get(&s, "/readyz", Duration::from_secs(5)).expect("readyz");
     assert_eq!(status, 503, "{body}");
     // Held for 4 s: readiness stays 503 and the process does not spin.
@@ -277,10 +283,8 @@ fn a_full_database_volume_stops_claims_without_spinning_says_so_and_loses_no_job
     assert_eq!(job["status"], "done", "{job}");
     assert_eq!(job["attempts"], 1, "{job}");
     assert_same_result(&job, &library_result("UCB", Vehicle::f110(), &options));
-    assert_eq!(
-        wait_end(&s, &running, Duration::from_secs(30))["status"],
-        "cancelled"
-    );
+    let ended = wait_end(&s, &running, Duration::from_secs(30));
+    assert_eq!(ended["status"], "cancelled", "{ended}\n{}", s.log());
     until_health(&s, Duration::from_secs(10), |status, h| {
         status == 200 && h["status"] == "ok"
     });
@@ -626,4 +630,42 @@ fn requests_that_cannot_be_parsed_get_the_json_error_envelope() {
     }
     // The server answers normally afterwards.
     get_json(&s, "/healthz", 200);
+}
+
+#[test]
+fn a_full_volume_takes_no_claim_even_where_the_wal_still_has_room() {
+    use raceline::service::job::NewJob;
+    use raceline::service::store::{JobStore, SqliteStore};
+    let volume = SmallVolume::mount("4m");
+    let store = SqliteStore::open(&volume.dir.join("raceline.db"), Duration::from_secs(1))
+        .expect("open the store");
+    // Jobs of 8 KiB requests: more than the 64 pages after which a commit
+    // checkpoints the WAL, whose file then keeps its size for the next
+    // commits (room for a claim whatever the volume has left).
+    let request = format!("{{\"pad\": \"{}\"}}", "x".repeat(8 << 10));
+    for _ in 0..40 {
+        let job = NewJob {
+            id: uuid::Uuid::new_v4(),
+            track: "UCB",
+            vehicle: "f110",
+            request: &request,
+            total: 8,
+        };
+        store.insert_job(&job).expect("insert");
+    }
+    let filler = volume.fill();
+    let refused = store.claim_next("test", Duration::from_secs(10));
+    assert!(refused.is_err(), "claimed on a full volume: {refused:?}");
+    let health = store.health();
+    assert!(!health.writable, "{health:?}");
+    assert!(
+        health.error.as_deref().unwrap_or("").contains("full"),
+        "{health:?}"
+    );
+    std::fs::remove_file(filler).expect("free the volume");
+    let claim = store
+        .claim_next("test", Duration::from_secs(10))
+        .expect("a claim once the volume has room")
+        .expect("a queued job");
+    assert_eq!(claim.attempt, 1);
 }

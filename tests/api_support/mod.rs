@@ -100,9 +100,13 @@ pub fn wait_evaluations(s: &Server, id: &str, n: u64, timeout: Duration) {
     }
 }
 
+/// A job that runs until it is cancelled, for any test here: 903 random
+/// lines of 1000 points (the server's limit is 1000 evaluations a job),
+/// 15-30 s on this machine. At the paper's 100 points it once ended in
+/// 4.9 s, before a test that waited for 3 evaluations could cancel it.
 pub fn long_job(seed: u64) -> Value {
     json!({"track": "UCB", "vehicle": "f110",
-           "options": {"method": "bo", "acquisition": "random", "initial": 3, "iterations": 900, "seed": seed, "fine_points": 200}})
+           "options": {"method": "bo", "acquisition": "random", "initial": 3, "iterations": 900, "seed": seed, "points": 1000, "fine_points": 1000}})
 }
 
 /// A running server under test.

@@ -39,6 +39,12 @@ pub const WAL_CHECKPOINT_PAGES: i64 = 64;
 /// at most, to which it is cut back after each checkpoint.
 pub const WAL_HEADROOM_BYTES: i64 = 1 << 20;
 
+/// Below this many bytes free on the database's volume the store counts as
+/// full: it takes no new job (a claim that commits into the WAL's slack
+/// would start a job whose evaluations cannot be stored) and says so in its
+/// health, whether or not a small write still fits.
+pub const MIN_FREE_BYTES: u64 = 64 << 10;
+
 /// The schema's versions, applied in order; `PRAGMA user_version` counts
 /// those applied.
 const MIGRATIONS: [&str; 2] = [
@@ -147,6 +153,20 @@ fn is_transient(e: &rusqlite::Error) -> bool {
 fn identity(path: &Path) -> Option<(u64, u64)> {
     use std::os::unix::fs::MetadataExt;
     std::fs::metadata(path).ok().map(|m| (m.dev(), m.ino()))
+}
+
+/// Bytes free to an unprivileged writer on the volume that holds `path`;
+/// None when it cannot be told.
+#[cfg(unix)]
+fn free_bytes(path: &Path) -> Option<u64> {
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty())?;
+    let s = rustix::fs::statvfs(dir).ok()?;
+    Some(s.f_bavail.saturating_mul(s.f_frsize))
+}
+
+#[cfg(not(unix))]
+fn free_bytes(_path: &Path) -> Option<u64> {
+    None
 }
 
 #[cfg(not(unix))]
@@ -266,6 +286,22 @@ impl SqliteStore {
         }
     }
 
+    /// The volume is full (less than [`MIN_FREE_BYTES`] free): records it in
+    /// the health (as a failed write would) and says why.
+    fn volume_full(&self) -> Option<String> {
+        let (path, _) = self.file.as_ref()?;
+        let free = free_bytes(path)?;
+        if free >= MIN_FREE_BYTES {
+            return None;
+        }
+        let e = format!(
+            "the volume of the database file {} is full ({free} bytes free, at least {MIN_FREE_BYTES} needed); no job is started until it has room",
+            path.display()
+        );
+        self.health.set(Some(e.clone()));
+        Some(e)
+    }
+
     /// Runs a write, retrying transient failures with backoff (10 ms doubling
     /// to 1 s) for up to the write budget. Once the store knows it cannot
     /// write, an impatient caller (a client's request) gets one try only.
@@ -343,10 +379,14 @@ impl JobStore for SqliteStore {
     }
 
     fn health(&self) -> StoreHealth {
+        self.volume_full();
         self.health.get()
     }
 
     fn probe(&self) -> DbResult<()> {
+        if let Some(e) = self.volume_full() {
+            return Err(StoreError::Refused(e));
+        }
         self.write(false, |c| {
             c.execute(
                 "INSERT INTO probe (id, at) VALUES (1, ?1) \
@@ -442,7 +482,11 @@ impl JobStore for SqliteStore {
         let now = now_unix();
         // In a transaction: an autocommit `UPDATE ... RETURNING` hands out
         // its row before its commit, whose failure (a full disk) would go
-        // unseen and leave the job queued under a claim.
+        // unseen and leave the job queued under a claim. On a full volume no
+        // job is claimed, even when the claim would fit in the WAL.
+        if let Some(e) = self.volume_full() {
+            return Err(StoreError::Refused(e));
+        }
         let claimed = self.write(true, |c| {
             let tx = c.transaction()?;
             let row = tx
