@@ -86,6 +86,19 @@ fn succeeds(cmd: &mut Command) {
     );
 }
 
+/// Algorithm 1's standing lap on the open line re-sampled at n points by
+/// a natural spline.
+fn standing_lap_at(line: &[Point], n: usize, veh: &Vehicle) -> f64 {
+    let path: Vec<Point> = Spline2::natural(line)
+        .resample_open(n)
+        .iter()
+        .map(|p| p.pos)
+        .collect();
+    min_lap_time(&path, veh, LapMode::Standing)
+        .unwrap()
+        .lap_time_s
+}
+
 /// The closed line re-sampled ten times as densely.
 fn densified(points: &[Point]) -> Vec<Point> {
     Spline2::periodic(points)
@@ -502,14 +515,7 @@ fn auto_on_a_standing_start_keeps_the_faster_of_the_search_and_the_descent_and_r
     );
     let timed = |r: &OptimizeResult| {
         let pts = line_points(r);
-        let fine: Vec<Point> = Spline2::natural(&pts)
-            .resample_open(4 * pts.len())
-            .iter()
-            .map(|p| p.pos)
-            .collect();
-        min_lap_time(&fine, &veh, LapMode::Standing)
-            .unwrap()
-            .lap_time_s
+        standing_lap_at(&pts, 4 * pts.len(), &veh)
     };
     let (ours, search) = (timed(&full), timed(&bo));
     assert!(
@@ -538,7 +544,8 @@ fn auto_on_a_standing_start_keeps_the_faster_of_the_search_and_the_descent_and_r
 }
 
 #[test]
-fn auto_on_a_standing_start_by_default_beats_the_best_known_ucb_line() {
+fn auto_on_a_standing_start_by_default_beats_the_best_known_ucb_line_near_the_free_path_reference()
+{
     // UCB with the F1TENTH car (the paper's pairing), every option at its
     // default: the descent's budget follows from the track's points, so
     // UCB's frame of few control values gets more than the floor's 250
@@ -583,6 +590,29 @@ fn auto_on_a_standing_start_by_default_beats_the_best_known_ucb_line() {
     assert!(lap <= BEST_KNOWN_S, "{lap} s at 1000 points");
     let d = TrackRegion::of_track(&track, 8).min_edge_distance(&at(10 * pts.len()));
     assert!(d > -1e-3, "{d} m from the edge");
+    // Against the free-path reference (`docs/bench/freepath/ucb_paper.csv`:
+    // IPOPT's optimum over the line's offsets and the speeds together,
+    // `scripts/freepath_reference.py`), both re-sampled by the same spline
+    // at 4000 points: the defaults' line within REFERENCE_GAP of it. (The
+    // descent on control values bounded by the narrowest room of their
+    // support, before the finer polish on loose bounds, was 0.65 % above
+    // it at the check resolution.)
+    const REFERENCE_GAP: f64 = 0.004;
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/docs/bench/freepath/ucb_paper.csv"
+    ))
+    .unwrap();
+    let reference = raceline::csv::read_path(&text).unwrap().points;
+    let (ours, best) = (
+        standing_lap_at(&pts, 4000, &veh),
+        standing_lap_at(&reference, 4000, &veh),
+    );
+    eprintln!("ours {ours} s, the reference {best} s at 4000 points");
+    assert!(
+        ours <= best * (1.0 + REFERENCE_GAP),
+        "{ours} s against the reference's {best} s at 4000 points"
+    );
 }
 
 #[test]

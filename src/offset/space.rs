@@ -27,6 +27,10 @@ const MAX_FOLD: f64 = 0.5;
 /// Share of its largest weight from which a sample counts as beside a
 /// control value's peak (for [`OffsetSpace::relaxed`]).
 const PEAK_SHARE: f64 = 0.9;
+/// Share of its largest weight from which a sample counts towards a
+/// control value's loose bound (for [`OffsetSpace::loosened`]): the
+/// samples of about the middle two of its four spans.
+const LOOSE_SHARE: f64 = 0.5;
 /// How far inside the room [`OffsetSpace::tighten`] puts a line that left
 /// it (m).
 pub const TIGHTEN_SLACK_M: f64 = 1e-4;
@@ -81,6 +85,10 @@ pub struct OffsetSpace {
     /// weight is at least [`PEAK_SHARE`] of its largest): the bounds of a
     /// relaxed space.
     peak: [Vec<f64>; 2],
+    /// The widest room over the samples where each control value has at
+    /// least [`LOOSE_SHARE`] of its largest weight: the bounds of a
+    /// [`OffsetSpace::loosened`] space.
+    loose: [Vec<f64>; 2],
     margin_m: f64,
     /// Offsets the standing course starts and ends at (m).
     ends: [f64; 2],
@@ -237,6 +245,7 @@ impl OffsetSpace {
             upper: vec![f64::INFINITY; count],
             hull: [Vec::new(), Vec::new()],
             peak: [vec![f64::NEG_INFINITY; count], vec![f64::INFINITY; count]],
+            loose: [vec![f64::INFINITY; count], vec![f64::NEG_INFINITY; count]],
             margin_m,
             ends,
         };
@@ -267,6 +276,10 @@ impl OffsetSpace {
                     if b.weight[j] >= PEAK_SHARE * most[m] {
                         space.peak[1][m] = space.peak[1][m].min(hi);
                         space.peak[0][m] = space.peak[0][m].max(lo);
+                    }
+                    if b.weight[j] >= LOOSE_SHARE * most[m] {
+                        space.loose[1][m] = space.loose[1][m].max(hi);
+                        space.loose[0][m] = space.loose[0][m].min(lo);
                     }
                 }
             }
@@ -301,9 +314,13 @@ impl OffsetSpace {
             // The peak's room contains the support's (and the pinned ends).
             self.peak[0][m] = self.peak[0][m].min(self.lower[m]);
             self.peak[1][m] = self.peak[1][m].max(self.upper[m]);
+            self.loose[0][m] = self.loose[0][m].min(self.peak[0][m]);
+            self.loose[1][m] = self.loose[1][m].max(self.peak[1][m]);
             if self.mode == LapMode::Standing && (m == 0 || m == self.lower.len() - 1) {
                 self.peak[0][m] = self.lower[m];
                 self.peak[1][m] = self.upper[m];
+                self.loose[0][m] = self.lower[m];
+                self.loose[1][m] = self.upper[m];
             }
         }
         self.hull = [self.lower.clone(), self.upper.clone()];
@@ -345,6 +362,22 @@ impl OffsetSpace {
         let mut space = self.clone();
         space.lower = self.peak[0].clone();
         space.upper = self.peak[1].clone();
+        space
+    }
+
+    /// The same space with each control value bounded by the widest room
+    /// over the middle of its support ([`LOOSE_SHARE`] of its largest
+    /// weight): looser than [`OffsetSpace::relaxed`], so that a control
+    /// value can pass the room at its own peak, which a B-spline needs to
+    /// touch an edge at an apex (the line there is a weighted mean of four
+    /// control values, so at most as far out as the farthest). Such bounds
+    /// keep nothing inside: the descent on them penalises the line's
+    /// excursion out of the room at dense samples and tightens the bounds
+    /// where it still leaves it ([`OffsetSpace::tighten`]).
+    pub fn loosened(&self) -> OffsetSpace {
+        let mut space = self.clone();
+        space.lower = self.loose[0].clone();
+        space.upper = self.loose[1].clone();
         space
     }
 
@@ -400,6 +433,16 @@ impl OffsetSpace {
             }
         }
         outside
+    }
+
+    /// The room (lowest, highest offset) at every sample of `grid` (a grid
+    /// of this space): the edges less the margin and the fold limit.
+    pub fn room_at(&self, grid: &OffsetGrid) -> Vec<(f64, f64)> {
+        grid.s
+            .iter()
+            .zip(&grid.frame)
+            .map(|(&s, f)| self.room(s, f.curvature))
+            .collect()
     }
 
     /// z clamped into the bounds.
@@ -749,6 +792,22 @@ mod tests {
         );
     }
 
+    /// `loose`'s bounds contain `tight`'s, are wider by a centimetre on a
+    /// tenth of the control values or more, and pin a standing course's
+    /// ends.
+    fn assert_looser_in_places(tight: &OffsetSpace, loose: &OffsetSpace) {
+        let n = tight.dim();
+        assert!((0..n).all(|m| loose.lower()[m] <= tight.lower()[m]));
+        assert!((0..n).all(|m| loose.upper()[m] >= tight.upper()[m]));
+        let looser = (0..n)
+            .filter(|&m| loose.upper()[m] > tight.upper()[m] + 0.01)
+            .count();
+        assert!(looser > n / 10, "{looser} of {n} looser by a centimetre");
+        for m in [0, n - 1] {
+            assert_eq!(loose.lower()[m], loose.upper()[m]);
+        }
+    }
+
     #[test]
     fn relaxed_bounds_hold_the_hull_and_tightening_brings_a_line_back_inside() {
         let track = Track::builtin("UCB").unwrap();
@@ -759,15 +818,7 @@ mod tests {
         // Looser than the convex hull's bounds everywhere, strictly in places
         // (near the apexes, where the narrowest room of a support is far
         // below its peak's); the pinned ends stay pinned.
-        assert!((0..n).all(|m| relaxed.lower()[m] <= space.lower()[m]));
-        assert!((0..n).all(|m| relaxed.upper()[m] >= space.upper()[m]));
-        let looser = (0..n)
-            .filter(|&m| relaxed.upper()[m] > space.upper()[m] + 0.01)
-            .count();
-        assert!(looser > n / 10, "{looser} of {n} looser by a centimetre");
-        for m in [0, n - 1] {
-            assert_eq!(relaxed.lower()[m], relaxed.upper()[m]);
-        }
+        assert_looser_in_places(&space, &relaxed);
         // Every control value at its relaxed upper bound: a line that leaves
         // the room somewhere.
         let check = relaxed.grid(160 * n);
@@ -807,6 +858,41 @@ mod tests {
         assert!(hulled.tighten(&top, &check, true) > 0);
         let z = hulled.clamp(&top);
         assert!(room(&z) > -1e-9, "{} m", room(&z));
+    }
+
+    #[test]
+    fn loosened_bounds_hold_the_relaxed_ones_and_let_a_control_value_pass_its_peaks_room() {
+        let track = Track::builtin("UCB").unwrap();
+        let space = OffsetSpace::new(&track, LapMode::Standing, None, 0.03).unwrap();
+        let (relaxed, loose) = (space.relaxed(), space.loosened());
+        let n = space.dim();
+        // Looser than the relaxed bounds, strictly beside the apexes (where
+        // the room changes over a support), the pinned ends still pinned.
+        assert_looser_in_places(&relaxed, &loose);
+        // The room at every sample is inside the loose bounds' reach: the
+        // widest room over the middle of a support bounds the room there.
+        let grid = space.grid(40 * n);
+        let room = space.room_at(&grid);
+        for (b, &(lo, hi)) in grid.basis.iter().zip(&room) {
+            let m = (0..4)
+                .max_by(|&i, &j| b.weight[i].total_cmp(&b.weight[j]))
+                .unwrap();
+            let m = b.index[m];
+            if m < 2 || m + 2 >= n {
+                continue;
+            }
+            // (The bounds come from a grid of their own, 1 mm apart here.)
+            assert!(
+                hi <= loose.upper()[m] + 1e-4,
+                "{hi} above {}",
+                loose.upper()[m]
+            );
+            assert!(
+                lo >= loose.lower()[m] - 1e-4,
+                "{lo} below {}",
+                loose.lower()[m]
+            );
+        }
     }
 
     #[test]

@@ -23,7 +23,24 @@ pub(super) enum Bounds {
     /// after every descent where the best line leaves the room
     /// ([`contained_descent`]).
     Tightened,
+    /// Each level loosened ([`OffsetSpace::loosened`]), the line's
+    /// excursion out of the room at the check samples penalised in the
+    /// objective ([`mintime::RoomPenalty`], weight
+    /// [`ROOM_PENALTY_WEIGHT`]) and the bounds tightened after every
+    /// descent as for [`Bounds::Tightened`]: the line's offsets, not the
+    /// control values, held to the room.
+    Room,
 }
+
+/// Weight of the penalty on the line's excursion out of the room in a
+/// descent on [`Bounds::Room`] ([`mintime::RoomPenalty::new`]: a line 1 %
+/// of the mean track width outside at every sample costs 5 lap times, so
+/// the descent's lines leave the room by little, which the tightening then
+/// takes back). Measured with
+/// `raceline optimize` (the finer polish on loose bounds, s at the check
+/// resolution): 1e5 UCB 4.2128, 1e6 4.2128; on the main descent too, 1e3
+/// UCB 4.2300, 1e5 4.2274.
+pub(super) const ROOM_PENALTY_WEIGHT: f64 = 1e5;
 
 /// Iterations a descent keeps, at most, for the descents after its
 /// bounds are tightened.
@@ -75,8 +92,13 @@ pub(super) fn contained_descent(
 ) -> (Vec<f64>, usize, bool) {
     let mut z = z0.to_vec();
     let mut used = 0;
-    let check = (bounds == Bounds::Tightened)
-        .then(|| level.grid(CONTAIN_SAMPLES_PER_CONTROL * level.dim()));
+    let check =
+        (bounds != Bounds::Hull).then(|| level.grid(CONTAIN_SAMPLES_PER_CONTROL * level.dim()));
+    let penalty = match (&check, bounds) {
+        (Some(c), Bounds::Room) => lap_of(z0, grid)
+            .map(|t| mintime::RoomPenalty::new(level, c.clone(), t, ROOM_PENALTY_WEIGHT)),
+        _ => None,
+    };
     // The best line known to be inside.
     let mut inside: Option<(usize, f64, Vec<f64>)> = None;
     let mut round = 0;
@@ -92,9 +114,17 @@ pub(super) fn contained_descent(
             (Some(_), r) if r >= TIGHTEN_ROUNDS || was_inside => left,
             (Some(_), _) => left.div_ceil(2),
         };
-        let descent = mintime::min_time(level, grid, vehicle, &z, share, &mut |_, zi, t| {
-            rec.record(zi, Some(t), None)
-        });
+        let descent = mintime::min_time_penalised(
+            level,
+            grid,
+            vehicle,
+            &z,
+            share,
+            penalty.as_ref(),
+            // (With a penalty, the lap time plus it: the same inside the
+            // room, and a line outside is no result after the check below.)
+            &mut |_, zi, t| rec.record(zi, Some(t), None),
+        );
         used += descent.iterations;
         let converged = descent.iterations < share;
         let Some(check) = &check else {

@@ -88,8 +88,10 @@ pub(super) fn coarse_to_fine(
     let points = SAMPLES_PER_CONTROL * space.dim();
     let reference = reference_points(space, options);
     let mut levels = levels_of(space)?;
-    if bounds == Bounds::Tightened {
-        levels = levels.iter().map(OffsetSpace::relaxed).collect();
+    match bounds {
+        Bounds::Hull => {}
+        Bounds::Tightened => levels = levels.iter().map(OffsetSpace::relaxed).collect(),
+        Bounds::Room => levels = levels.iter().map(OffsetSpace::loosened).collect(),
     }
     let final_grid = space.grid(points);
     let polish = (options.iteration_budget() as f64 * POLISH_BUDGET_SHARE) as usize;
@@ -155,7 +157,7 @@ pub(super) fn coarse_to_fine(
                 .find(|l| l.dim() == best.2.len())
                 .expect("the best line's level");
             best.2 = space.fit(&final_grid, &coarse.offsets_at(&best.2, &final_grid.s));
-            if bounds == Bounds::Tightened {
+            if bounds != Bounds::Hull {
                 let check = space.grid(CONTAIN_SAMPLES_PER_CONTROL * space.dim());
                 best.2 = contain(&mut space, &check, &best.2);
             }
@@ -167,9 +169,9 @@ pub(super) fn coarse_to_fine(
     // lap times are within 0.03-0.2 % of a 4x finer grid's on the circuits
     // (0.2-0.8 % on the coarser one), and the best line is the best of this
     // level (its times do not compare with the coarser grid's).
-    // At `--effort high` half the polish's budget is the finer polish's
-    // ([`fine_polish`]).
-    let fine_share = if options.effort == Effort::High {
+    // At `--effort normal` and `high` half the polish's budget is the finer
+    // polish's ([`fine_polish`]; `low` keeps the whole polish).
+    let fine_share = if options.effort != Effort::Low {
         polish / 2
     } else {
         0
@@ -200,7 +202,7 @@ pub(super) fn coarse_to_fine(
             }
         }
     }
-    // `--effort high`: the budget the descents left (the finer polish's
+    // The finer polish: the budget the descents left (the finer polish's
     // share and what the others did not use).
     let fine_budget = options.iteration_budget().saturating_sub(used);
     if fine_share > 0 && !rec.cancelled && fine_budget > 0 {
@@ -211,15 +213,23 @@ pub(super) fn coarse_to_fine(
     Ok((converged, space))
 }
 
-/// `--effort high`'s last polish: the best line carried into twice the
-/// control values on the same frame, whose bounds are the room at the
-/// check samples ([`Bounds::Tightened`], also on a flying lap), so that
-/// the line can reach the edges at the apexes that the hull bounds of
-/// wide B-splines keep it off; `budget` iterations (what the run's budget
-/// has left) on the same samples as the polish. Its line is the run's (the
-/// finer space returned) only
-/// where it is faster than the polished line at the reference resolution;
-/// otherwise `rec` keeps the polished line and None is returned.
+/// The last polish (`--effort normal` and `high`): the best line carried
+/// into twice the control values on the same frame, on loose bounds
+/// ([`OffsetSpace::loosened`]: a control value may pass the room at its
+/// own peak) with the line's excursion out of the room at the check
+/// samples penalised and the bounds tightened where it still leaves it
+/// ([`Bounds::Room`], also on a flying lap), so that the line can reach the
+/// edges at the apexes that the hull bounds of wide B-splines keep it off;
+/// `budget` iterations (what the run's budget has left) on the same
+/// samples as the polish, so each costs what a polish iteration does. Its
+/// line is the run's (the finer space returned) only where it is faster
+/// than the polished line at the reference resolution; otherwise `rec`
+/// keeps the polished line and None is returned. Measured with `raceline
+/// optimize` at the defaults (s at the check resolution), before -> with
+/// it: UCB standing 4.2299 -> 4.2128, ETHZ 6.4908 -> 6.4792, ETHZMobil
+/// 4.3311 -> 4.3057, Norisring (flying, 1250 kg, margin 0.6) 58.5111 ->
+/// 58.4897; with the peak bounds ([`OffsetSpace::relaxed`], no penalty)
+/// instead 4.2129, 6.4792, 4.3073, 58.4904.
 fn fine_polish(
     space: &OffsetSpace,
     vehicle: &Vehicle,
@@ -235,7 +245,7 @@ fn fine_polish(
     let Some(before) = lap_of(&polished.2, &space.grid(reference)) else {
         return Ok(None);
     };
-    let mut fine = level_with(space, 2 * space.dim())?.relaxed();
+    let mut fine = level_with(space, 2 * space.dim())?.loosened();
     let grid = fine.grid(POLISH_SAMPLES_PER_CONTROL * space.dim());
     let check = fine.grid(CONTAIN_SAMPLES_PER_CONTROL * fine.dim());
     let z0 = fine.fit(&grid, &space.offsets_at(&polished.2, &grid.s));
@@ -249,7 +259,7 @@ fn fine_polish(
             vehicle,
             &z0,
             budget,
-            Bounds::Tightened,
+            Bounds::Room,
             rec,
             lap_of,
         );
