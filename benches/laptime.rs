@@ -16,7 +16,8 @@
 //! `LAPTIME_SOLVER=reduced` solves with the reduced method of
 //! `src/laptime/reduced.rs`, `LAPTIME_SOLVER=crossover` with it finished by
 //! the active-set crossover of `src/laptime/active_set.rs` (the reporting
-//! settings), `LAPTIME_SOLVER=clarabel` with Clarabel,
+//! settings), `LAPTIME_SOLVER=windows` with the apex-window method of
+//! `src/laptime/windows.rs`, `LAPTIME_SOLVER=clarabel` with Clarabel,
 //! instead of the banded interior-point method (the default); the reduced method's starting sweep
 //! alone is `reduced::Program::sweep` in callgrind's inclusive counts).
 //!
@@ -123,6 +124,7 @@ fn case_settings() -> SolverSettings {
         banded: solver != "clarabel",
         reduced: solver == "reduced",
         active_set: solver == "crossover",
+        windows: solver == "windows",
         ..SolverSettings::default()
     }
 }

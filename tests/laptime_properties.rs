@@ -5,8 +5,8 @@
 use raceline::candidate::CandidateSpace;
 use raceline::geometry::Point;
 use raceline::laptime::{
-    active_set_fallbacks, min_lap_time, min_lap_time_with_gradient, LapMode, LaptimeError,
-    SolverSettings, SpeedProfile,
+    active_set_fallbacks, min_lap_time, min_lap_time_with_gradient, window_fallbacks, LapMode,
+    LaptimeError, SolverSettings, SpeedProfile,
 };
 use raceline::track::Track;
 use raceline::vehicle::Vehicle;
@@ -255,7 +255,12 @@ fn the_reduced_solver_matches_the_conic_program_on_every_track_car_and_lap() {
         ..SolverSettings::default()
     };
     let crossover = SolverSettings::reporting();
+    let windows = SolverSettings {
+        windows: true,
+        ..SolverSettings::default()
+    };
     let (mut cases, fallbacks_before) = (0, active_set_fallbacks());
+    let window_fallbacks_before = window_fallbacks();
     for track in Track::builtins() {
         let cs = CandidateSpace::for_track(&track).unwrap();
         let w: Vec<f64> = (0..cs.dim())
@@ -265,9 +270,11 @@ fn the_reduced_solver_matches_the_conic_program_on_every_track_car_and_lap() {
             for (mode, n) in [(LapMode::Standing, 100), (LapMode::Flying, 160)] {
                 let path = cs.line(&w, n, mode).unwrap().path();
                 let (slow, g_slow) = min_lap_time_with_gradient(&path, &veh, mode, &conic).unwrap();
-                for (solver, settings, lap_tolerance) in
-                    [("reduced", &reduced, 1e-6), ("crossover", &crossover, 1e-9)]
-                {
+                for (solver, settings, lap_tolerance) in [
+                    ("reduced", &reduced, 1e-6),
+                    ("crossover", &crossover, 1e-9),
+                    ("windows", &windows, 1e-9),
+                ] {
                     let case = format!("{} {} {mode:?} N={n} {solver}", track.name, veh.name);
                     let (fast, g_fast) =
                         min_lap_time_with_gradient(&path, &veh, mode, settings).unwrap();
@@ -301,6 +308,8 @@ fn the_reduced_solver_matches_the_conic_program_on_every_track_car_and_lap() {
     // The crossover certifies nearly every convex solve itself (the conic
     // methods take over where it does not, so the asserts above hold either
     // way); no other test of this binary uses it.
+    let window_fallbacks = window_fallbacks() - window_fallbacks_before;
+    eprintln!("apex-window fallbacks: {window_fallbacks} over {cases} cases");
     let fallbacks = active_set_fallbacks() - fallbacks_before;
     eprintln!("crossover fallbacks: {fallbacks} over {cases} cases");
     assert!(

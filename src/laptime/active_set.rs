@@ -64,8 +64,6 @@ const PROXIMAL: f64 = 1e-9;
 /// the rows with lambda_i > s_i are taken as active, then at most
 /// `max_iter` Newton steps; the certified answer, or `None`. `done` is the
 /// count of interior-point iterations before, for the answer's total.
-// Index loops: several arrays of the same points or rows at once.
-#[allow(clippy::needless_range_loop)]
 pub(super) fn finish(
     program: &Program,
     (x, s, lambda): (&[f64], &[f64], &[f64]),
@@ -73,11 +71,47 @@ pub(super) fn finish(
     max_iter: u32,
     done: u32,
 ) -> Option<Answer> {
+    let active: Vec<bool> = s.iter().zip(lambda).map(|(s, l)| l > s).collect();
+    let guess = Guess {
+        x: x.to_vec(),
+        active,
+        lambda: lambda.to_vec(),
+    };
+    finish_from(program, guess, tolerance, (max_iter, 1), done)
+}
+
+/// A start of the active-set Newton method: a profile, the rows taken as
+/// active and their multipliers (only the active rows' are read).
+pub(super) struct Guess {
+    /// b~ at every point.
+    pub x: Vec<f64>,
+    /// Whether each row is in the active set.
+    pub active: Vec<bool>,
+    /// The multipliers of the active rows (the proximal term's centre).
+    pub lambda: Vec<f64>,
+}
+
+/// The active-set Newton method from `guess`: at most `max_iter` steps,
+/// the set allowed to change in the first `patience` of them only (a set
+/// that still changes after that gives up); the certified answer, or
+/// `None`.
+// Index loops: several arrays of the same points or rows at once.
+#[allow(clippy::needless_range_loop)]
+pub(super) fn finish_from(
+    program: &Program,
+    guess: Guess,
+    tolerance: f64,
+    (max_iter, patience): (u32, u32),
+    done: u32,
+) -> Option<Answer> {
     let n = program.npts;
     let m = program.nrows();
     let ff = program.first_free();
-    let mut x = x.to_vec();
-    let mut active: Vec<bool> = s.iter().zip(lambda).map(|(s, l)| l > s).collect();
+    let Guess {
+        mut x,
+        mut active,
+        lambda,
+    } = guess;
     let mut lambda: Vec<f64> = lambda
         .iter()
         .zip(&active)
@@ -158,7 +192,7 @@ pub(super) fn finish(
         // From a good iterate the set settles at once; where it still
         // changes after the first step the iterate is not near enough, and
         // the interior-point iterations go on (a failed finish is cheap).
-        if changes > 0 && iter > 0 {
+        if changes > 0 && iter + 1 > patience {
             return None;
         }
         if changes == 0 && alpha == 1.0 && moved <= CONVERGED_STEP {

@@ -22,6 +22,7 @@ mod ipm;
 mod reduced;
 mod sensitivity;
 mod socp;
+mod windows;
 
 use crate::geometry::Point;
 use crate::vehicle::Vehicle;
@@ -30,7 +31,9 @@ use serde::{Deserialize, Serialize};
 pub use derivatives::PathDerivatives;
 pub use dynamics::{ActiveLimit, ACTIVE_TOLERANCE};
 pub use sensitivity::min_lap_time_with_gradient;
-pub use socp::{active_set_fallbacks, banded_fallbacks, reduced_fallbacks, SolverSettings};
+pub use socp::{
+    active_set_fallbacks, banded_fallbacks, reduced_fallbacks, window_fallbacks, SolverSettings,
+};
 
 /// How a lap starts and ends.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]

@@ -50,6 +50,9 @@ const STEP_FRACTION: f64 = 0.99;
 pub(super) struct Program {
     /// Whether the path is a closed lap (no fixed point).
     pub closed: bool,
+    /// Whether point 0 is fixed (a standing start's b_0 = 0; an apex
+    /// window of [`Program::window`] has none).
+    fixed_start: bool,
     /// Points (= free points on a closed lap; one more than the free ones
     /// on an open path, whose point 0 is the fixed b_0 = 0).
     pub npts: usize,
@@ -75,6 +78,52 @@ pub(super) struct Answer {
     pub z: Vec<f64>,
     /// Newton iterations.
     pub iterations: u32,
+}
+
+/// The forward-backward sweep's profile and the caps it started from.
+pub(super) struct Sweep {
+    /// b~ at every point.
+    pub x: Vec<f64>,
+    /// Every point's steady-speed cap (the least of the steady speeds of
+    /// the segments either side): where the profile sits at it, the sweep
+    /// chose greedily at an apex.
+    pub steady: Vec<f64>,
+    /// Every point's cap: the steady one and the top speed.
+    pub most: Vec<f64>,
+}
+
+/// When [`Program::iterate`] stops.
+#[derive(Clone, Copy)]
+pub(super) enum Stop {
+    /// At the tolerance, with the certificate (or earlier by the
+    /// active-set crossover from the gap `crossover`, relative to V).
+    Certify {
+        /// The gap at which the crossover is first tried.
+        crossover: Option<f64>,
+    },
+    /// At this gap (and dual residual) relative to V, the primal residual
+    /// within the tolerance: the iterate itself, uncertified.
+    Iterate {
+        /// The relative gap.
+        gap: f64,
+    },
+}
+
+/// What [`Program::iterate`] ends with.
+pub(super) enum Outcome {
+    /// A certified answer.
+    Certified(Answer),
+    /// The iterate (profile, slacks, multipliers) of [`Stop::Iterate`].
+    Iterate {
+        /// b~ at every point.
+        x: Vec<f64>,
+        /// The rows' slacks.
+        s: Vec<f64>,
+        /// The rows' multipliers.
+        lambda: Vec<f64>,
+        /// Newton iterations.
+        iterations: u32,
+    },
 }
 
 /// One constraint's value and gradient in the two b~ of its segment (one
@@ -122,8 +171,9 @@ impl Program {
                 .collect(),
             None => Vec::new(),
         };
-        let mut program = Program {
+        let program = Program {
             closed,
+            fixed_start: !closed,
             npts,
             nlin,
             linear,
@@ -131,13 +181,64 @@ impl Program {
             top,
             row_points: Vec::new(),
         };
-        program.row_points = (0..program.nrows())
+        program.with_row_points()
+    }
+
+    /// The program with its table of the points every row touches.
+    fn with_row_points(mut self) -> Program {
+        self.row_points = (0..self.nrows())
             .map(|i| {
-                let (p0, p1) = program.points_of_row(i);
+                let (p0, p1) = self.points_of_row(i);
                 [p0, p1]
             })
             .collect();
-        program
+        self
+    }
+
+    /// The sub-program of the `nseg` segments from point `first` (round
+    /// the loop on a closed lap): an open path whose first point is fixed
+    /// only where it is this program's fixed start, with every free
+    /// point's top speed, and both end points capped besides (b~ <=
+    /// `caps`). Its top-speed rows are then one per free point even where
+    /// this program has none (zero rows, never tight, inside).
+    pub(super) fn window(&self, first: usize, nseg: usize, caps: [f64; 2]) -> Program {
+        let nlin = self.nlin;
+        let mut linear = Vec::with_capacity(nseg * nlin);
+        let mut ellipse = Vec::with_capacity(nseg);
+        for k in 0..nseg {
+            let j = (first + k) % self.nseg();
+            linear.extend_from_slice(&self.linear[j * nlin..(j + 1) * nlin]);
+            ellipse.push(self.ellipse[j]);
+        }
+        let fixed_start = self.fixed_start && first == 0;
+        let ff = self.first_free();
+        let top = (usize::from(fixed_start)..=nseg)
+            .map(|q| {
+                let p = (first + q) % self.npts;
+                let own = if p >= ff && !self.top.is_empty() {
+                    self.top[p - ff]
+                } else {
+                    0.0
+                };
+                let cap = match q {
+                    0 => caps[0],
+                    q if q == nseg => caps[1],
+                    _ => f64::INFINITY,
+                };
+                own.max(1.0 / cap)
+            })
+            .collect();
+        Program {
+            closed: false,
+            fixed_start,
+            npts: nseg + 1,
+            nlin,
+            linear,
+            ellipse,
+            top,
+            row_points: Vec::new(),
+        }
+        .with_row_points()
     }
 
     /// Linear rows per segment.
@@ -155,7 +256,7 @@ impl Program {
     }
 
     pub(super) fn first_free(&self) -> usize {
-        usize::from(!self.closed)
+        usize::from(self.fixed_start)
     }
 
     /// Free variables.
@@ -352,28 +453,47 @@ impl Program {
     /// twice round from the most tightly capped point).
     #[inline(never)]
     pub(super) fn sweep(&self) -> Vec<f64> {
+        self.sweep_with_caps().x
+    }
+
+    /// The sweep's profile and every point's caps.
+    pub(super) fn sweep_with_caps(&self) -> Sweep {
         let cap = 1e6;
         let n = self.npts;
-        let nseg = self.nseg();
         let ff = self.first_free();
         let mut most = vec![cap; n];
-        for j in 0..nseg {
+        for j in 0..self.nseg() {
             let m = self.steady_most(j, cap);
             let (p0, p1) = self.ends(j);
             most[p0] = most[p0].min(m);
             most[p1] = most[p1].min(m);
         }
+        let steady = most.clone();
         for (i, &c) in self.top.iter().enumerate() {
             most[ff + i] = most[ff + i].min(1.0 / c);
         }
         let mut x = most.clone();
+        self.passes(&mut x, &most, None);
+        Sweep { x, steady, most }
+    }
+
+    /// The sweep's forward and backward passes over `x` (which starts at
+    /// the caps `most`), leaving the `pinned` points as they are.
+    pub(super) fn passes(&self, x: &mut [f64], most: &[f64], pinned: Option<&[bool]>) {
+        let n = self.npts;
+        let nseg = self.nseg();
+        let free = |p: usize| pinned.is_none_or(|pin| !pin[p]);
         if !self.closed {
             x[0] = 0.0;
             for j in 0..nseg {
-                x[j + 1] = self.most_at_end(j, x[j], true, most[j + 1]);
+                if free(j + 1) {
+                    x[j + 1] = self.most_at_end(j, x[j], true, most[j + 1]);
+                }
             }
             for j in (1..nseg).rev() {
-                x[j] = x[j].min(self.most_at_end(j, x[j + 1], false, most[j]));
+                if free(j) {
+                    x[j] = x[j].min(self.most_at_end(j, x[j + 1], false, most[j]));
+                }
             }
         } else {
             let first = (0..n)
@@ -382,14 +502,17 @@ impl Program {
             for k in 0..2 * n {
                 let j = (first + k) % n;
                 let p1 = (j + 1) % n;
-                x[p1] = x[p1].min(self.most_at_end(j, x[j], true, most[p1]));
+                if free(p1) {
+                    x[p1] = x[p1].min(self.most_at_end(j, x[j], true, most[p1]));
+                }
             }
             for k in 0..2 * n {
                 let j = (first + 2 * n - 1 - k) % n;
-                x[j] = x[j].min(self.most_at_end(j, x[(j + 1) % n], false, most[j]));
+                if free(j) {
+                    x[j] = x[j].min(self.most_at_end(j, x[(j + 1) % n], false, most[j]));
+                }
             }
         }
-        x
     }
 
     /// Solves to relative accuracy `tolerance`, at most `max_iter` Newton
@@ -406,6 +529,27 @@ impl Program {
         max_iter: u32,
         crossover: Option<f64>,
     ) -> Option<Answer> {
+        match self.iterate(
+            self.sweep(),
+            tolerance,
+            max_iter,
+            Stop::Certify { crossover },
+        )? {
+            Outcome::Certified(answer) => Some(answer),
+            Outcome::Iterate { .. } => None,
+        }
+    }
+
+    /// The interior-point iterations from the profile `x` (its fixed
+    /// points as they are, the free ones backed off into the interior),
+    /// until `stop` says.
+    pub(super) fn iterate(
+        &self,
+        mut x: Vec<f64>,
+        tolerance: f64,
+        max_iter: u32,
+        stop: Stop,
+    ) -> Option<Outcome> {
         let n = self.npts;
         let m = self.nrows();
         let nseg = self.nseg();
@@ -414,7 +558,6 @@ impl Program {
         if nvar < 3 {
             return None;
         }
-        let mut x = self.sweep();
         // Back off the sweep's profile into the interior; slacks of at
         // least 1 and lambda = mu / s with the mu closest to stationarity
         // (least squares): about as few iterations as any warm start tried
@@ -453,7 +596,10 @@ impl Program {
         let (mut ds_aff, mut dl_aff) = (vec![0.0; m], vec![0.0; m]);
         let mut rc = vec![0.0; m];
         let (mut inv_s, mut inv_l) = (vec![0.0; m], vec![0.0; m]);
-        let mut crossover_gap = crossover;
+        let mut crossover_gap = match stop {
+            Stop::Certify { crossover } => crossover,
+            Stop::Iterate { .. } => None,
+        };
         for iter in 0..max_iter {
             let v = self.objective(&x, &mut grad_v, &mut hess);
             self.rows(&x, &mut rows, Some((&lambda, &mut hess)));
@@ -474,8 +620,20 @@ impl Program {
                 .fold(0.0, f64::max);
             let gscale = grad_v[ff..].iter().fold(0.0f64, |a, g| a.max(g.abs()));
             let rd_max = rd[ff..].iter().fold(0.0f64, |a, g| a.max(g.abs()));
-            if gap <= tolerance * v && rp_max <= tolerance && rd_max <= tolerance * gscale {
-                return self.certify(&x, &lambda, tolerance, iter);
+            if let Stop::Iterate { gap: target } = stop {
+                if gap <= target * v && rp_max <= tolerance && rd_max <= target * gscale {
+                    let iterations = iter;
+                    return Some(Outcome::Iterate {
+                        x,
+                        s,
+                        lambda,
+                        iterations,
+                    });
+                }
+            } else if gap <= tolerance * v && rp_max <= tolerance && rd_max <= tolerance * gscale {
+                return self
+                    .certify(&x, &lambda, tolerance, iter)
+                    .map(Outcome::Certified);
             }
             if !(v.is_finite() && gap.is_finite()) {
                 return None;
@@ -486,7 +644,7 @@ impl Program {
                     let finished =
                         active_set::finish(self, iterate, tolerance, CROSSOVER_STEPS, iter);
                     if finished.is_some() {
-                        return finished;
+                        return finished.map(Outcome::Certified);
                     }
                     crossover_gap = Some(0.01 * c);
                 }

@@ -18,7 +18,7 @@
 //! fixed path", International Journal of Control 87(6), 2014, section 3.
 
 use super::dynamics::{self, ActiveLimit, SegmentForces};
-use super::{ipm, reduced, LaptimeError, PathDerivatives, SolveStatus};
+use super::{ipm, reduced, windows, LaptimeError, PathDerivatives, SolveStatus};
 use crate::vehicle::Vehicle;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -57,6 +57,17 @@ const CROSSOVER_GAP: f64 = 1e-5;
 /// certificate) in this process so far.
 pub fn active_set_fallbacks() -> u64 {
     ACTIVE_SET_FALLBACKS.load(Ordering::Relaxed)
+}
+
+/// Solves the apex-window method gave back to the reduced method and its
+/// crossover, in this process.
+static WINDOW_FALLBACKS: AtomicU64 = AtomicU64::new(0);
+
+/// How many convex solves the apex-window method (`src/laptime/windows.rs`)
+/// handed to the reduced method and its crossover (no certificate) in this
+/// process so far.
+pub fn window_fallbacks() -> u64 {
+    WINDOW_FALLBACKS.load(Ordering::Relaxed)
 }
 
 /// Solves the banded method gave back to Clarabel, in this process.
@@ -114,6 +125,11 @@ pub struct SolverSettings {
     /// (default off, like `reduced`: the searches keep the banded method's
     /// bits; on in [`SolverSettings::reporting`]).
     pub active_set: bool,
+    /// Solve first from the forward-backward sweep, exactly only in
+    /// windows round its apexes, with the KKT certificate on the whole
+    /// path (`src/laptime/windows.rs`); where that fails the reduced method
+    /// with the active-set crossover, then the conic methods.
+    pub windows: bool,
 }
 
 impl Default for SolverSettings {
@@ -130,6 +146,7 @@ impl Default for SolverSettings {
             banded: true,
             reduced: false,
             active_set: false,
+            windows: false,
         }
     }
 }
@@ -376,12 +393,22 @@ fn solve_once(
         .map(|j| dynamics::forces(vehicle, &der.segment(j)))
         .collect();
     let mut fallbacks = 0;
-    if settings.reduced || settings.active_set {
+    if settings.reduced || settings.active_set || settings.windows {
         let program = reduced::Program::new(der, vehicle, &forces, beta, power_tangent.as_deref());
-        let crossover = settings.active_set.then_some(CROSSOVER_GAP);
-        let answer = program.solve(REDUCED_TOLERANCE, REDUCED_MAX_ITER, crossover);
+        let mut answer = None;
+        if settings.windows {
+            answer = windows::solve(&program, REDUCED_TOLERANCE);
+            if answer.is_none() {
+                WINDOW_FALLBACKS.fetch_add(1, Ordering::Relaxed);
+                fallbacks = 1;
+            }
+        }
+        let crossover = (settings.active_set || settings.windows).then_some(CROSSOVER_GAP);
         if answer.is_none() {
-            let counter = if settings.active_set {
+            answer = program.solve(REDUCED_TOLERANCE, REDUCED_MAX_ITER, crossover);
+        }
+        if answer.is_none() {
+            let counter = if settings.active_set || settings.windows {
                 &ACTIVE_SET_FALLBACKS
             } else {
                 &REDUCED_FALLBACKS
