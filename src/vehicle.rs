@@ -72,9 +72,63 @@ pub struct Vehicle {
     /// (default none: a point, as in the paper).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub width: Option<f64>,
+    /// How the tyres combine longitudinal and lateral grip (default
+    /// [`CombinedGrip::Ellipse`]).
+    #[serde(default, skip_serializing_if = "CombinedGrip::is_ellipse")]
+    pub combined_grip: CombinedGrip,
     /// Where the figures come from.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub source: Option<String>,
+}
+
+/// How the tyres share their grip between the longitudinal and the lateral
+/// force, with N the normal force.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CombinedGrip {
+    /// The friction ellipse, ||(F_long / mu_long, F_lat / mu_lat)|| <= N
+    /// (the paper's; a grip exponent of 2).
+    #[default]
+    Ellipse,
+    /// The diamond, |F_long| / mu_long + |F_lat| / mu_lat <= N: a grip
+    /// exponent of 1, as TU Munich's velocity profile with its default
+    /// `dyn_model_exp` 1.0 (`ax_avail = ax_max (1 - |ay / ay_max|^e)^(1/e)`).
+    /// It lies inside the ellipse and touches it at pure braking, driving
+    /// and cornering.
+    Diamond,
+}
+
+impl CombinedGrip {
+    /// The names a vehicle file takes.
+    pub const NAMES: [&'static str; 2] = ["ellipse", "diamond"];
+
+    /// Whether this is the default, the ellipse.
+    pub fn is_ellipse(&self) -> bool {
+        *self == CombinedGrip::Ellipse
+    }
+
+    /// The model of a name of [`CombinedGrip::NAMES`], or the error naming
+    /// the field.
+    pub fn parse(name: &str) -> Result<CombinedGrip, String> {
+        match name {
+            "ellipse" => Ok(CombinedGrip::Ellipse),
+            "diamond" => Ok(CombinedGrip::Diamond),
+            _ => Err(format!(
+                "vehicle field `combined_grip` must be \"ellipse\" or \"diamond\", got {name:?}"
+            )),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for CombinedGrip {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<CombinedGrip, D::Error> {
+        let name = String::deserialize(d).map_err(|_| {
+            serde::de::Error::custom(
+                "vehicle field `combined_grip` must be the string \"ellipse\" or \"diamond\"",
+            )
+        })?;
+        CombinedGrip::parse(&name).map_err(serde::de::Error::custom)
+    }
 }
 
 /// The buffer beside the car's half width in the default margin, as a share
@@ -133,6 +187,7 @@ impl Vehicle {
             brake_force_max: None,
             power_max: None,
             width: None,
+            combined_grip: CombinedGrip::Ellipse,
             source: None,
         };
         v.validate()?;
@@ -279,7 +334,7 @@ impl Vehicle {
     /// the left), empty above `v_max`. It has the constraints of the speed
     /// program (`crate::laptime`'s `dynamics` module) at that speed: the
     /// normal force m g + downforce, the tyre force m a_long + drag inside
-    /// the friction ellipse, traction (the rear share of mu_long times the
+    /// the friction ellipse (or diamond), traction (the rear share of mu_long times the
     /// normal force), drive and brake forces, and power P / v.
     pub fn gg_envelope(&self, speed_mps: f64, points: usize) -> Vec<[f64; 2]> {
         if self.v_max.is_some_and(|v| speed_mps > v) || points < 4 {
@@ -305,7 +360,12 @@ impl Vehicle {
         // ellipse leaves beside it.
         let at = |k: usize| {
             let f_lat = lat_max * (std::f64::consts::PI * k as f64 / half as f64).cos();
-            let f_long = mu_long * (normal * normal - (f_lat / mu_lat).powi(2)).max(0.0).sqrt();
+            let f_long = match self.combined_grip {
+                CombinedGrip::Ellipse => {
+                    mu_long * (normal * normal - (f_lat / mu_lat).powi(2)).max(0.0).sqrt()
+                }
+                CombinedGrip::Diamond => mu_long * (normal - f_lat.abs() / mu_lat).max(0.0),
+            };
             (-f_lat / self.mass, f_long)
         };
         for k in 0..=half {
@@ -442,6 +502,28 @@ mod tests {
             let low = env.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
             let wide = env.iter().map(|p| p[0]).fold(0.0, f64::max);
             assert!((low + limit).abs() < 1e-9 && (wide - limit).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn a_diamond_cars_gg_envelope_is_the_diamond_cut_at_the_rear_drive_limit() {
+        let car = Vehicle {
+            combined_grip: CombinedGrip::Diamond,
+            ..Vehicle::orca()
+        };
+        let (mu, g) = (car.mu, car.g);
+        let env = car.gg_envelope(1.0, 64);
+        assert!(!env.is_empty());
+        for [lat, long] in env {
+            // |a_long| / mu + |a_lat| / mu <= g, below the drive cap.
+            assert!(
+                long.abs() + lat.abs() <= mu * g * (1.0 + 1e-12),
+                "{lat} {long}"
+            );
+            assert!(long <= car.max_acceleration() * (1.0 + 1e-12));
+            if long < 0.0 {
+                assert!((long.abs() + lat.abs() - mu * g).abs() < 1e-9 * mu * g);
+            }
         }
     }
 
@@ -612,10 +694,31 @@ mod tests {
             serde_json::from_str::<Vehicle>(r#"{"mass": 1, "lf": 0.1, "lr": 0.2, "Fmax": 1}"#)
                 .is_err()
         );
+        // The combined-grip model: ellipse by default (not written out), a
+        // bad value refused naming the field.
+        assert_eq!(v.combined_grip, CombinedGrip::Ellipse);
+        let d: Vehicle = serde_json::from_str(
+            r#"{"mass": 1, "lf": 0.1, "lr": 0.2, "combined_grip": "diamond"}"#,
+        )
+        .unwrap();
+        assert_eq!(d.combined_grip, CombinedGrip::Diamond);
+        assert!(serde_json::to_string(&d)
+            .unwrap()
+            .contains(r#""combined_grip":"diamond""#));
+        for bad in [r#""circle""#, r#""Diamond""#, "1", "null"] {
+            let text = format!(r#"{{"mass": 1, "lf": 0.1, "lr": 0.2, "combined_grip": {bad}}}"#);
+            let err = serde_json::from_str::<Vehicle>(&text)
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.contains("`combined_grip`") && err.contains("diamond"),
+                "{bad}: {err}"
+            );
+        }
         // Absent optional figures are not written out: the JSON of a paper car is as before.
         let text = serde_json::to_string(&Vehicle::new("x", 1.0, 0.1, 0.2).unwrap()).unwrap();
         assert!(
-            !text.contains("v_max") && !text.contains("source"),
+            !text.contains("v_max") && !text.contains("source") && !text.contains("combined"),
             "{text}"
         );
     }

@@ -115,6 +115,10 @@ fn bad_input_gives_a_message_and_a_non_zero_exit() {
         r#"{"center_line": [[0,0],[1,0],[1,1]], "width": 1}"#,
     );
     let bad_vehicle = tmp("bad_vehicle.json", r#"{"mass": -2, "lf": 0.1, "lr": 0.1}"#);
+    let bad_grip = tmp(
+        "bad_grip.json",
+        r#"{"mass": 2, "lf": 0.1, "lr": 0.1, "combined_grip": "circle"}"#,
+    );
     let bad_power = tmp(
         "bad_power.json",
         r#"{"mass": 2, "lf": 0.1, "lr": 0.1, "power_max": 0}"#,
@@ -201,6 +205,16 @@ fn bad_input_gives_a_message_and_a_non_zero_exit() {
                 bad_vehicle.to_str().unwrap(),
             ],
             "mass",
+        ),
+        (
+            vec![
+                "laptime",
+                "--track",
+                "ucb",
+                "--vehicle",
+                bad_grip.to_str().unwrap(),
+            ],
+            "vehicle field `combined_grip` must be \"ellipse\" or \"diamond\"",
         ),
         (
             vec![

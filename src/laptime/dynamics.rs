@@ -13,6 +13,9 @@
 //! All of these are linear (affine) in b, so every constraint below is a
 //! linear inequality or a second-order cone in b:
 //! - friction ellipse: ||(F_long / mu_long, F_lat / mu_lat)|| <= N;
+//! - for a vehicle whose `combined_grip` is the diamond, also the four
+//!   linear rows +-F_long / mu_long +- F_lat / mu_lat <= N (the diamond lies
+//!   inside the ellipse, so the ellipse is then redundant);
 //! - rear-axle traction: F_long <= lf / (lf + lr) mu_long N;
 //! - engine and brakes: F_long <= drive_force_max, -F_long <= brake_force_max;
 //! - top speed at both ends: s^2 b <= v_max^2;
@@ -29,7 +32,7 @@
 //! Reference: T. Lipp and S. Boyd, "Minimum-time speed optimisation over a
 //! fixed path", International Journal of Control 87(6), 2014, section 4.
 
-use crate::vehicle::Vehicle;
+use crate::vehicle::{CombinedGrip, Vehicle};
 use serde::{Deserialize, Serialize};
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
@@ -39,6 +42,9 @@ use std::ops::{Add, Div, Mul, Neg, Sub};
 pub enum ActiveLimit {
     /// The friction circle (ellipse) of the tyres.
     Grip,
+    /// The friction diamond of the tyres (a vehicle with `combined_grip`
+    /// diamond): |F_long| / mu_long + |F_lat| / mu_lat = N.
+    Diamond,
     /// The grip of the driven rear axle.
     Traction,
     /// The engine's largest driving force.
@@ -55,13 +61,14 @@ pub enum ActiveLimit {
 
 impl ActiveLimit {
     /// Every limit, in the order of preference when several hold at once.
-    pub const ALL: [ActiveLimit; 7] = [
+    pub const ALL: [ActiveLimit; 8] = [
         ActiveLimit::TopSpeed,
         ActiveLimit::Power,
         ActiveLimit::Drive,
         ActiveLimit::Brake,
         ActiveLimit::Traction,
         ActiveLimit::Grip,
+        ActiveLimit::Diamond,
         ActiveLimit::None,
     ];
 
@@ -69,6 +76,7 @@ impl ActiveLimit {
     pub fn as_str(self) -> &'static str {
         match self {
             ActiveLimit::Grip => "grip",
+            ActiveLimit::Diamond => "diamond",
             ActiveLimit::Traction => "traction",
             ActiveLimit::Drive => "drive",
             ActiveLimit::Power => "power",
@@ -334,7 +342,9 @@ pub(super) fn ellipse_row<T: Scalar>(
 /// The linear rows of a segment in b~ = b / beta, always in the same order for one vehicle:
 /// traction, then drive, brake and the power tangent at `power_tangent`
 /// (b_mid^k), each where the vehicle has it (power only with a tangent
-/// point). The top speed is a row of a point: [`top_speed_coefficient`].
+/// point), then for a diamond vehicle the diamond's four rows
+/// `+-long +- lat <= 1 + normal` in the normalisation of [`ellipse_row`].
+/// The top speed is a row of a point: [`top_speed_coefficient`].
 pub(super) fn linear_rows<T: Scalar>(
     vehicle: &Vehicle,
     f: &SegmentForces<T>,
@@ -385,6 +395,21 @@ pub(super) fn linear_rows<T: Scalar>(
             },
             rhs: g_k * T::from(1.5),
         });
+    }
+    if vehicle.combined_grip == CombinedGrip::Diamond {
+        let e = ellipse_row(vehicle, f, beta);
+        let minus_normal = e.normal.scale(T::from(-1.0));
+        for (sl, sa) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
+            out.push(LinearRow {
+                limit: ActiveLimit::Diamond,
+                form: e
+                    .long
+                    .scale(T::from(sl))
+                    .plus(e.lat.scale(T::from(sa)))
+                    .plus(minus_normal),
+                rhs: T::from(1.0),
+            });
+        }
     }
 }
 
@@ -478,10 +503,19 @@ pub(super) fn classify(
         ),
         (
             ActiveLimit::Grip,
-            tight(
-                (long / vehicle.friction_long()).hypot(lat / vehicle.friction_lat()),
-                normal,
-            ),
+            vehicle.combined_grip == CombinedGrip::Ellipse
+                && tight(
+                    (long / vehicle.friction_long()).hypot(lat / vehicle.friction_lat()),
+                    normal,
+                ),
+        ),
+        (
+            ActiveLimit::Diamond,
+            vehicle.combined_grip == CombinedGrip::Diamond
+                && tight(
+                    long.abs() / vehicle.friction_long() + lat.abs() / vehicle.friction_lat(),
+                    normal,
+                ),
         ),
     ];
     checks
@@ -537,6 +571,50 @@ mod tests {
             }
         }
         assert_eq!(rows.len(), 4, "traction, drive, brake, power");
+    }
+
+    #[test]
+    fn the_diamonds_rows_are_its_four_sides_in_the_ellipses_normalisation() {
+        // A GT car on the diamond at (b_j, b_{j+1}): each row's value is
+        // (+-F_long / mu_long +- F_lat / mu_lat - downforce) / (m g) from the forces.
+        let veh = Vehicle {
+            combined_grip: CombinedGrip::Diamond,
+            ..Vehicle::preset("gt").unwrap()
+        };
+        let seg = Segment {
+            d1: [12.0, -3.0],
+            d2: [40.0, 25.0],
+            d: 0.01,
+        };
+        let f = forces(&veh, &seg);
+        let mut rows = Vec::new();
+        linear_rows(&veh, &f, 2.0, Some(41.0), &mut rows);
+        assert_eq!(rows.len(), 8, "traction, drive, brake, power, four sides");
+        let (b0, b1) = (20.0, 22.0);
+        let long = f.force_long.at(2.0 * b0, 2.0 * b1) / veh.friction_long();
+        let lat = f.force_lat.at(2.0 * b0, 2.0 * b1) / veh.friction_lat();
+        let down = f.downforce.at(2.0 * b0, 2.0 * b1);
+        let weight = veh.mass * veh.g;
+        let sides = [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)];
+        for (row, (sl, sa)) in rows[4..].iter().zip(sides) {
+            assert_eq!(row.limit, ActiveLimit::Diamond);
+            let expect = (sl * long + sa * lat - down) / weight;
+            let got = row.form.at(b0, b1);
+            assert!(
+                (got - expect).abs() < 1e-12 * (1.0 + expect.abs()),
+                "{got} {expect}"
+            );
+            assert_eq!(row.rhs, 1.0);
+        }
+        // The ellipse vehicle's rows are unchanged.
+        linear_rows(
+            &Vehicle::preset("gt").unwrap(),
+            &f,
+            2.0,
+            Some(41.0),
+            &mut rows,
+        );
+        assert_eq!(rows.len(), 4);
     }
 
     #[test]

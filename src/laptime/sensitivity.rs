@@ -268,6 +268,23 @@ mod tests {
     }
 
     #[test]
+    fn gradient_is_exact_for_the_friction_diamond() {
+        // The GT preset without its power limit, on the diamond: its four
+        // linear rows per segment replace the ellipse as the grip limit.
+        let gt = Vehicle {
+            power_max: None,
+            combined_grip: crate::vehicle::CombinedGrip::Diamond,
+            ..Vehicle::preset("gt").unwrap()
+        };
+        for mode in [LapMode::Standing, LapMode::Flying] {
+            let (path, length) = monza_line(240, mode);
+            let p = min_lap_time_with(&path, &gt, mode, &SolverSettings::default()).unwrap();
+            assert!(p.active_limit.contains(&ActiveLimit::Diamond), "{mode:?}");
+            check_against_finite_differences(&path, &gt, mode, 1e-6 * length);
+        }
+    }
+
+    #[test]
     fn with_power_the_last_solves_gradient_matches_the_sequences_finite_differences() {
         // The tangent points are held in the gradient; the finite
         // differences re-run the whole sequence (to 1e-12). At convergence

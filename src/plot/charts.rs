@@ -204,6 +204,7 @@ pub fn braking_points(line: &RacingLine) -> Vec<usize> {
 fn limit_colour(limit: ActiveLimit) -> RGBColor {
     match limit {
         ActiveLimit::Grip => RGBColor(158, 202, 225),
+        ActiveLimit::Diamond => RGBColor(107, 174, 214),
         ActiveLimit::Traction => RGBColor(253, 208, 162),
         ActiveLimit::Drive => RGBColor(253, 174, 107),
         ActiveLimit::Power => RGBColor(188, 189, 220),

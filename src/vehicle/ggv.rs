@@ -14,8 +14,11 @@
 //! calculator (`trajectory_planning_helpers.calc_vel_profile`) combines the two
 //! accelerations by `dyn_model_exp` (TUM's default 1.0, a diamond
 //! |ax|/ax_max + |ay|/ay_max <= 1, where Algorithm 1 has the ellipse of
-//! exponent 2), and its machine limit is a table, where a power falls as
-//! 1/v (TUM's default table falls faster above 40 m/s).
+//! exponent 2; the exponent is in TUM's `racecar.ini`, not in these files:
+//! a car on TUM's default sets the vehicle field `combined_grip` to
+//! `"diamond"`, [`super::CombinedGrip::Diamond`]), and its machine limit is
+//! a table, where a power falls as 1/v (TUM's default table falls faster
+//! above 40 m/s).
 //! docs/tum-comparison.md measures what each costs.
 //!
 //! Reference: TUM FTM, global_racetrajectory_optimization,
