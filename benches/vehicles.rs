@@ -11,7 +11,11 @@ use raceline::vehicle::Vehicle;
 use std::time::Instant;
 
 fn main() {
-    let shown: Vec<ActiveLimit> = ActiveLimit::ALL.to_vec();
+    // The presets are ellipse cars: no diamond column.
+    let shown: Vec<ActiveLimit> = ActiveLimit::ALL
+        .into_iter()
+        .filter(|l| *l != ActiveLimit::Diamond)
+        .collect();
     let names: Vec<String> = shown.iter().map(|l| format!("{} %", l.as_str())).collect();
     println!(
         "| circuit | vehicle | points | lap (s) | top speed (km/h) | convex solves | {} | wall time (s) |",
@@ -37,6 +41,7 @@ fn main() {
             let shares: Vec<String> = p
                 .limit_shares()
                 .iter()
+                .filter(|(l, _)| shown.contains(l))
                 .map(|(_, s)| format!("{:.1}", 100.0 * s + 0.0))
                 .collect();
             println!(
