@@ -385,7 +385,11 @@ fn looks_like_file(spec: &str) -> bool {
 }
 
 fn load_track(spec: &str) -> Result<Track, String> {
-    if Track::builtin(spec).is_none() && looks_like_file(spec) && !Path::new(spec).exists() {
+    // By name, not by parsing the built-in track (resolve parses it once).
+    let builtin = Track::builtin_names()
+        .iter()
+        .any(|n| n.eq_ignore_ascii_case(spec));
+    if !builtin && looks_like_file(spec) && !Path::new(spec).exists() {
         return Err(format!("track file `{spec}` does not exist"));
     }
     Track::resolve(spec).map_err(|e| format!("track `{spec}`: {e}"))

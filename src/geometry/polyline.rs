@@ -268,8 +268,80 @@ impl SegmentGrid {
                     return self.line.segment_projection(p, i as usize).1;
                 }
             }
+            if let Some(i) = self.nearest_by_rings(p) {
+                return self.line.segment_projection(p, i).1;
+            }
         }
         self.line.project_closed(p)
+    }
+
+    /// The segment [`Polyline::project_closed`] picks for p (the nearest,
+    /// the first of equals), found by looking at the grid's cells in rings
+    /// of growing radius around p's cell; `None` where that would look at
+    /// more cells than there are segments (then the full search is
+    /// cheaper), or p is outside the grid.
+    ///
+    /// Exact: every segment that meets a cell is listed in it (a cell's
+    /// centre is within half its diagonal of any segment that meets it), and
+    /// the segments lie inside the grid, so a segment not listed in the
+    /// cells within `r` of p's cell is at least `r` cells from p; the
+    /// search stops once the best one so far is nearer than that.
+    fn nearest_by_rings(&self, p: Point) -> Option<usize> {
+        let gx = ((p[0] - self.origin[0]) / self.cell).floor();
+        let gy = ((p[1] - self.origin[1]) / self.cell).floor();
+        if self.cells.is_empty()
+            || !(gx >= 0.0 && gy >= 0.0 && (gx as usize) < self.nx && (gy as usize) < self.ny)
+        {
+            return None;
+        }
+        let (gx, gy) = (gx as usize, gy as usize);
+        // Rings until the block around p's cell covers the whole grid.
+        let last = gx.max(self.nx - 1 - gx).max(gy).max(self.ny - 1 - gy);
+        let mut best: Option<(f64, usize)> = None;
+        let mut visited = 0usize;
+        let consider = |c: usize, best: &mut Option<(f64, usize)>| {
+            for &i in &self.cells[c] {
+                let i = i as usize;
+                let (d2, _) = distance2_to(&self.segments[i], p);
+                // The smallest distance, then the smallest index: the
+                // segment the full search in index order keeps.
+                if best.is_none_or(|(b, j)| d2 < b || (d2 == b && i < j)) && !d2.is_nan() {
+                    *best = Some((d2, i));
+                }
+            }
+        };
+        for r in 0..=last {
+            let (x0, x1) = (gx.saturating_sub(r), (gx + r).min(self.nx - 1));
+            let (y0, y1) = (gy.saturating_sub(r), (gy + r).min(self.ny - 1));
+            for y in y0..=y1 {
+                // On the ring's top and bottom rows every cell, else its two ends.
+                let edge_row = y + r == gy || y == gy + r;
+                let mut x = x0;
+                while x <= x1 {
+                    if edge_row || x + r == gx || x == gx + r {
+                        consider(y * self.nx + x, &mut best);
+                        visited += 1;
+                    }
+                    x = if edge_row || x + r == gx || x >= gx + r {
+                        x + 1
+                    } else {
+                        // Jump to the ring's right end (or past the grid).
+                        gx + r
+                    };
+                }
+            }
+            if let Some((d2, i)) = best {
+                // A margin far above the rounding of the cell index and
+                // the distances.
+                if d2.sqrt() < r as f64 * self.cell * (1.0 - 1e-9) {
+                    return Some(i);
+                }
+            }
+            if visited > self.segments.len() {
+                return None;
+            }
+        }
+        best.map(|(_, i)| i)
     }
 
     /// Length of the closed loop (m).
@@ -432,26 +504,74 @@ mod tests {
         }
     }
 
-    #[test]
-    fn grid_projection_agrees_with_the_full_search_near_and_far() {
-        let pts: Vec<Point> = (0..300)
+    /// A wavy loop of `n` points with `lobes` lobes that comes close to itself.
+    fn wavy_loop(n: usize, lobes: f64) -> Vec<Point> {
+        (0..n)
             .map(|i| {
-                let a = std::f64::consts::TAU * i as f64 / 300.0;
-                // A wavy loop that comes close to itself.
-                let r = 3.0 + 1.5 * (5.0 * a).sin();
+                let a = std::f64::consts::TAU * i as f64 / n as f64;
+                let r = 3.0 + 1.5 * (lobes * a).sin();
                 [r * a.cos(), r * a.sin()]
             })
-            .collect();
-        let pl = Polyline::new(&pts);
+            .collect()
+    }
+
+    /// The next pair of a deterministic scatter in [0, 1) from state `k`.
+    fn scatter(k: &mut u64) -> (f64, f64) {
+        *k = k
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        let u = (*k >> 11) as f64 / (1u64 << 53) as f64;
+        let v = ((*k >> 7) % 10007) as f64 / 10007.0;
+        (u, v)
+    }
+
+    #[test]
+    fn the_ring_search_finds_the_segment_of_the_full_search() {
+        // A wavy loop with a fine grid (reach 0.05: most points are out of
+        // reach of their cell's segments), points over and far around it.
+        let pl = Polyline::new(&wavy_loop(500, 7.0));
+        let grid = SegmentGrid::new(&pl, 0.05);
+        let (mut rings, mut k) = (0, 1u64);
+        for _ in 0..5000 {
+            let (u, v) = scatter(&mut k);
+            let p = [10.0 * u - 5.0, 10.0 * v - 5.0];
+            let want = pl.project_closed(p);
+            if let Some(i) = grid.nearest_by_rings(p) {
+                rings += 1;
+                assert_eq!(i, want.segment, "{p:?}");
+            }
+            assert_eq!(grid.project(p), want, "{p:?}");
+        }
+        // About half the points are answered by the rings (the rest by
+        // their own cell, or the full search far out).
+        assert!(rings > 1500, "{rings}");
+        // Ties go to the first segment, as in the full search: the centre
+        // of a square of unit segments is exactly 20 from the ends of
+        // segments 19 and 20 (and six others).
+        let side = |k: usize| -> Point {
+            match k / 40 {
+                0 => [k as f64, 0.0],
+                1 => [40.0, (k - 40) as f64],
+                2 => [(120 - k) as f64, 40.0],
+                _ => [0.0, (160 - k) as f64],
+            }
+        };
+        let square = Polyline::new(&(0..160).map(side).collect::<Vec<_>>());
+        let grid = SegmentGrid::new(&square, 5.0);
+        assert_eq!(grid.nearest_by_rings([20.0, 20.0]), Some(19));
+        assert_eq!(
+            grid.project([20.0, 20.0]),
+            square.project_closed([20.0, 20.0])
+        );
+    }
+
+    #[test]
+    fn grid_projection_agrees_with_the_full_search_near_and_far() {
+        let pl = Polyline::new(&wavy_loop(300, 5.0));
         let grid = SegmentGrid::new(&pl, 0.3);
         let mut k = 0u64;
         for i in 0..4000 {
-            // A deterministic scatter over and around the loop.
-            k = k
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            let u = (k >> 11) as f64 / (1u64 << 53) as f64;
-            let v = ((k >> 7) % 10007) as f64 / 10007.0;
+            let (u, v) = scatter(&mut k);
             let p = [12.0 * u - 6.0, 12.0 * v - 6.0 + 1e-3 * i as f64];
             let a = pl.project_closed(p);
             let b = grid.project(p);

@@ -122,6 +122,45 @@ mod tests {
     use crate::laptime::LapMode;
 
     #[test]
+    fn the_grid_projection_is_the_full_search_on_every_built_in_track() {
+        // Points on, beside and far off each track (up to 40 widths out and
+        // past its bounding box), against the search over every segment:
+        // the same segment, fraction and lateral distance, bit for bit.
+        for t in Track::builtins() {
+            let edges = TrackEdges::new(&t);
+            let line = t.center_polyline();
+            let n = t.center_line.len();
+            let mut far = 0;
+            for i in 0..n {
+                let (a, b) = (t.center_line[i], t.center_line[(i + 1) % n]);
+                let len = crate::geometry::distance(a, b);
+                let normal = [-(b[1] - a[1]) / len, (b[0] - a[0]) / len];
+                let width = t.width_left[i] + t.width_right[i];
+                for (k, s) in [0.0, 0.4, -0.6, 1.5, -3.0, 7.0, -15.0, 40.0]
+                    .into_iter()
+                    .enumerate()
+                {
+                    // Between the points, at a fraction that varies.
+                    let f = (i * 7 + k * 3) % 10;
+                    let f = f as f64 / 10.0;
+                    let p = [
+                        a[0] + f * (b[0] - a[0]) + s * width * normal[0],
+                        a[1] + f * (b[1] - a[1]) + s * width * normal[1],
+                    ];
+                    let want = line.project_closed(p);
+                    let got = edges.project(p);
+                    assert_eq!(got, want, "{} point {i} at {s} widths", t.name);
+                    assert_eq!(got.lateral.to_bits(), want.lateral.to_bits());
+                    if want.lateral.abs() > 4.0 * width {
+                        far += 1;
+                    }
+                }
+            }
+            assert!(far > n, "{}: only {far} points far off the track", t.name);
+        }
+    }
+
+    #[test]
     fn a_line_cutting_a_corner_is_flagged_with_its_excursion() {
         // A square track with a narrow lane: straight lines between far nodes cut corners.
         let mut pts = Vec::new();
