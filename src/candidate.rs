@@ -8,8 +8,8 @@ use crate::track::Track;
 mod nodes;
 
 pub use nodes::{
-    check_node_count, curvature_nodes, default_node_count, default_nodes, MAX_AUTO_NODES,
-    MAX_NODES, MIN_NODES,
+    check_node_count, curvature_nodes, default_node_count, default_nodes, default_nodes_within,
+    MAX_AUTO_NODES, MAX_NODES, MIN_NODES,
 };
 
 /// Default number of re-sampled path points (the paper's 100).

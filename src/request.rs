@@ -3,10 +3,10 @@
 //! the answers, so both give the same result and name the same field when a
 //! request is wrong.
 
-use crate::candidate::{default_nodes, CandidateError, CandidateSpace, DEFAULT_POINTS};
+use crate::candidate::{default_nodes_within, CandidateError, CandidateSpace, DEFAULT_POINTS};
 use crate::geometry::Point;
 use crate::laptime::{min_lap_time, LapMode, LaptimeError, SpeedProfile};
-use crate::track::{containment, Containment, Track};
+use crate::track::{Containment, Track, TrackEdges};
 use crate::vehicle::Vehicle;
 
 /// Fewest re-sampled points of a candidate line that a request may ask for.
@@ -90,6 +90,8 @@ impl LaptimeRequest {
 
     /// Builds the path and times it.
     pub fn run(&self) -> Result<LaptimeAnswer, RequestError> {
+        // Built once: for the containment check and the placed nodes.
+        let edges = self.track.as_ref().map(TrackEdges::new);
         let (path, w, resolution) = match &self.path {
             PathSource::Points(p) => {
                 let mut p = p.clone();
@@ -102,7 +104,7 @@ impl LaptimeRequest {
                 (p, None, Resolution::Given { points: n })
             }
             PathSource::Offsets(offsets) => {
-                let track = self.track.as_ref().ok_or_else(|| {
+                let track_edges = edges.as_ref().ok_or_else(|| {
                     RequestError::new("track", "a track is needed unless a `path` is given")
                 })?;
                 if let Some(points) = self.points.filter(|&p| p < MIN_POINTS) {
@@ -115,8 +117,8 @@ impl LaptimeRequest {
                     crate::candidate::check_node_count(n)
                         .map_err(|m| RequestError::new("nodes", m))?;
                 }
-                let nodes = default_nodes(track, self.nodes, self.lap);
-                let space = CandidateSpace::new(track, &nodes)
+                let nodes = default_nodes_within(track_edges, self.nodes, self.lap);
+                let space = CandidateSpace::new(track_edges.track(), &nodes)
                     .map_err(|e| RequestError::new("track.nodes", e.to_string()))?;
                 let w = offsets.clone().unwrap_or_else(|| vec![0.0; space.dim()]);
                 let path_at = |points: usize| -> Result<Vec<Point>, RequestError> {
@@ -129,7 +131,7 @@ impl LaptimeRequest {
                     Some(points) => (path_at(points)?, Some(w), Resolution::Given { points }),
                     None => {
                         let (path, profile, resolution) = self.converged(&path_at)?;
-                        let containment = self.track.as_ref().map(|t| containment(t, &path, 0.0));
+                        let containment = Some(track_edges.containment(&path, 0.0));
                         return Ok(LaptimeAnswer {
                             profile,
                             path,
@@ -142,7 +144,7 @@ impl LaptimeRequest {
             }
         };
         let profile = self.time(&path)?;
-        let containment = self.track.as_ref().map(|t| containment(t, &path, 0.0));
+        let containment = edges.as_ref().map(|e| e.containment(&path, 0.0));
         Ok(LaptimeAnswer {
             profile,
             path,

@@ -94,10 +94,25 @@ pub fn default_nodes(track: &Track, count: Option<usize>, mode: LapMode) -> Vec<
     if !track.nodes.is_empty() {
         return count.map_or_else(|| track.nodes.clone(), |c| curvature_nodes(track, c));
     }
+    placed_nodes(&TrackEdges::new(track), count, mode)
+}
+
+/// [`default_nodes`] of the track of `edges`, for a caller that has its
+/// edges already (they are not built again).
+pub fn default_nodes_within(edges: &TrackEdges, count: Option<usize>, mode: LapMode) -> Vec<usize> {
+    let track = edges.track();
+    if !track.nodes.is_empty() {
+        return count.map_or_else(|| track.nodes.clone(), |c| curvature_nodes(track, c));
+    }
+    placed_nodes(edges, count, mode)
+}
+
+/// The nodes [`default_nodes`] places on a track without its own.
+fn placed_nodes(edges: &TrackEdges, count: Option<usize>, mode: LapMode) -> Vec<usize> {
+    let track = edges.track();
     let cap = count.unwrap_or(MAX_AUTO_NODES);
     let first = count.unwrap_or_else(|| default_node_count(track));
     let mut nodes = curvature_nodes(track, first.min(AUTO_NODES_BEFORE_REFINEMENT));
-    let edges = TrackEdges::new(track);
     while nodes.len() < cap {
         let Ok(space) = CandidateSpace::new(track, &nodes) else {
             break;

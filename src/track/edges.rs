@@ -66,6 +66,11 @@ impl TrackEdges {
         }
     }
 
+    /// The track whose edges these are.
+    pub fn track(&self) -> &Track {
+        &self.track
+    }
+
     /// The nearest point of the center line to `p`, as segment, fraction and
     /// lateral offset (positive to the left).
     pub fn project(&self, p: Point) -> Projection {
