@@ -390,7 +390,7 @@ paths:
           schema: {type: number, minimum: 0.001}
         - name: active_limit
           in: query
-          description: "true: a last column `active_limit` in the tum layout (grip, traction, drive, power, brake, top_speed, none)."
+          description: "true: a last column `active_limit` in the tum layout (grip, diamond, traction, drive, power, brake, top_speed, none)."
           schema: {type: boolean}
       responses:
         "200":
@@ -569,7 +569,7 @@ paths:
           schema: {type: number, minimum: 0.001}
         - name: active_limit
           in: query
-          description: "true: a last column `active_limit` in the tum layout (grip, traction, drive, power, brake, top_speed, none)."
+          description: "true: a last column `active_limit` in the tum layout (grip, diamond, traction, drive, power, brake, top_speed, none)."
           schema: {type: boolean}
       responses:
         "200":
@@ -1298,10 +1298,11 @@ components:
         power_max: {type: number, nullable: true, minimum: 0.001, maximum: 1000000000, description: "Largest power at the wheels (W); default none. The lap time is then a short sequence of convex solves (`convex_solves`)."}
         width: {type: number, nullable: true, minimum: 0.001, maximum: 1000, description: "Overall width of the car (m); default none (a point). A job without `options.margin_m` keeps the line half the width plus 5 % of it from the edges."}
         source: {type: string, nullable: true, description: "Where the figures come from."}
+        combined_grip: {type: string, enum: [ellipse, diamond], description: "How longitudinal and lateral grip combine: ellipse, the friction ellipse (default); diamond, |F_long| / mu_long + |F_lat| / mu_lat <= N (TU Munich's calculator with its default dyn_model_exp 1)."}
     ActiveLimit:
       type: string
-      description: "The constraint that holds the car: friction ellipse (grip), rear-axle grip (traction), engine force (drive), engine power (power), brake force (brake), top speed (top_speed), or none within 0.1 % (a transition)."
-      enum: [grip, traction, drive, power, brake, top_speed, none]
+      description: "The constraint that holds the car: friction ellipse (grip), the diamond of a `combined_grip: diamond` car (diamond), rear-axle grip (traction), engine force (drive), engine power (power), brake force (brake), top speed (top_speed), or none within 0.1 % (a transition)."
+      enum: [grip, diamond, traction, drive, power, brake, top_speed, none]
     VehicleList:
       type: object
       additionalProperties: false

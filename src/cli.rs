@@ -170,7 +170,7 @@ struct OptimizeArgs {
     #[arg(long)]
     step: Option<f64>,
     /// Add the limit that holds the car at each point as a last column
-    /// `active_limit` of a `tum` --csv (grip, traction, drive, power,
+    /// `active_limit` of a `tum` --csv (grip, diamond, traction, drive, power,
     /// brake, top_speed).
     #[arg(long)]
     csv_active_limit: bool,

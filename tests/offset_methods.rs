@@ -780,3 +780,23 @@ fn a_comparison_of_the_four_methods_gives_a_line_for_each_on_a_circuit() {
         );
     }
 }
+
+#[test]
+fn auto_takes_any_node_count_up_to_the_limit_and_its_finer_polish_stays_within_it() {
+    // The finer polish doubles the control values: above half the limit it
+    // must stop at the limit, not refuse the run (Hockenheim's defaults
+    // once asked for 614 of 600: "the offset line takes between 12 and 600
+    // nodes, got 614").
+    let track = Track::builtin("UCB").expect("UCB");
+    let nodes = raceline::offset::MAX_CONTROLS / 2 + 10;
+    let options = OptimizeOptions {
+        nodes: Some(nodes),
+        ..options(Method::Auto, 10, 0.05)
+    };
+    let auto = line_of(&track, &Vehicle::f110(), &options);
+    let edge = independent_edge_distance(&track, &auto);
+    assert!(
+        edge >= 0.05 - 1e-3,
+        "{edge} m from the edges at a 0.05 m margin"
+    );
+}

@@ -628,8 +628,8 @@ function drawConvergence() {
 }
 
 // The limits of the speed program and their colours.
-const LIMITS = ["grip", "traction", "drive", "power", "brake", "top_speed", "none"];
-const LIMIT_COLOURS = ["#9ecae1", "#fdd0a2", "#fdae6b", "#bcbddc", "#fcbba1", "#c7e9c0", "#eeeeee"];
+const LIMITS = ["grip", "diamond", "traction", "drive", "power", "brake", "top_speed", "none"];
+const LIMIT_COLOURS = ["#9ecae1", "#6baed6", "#fdd0a2", "#fdae6b", "#bcbddc", "#fcbba1", "#c7e9c0", "#eeeeee"];
 
 // Runs of points held by one limit: [{x1, x2, limit}] in metres.
 function limitRuns(pts, end) {

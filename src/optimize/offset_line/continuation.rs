@@ -245,7 +245,13 @@ fn fine_polish(
     let Some(before) = lap_of(&polished.2, &space.grid(reference)) else {
         return Ok(None);
     };
-    let mut fine = level_with(space, 2 * space.dim())?.loosened();
+    // Twice the control values, at most as many as a space takes (a long
+    // circuit's polish may have more than half of them already).
+    let dim = (2 * space.dim()).min(crate::offset::MAX_CONTROLS);
+    if dim <= space.dim() {
+        return Ok(None);
+    }
+    let mut fine = level_with(space, dim)?.loosened();
     let grid = fine.grid(POLISH_SAMPLES_PER_CONTROL * space.dim());
     let check = fine.grid(CONTAIN_SAMPLES_PER_CONTROL * fine.dim());
     let z0 = fine.fit(&grid, &space.offsets_at(&polished.2, &grid.s));
