@@ -366,7 +366,7 @@ impl OffsetSpace {
     }
 
     /// The same space with each control value bounded by the widest room
-    /// over the middle of its support ([`LOOSE_SHARE`] of its largest
+    /// over the middle of its support (`LOOSE_SHARE`, 0.5, of its largest
     /// weight): looser than [`OffsetSpace::relaxed`], so that a control
     /// value can pass the room at its own peak, which a B-spline needs to
     /// touch an edge at an apex (the line there is a weighted mean of four
