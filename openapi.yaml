@@ -1613,7 +1613,7 @@ components:
             additionalProperties: false
             required: [label, initial_lap_time_s, lap_time_s, evaluations]
             properties:
-              label: {type: string, description: "mincurv, bo, center, shortest, lhs-1, lhs-2, ..."}
+              label: {type: string, description: "mincurv, bo, center, shortest, lhs-1, lhs-2, ..., explorer (the paper's search over long-wave changes of the best start, each line descended briefly)"}
               initial_lap_time_s: {type: number, nullable: true, description: "Lap time of the start itself on the search's grid (s); null where Algorithm 1 found no optimum."}
               lap_time_s: {type: number, nullable: true, description: "Lap time after its short descent on the search's grid (s)."}
               evaluations: {type: integer, minimum: 1, description: "Evaluations it took: its start and its descent's iterations."}

@@ -351,9 +351,27 @@ fn at_high_effort_auto_descends_the_fastest_of_its_starts_and_reports_them() {
     let r = line_of(&track, &Vehicle::f110(), &opts);
     let search = r.search.as_ref().expect("a search report");
     let labels: Vec<&str> = search.starts.iter().map(|s| s.label.as_str()).collect();
-    for l in ["mincurv", "center", "shortest", "lhs-1"] {
+    for l in ["mincurv", "center", "shortest", "lhs-1", "explorer"] {
         assert!(labels.contains(&l), "{labels:?}");
     }
+    // The explorer (the paper's search over long-wave changes of the best
+    // start's line, each line descended briefly) starts from the fastest
+    // other start, ends no slower, and descended every line it tried.
+    let explorer = search
+        .starts
+        .iter()
+        .find(|s| s.label == "explorer")
+        .unwrap();
+    let others = search
+        .starts
+        .iter()
+        .filter(|s| s.label != "explorer")
+        .map(|s| s.lap_time_s.unwrap())
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(explorer.initial_lap_time_s, Some(others));
+    assert!(explorer.lap_time_s.unwrap() <= others);
+    let plan = Effort::High.search_plan().explorer.unwrap();
+    assert!(explorer.evaluations >= plan.initial + plan.iterations);
     let times: Vec<f64> = search
         .starts
         .iter()

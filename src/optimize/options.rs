@@ -75,7 +75,9 @@ pub enum Effort {
     #[default]
     Normal,
     /// Twice the default budget, and the global layer: several starts,
-    /// each a short coarse descent, the fastest descended in full. (Twice
+    /// each a short coarse descent, then the paper's search over changes
+    /// of the fastest one's line (each line descended briefly), the
+    /// fastest of all descended in full. (Twice
     /// the control values too was measured and left out: UCB standing
     /// 4.2132 s against 4.2299, but ETHZ 6.6163 against 6.4908 and
     /// ETHZMobil 4.3344 against 4.3311, the finer descent converging
@@ -109,18 +111,40 @@ pub struct SearchPlan {
     pub spread: f64,
     /// Descent iterations of each start on the coarsest level.
     pub iterations: usize,
+    /// The paper's Bayesian optimisation as the explorer of the coarsest
+    /// level after the starts (`None`: none).
+    pub explorer: Option<ExplorerPlan>,
+}
+
+/// The budget of the global layer's explorer: the paper's search over
+/// long-wave changes of the best start's line, each line descended briefly
+/// before its lap time is taken.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ExplorerPlan {
+    /// Search coordinates (a coarse cubic B-spline over the coarsest
+    /// level's control values).
+    pub coordinates: usize,
+    /// Random initial lines (the best start's line first).
+    pub initial: usize,
+    /// Lines chosen by expected improvement after them.
+    pub iterations: usize,
+    /// Descent iterations of each line before its lap time is taken.
+    pub descent: usize,
 }
 
 impl SearchPlan {
     /// Evaluations the plan records at most: every start (the reference,
     /// the paper's line, the center line, the shortest path and the
-    /// perturbations), its own and its descent's.
+    /// perturbations), its own and its descent's; the explorer's lines
+    /// and the descent of its best.
     pub fn records(&self) -> usize {
         if !self.search {
-            0
-        } else {
-            (4 + self.perturbed) * (self.iterations + 1)
+            return 0;
         }
+        let explorer = self.explorer.map_or(0, |e| {
+            (e.initial + e.iterations) * e.descent + self.iterations
+        });
+        (4 + self.perturbed) * (self.iterations + 1) + explorer
     }
 }
 
@@ -143,12 +167,19 @@ impl Effort {
                 perturbed: 0,
                 spread: 0.0,
                 iterations: 0,
+                explorer: None,
             },
             Effort::High => SearchPlan {
                 search: true,
                 perturbed: 4,
                 spread: 0.5,
                 iterations: 30,
+                explorer: Some(ExplorerPlan {
+                    coordinates: 12,
+                    initial: 10,
+                    iterations: 20,
+                    descent: 10,
+                }),
             },
         }
     }

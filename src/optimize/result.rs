@@ -253,7 +253,8 @@ pub struct SearchReport {
 /// One start of the search.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct StartReport {
-    /// What the start is: `mincurv`, `center`, `shortest`, `bo`, `lhs-1`, ...
+    /// What the start is: `mincurv`, `center`, `shortest`, `bo`, `lhs-1`, ...,
+    /// `explorer` (the global layer's Bayesian optimisation).
     pub label: String,
     /// Lap time of the start itself on the search's grid (s), `None` where
     /// Algorithm 1 found no optimum.

@@ -6,15 +6,22 @@
 //! frame's reference), the track's center line, the shortest path, on a
 //! standing start the paper's search's line, and lines perturbed from the
 //! minimum-curvature line by a Latin hypercube over the coarse control
-//! values (a seeded RNG: the same seed, the same starts).
+//! values (a seeded RNG: the same seed, the same starts). After them the
+//! explorer: the paper's Bayesian optimisation over long-wave changes of
+//! the fastest start's line, each line it tries descended for a few
+//! iterations before its lap time is taken (the Gaussian process models
+//! the descended lap time, so the search looks for basins, not points),
+//! its best line descended as far as the starts were.
 //!
 //! The lap times of the starts compare among themselves (one grid); the
 //! run's report ([`SearchReport`]) says how many there were, their spread
 //! and which one won.
 //!
-//! Reference: M. D. McKay, R. J. Beckman and W. J. Conover, "A comparison
-//! of three methods for selecting values of input variables in the
-//! analysis of output from a computer code", Technometrics 21(2), 1979.
+//! References: A. Jain and M. Morari, "Computing the racing line using
+//! Bayesian optimization", IEEE CDC 2020 (the search); M. D. McKay,
+//! R. J. Beckman and W. J. Conover, "A comparison of three methods for
+//! selecting values of input variables in the analysis of output from a
+//! computer code", Technometrics 21(2), 1979.
 
 use super::continuation::levels_of;
 use super::mintime;
@@ -22,13 +29,19 @@ use super::record::Recorder;
 use super::sampling::SAMPLES_PER_CONTROL;
 use crate::geometry::Point;
 use crate::laptime::LapMode;
+use crate::laptime::SolveStatus;
 use crate::offset::{OffsetGrid, OffsetSpace};
+use crate::optimize::bayesopt::acquisition::Acquisition;
+use crate::optimize::bayesopt::search::{search_with, OffsetProblem, Outcome, Problem};
 use crate::optimize::bounded::minimize_box;
 use crate::optimize::error::OptimizeError;
+use crate::optimize::method::Method;
+use crate::optimize::options::{ExplorerPlan, OptimizeOptions};
 use crate::optimize::result::{SearchReport, StartReport};
 use crate::vehicle::Vehicle;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use std::cell::RefCell;
 
 /// The starting lines of a search on `space` (control values of `space`):
 /// `first` (the frame's reference, labelled by the caller) and any others
@@ -140,11 +153,13 @@ fn path_length_gradient(p: &[Point], closed: bool) -> (f64, Vec<Point>) {
 /// coarse-to-fine descent on `space` (its convex-hull bounds: every line
 /// inside), every iteration recorded in `rec`; returns the report and the
 /// winner's line carried into `space`.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn explore(
     space: &OffsetSpace,
     vehicle: &Vehicle,
     starts: &[(String, Vec<f64>)],
     iterations: usize,
+    explorer: Option<(ExplorerPlan, u64)>,
     rec: &mut Recorder,
     lap_of: &dyn Fn(&[f64], &OffsetGrid) -> Option<f64>,
     reference_points: usize,
@@ -189,25 +204,206 @@ pub(super) fn explore(
             evaluations,
         });
     }
-    let Some((k, _, x)) = best else {
+    let Some((k, t_best, x)) = best else {
         return Err(if rec.cancelled {
             OptimizeError::Cancelled
         } else {
             OptimizeError::NoFeasibleLine(rec.history.len())
         });
     };
+    let mut winner = (starts[k].0.clone(), t_best, x);
+    if let Some((plan, seed)) = explorer.filter(|_| !rec.cancelled) {
+        let found = search_coarse(
+            &coarse, &grid, vehicle, &winner.2, plan, seed, iterations, rec,
+        );
+        if let Some((report, t, x)) = found {
+            // The explorer starts from the best start's line.
+            reports.push(StartReport {
+                initial_lap_time_s: Some(winner.1),
+                ..report
+            });
+            if t < winner.1 {
+                winner = (EXPLORER_LABEL.to_string(), t, x);
+            }
+        }
+    }
+    let (label, _, x) = winner;
     let fine = space.grid(SAMPLES_PER_CONTROL * space.dim());
     let z = space.fit(&fine, &coarse.offsets_at(&x, &fine.s));
     Ok((
         SearchReport {
             starts: reports,
-            winner: starts[k].0.clone(),
+            winner: label,
             controls: coarse.dim(),
             points: grid.len(),
         },
         z,
     ))
 }
+
+/// The label of the explorer's line in the search's report.
+pub const EXPLORER_LABEL: &str = "explorer";
+
+/// Lines of the paper-style offset search around a reference line, each
+/// descended for a few iterations: the objective of the explorer is the
+/// lap time a short descent reaches from a line, so that the search looks
+/// for basins, not for points.
+/// A descent's iterates (line, lap time), its best line and lap time.
+type Iterates = (Vec<(Vec<f64>, f64)>, Vec<f64>, Option<f64>);
+
+struct DescendedLines<'a> {
+    lines: OffsetProblem<'a>,
+    vehicle: &'a Vehicle,
+    grid: OffsetGrid,
+    descent: usize,
+    /// The last evaluation's descent: its iterates with their lap times,
+    /// its best line and lap time (the observer records them).
+    last: RefCell<Iterates>,
+}
+
+impl Problem for DescendedLines<'_> {
+    fn dim(&self) -> usize {
+        self.lines.dim()
+    }
+
+    fn params_of_unit(&self, x: &[f64]) -> Vec<f64> {
+        self.lines.params_of_unit(x)
+    }
+
+    fn unit_of_params(&self, w: &[f64]) -> Vec<f64> {
+        self.lines.unit_of_params(w)
+    }
+
+    fn evaluate(&self, w: &[f64]) -> Outcome {
+        let z = self.lines.controls(w);
+        let space = self.lines.space();
+        let mut iterates = Vec::new();
+        let d = mintime::min_time(
+            space,
+            &self.grid,
+            self.vehicle,
+            &z,
+            self.descent,
+            &mut |_, zi, t| {
+                iterates.push((zi.to_vec(), t));
+                true
+            },
+        );
+        let lap = d.value.is_finite().then_some(d.value);
+        *self.last.borrow_mut() = (iterates, d.x, lap);
+        Outcome::unconstrained(lap, lap.map(|_| SolveStatus::Optimal))
+    }
+
+    /// The coarse level's convex-hull bounds hold every line inside.
+    fn constrained(&self) -> bool {
+        false
+    }
+
+    fn margin(&self) -> f64 {
+        self.lines.margin()
+    }
+
+    fn constraint_scale(&self) -> f64 {
+        self.lines.constraint_scale()
+    }
+
+    /// The reference line itself first.
+    fn start(&self) -> Option<Vec<f64>> {
+        self.lines.start()
+    }
+}
+
+/// The explorer ([`ExplorerPlan`]): the paper's search (expected improvement on a Gaussian
+/// process, [`search_with`]) over `plan.coordinates` long-wave changes of
+/// the line `reference` of the coarse level `coarse` (every coordinate
+/// reaching a quarter of the mean track width either side), each line
+/// descended for `plan.descent` iterations on `grid` before its lap time is
+/// taken; the best descended line is descended on to `iterations` in all,
+/// as the other starts were. Every descent's iterations are recorded in
+/// `rec` (the report's `evaluations` counts them). Returns the explorer's report, lap time and line
+/// (`None` where no line was timed or the run was cancelled).
+#[allow(clippy::too_many_arguments)]
+fn search_coarse(
+    coarse: &OffsetSpace,
+    grid: &OffsetGrid,
+    vehicle: &Vehicle,
+    reference: &[f64],
+    plan: ExplorerPlan,
+    seed: u64,
+    iterations: usize,
+    rec: &mut Recorder,
+) -> Option<(StartReport, f64, Vec<f64>)> {
+    let dims = plan.coordinates.clamp(4, coarse.dim());
+    let problem = DescendedLines {
+        lines: OffsetProblem::new(
+            vehicle,
+            coarse.clone(),
+            reference.to_vec(),
+            dims,
+            grid.len(),
+            grid.len(),
+        ),
+        vehicle,
+        grid: grid.clone(),
+        descent: plan.descent,
+        last: RefCell::new((Vec::new(), Vec::new(), None)),
+    };
+    let options = OptimizeOptions {
+        method: Method::Bo,
+        acquisition: Acquisition::Ei,
+        initial: plan.initial,
+        iterations: Some(plan.iterations),
+        seed: seed ^ EXPLORER_SEED_SALT,
+        ..OptimizeOptions::default()
+    };
+    let cancel = rec.cancel;
+    let mut evaluations = 0;
+    let mut best: Option<(f64, Vec<f64>)> = None;
+    search_with(
+        &problem,
+        &options,
+        &options.acquisition,
+        &mut |_| {
+            let (iterates, x, lap) = problem.last.take();
+            evaluations += iterates.len();
+            for (zi, t) in &iterates {
+                rec.record(zi, Some(*t), None);
+            }
+            if let Some(t) = lap {
+                if best.as_ref().is_none_or(|b| t < b.0) {
+                    best = Some((t, x));
+                }
+            }
+        },
+        cancel,
+        &[],
+    );
+    let (mut lap, mut x) = best?;
+    let more = iterations.saturating_sub(plan.descent);
+    if more > 0 && !rec.cancelled {
+        let d = mintime::min_time(coarse, grid, vehicle, &x, more, &mut |_, zi, t| {
+            evaluations += 1;
+            rec.record(zi, Some(t), None)
+        });
+        if d.value.is_finite() && d.value < lap {
+            (lap, x) = (d.value, d.x);
+        }
+    }
+    Some((
+        StartReport {
+            label: EXPLORER_LABEL.to_string(),
+            initial_lap_time_s: None,
+            lap_time_s: Some(lap),
+            evaluations,
+        },
+        lap,
+        x,
+    ))
+}
+
+/// Salt of the explorer's RNG, so that its stream differs from the
+/// paper's search's and the Latin hypercube's for the same seed.
+const EXPLORER_SEED_SALT: u64 = 0x6578_706c_6f72_6572;
 
 #[cfg(test)]
 mod tests {

@@ -71,6 +71,9 @@ pub(super) fn explore_starts(
         vehicle,
         &list,
         plan.iterations,
+        plan.explorer
+            .filter(|_| std::env::var("NOEXP").is_err())
+            .map(|e| (e, options.seed)),
         rec,
         lap_of,
         reference_points(space, options),

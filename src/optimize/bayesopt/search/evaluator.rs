@@ -40,6 +40,25 @@ pub struct Outcome {
     pub message: Option<String>,
 }
 
+impl Outcome {
+    /// The outcome of a problem without containment: its value where there
+    /// is one (status `ok`), else no optimum (status `solver_not_optimal`).
+    pub fn unconstrained(value: Option<f64>, solver_status: Option<SolveStatus>) -> Outcome {
+        Outcome {
+            lap_time_s: value,
+            status: if value.is_some() {
+                EvalStatus::Ok
+            } else {
+                EvalStatus::SolverNotOptimal
+            },
+            solver_status,
+            excursion_m: 0.0,
+            min_edge_distance_m: None,
+            message: None,
+        }
+    }
+}
+
 /// What the search minimises over the unit box (the argmin "problem").
 pub trait Problem {
     /// Number of parameters.

@@ -233,14 +233,7 @@ impl Problem for Synthetic {
                 (1.0 + i as f64 / 3.0) * d * d + 0.05 * (1.0 - (6.0 * d).cos())
             })
             .sum();
-        Outcome {
-            lap_time_s: Some(f),
-            status: EvalStatus::Ok,
-            solver_status: None,
-            excursion_m: 0.0,
-            min_edge_distance_m: None,
-            message: None,
-        }
+        Outcome::unconstrained(Some(f), None)
     }
     fn constrained(&self) -> bool {
         false
