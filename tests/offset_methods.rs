@@ -799,4 +799,13 @@ fn auto_takes_any_node_count_up_to_the_limit_and_its_finer_polish_stays_within_i
         edge >= 0.05 - 1e-3,
         "{edge} m from the edges at a 0.05 m margin"
     );
+    // Above half the limit the finer polish splits the knot spans where
+    // the gradient is largest, up to the limit: its line (where it won)
+    // has exactly the limit's control values, else the polish's.
+    let max = raceline::offset::MAX_CONTROLS;
+    assert!(
+        auto.w.len() == nodes || auto.w.len() == max,
+        "{} control values ({nodes} asked, at most {max})",
+        auto.w.len()
+    );
 }

@@ -9,7 +9,7 @@ mod frame;
 mod region;
 mod space;
 
-pub use bspline::{Basis, CubicBSpline};
+pub use bspline::{Basis, CubicBSpline, KnotSpline};
 pub use frame::{FramePoint, ReferenceFrame};
 pub use region::TrackRegion;
 pub use space::{standing_course, OffsetError, OffsetGrid, OffsetSpace, MAX_CONTROLS};

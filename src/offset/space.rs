@@ -6,7 +6,7 @@
 //! every s and not only at sample points; the bounds also keep d kappa_c
 //! below 1, so the line never folds over the reference.
 
-use super::bspline::{Basis, CubicBSpline};
+use super::bspline::{Basis, CubicBSpline, KnotSpline};
 use super::frame::{FramePoint, ReferenceFrame};
 use crate::geometry::Point;
 use crate::laptime::LapMode;
@@ -65,7 +65,7 @@ pub struct OffsetSpace {
     /// first node, around and to the first node again) where the track has
     /// nodes, else one lap.
     course_m: f64,
-    spline: CubicBSpline,
+    spline: Spline,
     /// u(s) on a uniform grid of the course: the integral of the control
     /// density, which is piecewise linear between the grid points, so that
     /// u(s) is piecewise quadratic and its slope continuous. (With u(s)
@@ -92,6 +92,50 @@ pub struct OffsetSpace {
     margin_m: f64,
     /// Offsets the standing course starts and ends at (m).
     ends: [f64; 2],
+}
+
+/// The B-spline of a space's offsets: on uniform knots (every space a
+/// constructor builds) or on knots split where a line needs freedom
+/// ([`OffsetSpace::split_where`]).
+#[derive(Clone, Debug)]
+enum Spline {
+    Uniform(CubicBSpline),
+    Knots(KnotSpline),
+}
+
+impl Spline {
+    fn basis(&self, u: f64) -> Basis {
+        match self {
+            Spline::Uniform(b) => b.basis(u),
+            Spline::Knots(k) => k.basis(u),
+        }
+    }
+
+    /// The range of u.
+    fn range(&self) -> f64 {
+        match self {
+            Spline::Uniform(b) => b.spans() as f64,
+            Spline::Knots(k) => k.range(),
+        }
+    }
+
+    /// Where control value m peaks, in u.
+    fn peak(&self, m: usize) -> f64 {
+        match self {
+            // Periodic: control m's basis is centred on u = m.
+            Spline::Uniform(b) if b.spans() == b.controls() => m as f64,
+            // Clamped: Greville-like position.
+            Spline::Uniform(b) => (m as f64 - 1.0).clamp(0.0, b.spans() as f64),
+            Spline::Knots(k) => k.greville(m),
+        }
+    }
+
+    fn knots(&self) -> KnotSpline {
+        match self {
+            Spline::Uniform(b) => KnotSpline::of_uniform(b),
+            Spline::Knots(k) => k.clone(),
+        }
+    }
 }
 
 /// The samples of an offset line at fixed arc lengths, with everything an
@@ -238,7 +282,7 @@ impl OffsetSpace {
             frame,
             mode,
             course_m,
-            spline,
+            spline: Spline::Uniform(spline),
             warp,
             rate,
             lower: vec![f64::NEG_INFINITY; count],
@@ -250,6 +294,53 @@ impl OffsetSpace {
             ends,
         };
         space.bound(grid)?;
+        Ok(space)
+    }
+
+    /// The space with a knot inserted in the middle of the `share` of its
+    /// knot spans (at least one) whose samples of `grid` (a grid of this
+    /// space) carry the most `weight` (one a sample, e.g. the size of the
+    /// lap time's gradient there): more freedom where moving the line pays
+    /// (the apexes, the braking zones), none added on the straights, and
+    /// every line of this space a line of the new one (knot insertion), so
+    /// that a line carried over by [`OffsetSpace::fit`] is the same line.
+    /// The new control values are bounded as a constructor bounds them (by
+    /// the room over their supports, the standing course's ends pinned);
+    /// the spaces' grids of the same points sample the same arc lengths.
+    pub fn split_where(
+        &self,
+        grid: &OffsetGrid,
+        weight: &[f64],
+        share: f64,
+    ) -> Result<OffsetSpace, OffsetError> {
+        let knots = self.spline.knots();
+        let spans = knots.spans();
+        let mut score = vec![0.0; spans];
+        for (&s, &w) in grid.s.iter().zip(weight) {
+            score[knots.span_of(self.u(s))] += w.max(0.0);
+        }
+        let mut order: Vec<usize> = (0..spans).collect();
+        order.sort_by(|&a, &b| score[b].total_cmp(&score[a]).then(a.cmp(&b)));
+        let room = MAX_CONTROLS.saturating_sub(self.dim());
+        let count = ((share.clamp(0.0, 1.0) * spans as f64).round() as usize)
+            .max(1)
+            .min(room);
+        let mut split = vec![false; spans];
+        for &k in order.iter().take(count) {
+            split[k] = true;
+        }
+        let spline = knots.split(&split);
+        let n = spline.controls();
+        let mut space = OffsetSpace {
+            spline: Spline::Knots(spline),
+            lower: vec![f64::NEG_INFINITY; n],
+            upper: vec![f64::INFINITY; n],
+            hull: [Vec::new(), Vec::new()],
+            peak: [vec![f64::NEG_INFINITY; n], vec![f64::INFINITY; n]],
+            loose: [vec![f64::INFINITY; n], vec![f64::NEG_INFINITY; n]],
+            ..self.clone()
+        };
+        space.bound(self.warp.len() - 1)?;
         Ok(space)
     }
 
@@ -325,7 +416,10 @@ impl OffsetSpace {
         }
         self.hull = [self.lower.clone(), self.upper.clone()];
         if let Some(m) = (0..self.lower.len()).find(|&m| self.lower[m] > self.upper[m]) {
-            let u = m as f64 / self.lower.len() as f64 * self.spline.spans() as f64;
+            let u = match &self.spline {
+                Spline::Uniform(b) => m as f64 / self.lower.len() as f64 * b.spans() as f64,
+                Spline::Knots(k) => k.greville(m),
+            };
             let i = self.warp.partition_point(|&w| w < u).min(grid);
             return Err(OffsetError::TooNarrow {
                 s_m: (i as f64 * ds) % length,
@@ -581,15 +675,9 @@ impl OffsetSpace {
     /// The reference arc length of every control value's peak (m), for plots.
     pub fn control_positions(&self) -> Vec<f64> {
         let grid = self.warp.len() - 1;
-        let spans = self.spline.spans() as f64;
         (0..self.dim())
             .map(|m| {
-                let u = match self.mode {
-                    LapMode::Flying => m as f64,
-                    LapMode::Standing => {
-                        (m as f64 - 1.0).clamp(0.0, spans) // Greville-like position
-                    }
-                };
+                let u = self.spline.peak(m);
                 let i = self.warp.partition_point(|&w| w < u).min(grid);
                 i as f64 * self.course_m / grid as f64
             })
@@ -619,7 +707,7 @@ impl OffsetSpace {
     /// per control value stay the same everywhere, so a line cannot bend
     /// between samples more than the B-spline allows.
     pub fn grid(&self, points: usize) -> OffsetGrid {
-        let spans = self.spline.spans() as f64;
+        let spans = self.spline.range();
         let s: Vec<f64> = match self.mode {
             LapMode::Flying => (0..points)
                 .map(|i| self.s_of_u(spans * i as f64 / points as f64))
@@ -735,6 +823,16 @@ mod tests {
         }
     }
 
+    /// The largest distance (m) between the line of z on `grid` and the
+    /// offsets `d`.
+    fn largest_misfit(grid: &OffsetGrid, z: &[f64], d: &[f64]) -> f64 {
+        grid.offsets(z)
+            .iter()
+            .zip(d)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max)
+    }
+
     #[test]
     fn a_line_with_half_the_control_values_fits_exactly_into_the_finer_space() {
         let track = Track::builtin("UCB").unwrap();
@@ -753,12 +851,7 @@ mod tests {
         // periodic cubic B-splines nest when the count doubles: the fit is
         // exact and inside the finer space's (looser) bounds.
         assert_eq!(coarse.grid(points).s, grid.s);
-        let err = grid
-            .offsets(&zf)
-            .iter()
-            .zip(&d)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max);
+        let err = largest_misfit(&grid, &zf, &d);
         assert!(err < 1e-6, "largest misfit {err} m");
         // Offsets outside the bounds are clamped into them.
         let far = fine.fit(&grid, &vec![100.0; points]);
@@ -933,5 +1026,64 @@ mod tests {
             dz < 1e-2 * space.frame().mean_width(),
             "controls off by {dz} m"
         );
+    }
+    #[test]
+    fn split_where_adds_control_values_where_the_weight_is_and_keeps_every_line() {
+        let track = Track::builtin("UCB").unwrap();
+        let margin = 0.03;
+        for mode in [LapMode::Flying, LapMode::Standing] {
+            let space = OffsetSpace::new(&track, mode, None, margin).unwrap();
+            let grid = space.grid(8 * space.dim());
+            // Weight only on the first half of the course, growing along it.
+            let half = 0.5 * space.course_m();
+            let weight: Vec<f64> = grid
+                .s
+                .iter()
+                .map(|&s| if s < half { 1.0 + s } else { 0.0 })
+                .collect();
+            let split = space.split_where(&grid, &weight, 0.2).unwrap();
+            let added = split.dim() - space.dim();
+            assert!(added >= 5, "{added} added to {}", space.dim());
+            // The new control values sit where the weight is: beyond the
+            // first half (and a span's reach past it) no more than before.
+            let reach = 0.1 * space.course_m();
+            let beyond = |sp: &OffsetSpace| {
+                sp.control_positions()
+                    .iter()
+                    .filter(|&&s| s > half + reach && s < space.course_m() - reach)
+                    .count()
+            };
+            assert_eq!(beyond(&split), beyond(&space), "{mode:?}");
+            // A line of the space is a line of the split one: fitted at
+            // the same samples, the same offsets.
+            let z: Vec<f64> = (0..space.dim())
+                .map(|m| {
+                    let (lo, hi) = (space.lower()[m], space.upper()[m]);
+                    0.5 * (lo + hi) + 0.2 * (m as f64 * 0.4).sin() * (hi - lo)
+                })
+                .collect();
+            let d = grid.offsets(&z);
+            let split_grid = split.grid(8 * space.dim());
+            assert_eq!(split_grid.s, grid.s);
+            let zs = split.fit(&split_grid, &d);
+            let worst = largest_misfit(&split_grid, &zs, &d);
+            assert!(worst < 1e-6, "{mode:?}: largest misfit {worst} m");
+            // Its bounds keep every line inside (the convex hull): all its
+            // control values at the upper bound, then at the lower, checked
+            // against the frame's widths at dense samples.
+            let check = split.grid(80 * split.dim());
+            for z in [split.upper().to_vec(), split.lower().to_vec()] {
+                let room = check
+                    .offsets(&z)
+                    .iter()
+                    .zip(&check.s)
+                    .map(|(d, &s)| {
+                        let (wl, wr) = space.frame().widths(s);
+                        (wl - margin - d).min(wr - margin + d)
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                assert!(room > -1e-6, "{mode:?}: {room} m outside");
+            }
+        }
     }
 }

@@ -12,7 +12,7 @@ use super::sampling::SAMPLES_PER_CONTROL;
 use crate::optimize::error::OptimizeError;
 use crate::optimize::options::{Effort, OptimizeOptions};
 
-use crate::laptime::LapMode;
+use crate::laptime::{min_lap_time_with_gradient, LapMode, SolverSettings};
 use crate::offset::{OffsetGrid, OffsetSpace};
 use crate::vehicle::Vehicle;
 /// Fewest control values of a coarse level.
@@ -251,7 +251,25 @@ fn fine_polish(
     if dim <= space.dim() {
         return Ok(None);
     }
-    let mut fine = level_with(space, dim)?.loosened();
+    let mut fine = if 2 * space.dim() > crate::offset::MAX_CONTROLS {
+        // Where twice the control values would pass the most a space
+        // takes, the knot spans whose samples carry the largest lap-time
+        // gradient are split, as many as the cap leaves (knot insertion:
+        // the polished line is carried over exactly, which the fit into a
+        // uniform space of other than twice the values does not do).
+        let polish_grid = space.grid(POLISH_SAMPLES_PER_CONTROL * space.dim());
+        let weight = gradient_weight(space, &polish_grid, vehicle, &polished.2);
+        let spans = space.dim()
+            - if space.mode() == LapMode::Standing {
+                3
+            } else {
+                0
+            };
+        let share = (dim - space.dim()) as f64 / spans as f64;
+        space.split_where(&polish_grid, &weight, share)?.loosened()
+    } else {
+        level_with(space, dim)?.loosened()
+    };
     let grid = fine.grid(POLISH_SAMPLES_PER_CONTROL * space.dim());
     let check = fine.grid(CONTAIN_SAMPLES_PER_CONTROL * fine.dim());
     let z0 = fine.fit(&grid, &space.offsets_at(&polished.2, &grid.s));
@@ -280,4 +298,25 @@ fn fine_polish(
     }
     rec.best = Some(polished);
     Ok(None)
+}
+
+/// The size of the lap time's gradient at every sample of `grid` (a grid
+/// of `space`) for its line z: |dT/dP . n|, the lap time's change per metre
+/// the sample moves across the track (zero at every sample where the line
+/// cannot be timed).
+fn gradient_weight(
+    space: &OffsetSpace,
+    grid: &OffsetGrid,
+    vehicle: &Vehicle,
+    z: &[f64],
+) -> Vec<f64> {
+    let path = grid.path(z);
+    match min_lap_time_with_gradient(&path, vehicle, space.mode(), &SolverSettings::default()) {
+        Ok((profile, g)) if profile.status.is_optimal() => g
+            .iter()
+            .zip(&grid.frame)
+            .map(|(g, f)| (g[0] * f.normal[0] + g[1] * f.normal[1]).abs())
+            .collect(),
+        _ => vec![0.0; grid.len()],
+    }
 }
