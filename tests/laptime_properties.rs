@@ -241,8 +241,8 @@ fn speeds_converge_to_the_friction_limit_of_the_splines_own_curvature() {
 /// method solved tightly, on every built-in track's candidate line at a
 /// third of the bounds, every preset car (drag, downforce, ellipse, top
 /// speed, force caps, power's tangent sequence), standing and flying: the
-/// same lap time (the crossover's exact optimum to 1e-9) and the same
-/// exact gradient.
+/// same lap time (the reduced method at 1e-10 and the crossover: the exact
+/// optimum to 1e-9) and the same exact gradient.
 #[test]
 fn the_reduced_solver_matches_the_conic_program_on_every_track_car_and_lap() {
     let conic = SolverSettings {
@@ -250,8 +250,11 @@ fn the_reduced_solver_matches_the_conic_program_on_every_track_car_and_lap() {
         tolerance: 1e-10,
         ..SolverSettings::default()
     };
+    // Tight, as the crossover: the method's own optimum (at the settings'
+    // default 1e-7 it stops, like the banded method, within that).
     let reduced = SolverSettings {
         reduced: true,
+        tolerance: 1e-10,
         ..SolverSettings::default()
     };
     let crossover = SolverSettings::reporting();
@@ -271,7 +274,7 @@ fn the_reduced_solver_matches_the_conic_program_on_every_track_car_and_lap() {
                 let path = cs.line(&w, n, mode).unwrap().path();
                 let (slow, g_slow) = min_lap_time_with_gradient(&path, &veh, mode, &conic).unwrap();
                 for (solver, settings, lap_tolerance) in [
-                    ("reduced", &reduced, 1e-6),
+                    ("reduced", &reduced, 1e-9),
                     ("crossover", &crossover, 1e-9),
                     ("windows", &windows, 1e-9),
                 ] {

@@ -43,6 +43,17 @@ use crate::vehicle::Vehicle;
 /// The Newton steps of one active-set finish (`crossover`).
 const CROSSOVER_STEPS: u32 = 4;
 
+/// The least complementarity gap of the start, relative to V: the
+/// least-squares mu alone collapses where the rows' coefficients grow with
+/// N (their terms in J'(1 / s) cancel and outweigh grad V): on the
+/// descent's flying laps of circuits at N >= 568 it came out negative,
+/// floored at 1e-12, and from there the iterations stalled at a primal
+/// residual of 0.15 for all 80 iterations, so that every one of those
+/// solves fell back to the conic methods. Measured on 4400 solves of the
+/// descents of Norisring, Spielberg, Monza, UCB and ETHZ: 0.3 / 1 / 3 give
+/// 87.6 k / 81.5 k / 79.0 k iterations and 1 / 0 / 3 fallbacks.
+const START_GAP: f64 = 1.0;
+
 /// The fraction of the step to the boundary taken per iteration.
 const STEP_FRACTION: f64 = 0.99;
 
@@ -560,7 +571,8 @@ impl Program {
         }
         // Back off the sweep's profile into the interior; slacks of at
         // least 1 and lambda = mu / s with the mu closest to stationarity
-        // (least squares): about as few iterations as any warm start tried
+        // (least squares), but a complementarity gap of at least
+        // START_GAP V: about as few iterations as any warm start tried
         // (slacks of 1e-3 to 1, mu 0.1 to 10 times that), on ETHZ and Monza.
         for v in x.iter_mut().skip(ff) {
             *v = (*v * 0.99).max(1e-12);
@@ -572,7 +584,7 @@ impl Program {
         let mut lambda = {
             let mut grad_v = vec![0.0; n];
             let mut hess = vec![[0.0; 3]; nseg];
-            self.objective(&x, &mut grad_v, &mut hess);
+            let v0 = self.objective(&x, &mut grad_v, &mut hess);
             let mut jt = vec![0.0; n];
             for (i, r) in rows.iter().enumerate() {
                 let (p0, p1) = self.row_points(i);
@@ -583,7 +595,7 @@ impl Program {
             }
             let num: f64 = grad_v[ff..].iter().zip(&jt[ff..]).map(|(g, j)| g * j).sum();
             let den: f64 = jt[ff..].iter().map(|j| j * j).sum();
-            let mu = (-num / den).max(1e-12);
+            let mu = (-num / den).max(START_GAP * v0 / m as f64);
             s.iter().map(|s| mu / s).collect::<Vec<f64>>()
         };
         let mut grad_v = vec![0.0; n];
@@ -630,7 +642,10 @@ impl Program {
                         iterations,
                     });
                 }
-            } else if gap <= tolerance * v && rp_max <= tolerance && rd_max <= tolerance * gscale {
+            } else if gap <= tolerance * v
+                && rp_max <= tolerance
+                && self.stationarity(&x, &rd, v) <= 10.0 * tolerance
+            {
                 return self
                     .certify(&x, &lambda, tolerance, iter)
                     .map(Outcome::Certified);
@@ -788,10 +803,31 @@ impl Program {
         a
     }
 
+    /// The stationarity residual rd = grad V + J' lambda at x, as the
+    /// first-order change of V it allows, relative: sum_p |rd_p| x_p / V.
+    /// For a feasible x and lambda >= 0, V(x) - V* <= gap + rd . (x - x*)
+    /// (the Lagrangian is convex in x), so with x* within a factor of two
+    /// of x at every point this bounds the dual residual's share of the
+    /// lap time's error. Unlike max |rd| / max |grad V|, it does not ask
+    /// for digits that the sum of the rows' terms (lambda times
+    /// coefficients that grow with N, cancelling to grad V) does not carry:
+    /// on the descent's flying laps at N = 2000-2700 that measure stalls at
+    /// 1e-9 to 1e-7 while the gap falls to 1e-18.
+    pub(super) fn stationarity(&self, x: &[f64], rd: &[f64], v: f64) -> f64 {
+        let ff = self.first_free();
+        rd[ff..]
+            .iter()
+            .zip(&x[ff..])
+            .map(|(r, x)| r.abs() * x.abs())
+            .sum::<f64>()
+            / v
+    }
+
     /// The KKT certificate at x itself: every row within `tolerance` of
-    /// feasible, the stationarity residual and the complementarity gap
-    /// (lambda' max(-g, 0)) within `tolerance` relative; then the duals in
-    /// the conic layout.
+    /// feasible, the stationarity residual ([`Program::stationarity`]) and
+    /// the complementarity gap (lambda' max(-g, 0)) within 10 `tolerance`
+    /// relative (together a bound on V's excess over the optimum); then the
+    /// duals in the conic layout.
     pub(super) fn certify(
         &self,
         x: &[f64],
@@ -820,9 +856,8 @@ impl Program {
                 rd[p1] += lambda[i] * r.grad[1];
             }
         }
-        let gscale = grad_v[ff..].iter().fold(0.0f64, |a, g| a.max(g.abs()));
-        let rd_max = rd[ff..].iter().fold(0.0f64, |a, g| a.max(g.abs()));
-        if !(gap <= 10.0 * tolerance * v && rd_max <= 10.0 * tolerance * gscale) {
+        let stationarity = self.stationarity(x, &rd, v);
+        if !(gap <= 10.0 * tolerance * v && stationarity <= 10.0 * tolerance) {
             return None;
         }
         if x[ff..].iter().any(|&b| !(b.is_finite() && b > 0.0)) {

@@ -31,8 +31,10 @@ use std::sync::atomic::{AtomicU64, Ordering};
 /// Solves the reduced method gave back to the conic methods, in this process.
 static REDUCED_FALLBACKS: AtomicU64 = AtomicU64::new(0);
 
-/// The reduced method's tolerance: relative gap, primal and dual residuals
-/// (lap times within about 1e-10 relative of the optimum).
+/// The tolerance of the reduced method finished by the active-set
+/// crossover (and of the apex windows): relative gap, primal and dual
+/// residuals (lap times within about 1e-10 relative of the optimum). The
+/// reduced method alone solves to [`SolverSettings::tolerance`].
 const REDUCED_TOLERANCE: f64 = 1e-10;
 
 /// The reduced method's iteration limit; past it the conic method solves.
@@ -111,11 +113,14 @@ pub struct SolverSettings {
     /// when off.
     pub banded: bool,
     /// Solve first with the reduced method in b alone
-    /// (`src/laptime/reduced.rs`), keeping its answer where its KKT
-    /// certificate holds (default off: its lap times agree with the conic
-    /// program's to about 1e-9, but that moves the Bayesian optimisation's
-    /// path: the paper benchmark's EI seed 0 on ETHZ ends at 7.006 s
-    /// instead of 6.944302 s); the conic methods otherwise.
+    /// (`src/laptime/reduced.rs`) to `tolerance`, keeping its answer where
+    /// its KKT certificate holds; the conic methods otherwise. Default off:
+    /// its lap times differ from the banded method's within the
+    /// tolerance, and that moves the Bayesian optimisation's path (the
+    /// paper benchmark's EI seed 0 on ETHZ ended at 7.006 s instead of
+    /// 6.944302 s). On in the offset-line descent (`mintime.rs`), where it
+    /// solves the descent's paths in a third to a quarter of the banded
+    /// method's instructions (`docs/benchmarks.md`, "The descent's solves").
     pub reduced: bool,
     /// Solve first with the reduced method finished by an active-set
     /// Newton crossover (`src/laptime/active_set.rs`): its iterations stop
@@ -405,7 +410,13 @@ fn solve_once(
         }
         let crossover = (settings.active_set || settings.windows).then_some(CROSSOVER_GAP);
         if answer.is_none() {
-            answer = program.solve(REDUCED_TOLERANCE, REDUCED_MAX_ITER, crossover);
+            // The crossover's finish is exact; the reduced method alone
+            // stops at the settings' tolerance, like the banded method.
+            let tolerance = match crossover {
+                Some(_) => REDUCED_TOLERANCE,
+                None => settings.tolerance,
+            };
+            answer = program.solve(tolerance, REDUCED_MAX_ITER, crossover);
         }
         if answer.is_none() {
             let counter = if settings.active_set || settings.windows {

@@ -80,6 +80,20 @@ fn a_reused_solver_gives_the_same_profile_as_a_fresh_one() {
     }
 }
 
+/// The largest difference of two gradients at any point, relative to the
+/// largest of `reference`.
+fn gradient_difference(gradient: &[Point], reference: &[Point]) -> f64 {
+    let norm = reference
+        .iter()
+        .map(|g| g[0].hypot(g[1]))
+        .fold(0.0, f64::max);
+    gradient
+        .iter()
+        .zip(reference)
+        .map(|(x, y)| (x[0] - y[0]).hypot(x[1] - y[1]) / norm)
+        .fold(0.0, f64::max)
+}
+
 /// Both solves optimal, their lap times within 1e-8 relative.
 fn assert_same_optimal_lap(a: &SpeedProfile, b: &SpeedProfile, case: &str) {
     assert!(a.status.is_optimal() && b.status.is_optimal(), "{case}");
@@ -115,12 +129,7 @@ fn scaling_the_standing_start_leaves_the_lap_time_and_its_gradient_unchanged() {
             // Half the gradient's own check against finite differences
             // (sensitivity.rs, 2e-4 of the largest component): the duals
             // of the two solves at 1e-10 agree to a few 1e-5 on these paths.
-            let norm = gb.iter().map(|g| g[0].hypot(g[1])).fold(0.0, f64::max);
-            let worst = ga
-                .iter()
-                .zip(&gb)
-                .map(|(x, y)| (x[0] - y[0]).hypot(x[1] - y[1]) / norm)
-                .fold(0.0, f64::max);
+            let worst = gradient_difference(&ga, &gb);
             assert!(
                 worst < 1e-4,
                 "{name} N={n}: gradients differ by {worst:e} of the largest"
@@ -159,4 +168,108 @@ fn scaling_the_standing_start_leaves_every_presets_lap_time_unchanged_on_random_
             assert_same_optimal_lap(&a, &b, &format!("{} N={n}", veh.name));
         }
     }
+}
+
+/// The reduced method on the kind of path the offset-line descent meets
+/// (a smooth offset line of a circuit at 1000-2700 points, a full-size car
+/// without a top speed, flying; a paper track standing): it certifies its
+/// own answer (no fallback to the conic methods, which hid a start that
+/// stalled at N >= 568 on such laps), and that answer is Clarabel's optimum
+/// of the conic program, solved tightly and independently, with the same
+/// gradient.
+#[test]
+fn the_reduced_method_certifies_the_descents_paths_with_clarabels_optimum() {
+    use crate::candidate::CandidateSpace;
+    use crate::track::Track;
+    let clarabel = SolverSettings {
+        banded: false,
+        tolerance: 1e-9,
+        ..SolverSettings::default()
+    };
+    let car = Vehicle::new("car", 1250.0, 1.4, 1.6).unwrap();
+    for (name, veh, mode, n) in [
+        ("Monza", car.clone(), LapMode::Flying, 1200),
+        ("Monza", car.clone(), LapMode::Flying, 2700),
+        ("Spielberg", car, LapMode::Flying, 2000),
+        ("ETHZ", Vehicle::orca(), LapMode::Standing, 1600),
+        ("UCB", Vehicle::f110(), LapMode::Standing, 550),
+    ] {
+        let track = Track::builtin(name).unwrap();
+        let cs = CandidateSpace::for_track(&track).unwrap();
+        let w: Vec<f64> = (0..cs.dim())
+            .map(|i| 0.4 * cs.upper()[i] * ((i as f64) * 0.37).sin())
+            .collect();
+        let path = cs.line(&w, n, mode).unwrap().path();
+        let case = format!("{name} {mode:?} N={n}");
+        assert_reduced_matches(&path, &veh, mode, &clarabel, &case);
+    }
+}
+
+/// The reduced method at 1e-10 and at the descent's 1e-6 on `path`: no
+/// fallback, Clarabel's lap time (`clarabel`, solved tightly) to 1e-8 and
+/// 2e-6 relative, and at 1e-10 its gradient to 5e-4 of the largest.
+fn assert_reduced_matches(
+    path: &[Point],
+    veh: &Vehicle,
+    mode: LapMode,
+    clarabel: &SolverSettings,
+    case: &str,
+) {
+    let (slow, g_slow) = min_lap_time_with_gradient(path, veh, mode, clarabel).unwrap();
+    for (tolerance, lap_tolerance) in [(1e-10, 1e-8), (1e-6, 2e-6)] {
+        let reduced = SolverSettings {
+            reduced: true,
+            tolerance,
+            ..SolverSettings::default()
+        };
+        let der = PathDerivatives::new(path, mode).unwrap();
+        let sol = socp::solve(&der, veh, &reduced).unwrap();
+        assert_eq!(
+            sol.fallbacks, 0,
+            "{case} at {tolerance}: the reduced method fell back"
+        );
+        let (fast, g_fast) = min_lap_time_with_gradient(path, veh, mode, &reduced).unwrap();
+        assert!(fast.status.is_optimal(), "{case}: {:?}", fast.status);
+        let rel = (fast.lap_time_s - slow.lap_time_s).abs() / slow.lap_time_s;
+        assert!(
+            rel < lap_tolerance,
+            "{case} at {tolerance}: lap {} vs Clarabel's {}",
+            fast.lap_time_s,
+            slow.lap_time_s
+        );
+        if tolerance < 1e-8 {
+            let worst = gradient_difference(&g_fast, &g_slow);
+            assert!(
+                worst < 5e-4,
+                "{case}: gradients differ by {worst:e} of the largest"
+            );
+        }
+    }
+}
+
+/// A path the offset-line descent met: an L-BFGS iterate of the polish of
+/// Norisring at 1136 points, flying, the 1250 kg car of the circuits
+/// benchmark (`tests/data/norisring_descent_1136.csv`). Before the start's
+/// gap floor (`reduced::START_GAP`) every such solve fell back to the
+/// conic methods; now the reduced method certifies it, with Clarabel's lap
+/// time and gradient.
+#[test]
+fn the_reduced_method_certifies_a_norisring_descent_iterate() {
+    let text = include_str!("../../tests/data/norisring_descent_1136.csv");
+    let path: Vec<Point> = text
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let (x, y) = l.split_once(',').unwrap();
+            [x.parse().unwrap(), y.parse().unwrap()]
+        })
+        .collect();
+    assert_eq!(path.len(), 1136);
+    let car = Vehicle::new("car", 1250.0, 1.4, 1.6).unwrap();
+    let clarabel = SolverSettings {
+        banded: false,
+        tolerance: 1e-9,
+        ..SolverSettings::default()
+    };
+    assert_reduced_matches(&path, &car, LapMode::Flying, &clarabel, "Norisring N=1136");
 }
