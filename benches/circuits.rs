@@ -1,7 +1,7 @@
 //! The racing line of the six built-in full-size circuits against TU Munich's
 //! minimum-curvature line (the line teams use today): `method = auto`
 //! (minimum curvature, then minimum time with the exact gradient), flying
-//! lap, margin 0.6 m, a 1250 kg car, the default 600 L-BFGS iterations. Both
+//! lap, margin 0.6 m, a 1250 kg car, the default 900 L-BFGS iterations. Both
 //! lines are timed by Algorithm 1 on the returned line's M points and on 4M;
 //! the edge distance is checked independently (brute force, 10x the
 //! returned points, against the edges made from the track file alone).

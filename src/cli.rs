@@ -95,9 +95,9 @@ struct OptimizeArgs {
     #[arg(long, default_value_t = OptimizeOptions::default().initial)]
     initial: usize,
     /// Candidates after the initial ones (`bo`, default 100), or descent
-    /// iterations (the other methods, default 600; for `auto` with `--lap
-    /// standing`, after `bo`'s 100, 204 000 path points' worth: 250 to 800
-    /// by the track's points, e.g. 250 on ETHZ, 750 on UCB).
+    /// iterations (the other methods, default 900; for `auto` with `--lap
+    /// standing`, after `bo`'s 100, 306 000 path points' worth: 375 to 800
+    /// by the track's points, e.g. 375 on ETHZ, 800 on UCB).
     #[arg(long)]
     iterations: Option<usize>,
     /// Seed of the random number generator.

@@ -348,10 +348,12 @@ fn a_bad_comparison_is_refused_naming_the_field() {
 #[test]
 fn a_cancelled_comparison_stops_at_once_and_has_no_report() {
     let server = Server::own(&["--workers", "1"], &[]);
-    // Long random-search runs: the cancel comes in the first of them.
+    // Long random-search runs (1000 points a line: 15-30 s a run, so that
+    // the first cannot end before the cancel even on an idle machine): the
+    // cancel comes in the first of them.
     let body = json!({
         "track": "UCB", "vehicle": "f110",
-        "options": {"trials": 3, "initial": 3, "iterations": 900, "seed": 2, "fine_points": 200},
+        "options": {"trials": 3, "initial": 3, "iterations": 900, "seed": 2, "points": 1000, "fine_points": 1000},
         "arms": [{"options": {"acquisition": "random"}}, {"options": {"acquisition": "ei"}}],
     });
     let id = submit(&server, &body);

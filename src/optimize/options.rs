@@ -11,10 +11,13 @@ use serde::{Deserialize, Serialize};
 /// Candidates after the initial ones of `bo` by default (the paper's).
 pub const BO_ITERATIONS: usize = 100;
 /// Descent iterations of the racing-line methods by default: on the
-/// full-size circuits the lap time still improves by about a tenth of a per
-/// cent per hundred iterations at 450 (`cargo bench --bench circuits`), and
-/// 600 run in about 20-40 s there on this 2-core machine.
-pub const OFFSET_ITERATIONS: usize = 600;
+/// full-size circuits the lap time still improves by a few hundredths of a
+/// per cent per hundred iterations at 600 (Spielberg 103.4100 s at 600,
+/// 103.3505 at 750, 103.2902 at 900), and since the descent's solves take
+/// the reduced method (about a third of the banded method's instructions)
+/// 900 run in about the time 600 took before (Spielberg 20.9 s against the
+/// old 600's 21.0 s, Norisring 6.1 s; `cargo bench --bench circuits`).
+pub const OFFSET_ITERATIONS: usize = 900;
 
 /// Options of one optimisation run (the CLI's and the HTTP API's `options`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -26,7 +26,7 @@ pub const TIGHTEN_ROUNDS: usize = 6;
 /// [`STANDING_DESCENT_POINT_SOLVES`] path points of Algorithm 1 over the
 /// iterations, between this and [`STANDING_POLISH_MAX_ITERATIONS`]
 /// ([`standing_descent_iterations`]).
-pub const STANDING_POLISH_ITERATIONS: usize = 250;
+pub const STANDING_POLISH_ITERATIONS: usize = 375;
 
 /// Descent iterations of `auto` on a standing start by default, at most.
 pub const STANDING_POLISH_MAX_ITERATIONS: usize = 800;
@@ -35,9 +35,11 @@ pub const STANDING_POLISH_MAX_ITERATIONS: usize = 800;
 /// solved (iterations times the descent's points): a descent iteration
 /// costs about its Algorithm 1 solve, linear in the points, so that a track
 /// with few control values gets more iterations in the same time (ETHZ's
-/// 816 points 250 iterations, ETHZMobil's 632 points 322, UCB's 272
-/// points 750).
-pub const STANDING_DESCENT_POINT_SOLVES: usize = 204_000;
+/// 816 points 375 iterations, ETHZMobil's 632 points 484, UCB's 272
+/// points 800, the most). Half as much again as before the descent's
+/// solves took the reduced method, in about the time the old budget took
+/// (ETHZ 6.4792 s in 6.9 s before, now 6.4656 s in 7.0 s).
+pub const STANDING_DESCENT_POINT_SOLVES: usize = 306_000;
 
 /// The default descent iterations of `auto` on a standing start for a
 /// descent on `points` path points.
