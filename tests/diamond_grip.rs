@@ -217,9 +217,14 @@ fn every_solver_method_agrees_with_clarabel_on_diamond_cars() {
             1e-7,
         ),
         (
+            // (The reduced method alone solves to the settings' tolerance:
+            // at the default 1e-7 its gradient was off by 1 % of the
+            // largest entry on ETHZ with the FS car, standing; the other
+            // methods here solve at 1e-9 or finish exactly.)
             "reduced",
             SolverSettings {
                 reduced: true,
+                tolerance: 1e-10,
                 ..SolverSettings::default()
             },
             1e-6,
