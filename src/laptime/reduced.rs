@@ -630,9 +630,9 @@ impl Program {
                 .enumerate()
                 .map(|(i, r)| (r.value + s[i]).abs() / self.row_scale(i, r, &x))
                 .fold(0.0, f64::max);
-            let gscale = grad_v[ff..].iter().fold(0.0f64, |a, g| a.max(g.abs()));
-            let rd_max = rd[ff..].iter().fold(0.0f64, |a, g| a.max(g.abs()));
             if let Stop::Iterate { gap: target } = stop {
+                let gscale = grad_v[ff..].iter().fold(0.0f64, |a, g| a.max(g.abs()));
+                let rd_max = rd[ff..].iter().fold(0.0f64, |a, g| a.max(g.abs()));
                 if gap <= target * v && rp_max <= tolerance && rd_max <= target * gscale {
                     let iterations = iter;
                     return Some(Outcome::Iterate {

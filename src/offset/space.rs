@@ -297,8 +297,9 @@ impl OffsetSpace {
         Ok(space)
     }
 
-    /// The space with a knot inserted in the middle of the `share` of its
-    /// knot spans (at least one) whose samples of `grid` (a grid of this
+    /// The space with a knot inserted in the middle of the `count` knot
+    /// spans (at least one; at most every span, and as many as
+    /// [`MAX_CONTROLS`] leaves) whose samples of `grid` (a grid of this
     /// space) carry the most `weight` (one a sample, e.g. the size of the
     /// lap time's gradient there): more freedom where moving the line pays
     /// (the apexes, the braking zones), none added on the straights, and
@@ -311,7 +312,7 @@ impl OffsetSpace {
         &self,
         grid: &OffsetGrid,
         weight: &[f64],
-        share: f64,
+        count: usize,
     ) -> Result<OffsetSpace, OffsetError> {
         let knots = self.spline.knots();
         let spans = knots.spans();
@@ -322,9 +323,7 @@ impl OffsetSpace {
         let mut order: Vec<usize> = (0..spans).collect();
         order.sort_by(|&a, &b| score[b].total_cmp(&score[a]).then(a.cmp(&b)));
         let room = MAX_CONTROLS.saturating_sub(self.dim());
-        let count = ((share.clamp(0.0, 1.0) * spans as f64).round() as usize)
-            .max(1)
-            .min(room);
+        let count = count.clamp(1, spans).min(room);
         let mut split = vec![false; spans];
         for &k in order.iter().take(count) {
             split[k] = true;
@@ -781,13 +780,22 @@ impl OffsetGrid {
     /// values: dF/dz_m = sum_i w_im (dF/dP_i . n_i).
     pub fn pull_back(&self, grad_points: &[Point], controls: usize) -> Vec<f64> {
         let mut g = vec![0.0; controls];
-        for ((gp, f), b) in grad_points.iter().zip(&self.frame).zip(&self.basis) {
-            let gd = gp[0] * f.normal[0] + gp[1] * f.normal[1];
+        for (gd, b) in self.across(grad_points).zip(&self.basis) {
             for j in 0..4 {
                 g[b.index[j]] += b.weight[j] * gd;
             }
         }
         g
+    }
+
+    /// A gradient with respect to the sample points (one a sample) taken
+    /// across the track: its component along each sample's normal, the
+    /// change per metre the sample moves sideways.
+    pub fn across<'a>(&'a self, grad_points: &'a [Point]) -> impl Iterator<Item = f64> + 'a {
+        grad_points
+            .iter()
+            .zip(&self.frame)
+            .map(|(gp, f)| gp[0] * f.normal[0] + gp[1] * f.normal[1])
     }
 }
 
@@ -1041,7 +1049,7 @@ mod tests {
                 .iter()
                 .map(|&s| if s < half { 1.0 + s } else { 0.0 })
                 .collect();
-            let split = space.split_where(&grid, &weight, 0.2).unwrap();
+            let split = space.split_where(&grid, &weight, space.dim() / 5).unwrap();
             let added = split.dim() - space.dim();
             assert!(added >= 5, "{added} added to {}", space.dim());
             // The new control values sit where the weight is: beyond the

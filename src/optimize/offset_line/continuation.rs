@@ -259,14 +259,9 @@ fn fine_polish(
         // uniform space of other than twice the values does not do).
         let polish_grid = space.grid(POLISH_SAMPLES_PER_CONTROL * space.dim());
         let weight = gradient_weight(space, &polish_grid, vehicle, &polished.2);
-        let spans = space.dim()
-            - if space.mode() == LapMode::Standing {
-                3
-            } else {
-                0
-            };
-        let share = (dim - space.dim()) as f64 / spans as f64;
-        space.split_where(&polish_grid, &weight, share)?.loosened()
+        space
+            .split_where(&polish_grid, &weight, dim - space.dim())?
+            .loosened()
     } else {
         level_with(space, dim)?.loosened()
     };
@@ -312,11 +307,7 @@ fn gradient_weight(
 ) -> Vec<f64> {
     let path = grid.path(z);
     match min_lap_time_with_gradient(&path, vehicle, space.mode(), &SolverSettings::default()) {
-        Ok((profile, g)) if profile.status.is_optimal() => g
-            .iter()
-            .zip(&grid.frame)
-            .map(|(g, f)| (g[0] * f.normal[0] + g[1] * f.normal[1]).abs())
-            .collect(),
+        Ok((profile, g)) if profile.status.is_optimal() => grid.across(&g).map(f64::abs).collect(),
         _ => vec![0.0; grid.len()],
     }
 }

@@ -214,14 +214,17 @@ pub(super) fn explore(
     let mut winner = (starts[k].0.clone(), t_best, x);
     if let Some((plan, seed)) = explorer.filter(|_| !rec.cancelled) {
         let found = search_coarse(
-            &coarse, &grid, vehicle, &winner.2, plan, seed, iterations, rec,
+            &coarse,
+            &grid,
+            vehicle,
+            (&winner.2, winner.1),
+            plan,
+            seed,
+            iterations,
+            rec,
         );
         if let Some((report, t, x)) = found {
-            // The explorer starts from the best start's line.
-            reports.push(StartReport {
-                initial_lap_time_s: Some(winner.1),
-                ..report
-            });
+            reports.push(report);
             if t < winner.1 {
                 winner = (EXPLORER_LABEL.to_string(), t, x);
             }
@@ -244,13 +247,13 @@ pub(super) fn explore(
 /// The label of the explorer's line in the search's report.
 pub const EXPLORER_LABEL: &str = "explorer";
 
+/// A descent's iterates (line, lap time), its best line and lap time.
+type Iterates = (Vec<(Vec<f64>, f64)>, Vec<f64>, Option<f64>);
+
 /// Lines of the paper-style offset search around a reference line, each
 /// descended for a few iterations: the objective of the explorer is the
 /// lap time a short descent reaches from a line, so that the search looks
 /// for basins, not for points.
-/// A descent's iterates (line, lap time), its best line and lap time.
-type Iterates = (Vec<(Vec<f64>, f64)>, Vec<f64>, Option<f64>);
-
 struct DescendedLines<'a> {
     lines: OffsetProblem<'a>,
     vehicle: &'a Vehicle,
@@ -313,21 +316,23 @@ impl Problem for DescendedLines<'_> {
     }
 }
 
-/// The explorer ([`ExplorerPlan`]): the paper's search (expected improvement on a Gaussian
-/// process, [`search_with`]) over `plan.coordinates` long-wave changes of
-/// the line `reference` of the coarse level `coarse` (every coordinate
-/// reaching a quarter of the mean track width either side), each line
-/// descended for `plan.descent` iterations on `grid` before its lap time is
-/// taken; the best descended line is descended on to `iterations` in all,
-/// as the other starts were. Every descent's iterations are recorded in
-/// `rec` (the report's `evaluations` counts them). Returns the explorer's report, lap time and line
-/// (`None` where no line was timed or the run was cancelled).
+/// The explorer ([`ExplorerPlan`]): the paper's search (expected
+/// improvement on a Gaussian process, [`search_with`]) over
+/// `plan.coordinates` long-wave changes of the line of the coarse level
+/// `coarse` in `reference` (its control values and lap time on `grid`),
+/// every coordinate reaching a quarter of the mean track width either
+/// side, each line descended for `plan.descent` iterations on `grid`
+/// before its lap time is taken; the best descended line is descended on
+/// to `iterations` in all, as the other starts were. Every descent's
+/// iterations are recorded in `rec` (the report's `evaluations` counts
+/// them). Returns the explorer's report, lap time and line (`None` where
+/// no line was timed or the run was cancelled).
 #[allow(clippy::too_many_arguments)]
 fn search_coarse(
     coarse: &OffsetSpace,
     grid: &OffsetGrid,
     vehicle: &Vehicle,
-    reference: &[f64],
+    reference: (&[f64], f64),
     plan: ExplorerPlan,
     seed: u64,
     iterations: usize,
@@ -338,7 +343,7 @@ fn search_coarse(
         lines: OffsetProblem::new(
             vehicle,
             coarse.clone(),
-            reference.to_vec(),
+            reference.0.to_vec(),
             dims,
             grid.len(),
             grid.len(),
@@ -392,7 +397,7 @@ fn search_coarse(
     Some((
         StartReport {
             label: EXPLORER_LABEL.to_string(),
-            initial_lap_time_s: None,
+            initial_lap_time_s: Some(reference.1),
             lap_time_s: Some(lap),
             evaluations,
         },
