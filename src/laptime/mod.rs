@@ -19,6 +19,7 @@ mod active_set;
 mod derivatives;
 mod dynamics;
 mod ipm;
+mod joint;
 mod reduced;
 mod sensitivity;
 mod socp;
@@ -29,6 +30,7 @@ use crate::vehicle::Vehicle;
 use serde::{Deserialize, Serialize};
 
 pub use derivatives::PathDerivatives;
+pub use joint::{min_time_line, JointLine, JointProblem, JointSample};
 pub use dynamics::{ActiveLimit, ACTIVE_TOLERANCE};
 pub use sensitivity::min_lap_time_with_gradient;
 pub use socp::{

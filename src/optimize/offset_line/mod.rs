@@ -22,6 +22,7 @@
 
 pub mod budget;
 mod contain;
+mod joint;
 mod continuation;
 pub mod global;
 pub mod mincurv;

@@ -1,0 +1,783 @@
+//! The minimum-time line as one nonlinear program: Algorithm 1's
+//! discretisation (the same stencils, forms and rows as the conic program)
+//! with the line's offsets free beside the squared speeds, solved by a
+//! primal-dual interior-point method with exact second derivatives.
+//!
+//! The line is N samples P_k = c_k + d_k n_k of a reference frame, the
+//! offset d_k = sum_i w_ki z_i a B-spline of control values z; the
+//! variables are the free control values and the squared path speeds b.
+//! Every constraint is an inequality: on every segment the friction
+//! ellipse `long(b)^2 + lat(b)^2 <= (1 + normal(b))^2` (or the diamond's
+//! rows) and the linear rows of [`super::dynamics::linear_rows`], their
+//! coefficients functions of S'_j and S''_j (linear in z); at every sample
+//! the room `lo_k <= d_k <= hi_k` and b_k >= 0. The lap time
+//! `sum_j 2 d / (sqrt(b_j) + sqrt(b_{j+1}))` is the objective. Where the
+//! descent on the lap time (L-BFGS with Algorithm 1's gradient) needs
+//! hundreds of iterations because the offsets of a hairpin are badly
+//! conditioned, Newton's method on the joint program takes tens: this is
+//! how the free-path reference (`scripts/freepath_reference.py`, IPOPT)
+//! finds its lines.
+//!
+//! The method: barrier problems min f - mu sum log(s_i), s_i = -c_i(x),
+//! each by Newton steps on the condensed primal-dual system
+//! `(H_L + sum lambda_i / s_i grad c_i grad c_i^T + delta I) dx = -grad phi`
+//! (delta raised until the matrix is positive definite, so dx descends on
+//! the barrier function), a backtracking line search that keeps every row
+//! strictly inside (the barrier function's Armijo condition; the
+//! multipliers by the fraction to the boundary), mu decreased
+//! Fiacco-McCormick style by a fixed factor once the barrier problem is
+//! solved to 10 mu. Every iterate is
+//! strictly inside. The matrix is a band along the course (variables in
+//! the order of their place on it) with, on a closed lap, a dense border
+//! of the variables at the start.
+//!
+//! Reference: A. Waechter and L. T. Biegler, "On the implementation of an
+//! interior-point filter line-search algorithm for large-scale nonlinear
+//! programming", Math. Program. 106, 2006 (the barrier, the fraction to
+//! the boundary, the inertia correction; a merit line search here instead
+//! of the filter).
+
+mod hyper;
+mod kkt;
+
+use super::derivatives::second_difference_stencil;
+use super::dynamics::{ellipse_row, forces, linear_rows, Form, LinearRow, Scalar, Segment};
+use super::{min_lap_time, LapMode, PathDerivatives};
+use crate::geometry::Point;
+use crate::vehicle::{CombinedGrip, Vehicle};
+use hyper::{Hyper, NV};
+use kkt::BorderedBand;
+
+/// One sample of the line: the frame's point and normal there, the
+/// B-spline's control values and weights, and the room for the offset (m).
+#[derive(Clone, Copy, Debug)]
+pub struct JointSample {
+    /// Reference point c_k.
+    pub pos: Point,
+    /// Normal n_k (the offset's direction).
+    pub normal: Point,
+    /// Control values of the offset here.
+    pub index: [usize; 4],
+    /// Their weights.
+    pub weight: [f64; 4],
+    /// Lowest and highest offset (m).
+    pub room: (f64, f64),
+}
+
+/// The joint program of a line.
+#[derive(Clone, Copy, Debug)]
+pub struct JointProblem<'a> {
+    /// The samples, in the order of the course (N points; a closed lap's
+    /// point N is its point 0).
+    pub samples: &'a [JointSample],
+    /// Number of control values.
+    pub controls: usize,
+    /// Control values held at their start (a standing course's ends).
+    pub fixed: &'a [bool],
+    /// Standing start (b_0 = 0, an open path) or flying lap (closed).
+    pub mode: LapMode,
+    /// Scale of the offsets (m), e.g. the mean track width.
+    pub width_m: f64,
+    /// Further samples where the offset is held to the room (their `pos`
+    /// and `normal` unused): a line held at the samples alone may leave
+    /// the room between them.
+    pub room_samples: &'a [JointSample],
+}
+
+/// The result of [`min_time_line`].
+#[derive(Clone, Debug)]
+pub struct JointLine {
+    /// Control values of the line.
+    pub z: Vec<f64>,
+    /// The program's lap time at them (s).
+    pub lap_time_s: f64,
+    /// Newton iterations.
+    pub iterations: usize,
+    /// Whether the last barrier problem was solved to the tolerance.
+    pub converged: bool,
+}
+
+/// Share of Algorithm 1's squared speeds at which the start is taken,
+/// strictly inside every row (the forms are linear in b; 0.97 of the speed).
+const START_SHARE: f64 = 0.97 * 0.97;
+/// First barrier parameter (the objective is the lap time over the
+/// start's): 1e-4 pushed UCB's start 3 % slower before it came back.
+const MU_START: f64 = 1e-5;
+/// The barrier parameter's decrease once a barrier problem is solved (a
+/// superlinear decrease, mu^1.5, left the iterates so far from the next
+/// central path that the steps stalled at 1e-3: UCB 150 iterations short
+/// of the optimum, 85 to it with this).
+const MU_FACTOR: f64 = 0.2;
+/// Last barrier parameter.
+const MU_END: f64 = 1e-10;
+/// The fraction of the distance to the boundary the multipliers' step may go.
+const TAU: f64 = 0.995;
+/// Tolerance of the last barrier problem (scaled KKT error).
+const TOLERANCE: f64 = 1e-8;
+
+/// Where the line's variables sit in x and in the Newton matrix.
+struct Layout {
+    /// Points.
+    n: usize,
+    /// Segments.
+    nseg: usize,
+    /// Theta step.
+    d: f64,
+    /// Variable of every control value (None: fixed).
+    zvar: Vec<Option<usize>>,
+    /// Variable of every point's b~ (None: b_0 = 0 on a standing start).
+    bvar: Vec<Option<usize>>,
+    /// All variables.
+    nx: usize,
+    /// Every segment's free control values with d(S'_x, S'_y, S''_x, S''_y)/dx.
+    seg_z: Vec<Vec<(usize, [f64; 4])>>,
+    /// Matrix position of every variable.
+    pos: Vec<usize>,
+    /// Band positions, border positions, band width.
+    band: (usize, usize, usize),
+}
+
+/// One constraint c(x) <= 0 at x: its value, the variables it depends on,
+/// its gradient and (in a second-order evaluation) its Hessian on them.
+struct Row {
+    c: f64,
+    vars: Vec<usize>,
+    g: Vec<f64>,
+    h: Vec<f64>,
+}
+
+/// The objective (the lap time over the start's) and the rows at x.
+struct Evaluation {
+    f: f64,
+    grad: Vec<f64>,
+    /// The objective's Hessian: (i, j, value) on b's pairs.
+    hess: Vec<(usize, usize, f64)>,
+    rows: Vec<Row>,
+}
+
+/// The minimum-time line of `problem` for `vehicle` from the control values
+/// z0 (inside the room), at most `max_iterations` Newton steps. None where
+/// the vehicle has a limit the program does not model (power, top speed),
+/// z0 cannot be timed, or the method failed at its first step.
+pub fn min_time_line(
+    problem: &JointProblem,
+    vehicle: &Vehicle,
+    z0: &[f64],
+    max_iterations: usize,
+) -> Option<JointLine> {
+    if vehicle.power_max.is_some() || vehicle.v_max.is_some() {
+        return None;
+    }
+    let n = problem.samples.len();
+    let path0 = line_points(problem, z0);
+    let profile = min_lap_time(&path0, vehicle, problem.mode)
+        .ok()
+        .filter(|p| p.status.is_optimal())?;
+    let der = PathDerivatives::new(&path0, problem.mode).ok()?;
+    let b_start: Vec<f64> = (0..n)
+        .map(|k| (profile.speed_mps[k] / der.point_scale(k)).powi(2) * START_SHARE)
+        .collect();
+    let beta = b_start.iter().fold(0.0, |m: f64, &b| m.max(b));
+    if !(beta > 0.0 && profile.lap_time_s > 0.0) {
+        return None;
+    }
+    let layout = Layout::new(problem, &der);
+    let w = problem.width_m;
+    let mut x = vec![0.0; layout.nx];
+    for (m, v) in layout.zvar.iter().enumerate() {
+        if let Some(v) = v {
+            x[*v] = z0[m] / w;
+        }
+    }
+    for (k, v) in layout.bvar.iter().enumerate() {
+        if let Some(v) = v {
+            x[*v] = b_start[k] / beta;
+        }
+    }
+    // The room less nothing, but never tighter than z0's own offsets (a
+    // contained line may sit on the room's edge at a sample, where the
+    // barrier is infinite): a hair outside the room at most.
+    let slack = 1e-6 * w;
+    let room: Vec<(f64, f64)> = problem
+        .samples
+        .iter()
+        .chain(problem.room_samples)
+        .zip(offsets(problem, z0).chain(room_offsets(problem, z0)))
+        .map(|(s, d)| (s.room.0.min(d) - slack, s.room.1.max(d) + slack))
+        .collect();
+    let program = Program {
+        problem,
+        vehicle,
+        layout: &layout,
+        z0,
+        room,
+        beta,
+        t0: profile.lap_time_s,
+    };
+    let mut eval = program.evaluate(&x, true)?;
+    if eval.rows.iter().any(|r| !(r.c < 0.0)) {
+        return None;
+    }
+    let mut mu = MU_START;
+    let mut lambda: Vec<f64> = eval.rows.iter().map(|r| mu / -r.c).collect();
+    let (nb, nk, width) = layout.band;
+    let mut matrix = BorderedBand::new(nb, nk, width);
+    let mut delta_last = 0.0;
+    let mut iterations = 0;
+    let mut converged = false;
+    while iterations < max_iterations {
+        // The KKT error of the barrier problem, scaled as IPOPT does.
+        let mut grad_l = eval.grad.clone();
+        for (r, l) in eval.rows.iter().zip(&lambda) {
+            for (v, g) in r.vars.iter().zip(&r.g) {
+                grad_l[*v] += l * g;
+            }
+        }
+        let dual = grad_l.iter().fold(0.0, |m: f64, g| m.max(g.abs()));
+        let lambda_mean = lambda.iter().sum::<f64>() / lambda.len().max(1) as f64;
+        let scale = (lambda_mean / 100.0).max(1.0);
+        let compl = eval
+            .rows
+            .iter()
+            .zip(&lambda)
+            .fold(0.0, |m: f64, (r, l)| m.max((l * -r.c - mu).abs()));
+        let error = dual.max(compl) / scale;
+        if error <= 10.0 * mu {
+            if mu <= MU_END && error <= TOLERANCE.max(10.0 * mu) {
+                converged = true;
+                break;
+            }
+            if mu > MU_END {
+                mu = (MU_FACTOR * mu).max(MU_END);
+                continue;
+            }
+        }
+        iterations += 1;
+        // The Newton step, the matrix made positive definite.
+        let mut rhs = eval.grad.clone();
+        for r in &eval.rows {
+            let s = -r.c;
+            for (v, g) in r.vars.iter().zip(&r.g) {
+                rhs[*v] += mu / s * g;
+            }
+        }
+        let grad_phi = rhs.clone();
+        let mut delta = 0.0;
+        let step = loop {
+            matrix.clear();
+            program.assemble(&eval, &lambda, &mut matrix);
+            if delta > 0.0 {
+                matrix.shift_diagonal(delta);
+            }
+            if matrix.factor() {
+                let mut p = vec![0.0; layout.nx];
+                for v in 0..layout.nx {
+                    p[layout.pos[v]] = -rhs[v];
+                }
+                matrix.solve(&mut p);
+                break Some((0..layout.nx).map(|v| p[layout.pos[v]]).collect::<Vec<f64>>());
+            }
+            delta = if delta == 0.0 {
+                if delta_last == 0.0 {
+                    1e-8
+                } else {
+                    delta_last / 3.0
+                }
+            } else {
+                delta * 8.0
+            };
+            if delta > 1e20 {
+                break None;
+            }
+        };
+        let Some(dx) = step else {
+            break;
+        };
+        delta_last = delta;
+        rhs.clear();
+        // The multipliers' step and their fraction to the boundary.
+        let dl: Vec<f64> = eval
+            .rows
+            .iter()
+            .zip(&lambda)
+            .map(|(r, l)| {
+                let s = -r.c;
+                let gdx: f64 = r.vars.iter().zip(&r.g).map(|(v, g)| g * dx[*v]).sum();
+                (mu - l * s + l * gdx) / s
+            })
+            .collect();
+        let alpha_dual = lambda
+            .iter()
+            .zip(&dl)
+            .fold(1.0f64, |a, (l, d)| if *d < 0.0 { a.min(-TAU * l / d) } else { a });
+        // Backtracking on the barrier function.
+        let phi = |e: &Evaluation| e.f - mu * e.rows.iter().map(|r| (-r.c).ln()).sum::<f64>();
+        let phi0 = phi(&eval);
+        let slope: f64 = grad_phi.iter().zip(&dx).map(|(g, d)| g * d).sum();
+        let mut alpha = 1.0;
+        let mut accepted = None;
+        for _ in 0..40 {
+            let trial: Vec<f64> = x.iter().zip(&dx).map(|(a, d)| a + alpha * d).collect();
+            if let Some(e) = program.evaluate(&trial, false) {
+                let inside = e.rows.iter().all(|r| r.c < 0.0);
+                if inside && phi(&e) <= phi0 + 1e-4 * alpha * slope.min(0.0) {
+                    accepted = Some(trial);
+                    break;
+                }
+            }
+            alpha *= 0.5;
+        }
+        let Some(trial) = accepted else {
+            break;
+        };
+        x = trial;
+        let Some(e) = program.evaluate(&x, true) else {
+            break;
+        };
+        eval = e;
+        for ((l, d), r) in lambda.iter_mut().zip(&dl).zip(&eval.rows) {
+            let s = -r.c;
+            *l = (*l + alpha_dual * d).clamp(mu / (1e10 * s), 1e10 * mu / s);
+        }
+    }
+    let mut z = z0.to_vec();
+    for (m, v) in layout.zvar.iter().enumerate() {
+        if let Some(v) = v {
+            z[m] = x[*v] * w;
+        }
+    }
+    Some(JointLine {
+        z,
+        lap_time_s: eval.f * profile.lap_time_s,
+        iterations,
+        converged,
+    })
+}
+
+/// The offsets of z at the samples.
+fn offsets<'a>(problem: &'a JointProblem, z: &'a [f64]) -> impl Iterator<Item = f64> + 'a {
+    problem
+        .samples
+        .iter()
+        .map(move |s| (0..4).map(|j| s.weight[j] * z[s.index[j]]).sum::<f64>())
+}
+
+/// The offsets of z at the room samples.
+fn room_offsets<'a>(problem: &'a JointProblem, z: &'a [f64]) -> impl Iterator<Item = f64> + 'a {
+    problem
+        .room_samples
+        .iter()
+        .map(move |s| (0..4).map(|j| s.weight[j] * z[s.index[j]]).sum::<f64>())
+}
+
+/// The line's points for z.
+fn line_points(problem: &JointProblem, z: &[f64]) -> Vec<Point> {
+    problem
+        .samples
+        .iter()
+        .zip(offsets(problem, z))
+        .map(|(s, d)| [s.pos[0] + d * s.normal[0], s.pos[1] + d * s.normal[1]])
+        .collect()
+}
+
+impl Layout {
+    fn new(problem: &JointProblem, der: &PathDerivatives) -> Layout {
+        let n = problem.samples.len();
+        let closed = problem.mode == LapMode::Flying;
+        let nseg = der.segments();
+        let d = der.step();
+        let mut zvar = vec![None; problem.controls];
+        let mut nz = 0;
+        for (m, v) in zvar.iter_mut().enumerate() {
+            if !problem.fixed[m] {
+                *v = Some(nz);
+                nz += 1;
+            }
+        }
+        let mut nx = nz;
+        let bvar: Vec<Option<usize>> = (0..n)
+            .map(|k| {
+                (closed || k > 0).then(|| {
+                    nx += 1;
+                    nx - 1
+                })
+            })
+            .collect();
+        // d(S', S'')_j / dz_m = sum over the stencil's points of the
+        // coefficient times n_k times w_km.
+        let point = |k: isize| k.rem_euclid(n as isize) as usize;
+        let seg_z: Vec<Vec<(usize, [f64; 4])>> = (0..nseg)
+            .map(|j| {
+                let mut terms: Vec<(usize, f64, f64)> =
+                    vec![(j, -1.0 / d, 0.0), (point(j as isize + 1), 1.0 / d, 0.0)];
+                let (offs, coeffs, scale) = second_difference_stencil(j, n, problem.mode);
+                for (o, c) in offs.iter().zip(coeffs) {
+                    terms.push((point(j as isize + o), 0.0, c * scale / (d * d)));
+                }
+                let mut out: Vec<(usize, [f64; 4])> = Vec::new();
+                for (k, a1, a2) in terms {
+                    let s = &problem.samples[k];
+                    for t in 0..4 {
+                        let Some(v) = zvar[s.index[t]] else { continue };
+                        let wt = s.weight[t] * problem.width_m;
+                        let jac = [
+                            a1 * s.normal[0] * wt,
+                            a1 * s.normal[1] * wt,
+                            a2 * s.normal[0] * wt,
+                            a2 * s.normal[1] * wt,
+                        ];
+                        match out.iter_mut().find(|e| e.0 == v) {
+                            Some(e) => (0..4).for_each(|q| e.1[q] += jac[q]),
+                            None => out.push((v, jac)),
+                        }
+                    }
+                }
+                out
+            })
+            .collect();
+        // Every variable's place on the course (sample index): b_k at k, a
+        // control value at the mean of its samples (a circular mean on a
+        // closed lap).
+        let mut key = vec![0.0; nx];
+        for (k, v) in bvar.iter().enumerate() {
+            if let Some(v) = v {
+                key[*v] = k as f64;
+            }
+        }
+        let mut acc = vec![[0.0; 3]; problem.controls];
+        for (k, s) in problem.samples.iter().enumerate() {
+            let a = std::f64::consts::TAU * k as f64 / n as f64;
+            for t in 0..4 {
+                let e = &mut acc[s.index[t]];
+                e[0] += s.weight[t] * a.cos();
+                e[1] += s.weight[t] * a.sin();
+                e[2] += s.weight[t] * k as f64;
+            }
+        }
+        let mut weight_sum = vec![0.0; problem.controls];
+        for s in problem.samples {
+            for t in 0..4 {
+                weight_sum[s.index[t]] += s.weight[t];
+            }
+        }
+        for (m, v) in zvar.iter().enumerate() {
+            if let Some(v) = v {
+                key[*v] = if closed {
+                    let a = acc[m][1].atan2(acc[m][0]).rem_euclid(std::f64::consts::TAU);
+                    a / std::f64::consts::TAU * n as f64
+                } else {
+                    acc[m][2] / weight_sum[m].max(1e-300)
+                };
+            }
+        }
+        // The coupled pairs: the variables of one segment or one sample.
+        let groups = (0..nseg)
+            .map(|j| {
+                let mut g: Vec<usize> = seg_z[j].iter().map(|e| e.0).collect();
+                g.extend(bvar[j]);
+                g.extend(bvar[point(j as isize + 1)]);
+                g
+            })
+            .chain(problem.samples.iter().chain(problem.room_samples).map(|s| {
+                (0..4).filter_map(|t| zvar[s.index[t]]).collect::<Vec<usize>>()
+            }));
+        let groups: Vec<Vec<usize>> = groups.collect();
+        let distance = |a: f64, b: f64| {
+            let l = (a - b).abs();
+            if closed {
+                l.min(n as f64 - l)
+            } else {
+                l
+            }
+        };
+        let reach = groups
+            .iter()
+            .flat_map(|g| g.iter().flat_map(|&a| g.iter().map(move |&b| (a, b))))
+            .fold(0.0f64, |m, (a, b)| m.max(distance(key[a], key[b])));
+        // On a closed lap the variables within the reach of the start form
+        // the border; the rest are ordered along the course.
+        let border: Vec<bool> = (0..nx).map(|v| closed && key[v] <= reach + 1.0).collect();
+        let mut order: Vec<usize> = (0..nx).filter(|&v| !border[v]).collect();
+        order.sort_by(|&a, &b| key[a].total_cmp(&key[b]));
+        let nb = order.len();
+        order.extend((0..nx).filter(|&v| border[v]));
+        let mut pos = vec![0; nx];
+        for (p, &v) in order.iter().enumerate() {
+            pos[v] = p;
+        }
+        let width = groups
+            .iter()
+            .flat_map(|g| g.iter().flat_map(|&a| g.iter().map(move |&b| (a, b))))
+            .filter(|&(a, b)| !border[a] && !border[b])
+            .fold(0, |m, (a, b)| m.max(pos[a].abs_diff(pos[b])));
+        Layout {
+            n,
+            nseg,
+            d,
+            zvar,
+            bvar,
+            nx,
+            seg_z,
+            pos,
+            band: (nb, nx - nb, width),
+        }
+    }
+}
+
+/// The program at one problem's data.
+struct Program<'a> {
+    problem: &'a JointProblem<'a>,
+    vehicle: &'a Vehicle,
+    layout: &'a Layout,
+    z0: &'a [f64],
+    room: Vec<(f64, f64)>,
+    beta: f64,
+    t0: f64,
+}
+
+/// The rows of a segment at its geometry and squared speeds, in one
+/// vehicle's order: the friction ellipse (unless a diamond), then the
+/// linear rows, each as c <= 0.
+fn segment_rows<T: Scalar>(
+    vehicle: &Vehicle,
+    beta: f64,
+    d: f64,
+    geo: [T; 4],
+    b: [T; 2],
+    scratch: &mut Vec<LinearRow<T>>,
+    out: &mut Vec<T>,
+) {
+    let seg = Segment {
+        d1: [geo[0], geo[1]],
+        d2: [geo[2], geo[3]],
+        d,
+    };
+    let f = forces(vehicle, &seg);
+    let at = |form: Form<T>| form.c0 * b[0] + form.c1 * b[1];
+    out.clear();
+    if vehicle.combined_grip != CombinedGrip::Diamond {
+        let e = ellipse_row(vehicle, &f, beta);
+        let (long, lat, normal) = (at(e.long), at(e.lat), T::from(1.0) + at(e.normal));
+        out.push(long * long + lat * lat - normal * normal);
+    }
+    linear_rows(vehicle, &f, beta, None, scratch);
+    for r in scratch.iter() {
+        out.push(at(r.form) - r.rhs);
+    }
+}
+
+impl Program<'_> {
+    /// The objective and rows at x; with `second`, their gradients'
+    /// Hessians too (the rows' gradients always). None where a segment has
+    /// no length or b < 0 under a square root.
+    fn evaluate(&self, x: &[f64], second: bool) -> Option<Evaluation> {
+        let l = self.layout;
+        let w = self.problem.width_m;
+        let mut z = self.z0.to_vec();
+        for (m, v) in l.zvar.iter().enumerate() {
+            if let Some(v) = v {
+                z[m] = x[*v] * w;
+            }
+        }
+        let path = line_points(self.problem, &z);
+        let der = PathDerivatives::new(&path, self.problem.mode).ok()?;
+        let b_of = |k: usize| l.bvar[k].map_or(0.0, |v| x[v]);
+        let mut rows = Vec::new();
+        let mut grad = vec![0.0; l.nx];
+        let mut hess = Vec::new();
+        let mut f = 0.0;
+        let mut scratch = Vec::new();
+        let mut values_f = Vec::new();
+        let mut values_h = Vec::new();
+        let time_scale = 2.0 * l.d / (self.beta.sqrt() * self.t0);
+        for j in 0..l.nseg {
+            let k1 = (j + 1) % l.n;
+            let (b0, b1) = (b_of(j), b_of(k1));
+            if b0 < 0.0 || b1 < 0.0 || b0 + b1 <= 0.0 {
+                return None;
+            }
+            f += time_scale / (b0.sqrt() + b1.sqrt());
+            let geo = [der.d1[j][0], der.d1[j][1], der.d2[j][0], der.d2[j][1]];
+            // The segment's variables: its control values, then b_j, b_{j+1}.
+            let mut vars: Vec<usize> = l.seg_z[j].iter().map(|e| e.0).collect();
+            let bv = [l.bvar[j], l.bvar[k1]];
+            let local_b: Vec<(usize, usize)> = bv
+                .iter()
+                .enumerate()
+                .filter_map(|(t, v)| v.map(|v| (t, v)))
+                .collect();
+            vars.extend(local_b.iter().map(|e| e.1));
+            let nzl = l.seg_z[j].len();
+            // The objective's derivatives in b.
+            {
+                let sq = |t: usize, v: f64| {
+                    if bv[t].is_some() {
+                        Hyper::var(v, 4 + t).sqrt()
+                    } else {
+                        Hyper::from(0.0)
+                    }
+                };
+                let ft = Hyper::from(time_scale) / (sq(0, b0) + sq(1, b1));
+                for &(t, v) in &local_b {
+                    grad[v] += ft.g[4 + t];
+                    if second {
+                        for &(u, v2) in &local_b {
+                            hess.push((v, v2, ft.h[4 + t][4 + u]));
+                        }
+                    }
+                }
+            }
+            let push_row = |rows: &mut Vec<Row>, y: &Hyper| {
+                let nv = vars.len();
+                let mut g = vec![0.0; nv];
+                for (a, e) in l.seg_z[j].iter().enumerate() {
+                    g[a] = (0..4).map(|q| y.g[q] * e.1[q]).sum();
+                }
+                for (a, &(t, _)) in local_b.iter().enumerate() {
+                    g[nzl + a] = y.g[4 + t];
+                }
+                let mut h = Vec::new();
+                if second {
+                    h = vec![0.0; nv * nv];
+                    // Local Jacobian of the six local variables per variable.
+                    let jac = |a: usize| -> [f64; NV] {
+                        if a < nzl {
+                            let e = l.seg_z[j][a].1;
+                            [e[0], e[1], e[2], e[3], 0.0, 0.0]
+                        } else {
+                            let mut r = [0.0; NV];
+                            r[4 + local_b[a - nzl].0] = 1.0;
+                            r
+                        }
+                    };
+                    let jacs: Vec<[f64; NV]> = (0..nv).map(jac).collect();
+                    let hj: Vec<[f64; NV]> = jacs
+                        .iter()
+                        .map(|ja| std::array::from_fn(|r| (0..NV).map(|q| ja[q] * y.h[q][r]).sum()))
+                        .collect();
+                    for a in 0..nv {
+                        for bb in 0..=a {
+                            let v: f64 = (0..NV).map(|r| hj[a][r] * jacs[bb][r]).sum();
+                            h[a * nv + bb] = v;
+                            h[bb * nv + a] = v;
+                        }
+                    }
+                }
+                rows.push(Row {
+                    c: y.v,
+                    vars: vars.clone(),
+                    g,
+                    h,
+                });
+            };
+            // The rows' values and first derivatives (always) by the
+            // second-order numbers: the gradient is needed for the
+            // fraction to the boundary's multipliers too.
+            let hg: [Hyper; 4] = std::array::from_fn(|q| Hyper::var(geo[q], q));
+            let hb = [
+                if bv[0].is_some() { Hyper::var(b0, 4) } else { Hyper::from(0.0) },
+                if bv[1].is_some() { Hyper::var(b1, 5) } else { Hyper::from(0.0) },
+            ];
+            if second {
+                let mut hs = Vec::new();
+                segment_rows(self.vehicle, self.beta, l.d, hg, hb, &mut hs, &mut values_h);
+                for y in &values_h {
+                    push_row(&mut rows, y);
+                }
+            } else {
+                segment_rows(
+                    self.vehicle,
+                    self.beta,
+                    l.d,
+                    geo,
+                    [b0, b1],
+                    &mut scratch,
+                    &mut values_f,
+                );
+                for &c in &values_f {
+                    rows.push(Row {
+                        c,
+                        vars: Vec::new(),
+                        g: Vec::new(),
+                        h: Vec::new(),
+                    });
+                }
+            }
+        }
+        // The room at every sample (in units of the width) and b >= 0.
+        let all = self.problem.samples.iter().chain(self.problem.room_samples);
+        for (k, s) in all.enumerate() {
+            let vars: Vec<usize> = (0..4).filter_map(|t| l.zvar[s.index[t]]).collect();
+            if !vars.is_empty() {
+                let dk: f64 = (0..4).map(|t| s.weight[t] * z[s.index[t]]).sum();
+                let gw: Vec<f64> = (0..4)
+                    .filter(|&t| l.zvar[s.index[t]].is_some())
+                    .map(|t| s.weight[t])
+                    .collect();
+                let (lo, hi) = self.room[k];
+                let n = vars.len();
+                rows.push(Row {
+                    c: (dk - hi) / w,
+                    vars: vars.clone(),
+                    g: gw.clone(),
+                    h: if second { vec![0.0; n * n] } else { Vec::new() },
+                });
+                rows.push(Row {
+                    c: (lo - dk) / w,
+                    vars,
+                    g: gw.iter().map(|g| -g).collect(),
+                    h: if second { vec![0.0; n * n] } else { Vec::new() },
+                });
+            }
+            if let Some(v) = l.bvar.get(k).copied().flatten() {
+                rows.push(Row {
+                    c: -x[v],
+                    vars: vec![v],
+                    g: vec![-1.0],
+                    h: if second { vec![0.0] } else { Vec::new() },
+                });
+            }
+        }
+        if rows.iter().any(|r| !r.c.is_finite()) || !f.is_finite() {
+            return None;
+        }
+        Some(Evaluation {
+            f,
+            grad,
+            hess,
+            rows,
+        })
+    }
+
+    /// The condensed Newton matrix at `eval` with multipliers `lambda`:
+    /// the objective's Hessian, sum lambda_i H_i and sum lambda_i / s_i g_i
+    /// g_i^T.
+    fn assemble(&self, eval: &Evaluation, lambda: &[f64], m: &mut BorderedBand) {
+        let pos = &self.layout.pos;
+        for &(a, b, v) in &eval.hess {
+            if pos[a] >= pos[b] {
+                m.add(pos[a], pos[b], v);
+            }
+        }
+        for (r, &l) in eval.rows.iter().zip(lambda) {
+            let s = -r.c;
+            let nv = r.vars.len();
+            for a in 0..nv {
+                for b in 0..nv {
+                    let (pa, pb) = (pos[r.vars[a]], pos[r.vars[b]]);
+                    if pa < pb {
+                        continue;
+                    }
+                    if pa == pb && a != b {
+                        continue;
+                    }
+                    let v = l * r.h[a * nv + b] + l / s * r.g[a] * r.g[b];
+                    m.add(pa, pb, v);
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;
