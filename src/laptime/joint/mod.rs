@@ -112,6 +112,8 @@ const MU_FACTOR: f64 = 0.2;
 const MU_END: f64 = 1e-10;
 /// The fraction of the distance to the boundary the multipliers' step may go.
 const TAU: f64 = 0.995;
+/// How far inside the room the line is held, in widths.
+const INSIDE_WIDTHS: f64 = 1e-3;
 /// Tolerance of the last barrier problem (scaled KKT error).
 const TOLERANCE: f64 = 1e-8;
 
@@ -194,16 +196,25 @@ pub fn min_time_line(
             x[*v] = b_start[k] / beta;
         }
     }
-    // The room less nothing, but never tighter than z0's own offsets (a
-    // contained line may sit on the room's edge at a sample, where the
-    // barrier is infinite): a hair outside the room at most.
-    let slack = 1e-6 * w;
+    // The room less INSIDE_WIDTHS of the width, so that the line ends
+    // inside it (a line on the edge at a sample, or a hair outside between
+    // samples, would have its bounds tightened by the containment, which
+    // moves whole control values); where z0 is closer to an edge than
+    // that, halfway between z0 and the edge (z0 must be strictly inside),
+    // and where it is on the edge, a hair outside.
+    let inside = INSIDE_WIDTHS * w;
+    let hair = 1e-9 * w;
     let room: Vec<(f64, f64)> = problem
         .samples
         .iter()
         .chain(problem.room_samples)
         .zip(offsets(problem, z0).chain(room_offsets(problem, z0)))
-        .map(|(s, d)| (s.room.0.min(d) - slack, s.room.1.max(d) + slack))
+        .map(|(s, d)| {
+            let (lo, hi) = s.room;
+            let hi = if d < hi { (hi - inside).max(0.5 * (d + hi)) } else { d + hair };
+            let lo = if d > lo { (lo + inside).min(0.5 * (d + lo)) } else { d - hair };
+            (lo, hi)
+        })
         .collect();
     let program = Program {
         problem,

@@ -4,6 +4,7 @@
 use super::budget::COARSE_LEVELS;
 use super::contain::contain;
 use super::joint::joint_polish;
+const JOINT_SAMPLES_SCALE: usize = 2;
 use super::contain::contained_descent;
 use super::contain::Bounds;
 use super::contain::CONTAIN_SAMPLES_PER_CONTROL;
@@ -208,14 +209,14 @@ pub(super) fn coarse_to_fine(
     let fine_budget = options.iteration_budget().saturating_sub(used);
     if fine_share > 0 && !rec.cancelled && fine_budget > 0 {
         if let Some(fine) = fine_polish(&space, vehicle, options, fine_budget, rec, lap_of)? {
-            let points = POLISH_SAMPLES_PER_CONTROL * space.dim();
+            let points = JOINT_SAMPLES_SCALE * POLISH_SAMPLES_PER_CONTROL * space.dim();
             return Ok((
                 converged,
                 joint_polish(fine, points, vehicle, options, rec, lap_of),
             ));
         }
     }
-    let points = POLISH_SAMPLES_PER_CONTROL * space.dim();
+    let points = JOINT_SAMPLES_SCALE * POLISH_SAMPLES_PER_CONTROL * space.dim();
     let space = if options.effort != Effort::Low {
         joint_polish(space, points, vehicle, options, rec, lap_of)
     } else {
