@@ -30,8 +30,8 @@ use crate::vehicle::Vehicle;
 use serde::{Deserialize, Serialize};
 
 pub use derivatives::PathDerivatives;
-pub use joint::{min_time_line, JointLine, JointProblem, JointSample};
 pub use dynamics::{ActiveLimit, ACTIVE_TOLERANCE};
+pub use joint::{min_time_line, JointLine, JointProblem, JointSample};
 pub use sensitivity::min_lap_time_with_gradient;
 pub use socp::{
     active_set_fallbacks, banded_fallbacks, reduced_fallbacks, window_fallbacks, SolverSettings,

@@ -150,7 +150,11 @@ mod tests {
             let mut m = at;
             m[a] -= h;
             let fd = (value(p) - value(m)) / (2.0 * h);
-            assert!((fd - y.g[a]).abs() < 1e-7, "gradient {a}: {} vs {fd}", y.g[a]);
+            assert!(
+                (fd - y.g[a]).abs() < 1e-7,
+                "gradient {a}: {} vs {fd}",
+                y.g[a]
+            );
             for b in 0..NV {
                 let shift = |x: &mut [f64; NV], sa: f64, sb: f64| {
                     x[a] += sa * h;

@@ -82,7 +82,8 @@ impl BorderedBand {
                 let mut sum = self.band[i * (w + 1) + (j + w - i)];
                 let from = lo.max(j.saturating_sub(w));
                 for t in from..j {
-                    sum -= self.band[i * (w + 1) + (t + w - i)] * self.band[j * (w + 1) + (t + w - j)];
+                    sum -=
+                        self.band[i * (w + 1) + (t + w - i)] * self.band[j * (w + 1) + (t + w - j)];
                 }
                 if i == j {
                     if !(sum > 0.0) || !sum.is_finite() {
@@ -200,7 +201,9 @@ mod tests {
         let mut m = BorderedBand::new(n, k, w);
         let mut seed = 7u64;
         let mut rnd = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
         };
         for i in 0..total {

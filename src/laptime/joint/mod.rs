@@ -139,13 +139,59 @@ struct Layout {
     band: (usize, usize, usize),
 }
 
-/// One constraint c(x) <= 0 at x: its value, the variables it depends on,
-/// its gradient and (in a second-order evaluation) its Hessian on them.
-struct Row {
-    c: f64,
+/// The constraints c_i(x) <= 0 at x, stored flat: each one's value, the
+/// variables it depends on, its gradient on them and (in a second-order
+/// evaluation) its Hessian on them, row-major.
+#[derive(Default)]
+struct Rows {
+    c: Vec<f64>,
+    /// Start of every row's variables and gradient (one more than rows).
+    start: Vec<usize>,
+    /// Start of every row's Hessian (one more than rows).
+    hstart: Vec<usize>,
     vars: Vec<usize>,
     g: Vec<f64>,
     h: Vec<f64>,
+}
+
+/// One row of [`Rows`].
+struct Row<'a> {
+    c: f64,
+    vars: &'a [usize],
+    g: &'a [f64],
+    h: &'a [f64],
+}
+
+impl Rows {
+    fn new() -> Rows {
+        Rows {
+            start: vec![0],
+            hstart: vec![0],
+            ..Rows::default()
+        }
+    }
+
+    fn push(&mut self, c: f64, vars: &[usize], g: &[f64], h: &[f64]) {
+        self.c.push(c);
+        self.vars.extend_from_slice(vars);
+        self.g.extend_from_slice(g);
+        self.h.extend_from_slice(h);
+        self.start.push(self.vars.len());
+        self.hstart.push(self.h.len());
+    }
+
+    fn len(&self) -> usize {
+        self.c.len()
+    }
+
+    fn iter(&self) -> impl Iterator<Item = Row<'_>> + '_ {
+        (0..self.len()).map(move |i| Row {
+            c: self.c[i],
+            vars: &self.vars[self.start[i]..self.start[i + 1]],
+            g: &self.g[self.start[i]..self.start[i + 1]],
+            h: &self.h[self.hstart[i]..self.hstart[i + 1]],
+        })
+    }
 }
 
 /// The objective (the lap time over the start's) and the rows at x.
@@ -154,7 +200,7 @@ struct Evaluation {
     grad: Vec<f64>,
     /// The objective's Hessian: (i, j, value) on b's pairs.
     hess: Vec<(usize, usize, f64)>,
-    rows: Vec<Row>,
+    rows: Rows,
 }
 
 /// The minimum-time line of `problem` for `vehicle` from the control values
@@ -211,8 +257,16 @@ pub fn min_time_line(
         .zip(offsets(problem, z0).chain(room_offsets(problem, z0)))
         .map(|(s, d)| {
             let (lo, hi) = s.room;
-            let hi = if d < hi { (hi - inside).max(0.5 * (d + hi)) } else { d + hair };
-            let lo = if d > lo { (lo + inside).min(0.5 * (d + lo)) } else { d - hair };
+            let hi = if d < hi {
+                (hi - inside).max(0.5 * (d + hi))
+            } else {
+                d + hair
+            };
+            let lo = if d > lo {
+                (lo + inside).min(0.5 * (d + lo))
+            } else {
+                d - hair
+            };
             (lo, hi)
         })
         .collect();
@@ -226,7 +280,7 @@ pub fn min_time_line(
         t0: profile.lap_time_s,
     };
     let mut eval = program.evaluate(&x, true)?;
-    if eval.rows.iter().any(|r| !(r.c < 0.0)) {
+    if eval.rows.c.iter().any(|c| !(*c < 0.0)) {
         return None;
     }
     let mut mu = MU_START;
@@ -240,7 +294,7 @@ pub fn min_time_line(
         // The KKT error of the barrier problem, scaled as IPOPT does.
         let mut grad_l = eval.grad.clone();
         for (r, l) in eval.rows.iter().zip(&lambda) {
-            for (v, g) in r.vars.iter().zip(&r.g) {
+            for (v, g) in r.vars.iter().zip(r.g) {
                 grad_l[*v] += l * g;
             }
         }
@@ -266,9 +320,9 @@ pub fn min_time_line(
         iterations += 1;
         // The Newton step, the matrix made positive definite.
         let mut rhs = eval.grad.clone();
-        for r in &eval.rows {
+        for r in eval.rows.iter() {
             let s = -r.c;
-            for (v, g) in r.vars.iter().zip(&r.g) {
+            for (v, g) in r.vars.iter().zip(r.g) {
                 rhs[*v] += mu / s * g;
             }
         }
@@ -286,7 +340,11 @@ pub fn min_time_line(
                     p[layout.pos[v]] = -rhs[v];
                 }
                 matrix.solve(&mut p);
-                break Some((0..layout.nx).map(|v| p[layout.pos[v]]).collect::<Vec<f64>>());
+                break Some(
+                    (0..layout.nx)
+                        .map(|v| p[layout.pos[v]])
+                        .collect::<Vec<f64>>(),
+                );
             }
             delta = if delta == 0.0 {
                 if delta_last == 0.0 {
@@ -313,16 +371,17 @@ pub fn min_time_line(
             .zip(&lambda)
             .map(|(r, l)| {
                 let s = -r.c;
-                let gdx: f64 = r.vars.iter().zip(&r.g).map(|(v, g)| g * dx[*v]).sum();
+                let gdx: f64 = r.vars.iter().zip(r.g).map(|(v, g)| g * dx[*v]).sum();
                 (mu - l * s + l * gdx) / s
             })
             .collect();
-        let alpha_dual = lambda
-            .iter()
-            .zip(&dl)
-            .fold(1.0f64, |a, (l, d)| if *d < 0.0 { a.min(-TAU * l / d) } else { a });
+        let alpha_dual =
+            lambda.iter().zip(&dl).fold(
+                1.0f64,
+                |a, (l, d)| if *d < 0.0 { a.min(-TAU * l / d) } else { a },
+            );
         // Backtracking on the barrier function.
-        let phi = |e: &Evaluation| e.f - mu * e.rows.iter().map(|r| (-r.c).ln()).sum::<f64>();
+        let phi = |e: &Evaluation| e.f - mu * e.rows.c.iter().map(|c| (-c).ln()).sum::<f64>();
         let phi0 = phi(&eval);
         let slope: f64 = grad_phi.iter().zip(&dx).map(|(g, d)| g * d).sum();
         let mut alpha = 1.0;
@@ -330,7 +389,7 @@ pub fn min_time_line(
         for _ in 0..40 {
             let trial: Vec<f64> = x.iter().zip(&dx).map(|(a, d)| a + alpha * d).collect();
             if let Some(e) = program.evaluate(&trial, false) {
-                let inside = e.rows.iter().all(|r| r.c < 0.0);
+                let inside = e.rows.c.iter().all(|c| *c < 0.0);
                 if inside && phi(&e) <= phi0 + 1e-4 * alpha * slope.min(0.0) {
                     accepted = Some(trial);
                     break;
@@ -346,8 +405,8 @@ pub fn min_time_line(
             break;
         };
         eval = e;
-        for ((l, d), r) in lambda.iter_mut().zip(&dl).zip(&eval.rows) {
-            let s = -r.c;
+        for ((l, d), c) in lambda.iter_mut().zip(&dl).zip(&eval.rows.c) {
+            let s = -c;
             *l = (*l + alpha_dual * d).clamp(mu / (1e10 * s), 1e10 * mu / s);
         }
     }
@@ -490,7 +549,9 @@ impl Layout {
                 g
             })
             .chain(problem.samples.iter().chain(problem.room_samples).map(|s| {
-                (0..4).filter_map(|t| zvar[s.index[t]]).collect::<Vec<usize>>()
+                (0..4)
+                    .filter_map(|t| zvar[s.index[t]])
+                    .collect::<Vec<usize>>()
             }));
         let groups: Vec<Vec<usize>> = groups.collect();
         let distance = |a: f64, b: f64| {
@@ -593,13 +654,21 @@ impl Program<'_> {
         let path = line_points(self.problem, &z);
         let der = PathDerivatives::new(&path, self.problem.mode).ok()?;
         let b_of = |k: usize| l.bvar[k].map_or(0.0, |v| x[v]);
-        let mut rows = Vec::new();
+        let mut rows = Rows::new();
         let mut grad = vec![0.0; l.nx];
         let mut hess = Vec::new();
         let mut f = 0.0;
         let mut scratch = Vec::new();
+        let mut scratch_h = Vec::new();
         let mut values_f = Vec::new();
         let mut values_h = Vec::new();
+        // Per segment: its variables, their local Jacobians, a row's
+        // gradient and Hessian on them.
+        let mut vars: Vec<usize> = Vec::new();
+        let mut jacs: Vec<[f64; NV]> = Vec::new();
+        let mut hj: Vec<[f64; NV]> = Vec::new();
+        let mut g: Vec<f64> = Vec::new();
+        let mut h: Vec<f64> = Vec::new();
         let time_scale = 2.0 * l.d / (self.beta.sqrt() * self.t0);
         for j in 0..l.nseg {
             let k1 = (j + 1) % l.n;
@@ -609,93 +678,8 @@ impl Program<'_> {
             }
             f += time_scale / (b0.sqrt() + b1.sqrt());
             let geo = [der.d1[j][0], der.d1[j][1], der.d2[j][0], der.d2[j][1]];
-            // The segment's variables: its control values, then b_j, b_{j+1}.
-            let mut vars: Vec<usize> = l.seg_z[j].iter().map(|e| e.0).collect();
             let bv = [l.bvar[j], l.bvar[k1]];
-            let local_b: Vec<(usize, usize)> = bv
-                .iter()
-                .enumerate()
-                .filter_map(|(t, v)| v.map(|v| (t, v)))
-                .collect();
-            vars.extend(local_b.iter().map(|e| e.1));
-            let nzl = l.seg_z[j].len();
-            // The objective's derivatives in b.
-            {
-                let sq = |t: usize, v: f64| {
-                    if bv[t].is_some() {
-                        Hyper::var(v, 4 + t).sqrt()
-                    } else {
-                        Hyper::from(0.0)
-                    }
-                };
-                let ft = Hyper::from(time_scale) / (sq(0, b0) + sq(1, b1));
-                for &(t, v) in &local_b {
-                    grad[v] += ft.g[4 + t];
-                    if second {
-                        for &(u, v2) in &local_b {
-                            hess.push((v, v2, ft.h[4 + t][4 + u]));
-                        }
-                    }
-                }
-            }
-            let push_row = |rows: &mut Vec<Row>, y: &Hyper| {
-                let nv = vars.len();
-                let mut g = vec![0.0; nv];
-                for (a, e) in l.seg_z[j].iter().enumerate() {
-                    g[a] = (0..4).map(|q| y.g[q] * e.1[q]).sum();
-                }
-                for (a, &(t, _)) in local_b.iter().enumerate() {
-                    g[nzl + a] = y.g[4 + t];
-                }
-                let mut h = Vec::new();
-                if second {
-                    h = vec![0.0; nv * nv];
-                    // Local Jacobian of the six local variables per variable.
-                    let jac = |a: usize| -> [f64; NV] {
-                        if a < nzl {
-                            let e = l.seg_z[j][a].1;
-                            [e[0], e[1], e[2], e[3], 0.0, 0.0]
-                        } else {
-                            let mut r = [0.0; NV];
-                            r[4 + local_b[a - nzl].0] = 1.0;
-                            r
-                        }
-                    };
-                    let jacs: Vec<[f64; NV]> = (0..nv).map(jac).collect();
-                    let hj: Vec<[f64; NV]> = jacs
-                        .iter()
-                        .map(|ja| std::array::from_fn(|r| (0..NV).map(|q| ja[q] * y.h[q][r]).sum()))
-                        .collect();
-                    for a in 0..nv {
-                        for bb in 0..=a {
-                            let v: f64 = (0..NV).map(|r| hj[a][r] * jacs[bb][r]).sum();
-                            h[a * nv + bb] = v;
-                            h[bb * nv + a] = v;
-                        }
-                    }
-                }
-                rows.push(Row {
-                    c: y.v,
-                    vars: vars.clone(),
-                    g,
-                    h,
-                });
-            };
-            // The rows' values and first derivatives (always) by the
-            // second-order numbers: the gradient is needed for the
-            // fraction to the boundary's multipliers too.
-            let hg: [Hyper; 4] = std::array::from_fn(|q| Hyper::var(geo[q], q));
-            let hb = [
-                if bv[0].is_some() { Hyper::var(b0, 4) } else { Hyper::from(0.0) },
-                if bv[1].is_some() { Hyper::var(b1, 5) } else { Hyper::from(0.0) },
-            ];
-            if second {
-                let mut hs = Vec::new();
-                segment_rows(self.vehicle, self.beta, l.d, hg, hb, &mut hs, &mut values_h);
-                for y in &values_h {
-                    push_row(&mut rows, y);
-                }
-            } else {
+            if !second {
                 segment_rows(
                     self.vehicle,
                     self.beta,
@@ -706,50 +690,124 @@ impl Program<'_> {
                     &mut values_f,
                 );
                 for &c in &values_f {
-                    rows.push(Row {
-                        c,
-                        vars: Vec::new(),
-                        g: Vec::new(),
-                        h: Vec::new(),
-                    });
+                    rows.push(c, &[], &[], &[]);
+                }
+                continue;
+            }
+            // The segment's variables: its control values, then b_j, b_{j+1}
+            // (where free), each with d(local variables)/d(variable).
+            vars.clear();
+            jacs.clear();
+            for e in &l.seg_z[j] {
+                vars.push(e.0);
+                jacs.push([e.1[0], e.1[1], e.1[2], e.1[3], 0.0, 0.0]);
+            }
+            for (t, v) in bv.iter().enumerate() {
+                if let Some(v) = v {
+                    vars.push(*v);
+                    let mut r = [0.0; NV];
+                    r[4 + t] = 1.0;
+                    jacs.push(r);
+                }
+            }
+            let nv = vars.len();
+            // The objective's derivatives in b.
+            let sq = |t: usize, v: f64| {
+                if bv[t].is_some() {
+                    Hyper::var(v, 4 + t).sqrt()
+                } else {
+                    Hyper::from(0.0)
+                }
+            };
+            let ft = Hyper::from(time_scale) / (sq(0, b0) + sq(1, b1));
+            for (t, v) in bv.iter().enumerate() {
+                let Some(v) = v else { continue };
+                grad[*v] += ft.g[4 + t];
+                for (u, v2) in bv.iter().enumerate() {
+                    if let Some(v2) = v2 {
+                        hess.push((*v, *v2, ft.h[4 + t][4 + u]));
+                    }
+                }
+            }
+            let hg: [Hyper; 4] = std::array::from_fn(|q| Hyper::var(geo[q], q));
+            let hb = [
+                if bv[0].is_some() {
+                    Hyper::var(b0, 4)
+                } else {
+                    Hyper::from(0.0)
+                },
+                if bv[1].is_some() {
+                    Hyper::var(b1, 5)
+                } else {
+                    Hyper::from(0.0)
+                },
+            ];
+            segment_rows(
+                self.vehicle,
+                self.beta,
+                l.d,
+                hg,
+                hb,
+                &mut scratch_h,
+                &mut values_h,
+            );
+            for y in &values_h {
+                g.clear();
+                g.extend(
+                    jacs.iter()
+                        .map(|ja| (0..NV).map(|q| y.g[q] * ja[q]).sum::<f64>()),
+                );
+                hj.clear();
+                hj.extend(
+                    jacs.iter().map(|ja| {
+                        std::array::from_fn(|r| (0..NV).map(|q| ja[q] * y.h[q][r]).sum())
+                    }),
+                );
+                h.clear();
+                h.resize(nv * nv, 0.0);
+                for a in 0..nv {
+                    for bb in 0..=a {
+                        let v: f64 = (0..NV).map(|r| hj[a][r] * jacs[bb][r]).sum();
+                        h[a * nv + bb] = v;
+                        h[bb * nv + a] = v;
+                    }
+                }
+                rows.push(y.v, &vars, &g, &h);
+            }
+        }
+        // The room at every sample (in units of the width) and b >= 0:
+        // linear rows (no Hessian).
+        let all = self.problem.samples.iter().chain(self.problem.room_samples);
+        for (k, s) in all.enumerate() {
+            vars.clear();
+            g.clear();
+            for t in 0..4 {
+                if let Some(v) = l.zvar[s.index[t]] {
+                    vars.push(v);
+                    g.push(s.weight[t]);
+                }
+            }
+            if !vars.is_empty() {
+                let dk: f64 = (0..4).map(|t| s.weight[t] * z[s.index[t]]).sum();
+                let (lo, hi) = self.room[k];
+                if second {
+                    rows.push((dk - hi) / w, &vars, &g, &[]);
+                    g.iter_mut().for_each(|x| *x = -*x);
+                    rows.push((lo - dk) / w, &vars, &g, &[]);
+                } else {
+                    rows.push((dk - hi) / w, &[], &[], &[]);
+                    rows.push((lo - dk) / w, &[], &[], &[]);
+                }
+            }
+            if let Some(v) = l.bvar.get(k).copied().flatten() {
+                if second {
+                    rows.push(-x[v], &[v], &[-1.0], &[]);
+                } else {
+                    rows.push(-x[v], &[], &[], &[]);
                 }
             }
         }
-        // The room at every sample (in units of the width) and b >= 0.
-        let all = self.problem.samples.iter().chain(self.problem.room_samples);
-        for (k, s) in all.enumerate() {
-            let vars: Vec<usize> = (0..4).filter_map(|t| l.zvar[s.index[t]]).collect();
-            if !vars.is_empty() {
-                let dk: f64 = (0..4).map(|t| s.weight[t] * z[s.index[t]]).sum();
-                let gw: Vec<f64> = (0..4)
-                    .filter(|&t| l.zvar[s.index[t]].is_some())
-                    .map(|t| s.weight[t])
-                    .collect();
-                let (lo, hi) = self.room[k];
-                let n = vars.len();
-                rows.push(Row {
-                    c: (dk - hi) / w,
-                    vars: vars.clone(),
-                    g: gw.clone(),
-                    h: if second { vec![0.0; n * n] } else { Vec::new() },
-                });
-                rows.push(Row {
-                    c: (lo - dk) / w,
-                    vars,
-                    g: gw.iter().map(|g| -g).collect(),
-                    h: if second { vec![0.0; n * n] } else { Vec::new() },
-                });
-            }
-            if let Some(v) = l.bvar.get(k).copied().flatten() {
-                rows.push(Row {
-                    c: -x[v],
-                    vars: vec![v],
-                    g: vec![-1.0],
-                    h: if second { vec![0.0] } else { Vec::new() },
-                });
-            }
-        }
-        if rows.iter().any(|r| !r.c.is_finite()) || !f.is_finite() {
+        if rows.c.iter().any(|c| !c.is_finite()) || !f.is_finite() {
             return None;
         }
         Some(Evaluation {
@@ -782,7 +840,12 @@ impl Program<'_> {
                     if pa == pb && a != b {
                         continue;
                     }
-                    let v = l * r.h[a * nv + b] + l / s * r.g[a] * r.g[b];
+                    let curvature = if r.h.is_empty() {
+                        0.0
+                    } else {
+                        l * r.h[a * nv + b]
+                    };
+                    let v = curvature + l / s * r.g[a] * r.g[b];
                     m.add(pa, pb, v);
                 }
             }

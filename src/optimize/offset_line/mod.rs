@@ -22,9 +22,9 @@
 
 pub mod budget;
 mod contain;
-mod joint;
 mod continuation;
 pub mod global;
+mod joint;
 pub mod mincurv;
 pub mod mintime;
 mod record;
