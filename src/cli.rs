@@ -95,9 +95,10 @@ struct OptimizeArgs {
     #[arg(long, default_value_t = OptimizeOptions::default().initial)]
     initial: usize,
     /// Candidates after the initial ones (`bo`, default 100), or descent
-    /// iterations (the other methods, default 900; for `auto` with `--lap
-    /// standing`, after `bo`'s 100, 306 000 path points' worth: 375 to 800
-    /// by the track's points, e.g. 375 on ETHZ, 800 on UCB).
+    /// iterations (the other methods, default 300; for `auto` with `--lap
+    /// standing`, after `bo`'s 100, 102 000 path points' worth: 125 to 270
+    /// by the track's points, e.g. 125 on ETHZ, 270 on UCB), then the joint
+    /// polish (at most 150 Newton iterations).
     #[arg(long)]
     iterations: Option<usize>,
     /// Seed of the random number generator.

@@ -10,14 +10,13 @@ use serde::{Deserialize, Serialize};
 
 /// Candidates after the initial ones of `bo` by default (the paper's).
 pub const BO_ITERATIONS: usize = 100;
-/// Descent iterations of the racing-line methods by default: on the
-/// full-size circuits the lap time still improves by a few hundredths of a
-/// per cent per hundred iterations at 600 (Spielberg 103.4100 s at 600,
-/// 103.3505 at 750, 103.2902 at 900), and since the descent's solves take
-/// the reduced method (about a third of the banded method's instructions)
-/// 900 run in about the time 600 took before (Spielberg 20.9 s against the
-/// old 600's 21.0 s, Norisring 6.1 s; `cargo bench --bench circuits`).
-pub const OFFSET_ITERATIONS: usize = 900;
+/// Descent iterations of the racing-line methods by default: the joint
+/// polish after the descent ([`crate::laptime::min_time_line`]) ends at
+/// the same line from a third of the descent that came before it
+/// (Norisring 57.9765 s after 900, 57.9772 after 300; Spielberg 102.7212
+/// after both; Monza 119.9968 and 120.0072), and takes about the time
+/// the other two thirds took (`cargo bench --bench circuits`).
+pub const OFFSET_ITERATIONS: usize = 300;
 
 /// Options of one optimisation run (the CLI's and the HTTP API's `options`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -11,29 +11,29 @@ pub(super) const NV: usize = 6;
 /// A value with its gradient and Hessian with respect to the [`NV`] local
 /// variables.
 #[derive(Clone, Copy, Debug)]
-pub(super) struct Hyper {
+pub(super) struct Hyper<const N: usize = NV> {
     /// The value.
     pub v: f64,
     /// Its gradient.
-    pub g: [f64; NV],
+    pub g: [f64; N],
     /// Its Hessian (symmetric, stored whole).
-    pub h: [[f64; NV]; NV],
+    pub h: [[f64; N]; N],
 }
 
-impl Hyper {
+impl<const N: usize> Hyper<N> {
     /// The k-th local variable with value v.
-    pub fn var(v: f64, k: usize) -> Hyper {
+    pub fn var(v: f64, k: usize) -> Hyper<N> {
         let mut x = Hyper::from(v);
         x.g[k] = 1.0;
         x
     }
 
     /// f(self) by the chain rule, with f(v), f'(v) and f''(v).
-    fn unary(self, f: f64, df: f64, ddf: f64) -> Hyper {
+    fn unary(self, f: f64, df: f64, ddf: f64) -> Hyper<N> {
         let mut out = Hyper::from(f);
-        for a in 0..NV {
+        for a in 0..N {
             out.g[a] = df * self.g[a];
-            for b in 0..NV {
+            for b in 0..N {
                 out.h[a][b] = df * self.h[a][b] + ddf * self.g[a] * self.g[b];
             }
         }
@@ -41,34 +41,49 @@ impl Hyper {
     }
 
     /// The square root (a positive argument).
-    pub fn sqrt(self) -> Hyper {
+    pub fn sqrt(self) -> Hyper<N> {
         let r = self.v.sqrt();
         self.unary(r, 0.5 / r, -0.25 / (r * self.v))
     }
 
-    fn recip(self) -> Hyper {
+    fn recip(self) -> Hyper<N> {
         let r = 1.0 / self.v;
         self.unary(r, -r * r, 2.0 * r * r * r)
     }
 }
 
-impl From<f64> for Hyper {
-    fn from(v: f64) -> Hyper {
+impl Hyper<4> {
+    /// The same number over the six local variables, the first four of
+    /// which are this one's.
+    pub fn lift(self) -> Hyper<NV> {
+        let mut out = Hyper::<NV>::from(self.v);
+        for a in 0..4 {
+            out.g[a] = self.g[a];
+            for b in 0..4 {
+                out.h[a][b] = self.h[a][b];
+            }
+        }
+        out
+    }
+}
+
+impl<const N: usize> From<f64> for Hyper<N> {
+    fn from(v: f64) -> Hyper<N> {
         Hyper {
             v,
-            g: [0.0; NV],
-            h: [[0.0; NV]; NV],
+            g: [0.0; N],
+            h: [[0.0; N]; N],
         }
     }
 }
 
-impl Add for Hyper {
-    type Output = Hyper;
-    fn add(mut self, o: Hyper) -> Hyper {
+impl<const N: usize> Add for Hyper<N> {
+    type Output = Hyper<N>;
+    fn add(mut self, o: Hyper<N>) -> Hyper<N> {
         self.v += o.v;
-        for a in 0..NV {
+        for a in 0..N {
             self.g[a] += o.g[a];
-            for b in 0..NV {
+            for b in 0..N {
                 self.h[a][b] += o.h[a][b];
             }
         }
@@ -76,20 +91,20 @@ impl Add for Hyper {
     }
 }
 
-impl Sub for Hyper {
-    type Output = Hyper;
-    fn sub(self, o: Hyper) -> Hyper {
+impl<const N: usize> Sub for Hyper<N> {
+    type Output = Hyper<N>;
+    fn sub(self, o: Hyper<N>) -> Hyper<N> {
         self + (-o)
     }
 }
 
-impl Neg for Hyper {
-    type Output = Hyper;
-    fn neg(mut self) -> Hyper {
+impl<const N: usize> Neg for Hyper<N> {
+    type Output = Hyper<N>;
+    fn neg(mut self) -> Hyper<N> {
         self.v = -self.v;
-        for a in 0..NV {
+        for a in 0..N {
             self.g[a] = -self.g[a];
-            for b in 0..NV {
+            for b in 0..N {
                 self.h[a][b] = -self.h[a][b];
             }
         }
@@ -99,13 +114,13 @@ impl Neg for Hyper {
 
 // The product and quotient rules mix the operators.
 #[allow(clippy::suspicious_arithmetic_impl)]
-impl Mul for Hyper {
-    type Output = Hyper;
-    fn mul(self, o: Hyper) -> Hyper {
+impl<const N: usize> Mul for Hyper<N> {
+    type Output = Hyper<N>;
+    fn mul(self, o: Hyper<N>) -> Hyper<N> {
         let mut out = Hyper::from(self.v * o.v);
-        for a in 0..NV {
+        for a in 0..N {
             out.g[a] = self.g[a] * o.v + self.v * o.g[a];
-            for b in 0..NV {
+            for b in 0..N {
                 out.h[a][b] = self.h[a][b] * o.v
                     + self.v * o.h[a][b]
                     + self.g[a] * o.g[b]
@@ -117,15 +132,15 @@ impl Mul for Hyper {
 }
 
 #[allow(clippy::suspicious_arithmetic_impl)]
-impl Div for Hyper {
-    type Output = Hyper;
-    fn div(self, o: Hyper) -> Hyper {
+impl<const N: usize> Div for Hyper<N> {
+    type Output = Hyper<N>;
+    fn div(self, o: Hyper<N>) -> Hyper<N> {
         self * o.recip()
     }
 }
 
-impl Scalar for Hyper {
-    fn hypot(self, other: Hyper) -> Hyper {
+impl<const N: usize> Scalar for Hyper<N> {
+    fn hypot(self, other: Hyper<N>) -> Hyper<N> {
         (self * self + other * other).sqrt()
     }
 }

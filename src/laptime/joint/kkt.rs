@@ -76,22 +76,31 @@ impl BorderedBand {
     /// positive definite (the entries are then spoilt: build it again).
     pub(super) fn factor(&mut self) -> bool {
         let (n, w) = (self.n, self.width);
+        let stride = w + 1;
         for i in 0..n {
             let lo = i.saturating_sub(w);
             for j in lo..=i {
-                let mut sum = self.band[i * (w + 1) + (j + w - i)];
+                // Row i's and row j's factor entries in columns from..j.
                 let from = lo.max(j.saturating_sub(w));
-                for t in from..j {
-                    sum -=
-                        self.band[i * (w + 1) + (t + w - i)] * self.band[j * (w + 1) + (t + w - j)];
-                }
+                let len = j - from;
+                let (head, tail) = self.band.split_at_mut(i * stride);
+                let row_i = &tail[..stride];
+                let row_j: &[f64] = if j < i {
+                    &head[j * stride..(j + 1) * stride]
+                } else {
+                    row_i
+                };
+                let a = &row_i[from + w - i..from + w - i + len];
+                let b = &row_j[from + w - j..from + w - j + len];
+                let sum = row_i[j + w - i] - dot(a, b);
                 if i == j {
                     if !(sum > 0.0) || !sum.is_finite() {
                         return false;
                     }
-                    self.band[i * (w + 1) + w] = sum.sqrt();
+                    tail[w] = sum.sqrt();
                 } else {
-                    self.band[i * (w + 1) + (j + w - i)] = sum / self.band[j * (w + 1) + w];
+                    let pivot = head[j * stride + w];
+                    tail[j + w - i] = sum / pivot;
                 }
             }
         }
@@ -99,25 +108,49 @@ impl BorderedBand {
         if k == 0 {
             return true;
         }
-        // A^-1 B column by column.
-        let mut col = vec![0.0; n];
-        for c in 0..k {
-            for i in 0..n {
-                col[i] = self.border[i * k + c];
+        // A^-1 B, all k columns at once (row-major n x k).
+        self.ainv_b.copy_from_slice(&self.border);
+        for i in 0..n {
+            let lo = i.saturating_sub(w);
+            let (done, rest) = self.ainv_b.split_at_mut(i * k);
+            let xi = &mut rest[..k];
+            for t in lo..i {
+                let l = self.band[i * stride + (t + w - i)];
+                let xt = &done[t * k..(t + 1) * k];
+                for (a, b) in xi.iter_mut().zip(xt) {
+                    *a -= l * b;
+                }
             }
-            self.band_solve(&mut col);
-            for i in 0..n {
-                self.ainv_b[i * k + c] = col[i];
+            let d = self.band[i * stride + w];
+            xi.iter_mut().for_each(|a| *a /= d);
+        }
+        for i in (0..n).rev() {
+            let d = self.band[i * stride + w];
+            let lo = i.saturating_sub(w);
+            let (before, rest) = self.ainv_b.split_at_mut(i * k);
+            let xi = &mut rest[..k];
+            xi.iter_mut().for_each(|a| *a /= d);
+            for t in lo..i {
+                let l = self.band[i * stride + (t + w - i)];
+                let xt = &mut before[t * k..(t + 1) * k];
+                for (a, b) in xt.iter_mut().zip(xi.iter()) {
+                    *a -= l * b;
+                }
             }
         }
         // S = C - B^T A^-1 B, then its dense Cholesky factor.
-        for a in 0..k {
-            for b in 0..=a {
-                let mut s = self.corner[a * k + b];
-                for i in 0..n {
-                    s -= self.border[i * k + a] * self.ainv_b[i * k + b];
+        self.schur.copy_from_slice(&self.corner);
+        for i in 0..n {
+            let bi = &self.border[i * k..(i + 1) * k];
+            let xi = &self.ainv_b[i * k..(i + 1) * k];
+            for a in 0..k {
+                let ba = bi[a];
+                if ba == 0.0 {
+                    continue;
                 }
-                self.schur[a * k + b] = s;
+                for b in 0..=a {
+                    self.schur[a * k + b] -= ba * xi[b];
+                }
             }
         }
         for a in 0..k {
@@ -185,6 +218,11 @@ impl BorderedBand {
         }
         bottom.copy_from_slice(&y);
     }
+}
+
+/// The dot product of two slices of one length.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 #[cfg(test)]

@@ -638,6 +638,38 @@ fn segment_rows<T: Scalar>(
     }
 }
 
+/// [`segment_rows`] with second derivatives in the six local variables:
+/// the forms' coefficients (functions of the geometry alone) in four, the
+/// rows (bilinear in them and b) in six.
+fn segment_rows_second(
+    vehicle: &Vehicle,
+    beta: f64,
+    d: f64,
+    geo: [f64; 4],
+    b: [Hyper; 2],
+    scratch: &mut Vec<LinearRow<Hyper<4>>>,
+    out: &mut Vec<Hyper>,
+) {
+    let g: [Hyper<4>; 4] = std::array::from_fn(|q| Hyper::var(geo[q], q));
+    let seg = Segment {
+        d1: [g[0], g[1]],
+        d2: [g[2], g[3]],
+        d,
+    };
+    let f = forces(vehicle, &seg);
+    let at = |form: Form<Hyper<4>>| form.c0.lift() * b[0] + form.c1.lift() * b[1];
+    out.clear();
+    if vehicle.combined_grip != CombinedGrip::Diamond {
+        let e = ellipse_row(vehicle, &f, beta);
+        let (long, lat, normal) = (at(e.long), at(e.lat), Hyper::from(1.0) + at(e.normal));
+        out.push(long * long + lat * lat - normal * normal);
+    }
+    linear_rows(vehicle, &f, beta, None, scratch);
+    for r in scratch.iter() {
+        out.push(at(r.form) - r.rhs.lift());
+    }
+}
+
 impl Program<'_> {
     /// The objective and rows at x; with `second`, their gradients'
     /// Hessians too (the rows' gradients always). None where a segment has
@@ -712,7 +744,7 @@ impl Program<'_> {
             }
             let nv = vars.len();
             // The objective's derivatives in b.
-            let sq = |t: usize, v: f64| {
+            let sq = |t: usize, v: f64| -> Hyper {
                 if bv[t].is_some() {
                     Hyper::var(v, 4 + t).sqrt()
                 } else {
@@ -729,8 +761,7 @@ impl Program<'_> {
                     }
                 }
             }
-            let hg: [Hyper; 4] = std::array::from_fn(|q| Hyper::var(geo[q], q));
-            let hb = [
+            let hb: [Hyper; 2] = [
                 if bv[0].is_some() {
                     Hyper::var(b0, 4)
                 } else {
@@ -742,11 +773,11 @@ impl Program<'_> {
                     Hyper::from(0.0)
                 },
             ];
-            segment_rows(
+            segment_rows_second(
                 self.vehicle,
                 self.beta,
                 l.d,
-                hg,
+                geo,
                 hb,
                 &mut scratch_h,
                 &mut values_h,
