@@ -204,14 +204,16 @@ struct Evaluation {
 }
 
 /// The minimum-time line of `problem` for `vehicle` from the control values
-/// z0 (inside the room), at most `max_iterations` Newton steps. None where
-/// the vehicle has a limit the program does not model (power, top speed),
-/// z0 cannot be timed, or the method failed at its first step.
+/// z0 (inside the room), at most `max_iterations` Newton steps, `stop`
+/// asked before each (a cancel). None where the vehicle has a limit the
+/// program does not model (power, top speed), z0 cannot be timed, the
+/// method failed at its first step, or `stop` said so.
 pub fn min_time_line(
     problem: &JointProblem,
     vehicle: &Vehicle,
     z0: &[f64],
     max_iterations: usize,
+    stop: &dyn Fn() -> bool,
 ) -> Option<JointLine> {
     if vehicle.power_max.is_some() || vehicle.v_max.is_some() {
         return None;
@@ -291,6 +293,9 @@ pub fn min_time_line(
     let mut iterations = 0;
     let mut converged = false;
     while iterations < max_iterations {
+        if stop() {
+            return None;
+        }
         // The KKT error of the barrier problem, scaled as IPOPT does.
         let mut grad_l = eval.grad.clone();
         for (r, l) in eval.rows.iter().zip(&lambda) {

@@ -44,7 +44,7 @@ fn a_held_line_gets_algorithm_1s_lap_time() {
             width_m: space.frame().mean_width(),
             room_samples: &[],
         };
-        let line = min_time_line(&problem, &vehicle, &z, 200).unwrap();
+        let line = min_time_line(&problem, &vehicle, &z, 200, &|| false).unwrap();
         let reference = lap(&problem, &vehicle, &z);
         assert!(line.converged, "{mode:?}");
         assert!(
@@ -80,7 +80,7 @@ fn the_free_line_is_faster_inside_the_room_and_its_time_is_algorithm_1s() {
             room_samples: &[],
         };
         let start = lap(&problem, &vehicle, &z0);
-        let line = min_time_line(&problem, &vehicle, &z0, 300).unwrap();
+        let line = min_time_line(&problem, &vehicle, &z0, 300, &|| false).unwrap();
         let retimed = lap(&problem, &vehicle, &line.z);
         assert!(
             retimed < 0.97 * start,
@@ -213,4 +213,31 @@ fn the_programs_derivatives_are_those_of_its_values() {
         }
         assert!(checked > 1000, "{checked} Hessian entries checked");
     }
+}
+
+/// A stop asked for ends the program at once, with no line.
+#[test]
+fn a_stop_ends_the_program_without_a_line() {
+    let vehicle = Vehicle::preset("f110").unwrap();
+    let track = Track::builtin("UCB").unwrap();
+    let space = OffsetSpace::new(&track, LapMode::Flying, None, 0.0).unwrap();
+    let grid = space.grid(4 * space.dim());
+    let s = samples(&space, &grid);
+    let z0 = space.clamp(&vec![0.0; space.dim()]);
+    let fixed = vec![false; space.dim()];
+    let problem = JointProblem {
+        samples: &s,
+        controls: space.dim(),
+        fixed: &fixed,
+        mode: LapMode::Flying,
+        width_m: space.frame().mean_width(),
+        room_samples: &[],
+    };
+    let asked = std::cell::Cell::new(0);
+    let stop = || {
+        asked.set(asked.get() + 1);
+        asked.get() > 3
+    };
+    assert!(min_time_line(&problem, &vehicle, &z0, 300, &stop).is_none());
+    assert_eq!(asked.get(), 4);
 }

@@ -11,6 +11,7 @@ use crate::laptime::{min_time_line, JointProblem, JointSample};
 use crate::offset::{OffsetGrid, OffsetSpace};
 use crate::optimize::options::OptimizeOptions;
 use crate::vehicle::Vehicle;
+use std::sync::atomic::Ordering;
 
 /// Newton iterations of the joint polish at most.
 pub const JOINT_ITERATIONS: usize = 150;
@@ -88,7 +89,10 @@ pub(super) fn joint_polish(
         width_m: level.frame().mean_width(),
         room_samples: &room_samples,
     };
-    let Some(line) = min_time_line(&problem, vehicle, &best.2, JOINT_ITERATIONS) else {
+    let cancel = rec.cancel;
+    let stop = || cancel.load(Ordering::Relaxed);
+    let Some(line) = min_time_line(&problem, vehicle, &best.2, JOINT_ITERATIONS, &stop) else {
+        rec.cancelled |= stop();
         return space;
     };
     let check = level.grid(CONTAIN_SAMPLES_PER_CONTROL * level.dim());
