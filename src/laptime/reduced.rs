@@ -307,29 +307,15 @@ impl Program {
                     grad: [r[0], r[1]],
                 };
             }
-            let e = &self.ellipse[j];
-            let long = e[0] * x0 + e[1] * x1;
-            let lat = e[2] * x0 + e[3] * x1;
-            let t = 1.0 + e[4] * x0 + e[5] * x1;
-            let (ql, qa) = (long / t, lat / t);
-            let q = ql * ql + qa * qa;
-            // d(|u|^2 / t - t) = 2 u / t du - (|u|^2 / t^2 + 1) dt.
-            let dt = q + 1.0;
-            out[j * per + self.nlin] = Row {
-                value: (long * ql + lat * qa) - t,
-                grad: [
-                    2.0 * (ql * e[0] + qa * e[2]) - dt * e[4],
-                    2.0 * (ql * e[1] + qa * e[3]) - dt * e[5],
-                ],
-            };
-            if let Some((lambda, h)) = hess.as_mut() {
-                // Hessian (2 / t) (wl wl' + wa wa'), w = du - (u / t) dt.
-                let c = 2.0 * lambda[j * per + self.nlin] / t;
-                let wl = [e[0] - ql * e[4], e[1] - ql * e[5]];
-                let wa = [e[2] - qa * e[4], e[3] - qa * e[5]];
-                h[j][0] += c * (wl[0] * wl[0] + wa[0] * wa[0]);
-                h[j][1] += c * (wl[0] * wl[1] + wa[0] * wa[1]);
-                h[j][2] += c * (wl[1] * wl[1] + wa[1] * wa[1]);
+            let lambda_e = hess
+                .as_ref()
+                .map_or(0.0, |(lambda, _)| lambda[j * per + self.nlin]);
+            let (row, curvature) = self.ellipse_at(j, x0, x1, lambda_e);
+            out[j * per + self.nlin] = row;
+            if let Some((_, h)) = hess.as_mut() {
+                for (h, c) in h[j].iter_mut().zip(curvature) {
+                    *h += c;
+                }
             }
         }
         let base = self.nseg() * per;
@@ -340,6 +326,38 @@ impl Program {
                 grad: [c, 0.0],
             };
         }
+    }
+
+    /// Segment j's friction-ellipse row at (x0, x1), and `lambda` times
+    /// its Hessian (d00, d01, d11).
+    #[inline(always)]
+    fn ellipse_at(&self, j: usize, x0: f64, x1: f64, lambda: f64) -> (Row, [f64; 3]) {
+        let e = &self.ellipse[j];
+        let long = e[0] * x0 + e[1] * x1;
+        let lat = e[2] * x0 + e[3] * x1;
+        let t = 1.0 + e[4] * x0 + e[5] * x1;
+        let inv_t = 1.0 / t;
+        let (ql, qa) = (long * inv_t, lat * inv_t);
+        let q = ql * ql + qa * qa;
+        // d(|u|^2 / t - t) = 2 u / t du - (|u|^2 / t^2 + 1) dt.
+        let dt = q + 1.0;
+        let row = Row {
+            value: (long * ql + lat * qa) - t,
+            grad: [
+                2.0 * (ql * e[0] + qa * e[2]) - dt * e[4],
+                2.0 * (ql * e[1] + qa * e[3]) - dt * e[5],
+            ],
+        };
+        // Hessian (2 / t) (wl wl' + wa wa'), w = du - (u / t) dt.
+        let c = 2.0 * lambda * inv_t;
+        let wl = [e[0] - ql * e[4], e[1] - ql * e[5]];
+        let wa = [e[2] - qa * e[4], e[3] - qa * e[5]];
+        let curvature = [
+            c * (wl[0] * wl[0] + wa[0] * wa[0]),
+            c * (wl[0] * wl[1] + wa[0] * wa[1]),
+            c * (wl[1] * wl[1] + wa[1] * wa[1]),
+        ];
+        (row, curvature)
     }
 
     /// The size of row i's terms at x, 1 + |grad| . |x| (the rows' right-hand
@@ -415,7 +433,8 @@ impl Program {
             }
         }
         let e = &self.ellipse[j];
-        let u = (e[0] + e[1]).hypot(e[2] + e[3]);
+        let (ul, ua) = (e[0] + e[1], e[2] + e[3]);
+        let u = (ul * ul + ua * ua).sqrt();
         let n = e[4] + e[5];
         if u > n {
             m = m.min(1.0 / (u - n));
@@ -510,17 +529,28 @@ impl Program {
             let first = (0..n)
                 .min_by(|&a, &b| most[a].total_cmp(&most[b]))
                 .unwrap_or(0);
+            // The second time round a pass stops at the first point it
+            // leaves as it was: from there on it would compute what the
+            // first time round did.
             for k in 0..2 * n {
                 let j = (first + k) % n;
                 let p1 = (j + 1) % n;
+                let old = x[p1];
                 if free(p1) {
-                    x[p1] = x[p1].min(self.most_at_end(j, x[j], true, most[p1]));
+                    x[p1] = old.min(self.most_at_end(j, x[j], true, most[p1]));
+                }
+                if k >= n && x[p1] == old {
+                    break;
                 }
             }
             for k in 0..2 * n {
                 let j = (first + 2 * n - 1 - k) % n;
+                let old = x[j];
                 if free(j) {
-                    x[j] = x[j].min(self.most_at_end(j, x[(j + 1) % n], false, most[j]));
+                    x[j] = old.min(self.most_at_end(j, x[(j + 1) % n], false, most[j]));
+                }
+                if k >= n && x[j] == old {
+                    break;
                 }
             }
         }
@@ -580,8 +610,7 @@ impl Program {
         let mut rows = vec![Row::default(); m];
         self.rows(&x, &mut rows, None);
         let s: Vec<f64> = rows.iter().map(|r| (-r.value).max(1.0)).collect();
-        let mut s = s;
-        let mut lambda = {
+        let lambda = {
             let mut grad_v = vec![0.0; n];
             let mut hess = vec![[0.0; 3]; nseg];
             let v0 = self.objective(&x, &mut grad_v, &mut hess);
@@ -598,54 +627,45 @@ impl Program {
             let mu = (-num / den).max(START_GAP * v0 / m as f64);
             s.iter().map(|s| mu / s).collect::<Vec<f64>>()
         };
-        let mut grad_v = vec![0.0; n];
-        let mut hess = vec![[0.0; 3]; nseg];
-        let mut system = Tridiagonal::new(nvar);
-        let mut rd = vec![0.0; n];
-        let mut rhs = vec![0.0; n];
-        let mut dx = vec![0.0; n];
-        let (mut ds, mut dl) = (vec![0.0; m], vec![0.0; m]);
-        let (mut ds_aff, mut dl_aff) = (vec![0.0; m], vec![0.0; m]);
-        let mut rc = vec![0.0; m];
-        let (mut inv_s, mut inv_l) = (vec![0.0; m], vec![0.0; m]);
+        let mut state: Vec<RowState> = s
+            .iter()
+            .zip(&lambda)
+            .map(|(&s, &lambda)| RowState {
+                s,
+                lambda,
+                ..RowState::default()
+            })
+            .collect();
+        drop((s, lambda, rows));
+        let mut work = PointWork::new(n);
+        let mut system = Tridiagonal::new(nvar, self.closed);
         let mut crossover_gap = match stop {
             Stop::Certify { crossover } => crossover,
             Stop::Iterate { .. } => None,
         };
+        let mut alpha = 0.0;
         for iter in 0..max_iter {
-            let v = self.objective(&x, &mut grad_v, &mut hess);
-            self.rows(&x, &mut rows, Some((&lambda, &mut hess)));
-            // Dual residual rd = grad V + J' lambda; primal rp = g + s.
-            rd.copy_from_slice(&grad_v);
-            for (i, r) in rows.iter().enumerate() {
-                let (p0, p1) = self.row_points(i);
-                rd[p0] += lambda[i] * r.grad[0];
-                if p1 != p0 {
-                    rd[p1] += lambda[i] * r.grad[1];
-                }
-            }
-            let gap: f64 = s.iter().zip(&lambda).map(|(s, l)| s * l).sum();
-            let rp_max = rows
-                .iter()
-                .enumerate()
-                .map(|(i, r)| (r.value + s[i]).abs() / self.row_scale(i, r, &x))
-                .fold(0.0, f64::max);
+            let (v, gap) = self.evaluate(&mut x, alpha, &mut state, &mut work, &mut system);
             if let Stop::Iterate { gap: target } = stop {
-                let gscale = grad_v[ff..].iter().fold(0.0f64, |a, g| a.max(g.abs()));
-                let rd_max = rd[ff..].iter().fold(0.0f64, |a, g| a.max(g.abs()));
-                if gap <= target * v && rp_max <= tolerance && rd_max <= target * gscale {
-                    let iterations = iter;
+                let gscale = work.grad_v[ff..].iter().fold(0.0f64, |a, g| a.max(g.abs()));
+                let rd_max = work.rd[ff..].iter().fold(0.0f64, |a, g| a.max(g.abs()));
+                if gap <= target * v
+                    && self.primal_residual(&x, &state) <= tolerance
+                    && rd_max <= target * gscale
+                {
+                    let (s, lambda) = slacks_and_multipliers(&state);
                     return Some(Outcome::Iterate {
                         x,
                         s,
                         lambda,
-                        iterations,
+                        iterations: iter,
                     });
                 }
             } else if gap <= tolerance * v
-                && rp_max <= tolerance
-                && self.stationarity(&x, &rd, v) <= 10.0 * tolerance
+                && self.primal_residual(&x, &state) <= tolerance
+                && self.stationarity(&x, &work.rd, v) <= 10.0 * tolerance
             {
+                let (_, lambda) = slacks_and_multipliers(&state);
                 return self
                     .certify(&x, &lambda, tolerance, iter)
                     .map(Outcome::Certified);
@@ -655,6 +675,7 @@ impl Program {
             }
             if let Some(c) = crossover_gap {
                 if gap <= c * v {
+                    let (s, lambda) = slacks_and_multipliers(&state);
                     let iterate = (&x[..], &s[..], &lambda[..]);
                     let finished =
                         active_set::finish(self, iterate, tolerance, CROSSOVER_STEPS, iter);
@@ -664,143 +685,246 @@ impl Program {
                     crossover_gap = Some(0.01 * c);
                 }
             }
-            let mu = gap / m as f64;
-            // The Newton matrix: Hessian of the Lagrangian + J' (lambda / s) J.
-            for i in 0..m {
-                inv_s[i] = 1.0 / s[i];
-                inv_l[i] = 1.0 / lambda[i];
-            }
-            system.clear();
-            for (j, h) in hess.iter().enumerate() {
-                let (p0, p1) = self.ends(j);
-                system.add(p0, p1, ff, *h);
-            }
-            for (i, r) in rows.iter().enumerate() {
-                let w = lambda[i] * inv_s[i];
-                let (p0, p1) = self.row_points(i);
-                if p0 == p1 {
-                    system.add(p0, p0, ff, [w * r.grad[0] * r.grad[0], 0.0, 0.0]);
-                } else {
-                    system.add(
-                        p0,
-                        p1,
-                        ff,
-                        [
-                            w * r.grad[0] * r.grad[0],
-                            w * r.grad[0] * r.grad[1],
-                            w * r.grad[1] * r.grad[1],
-                        ],
-                    );
-                }
-            }
             if !system.factor() {
                 return None;
             }
-            // Predictor: rc = s o lambda.
-            for i in 0..m {
-                rc[i] = s[i] * lambda[i];
-            }
-            self.newton(
-                &rows,
-                (&s, &inv_s),
-                (&lambda, &inv_l),
-                &rd,
-                &rc,
-                &system,
-                &mut rhs,
-                &mut dx,
-                &mut ds_aff,
-                &mut dl_aff,
-            );
-            let a_aff = self.max_step(&x, &dx, &s, &ds_aff, &lambda, &dl_aff);
-            let gap_aff: f64 = (0..m)
-                .map(|i| (s[i] + a_aff * ds_aff[i]) * (lambda[i] + a_aff * dl_aff[i]))
-                .sum();
+            // Predictor (affine scaling), then Mehrotra's corrector with
+            // sigma = (gap_aff / gap)^3 from the predictor's step.
+            let (a_aff, [d1, d2]) = self.direction::<true>(&x, &mut state, &mut work, &system, 0.0);
+            let gap_aff = gap + a_aff * d1 + a_aff * a_aff * d2;
             let sigma = (gap_aff / gap).clamp(0.0, 1.0).powi(3);
-            // Corrector: rc = s o lambda + ds_aff o dl_aff - sigma mu.
-            for i in 0..m {
-                rc[i] = s[i] * lambda[i] + ds_aff[i] * dl_aff[i] - sigma * mu;
-            }
-            self.newton(
-                &rows,
-                (&s, &inv_s),
-                (&lambda, &inv_l),
-                &rd,
-                &rc,
-                &system,
-                &mut rhs,
-                &mut dx,
-                &mut ds,
-                &mut dl,
-            );
-            let alpha = (STEP_FRACTION * self.max_step(&x, &dx, &s, &ds, &lambda, &dl)).min(1.0);
-            for p in ff..n {
-                x[p] += alpha * dx[p];
-            }
-            for i in 0..m {
-                s[i] += alpha * ds[i];
-                lambda[i] += alpha * dl[i];
-            }
+            let mu = gap / m as f64;
+            let (a, _) = self.direction::<false>(&x, &mut state, &mut work, &system, sigma * mu);
+            // The step itself is taken by the next evaluation.
+            alpha = (STEP_FRACTION * a).min(1.0);
         }
         None
     }
 
-    /// The Newton direction for the complementarity residual rc: dx from the
-    /// tridiagonal system, then dlambda and ds.
-    #[allow(clippy::too_many_arguments)]
-    fn newton(
-        &self,
-        rows: &[Row],
-        (s, inv_s): (&[f64], &[f64]),
-        (lambda, inv_l): (&[f64], &[f64]),
-        rd: &[f64],
-        rc: &[f64],
-        system: &Tridiagonal,
-        rhs: &mut [f64],
-        dx: &mut [f64],
-        ds: &mut [f64],
-        dl: &mut [f64],
-    ) {
-        // (H + J' D J) dx = -rd - J' (D rp - rc / s), D = lambda / s.
-        for (r, g) in rhs.iter_mut().zip(rd) {
-            *r = -g;
-        }
-        for (i, r) in rows.iter().enumerate() {
-            let rp = r.value + s[i];
-            let y = (lambda[i] * rp - rc[i]) * inv_s[i];
-            let (p0, p1) = self.row_points(i);
-            rhs[p0] -= r.grad[0] * y;
-            if p1 != p0 {
-                rhs[p1] -= r.grad[1] * y;
+    /// Calls `f(p0, p1, row)` for every row in the rows' order: a segment's
+    /// rows with its two ends, a point's row with its point twice.
+    #[inline(always)]
+    fn each_row<T>(&self, rows: &mut [T], mut f: impl FnMut(usize, usize, &mut T)) {
+        let n = self.npts;
+        let (segments, points) = rows.split_at_mut(self.nseg() * (self.nlin + 1));
+        for (j, chunk) in segments.chunks_exact_mut(self.nlin + 1).enumerate() {
+            let p1 = if j + 1 == n { 0 } else { j + 1 };
+            for r in chunk {
+                f(j, p1, r);
             }
         }
         let ff = self.first_free();
-        dx[..ff].iter_mut().for_each(|d| *d = 0.0);
-        system.solve(&rhs[ff..], &mut dx[ff..]);
-        for (i, r) in rows.iter().enumerate() {
-            let (p0, p1) = self.row_points(i);
-            let jdx = r.grad[0] * dx[p0] + if p1 != p0 { r.grad[1] * dx[p1] } else { 0.0 };
-            let rp = r.value + s[i];
-            // dlambda = D (J dx + rp) - rc / s; ds = -(rc + s dlambda) / lambda.
-            dl[i] = (lambda[i] * (jdx + rp) - rc[i]) * inv_s[i];
-            ds[i] = -(rc[i] + s[i] * dl[i]) * inv_l[i];
+        for (i, r) in points.iter_mut().enumerate() {
+            f(ff + i, ff + i, r);
         }
     }
 
-    /// The largest step in (0, 1 / STEP_FRACTION] keeping x, s, lambda positive.
-    fn max_step(&self, x: &[f64], dx: &[f64], s: &[f64], ds: &[f64], l: &[f64], dl: &[f64]) -> f64 {
+    /// One iteration's quantities in one pass over the segments, after the
+    /// step `alpha` along the last direction (x by `work.dx`, the rows' s
+    /// and lambda by their ds and dlambda): V, its gradient, the dual
+    /// residual rd = grad V + J' lambda and the predictor's Newton
+    /// right-hand side -rd - J' (D rp - lambda) into `work` (D = lambda /
+    /// s); every row's gradient, primal residual rp = g + s, 1 / s, D and
+    /// its term D rp - lambda into `state`; the Newton matrix, the Hessian
+    /// of the Lagrangian plus J' D J, into `system`. A point's sums start
+    /// at its first segment (segment 0 for point 0, else the segment
+    /// ending there), so nothing is cleared first.
+    fn evaluate(
+        &self,
+        x: &mut [f64],
+        alpha: f64,
+        state: &mut [RowState],
+        work: &mut PointWork,
+        system: &mut Tridiagonal,
+    ) -> (f64, f64) {
+        let n = self.npts;
+        let ff = self.first_free();
+        let per = self.nlin + 1;
+        // sqrt(b~) and its inverse once a point (0 at a fixed start, where
+        // V's terms in it vanish).
+        for (((x, dx), r), ir) in x
+            .iter_mut()
+            .zip(&work.dx)
+            .zip(&mut work.root)
+            .zip(&mut work.inv_root)
+            .skip(ff)
+        {
+            *x += alpha * dx;
+            *r = x.sqrt();
+            *ir = 1.0 / *r;
+        }
+        let (mut v, mut gap) = (0.0, 0.0);
+        // A row's share of rd, the right-hand side, the Newton matrix and
+        // the gap.
+        let mut take = |r: &mut RowState, row: Row, sums: &mut [f64; 7]| {
+            r.s += alpha * r.ds;
+            r.lambda += alpha * r.dl;
+            let [g0, g1] = row.grad;
+            r.g = row.grad;
+            r.rp = row.value + r.s;
+            r.inv_s = 1.0 / r.s;
+            r.w = r.lambda * r.inv_s;
+            let y = r.w * r.rp - r.lambda;
+            sums[0] += r.w * g0 * g0;
+            sums[1] += r.w * g0 * g1;
+            sums[2] += r.w * g1 * g1;
+            sums[3] += r.lambda * g0;
+            sums[4] += r.lambda * g1;
+            sums[5] += y * g0;
+            sums[6] += y * g1;
+            gap += r.s * r.lambda;
+        };
+        let (segments, points) = state.split_at_mut(self.nseg() * per);
+        for (j, (chunk, linear)) in segments
+            .chunks_exact_mut(per)
+            .zip(self.linear.chunks_exact(self.nlin))
+            .enumerate()
+        {
+            let p1 = if j + 1 == n { 0 } else { j + 1 };
+            let (x0, x1) = (x[j], x[p1]);
+            let (r0, r1) = (work.root[j], work.root[p1]);
+            let (i0, i1) = (work.inv_root[j], work.inv_root[p1]);
+            // V's term 1 / (r0 + r1): d/dx = -h^2 / (2 r).
+            let h = 1.0 / (r0 + r1);
+            v += h;
+            let (h2, half) = (h * h, 0.5 * h);
+            let (gv0, gv1) = (-0.5 * h2 * i0, -0.5 * h2 * i1);
+            // Newton block (h00, h01, h11), J' lambda, J' (D rp - lambda).
+            let mut sums = [
+                i0 * i0 * h2 * (half + 0.25 * i0),
+                half * h2 * i0 * i1,
+                i1 * i1 * h2 * (half + 0.25 * i1),
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+            ];
+            let (ellipse, lin_rows) = chunk.split_last_mut().expect("a segment has its ellipse");
+            for (r, c) in lin_rows.iter_mut().zip(linear) {
+                let row = Row {
+                    value: c[0] * x0 + c[1] * x1 - c[2],
+                    grad: [c[0], c[1]],
+                };
+                take(r, row, &mut sums);
+            }
+            let lambda_e = ellipse.lambda + alpha * ellipse.dl;
+            let (row, curvature) = self.ellipse_at(j, x0, x1, lambda_e);
+            for (b, c) in sums.iter_mut().zip(curvature) {
+                *b += c;
+            }
+            take(ellipse, row, &mut sums);
+            let (rd0, rd1) = (gv0 + sums[3], gv1 + sums[4]);
+            let (rhs0, rhs1) = (-rd0 - sums[5], -rd1 - sums[6]);
+            if j == 0 {
+                work.grad_v[j] = gv0;
+                work.rd[j] = rd0;
+                work.rhs[j] = rhs0;
+            } else {
+                work.grad_v[j] += gv0;
+                work.rd[j] += rd0;
+                work.rhs[j] += rhs0;
+            }
+            if p1 == 0 {
+                work.grad_v[p1] += gv1;
+                work.rd[p1] += rd1;
+                work.rhs[p1] += rhs1;
+            } else {
+                work.grad_v[p1] = gv1;
+                work.rd[p1] = rd1;
+                work.rhs[p1] = rhs1;
+            }
+            system.add(j, p1, ff, [sums[0], sums[1], sums[2]]);
+        }
+        for ((r, &c), p) in points.iter_mut().zip(&self.top).zip(ff..) {
+            let row = Row {
+                value: c * x[p] - 1.0,
+                grad: [c, 0.0],
+            };
+            let mut sums = [0.0; 7];
+            take(r, row, &mut sums);
+            work.rd[p] += sums[3];
+            work.rhs[p] -= sums[3] + sums[5];
+            system.diag[p - ff] += sums[0];
+        }
+        (v, gap)
+    }
+
+    /// The largest primal residual |g + s| of the iterate in `state`,
+    /// relative to its row's scale ([`Program::row_scale`]).
+    fn primal_residual(&self, x: &[f64], state: &[RowState]) -> f64 {
+        state
+            .iter()
+            .enumerate()
+            .map(|(i, r)| {
+                let [p0, p1] = self.row_points[i];
+                let second = if p1 != p0 {
+                    (r.g[1] * x[p1]).abs()
+                } else {
+                    0.0
+                };
+                r.rp.abs() / (1.0 + (r.g[0] * x[p0]).abs() + second)
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// A Newton direction from [`Program::evaluate`]'s quantities: the
+    /// predictor's (`PREDICTOR`), or the corrector's with the
+    /// complementarity target s o lambda + ds_aff o dl_aff - `shift` from
+    /// the predictor's direction still in `state`. (H + J' D J) dx = -rd -
+    /// J' (D rp - rc / s) with D = lambda / s; then ds = -(J dx + rp) (the
+    /// linearised g + s = 0) and dlambda = D (J dx + rp) - rc / s.
+    /// Returns the largest step in (0, 1 / STEP_FRACTION] that keeps x, s
+    /// and lambda positive, and for the predictor (sum s dl + lambda ds,
+    /// sum ds dl): the gap after a step a is gap + a (first) + a^2 (second).
+    fn direction<const PREDICTOR: bool>(
+        &self,
+        x: &[f64],
+        state: &mut [RowState],
+        work: &mut PointWork,
+        system: &Tridiagonal,
+        shift: f64,
+    ) -> (f64, [f64; 2]) {
+        let ff = self.first_free();
+        work.dx[..ff].iter_mut().for_each(|d| *d = 0.0);
+        if PREDICTOR {
+            system.solve(&work.rhs[ff..], &mut work.dx[ff..]);
+        } else {
+            // The right-hand side -rd - J' (D rp - lambda - c), c the
+            // corrector's change: rhs + J' c.
+            work.shifted.copy_from_slice(&work.rhs);
+            let rhs = &mut work.shifted;
+            self.each_row(state, |p0, p1, r| {
+                r.c = (r.ds * r.dl - shift) * r.inv_s;
+                rhs[p0] += r.g[0] * r.c;
+                rhs[p1] += r.g[1] * r.c;
+            });
+            system.solve(&work.shifted[ff..], &mut work.dx[ff..]);
+        }
         let mut a: f64 = 1.0 / STEP_FRACTION;
-        for (v, d) in x.iter().zip(dx).skip(self.first_free()) {
-            if *d < 0.0 {
-                a = a.min(-v / d);
+        for (x, dx) in x[ff..].iter().zip(&work.dx[ff..]) {
+            if x + a * dx < 0.0 {
+                a = -x / dx;
             }
         }
-        for (v, d) in s.iter().zip(ds).chain(l.iter().zip(dl)) {
-            if *d < 0.0 {
-                a = a.min(-v / d);
+        let dx = &work.dx;
+        let (mut first, mut second) = (0.0, 0.0);
+        self.each_row(state, |p0, p1, r| {
+            r.ds = -(r.g[0] * dx[p0] + r.g[1] * dx[p1] + r.rp);
+            r.dl = -r.w * r.ds - r.lambda;
+            if PREDICTOR {
+                first += r.s * r.dl + r.lambda * r.ds;
+                second += r.ds * r.dl;
+            } else {
+                r.dl -= r.c;
             }
-        }
-        a
+            if r.s + a * r.ds < 0.0 {
+                a = -r.s / r.ds;
+            }
+            if r.lambda + a * r.dl < 0.0 {
+                a = -r.lambda / r.dl;
+            }
+        });
+        (a, [first, second])
     }
 
     /// The stationarity residual rd = grad V + J' lambda at x, as the
@@ -895,96 +1019,245 @@ impl Program {
     }
 }
 
+/// A row's quantities during the iterations.
+#[derive(Clone, Copy, Default)]
+struct RowState {
+    /// The slack.
+    s: f64,
+    /// The multiplier.
+    lambda: f64,
+    /// The gradient in the row's two points (the second 0 for a point's row).
+    g: [f64; 2],
+    /// The primal residual g + s.
+    rp: f64,
+    /// 1 / s.
+    inv_s: f64,
+    /// lambda / s.
+    w: f64,
+    /// The corrector's change of the Newton right-hand side's term D rp -
+    /// lambda: (ds_aff dl_aff - sigma mu) / s.
+    c: f64,
+    /// The last direction's ds.
+    ds: f64,
+    /// The last direction's dlambda.
+    dl: f64,
+}
+
+/// The rows' slacks and multipliers, as vectors.
+fn slacks_and_multipliers(state: &[RowState]) -> (Vec<f64>, Vec<f64>) {
+    state.iter().map(|r| (r.s, r.lambda)).unzip()
+}
+
+/// The iterations' quantities of every point.
+struct PointWork {
+    /// sqrt(b~) (0 at a fixed point).
+    root: Vec<f64>,
+    /// 1 / sqrt(b~) (0 at a fixed point).
+    inv_root: Vec<f64>,
+    /// grad V.
+    grad_v: Vec<f64>,
+    /// The dual residual grad V + J' lambda.
+    rd: Vec<f64>,
+    /// The Newton right-hand side.
+    rhs: Vec<f64>,
+    /// The Newton step in b~.
+    dx: Vec<f64>,
+    /// The corrector's right-hand side.
+    shifted: Vec<f64>,
+}
+
+impl PointWork {
+    fn new(n: usize) -> PointWork {
+        PointWork {
+            root: vec![0.0; n],
+            inv_root: vec![0.0; n],
+            grad_v: vec![0.0; n],
+            rd: vec![0.0; n],
+            rhs: vec![0.0; n],
+            dx: vec![0.0; n],
+            shifted: vec![0.0; n],
+        }
+    }
+}
+
 /// A symmetric positive definite tridiagonal matrix, with a corner entry
-/// (0, n-1) on a closed lap, and its LDL' factors: the elimination in order
-/// fills the last column only.
+/// (0, n-1) on a closed lap, and its LDL' factors (the inverse pivots and
+/// the multipliers in place): the elimination in order of a closed lap's
+/// matrix fills the last column only.
 struct Tridiagonal {
-    /// Diagonal, then the pivots.
+    /// Diagonal, then the inverse pivots.
     diag: Vec<f64>,
-    /// (i, i+1) for i < n - 2.
+    /// (i, i+1) for i < n - 1, then the multipliers (on a closed lap for
+    /// i < n - 2: the band's last entry moves to `last`).
     off: Vec<f64>,
-    /// (i, n-1) for i < n - 1 (the corner at 0, the band at n - 2, and
-    /// the fill).
+    /// The corner (0, n-1) of a closed lap.
+    corner: f64,
+    /// A closed lap's last column (i, n-1) for i < n - 1 (the corner at 0,
+    /// the band at n - 2, and the fill), then its multipliers; empty on an
+    /// open path.
     last: Vec<f64>,
 }
 
 impl Tridiagonal {
-    fn new(n: usize) -> Tridiagonal {
+    fn new(n: usize, closed: bool) -> Tridiagonal {
         Tridiagonal {
             diag: vec![0.0; n],
-            off: vec![0.0; n.saturating_sub(2)],
-            last: vec![0.0; n - 1],
+            off: vec![0.0; n - 1],
+            corner: 0.0,
+            last: if closed { vec![0.0; n - 1] } else { Vec::new() },
         }
     }
 
-    fn clear(&mut self) {
-        self.diag.iter_mut().for_each(|v| *v = 0.0);
-        self.off.iter_mut().for_each(|v| *v = 0.0);
-        self.last.iter_mut().for_each(|v| *v = 0.0);
-    }
-
-    /// Adds a 2x2 block (h00, h01, h11) at points (p0, p1) (p0 == p1: h00
-    /// only), points below `ff` being fixed.
+    /// Adds segment (p0, p1)'s 2x2 block (h00, h01, h11), points below
+    /// `ff` being fixed, the segments in order: a point's diagonal starts
+    /// at its first segment (point 0's segment 0, any other point's the
+    /// segment ending there), its coupling is set (one segment has it).
+    #[inline]
     fn add(&mut self, p0: usize, p1: usize, ff: usize, h: [f64; 3]) {
-        let n = self.diag.len();
         if p0 >= ff {
-            self.diag[p0 - ff] += h[0];
+            if p0 == 0 {
+                self.diag[0] = h[0];
+            } else {
+                self.diag[p0 - ff] += h[0];
+            }
+            if p1 > p0 {
+                self.off[p0 - ff] = h[1];
+            } else {
+                self.corner = h[1];
+            }
         }
-        if p1 == p0 {
-            return;
-        }
-        self.diag[p1 - ff] += h[2];
-        if p0 < ff {
-            return;
-        }
-        let (i, k) = (p0 - ff, p1 - ff);
-        let (lo, hi) = if i < k { (i, k) } else { (k, i) };
-        if hi == n - 1 {
-            self.last[lo] += h[1];
+        if p1 == 0 {
+            self.diag[0] += h[2];
         } else {
-            debug_assert_eq!(hi, lo + 1);
-            self.off[lo] += h[1];
+            self.diag[p1 - ff] = h[2];
         }
     }
 
     /// Factors in place; false at a pivot that is not positive.
     fn factor(&mut self) -> bool {
         let n = self.diag.len();
-        for i in 0..n - 1 {
-            let d = self.diag[i];
-            if !(d > 0.0 && d.is_finite()) {
-                return false;
-            }
-            if i + 2 < n {
-                let l = self.off[i] / d;
+        let pivot = |d: &mut f64| {
+            let ok = *d > 0.0 && d.is_finite();
+            *d = 1.0 / *d;
+            ok
+        };
+        if self.last.is_empty() {
+            for i in 0..n - 1 {
+                if !pivot(&mut self.diag[i]) {
+                    return false;
+                }
+                let l = self.off[i] * self.diag[i];
                 self.diag[i + 1] -= l * self.off[i];
-                self.last[i + 1] -= l * self.last[i];
+                self.off[i] = l;
             }
-            let m = self.last[i] / d;
-            self.diag[n - 1] -= m * self.last[i];
+        } else {
+            self.last.fill(0.0);
+            self.last[0] = self.corner;
+            self.last[n - 2] += self.off[n - 2];
+            for i in 0..n - 1 {
+                if !pivot(&mut self.diag[i]) {
+                    return false;
+                }
+                let inv = self.diag[i];
+                if i + 2 < n {
+                    let l = self.off[i] * inv;
+                    self.diag[i + 1] -= l * self.off[i];
+                    self.last[i + 1] -= l * self.last[i];
+                    self.off[i] = l;
+                }
+                let m = self.last[i] * inv;
+                self.diag[n - 1] -= m * self.last[i];
+                self.last[i] = m;
+            }
         }
-        let d = self.diag[n - 1];
-        d > 0.0 && d.is_finite()
+        pivot(&mut self.diag[n - 1])
     }
 
     /// Solves with the factors.
     fn solve(&self, rhs: &[f64], x: &mut [f64]) {
         let n = self.diag.len();
         x.copy_from_slice(rhs);
-        for i in 0..n - 1 {
-            let y = x[i] / self.diag[i];
-            if i + 2 < n {
-                x[i + 1] -= self.off[i] * y;
+        if self.last.is_empty() {
+            for i in 0..n - 1 {
+                x[i + 1] -= self.off[i] * x[i];
             }
-            x[n - 1] -= self.last[i] * y;
+            x[n - 1] *= self.diag[n - 1];
+            for i in (0..n - 1).rev() {
+                x[i] = x[i] * self.diag[i] - self.off[i] * x[i + 1];
+            }
+        } else {
+            // The band to n - 2, the last column's sum apart.
+            let mut tail = x[n - 1];
+            for i in 0..n - 2 {
+                let xi = x[i];
+                x[i + 1] -= self.off[i] * xi;
+                tail -= self.last[i] * xi;
+            }
+            tail -= self.last[n - 2] * x[n - 2];
+            tail *= self.diag[n - 1];
+            x[n - 1] = tail;
+            x[n - 2] = x[n - 2] * self.diag[n - 2] - self.last[n - 2] * tail;
+            for i in (0..n - 2).rev() {
+                x[i] = x[i] * self.diag[i] - self.last[i] * tail - self.off[i] * x[i + 1];
+            }
         }
-        x[n - 1] /= self.diag[n - 1];
-        for i in (0..n - 1).rev() {
-            let mut v = x[i] - self.last[i] * x[n - 1];
-            if i + 2 < n {
-                v -= self.off[i] * x[i + 1];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Tridiagonal;
+
+    /// The matrix of `blocks` (one per segment of a path with `n` points,
+    /// closed or with its first point fixed) as a dense one, the
+    /// independent reference.
+    fn dense(n: usize, closed: bool, blocks: &[[f64; 3]]) -> Vec<Vec<f64>> {
+        let ff = usize::from(!closed);
+        let nvar = n - ff;
+        let mut a = vec![vec![0.0; nvar]; nvar];
+        for (j, h) in blocks.iter().enumerate() {
+            let (p0, p1) = (j, (j + 1) % n);
+            if p0 >= ff {
+                a[p0 - ff][p0 - ff] += h[0];
+                a[p0 - ff][p1 - ff] += h[1];
+                a[p1 - ff][p0 - ff] += h[1];
             }
-            x[i] = v / self.diag[i];
+            a[p1 - ff][p1 - ff] += h[2];
+        }
+        a
+    }
+
+    #[test]
+    fn the_tridiagonal_solve_matches_the_dense_matrix_open_and_closed() {
+        for closed in [false, true] {
+            for n in [4, 5, 9, 40] {
+                let nseg = if closed { n } else { n - 1 };
+                // Diagonally dominant blocks with couplings of both signs.
+                let blocks: Vec<[f64; 3]> = (0..nseg)
+                    .map(|j| {
+                        let t = j as f64;
+                        [2.0 + t.sin(), (1.7 * t).cos(), 2.5 + (0.3 * t).cos()]
+                    })
+                    .collect();
+                let ff = usize::from(!closed);
+                let nvar = n - ff;
+                let mut system = Tridiagonal::new(nvar, closed);
+                for (j, h) in blocks.iter().enumerate() {
+                    system.add(j, (j + 1) % n, ff, *h);
+                }
+                let a = dense(n, closed, &blocks);
+                assert!(system.factor(), "positive definite, n = {n}");
+                let rhs: Vec<f64> = (0..nvar).map(|i| (i as f64 * 0.7).sin() + 0.5).collect();
+                let mut x = vec![0.0; nvar];
+                system.solve(&rhs, &mut x);
+                for (row, b) in a.iter().zip(&rhs) {
+                    let ax: f64 = row.iter().zip(&x).map(|(a, x)| a * x).sum();
+                    assert!(
+                        (ax - b).abs() < 1e-12,
+                        "closed {closed}, n = {n}: {ax} vs {b}"
+                    );
+                }
+            }
         }
     }
 }
