@@ -701,34 +701,16 @@ impl Program {
         None
     }
 
-    /// Calls `f(p0, p1, row)` for every row in the rows' order: a segment's
-    /// rows with its two ends, a point's row with its point twice.
-    #[inline(always)]
-    fn each_row<T>(&self, rows: &mut [T], mut f: impl FnMut(usize, usize, &mut T)) {
-        let n = self.npts;
-        let (segments, points) = rows.split_at_mut(self.nseg() * (self.nlin + 1));
-        for (j, chunk) in segments.chunks_exact_mut(self.nlin + 1).enumerate() {
-            let p1 = if j + 1 == n { 0 } else { j + 1 };
-            for r in chunk {
-                f(j, p1, r);
-            }
-        }
-        let ff = self.first_free();
-        for (i, r) in points.iter_mut().enumerate() {
-            f(ff + i, ff + i, r);
-        }
-    }
-
     /// One iteration's quantities in one pass over the segments, after the
     /// step `alpha` along the last direction (x by `work.dx`, the rows' s
     /// and lambda by their ds and dlambda): V, its gradient, the dual
     /// residual rd = grad V + J' lambda and the predictor's Newton
     /// right-hand side -rd - J' (D rp - lambda) into `work` (D = lambda /
-    /// s); every row's gradient, primal residual rp = g + s, 1 / s, D and
-    /// its term D rp - lambda into `state`; the Newton matrix, the Hessian
-    /// of the Lagrangian plus J' D J, into `system`. A point's sums start
-    /// at its first segment (segment 0 for point 0, else the segment
-    /// ending there), so nothing is cleared first.
+    /// s); every row's gradient, primal residual rp = g + s, 1 / s, D into
+    /// `state`; the Newton matrix, the Hessian of the Lagrangian plus J' D
+    /// J, into `system`. Returns V and the complementarity gap s' lambda.
+    /// A point's sums are carried from the segment ending there to the one
+    /// starting there and written once (point 0's at the end).
     fn evaluate(
         &self,
         x: &mut [f64],
@@ -740,19 +722,23 @@ impl Program {
         let n = self.npts;
         let ff = self.first_free();
         let per = self.nlin + 1;
-        // sqrt(b~) and its inverse once a point (0 at a fixed start, where
-        // V's terms in it vanish).
-        for (((x, dx), r), ir) in x
-            .iter_mut()
-            .zip(&work.dx)
-            .zip(&mut work.root)
-            .zip(&mut work.inv_root)
-            .skip(ff)
-        {
-            *x += alpha * dx;
-            *r = x.sqrt();
-            *ir = 1.0 / *r;
-        }
+        let PointWork {
+            grad_v,
+            rd,
+            rhs,
+            dx,
+            ..
+        } = work;
+        // A point after the step: b~, sqrt(b~) and its inverse (0 at a
+        // fixed start, where V's terms in it vanish).
+        let mut at = |p: usize| {
+            if p < ff {
+                return (x[p], 0.0, 0.0);
+            }
+            x[p] += alpha * dx[p];
+            let r = x[p].sqrt();
+            (x[p], r, 1.0 / r)
+        };
         let (mut v, mut gap) = (0.0, 0.0);
         // A row's share of rd, the right-hand side, the Newton matrix and
         // the gap.
@@ -774,16 +760,27 @@ impl Program {
             sums[6] += y * g1;
             gap += r.s * r.lambda;
         };
+        // Point j's grad V, rd, right-hand side and diagonal, once whole.
+        let mut write = |diag: &mut [f64], p: usize, sums: [f64; 4]| {
+            grad_v[p] = sums[0];
+            rd[p] = sums[1];
+            rhs[p] = sums[2];
+            if p >= ff {
+                diag[p - ff] = sums[3];
+            }
+        };
         let (segments, points) = state.split_at_mut(self.nseg() * per);
+        let first = at(0);
+        let mut here = first;
+        let (mut head, mut carry) = ([0.0; 4], [0.0; 4]);
         for (j, (chunk, linear)) in segments
             .chunks_exact_mut(per)
             .zip(self.linear.chunks_exact(self.nlin))
             .enumerate()
         {
-            let p1 = if j + 1 == n { 0 } else { j + 1 };
-            let (x0, x1) = (x[j], x[p1]);
-            let (r0, r1) = (work.root[j], work.root[p1]);
-            let (i0, i1) = (work.inv_root[j], work.inv_root[p1]);
+            let closing = j + 1 == n;
+            let next = if closing { first } else { at(j + 1) };
+            let ((x0, r0, i0), (x1, r1, i1)) = (here, next);
             // V's term 1 / (r0 + r1): d/dx = -h^2 / (2 r).
             let h = 1.0 / (r0 + r1);
             v += h;
@@ -814,26 +811,29 @@ impl Program {
             }
             take(ellipse, row, &mut sums);
             let (rd0, rd1) = (gv0 + sums[3], gv1 + sums[4]);
-            let (rhs0, rhs1) = (-rd0 - sums[5], -rd1 - sums[6]);
+            let own = [gv0, rd0, -rd0 - sums[5], sums[0]];
+            let point: [f64; 4] = std::array::from_fn(|k| carry[k] + own[k]);
             if j == 0 {
-                work.grad_v[j] = gv0;
-                work.rd[j] = rd0;
-                work.rhs[j] = rhs0;
+                head = point;
             } else {
-                work.grad_v[j] += gv0;
-                work.rd[j] += rd0;
-                work.rhs[j] += rhs0;
+                write(&mut system.diag, j, point);
             }
-            if p1 == 0 {
-                work.grad_v[p1] += gv1;
-                work.rd[p1] += rd1;
-                work.rhs[p1] += rhs1;
-            } else {
-                work.grad_v[p1] = gv1;
-                work.rd[p1] = rd1;
-                work.rhs[p1] = rhs1;
+            carry = [gv1, rd1, -rd1 - sums[6], sums[2]];
+            if j >= ff {
+                if closing {
+                    system.corner = sums[1];
+                } else {
+                    system.off[j - ff] = sums[1];
+                }
             }
-            system.add(j, p1, ff, [sums[0], sums[1], sums[2]]);
+            here = next;
+        }
+        if self.closed {
+            let point = std::array::from_fn(|k| head[k] + carry[k]);
+            write(&mut system.diag, 0, point);
+        } else {
+            write(&mut system.diag, 0, head);
+            write(&mut system.diag, n - 1, carry);
         }
         for ((r, &c), p) in points.iter_mut().zip(&self.top).zip(ff..) {
             let row = Row {
@@ -842,8 +842,8 @@ impl Program {
             };
             let mut sums = [0.0; 7];
             take(r, row, &mut sums);
-            work.rd[p] += sums[3];
-            work.rhs[p] -= sums[3] + sums[5];
+            rd[p] += sums[3];
+            rhs[p] -= sums[3] + sums[5];
             system.diag[p - ff] += sums[0];
         }
         (v, gap)
@@ -885,19 +885,42 @@ impl Program {
         shift: f64,
     ) -> (f64, [f64; 2]) {
         let ff = self.first_free();
-        work.dx[..ff].iter_mut().for_each(|d| *d = 0.0);
+        let n = self.npts;
+        let per = self.nlin + 1;
+        let (segments, points) = state.split_at_mut(self.nseg() * per);
         if PREDICTOR {
             system.solve(&work.rhs[ff..], &mut work.dx[ff..]);
         } else {
             // The right-hand side -rd - J' (D rp - lambda - c), c the
-            // corrector's change: rhs + J' c.
-            work.shifted.copy_from_slice(&work.rhs);
-            let rhs = &mut work.shifted;
-            self.each_row(state, |p0, p1, r| {
+            // corrector's change: rhs + J' c, point by point (segment j's
+            // rows give their first entries to point j, their second to
+            // the next).
+            let (rhs, shifted) = (&work.rhs, &mut work.shifted);
+            let (mut head, mut carry) = (0.0, 0.0);
+            for (j, chunk) in segments.chunks_exact_mut(per).enumerate() {
+                let (mut a0, mut a1) = (0.0, 0.0);
+                for r in chunk {
+                    r.c = (r.ds * r.dl - shift) * r.inv_s;
+                    a0 += r.g[0] * r.c;
+                    a1 += r.g[1] * r.c;
+                }
+                if j == 0 {
+                    head = a0;
+                } else {
+                    shifted[j] = rhs[j] + carry + a0;
+                }
+                carry = a1;
+            }
+            if self.closed {
+                shifted[0] = rhs[0] + head + carry;
+            } else {
+                shifted[0] = rhs[0] + head;
+                shifted[n - 1] = rhs[n - 1] + carry;
+            }
+            for (r, p) in points.iter_mut().zip(ff..) {
                 r.c = (r.ds * r.dl - shift) * r.inv_s;
-                rhs[p0] += r.g[0] * r.c;
-                rhs[p1] += r.g[1] * r.c;
-            });
+                shifted[p] += r.g[0] * r.c;
+            }
             system.solve(&work.shifted[ff..], &mut work.dx[ff..]);
         }
         let mut a: f64 = 1.0 / STEP_FRACTION;
@@ -906,10 +929,10 @@ impl Program {
                 a = -x / dx;
             }
         }
-        let dx = &work.dx;
         let (mut first, mut second) = (0.0, 0.0);
-        self.each_row(state, |p0, p1, r| {
-            r.ds = -(r.g[0] * dx[p0] + r.g[1] * dx[p1] + r.rp);
+        // ds and dlambda of a row from its J dx.
+        let mut step = |r: &mut RowState, jdx: f64| {
+            r.ds = -(jdx + r.rp);
             r.dl = -r.w * r.ds - r.lambda;
             if PREDICTOR {
                 first += r.s * r.dl + r.lambda * r.ds;
@@ -923,7 +946,18 @@ impl Program {
             if r.lambda + a * r.dl < 0.0 {
                 a = -r.lambda / r.dl;
             }
-        });
+        };
+        let dx = &work.dx;
+        for (j, chunk) in segments.chunks_exact_mut(per).enumerate() {
+            let p1 = if j + 1 == n { 0 } else { j + 1 };
+            let (d0, d1) = (dx[j], dx[p1]);
+            for r in chunk {
+                step(r, r.g[0] * d0 + r.g[1] * d1);
+            }
+        }
+        for (r, p) in points.iter_mut().zip(ff..) {
+            step(r, r.g[0] * dx[p]);
+        }
         (a, [first, second])
     }
 
@@ -1050,10 +1084,6 @@ fn slacks_and_multipliers(state: &[RowState]) -> (Vec<f64>, Vec<f64>) {
 
 /// The iterations' quantities of every point.
 struct PointWork {
-    /// sqrt(b~) (0 at a fixed point).
-    root: Vec<f64>,
-    /// 1 / sqrt(b~) (0 at a fixed point).
-    inv_root: Vec<f64>,
     /// grad V.
     grad_v: Vec<f64>,
     /// The dual residual grad V + J' lambda.
@@ -1069,8 +1099,6 @@ struct PointWork {
 impl PointWork {
     fn new(n: usize) -> PointWork {
         PointWork {
-            root: vec![0.0; n],
-            inv_root: vec![0.0; n],
             grad_v: vec![0.0; n],
             rd: vec![0.0; n],
             rhs: vec![0.0; n],
@@ -1105,31 +1133,6 @@ impl Tridiagonal {
             off: vec![0.0; n - 1],
             corner: 0.0,
             last: if closed { vec![0.0; n - 1] } else { Vec::new() },
-        }
-    }
-
-    /// Adds segment (p0, p1)'s 2x2 block (h00, h01, h11), points below
-    /// `ff` being fixed, the segments in order: a point's diagonal starts
-    /// at its first segment (point 0's segment 0, any other point's the
-    /// segment ending there), its coupling is set (one segment has it).
-    #[inline]
-    fn add(&mut self, p0: usize, p1: usize, ff: usize, h: [f64; 3]) {
-        if p0 >= ff {
-            if p0 == 0 {
-                self.diag[0] = h[0];
-            } else {
-                self.diag[p0 - ff] += h[0];
-            }
-            if p1 > p0 {
-                self.off[p0 - ff] = h[1];
-            } else {
-                self.corner = h[1];
-            }
-        }
-        if p1 == 0 {
-            self.diag[0] += h[2];
-        } else {
-            self.diag[p1 - ff] = h[2];
         }
     }
 
@@ -1176,10 +1179,10 @@ impl Tridiagonal {
     /// Solves with the factors.
     fn solve(&self, rhs: &[f64], x: &mut [f64]) {
         let n = self.diag.len();
-        x.copy_from_slice(rhs);
+        x[0] = rhs[0];
         if self.last.is_empty() {
             for i in 0..n - 1 {
-                x[i + 1] -= self.off[i] * x[i];
+                x[i + 1] = rhs[i + 1] - self.off[i] * x[i];
             }
             x[n - 1] *= self.diag[n - 1];
             for i in (0..n - 1).rev() {
@@ -1187,10 +1190,10 @@ impl Tridiagonal {
             }
         } else {
             // The band to n - 2, the last column's sum apart.
-            let mut tail = x[n - 1];
+            let mut tail = rhs[n - 1];
             for i in 0..n - 2 {
                 let xi = x[i];
-                x[i + 1] -= self.off[i] * xi;
+                x[i + 1] = rhs[i + 1] - self.off[i] * xi;
                 tail -= self.last[i] * xi;
             }
             tail -= self.last[n - 2] * x[n - 2];
@@ -1241,11 +1244,17 @@ mod tests {
                     .collect();
                 let ff = usize::from(!closed);
                 let nvar = n - ff;
-                let mut system = Tridiagonal::new(nvar, closed);
-                for (j, h) in blocks.iter().enumerate() {
-                    system.add(j, (j + 1) % n, ff, *h);
-                }
                 let a = dense(n, closed, &blocks);
+                let mut system = Tridiagonal::new(nvar, closed);
+                for (i, row) in a.iter().enumerate() {
+                    system.diag[i] = row[i];
+                    if i + 1 < nvar {
+                        system.off[i] = row[i + 1];
+                    }
+                }
+                if closed {
+                    system.corner = a[0][nvar - 1];
+                }
                 assert!(system.factor(), "positive definite, n = {n}");
                 let rhs: Vec<f64> = (0..nvar).map(|i| (i as f64 * 0.7).sin() + 0.5).collect();
                 let mut x = vec![0.0; nvar];

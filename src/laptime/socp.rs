@@ -272,8 +272,8 @@ fn typical_b(der: &PathDerivatives, vehicle: &Vehicle) -> f64 {
             }
         })
         .collect();
-    est.sort_by(f64::total_cmp);
-    let beta = est[nseg / 2];
+    // The median (the same element a sort would put there, in O(N)).
+    let (_, &mut beta, _) = est.select_nth_unstable_by(nseg / 2, f64::total_cmp);
     if beta.is_finite() && beta > 0.0 {
         beta
     } else {
