@@ -118,8 +118,11 @@ pub struct SolverSettings {
     /// its lap times differ from the banded method's within the
     /// tolerance, and that moves the Bayesian optimisation's path (the
     /// paper benchmark's EI seed 0 on ETHZ ended at 7.006 s instead of
-    /// 6.944302 s). On in the offset-line descent (`mintime.rs`), where it
-    /// solves the descent's paths in a third to a quarter of the banded
+    /// 6.944302 s; over 20 seeds ten of its twelve searched means were
+    /// slower or no faster, and on flying laps at N >= 60 000 it falls
+    /// back: `docs/benchmarks.md`, "The reduced method, fifth pass"). On
+    /// in the offset-line descent (`mintime.rs`), where it
+    /// solves the descent's paths in at most a third of the banded
     /// method's instructions (`docs/benchmarks.md`, "The descent's solves").
     pub reduced: bool,
     /// Solve first with the reduced method finished by an active-set
