@@ -1209,7 +1209,86 @@ impl Tridiagonal {
 
 #[cfg(test)]
 mod tests {
-    use super::Tridiagonal;
+    use super::{Program, Tridiagonal};
+    use crate::candidate::CandidateSpace;
+    use crate::laptime::{dynamics, LapMode, PathDerivatives};
+    use crate::track::Track;
+    use crate::vehicle::Vehicle;
+
+    /// A closed lap's passes as they were before the second round could
+    /// stop early, the reference: the segments twice round from the most
+    /// tightly capped point, every one of them forward, then all of them
+    /// backward in the reverse order.
+    fn full_rounds(program: &Program, x: &mut [f64], most: &[f64], pinned: &[bool]) {
+        let n = program.npts;
+        let first = (0..n)
+            .min_by(|&a, &b| most[a].total_cmp(&most[b]))
+            .unwrap_or(0);
+        let order: Vec<usize> = (0..2 * n).map(|k| (first + k) % n).collect();
+        for &j in &order {
+            let at = (j + 1) % n;
+            if !pinned[at] {
+                x[at] = x[at].min(program.most_at_end(j, x[j], true, most[at]));
+            }
+        }
+        for &j in order.iter().rev() {
+            if !pinned[j] {
+                x[j] = x[j].min(program.most_at_end(j, x[(j + 1) % n], false, most[j]));
+            }
+        }
+    }
+
+    #[test]
+    fn the_sweeps_early_stop_gives_both_full_rounds_bit_for_bit() {
+        for (name, vehicle) in [
+            ("ETHZ", Vehicle::orca()),
+            ("UCB", Vehicle::f110()),
+            ("Monza", Vehicle::preset("gt").unwrap()),
+        ] {
+            let track = Track::builtin(name).unwrap();
+            let cs = CandidateSpace::for_track(&track).unwrap();
+            let w: Vec<f64> = (0..cs.dim())
+                .map(|i| 0.4 * cs.upper()[i] * ((i as f64) * 0.37).sin())
+                .collect();
+            for n in [100, 1000] {
+                let path = cs.line(&w, n, LapMode::Flying).unwrap().path();
+                let der = PathDerivatives::new(&path, LapMode::Flying).unwrap();
+                let forces: Vec<_> = (0..der.segments())
+                    .map(|j| dynamics::forces(&vehicle, &der.segment(j)))
+                    .collect();
+                let program = Program::new(&der, &vehicle, &forces, 1.0, None);
+                let sweep = program.sweep_with_caps();
+                let most = &sweep.most;
+                // The sweep itself, and the passes from a standstill pinned
+                // just before the point they start from (caps of 1e6, the
+                // least at n / 2): its effect runs past the start into the
+                // second round.
+                let mut reference = most.clone();
+                full_rounds(&program, &mut reference, most, &vec![false; n]);
+                let mut caps = vec![1e6; n];
+                caps[n / 2] = 0.999e6;
+                let mut pinned = vec![false; n];
+                pinned[n / 2 - 1] = true;
+                let mut x = caps.clone();
+                x[n / 2 - 1] = 0.0;
+                let mut pinned_reference = x.clone();
+                full_rounds(&program, &mut pinned_reference, &caps, &pinned);
+                program.passes(&mut x, &caps, Some(&pinned));
+                assert!(
+                    x[n / 2] < 1e-3 * caps[n / 2],
+                    "{name} N={n}: the pin reaches the start"
+                );
+                for (got, want) in [(&sweep.x, &reference), (&x, &pinned_reference)] {
+                    assert!(
+                        got.iter()
+                            .zip(want)
+                            .all(|(a, b)| a.to_bits() == b.to_bits()),
+                        "{name} N={n}"
+                    );
+                }
+            }
+        }
+    }
 
     /// The matrix of `blocks` (one per segment of a path with `n` points,
     /// closed or with its first point fixed) as a dense one, the
