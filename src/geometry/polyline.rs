@@ -232,9 +232,9 @@ impl SegmentGrid {
         }
     }
 
-    /// The segments (indices into the closed loop) listed in p's cell, a
-    /// superset of those within `reach` of p; `None` where p is outside the
-    /// grid or the line has no index.
+    /// The segments (indices into the closed loop, ascending) listed in
+    /// p's cell, a superset of those within `reach` of p; `None` where p is
+    /// outside the grid or the line has no index.
     pub fn near(&self, p: Point) -> Option<&[u32]> {
         let gx = ((p[0] - self.origin[0]) / self.cell).floor();
         let gy = ((p[1] - self.origin[1]) / self.cell).floor();
@@ -563,6 +563,20 @@ mod tests {
             grid.project([20.0, 20.0]),
             square.project_closed([20.0, 20.0])
         );
+    }
+
+    #[test]
+    fn a_cell_lists_its_segments_in_ascending_order() {
+        let grid = SegmentGrid::new(&Polyline::new(&wavy_loop(400, 6.0)), 0.5);
+        let (mut listed, mut k) = (0, 5u64);
+        for _ in 0..2000 {
+            let (u, v) = scatter(&mut k);
+            if let Some(list) = grid.near([10.0 * u - 5.0, 10.0 * v - 5.0]) {
+                assert!(list.windows(2).all(|w| w[0] < w[1]), "{list:?}");
+                listed += list.len();
+            }
+        }
+        assert!(listed > 10_000, "{listed}");
     }
 
     #[test]

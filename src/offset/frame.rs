@@ -11,6 +11,7 @@
 
 use crate::geometry::{Point, Polyline, SegmentGrid, Spline2};
 use crate::track::{Track, SECTION_WIDTHS};
+use std::ops::Range;
 
 /// Control spacing of the least-squares B-spline that smooths a center
 /// line, in mean track widths: kinks of a few metres go, bends stay.
@@ -152,6 +153,13 @@ impl ReferenceFrame {
     /// a few track widths of arc length of where a point is count, never
     /// those of a part of the track that passes over or under it.
     pub fn rebase(&self, center: &[Point]) -> ReferenceFrame {
+        self.rebase_scanning(center, true)
+    }
+
+    /// [`ReferenceFrame::rebase`], looking for each point's edges only among
+    /// the edge segments whose arc lengths are near its own where
+    /// `windowed` is set (the same edges, found faster), else among all.
+    fn rebase_scanning(&self, center: &[Point], windowed: bool) -> ReferenceFrame {
         // The refined edges, with the arc length on this frame's reference
         // of every point (where it lies between the edge points, which sit
         // beside the knots).
@@ -220,36 +228,52 @@ impl ReferenceFrame {
             .map(|p| reference.station(p))
             .collect();
         let lap = self.length();
+        let (left_sorted, right_sorted) = (
+            windowed && left_st.is_sorted(),
+            windowed && right_st.is_sorted(),
+        );
         let mut left_edge = Vec::with_capacity(center.len());
         let mut right_edge = Vec::with_capacity(center.len());
         for (i, &p) in center.iter().enumerate() {
             let nv = left_normal(&spline, knots[i]);
             let own = |st: f64| {
-                let d = (st - stations[i]).rem_euclid(lap);
+                let d = if windowed {
+                    rem_euclid(st - stations[i], lap)
+                } else {
+                    (st - stations[i]).rem_euclid(lap)
+                };
                 d.min(lap - d) <= 2.0 * section
             };
-            let hit = |grid: &SegmentGrid, st: &[f64], sign: f64| -> Point {
+            let hit = |grid: &SegmentGrid, st: &[f64], sorted: bool, sign: f64| -> Point {
                 let dir = [sign * nv[0], sign * nv[1]];
                 let edge = grid.line().points();
                 let m = edge.len();
                 let keep = |j: usize| own(st[j]) || own(st[(j + 1) % m]);
+                // Only the segments near the point's station can be kept.
+                let window = if sorted {
+                    own_window(st, stations[i], lap, 2.0 * section)
+                } else {
+                    every_segment(m)
+                };
                 let back = [-dir[0], -dir[1]];
-                let t = ray_hit_near(grid, p, dir, reach, &keep)
-                    .or_else(|| ray_hit(edge, p, dir, &keep))
+                let t = ray_hit_near(grid, p, dir, reach, &window, &keep)
+                    .or_else(|| ray_hit(edge, p, dir, &window, &keep))
                     // No crossing ahead: the point is beyond that edge,
                     // which the normal meets behind it (a negative width).
-                    .or_else(|| ray_hit(edge, p, back, &keep).map(|t| -t))
+                    .or_else(|| ray_hit(edge, p, back, &window, &keep).map(|t| -t))
                     .unwrap_or_else(|| {
                         // No crossing at all: the nearest edge point.
-                        (0..m)
+                        window
+                            .iter()
+                            .flat_map(|r| r.clone())
                             .filter(|&j| keep(j))
                             .map(|j| (edge[j][0] - p[0]).hypot(edge[j][1] - p[1]))
                             .fold(f64::INFINITY, f64::min)
                     });
                 [p[0] + t * dir[0], p[1] + t * dir[1]]
             };
-            left_edge.push(hit(&left_grid, &left_st, 1.0));
-            right_edge.push(hit(&right_grid, &right_st, -1.0));
+            left_edge.push(hit(&left_grid, &left_st, left_sorted, 1.0));
+            right_edge.push(hit(&right_grid, &right_st, right_sorted, -1.0));
         }
         ReferenceFrame::from_edges(center, left_edge, right_edge)
     }
@@ -366,14 +390,91 @@ impl ReferenceFrame {
 }
 
 /// The smallest t >= 0 at which the ray p + t dir crosses the closed
-/// polyline, over the segments i that `keep` keeps.
-fn ray_hit(poly: &[Point], p: Point, dir: Point, keep: &dyn Fn(usize) -> bool) -> Option<f64> {
-    (0..poly.len())
+/// polyline, over the segments i in `window` (ascending, disjoint ranges)
+/// that `keep` keeps.
+fn ray_hit(
+    poly: &[Point],
+    p: Point,
+    dir: Point,
+    window: &[Range<usize>],
+    keep: &dyn Fn(usize) -> bool,
+) -> Option<f64> {
+    window
+        .iter()
+        .flat_map(|r| r.clone())
         .filter(|&i| keep(i))
         .filter_map(|i| segment_hit(poly, i, p, dir))
         .fold(None, |best: Option<f64>, t| {
             Some(best.map_or(t, |b| b.min(t)))
         })
+}
+
+/// `x.rem_euclid(y)`, bit for bit, without the division where |x| < |y|
+/// (there the remainder is x itself: `fmod` is exact).
+fn rem_euclid(x: f64, y: f64) -> f64 {
+    let r = if x.abs() < y.abs() { x } else { x % y };
+    if r < 0.0 {
+        r + y.abs()
+    } else {
+        r
+    }
+}
+
+/// All m segments as one range, for [`ray_hit`] and [`ray_hit_near`].
+fn every_segment(m: usize) -> Vec<Range<usize>> {
+    std::iter::once(0..m).collect()
+}
+
+/// Ranges (ascending, disjoint) of the segments of the closed polyline
+/// whose points have the `sorted` arc lengths that hold every segment with
+/// an end within `half` (m, along the closed loop of length `lap`) of arc
+/// length `s`, as `rebase` measures it (`rem_euclid`, then the shorter way
+/// round). The ranges come from the arc lengths taken exactly, widened by
+/// far more than the rounding of that measure: a superset, and every
+/// segment outside it fails the measure.
+fn own_window(sorted: &[f64], s: f64, lap: f64, half: f64) -> Vec<Range<usize>> {
+    let m = sorted.len();
+    let (Some(&lo), Some(&hi)) = (sorted.first(), sorted.last()) else {
+        return Vec::new();
+    };
+    // The measure of a point at arc length t is within a few roundings of
+    // |t - s - q lap| for some integer q.
+    let slack = 1e-9 * (lap.abs() + s.abs() + half.abs() + lo.abs() + hi.abs());
+    let h = half + slack;
+    let (q0, q1) = (
+        ((lo - s - h) / lap).floor() - 1.0,
+        ((hi - s + h) / lap).ceil() + 1.0,
+    );
+    if !(lap > 0.0 && 2.0 * h < lap && q0.is_finite() && q1.is_finite() && q1 - q0 <= 8.0) {
+        return every_segment(m);
+    }
+    let mut ranges: Vec<Range<usize>> = Vec::with_capacity(4);
+    let mut q = q0;
+    while q <= q1 {
+        let mid = s + q * lap;
+        let first = sorted.partition_point(|&t| t < mid - h);
+        let end = sorted.partition_point(|&t| t <= mid + h);
+        if first < end {
+            // Segment j has its ends at points j and j + 1: the one before
+            // the first point (the last, before point 0) counts too.
+            if first == 0 {
+                ranges.push(m - 1..m);
+                ranges.push(0..end);
+            } else {
+                ranges.push(first - 1..end);
+            }
+        }
+        q += 1.0;
+    }
+    ranges.sort_by_key(|r| r.start);
+    let mut merged: Vec<Range<usize>> = Vec::with_capacity(ranges.len());
+    for r in ranges {
+        match merged.last_mut() {
+            Some(last) if r.start <= last.end => last.end = last.end.max(r.end),
+            _ => merged.push(r),
+        }
+    }
+    merged
 }
 
 /// Where the ray p + t dir (t >= 0) crosses segment i of the closed polyline.
@@ -394,17 +495,27 @@ fn segment_hit(poly: &[Point], i: usize, p: Point, dir: Point) -> Option<f64> {
 /// The smallest t in [0, reach] at which the ray p + t dir crosses the
 /// grid's polyline, the same as [`ray_hit`] wherever that is at most
 /// `reach` (the grid's own): a segment crossing the ray that close lies
-/// within `reach` of p, so p's cell lists it. Over the segments `keep` keeps.
+/// within `reach` of p, so p's cell lists it. Over the segments in
+/// `window` (ascending, disjoint ranges) that `keep` keeps.
 fn ray_hit_near(
     grid: &SegmentGrid,
     p: Point,
     dir: Point,
     reach: f64,
+    window: &[Range<usize>],
     keep: &dyn Fn(usize) -> bool,
 ) -> Option<f64> {
     let poly = grid.line().points();
-    grid.near(p)?
+    let listed = grid.near(p)?;
+    // The cell lists its segments in ascending order: each range of the
+    // window is a slice of it, and the slices go in the list's order.
+    window
         .iter()
+        .flat_map(|r| {
+            let first = listed.partition_point(|&i| (i as usize) < r.start);
+            let end = listed.partition_point(|&i| (i as usize) < r.end);
+            &listed[first..end.max(first)]
+        })
         .filter(|&&i| keep(i as usize))
         .filter_map(|&i| segment_hit(poly, i as usize, p, dir))
         .filter(|&t| t <= reach)
@@ -548,14 +659,20 @@ mod tests {
             let p = [r * a.cos(), 0.6 * r * a.sin()];
             let dir = [(1.3 * a).cos(), (1.3 * a).sin()];
             let all = |_: usize| true;
-            let full = ray_hit(&poly, p, dir, &all);
+            let full = ray_hit(&poly, p, dir, &every_segment(n), &all);
             match full {
                 Some(t) if t <= reach => {
-                    assert_eq!(ray_hit_near(&grid, p, dir, reach, &all), Some(t));
+                    assert_eq!(
+                        ray_hit_near(&grid, p, dir, reach, &every_segment(n), &all),
+                        Some(t)
+                    );
                     within += 1;
                 }
                 _ => {
-                    assert_eq!(ray_hit_near(&grid, p, dir, reach, &all), None);
+                    assert_eq!(
+                        ray_hit_near(&grid, p, dir, reach, &every_segment(n), &all),
+                        None
+                    );
                     beyond += 1;
                 }
             }
@@ -564,6 +681,86 @@ mod tests {
             within > 200 && beyond > 200,
             "{within} within, {beyond} beyond"
         );
+    }
+
+    #[test]
+    fn the_remainder_is_the_standard_library_s_bit_for_bit() {
+        let lap = 1234.5678;
+        let mut xs = vec![0.0, -0.0, 1e-300, -1e-300, f64::INFINITY, f64::NAN];
+        for k in -3..=3 {
+            let q = k as f64 * lap;
+            for x in [q, q.next_up(), q.next_down(), q + 0.5 * lap, q - 1e-9] {
+                xs.extend([x, -x]);
+            }
+        }
+        let mut state = 7u64;
+        for _ in 0..10_000 {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            xs.push(((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 5.0 * lap);
+        }
+        for y in [lap, -lap, 1.0, 0.0, f64::INFINITY, f64::NAN] {
+            for &x in &xs {
+                let (ours, std) = (rem_euclid(x, y), x.rem_euclid(y));
+                assert!(
+                    ours.to_bits() == std.to_bits() || (ours.is_nan() && std.is_nan()),
+                    "{x} mod {y}: {ours} vs {std}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_windowed_rebase_finds_the_edges_of_the_full_scan() {
+        // On every built-in track and the figure-eight (whose branches
+        // cross), rebased on the center line and on a line that swings
+        // across the track and out past both edges at its peaks (where the
+        // normal meets an edge behind the point, or none): the same edge
+        // points, bit for bit, as the scan of every edge segment.
+        let mut tracks = Track::builtins();
+        tracks.push(
+            Track::from_json_str(include_str!("../../tests/data/figure_eight.json")).unwrap(),
+        );
+        let mut outside = 0;
+        for track in tracks {
+            let frame = ReferenceFrame::new(&track, false);
+            let n = 2 * track.center_line.len();
+            let step = frame.length() / n as f64;
+            let swinging: Vec<Point> = (0..n)
+                .map(|i| {
+                    let s = i as f64 * step;
+                    let f = frame.at(s);
+                    let (wl, wr) = frame.widths(s);
+                    let wave = (std::f64::consts::TAU * 7.0 * i as f64 / n as f64).sin();
+                    let d = 1.1 * wave.powi(9) * if wave > 0.0 { wl } else { wr };
+                    [f.pos[0] + d * f.normal[0], f.pos[1] + d * f.normal[1]]
+                })
+                .collect();
+            for line in [&track.center_line, &swinging] {
+                let (fast, full) = (
+                    frame.rebase_scanning(line, true),
+                    frame.rebase_scanning(line, false),
+                );
+                for (a, b) in [
+                    (fast.left_edge(), full.left_edge()),
+                    (fast.right_edge(), full.right_edge()),
+                ] {
+                    assert_eq!(a.len(), b.len());
+                    for (p, q) in a.iter().zip(b) {
+                        assert!(
+                            p[0].to_bits() == q[0].to_bits() && p[1].to_bits() == q[1].to_bits(),
+                            "{}: {p:?} vs {q:?}",
+                            track.name
+                        );
+                    }
+                }
+                outside += (0..full.width_left.len())
+                    .filter(|&i| full.width_left[i] < 0.0 || full.width_right[i] < 0.0)
+                    .count();
+            }
+        }
+        assert!(outside > 1000, "{outside} points outside an edge");
     }
 
     #[test]
