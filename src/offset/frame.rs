@@ -32,6 +32,11 @@ const MIN_POINTS_PER_CONTROL: f64 = 1.5;
 /// circuits): where it moves farther, the center line is not smoothed.
 const MAX_SMOOTHING_SHIFT: f64 = 0.75;
 
+/// Reach of the finer grid of a rebase's edge segments over the distance
+/// within which its answers are taken: a margin far above the rounding of
+/// the distances, so that a crossing that close is listed for certain.
+const CLOSE_MARGIN: f64 = 1.01;
+
 /// Largest spacing of the knots of a rebased frame, in mean track widths.
 const KNOT_SPACING_WIDTHS: f64 = 0.02;
 
@@ -156,9 +161,10 @@ impl ReferenceFrame {
         self.rebase_scanning(center, true)
     }
 
-    /// [`ReferenceFrame::rebase`], looking for each point's edges only among
-    /// the edge segments whose arc lengths are near its own where
-    /// `windowed` is set (the same edges, found faster), else among all.
+    /// [`ReferenceFrame::rebase`]; where `windowed` is set, each point's
+    /// edges are looked for only among the edge segments whose arc lengths
+    /// are near its own, and first in a finer grid (the same edges, found
+    /// faster), else among all segments in the one grid, then all.
     fn rebase_scanning(&self, center: &[Point], windowed: bool) -> ReferenceFrame {
         // The refined edges, with the arc length on this frame's reference
         // of every point (where it lies between the edge points, which sit
@@ -209,10 +215,21 @@ impl ReferenceFrame {
             .map(|i| self.width_left[i] + self.width_right[i])
             .fold(0.0, f64::max);
         let reach = 2.0 * widest + 1.0;
-        let (left_grid, right_grid) = (
-            SegmentGrid::new(&Polyline::new(&left), reach),
-            SegmentGrid::new(&Polyline::new(&right), reach),
-        );
+        // Most crossings are within the widest width (from a point inside
+        // the track): a finer grid for those first, whose answer is the
+        // coarse grid's wherever it has one (a segment that close is listed
+        // in both), and the coarse one where it has none.
+        let close = widest;
+        let index = |points: Vec<Point>, stations: Vec<f64>| {
+            let line = Polyline::new(&points);
+            EdgeIndex {
+                grid: SegmentGrid::new(&line, reach),
+                close: windowed.then(|| SegmentGrid::new(&line, CLOSE_MARGIN * close)),
+                sorted: windowed && stations.is_sorted(),
+                stations,
+            }
+        };
+        let (left, right) = (index(left, left_st), index(right, right_st));
         // Where each new point is on this frame's reference, and the arc
         // length to either side whose edges are its section's.
         let longest = self
@@ -228,10 +245,6 @@ impl ReferenceFrame {
             .map(|p| reference.station(p))
             .collect();
         let lap = self.length();
-        let (left_sorted, right_sorted) = (
-            windowed && left_st.is_sorted(),
-            windowed && right_st.is_sorted(),
-        );
         let mut left_edge = Vec::with_capacity(center.len());
         let mut right_edge = Vec::with_capacity(center.len());
         for (i, &p) in center.iter().enumerate() {
@@ -244,36 +257,38 @@ impl ReferenceFrame {
                 };
                 d.min(lap - d) <= 2.0 * section
             };
-            let hit = |grid: &SegmentGrid, st: &[f64], sorted: bool, sign: f64| -> Point {
+            let hit = |edge: &EdgeIndex, sign: f64| -> Point {
                 let dir = [sign * nv[0], sign * nv[1]];
-                let edge = grid.line().points();
-                let m = edge.len();
+                let (st, poly) = (&edge.stations, edge.grid.line().points());
+                let m = poly.len();
                 let keep = |j: usize| own(st[j]) || own(st[(j + 1) % m]);
                 // Only the segments near the point's station can be kept.
-                let window = if sorted {
+                let window = if edge.sorted {
                     own_window(st, stations[i], lap, 2.0 * section)
                 } else {
                     every_segment(m)
                 };
                 let back = [-dir[0], -dir[1]];
-                let t = ray_hit_near(grid, p, dir, reach, &window, &keep)
-                    .or_else(|| ray_hit(edge, p, dir, &window, &keep))
+                let t = (edge.close.as_ref())
+                    .and_then(|g| ray_hit_near(g, p, dir, close, &window, &keep))
+                    .or_else(|| ray_hit_near(&edge.grid, p, dir, reach, &window, &keep))
+                    .or_else(|| ray_hit(poly, p, dir, &window, &keep))
                     // No crossing ahead: the point is beyond that edge,
                     // which the normal meets behind it (a negative width).
-                    .or_else(|| ray_hit(edge, p, back, &window, &keep).map(|t| -t))
+                    .or_else(|| ray_hit(poly, p, back, &window, &keep).map(|t| -t))
                     .unwrap_or_else(|| {
                         // No crossing at all: the nearest edge point.
                         window
                             .iter()
                             .flat_map(|r| r.clone())
                             .filter(|&j| keep(j))
-                            .map(|j| (edge[j][0] - p[0]).hypot(edge[j][1] - p[1]))
+                            .map(|j| (poly[j][0] - p[0]).hypot(poly[j][1] - p[1]))
                             .fold(f64::INFINITY, f64::min)
                     });
                 [p[0] + t * dir[0], p[1] + t * dir[1]]
             };
-            left_edge.push(hit(&left_grid, &left_st, left_sorted, 1.0));
-            right_edge.push(hit(&right_grid, &right_st, right_sorted, -1.0));
+            left_edge.push(hit(&left, 1.0));
+            right_edge.push(hit(&right, -1.0));
         }
         ReferenceFrame::from_edges(center, left_edge, right_edge)
     }
@@ -387,6 +402,20 @@ impl ReferenceFrame {
     pub fn right_edge(&self) -> &[Point] {
         &self.right_edge
     }
+}
+
+/// One refined edge of a frame as `rebase` searches it.
+struct EdgeIndex {
+    /// Its segments, for crossings within twice the widest width.
+    grid: SegmentGrid,
+    /// Its segments again, in finer cells, for crossings within the widest
+    /// width; `None` in the full scan.
+    close: Option<SegmentGrid>,
+    /// Arc length of every point on the frame's reference.
+    stations: Vec<f64>,
+    /// Whether `stations` ascend (they do, but for roundings), so that the
+    /// segments of a section are a window of them; else all are scanned.
+    sorted: bool,
 }
 
 /// The smallest t >= 0 at which the ray p + t dir crosses the closed
