@@ -3,6 +3,9 @@
 //! the wrap-around couples to both ends; its Cholesky factorisation by the
 //! border's Schur complement.
 
+// Index loops over the band's rows and columns read as the algebra does.
+#![allow(clippy::needless_range_loop)]
+
 /// A symmetric matrix with a band of `width` below the diagonal on the
 /// first `n` positions and a dense border of `k` positions after them.
 pub(super) struct BorderedBand {
@@ -94,7 +97,7 @@ impl BorderedBand {
                 let b = &row_j[from + w - j..from + w - j + len];
                 let sum = row_i[j + w - i] - dot(a, b);
                 if i == j {
-                    if !(sum > 0.0) || !sum.is_finite() {
+                    if !sum.is_finite() || sum <= 0.0 {
                         return false;
                     }
                     tail[w] = sum.sqrt();
@@ -160,7 +163,7 @@ impl BorderedBand {
                     s -= self.schur[a * k + t] * self.schur[b * k + t];
                 }
                 if a == b {
-                    if !(s > 0.0) || !s.is_finite() {
+                    if !s.is_finite() || s <= 0.0 {
                         return false;
                     }
                     self.schur[a * k + a] = s.sqrt();

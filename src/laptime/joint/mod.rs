@@ -282,7 +282,7 @@ pub fn min_time_line(
         t0: profile.lap_time_s,
     };
     let mut eval = program.evaluate(&x, true)?;
-    if eval.rows.c.iter().any(|c| !(*c < 0.0)) {
+    if eval.rows.c.iter().any(|c| c.is_nan() || *c >= 0.0) {
         return None;
     }
     let mut mu = MU_START;
