@@ -41,7 +41,9 @@ mod hyper;
 mod kkt;
 
 use super::derivatives::second_difference_stencil;
-use super::dynamics::{ellipse_row, forces, linear_rows, Form, LinearRow, Scalar, Segment};
+use super::dynamics::{
+    ellipse_row, forces, linear_rows, top_speed_coefficient, Form, LinearRow, Scalar, Segment,
+};
 use super::{min_lap_time, LapMode, PathDerivatives};
 use crate::geometry::Point;
 use crate::vehicle::{CombinedGrip, Vehicle};
@@ -205,9 +207,11 @@ struct Evaluation {
 
 /// The minimum-time line of `problem` for `vehicle` from the control values
 /// z0 (inside the room), at most `max_iterations` Newton steps, `stop`
-/// asked before each (a cancel). None where the vehicle has a limit the
-/// program does not model (power, top speed), z0 cannot be timed, the
-/// method failed at its first step, or `stop` said so.
+/// asked before each (a cancel). None where z0 cannot be timed, the
+/// method failed at its first step, or `stop` said so. A power limit is
+/// held by its tangents at z0's speeds and a top speed at z0's speed
+/// scales (the program is then not Algorithm 1's exactly: re-time the
+/// line).
 pub fn min_time_line(
     problem: &JointProblem,
     vehicle: &Vehicle,
@@ -215,9 +219,6 @@ pub fn min_time_line(
     max_iterations: usize,
     stop: &dyn Fn() -> bool,
 ) -> Option<JointLine> {
-    if vehicle.power_max.is_some() || vehicle.v_max.is_some() {
-        return None;
-    }
     let n = problem.samples.len();
     let path0 = line_points(problem, z0);
     let profile = min_lap_time(&path0, vehicle, problem.mode)
@@ -228,6 +229,20 @@ pub fn min_time_line(
         .map(|k| (profile.speed_mps[k] / der.point_scale(k)).powi(2) * START_SHARE)
         .collect();
     let beta = b_start.iter().fold(0.0, |m: f64, &b| m.max(b));
+    // A power limit's rows at their tangents at z0's optimal speeds, and a
+    // top speed's at z0's speed scales: the program's line is re-timed by
+    // Algorithm 1 (with its own tangent sequence) before it is used.
+    let tangent: Option<Vec<f64>> = vehicle.power_max.map(|_| {
+        let floor = 1e-12 * beta;
+        (0..der.segments())
+            .map(|j| (0.5 * (b_start[j] + b_start[(j + 1) % n]) / START_SHARE).max(floor))
+            .collect()
+    });
+    let top_speed: Option<Vec<f64>> = vehicle.v_max.map(|v| {
+        (0..n)
+            .map(|p| beta * top_speed_coefficient(v, der.point_scale(p)))
+            .collect()
+    });
     if !(beta > 0.0 && profile.lap_time_s > 0.0) {
         return None;
     }
@@ -280,6 +295,8 @@ pub fn min_time_line(
         room,
         beta,
         t0: profile.lap_time_s,
+        tangent,
+        top_speed,
     };
     let mut eval = program.evaluate(&x, true)?;
     if eval.rows.c.iter().any(|c| c.is_nan() || *c >= 0.0) {
@@ -610,14 +627,20 @@ struct Program<'a> {
     room: Vec<(f64, f64)>,
     beta: f64,
     t0: f64,
+    /// The power rows' tangent points b_mid^k (raw), one a segment.
+    tangent: Option<Vec<f64>>,
+    /// The top speed's coefficient of b~_p at every point.
+    top_speed: Option<Vec<f64>>,
 }
 
 /// The rows of a segment at its geometry and squared speeds, in one
 /// vehicle's order: the friction ellipse (unless a diamond), then the
 /// linear rows, each as c <= 0.
+#[allow(clippy::too_many_arguments)]
 fn segment_rows<T: Scalar>(
     vehicle: &Vehicle,
     beta: f64,
+    power_tangent: Option<f64>,
     d: f64,
     geo: [T; 4],
     b: [T; 2],
@@ -637,7 +660,7 @@ fn segment_rows<T: Scalar>(
         let (long, lat, normal) = (at(e.long), at(e.lat), T::from(1.0) + at(e.normal));
         out.push(long * long + lat * lat - normal * normal);
     }
-    linear_rows(vehicle, &f, beta, None, scratch);
+    linear_rows(vehicle, &f, beta, power_tangent, scratch);
     for r in scratch.iter() {
         out.push(at(r.form) - r.rhs);
     }
@@ -646,9 +669,11 @@ fn segment_rows<T: Scalar>(
 /// [`segment_rows`] with second derivatives in the six local variables:
 /// the forms' coefficients (functions of the geometry alone) in four, the
 /// rows (bilinear in them and b) in six.
+#[allow(clippy::too_many_arguments)]
 fn segment_rows_second(
     vehicle: &Vehicle,
     beta: f64,
+    power_tangent: Option<f64>,
     d: f64,
     geo: [f64; 4],
     b: [Hyper; 2],
@@ -669,7 +694,7 @@ fn segment_rows_second(
         let (long, lat, normal) = (at(e.long), at(e.lat), Hyper::from(1.0) + at(e.normal));
         out.push(long * long + lat * lat - normal * normal);
     }
-    linear_rows(vehicle, &f, beta, None, scratch);
+    linear_rows(vehicle, &f, beta, power_tangent, scratch);
     for r in scratch.iter() {
         out.push(at(r.form) - r.rhs.lift());
     }
@@ -720,6 +745,7 @@ impl Program<'_> {
                 segment_rows(
                     self.vehicle,
                     self.beta,
+                    self.tangent.as_ref().map(|t| t[j]),
                     l.d,
                     geo,
                     [b0, b1],
@@ -781,6 +807,7 @@ impl Program<'_> {
             segment_rows_second(
                 self.vehicle,
                 self.beta,
+                self.tangent.as_ref().map(|t| t[j]),
                 l.d,
                 geo,
                 hb,
@@ -840,6 +867,14 @@ impl Program<'_> {
                     rows.push(-x[v], &[v], &[-1.0], &[]);
                 } else {
                     rows.push(-x[v], &[], &[], &[]);
+                }
+                if let Some(c) = self.top_speed.as_ref().map(|t| t[k]) {
+                    let value = c * x[v] - 1.0;
+                    if second {
+                        rows.push(value, &[v], &[c], &[]);
+                    } else {
+                        rows.push(value, &[], &[], &[]);
+                    }
                 }
             }
         }

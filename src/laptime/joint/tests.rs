@@ -151,6 +151,8 @@ fn the_programs_derivatives_are_those_of_its_values() {
             room,
             beta: 1e-3,
             t0: 1.0,
+            tangent: None,
+            top_speed: None,
         };
         // A point with every variable moved a little off the start.
         let x: Vec<f64> = (0..layout.nx)
