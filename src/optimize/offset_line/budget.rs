@@ -37,7 +37,7 @@ pub const STANDING_POLISH_MAX_ITERATIONS: usize = 270;
 /// with few control values gets more iterations in the same time (ETHZ's
 /// 816 points 125 iterations, ETHZMobil's 632 points 161, UCB's 272
 /// points 270, the most). A third of the budget before the joint polish
-/// ([`super::joint`]), which ends at the same lines from the shorter
+/// ([`crate::laptime::min_time_line`]), which ends at the same lines from the shorter
 /// descents (ETHZ 6.3858 s after 375 iterations, 6.3860 after 150).
 pub const STANDING_DESCENT_POINT_SOLVES: usize = 102_000;
 
