@@ -9,7 +9,7 @@
 use super::bspline::{Basis, CubicBSpline, KnotSpline};
 use super::frame::{FramePoint, ReferenceFrame};
 use crate::geometry::Point;
-use crate::laptime::LapMode;
+use crate::laptime::{JointSample, LapMode};
 use crate::track::Track;
 
 /// Control values per metre on a straight, as a multiple of 1 / track width.
@@ -535,6 +535,31 @@ impl OffsetSpace {
             .iter()
             .zip(&grid.frame)
             .map(|(&s, f)| self.room(s, f.curvature))
+            .collect()
+    }
+
+    /// The samples of `grid` (a grid of this space) as the joint program
+    /// takes them: the frame's point and normal, the basis and the room.
+    pub fn joint_samples(&self, grid: &OffsetGrid) -> Vec<JointSample> {
+        grid.frame
+            .iter()
+            .zip(&grid.basis)
+            .zip(self.room_at(grid))
+            .map(|((f, b), room)| JointSample {
+                pos: f.pos,
+                normal: f.normal,
+                index: b.index,
+                weight: b.weight,
+                room,
+            })
+            .collect()
+    }
+
+    /// Whether the bounds hold each control value at one value (a standing
+    /// course's ends).
+    pub fn held_controls(&self) -> Vec<bool> {
+        (0..self.dim())
+            .map(|m| self.upper[m] - self.lower[m] < 1e-12)
             .collect()
     }
 

@@ -271,7 +271,7 @@ pub fn min_time_line(
         .samples
         .iter()
         .chain(problem.room_samples)
-        .zip(offsets(problem, z0).chain(room_offsets(problem, z0)))
+        .zip(offsets(problem.samples, z0).chain(offsets(problem.room_samples, z0)))
         .map(|(s, d)| {
             let (lo, hi) = s.room;
             let hi = if d < hi {
@@ -340,15 +340,15 @@ pub fn min_time_line(
             }
         }
         iterations += 1;
-        // The Newton step, the matrix made positive definite.
-        let mut rhs = eval.grad.clone();
+        // The Newton step on the barrier function phi, the matrix made
+        // positive definite.
+        let mut grad_phi = eval.grad.clone();
         for r in eval.rows.iter() {
             let s = -r.c;
             for (v, g) in r.vars.iter().zip(r.g) {
-                rhs[*v] += mu / s * g;
+                grad_phi[*v] += mu / s * g;
             }
         }
-        let grad_phi = rhs.clone();
         let mut delta = 0.0;
         let step = loop {
             matrix.clear();
@@ -359,7 +359,7 @@ pub fn min_time_line(
             if matrix.factor() {
                 let mut p = vec![0.0; layout.nx];
                 for v in 0..layout.nx {
-                    p[layout.pos[v]] = -rhs[v];
+                    p[layout.pos[v]] = -grad_phi[v];
                 }
                 matrix.solve(&mut p);
                 break Some(
@@ -385,7 +385,6 @@ pub fn min_time_line(
             break;
         };
         delta_last = delta;
-        rhs.clear();
         // The multipliers' step and their fraction to the boundary.
         let dl: Vec<f64> = eval
             .rows
@@ -446,18 +445,9 @@ pub fn min_time_line(
     })
 }
 
-/// The offsets of z at the samples.
-fn offsets<'a>(problem: &'a JointProblem, z: &'a [f64]) -> impl Iterator<Item = f64> + 'a {
-    problem
-        .samples
-        .iter()
-        .map(move |s| (0..4).map(|j| s.weight[j] * z[s.index[j]]).sum::<f64>())
-}
-
-/// The offsets of z at the room samples.
-fn room_offsets<'a>(problem: &'a JointProblem, z: &'a [f64]) -> impl Iterator<Item = f64> + 'a {
-    problem
-        .room_samples
+/// The offsets of z at `samples`.
+fn offsets<'a>(samples: &'a [JointSample], z: &'a [f64]) -> impl Iterator<Item = f64> + 'a {
+    samples
         .iter()
         .map(move |s| (0..4).map(|j| s.weight[j] * z[s.index[j]]).sum::<f64>())
 }
@@ -467,7 +457,7 @@ fn line_points(problem: &JointProblem, z: &[f64]) -> Vec<Point> {
     problem
         .samples
         .iter()
-        .zip(offsets(problem, z))
+        .zip(offsets(problem.samples, z))
         .map(|(s, d)| [s.pos[0] + d * s.normal[0], s.pos[1] + d * s.normal[1]])
         .collect()
 }
@@ -536,7 +526,7 @@ impl Layout {
                 key[*v] = k as f64;
             }
         }
-        let mut acc = vec![[0.0; 3]; problem.controls];
+        let mut acc = vec![[0.0; 4]; problem.controls];
         for (k, s) in problem.samples.iter().enumerate() {
             let a = std::f64::consts::TAU * k as f64 / n as f64;
             for t in 0..4 {
@@ -544,12 +534,7 @@ impl Layout {
                 e[0] += s.weight[t] * a.cos();
                 e[1] += s.weight[t] * a.sin();
                 e[2] += s.weight[t] * k as f64;
-            }
-        }
-        let mut weight_sum = vec![0.0; problem.controls];
-        for s in problem.samples {
-            for t in 0..4 {
-                weight_sum[s.index[t]] += s.weight[t];
+                e[3] += s.weight[t];
             }
         }
         for (m, v) in zvar.iter().enumerate() {
@@ -558,7 +543,7 @@ impl Layout {
                     let a = acc[m][1].atan2(acc[m][0]).rem_euclid(std::f64::consts::TAU);
                     a / std::f64::consts::TAU * n as f64
                 } else {
-                    acc[m][2] / weight_sum[m].max(1e-300)
+                    acc[m][2] / acc[m][3].max(1e-300)
                 };
             }
         }
@@ -633,74 +618,42 @@ struct Program<'a> {
     top_speed: Option<Vec<f64>>,
 }
 
-/// The rows of a segment at its geometry and squared speeds, in one
-/// vehicle's order: the friction ellipse (unless a diamond), then the
-/// linear rows, each as c <= 0.
-#[allow(clippy::too_many_arguments)]
-fn segment_rows<T: Scalar>(
-    vehicle: &Vehicle,
-    beta: f64,
-    power_tangent: Option<f64>,
-    d: f64,
-    geo: [T; 4],
-    b: [T; 2],
-    scratch: &mut Vec<LinearRow<T>>,
-    out: &mut Vec<T>,
-) {
-    let seg = Segment {
-        d1: [geo[0], geo[1]],
-        d2: [geo[2], geo[3]],
-        d,
-    };
-    let f = forces(vehicle, &seg);
-    let at = |form: Form<T>| form.c0 * b[0] + form.c1 * b[1];
-    out.clear();
-    if vehicle.combined_grip != CombinedGrip::Diamond {
-        let e = ellipse_row(vehicle, &f, beta);
-        let (long, lat, normal) = (at(e.long), at(e.lat), T::from(1.0) + at(e.normal));
-        out.push(long * long + lat * lat - normal * normal);
-    }
-    linear_rows(vehicle, &f, beta, power_tangent, scratch);
-    for r in scratch.iter() {
-        out.push(at(r.form) - r.rhs);
-    }
-}
-
-/// [`segment_rows`] with second derivatives in the six local variables:
-/// the forms' coefficients (functions of the geometry alone) in four, the
-/// rows (bilinear in them and b) in six.
-#[allow(clippy::too_many_arguments)]
-fn segment_rows_second(
-    vehicle: &Vehicle,
-    beta: f64,
-    power_tangent: Option<f64>,
-    d: f64,
-    geo: [f64; 4],
-    b: [Hyper; 2],
-    scratch: &mut Vec<LinearRow<Hyper<4>>>,
-    out: &mut Vec<Hyper>,
-) {
-    let g: [Hyper<4>; 4] = std::array::from_fn(|q| Hyper::var(geo[q], q));
-    let seg = Segment {
-        d1: [g[0], g[1]],
-        d2: [g[2], g[3]],
-        d,
-    };
-    let f = forces(vehicle, &seg);
-    let at = |form: Form<Hyper<4>>| form.c0.lift() * b[0] + form.c1.lift() * b[1];
-    out.clear();
-    if vehicle.combined_grip != CombinedGrip::Diamond {
-        let e = ellipse_row(vehicle, &f, beta);
-        let (long, lat, normal) = (at(e.long), at(e.lat), Hyper::from(1.0) + at(e.normal));
-        out.push(long * long + lat * lat - normal * normal);
-    }
-    linear_rows(vehicle, &f, beta, power_tangent, scratch);
-    for r in scratch.iter() {
-        out.push(at(r.form) - r.rhs.lift());
-    }
-}
-
 impl Program<'_> {
+    /// The rows of segment j at its geometry and squared speeds, in one
+    /// vehicle's order: the friction ellipse (unless a diamond), then the
+    /// linear rows, each as c <= 0. The forms' coefficients are functions
+    /// of the geometry alone, computed in G (f64, or second-order numbers
+    /// in the four geometry variables), the rows (bilinear in them and b)
+    /// in T, `lift` taking the one into the other.
+    fn segment_rows<G: Scalar, T: Scalar>(
+        &self,
+        j: usize,
+        geo: [G; 4],
+        b: [T; 2],
+        lift: impl Fn(G) -> T,
+        scratch: &mut Vec<LinearRow<G>>,
+        out: &mut Vec<T>,
+    ) {
+        let seg = Segment {
+            d1: [geo[0], geo[1]],
+            d2: [geo[2], geo[3]],
+            d: self.layout.d,
+        };
+        let f = forces(self.vehicle, &seg);
+        let at = |form: Form<G>| lift(form.c0) * b[0] + lift(form.c1) * b[1];
+        out.clear();
+        if self.vehicle.combined_grip != CombinedGrip::Diamond {
+            let e = ellipse_row(self.vehicle, &f, self.beta);
+            let (long, lat, normal) = (at(e.long), at(e.lat), T::from(1.0) + at(e.normal));
+            out.push(long * long + lat * lat - normal * normal);
+        }
+        let tangent = self.tangent.as_ref().map(|t| t[j]);
+        linear_rows(self.vehicle, &f, self.beta, tangent, scratch);
+        for r in scratch.iter() {
+            out.push(at(r.form) - lift(r.rhs));
+        }
+    }
+
     /// The objective and rows at x; with `second`, their gradients'
     /// Hessians too (the rows' gradients always). None where a segment has
     /// no length or b < 0 under a square root.
@@ -742,16 +695,7 @@ impl Program<'_> {
             let geo = [der.d1[j][0], der.d1[j][1], der.d2[j][0], der.d2[j][1]];
             let bv = [l.bvar[j], l.bvar[k1]];
             if !second {
-                segment_rows(
-                    self.vehicle,
-                    self.beta,
-                    self.tangent.as_ref().map(|t| t[j]),
-                    l.d,
-                    geo,
-                    [b0, b1],
-                    &mut scratch,
-                    &mut values_f,
-                );
+                self.segment_rows(j, geo, [b0, b1], |g| g, &mut scratch, &mut values_f);
                 for &c in &values_f {
                     rows.push(c, &[], &[], &[]);
                 }
@@ -804,16 +748,8 @@ impl Program<'_> {
                     Hyper::from(0.0)
                 },
             ];
-            segment_rows_second(
-                self.vehicle,
-                self.beta,
-                self.tangent.as_ref().map(|t| t[j]),
-                l.d,
-                geo,
-                hb,
-                &mut scratch_h,
-                &mut values_h,
-            );
+            let hg: [Hyper<4>; 4] = std::array::from_fn(|q| Hyper::var(geo[q], q));
+            self.segment_rows(j, hg, hb, Hyper::lift, &mut scratch_h, &mut values_h);
             for y in &values_h {
                 g.clear();
                 g.extend(

@@ -1,22 +1,6 @@
 use super::*;
-use crate::offset::{OffsetGrid, OffsetSpace};
+use crate::offset::OffsetSpace;
 use crate::track::Track;
-
-fn samples(space: &OffsetSpace, grid: &OffsetGrid) -> Vec<JointSample> {
-    let room = space.room_at(grid);
-    grid.frame
-        .iter()
-        .zip(&grid.basis)
-        .zip(room)
-        .map(|((f, b), room)| JointSample {
-            pos: f.pos,
-            normal: f.normal,
-            index: b.index,
-            weight: b.weight,
-            room,
-        })
-        .collect()
-}
 
 fn lap(problem: &JointProblem, vehicle: &Vehicle, z: &[f64]) -> f64 {
     let p = min_lap_time(&line_points(problem, z), vehicle, problem.mode).unwrap();
@@ -33,7 +17,7 @@ fn a_held_line_gets_algorithm_1s_lap_time() {
         let track = Track::builtin("UCB").unwrap();
         let space = OffsetSpace::new(&track, mode, None, 0.0).unwrap();
         let grid = space.grid(4 * space.dim());
-        let s = samples(&space, &grid);
+        let s = space.joint_samples(&grid);
         let z = space.clamp(&vec![0.0; space.dim()]);
         let fixed = vec![true; space.dim()];
         let problem = JointProblem {
@@ -66,11 +50,9 @@ fn the_free_line_is_faster_inside_the_room_and_its_time_is_algorithm_1s() {
         let track = Track::builtin("UCB").unwrap();
         let space = OffsetSpace::new(&track, mode, None, 0.0).unwrap();
         let grid = space.grid(4 * space.dim());
-        let s = samples(&space, &grid);
+        let s = space.joint_samples(&grid);
         let z0 = space.clamp(&vec![0.0; space.dim()]);
-        let fixed: Vec<bool> = (0..space.dim())
-            .map(|m| space.upper()[m] - space.lower()[m] < 1e-12)
-            .collect();
+        let fixed = space.held_controls();
         let problem = JointProblem {
             samples: &s,
             controls: space.dim(),
@@ -95,7 +77,7 @@ fn the_free_line_is_faster_inside_the_room_and_its_time_is_algorithm_1s() {
             line.converged
         );
         let w = space.frame().mean_width();
-        for (k, d) in offsets(&problem, &line.z).enumerate() {
+        for (k, d) in offsets(&s, &line.z).enumerate() {
             let (lo, hi) = s[k].room;
             assert!(
                 d <= hi + 2e-6 * w && d >= lo - 2e-6 * w,
@@ -107,10 +89,6 @@ fn the_free_line_is_faster_inside_the_room_and_its_time_is_algorithm_1s() {
                 assert_eq!(line.z[m], z0[m]);
             }
         }
-        eprintln!(
-            "{mode:?}: {start} -> {retimed} ({} iterations)",
-            line.iterations
-        );
     }
 }
 
@@ -124,13 +102,11 @@ fn the_programs_derivatives_are_those_of_its_values() {
         let track = Track::builtin("ETHZ").unwrap();
         let space = OffsetSpace::new(&track, mode, Some(40), 0.0).unwrap();
         let grid = space.grid(4 * space.dim());
-        let s = samples(&space, &grid);
+        let s = space.joint_samples(&grid);
         let extra_grid = space.grid(8 * space.dim());
-        let extra = samples(&space, &extra_grid);
+        let extra = space.joint_samples(&extra_grid);
         let z0 = space.clamp(&vec![0.0; space.dim()]);
-        let fixed: Vec<bool> = (0..space.dim())
-            .map(|m| space.upper()[m] - space.lower()[m] < 1e-12)
-            .collect();
+        let fixed = space.held_controls();
         let problem = JointProblem {
             samples: &s,
             controls: space.dim(),
@@ -224,7 +200,7 @@ fn a_stop_ends_the_program_without_a_line() {
     let track = Track::builtin("UCB").unwrap();
     let space = OffsetSpace::new(&track, LapMode::Flying, None, 0.0).unwrap();
     let grid = space.grid(4 * space.dim());
-    let s = samples(&space, &grid);
+    let s = space.joint_samples(&grid);
     let z0 = space.clamp(&vec![0.0; space.dim()]);
     let fixed = vec![false; space.dim()];
     let problem = JointProblem {

@@ -7,7 +7,7 @@ use super::contain::contain;
 use super::contain::CONTAIN_SAMPLES_PER_CONTROL;
 use super::record::reference_points;
 use super::record::Recorder;
-use crate::laptime::{min_time_line, JointProblem, JointSample};
+use crate::laptime::{min_time_line, JointProblem};
 use crate::offset::{OffsetGrid, OffsetSpace};
 use crate::optimize::options::OptimizeOptions;
 use crate::vehicle::Vehicle;
@@ -49,38 +49,9 @@ pub(super) fn joint_polish(
     };
     let mut level = space.loosened();
     let grid = level.grid(points);
-    let room = level.room_at(&grid);
-    let samples: Vec<JointSample> = grid
-        .frame
-        .iter()
-        .zip(&grid.basis)
-        .zip(room)
-        .map(|((f, b), room)| JointSample {
-            pos: f.pos,
-            normal: f.normal,
-            index: b.index,
-            weight: b.weight,
-            room,
-        })
-        .collect();
-    let check = level.grid(ROOM_SAMPLES_PER_SAMPLE * points);
-    let check_room = level.room_at(&check);
-    let room_samples: Vec<JointSample> = check
-        .frame
-        .iter()
-        .zip(&check.basis)
-        .zip(check_room)
-        .map(|((f, b), room)| JointSample {
-            pos: f.pos,
-            normal: f.normal,
-            index: b.index,
-            weight: b.weight,
-            room,
-        })
-        .collect();
-    let fixed: Vec<bool> = (0..level.dim())
-        .map(|m| level.upper()[m] - level.lower()[m] < 1e-12)
-        .collect();
+    let samples = level.joint_samples(&grid);
+    let room_samples = level.joint_samples(&level.grid(ROOM_SAMPLES_PER_SAMPLE * points));
+    let fixed = level.held_controls();
     let problem = JointProblem {
         samples: &samples,
         controls: level.dim(),
