@@ -1,36 +1,51 @@
-//! The joint program's Newton matrix: symmetric, a band along the course
-//! and (on a closed lap) a dense border of the variables at the start, which
-//! the wrap-around couples to both ends; its Cholesky factorisation by the
-//! border's Schur complement.
+//! The joint program's Newton matrix: symmetric, an envelope along the
+//! course (every row from its first coupled column to the diagonal; the
+//! Cholesky factor's fill stays inside it) and, on a closed lap, a dense
+//! border of the few variables that couple across the start; its Cholesky
+//! factorisation by the border's Schur complement.
 
-// Index loops over the band's rows and columns read as the algebra does.
+// Index loops over the envelope's rows and columns read as the algebra does.
 #![allow(clippy::needless_range_loop)]
 
-/// A symmetric matrix with a band of `width` below the diagonal on the
-/// first `n` positions and a dense border of `k` positions after them.
-pub(super) struct BorderedBand {
+/// A symmetric matrix with an envelope below the diagonal on the first `n`
+/// positions (row i from column `first[i]`) and a dense border of `k`
+/// positions after them.
+pub(super) struct BorderedEnvelope {
     n: usize,
     k: usize,
-    width: usize,
-    /// Band rows: position i holds columns i - width ..= i at i * (width + 1) + (j - i + width).
+    /// First column of every envelope row.
+    first: Vec<usize>,
+    /// Start of every envelope row in `band` (one more than rows).
+    start: Vec<usize>,
+    /// Envelope rows: row i holds columns first[i] ..= i.
     band: Vec<f64>,
     /// Border: n x k, row-major.
     border: Vec<f64>,
     /// Corner: k x k, row-major.
     corner: Vec<f64>,
-    /// After [`BorderedBand::factor`]: A^-1 B (n x k) and the Cholesky
+    /// After [`BorderedEnvelope::factor`]: A^-1 B (n x k) and the Cholesky
     /// factor of the Schur complement.
     ainv_b: Vec<f64>,
     schur: Vec<f64>,
 }
 
-impl BorderedBand {
-    pub(super) fn new(n: usize, k: usize, width: usize) -> BorderedBand {
-        BorderedBand {
+impl BorderedEnvelope {
+    /// The matrix of `first.len()` envelope rows (`first[i] <= i`) and `k`
+    /// border positions.
+    pub(super) fn new(first: Vec<usize>, k: usize) -> BorderedEnvelope {
+        let n = first.len();
+        let mut start = Vec::with_capacity(n + 1);
+        start.push(0);
+        for (i, f) in first.iter().enumerate() {
+            debug_assert!(*f <= i);
+            start.push(start[i] + i + 1 - f);
+        }
+        BorderedEnvelope {
             n,
             k,
-            width,
-            band: vec![0.0; n * (width + 1)],
+            band: vec![0.0; start[n]],
+            first,
+            start,
             border: vec![0.0; n * k],
             corner: vec![0.0; k * k],
             ainv_b: vec![0.0; n * k],
@@ -46,13 +61,12 @@ impl BorderedBand {
     }
 
     /// Adds v to entry (i, j) and, off the diagonal, to (j, i): positions
-    /// below n are the band's, from n on the border's.
+    /// below n are the envelope's, from n on the border's.
     pub(super) fn add(&mut self, i: usize, j: usize, v: f64) {
         let (i, j) = if i >= j { (i, j) } else { (j, i) };
-        let w = self.width;
         if i < self.n {
-            debug_assert!(i - j <= w, "outside the band: {i} {j}");
-            self.band[i * (w + 1) + (j + w - i)] += v;
+            debug_assert!(j >= self.first[i], "outside the envelope: {i} {j}");
+            self.band[self.start[i] + j - self.first[i]] += v;
         } else if j < self.n {
             self.border[j * self.k + (i - self.n)] += v;
         } else {
@@ -66,44 +80,45 @@ impl BorderedBand {
 
     /// Adds `shift` to the diagonal.
     pub(super) fn shift_diagonal(&mut self, shift: f64) {
-        let w = self.width;
         for i in 0..self.n {
-            self.band[i * (w + 1) + w] += shift;
+            self.band[self.start[i + 1] - 1] += shift;
         }
         for a in 0..self.k {
             self.corner[a * self.k + a] += shift;
         }
     }
 
+    /// Entry (i, t) of the envelope's factor, t in first[i] ..= i.
+    fn l(&self, i: usize, t: usize) -> f64 {
+        self.band[self.start[i] + t - self.first[i]]
+    }
+
     /// Cholesky factorisation in place; false where the matrix is not
     /// positive definite (the entries are then spoilt: build it again).
     pub(super) fn factor(&mut self) -> bool {
-        let (n, w) = (self.n, self.width);
-        let stride = w + 1;
+        let n = self.n;
         for i in 0..n {
-            let lo = i.saturating_sub(w);
-            for j in lo..=i {
+            let fi = self.first[i];
+            let (head, tail) = self.band.split_at_mut(self.start[i]);
+            for j in fi..=i {
                 // Row i's and row j's factor entries in columns from..j.
-                let from = lo.max(j.saturating_sub(w));
-                let len = j - from;
-                let (head, tail) = self.band.split_at_mut(i * stride);
-                let row_i = &tail[..stride];
-                let row_j: &[f64] = if j < i {
-                    &head[j * stride..(j + 1) * stride]
+                let fj = self.first[j];
+                let from = fi.max(fj);
+                let a = &tail[from - fi..j - fi];
+                let sum = if j < i {
+                    let b = &head[self.start[j] + from - fj..self.start[j] + j - fj];
+                    tail[j - fi] - dot(a, b)
                 } else {
-                    row_i
+                    tail[j - fi] - dot(a, a)
                 };
-                let a = &row_i[from + w - i..from + w - i + len];
-                let b = &row_j[from + w - j..from + w - j + len];
-                let sum = row_i[j + w - i] - dot(a, b);
                 if i == j {
                     if !sum.is_finite() || sum <= 0.0 {
                         return false;
                     }
-                    tail[w] = sum.sqrt();
+                    tail[j - fi] = sum.sqrt();
                 } else {
-                    let pivot = head[j * stride + w];
-                    tail[j + w - i] = sum / pivot;
+                    let pivot = head[self.start[j + 1] - 1];
+                    tail[j - fi] = sum / pivot;
                 }
             }
         }
@@ -114,27 +129,25 @@ impl BorderedBand {
         // A^-1 B, all k columns at once (row-major n x k).
         self.ainv_b.copy_from_slice(&self.border);
         for i in 0..n {
-            let lo = i.saturating_sub(w);
             let (done, rest) = self.ainv_b.split_at_mut(i * k);
             let xi = &mut rest[..k];
-            for t in lo..i {
-                let l = self.band[i * stride + (t + w - i)];
+            for t in self.first[i]..i {
+                let l = self.band[self.start[i] + t - self.first[i]];
                 let xt = &done[t * k..(t + 1) * k];
                 for (a, b) in xi.iter_mut().zip(xt) {
                     *a -= l * b;
                 }
             }
-            let d = self.band[i * stride + w];
+            let d = self.band[self.start[i + 1] - 1];
             xi.iter_mut().for_each(|a| *a /= d);
         }
         for i in (0..n).rev() {
-            let d = self.band[i * stride + w];
-            let lo = i.saturating_sub(w);
+            let d = self.band[self.start[i + 1] - 1];
             let (before, rest) = self.ainv_b.split_at_mut(i * k);
             let xi = &mut rest[..k];
             xi.iter_mut().for_each(|a| *a /= d);
-            for t in lo..i {
-                let l = self.band[i * stride + (t + w - i)];
+            for t in self.first[i]..i {
+                let l = self.band[self.start[i] + t - self.first[i]];
                 let xt = &mut before[t * k..(t + 1) * k];
                 for (a, b) in xt.iter_mut().zip(xi.iter()) {
                     *a -= l * b;
@@ -175,28 +188,26 @@ impl BorderedBand {
         true
     }
 
-    /// Solves L L^T x = r with the band's factor.
+    /// Solves L L^T x = r with the envelope's factor.
     fn band_solve(&self, x: &mut [f64]) {
-        let (n, w) = (self.n, self.width);
+        let n = self.n;
         for i in 0..n {
-            let lo = i.saturating_sub(w);
             let mut s = x[i];
-            for t in lo..i {
-                s -= self.band[i * (w + 1) + (t + w - i)] * x[t];
+            for t in self.first[i]..i {
+                s -= self.l(i, t) * x[t];
             }
-            x[i] = s / self.band[i * (w + 1) + w];
+            x[i] = s / self.l(i, i);
         }
         for i in (0..n).rev() {
-            x[i] /= self.band[i * (w + 1) + w];
+            x[i] /= self.l(i, i);
             let xi = x[i];
-            let lo = i.saturating_sub(w);
-            for t in lo..i {
-                x[t] -= self.band[i * (w + 1) + (t + w - i)] * xi;
+            for t in self.first[i]..i {
+                x[t] -= self.l(i, t) * xi;
             }
         }
     }
 
-    /// Solves the factored system for `rhs` (band positions, then border) in place.
+    /// Solves the factored system for `rhs` (envelope positions, then border) in place.
     pub(super) fn solve(&self, rhs: &mut [f64]) {
         let (n, k) = (self.n, self.k);
         let (top, bottom) = rhs.split_at_mut(n);
@@ -232,14 +243,18 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 mod tests {
     use super::*;
 
-    /// A random symmetric positive definite matrix of the bordered shape:
-    /// the solve against a dense Gaussian elimination.
+    /// A random symmetric positive definite matrix of the bordered shape
+    /// (an envelope of rows 1 to 9 wide): the solve against a dense
+    /// Gaussian elimination.
     #[test]
     fn the_bordered_solve_is_the_dense_one() {
-        let (n, k, w) = (40, 3, 4);
+        let (n, k) = (40, 3);
+        let first: Vec<usize> = (0..n)
+            .map(|i: usize| i.saturating_sub(1 + (i * 7) % 9))
+            .collect();
         let total = n + k;
         let mut dense = vec![vec![0.0; total]; total];
-        let mut m = BorderedBand::new(n, k, w);
+        let mut m = BorderedEnvelope::new(first.clone(), k);
         let mut seed = 7u64;
         let mut rnd = || {
             seed = seed
@@ -249,7 +264,7 @@ mod tests {
         };
         for i in 0..total {
             for j in 0..=i {
-                let in_shape = i >= n || i - j <= w;
+                let in_shape = i >= n || j >= first[i];
                 if !in_shape {
                     continue;
                 }
@@ -270,7 +285,7 @@ mod tests {
             assert!((r - rhs[i]).abs() < 1e-10, "row {i}: {r} vs {}", rhs[i]);
         }
         // Not positive definite: refused.
-        let mut bad = BorderedBand::new(n, k, w);
+        let mut bad = BorderedEnvelope::new(first, k);
         bad.add(3, 3, -1.0);
         assert!(!bad.factor());
     }

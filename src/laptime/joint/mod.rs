@@ -18,24 +18,31 @@
 //! how the free-path reference (`scripts/freepath_reference.py`, IPOPT)
 //! finds its lines.
 //!
-//! The method: barrier problems min f - mu sum log(s_i), s_i = -c_i(x),
-//! each by Newton steps on the condensed primal-dual system
-//! `(H_L + sum lambda_i / s_i grad c_i grad c_i^T + delta I) dx = -grad phi`
-//! (delta raised until the matrix is positive definite, so dx descends on
-//! the barrier function), a backtracking line search that keeps every row
-//! strictly inside (the barrier function's Armijo condition; the
-//! multipliers by the fraction to the boundary), mu decreased
-//! Fiacco-McCormick style by a fixed factor once the barrier problem is
-//! solved to 10 mu. Every iterate is
-//! strictly inside. The matrix is a band along the course (variables in
-//! the order of their place on it) with, on a closed lap, a dense border
-//! of the variables at the start.
+//! The method: every row has a slack, c_i(x) + s_i = 0, s_i > 0; barrier
+//! problems min f - mu sum log(s_i), each by Newton steps on the condensed
+//! primal-dual system `(H_L + sum lambda_i / s_i grad c_i grad c_i^T +
+//! delta I) dx = -grad f - sum (lambda_i + (mu + lambda_i c_i) / s_i) grad
+//! c_i` (delta raised until the matrix is positive definite), the slacks'
+//! and multipliers' steps from it, each bounded by the fraction to the
+//! boundary, and a backtracking line search that accepts a step as IPOPT's
+//! filter does (without its memory: Armijo's condition on the barrier
+//! function where the residual |c + s| is small, else a fall of the
+//! residual or of the barrier function); mu decreased Fiacco-McCormick
+//! style by a fixed factor once the barrier problem is solved to 10 mu.
+//! The slacks let x cross a curved row between iterations: a method that
+//! keeps every row of x strictly inside stalls where the friction ellipse
+//! bends (steps of 1e-3 and less; Monza short of its optimum after 600
+//! iterations, where this takes 62), and z0 may start outside the room.
+//! The matrix is an envelope along the course (every control value
+//! ordered after the last b it couples to, so that a row of the factor
+//! reaches back only as far as its own row does) with, on a closed lap, a
+//! dense border of the few variables coupled across the start.
 //!
 //! Reference: A. Waechter and L. T. Biegler, "On the implementation of an
 //! interior-point filter line-search algorithm for large-scale nonlinear
-//! programming", Math. Program. 106, 2006 (the barrier, the fraction to
-//! the boundary, the inertia correction; a merit line search here instead
-//! of the filter).
+//! programming", Math. Program. 106, 2006 (the slacks, the barrier, the
+//! fraction to the boundary, the inertia correction, the filter's
+//! acceptance tests).
 
 mod hyper;
 mod kkt;
@@ -48,7 +55,7 @@ use super::{min_lap_time, LapMode, PathDerivatives};
 use crate::geometry::Point;
 use crate::vehicle::{CombinedGrip, Vehicle};
 use hyper::{Hyper, NV};
-use kkt::BorderedBand;
+use kkt::BorderedEnvelope;
 
 /// One sample of the line: the frame's point and normal there, the
 /// B-spline's control values and weights, and the room for the offset (m).
@@ -84,6 +91,9 @@ pub struct JointProblem<'a> {
     /// and `normal` unused): a line held at the samples alone may leave
     /// the room between them.
     pub room_samples: &'a [JointSample],
+    /// How far inside the room the line is held (m): a line on the edge at
+    /// a sample may be a hair outside between samples.
+    pub inside_m: f64,
 }
 
 /// The result of [`min_time_line`].
@@ -114,8 +124,9 @@ const MU_FACTOR: f64 = 0.2;
 const MU_END: f64 = 1e-10;
 /// The fraction of the distance to the boundary the multipliers' step may go.
 const TAU: f64 = 0.995;
-/// How far inside the room the line is held, in widths.
-const INSIDE_WIDTHS: f64 = 1e-3;
+/// The least slack of a row at the start (its value's units: widths for
+/// the room, the ellipse's (1 + normal)^2 scale), where z0 is outside it.
+const SLACK_FLOOR: f64 = 1e-4;
 /// Tolerance of the last barrier problem (scaled KKT error).
 const TOLERANCE: f64 = 1e-8;
 
@@ -137,8 +148,10 @@ struct Layout {
     seg_z: Vec<Vec<(usize, [f64; 4])>>,
     /// Matrix position of every variable.
     pos: Vec<usize>,
-    /// Band positions, border positions, band width.
-    band: (usize, usize, usize),
+    /// First column of every envelope row of the Newton matrix.
+    first: Vec<usize>,
+    /// Border positions.
+    border: usize,
 }
 
 /// The constraints c_i(x) <= 0 at x, stored flat: each one's value, the
@@ -259,32 +272,17 @@ pub fn min_time_line(
             x[*v] = b_start[k] / beta;
         }
     }
-    // The room less INSIDE_WIDTHS of the width, so that the line ends
-    // inside it (a line on the edge at a sample, or a hair outside between
-    // samples, would have its bounds tightened by the containment, which
-    // moves whole control values); where z0 is closer to an edge than
-    // that, halfway between z0 and the edge (z0 must be strictly inside),
-    // and where it is on the edge, a hair outside.
-    let inside = INSIDE_WIDTHS * w;
-    let hair = 1e-9 * w;
+    // The room less `inside_m`; z0 may be outside (its rows start with a
+    // slack).
+    let inside = problem.inside_m;
     let room: Vec<(f64, f64)> = problem
         .samples
         .iter()
         .chain(problem.room_samples)
-        .zip(offsets(problem.samples, z0).chain(offsets(problem.room_samples, z0)))
-        .map(|(s, d)| {
+        .map(|s| {
             let (lo, hi) = s.room;
-            let hi = if d < hi {
-                (hi - inside).max(0.5 * (d + hi))
-            } else {
-                d + hair
-            };
-            let lo = if d > lo {
-                (lo + inside).min(0.5 * (d + lo))
-            } else {
-                d - hair
-            };
-            (lo, hi)
+            let mid = 0.5 * (lo + hi);
+            ((lo + inside).min(mid), (hi - inside).max(mid))
         })
         .collect();
     let program = Program {
@@ -299,13 +297,24 @@ pub fn min_time_line(
         top_speed,
     };
     let mut eval = program.evaluate(&x, true)?;
-    if eval.rows.c.iter().any(|c| c.is_nan() || *c >= 0.0) {
-        return None;
-    }
     let mut mu = MU_START;
-    let mut lambda: Vec<f64> = eval.rows.iter().map(|r| mu / -r.c).collect();
-    let (nb, nk, width) = layout.band;
-    let mut matrix = BorderedBand::new(nb, nk, width);
+    // Every row has a slack, c(x) + s = 0 at the optimum: the iterates keep
+    // s > 0 (the fraction to the boundary) while x may leave a curved row
+    // by a little between iterations; a linear row's slack stays -c(x).
+    let mut slack: Vec<f64> = eval.rows.c.iter().map(|c| (-c).max(SLACK_FLOOR)).collect();
+    let mut lambda: Vec<f64> = slack.iter().map(|s| mu / s).collect();
+    let mut matrix = BorderedEnvelope::new(layout.first.clone(), layout.border);
+    // The residual's cap and the size below which it counts as small.
+    let theta_max = 1e4
+        * eval
+            .rows
+            .c
+            .iter()
+            .zip(&slack)
+            .map(|(c, s)| (c + s).abs())
+            .sum::<f64>()
+            .max(1e-4);
+    let theta_min = 1e-4 * theta_max;
     let mut delta_last = 0.0;
     let mut iterations = 0;
     let mut converged = false;
@@ -323,12 +332,17 @@ pub fn min_time_line(
         let dual = grad_l.iter().fold(0.0, |m: f64, g| m.max(g.abs()));
         let lambda_mean = lambda.iter().sum::<f64>() / lambda.len().max(1) as f64;
         let scale = (lambda_mean / 100.0).max(1.0);
-        let compl = eval
-            .rows
+        let compl = slack
             .iter()
             .zip(&lambda)
-            .fold(0.0, |m: f64, (r, l)| m.max((l * -r.c - mu).abs()));
-        let error = dual.max(compl) / scale;
+            .fold(0.0, |m: f64, (s, l)| m.max((l * s - mu).abs()));
+        let primal = eval
+            .rows
+            .c
+            .iter()
+            .zip(&slack)
+            .fold(0.0, |m: f64, (c, s)| m.max((c + s).abs()));
+        let error = (dual.max(compl) / scale).max(primal);
         if error <= 10.0 * mu {
             if mu <= MU_END && error <= TOLERANCE.max(10.0 * mu) {
                 converged = true;
@@ -340,26 +354,26 @@ pub fn min_time_line(
             }
         }
         iterations += 1;
-        // The Newton step on the barrier function phi, the matrix made
-        // positive definite.
-        let mut grad_phi = eval.grad.clone();
-        for r in eval.rows.iter() {
-            let s = -r.c;
+        // The Newton step: (H + J' (lambda / s) J) dx = -grad f - J' (lambda
+        // + (mu + lambda c) / s), the matrix made positive definite.
+        let mut rhs = eval.grad.clone();
+        for ((r, l), s) in eval.rows.iter().zip(&lambda).zip(&slack) {
+            let y = l + (mu + l * r.c) / s;
             for (v, g) in r.vars.iter().zip(r.g) {
-                grad_phi[*v] += mu / s * g;
+                rhs[*v] += y * g;
             }
         }
         let mut delta = 0.0;
         let step = loop {
             matrix.clear();
-            program.assemble(&eval, &lambda, &mut matrix);
+            program.assemble(&eval, &lambda, &slack, &mut matrix);
             if delta > 0.0 {
                 matrix.shift_diagonal(delta);
             }
             if matrix.factor() {
                 let mut p = vec![0.0; layout.nx];
                 for v in 0..layout.nx {
-                    p[layout.pos[v]] = -grad_phi[v];
+                    p[layout.pos[v]] = -rhs[v];
                 }
                 matrix.solve(&mut p);
                 break Some(
@@ -385,40 +399,56 @@ pub fn min_time_line(
             break;
         };
         delta_last = delta;
-        // The multipliers' step and their fraction to the boundary.
-        let dl: Vec<f64> = eval
-            .rows
-            .iter()
-            .zip(&lambda)
-            .map(|(r, l)| {
-                let s = -r.c;
-                let gdx: f64 = r.vars.iter().zip(r.g).map(|(v, g)| g * dx[*v]).sum();
-                (mu - l * s + l * gdx) / s
-            })
-            .collect();
-        let alpha_dual =
-            lambda.iter().zip(&dl).fold(
+        // The slacks' and multipliers' steps and their fractions to the
+        // boundary.
+        let mut ds = Vec::with_capacity(slack.len());
+        let mut dl = Vec::with_capacity(slack.len());
+        for ((r, l), s) in eval.rows.iter().zip(&lambda).zip(&slack) {
+            let gdx: f64 = r.vars.iter().zip(r.g).map(|(v, g)| g * dx[*v]).sum();
+            ds.push(-(r.c + s) - gdx);
+            dl.push((mu + l * r.c + l * gdx) / s);
+        }
+        let fraction = |v: &[f64], dv: &[f64]| {
+            v.iter().zip(dv).fold(
                 1.0f64,
-                |a, (l, d)| if *d < 0.0 { a.min(-TAU * l / d) } else { a },
-            );
-        // Backtracking on the barrier function.
-        let phi = |e: &Evaluation| e.f - mu * e.rows.c.iter().map(|c| (-c).ln()).sum::<f64>();
-        let phi0 = phi(&eval);
-        let slope: f64 = grad_phi.iter().zip(&dx).map(|(g, d)| g * d).sum();
-        let mut alpha = 1.0;
+                |a, (v, d)| if *d < 0.0 { a.min(-TAU * v / d) } else { a },
+            )
+        };
+        let alpha_dual = fraction(&lambda, &dl);
+        let alpha_max = fraction(&slack, &ds);
+        // Backtracking, a step accepted as IPOPT's filter accepts it
+        // (without the filter's memory): by Armijo's condition on the
+        // barrier function phi where the residual theta = |c + s|_1 is
+        // small and the step descends on phi, else where it lowers theta or
+        // phi by a share of theta; never above theta's cap.
+        let theta = |c: &[f64], s: &[f64]| c.iter().zip(s).map(|(c, s)| (c + s).abs()).sum::<f64>();
+        let phi = |f: f64, s: &[f64]| f - mu * s.iter().map(|s| s.ln()).sum::<f64>();
+        let theta0 = theta(&eval.rows.c, &slack);
+        let phi0 = phi(eval.f, &slack);
+        let slope = eval.grad.iter().zip(&dx).map(|(g, d)| g * d).sum::<f64>()
+            - mu * ds.iter().zip(&slack).map(|(d, s)| d / s).sum::<f64>();
+        let accept = |th: f64, ph: f64, alpha: f64| {
+            if th > theta_max {
+                return false;
+            }
+            if theta0 <= theta_min && slope < 0.0 {
+                return ph <= phi0 + 1e-4 * alpha * slope;
+            }
+            th <= (1.0 - 1e-5) * theta0 || ph <= phi0 - 1e-5 * theta0
+        };
+        let mut alpha = alpha_max;
         let mut accepted = None;
         for _ in 0..40 {
             let trial: Vec<f64> = x.iter().zip(&dx).map(|(a, d)| a + alpha * d).collect();
-            if let Some(e) = program.evaluate(&trial, false) {
-                let inside = e.rows.c.iter().all(|c| *c < 0.0);
-                if inside && phi(&e) <= phi0 + 1e-4 * alpha * slope.min(0.0) {
-                    accepted = Some(trial);
-                    break;
-                }
+            let s_trial: Vec<f64> = slack.iter().zip(&ds).map(|(s, d)| s + alpha * d).collect();
+            let e = program.evaluate(&trial, false);
+            if e.is_some_and(|e| accept(theta(&e.rows.c, &s_trial), phi(e.f, &s_trial), alpha)) {
+                accepted = Some((trial, s_trial));
+                break;
             }
             alpha *= 0.5;
         }
-        let Some(trial) = accepted else {
+        let Some((trial, s_trial)) = accepted else {
             break;
         };
         x = trial;
@@ -426,8 +456,11 @@ pub fn min_time_line(
             break;
         };
         eval = e;
-        for ((l, d), c) in lambda.iter_mut().zip(&dl).zip(&eval.rows.c) {
-            let s = -c;
+        // A slack no smaller than its row's -c (the merit only falls).
+        for (s, (st, c)) in slack.iter_mut().zip(s_trial.iter().zip(&eval.rows.c)) {
+            *s = st.max(-c);
+        }
+        for ((l, d), s) in lambda.iter_mut().zip(&dl).zip(&slack) {
             *l = (*l + alpha_dual * d).clamp(mu / (1e10 * s), 1e10 * mu / s);
         }
     }
@@ -561,34 +594,74 @@ impl Layout {
                     .collect::<Vec<usize>>()
             }));
         let groups: Vec<Vec<usize>> = groups.collect();
-        let distance = |a: f64, b: f64| {
-            let l = (a - b).abs();
-            if closed {
-                l.min(n as f64 - l)
-            } else {
-                l
-            }
+        let pairs = || {
+            groups
+                .iter()
+                .flat_map(|g| g.iter().flat_map(move |&a| g.iter().map(move |&b| (a, b))))
         };
-        let reach = groups
-            .iter()
-            .flat_map(|g| g.iter().flat_map(|&a| g.iter().map(move |&b| (a, b))))
-            .fold(0.0f64, |m, (a, b)| m.max(distance(key[a], key[b])));
-        // On a closed lap the variables within the reach of the start form
-        // the border; the rest are ordered along the course.
-        let border: Vec<bool> = (0..nx).map(|v| closed && key[v] <= reach + 1.0).collect();
+        // On a closed lap the border: a few variables (the control values
+        // whose samples span the start, b at its ends) such that no other
+        // two coupled variables lie on either side of it, taken greedily
+        // (the variable of most such pairs first).
+        let mut border = vec![false; nx];
+        if closed {
+            let half = 0.5 * n as f64;
+            let mut crossing: Vec<(usize, usize)> = pairs()
+                .filter(|&(a, b)| a < b && (key[a] - key[b]).abs() > half)
+                .collect();
+            crossing.sort_unstable();
+            crossing.dedup();
+            let mut count = vec![0usize; nx];
+            loop {
+                count.iter_mut().for_each(|c| *c = 0);
+                for &(a, b) in crossing.iter().filter(|(a, b)| !border[*a] && !border[*b]) {
+                    count[a] += 1;
+                    count[b] += 1;
+                }
+                let (v, most) =
+                    count
+                        .iter()
+                        .enumerate()
+                        .fold((0, 0), |m, (v, &c)| if c > m.1 { (v, c) } else { m });
+                if most == 0 {
+                    break;
+                }
+                border[v] = true;
+            }
+        }
+        // The rest in the order of the course, every control value right
+        // after the last b it couples to: then b's rows in the Cholesky
+        // factor reach back only to the b before (and the control values
+        // between), a control value's to the first b it couples to.
+        let is_b: Vec<bool> = {
+            let mut is_b = vec![false; nx];
+            bvar.iter().flatten().for_each(|&v| is_b[v] = true);
+            is_b
+        };
+        let mut last = vec![f64::NEG_INFINITY; nx];
+        for (a, b) in pairs() {
+            if !is_b[a] && is_b[b] && !border[a] && !border[b] {
+                last[a] = last[a].max(key[b] + 0.5);
+            }
+        }
+        let place: Vec<f64> = (0..nx)
+            .map(|v| if last[v].is_finite() { last[v] } else { key[v] })
+            .collect();
         let mut order: Vec<usize> = (0..nx).filter(|&v| !border[v]).collect();
-        order.sort_by(|&a, &b| key[a].total_cmp(&key[b]));
+        order.sort_by(|&a, &b| place[a].total_cmp(&place[b]).then(a.cmp(&b)));
         let nb = order.len();
         order.extend((0..nx).filter(|&v| border[v]));
         let mut pos = vec![0; nx];
         for (p, &v) in order.iter().enumerate() {
             pos[v] = p;
         }
-        let width = groups
-            .iter()
-            .flat_map(|g| g.iter().flat_map(|&a| g.iter().map(move |&b| (a, b))))
-            .filter(|&(a, b)| !border[a] && !border[b])
-            .fold(0, |m, (a, b)| m.max(pos[a].abs_diff(pos[b])));
+        let mut first: Vec<usize> = (0..nb).collect();
+        for (a, b) in pairs() {
+            let (pa, pb) = (pos[a], pos[b]);
+            if pa < nb && pb < pa {
+                first[pa] = first[pa].min(pb);
+            }
+        }
         Layout {
             n,
             nseg,
@@ -598,7 +671,8 @@ impl Layout {
             nx,
             seg_z,
             pos,
-            band: (nb, nx - nb, width),
+            first,
+            border: nx - nb,
         }
     }
 }
@@ -828,15 +902,14 @@ impl Program<'_> {
     /// The condensed Newton matrix at `eval` with multipliers `lambda`:
     /// the objective's Hessian, sum lambda_i H_i and sum lambda_i / s_i g_i
     /// g_i^T.
-    fn assemble(&self, eval: &Evaluation, lambda: &[f64], m: &mut BorderedBand) {
+    fn assemble(&self, eval: &Evaluation, lambda: &[f64], slack: &[f64], m: &mut BorderedEnvelope) {
         let pos = &self.layout.pos;
         for &(a, b, v) in &eval.hess {
             if pos[a] >= pos[b] {
                 m.add(pos[a], pos[b], v);
             }
         }
-        for (r, &l) in eval.rows.iter().zip(lambda) {
-            let s = -r.c;
+        for ((r, &l), &s) in eval.rows.iter().zip(lambda).zip(slack) {
             let nv = r.vars.len();
             for a in 0..nv {
                 for b in 0..nv {

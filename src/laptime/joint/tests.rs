@@ -2,6 +2,78 @@ use super::*;
 use crate::offset::OffsetSpace;
 use crate::track::Track;
 
+/// The program of `problem` at its samples' own room, squared speeds
+/// scaled by 1e-3 (those of a 1:43 car), the objective unscaled.
+fn test_program<'a>(
+    problem: &'a JointProblem<'a>,
+    vehicle: &'a Vehicle,
+    layout: &'a Layout,
+    z0: &'a [f64],
+) -> Program<'a> {
+    let room = problem
+        .samples
+        .iter()
+        .chain(problem.room_samples)
+        .map(|x| x.room)
+        .collect();
+    Program {
+        problem,
+        vehicle,
+        layout,
+        z0,
+        room,
+        beta: 1e-3,
+        t0: 1.0,
+        tangent: None,
+        top_speed: None,
+    }
+}
+
+/// A space's joint program at 4 samples a control value and room rows at 8
+/// more, from the centre line (clamped).
+struct Sampled {
+    samples: Vec<JointSample>,
+    extra: Vec<JointSample>,
+    fixed: Vec<bool>,
+    z0: Vec<f64>,
+    mode: LapMode,
+    width_m: f64,
+}
+
+impl Sampled {
+    fn new(space: &OffsetSpace) -> Sampled {
+        Sampled {
+            samples: space.joint_samples(&space.grid(4 * space.dim())),
+            extra: space.joint_samples(&space.grid(8 * space.dim())),
+            fixed: space.held_controls(),
+            z0: space.clamp(&vec![0.0; space.dim()]),
+            mode: space.mode(),
+            width_m: space.frame().mean_width(),
+        }
+    }
+
+    fn problem(&self) -> JointProblem<'_> {
+        JointProblem {
+            samples: &self.samples,
+            controls: self.z0.len(),
+            fixed: &self.fixed,
+            mode: self.mode,
+            width_m: self.width_m,
+            room_samples: &self.extra,
+            inside_m: 0.0,
+        }
+    }
+}
+
+/// A point with every variable moved a little off the start (control
+/// values near 0, squared speeds near 1).
+fn wobbled(layout: &Layout) -> Vec<f64> {
+    let nz = layout.zvar.iter().flatten().count();
+    (0..layout.nx)
+        .map(|v| 0.05 * ((v as f64) * 0.7).sin() + if v < nz { 0.0 } else { 1.0 })
+        .collect()
+}
+
 fn lap(problem: &JointProblem, vehicle: &Vehicle, z: &[f64]) -> f64 {
     let p = min_lap_time(&line_points(problem, z), vehicle, problem.mode).unwrap();
     assert!(p.status.is_optimal());
@@ -27,6 +99,7 @@ fn a_held_line_gets_algorithm_1s_lap_time() {
             mode,
             width_m: space.frame().mean_width(),
             room_samples: &[],
+            inside_m: 0.0,
         };
         let line = min_time_line(&problem, &vehicle, &z, 200, &|| false).unwrap();
         let reference = lap(&problem, &vehicle, &z);
@@ -60,6 +133,7 @@ fn the_free_line_is_faster_inside_the_room_and_its_time_is_algorithm_1s() {
             mode,
             width_m: space.frame().mean_width(),
             room_samples: &[],
+            inside_m: 0.0,
         };
         let start = lap(&problem, &vehicle, &z0);
         let line = min_time_line(&problem, &vehicle, &z0, 300, &|| false).unwrap();
@@ -101,46 +175,13 @@ fn the_programs_derivatives_are_those_of_its_values() {
     for mode in [LapMode::Flying, LapMode::Standing] {
         let track = Track::builtin("ETHZ").unwrap();
         let space = OffsetSpace::new(&track, mode, Some(40), 0.0).unwrap();
-        let grid = space.grid(4 * space.dim());
-        let s = space.joint_samples(&grid);
-        let extra_grid = space.grid(8 * space.dim());
-        let extra = space.joint_samples(&extra_grid);
-        let z0 = space.clamp(&vec![0.0; space.dim()]);
-        let fixed = space.held_controls();
-        let problem = JointProblem {
-            samples: &s,
-            controls: space.dim(),
-            fixed: &fixed,
-            mode,
-            width_m: space.frame().mean_width(),
-            room_samples: &extra,
-        };
-        let path0 = line_points(&problem, &z0);
+        let sampled = Sampled::new(&space);
+        let (problem, z0) = (sampled.problem(), &sampled.z0);
+        let path0 = line_points(&problem, z0);
         let der = PathDerivatives::new(&path0, mode).unwrap();
         let layout = Layout::new(&problem, &der);
-        let room: Vec<(f64, f64)> = s.iter().chain(&extra).map(|x| x.room).collect();
-        let program = Program {
-            problem: &problem,
-            vehicle: &vehicle,
-            layout: &layout,
-            z0: &z0,
-            room,
-            beta: 1e-3,
-            t0: 1.0,
-            tangent: None,
-            top_speed: None,
-        };
-        // A point with every variable moved a little off the start.
-        let x: Vec<f64> = (0..layout.nx)
-            .map(|v| {
-                let wobble = 0.05 * ((v as f64) * 0.7).sin();
-                if v < layout.nx - layout.bvar.iter().flatten().count() {
-                    wobble
-                } else {
-                    1.0 + wobble
-                }
-            })
-            .collect();
+        let program = test_program(&problem, &vehicle, &layout, z0);
+        let x = wobbled(&layout);
         let e = program.evaluate(&x, true).unwrap();
         let h = 1e-6;
         let at = |v: usize, step: f64| {
@@ -210,6 +251,7 @@ fn a_stop_ends_the_program_without_a_line() {
         mode: LapMode::Flying,
         width_m: space.frame().mean_width(),
         room_samples: &[],
+        inside_m: 0.0,
     };
     let asked = std::cell::Cell::new(0);
     let stop = || {
@@ -218,4 +260,185 @@ fn a_stop_ends_the_program_without_a_line() {
     };
     assert!(min_time_line(&problem, &vehicle, &z0, 300, &stop).is_none());
     assert_eq!(asked.get(), 4);
+}
+
+/// The dense matrix of [`Program::assemble`]'s terms, built from the rows
+/// directly (no envelope, no ordering): H_f + sum lambda_i H_i + lambda_i /
+/// s_i g_i g_i^T.
+fn dense_newton_matrix(
+    eval: &Evaluation,
+    lambda: &[f64],
+    slack: &[f64],
+    nx: usize,
+) -> Vec<Vec<f64>> {
+    let mut m = vec![vec![0.0; nx]; nx];
+    for &(a, b, v) in &eval.hess {
+        m[a][b] += v;
+    }
+    for ((r, &l), &s) in eval.rows.iter().zip(lambda).zip(slack) {
+        let nv = r.vars.len();
+        for a in 0..nv {
+            for b in 0..nv {
+                let h = if r.h.is_empty() { 0.0 } else { r.h[a * nv + b] };
+                m[r.vars[a]][r.vars[b]] += l * h + l / s * r.g[a] * r.g[b];
+            }
+        }
+    }
+    m
+}
+
+/// Gaussian elimination with partial pivoting.
+fn dense_solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Vec<f64> {
+    let n = b.len();
+    for c in 0..n {
+        let p = (c..n)
+            .max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))
+            .unwrap();
+        a.swap(c, p);
+        b.swap(c, p);
+        for r in c + 1..n {
+            let f = a[r][c] / a[c][c];
+            if f != 0.0 {
+                let (top, bottom) = a.split_at_mut(r);
+                for (x, y) in bottom[0][c..].iter_mut().zip(&top[c][c..]) {
+                    *x -= f * y;
+                }
+                b[r] -= f * b[c];
+            }
+        }
+    }
+    let mut x = vec![0.0; n];
+    for r in (0..n).rev() {
+        let s: f64 = (r + 1..n).map(|k| a[r][k] * x[k]).sum();
+        x[r] = (b[r] - s) / a[r][r];
+    }
+    x
+}
+
+/// The Newton step through the envelope's ordering, its rows' first
+/// columns and the closed lap's border is the dense matrix's: standing and
+/// flying, on uniform knots and on a space with a third of its spans split
+/// (control values at two spacings), every coupling of every row inside
+/// the envelope (one outside would be lost or land on another entry).
+#[test]
+fn the_envelope_newton_step_is_the_dense_one() {
+    let vehicle = Vehicle::preset("orca").unwrap();
+    let track = Track::builtin("ETHZ").unwrap();
+    for mode in [LapMode::Flying, LapMode::Standing] {
+        let coarse = OffsetSpace::new(&track, mode, Some(40), 0.0).unwrap();
+        let grid = coarse.grid(4 * coarse.dim());
+        let weight: Vec<f64> = (0..grid.len())
+            .map(|k| if k < grid.len() / 3 { 1.0 } else { 0.0 })
+            .collect();
+        let split = coarse
+            .split_where(&grid, &weight, coarse.dim() / 3)
+            .unwrap();
+        for space in [coarse.clone(), split] {
+            let sampled = Sampled::new(&space);
+            let (problem, z0) = (sampled.problem(), &sampled.z0);
+            let der = PathDerivatives::new(&line_points(&problem, z0), mode).unwrap();
+            let layout = Layout::new(&problem, &der);
+            if mode == LapMode::Flying {
+                assert!(
+                    layout.border > 0 && layout.border < 20,
+                    "border {}",
+                    layout.border
+                );
+            } else {
+                assert_eq!(layout.border, 0);
+            }
+            let program = test_program(&problem, &vehicle, &layout, z0);
+            let x = wobbled(&layout);
+            let eval = program.evaluate(&x, true).unwrap();
+            let rows = eval.rows.len();
+            let lambda: Vec<f64> = (0..rows)
+                .map(|i| 0.5 + 0.4 * (i as f64 * 0.3).sin())
+                .collect();
+            let slack: Vec<f64> = (0..rows)
+                .map(|i| 1.0 + 0.5 * (i as f64 * 0.11).cos())
+                .collect();
+            let mut matrix = BorderedEnvelope::new(layout.first.clone(), layout.border);
+            program.assemble(&eval, &lambda, &slack, &mut matrix);
+            matrix.shift_diagonal(1e-3);
+            assert!(matrix.factor(), "{mode:?}: not positive definite");
+            let rhs: Vec<f64> = (0..layout.nx).map(|v| (v as f64 * 0.37).cos()).collect();
+            let mut p = vec![0.0; layout.nx];
+            for v in 0..layout.nx {
+                p[layout.pos[v]] = rhs[v];
+            }
+            matrix.solve(&mut p);
+            let mut dense = dense_newton_matrix(&eval, &lambda, &slack, layout.nx);
+            for (v, row) in dense.iter_mut().enumerate() {
+                row[v] += 1e-3;
+            }
+            let reference = dense_solve(dense, rhs);
+            let scale = reference.iter().fold(0.0f64, |m, r| m.max(r.abs()));
+            for v in 0..layout.nx {
+                assert!(
+                    (p[layout.pos[v]] - reference[v]).abs() <= 1e-8 * scale,
+                    "{mode:?}, {} control values, variable {v}: {} vs {}",
+                    space.dim(),
+                    p[layout.pos[v]],
+                    reference[v]
+                );
+            }
+        }
+    }
+}
+
+/// A start outside the room (the centre line moved towards one edge past
+/// it) ends inside it, `inside_m` in, faster than the centre line: the
+/// slacks let the rows start violated.
+#[test]
+fn a_start_outside_the_room_ends_inside_it() {
+    let vehicle = Vehicle::preset("f110").unwrap();
+    let track = Track::builtin("UCB").unwrap();
+    for mode in [LapMode::Flying, LapMode::Standing] {
+        let space = OffsetSpace::new(&track, mode, None, 0.0).unwrap();
+        let grid = space.grid(4 * space.dim());
+        let s = space.joint_samples(&grid);
+        let fixed = space.held_controls();
+        let w = space.frame().mean_width();
+        let centre = space.clamp(&vec![0.0; space.dim()]);
+        // Moved by 0.6 of the mean width: outside at most samples.
+        let z0: Vec<f64> = centre
+            .iter()
+            .zip(&fixed)
+            .map(|(z, f)| if *f { *z } else { z + 0.6 * w })
+            .collect();
+        let outside = offsets(&s, &z0)
+            .zip(&s)
+            .filter(|(d, x)| *d > x.room.1)
+            .count();
+        assert!(
+            outside > s.len() / 2,
+            "{mode:?}: {outside} of {} outside",
+            s.len()
+        );
+        let inside_m = 1e-3 * w;
+        let problem = JointProblem {
+            samples: &s,
+            controls: space.dim(),
+            fixed: &fixed,
+            mode,
+            width_m: w,
+            room_samples: &[],
+            inside_m,
+        };
+        let line = min_time_line(&problem, &vehicle, &z0, 300, &|| false).unwrap();
+        assert!(line.converged, "{mode:?}: {} iterations", line.iterations);
+        for (k, d) in offsets(&s, &line.z).enumerate() {
+            let (lo, hi) = s[k].room;
+            assert!(
+                d <= hi - inside_m + 1e-6 * w && d >= lo + inside_m - 1e-6 * w,
+                "{mode:?} sample {k}: {d} outside {lo}..{hi} less {inside_m}"
+            );
+        }
+        let retimed = lap(&problem, &vehicle, &line.z);
+        let centre_lap = lap(&problem, &vehicle, &centre);
+        assert!(
+            retimed < 0.97 * centre_lap,
+            "{mode:?}: {retimed} against the centre line's {centre_lap}"
+        );
+    }
 }

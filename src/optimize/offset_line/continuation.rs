@@ -3,11 +3,10 @@
 
 use super::budget::COARSE_LEVELS;
 use super::contain::contain;
-use super::joint::joint_polish;
-const JOINT_SAMPLES_SCALE: usize = 2;
 use super::contain::contained_descent;
 use super::contain::Bounds;
 use super::contain::CONTAIN_SAMPLES_PER_CONTROL;
+use super::joint::joint_polish;
 use super::record::reference_points;
 use super::record::Recorder;
 use super::sampling::SAMPLES_PER_CONTROL;
@@ -27,6 +26,8 @@ pub(super) const COARSE_BUDGET_SHARE: f64 = 0.25;
 /// 0.9944, Hockenheim 1.0022; a third (150 of 450) 0.9929; a half 0.9925,
 /// every circuit faster than TUM's line.
 pub(super) const POLISH_BUDGET_SHARE: f64 = 0.5;
+/// Samples of the joint polish per sample of the polish.
+const JOINT_SAMPLES_SCALE: usize = 2;
 /// Path samples per control value of the polish (twice the descent's).
 pub const POLISH_SAMPLES_PER_CONTROL: usize = 2 * SAMPLES_PER_CONTROL;
 
@@ -311,7 +312,7 @@ fn fine_polish(
 /// of `space`) for its line z: |dT/dP . n|, the lap time's change per metre
 /// the sample moves across the track (zero at every sample where the line
 /// cannot be timed).
-fn gradient_weight(
+pub(super) fn gradient_weight(
     space: &OffsetSpace,
     grid: &OffsetGrid,
     vehicle: &Vehicle,
