@@ -104,11 +104,15 @@ pub(super) fn joint_polish(
         };
         let mut contained = level.clone();
         let z = contain(&mut contained, &check, &line.z);
-        let after = lap_of(&z, &contained.grid(reference_points(&contained, options)));
+        // At the reference resolution of `space`, the best line's.
+        let after = lap_of(&z, &contained.grid(reference.len()));
         if after.is_some_and(|a| a < before) {
             let lap = lap_of(&z, &grid);
             rec.start_level(lap, after);
             if rec.record(&z, lap, None) && rec.best.is_some() {
+                if contained.dim() != space.dim() {
+                    rec.report_controls = Some(space.dim());
+                }
                 return contained;
             }
             rec.best = Some(best);

@@ -47,6 +47,10 @@ pub(crate) struct Recorder<'a> {
     pub(super) shift: f64,
     /// The best lap shown so far (s): never rises.
     pub(super) shown: Option<f64>,
+    /// Control values the reported resolution is counted from, where not
+    /// the final space's: the joint polish's split space reports at its
+    /// parent's (the finish refines while the lap time still changes).
+    pub(super) report_controls: Option<usize>,
 }
 
 impl Recorder<'_> {
@@ -69,6 +73,7 @@ impl Recorder<'_> {
             cancel,
             shift: 0.0,
             shown: None,
+            report_controls: None,
         }
     }
 
@@ -100,7 +105,7 @@ impl Recorder<'_> {
         } else {
             StopReason::Budget
         };
-        let points = SAMPLES_PER_CONTROL * space.dim();
+        let points = SAMPLES_PER_CONTROL * self.report_controls.unwrap_or(space.dim());
         finish(
             track,
             vehicle,
