@@ -24,13 +24,15 @@ pub const JOINT_ITERATIONS: usize = 200;
 /// the edge at the samples is a hair outside between them, and the
 /// containment that brings it back moves whole control values, which
 /// where they are close bends the line sharply (UCB: the joint line 4.2031
-/// s, contained 4.2258; 1e-3 of the width in costs 0.5-1 cm on a circuit).
-/// Measured (`raceline optimize`, s at the check resolution) at 2e-4 /
-/// 5e-4 / 1e-3 alone: UCB 4.2191 (containment lost the gain: the line
-/// kept) / 4.2043 / 4.2049, ETHZMobil 4.3221 (kept) / 4.2456 / 4.2474,
-/// Monza 119.9761 / 119.9835 / 119.9956, Norisring 58.5843 (kept) /
-/// 57.9236 / 57.9272.
-const INSIDE_WIDTHS: [f64; 2] = [5e-4, 2e-3];
+/// s, contained 4.2258). Measured (`raceline optimize`, s at the check
+/// resolution) at 2e-4 / 5e-4 / 1e-3 alone: UCB 4.2191 (containment lost
+/// the gain: the line kept) / 4.2043 / 4.2049, ETHZMobil 4.3221 (kept) /
+/// 4.2456 / 4.2474, Monza 119.9761 / 119.9835 / 119.9956, Norisring
+/// 58.5843 (kept) / 57.9236 / 57.9272; but at 5e-4 Norisring at margin 0
+/// ends 1.3 cm outside the file's edges by brute force (the frame's edges
+/// interpolate the file's points 5 m apart otherwise; 0.7 cm inside the
+/// frame's), at 1e-3 inside them.
+const INSIDE_WIDTHS: [f64; 2] = [1e-3, 4e-3];
 
 /// Samples of the room per sample of the dynamics: held at the dynamics'
 /// samples alone the line leaves the room between them, and the
