@@ -98,7 +98,7 @@ struct OptimizeArgs {
     /// iterations (the other methods, default 300; for `auto` with `--lap
     /// standing`, after `bo`'s 100, 102 000 path points' worth: 125 to 270
     /// by the track's points, e.g. 125 on ETHZ, 270 on UCB), then the joint
-    /// polish (at most 150 Newton iterations).
+    /// polish (at most 200 Newton iterations).
     #[arg(long)]
     iterations: Option<usize>,
     /// Seed of the random number generator.
