@@ -219,7 +219,7 @@ struct Evaluation {
 }
 
 /// The minimum-time line of `problem` for `vehicle` from the control values
-/// z0 (inside the room), at most `max_iterations` Newton steps, `stop`
+/// z0 (inside the room or not: its rows start with a slack), at most `max_iterations` Newton steps, `stop`
 /// asked before each (a cancel). None where z0 cannot be timed, the
 /// method failed at its first step, or `stop` said so. A power limit is
 /// held by its tangents at z0's speeds and a top speed at z0's speed
@@ -305,15 +305,8 @@ pub fn min_time_line(
     let mut lambda: Vec<f64> = slack.iter().map(|s| mu / s).collect();
     let mut matrix = BorderedEnvelope::new(layout.first.clone(), layout.border);
     // The residual's cap and the size below which it counts as small.
-    let theta_max = 1e4
-        * eval
-            .rows
-            .c
-            .iter()
-            .zip(&slack)
-            .map(|(c, s)| (c + s).abs())
-            .sum::<f64>()
-            .max(1e-4);
+    let theta = |c: &[f64], s: &[f64]| c.iter().zip(s).map(|(c, s)| (c + s).abs()).sum::<f64>();
+    let theta_max = 1e4 * theta(&eval.rows.c, &slack).max(1e-4);
     let theta_min = 1e-4 * theta_max;
     let mut delta_last = 0.0;
     let mut iterations = 0;
@@ -421,7 +414,6 @@ pub fn min_time_line(
         // barrier function phi where the residual theta = |c + s|_1 is
         // small and the step descends on phi, else where it lowers theta or
         // phi by a share of theta; never above theta's cap.
-        let theta = |c: &[f64], s: &[f64]| c.iter().zip(s).map(|(c, s)| (c + s).abs()).sum::<f64>();
         let phi = |f: f64, s: &[f64]| f - mu * s.iter().map(|s| s.ln()).sum::<f64>();
         let theta0 = theta(&eval.rows.c, &slack);
         let phi0 = phi(eval.f, &slack);

@@ -29,8 +29,9 @@ fn test_program<'a>(
     }
 }
 
-/// A space's joint program at 4 samples a control value and room rows at 8
-/// more, from the centre line (clamped).
+/// A space's joint program at 4 samples a control value (with
+/// `room_rows`, room rows at 8 more), from the centre line (clamped), its
+/// held control values the space's.
 struct Sampled {
     samples: Vec<JointSample>,
     extra: Vec<JointSample>,
@@ -41,10 +42,14 @@ struct Sampled {
 }
 
 impl Sampled {
-    fn new(space: &OffsetSpace) -> Sampled {
+    fn new(space: &OffsetSpace, room_rows: bool) -> Sampled {
         Sampled {
             samples: space.joint_samples(&space.grid(4 * space.dim())),
-            extra: space.joint_samples(&space.grid(8 * space.dim())),
+            extra: if room_rows {
+                space.joint_samples(&space.grid(8 * space.dim()))
+            } else {
+                Vec::new()
+            },
             fixed: space.held_controls(),
             z0: space.clamp(&vec![0.0; space.dim()]),
             mode: space.mode(),
@@ -88,28 +93,18 @@ fn a_held_line_gets_algorithm_1s_lap_time() {
     for mode in [LapMode::Flying, LapMode::Standing] {
         let track = Track::builtin("UCB").unwrap();
         let space = OffsetSpace::new(&track, mode, None, 0.0).unwrap();
-        let grid = space.grid(4 * space.dim());
-        let s = space.joint_samples(&grid);
-        let z = space.clamp(&vec![0.0; space.dim()]);
-        let fixed = vec![true; space.dim()];
-        let problem = JointProblem {
-            samples: &s,
-            controls: space.dim(),
-            fixed: &fixed,
-            mode,
-            width_m: space.frame().mean_width(),
-            room_samples: &[],
-            inside_m: 0.0,
-        };
-        let line = min_time_line(&problem, &vehicle, &z, 200, &|| false).unwrap();
-        let reference = lap(&problem, &vehicle, &z);
+        let mut sampled = Sampled::new(&space, false);
+        sampled.fixed = vec![true; space.dim()];
+        let (problem, z) = (sampled.problem(), &sampled.z0);
+        let line = min_time_line(&problem, &vehicle, z, 200, &|| false).unwrap();
+        let reference = lap(&problem, &vehicle, z);
         assert!(line.converged, "{mode:?}");
         assert!(
             (line.lap_time_s / reference - 1.0).abs() < 1e-6,
             "{mode:?}: {} against Algorithm 1's {reference}",
             line.lap_time_s
         );
-        assert_eq!(line.z, z);
+        assert_eq!(&line.z, z);
     }
 }
 
@@ -122,21 +117,15 @@ fn the_free_line_is_faster_inside_the_room_and_its_time_is_algorithm_1s() {
     for mode in [LapMode::Flying, LapMode::Standing] {
         let track = Track::builtin("UCB").unwrap();
         let space = OffsetSpace::new(&track, mode, None, 0.0).unwrap();
-        let grid = space.grid(4 * space.dim());
-        let s = space.joint_samples(&grid);
-        let z0 = space.clamp(&vec![0.0; space.dim()]);
-        let fixed = space.held_controls();
-        let problem = JointProblem {
-            samples: &s,
-            controls: space.dim(),
-            fixed: &fixed,
-            mode,
-            width_m: space.frame().mean_width(),
-            room_samples: &[],
-            inside_m: 0.0,
-        };
-        let start = lap(&problem, &vehicle, &z0);
-        let line = min_time_line(&problem, &vehicle, &z0, 300, &|| false).unwrap();
+        let sampled = Sampled::new(&space, false);
+        let (problem, z0, s, fixed) = (
+            sampled.problem(),
+            &sampled.z0,
+            &sampled.samples,
+            &sampled.fixed,
+        );
+        let start = lap(&problem, &vehicle, z0);
+        let line = min_time_line(&problem, &vehicle, z0, 300, &|| false).unwrap();
         let retimed = lap(&problem, &vehicle, &line.z);
         assert!(
             retimed < 0.97 * start,
@@ -151,7 +140,7 @@ fn the_free_line_is_faster_inside_the_room_and_its_time_is_algorithm_1s() {
             line.converged
         );
         let w = space.frame().mean_width();
-        for (k, d) in offsets(&s, &line.z).enumerate() {
+        for (k, d) in offsets(s, &line.z).enumerate() {
             let (lo, hi) = s[k].room;
             assert!(
                 d <= hi + 2e-6 * w && d >= lo - 2e-6 * w,
@@ -175,7 +164,7 @@ fn the_programs_derivatives_are_those_of_its_values() {
     for mode in [LapMode::Flying, LapMode::Standing] {
         let track = Track::builtin("ETHZ").unwrap();
         let space = OffsetSpace::new(&track, mode, Some(40), 0.0).unwrap();
-        let sampled = Sampled::new(&space);
+        let sampled = Sampled::new(&space, true);
         let (problem, z0) = (sampled.problem(), &sampled.z0);
         let path0 = line_points(&problem, z0);
         let der = PathDerivatives::new(&path0, mode).unwrap();
@@ -240,25 +229,14 @@ fn a_stop_ends_the_program_without_a_line() {
     let vehicle = Vehicle::preset("f110").unwrap();
     let track = Track::builtin("UCB").unwrap();
     let space = OffsetSpace::new(&track, LapMode::Flying, None, 0.0).unwrap();
-    let grid = space.grid(4 * space.dim());
-    let s = space.joint_samples(&grid);
-    let z0 = space.clamp(&vec![0.0; space.dim()]);
-    let fixed = vec![false; space.dim()];
-    let problem = JointProblem {
-        samples: &s,
-        controls: space.dim(),
-        fixed: &fixed,
-        mode: LapMode::Flying,
-        width_m: space.frame().mean_width(),
-        room_samples: &[],
-        inside_m: 0.0,
-    };
+    let sampled = Sampled::new(&space, false);
+    let (problem, z0) = (sampled.problem(), &sampled.z0);
     let asked = std::cell::Cell::new(0);
     let stop = || {
         asked.set(asked.get() + 1);
         asked.get() > 3
     };
-    assert!(min_time_line(&problem, &vehicle, &z0, 300, &stop).is_none());
+    assert!(min_time_line(&problem, &vehicle, z0, 300, &stop).is_none());
     assert_eq!(asked.get(), 4);
 }
 
@@ -334,7 +312,7 @@ fn the_envelope_newton_step_is_the_dense_one() {
             .split_where(&grid, &weight, coarse.dim() / 3)
             .unwrap();
         for space in [coarse.clone(), split] {
-            let sampled = Sampled::new(&space);
+            let sampled = Sampled::new(&space, true);
             let (problem, z0) = (sampled.problem(), &sampled.z0);
             let der = PathDerivatives::new(&line_points(&problem, z0), mode).unwrap();
             let layout = Layout::new(&problem, &der);
@@ -395,19 +373,17 @@ fn a_start_outside_the_room_ends_inside_it() {
     let track = Track::builtin("UCB").unwrap();
     for mode in [LapMode::Flying, LapMode::Standing] {
         let space = OffsetSpace::new(&track, mode, None, 0.0).unwrap();
-        let grid = space.grid(4 * space.dim());
-        let s = space.joint_samples(&grid);
-        let fixed = space.held_controls();
-        let w = space.frame().mean_width();
-        let centre = space.clamp(&vec![0.0; space.dim()]);
+        let sampled = Sampled::new(&space, false);
+        let (s, fixed, w) = (&sampled.samples, &sampled.fixed, sampled.width_m);
+        let centre = &sampled.z0;
         // Moved by 0.6 of the mean width: outside at most samples.
         let z0: Vec<f64> = centre
             .iter()
-            .zip(&fixed)
+            .zip(fixed)
             .map(|(z, f)| if *f { *z } else { z + 0.6 * w })
             .collect();
-        let outside = offsets(&s, &z0)
-            .zip(&s)
+        let outside = offsets(s, &z0)
+            .zip(s)
             .filter(|(d, x)| *d > x.room.1)
             .count();
         assert!(
@@ -417,17 +393,12 @@ fn a_start_outside_the_room_ends_inside_it() {
         );
         let inside_m = 1e-3 * w;
         let problem = JointProblem {
-            samples: &s,
-            controls: space.dim(),
-            fixed: &fixed,
-            mode,
-            width_m: w,
-            room_samples: &[],
             inside_m,
+            ..sampled.problem()
         };
         let line = min_time_line(&problem, &vehicle, &z0, 300, &|| false).unwrap();
         assert!(line.converged, "{mode:?}: {} iterations", line.iterations);
-        for (k, d) in offsets(&s, &line.z).enumerate() {
+        for (k, d) in offsets(s, &line.z).enumerate() {
             let (lo, hi) = s[k].room;
             assert!(
                 d <= hi - inside_m + 1e-6 * w && d >= lo + inside_m - 1e-6 * w,
@@ -435,7 +406,7 @@ fn a_start_outside_the_room_ends_inside_it() {
             );
         }
         let retimed = lap(&problem, &vehicle, &line.z);
-        let centre_lap = lap(&problem, &vehicle, &centre);
+        let centre_lap = lap(&problem, &vehicle, centre);
         assert!(
             retimed < 0.97 * centre_lap,
             "{mode:?}: {retimed} against the centre line's {centre_lap}"
