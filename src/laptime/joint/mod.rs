@@ -304,10 +304,15 @@ pub fn min_time_line(
     let mut slack: Vec<f64> = eval.rows.c.iter().map(|c| (-c).max(SLACK_FLOOR)).collect();
     let mut lambda: Vec<f64> = slack.iter().map(|s| mu / s).collect();
     let mut matrix = BorderedEnvelope::new(layout.first.clone(), layout.border);
-    // The residual's cap and the size below which it counts as small.
+    // The residual's cap and the size below which it counts as small,
+    // IPOPT's: 1e4 and 1e-4 x max(1, theta0). A cap of 1e4 x theta0 (1 at
+    // a start inside every row) held ETHZ's flying lap at it, with steps
+    // of 1e-2, unconverged after 200 iterations (5.8239 s; 46 iterations
+    // to 5.6952 with this).
     let theta = |c: &[f64], s: &[f64]| c.iter().zip(s).map(|(c, s)| (c + s).abs()).sum::<f64>();
-    let theta_max = 1e4 * theta(&eval.rows.c, &slack).max(1e-4);
-    let theta_min = 1e-4 * theta_max;
+    let theta_start = theta(&eval.rows.c, &slack).max(1.0);
+    let theta_max = 1e4 * theta_start;
+    let theta_min = 1e-4 * theta_start;
     let mut delta_last = 0.0;
     let mut iterations = 0;
     let mut converged = false;

@@ -413,3 +413,38 @@ fn a_start_outside_the_room_ends_inside_it() {
         );
     }
 }
+
+/// From the centre line the program converges within the joint polish's
+/// iterations on the paper's tracks, flying and standing, to a line whose
+/// lap time is Algorithm 1's on it (40-53 iterations). With the residual
+/// |c + s| capped at 1e4 x max(theta0, 1e-4) (1 where the start violates
+/// no row, summed over tens of thousands of rows) ETHZ's flying lap sat at
+/// the cap with steps of 1e-2 and had not converged after 200 iterations;
+/// IPOPT's cap, 1e4 x max(1, theta0), lets it take full steps.
+#[test]
+fn the_program_converges_from_the_centre_line_on_the_paper_tracks() {
+    let vehicle = Vehicle::preset("orca").unwrap();
+    for name in ["ETHZ", "ETHZMobil"] {
+        let track = Track::builtin(name).unwrap();
+        for mode in [LapMode::Flying, LapMode::Standing] {
+            let space = OffsetSpace::new(&track, mode, None, 0.0).unwrap();
+            let sampled = Sampled::new(&space, true);
+            let problem = JointProblem {
+                inside_m: 1e-3 * sampled.width_m,
+                ..sampled.problem()
+            };
+            let line = min_time_line(&problem, &vehicle, &sampled.z0, 200, &|| false).unwrap();
+            let retimed = lap(&problem, &vehicle, &line.z);
+            assert!(
+                line.converged,
+                "{name} {mode:?}: {} iterations, {} s",
+                line.iterations, line.lap_time_s
+            );
+            assert!(
+                (line.lap_time_s / retimed - 1.0).abs() < 1e-5,
+                "{name} {mode:?}: the program's {} against Algorithm 1's {retimed}",
+                line.lap_time_s
+            );
+        }
+    }
+}

@@ -71,9 +71,7 @@ pub(super) fn explore_starts(
         vehicle,
         &list,
         plan.iterations,
-        plan.explorer
-            .filter(|_| std::env::var("NOEXP").is_err())
-            .map(|e| (e, options.seed)),
+        plan.explorer.map(|e| (e, options.seed)),
         rec,
         lap_of,
         reference_points(space, options),
