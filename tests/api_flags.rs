@@ -284,7 +284,7 @@ fn a_killed_server_resumes_its_job_on_restart_without_duplicates() {
         .expect("csv")
         .text()
         .expect("text");
-    let options = json!({"method": "bo", "acquisition": "random", "initial": 3, "iterations": 300, "seed": 9, "fine_points": 200});
+    let options = json!({"method": "bo", "acquisition": "random", "initial": 3, "iterations": 300, "seed": 9, "points": 2000, "fine_points": 2000});
     let (second, _) = kill_mid_job_and_resume(first, &dir, &options, 40, 303);
     // Earlier results are served as before.
     let early_again = get_json(&second, &format!("/v1/jobs/{early}"), 200);
@@ -303,7 +303,7 @@ fn sigterm_drains_and_an_interrupted_job_resumes_at_the_next_start() {
     let dir = temp_dir();
     let mut first = Server::spawn(&dir, &["--workers", "1", "--drain-seconds", "0.2"], &[]);
     first.dir = None;
-    let options = json!({"method": "bo", "acquisition": "random", "initial": 3, "iterations": 400, "seed": 21, "fine_points": 200});
+    let options = json!({"method": "bo", "acquisition": "random", "initial": 3, "iterations": 400, "seed": 21, "points": 2000, "fine_points": 2000});
     let id = submit(
         &first,
         &json!({"track": "UCB", "vehicle": "f110", "options": options}),

@@ -122,7 +122,7 @@ fn a_killed_worker_loses_its_lease_and_another_ends_the_job_with_the_uninterrupt
 #[test]
 fn a_stale_worker_that_comes_back_after_its_lease_writes_nothing_over_the_new_owner() {
     let mut cluster = Cluster::start(1, 1, &[], &["--lease-seconds", "1"]);
-    let options = json!({"method": "bo", "acquisition": "random", "initial": 3, "iterations": 300, "seed": 5, "fine_points": 200});
+    let options = json!({"method": "bo", "acquisition": "random", "initial": 3, "iterations": 300, "seed": 5, "points": 2000, "fine_points": 2000});
     let id = submit(&cluster.api[0], &job_of(&options));
     wait_evaluations(&cluster.api[0], &id, 20, Duration::from_secs(60));
     cluster.workers[0].signal("STOP");
@@ -170,7 +170,7 @@ fn a_cancel_sent_to_one_api_node_stops_the_job_on_its_worker() {
 fn a_client_of_a_killed_api_node_resumes_on_the_other_with_last_event_id() {
     use std::io::{BufRead, Read};
     let mut cluster = Cluster::start(2, 1, &[], &[]);
-    let options = json!({"method": "bo", "acquisition": "random", "initial": 3, "iterations": 900, "seed": 8, "fine_points": 200});
+    let options = json!({"method": "bo", "acquisition": "random", "initial": 3, "iterations": 900, "seed": 8, "points": 2000, "fine_points": 2000});
     let id = submit(&cluster.api[0], &job_of(&options));
     let r = client()
         .get(cluster.api[0].at(&format!("/v1/jobs/{id}/events")))

@@ -54,6 +54,12 @@ const CROSSOVER_STEPS: u32 = 4;
 /// 87.6 k / 81.5 k / 79.0 k iterations and 1 / 0 / 3 fallbacks.
 const START_GAP: f64 = 1.0;
 
+/// Steps shorter than this, [`JAM_ITERATIONS`] in a row, with the
+/// complementarity gap within the tolerance but no certificate, end the
+/// iterations ([`Program::iterate`]).
+const JAM_STEP: f64 = 1e-2;
+const JAM_ITERATIONS: u32 = 2;
+
 /// The fraction of the step to the boundary taken per iteration.
 const STEP_FRACTION: f64 = 0.99;
 
@@ -644,6 +650,7 @@ impl Program {
             Stop::Iterate { .. } => None,
         };
         let mut alpha = 0.0;
+        let mut stalled = 0;
         for iter in 0..max_iter {
             let (v, gap) = self.evaluate(&mut x, alpha, &mut state, &mut work, &mut system);
             if let Stop::Iterate { gap: target } = stop {
@@ -672,6 +679,20 @@ impl Program {
             }
             if !(v.is_finite() && gap.is_finite()) {
                 return None;
+            }
+            // Short steps with the gap already within the tolerance but no
+            // certificate are a jam: the primal and dual residuals no
+            // longer fall (ETHZ's flying lap at N = 60 000 from iteration
+            // 22: the Newton matrix's entries at 1e18 of its right-hand
+            // side, steps of 1e-3 to 1e-10 until the limit), and the
+            // caller's fallback is cheaper than the iterations left.
+            if gap <= tolerance * v && alpha < JAM_STEP {
+                stalled += 1;
+                if stalled >= JAM_ITERATIONS && matches!(stop, Stop::Certify { .. }) {
+                    return None;
+                }
+            } else {
+                stalled = 0;
             }
             if let Some(c) = crossover_gap {
                 if gap <= c * v {

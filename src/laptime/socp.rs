@@ -114,24 +114,19 @@ pub struct SolverSettings {
     pub banded: bool,
     /// Solve first with the reduced method in b alone
     /// (`src/laptime/reduced.rs`) to `tolerance`, keeping its answer where
-    /// its KKT certificate holds; the conic methods otherwise. Default off:
-    /// its lap times differ from the banded method's within the
-    /// tolerance, and that moves the Bayesian optimisation's path (the
-    /// paper benchmark's EI seed 0 on ETHZ ended at 7.006 s instead of
-    /// 6.944302 s; over 20 seeds ten of its twelve searched means were
-    /// slower or no faster, and on flying laps at N >= 60 000 it falls
-    /// back: `docs/benchmarks.md`, "The reduced method, fifth pass"). On
-    /// in the offset-line descent (`mintime.rs`), where it
-    /// solves the descent's paths in at most a third of the banded
-    /// method's instructions (`docs/benchmarks.md`, "The descent's solves").
+    /// its KKT certificate holds; the conic methods otherwise (default
+    /// on: the same lap times within the tolerance at a seventh to a tenth
+    /// of the banded method's time, N = 1000 to 80 000, where it
+    /// certifies; on flying laps at N >= 60 000 it may not, and stops at
+    /// its jam for the banded method: `docs/benchmarks.md`, "The reduced
+    /// method as the default").
     pub reduced: bool,
     /// Solve first with the reduced method finished by an active-set
     /// Newton crossover (`src/laptime/active_set.rs`): its iterations stop
     /// at a loose gap, the rows it holds tight become the active set, and
     /// Newton's method on their KKT conditions gives the exact optimum,
     /// kept where its certificate holds; the conic methods otherwise
-    /// (default off, like `reduced`: the searches keep the banded method's
-    /// bits; on in [`SolverSettings::reporting`]).
+    /// (default off; on in [`SolverSettings::reporting`]).
     pub active_set: bool,
     /// Solve first from the forward-backward sweep, exactly only in
     /// windows round its apexes, with the KKT certificate on the whole
@@ -152,7 +147,7 @@ impl Default for SolverSettings {
             power_tolerance: 1e-6,
             max_power_iterations: 30,
             banded: true,
-            reduced: false,
+            reduced: true,
             active_set: false,
             windows: false,
         }
