@@ -13,22 +13,25 @@
 //! --toggle-collect='*measured_solve*' target/release/deps/laptime-HASH`
 //! (cases: `ethz/{standing,flying}/N`, `monza/{plain,gt_convex,gt_power}/N`;
 //! `LAPTIME_REPEAT=k` times k more solves of the case and prints the mean;
-//! `LAPTIME_SOLVER=reduced` solves with the reduced method of
-//! `src/laptime/reduced.rs`, `LAPTIME_SOLVER=crossover` with it finished by
-//! the active-set crossover of `src/laptime/active_set.rs` (the reporting
-//! settings), `LAPTIME_SOLVER=windows` with the apex-window method of
-//! `src/laptime/windows.rs`, `LAPTIME_SOLVER=clarabel` with Clarabel,
-//! instead of the banded interior-point method (the default); the reduced method's starting sweep
-//! alone is `reduced::Program::sweep` in callgrind's inclusive counts).
+//! the solver is the default (the reduced method of
+//! `src/laptime/reduced.rs`, its fallbacks the conic methods);
+//! `LAPTIME_SOLVER=banded` solves with the banded interior-point method on
+//! the conic program, `LAPTIME_SOLVER=crossover` with the reduced method
+//! finished by the active-set crossover of `src/laptime/active_set.rs` (the
+//! reporting settings), `LAPTIME_SOLVER=windows` with the apex-window method
+//! of `src/laptime/windows.rs`, `LAPTIME_SOLVER=clarabel` with Clarabel (the
+//! reduced method's starting sweep alone is `reduced::Program::sweep` in
+//! callgrind's inclusive counts).
 //!
-//! `cargo bench --bench laptime -- compare`: both solvers on every case, a
-//! table of lap times, iterations and milliseconds per solve.
+//! `cargo bench --bench laptime -- compare`: Clarabel and the default on
+//! every case, a table of lap times, iterations and milliseconds per solve.
 
 use criterion::{BenchmarkId, Criterion};
 use raceline::candidate::CandidateSpace;
 use raceline::geometry::Point;
 use raceline::laptime::{
-    banded_fallbacks, min_lap_time, min_lap_time_with, LapMode, SolverSettings, SpeedProfile,
+    banded_fallbacks, min_lap_time, min_lap_time_with, reduced_fallbacks, LapMode, SolverSettings,
+    SpeedProfile,
 };
 use raceline::track::Track;
 use raceline::vehicle::Vehicle;
@@ -116,13 +119,13 @@ fn vehicle_terms(c: &mut Criterion) {
     group.finish();
 }
 
-/// The solver of `LAPTIME_SOLVER` (`clarabel`, `reduced`, or the default
-/// banded method).
+/// The solver of `LAPTIME_SOLVER` (`banded`, `clarabel`, `crossover`,
+/// `windows`, or the default).
 fn case_settings() -> SolverSettings {
     let solver = std::env::var("LAPTIME_SOLVER").unwrap_or_default();
     SolverSettings {
         banded: solver != "clarabel",
-        reduced: solver == "reduced",
+        reduced: !matches!(solver.as_str(), "banded" | "clarabel"),
         active_set: solver == "crossover",
         windows: solver == "windows",
         ..SolverSettings::default()
@@ -186,9 +189,10 @@ fn compare() {
         .ok()
         .and_then(|k| k.parse().ok())
         .unwrap_or(10);
-    let banded = SolverSettings::default();
+    let default = SolverSettings::default();
     let clarabel = SolverSettings {
         banded: false,
+        reduced: false,
         ..SolverSettings::default()
     };
     let mut cases: Vec<(String, Vec<Point>, Vehicle, LapMode)> = Vec::new();
@@ -205,7 +209,7 @@ fn compare() {
             cases.push((case, path.clone(), vehicle, LapMode::Flying));
         }
     }
-    println!("| case | lap, Clarabel (s) | lap, banded (s) | relative difference | iterations Clarabel / banded | ms per solve Clarabel / banded | speed-up | fallbacks |");
+    println!("| case | lap, Clarabel (s) | lap, default (s) | relative difference | iterations Clarabel / default | ms per solve Clarabel / default | speed-up | fallbacks |");
     println!("|---|---|---|---|---|---|---|---|");
     for (name, path, vehicle, mode) in &cases {
         let timed = |settings: &SolverSettings| {
@@ -219,9 +223,9 @@ fn compare() {
             (p, t0.elapsed().as_secs_f64() * 1e3 / f64::from(repeat))
         };
         let (pc, tc) = timed(&clarabel);
-        let before = banded_fallbacks();
-        let (pb, tb) = timed(&banded);
-        let fallbacks = banded_fallbacks() - before;
+        let before = reduced_fallbacks() + banded_fallbacks();
+        let (pb, tb) = timed(&default);
+        let fallbacks = reduced_fallbacks() + banded_fallbacks() - before;
         println!(
             "| {name} | {:.7} | {:.7} | {:.1e} | {} / {} | {tc:.2} / {tb:.2} | {:.1}x | {fallbacks} |",
             pc.lap_time_s,

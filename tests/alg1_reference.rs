@@ -135,53 +135,76 @@ fn case_path(case: &Value, track: &Track) -> Vec<[f64; 2]> {
     }
 }
 
+/// The conic program's banded method and the default (the reduced method,
+/// the conic methods its fallback) against Clarabel, each at 1e-8, on every
+/// reference path, standing and flying: lap times, speeds and gradients.
 #[test]
-fn the_banded_solver_agrees_with_clarabel_on_every_reference_path() {
+fn the_banded_and_default_solvers_agree_with_clarabel_on_every_reference_path() {
     use raceline::laptime::{banded_fallbacks, min_lap_time_with_gradient, SolverSettings};
     let banded = SolverSettings {
+        tolerance: 1e-8,
+        reduced: false,
+        ..SolverSettings::default()
+    };
+    let default = SolverSettings {
         tolerance: 1e-8,
         ..SolverSettings::default()
     };
     let clarabel = SolverSettings {
         banded: false,
+        reduced: false,
         tolerance: 1e-8,
         ..SolverSettings::default()
     };
     let before = banded_fallbacks();
-    let (mut worst_time, mut worst_speed, mut worst_grad) = (0.0f64, 0.0f64, 0.0f64);
-    for case in cases() {
-        let track = Track::builtin(case["track"].as_str().unwrap()).unwrap();
-        let path = case_path(&case, &track);
-        let veh = vehicle(case["vehicle"].as_str().unwrap());
-        for mode in [LapMode::Standing, LapMode::Flying] {
-            let (a, ga) = min_lap_time_with_gradient(&path, &veh, mode, &banded).unwrap();
-            let (b, gb) = min_lap_time_with_gradient(&path, &veh, mode, &clarabel).unwrap();
-            assert!(a.status.is_optimal() && b.status.is_optimal());
-            worst_time = worst_time.max(rel(a.lap_time_s, b.lap_time_s));
-            let vmax = b.speed_mps.iter().fold(0.0f64, |m, v| m.max(*v));
-            for (va, vb) in a.speed_mps.iter().zip(&b.speed_mps) {
-                worst_speed = worst_speed.max((va - vb).abs() / vmax);
-            }
-            let gmax = gb
-                .iter()
-                .fold(0.0f64, |m, g| m.max(g[0].abs()).max(g[1].abs()));
-            for (x, y) in ga.iter().zip(&gb) {
-                let d = (x[0] - y[0]).abs().max((x[1] - y[1]).abs());
-                worst_grad = worst_grad.max(d / gmax);
+    for (name, settings) in [("banded", &banded), ("default", &default)] {
+        let (mut worst_time, mut worst_speed, mut worst_grad) = (0.0f64, 0.0f64, 0.0f64);
+        for case in cases() {
+            let track = Track::builtin(case["track"].as_str().unwrap()).unwrap();
+            let path = case_path(&case, &track);
+            let veh = vehicle(case["vehicle"].as_str().unwrap());
+            for mode in [LapMode::Standing, LapMode::Flying] {
+                let (a, ga) = min_lap_time_with_gradient(&path, &veh, mode, settings).unwrap();
+                let (b, gb) = min_lap_time_with_gradient(&path, &veh, mode, &clarabel).unwrap();
+                assert!(a.status.is_optimal() && b.status.is_optimal());
+                worst_time = worst_time.max(rel(a.lap_time_s, b.lap_time_s));
+                let vmax = b.speed_mps.iter().fold(0.0f64, |m, v| m.max(*v));
+                for (va, vb) in a.speed_mps.iter().zip(&b.speed_mps) {
+                    worst_speed = worst_speed.max((va - vb).abs() / vmax);
+                }
+                let gmax = gb
+                    .iter()
+                    .fold(0.0f64, |m, g| m.max(g[0].abs()).max(g[1].abs()));
+                for (x, y) in ga.iter().zip(&gb) {
+                    let d = (x[0] - y[0]).abs().max((x[1] - y[1]).abs());
+                    worst_grad = worst_grad.max(d / gmax);
+                }
             }
         }
+        println!(
+            "{name} against Clarabel: lap time {worst_time:.1e}, speed {worst_speed:.1e}, \
+             gradient {worst_grad:.1e} (relative)"
+        );
+        assert!(
+            worst_time < 1e-8,
+            "{name}: lap times differ by {worst_time:e}"
+        );
+        assert!(
+            worst_speed < 1e-5,
+            "{name}: speeds differ by {worst_speed:e}"
+        );
+        // The duals of two solves to 1e-8 differ at that level, and the
+        // gradient with them (by 4.2e-4 (banded) and 5.2e-4 (default) of
+        // its largest entry on these paths; where they differ, central
+        // finite differences side with the banded method to 1e-6 but for
+        // kinks of the path, where they side with neither; solved to 1e-10
+        // the reduced method's gradient is the conic program's to 1e-6:
+        // tests/laptime_properties.rs).
+        assert!(
+            worst_grad < 1e-3,
+            "{name}: gradients differ by {worst_grad:e}"
+        );
     }
-    println!(
-        "banded against Clarabel: lap time {worst_time:.1e}, speed {worst_speed:.1e}, \
-         gradient {worst_grad:.1e} (relative)"
-    );
-    assert!(worst_time < 1e-8, "lap times differ by {worst_time:e}");
-    assert!(worst_speed < 1e-5, "speeds differ by {worst_speed:e}");
-    // The duals of two solves to 1e-8 differ at that level, and the gradient
-    // with them (by up to 1e-4 of its largest entry on these paths; where
-    // they differ, central finite differences side with the banded method
-    // to 1e-6 but for kinks of the path, where they side with neither).
-    assert!(worst_grad < 5e-4, "gradients differ by {worst_grad:e}");
     assert_eq!(
         banded_fallbacks(),
         before,

@@ -204,6 +204,7 @@ fn on_a_fine_stadium_the_forces_recomputed_from_the_speeds_stay_in_the_diamond_a
 fn every_solver_method_agrees_with_clarabel_on_diamond_cars() {
     let clarabel = SolverSettings {
         banded: false,
+        reduced: false,
         tolerance: 1e-9,
         ..SolverSettings::default()
     };
@@ -212,6 +213,7 @@ fn every_solver_method_agrees_with_clarabel_on_diamond_cars() {
             "banded",
             SolverSettings {
                 tolerance: 1e-9,
+                reduced: false,
                 ..SolverSettings::default()
             },
             1e-7,

@@ -183,6 +183,7 @@ fn the_reduced_method_certifies_the_descents_paths_with_clarabels_optimum() {
     use crate::track::Track;
     let clarabel = SolverSettings {
         banded: false,
+        reduced: false,
         tolerance: 1e-9,
         ..SolverSettings::default()
     };
@@ -268,6 +269,7 @@ fn the_reduced_method_certifies_a_norisring_descent_iterate() {
     let car = Vehicle::new("car", 1250.0, 1.4, 1.6).unwrap();
     let clarabel = SolverSettings {
         banded: false,
+        reduced: false,
         tolerance: 1e-9,
         ..SolverSettings::default()
     };
