@@ -5,8 +5,8 @@
 use raceline::candidate::CandidateSpace;
 use raceline::geometry::Point;
 use raceline::laptime::{
-    active_set_fallbacks, min_lap_time, min_lap_time_with_gradient, window_fallbacks, LapMode,
-    LaptimeError, SolverSettings, SpeedProfile,
+    active_set_fallbacks, min_lap_time, min_lap_time_with, min_lap_time_with_gradient,
+    window_fallbacks, LapMode, LaptimeError, SolverSettings, SpeedProfile,
 };
 use raceline::track::Track;
 use raceline::vehicle::Vehicle;
@@ -324,3 +324,99 @@ fn the_reduced_solver_matches_the_conic_program_on_every_track_car_and_lap() {
 /// Largest difference of the two gradients at any point, relative to the
 /// largest gradient.
 const GRADIENT_TOLERANCE: f64 = 5e-4;
+
+/// A random smooth closed curve: a circle of radius 20-400 m bent by three
+/// random Fourier modes, n points.
+fn random_loop(rng: &mut ChaCha8Rng, n: usize) -> Vec<Point> {
+    let r = rng.random_range(20.0..400.0);
+    let modes: Vec<(f64, f64, f64)> = (2..5)
+        .map(|k| {
+            (
+                k as f64,
+                rng.random_range(0.0..0.25 / k as f64),
+                rng.random_range(0.0..std::f64::consts::TAU),
+            )
+        })
+        .collect();
+    (0..n)
+        .map(|i| {
+            let t = std::f64::consts::TAU * i as f64 / n as f64;
+            let rho = r
+                * (1.0
+                    + modes
+                        .iter()
+                        .map(|(k, a, p)| a * (k * t + p).sin())
+                        .sum::<f64>());
+            [rho * t.cos(), rho * t.sin()]
+        })
+        .collect()
+}
+
+/// The default solver (the reduced method, the conic methods where its
+/// certificate fails) against Clarabel alone on random smooth laps, random
+/// point counts (20-4000) and every preset car with random mass and axle
+/// distances, standing and flying: the same answer (an error for both, or
+/// lap times within 1e-7 relative at a tolerance of 1e-8).
+#[test]
+fn the_default_solver_agrees_with_clarabel_on_random_laps_and_cars() {
+    let default = SolverSettings {
+        tolerance: 1e-8,
+        ..SolverSettings::default()
+    };
+    let clarabel = SolverSettings {
+        banded: false,
+        reduced: false,
+        tolerance: 1e-8,
+        ..SolverSettings::default()
+    };
+    let cases: usize = std::env::var("RANDOM_LAPS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(40);
+    let mut rng = ChaCha8Rng::seed_from_u64(2026);
+    let presets = ["orca", "f110", "gt", "fs"];
+    let mut worst = 0.0f64;
+    for case in 0..cases {
+        let n = rng.random_range(20..4000);
+        let path = random_loop(&mut rng, n);
+        let base = Vehicle::preset(presets[case % presets.len()]).unwrap();
+        let scale = rng.random_range(0.5..2.0);
+        let vehicle = Vehicle {
+            mass: base.mass * scale,
+            lf: base.lf * rng.random_range(0.6..1.6),
+            lr: base.lr * rng.random_range(0.6..1.6),
+            ..base
+        };
+        let mode = if case % 2 == 0 {
+            LapMode::Flying
+        } else {
+            LapMode::Standing
+        };
+        let a = min_lap_time_with(&path, &vehicle, mode, &default);
+        let b = min_lap_time_with(&path, &vehicle, mode, &clarabel);
+        match (a, b) {
+            (Ok(a), Ok(b)) => {
+                assert!(
+                    a.status.is_optimal() && b.status.is_optimal(),
+                    "case {case}"
+                );
+                let d = (a.lap_time_s - b.lap_time_s).abs() / b.lap_time_s;
+                worst = worst.max(d);
+                assert!(
+                    d < 1e-7,
+                    "case {case} ({} N={n} {mode:?}): {} against Clarabel's {}",
+                    vehicle.name,
+                    a.lap_time_s,
+                    b.lap_time_s
+                );
+            }
+            (Err(_), Err(_)) => {}
+            (a, b) => panic!(
+                "case {case}: {:?} against Clarabel's {:?}",
+                a.map(|p| p.lap_time_s),
+                b.map(|p| p.lap_time_s)
+            ),
+        }
+    }
+    println!("{cases} random laps: worst relative difference {worst:.1e}");
+}
