@@ -190,11 +190,7 @@ fn compare() {
         .and_then(|k| k.parse().ok())
         .unwrap_or(10);
     let default = SolverSettings::default();
-    let clarabel = SolverSettings {
-        banded: false,
-        reduced: false,
-        ..SolverSettings::default()
-    };
+    let clarabel = SolverSettings::clarabel(SolverSettings::default().tolerance);
     let mut cases: Vec<(String, Vec<Point>, Vehicle, LapMode)> = Vec::new();
     for mode in [LapMode::Standing, LapMode::Flying] {
         for n in ETHZ_POINTS {

@@ -150,12 +150,7 @@ fn the_banded_and_default_solvers_agree_with_clarabel_on_every_reference_path() 
         tolerance: 1e-8,
         ..SolverSettings::default()
     };
-    let clarabel = SolverSettings {
-        banded: false,
-        reduced: false,
-        tolerance: 1e-8,
-        ..SolverSettings::default()
-    };
+    let clarabel = SolverSettings::clarabel(1e-8);
     let before = banded_fallbacks();
     for (name, settings) in [("banded", &banded), ("default", &default)] {
         let (mut worst_time, mut worst_speed, mut worst_grad) = (0.0f64, 0.0f64, 0.0f64);

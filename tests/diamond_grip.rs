@@ -202,12 +202,7 @@ fn on_a_fine_stadium_the_forces_recomputed_from_the_speeds_stay_in_the_diamond_a
 
 #[test]
 fn every_solver_method_agrees_with_clarabel_on_diamond_cars() {
-    let clarabel = SolverSettings {
-        banded: false,
-        reduced: false,
-        tolerance: 1e-9,
-        ..SolverSettings::default()
-    };
+    let clarabel = SolverSettings::clarabel(1e-9);
     let methods = [
         (
             "banded",

@@ -363,12 +363,7 @@ fn the_default_solver_agrees_with_clarabel_on_random_laps_and_cars() {
         tolerance: 1e-8,
         ..SolverSettings::default()
     };
-    let clarabel = SolverSettings {
-        banded: false,
-        reduced: false,
-        tolerance: 1e-8,
-        ..SolverSettings::default()
-    };
+    let clarabel = SolverSettings::clarabel(1e-8);
     let cases: usize = std::env::var("RANDOM_LAPS")
         .ok()
         .and_then(|v| v.parse().ok())

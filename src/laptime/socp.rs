@@ -167,6 +167,17 @@ impl SolverSettings {
             ..SolverSettings::default()
         }
     }
+
+    /// Clarabel alone on the conic program at `tolerance` (neither the
+    /// reduced nor the banded method): the tests' independent reference.
+    pub fn clarabel(tolerance: f64) -> SolverSettings {
+        SolverSettings {
+            banded: false,
+            reduced: false,
+            tolerance,
+            ..SolverSettings::default()
+        }
+    }
 }
 
 /// The solver's answer: b at every path point (b_0 = 0 for a standing start).

@@ -181,12 +181,7 @@ fn scaling_the_standing_start_leaves_every_presets_lap_time_unchanged_on_random_
 fn the_reduced_method_certifies_the_descents_paths_with_clarabels_optimum() {
     use crate::candidate::CandidateSpace;
     use crate::track::Track;
-    let clarabel = SolverSettings {
-        banded: false,
-        reduced: false,
-        tolerance: 1e-9,
-        ..SolverSettings::default()
-    };
+    let clarabel = SolverSettings::clarabel(1e-9);
     let car = Vehicle::new("car", 1250.0, 1.4, 1.6).unwrap();
     for (name, veh, mode, n) in [
         ("Monza", car.clone(), LapMode::Flying, 1200),
@@ -267,11 +262,6 @@ fn the_reduced_method_certifies_a_norisring_descent_iterate() {
         .collect();
     assert_eq!(path.len(), 1136);
     let car = Vehicle::new("car", 1250.0, 1.4, 1.6).unwrap();
-    let clarabel = SolverSettings {
-        banded: false,
-        reduced: false,
-        tolerance: 1e-9,
-        ..SolverSettings::default()
-    };
+    let clarabel = SolverSettings::clarabel(1e-9);
     assert_reduced_matches(&path, &car, LapMode::Flying, &clarabel, "Norisring N=1136");
 }
