@@ -1739,12 +1739,14 @@ components:
         nodes: {type: integer, nullable: true, minimum: 3, maximum: 60}
     LaptimeResponse:
       type: object
-      required: [lap_time_s, status, iterations, convex_solves, mode, s_m, speed_mps, time_s, force_long_n, force_lat_n, accel_long_mps2, accel_lat_mps2, segment_time_s, segment_speed_mps, segment_curvature_radpm, active_limit, track, vehicle, w, x_m, y_m, containment]
+      required: [lap_time_s, status, iterations, convex_solves, solver, solver_fallbacks, mode, s_m, speed_mps, time_s, force_long_n, force_lat_n, accel_long_mps2, accel_lat_mps2, segment_time_s, segment_speed_mps, segment_curvature_radpm, active_limit, track, vehicle, w, x_m, y_m, containment]
       properties:
         lap_time_s: {type: number}
         status: {$ref: "#/components/schemas/SolveStatus"}
         iterations: {type: integer, description: "Interior-point iterations, summed over the convex solves."}
         convex_solves: {type: integer, description: "1, or with power_max the solve without the power limit plus one per tangent of it."}
+        solver: {type: string, enum: [reduced, banded, clarabel], description: "The method that gave the (last) convex solve's answer: reduced (the default: an interior-point method in the squared speeds alone, its answer certified by the KKT conditions), or banded / clarabel (the conic program) where the methods before it gave no certified answer."}
+        solver_fallbacks: {type: integer, minimum: 0, description: "Convex solves whose first method gave no certified answer (solved by a later one instead)."}
         active_limit: {type: array, items: {$ref: "#/components/schemas/ActiveLimit"}, description: "The limit at every point (that of the segment starting there)."}
         mode: {type: string, enum: [standing, flying]}
         s_m: {type: array, items: {type: number}}

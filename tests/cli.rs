@@ -335,6 +335,9 @@ fn a_preset_with_power_reports_its_convex_solves_and_active_limits() {
     // The README's table: GT on the Monza center line.
     assert!((v["lap_time_s"].as_f64().unwrap() - 116.387).abs() < 0.01);
     assert!(v["convex_solves"].as_u64().unwrap() > 1);
+    // Every solve of the sequence certified by the default method.
+    assert_eq!(v["solver"], "reduced");
+    assert_eq!(v["solver_fallbacks"], 0);
     assert_eq!(v["vehicle"]["name"], "GT");
     let limits = v["active_limit"].as_array().unwrap();
     assert!(limits.contains(&Value::from("power")));

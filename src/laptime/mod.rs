@@ -34,7 +34,8 @@ pub use dynamics::{ActiveLimit, ACTIVE_TOLERANCE};
 pub use joint::{min_time_line, JointLine, JointProblem, JointSample};
 pub use sensitivity::min_lap_time_with_gradient;
 pub use socp::{
-    active_set_fallbacks, banded_fallbacks, reduced_fallbacks, window_fallbacks, SolverSettings,
+    active_set_fallbacks, banded_fallbacks, reduced_fallbacks, window_fallbacks, SolverMethod,
+    SolverSettings,
 };
 
 /// How a lap starts and ends.
@@ -98,6 +99,16 @@ pub struct SpeedProfile {
     /// Convex solves: 1, or with `power_max` the solve without the power
     /// limit plus one per tangent of it.
     pub convex_solves: u32,
+    /// The method that gave the (last) convex solve's answer: `reduced`
+    /// (the default), or `banded` / `clarabel` where the methods before it
+    /// gave no certified answer (None in records written before it was
+    /// reported).
+    #[serde(default)]
+    pub solver: Option<SolverMethod>,
+    /// Convex solves whose first method gave no certified answer (solved by
+    /// a later one instead).
+    #[serde(default)]
+    pub solver_fallbacks: u32,
     /// Standing start or flying lap.
     pub mode: LapMode,
     /// Arc length at every point, by chords (m); for a flying lap one more
@@ -259,6 +270,8 @@ fn profile(
         status: sol.status,
         iterations: sol.iterations,
         convex_solves: sol.solves,
+        solver: Some(sol.method),
+        solver_fallbacks: sol.fallbacks,
         mode,
         s_m,
         speed_mps,

@@ -180,6 +180,19 @@ impl SolverSettings {
     }
 }
 
+/// The method whose answer a convex solve returned.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SolverMethod {
+    /// The reduced method in b alone, certified (`src/laptime/reduced.rs`;
+    /// also its crossover and apex windows where they are on).
+    Reduced,
+    /// The banded interior-point method on the conic program.
+    Banded,
+    /// Clarabel on the conic program.
+    Clarabel,
+}
+
 /// The solver's answer: b at every path point (b_0 = 0 for a standing start).
 pub(super) struct Solution {
     pub b: Vec<f64>,
@@ -205,6 +218,8 @@ pub(super) struct Solution {
     /// Solves whose first method's certificate failed (active-set or
     /// reduced: solved by a later method instead).
     pub fallbacks: u32,
+    /// The method that answered (the last solve's, with a power limit).
+    pub method: SolverMethod,
 }
 
 /// Triplets of a sparse matrix under construction.
@@ -450,6 +465,7 @@ fn solve_once(
                     power_tangent,
                     beta,
                     fallbacks,
+                    method: SolverMethod::Reduced,
                 });
             }
             None => fallbacks = 1,
@@ -603,6 +619,11 @@ fn solve_once(
     } else {
         None
     };
+    let method = if banded.is_some() {
+        SolverMethod::Banded
+    } else {
+        SolverMethod::Clarabel
+    };
     let (x, z, status, iterations) = match banded {
         Some(a) => (a.x, a.z, SolverStatus::Solved, a.iterations),
         None => with_solver(key, settings, &pmat, &q, &amat, &rhs, &cones)?,
@@ -651,6 +672,7 @@ fn solve_once(
         power_tangent,
         beta,
         fallbacks,
+        method,
     })
 }
 

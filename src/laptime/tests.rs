@@ -265,3 +265,36 @@ fn the_reduced_method_certifies_a_norisring_descent_iterate() {
     let clarabel = SolverSettings::clarabel(1e-9);
     assert_reduced_matches(&path, &car, LapMode::Flying, &clarabel, "Norisring N=1136");
 }
+
+/// The profile names the method that answered: the default's reduced
+/// method where it certifies, the banded method and Clarabel where the
+/// methods before them are off, each with no fallback and the same lap
+/// time (ETHZ's center line, standing and flying).
+#[test]
+fn the_profile_names_the_method_that_answered() {
+    let track = crate::track::Track::builtin("ETHZ").unwrap();
+    let vehicle = Vehicle::orca();
+    for mode in [LapMode::Standing, LapMode::Flying] {
+        let settings = [
+            (SolverSettings::default(), SolverMethod::Reduced),
+            (
+                SolverSettings {
+                    reduced: false,
+                    ..SolverSettings::default()
+                },
+                SolverMethod::Banded,
+            ),
+            (SolverSettings::clarabel(1e-7), SolverMethod::Clarabel),
+        ];
+        let mut laps = Vec::new();
+        for (s, method) in settings {
+            let p = min_lap_time_with(&track.center_line, &vehicle, mode, &s).unwrap();
+            assert_eq!(p.solver, Some(method), "{mode:?}");
+            assert_eq!(p.solver_fallbacks, 0, "{mode:?} {method:?}");
+            laps.push(p.lap_time_s);
+        }
+        for t in &laps {
+            assert!((t / laps[2] - 1.0).abs() < 1e-7, "{mode:?}: {laps:?}");
+        }
+    }
+}
