@@ -72,6 +72,21 @@ struct LaptimeArgs {
     /// Nodes, 3 to 60 (default: the track's own; on tracks without, placed by curvature and refined to stay on the track, at most this many, default 40).
     #[arg(long)]
     nodes: Option<usize>,
+    #[command(flatten)]
+    ggv: GgvArgs,
+}
+
+#[derive(Args, Debug)]
+struct GgvArgs {
+    /// TU Munich's ggv diagram (`ggv.csv`: v_mps, ax_max_mps2,
+    /// ay_max_mps2) as the car's grip, with --ax-max-machines; the vehicle
+    /// gives the mass, axles, drag, top speed and width.
+    #[arg(long, requires = "ax_max_machines")]
+    ggv: Option<PathBuf>,
+    /// TU Munich's `ax_max_machines.csv` (v_mps, ax_max_machines_mps2) as
+    /// the car's driving limit (a force, then a power), with --ggv.
+    #[arg(long, requires = "ggv")]
+    ax_max_machines: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]
@@ -145,15 +160,8 @@ struct OptimizeArgs {
     /// the fastest descended in full; the summary reports them).
     #[arg(long, default_value = "normal")]
     effort: Effort,
-    /// TU Munich's ggv diagram (`ggv.csv`: v_mps, ax_max_mps2,
-    /// ay_max_mps2) as the car's grip, with --ax-max-machines; the vehicle
-    /// gives the mass, axles, drag, top speed and width.
-    #[arg(long, requires = "ax_max_machines")]
-    ggv: Option<PathBuf>,
-    /// TU Munich's `ax_max_machines.csv` (v_mps, ax_max_machines_mps2) as
-    /// the car's driving limit (a force, then a power), with --ggv.
-    #[arg(long, requires = "ggv")]
-    ax_max_machines: Option<PathBuf>,
+    #[command(flatten)]
+    ggv: GgvArgs,
     /// Write the full result (or trials report) as JSON here.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -426,9 +434,37 @@ fn read_path_csv(path: &Path, lap: LapMode) -> Result<Vec<Point>, String> {
     Ok(points)
 }
 
+/// The vehicle of `--vehicle`, with `--ggv` and `--ax-max-machines` (where
+/// given) as its grip and driving limit.
+fn load_vehicle_with(name: &str, g: &GgvArgs) -> Result<Vehicle, String> {
+    let mut vehicle = load_vehicle(name)?;
+    if let (Some(ggv), Some(machines)) = (&g.ggv, &g.ax_max_machines) {
+        let read = |p: &PathBuf, flag: &str| {
+            std::fs::read_to_string(p).map_err(|e| format!("{flag} {}: {e}", p.display()))
+        };
+        let (v, fit) = vehicle
+            .with_ggv(&read(ggv, "--ggv")?, &read(machines, "--ax-max-machines")?)
+            .map_err(|e| match e.field {
+                "ggv" => format!("--ggv {}: a row of three non-negative numbers (v_mps, ax_max_mps2, ay_max_mps2), at least two rows", ggv.display()),
+                "ax_max_machines" => format!("--ax-max-machines {}: a row of two non-negative numbers (v_mps, ax_max_machines_mps2), at least two rows", machines.display()),
+                _ => e.to_string(),
+            })?;
+        eprintln!(
+            "ggv vehicle: {}; worst error up to {:.1} m/s ax {:.3}, ay {:.3}, machine {:.3} m/s^2",
+            v.source.as_deref().unwrap_or_default(),
+            fit.top_speed_mps,
+            fit.ax_error_mps2,
+            fit.ay_error_mps2,
+            fit.machine_error_mps2
+        );
+        vehicle = v;
+    }
+    Ok(vehicle)
+}
+
 fn laptime(a: LaptimeArgs) -> Result<(), String> {
     let track = a.track.as_deref().map(load_track).transpose()?;
-    let vehicle = load_vehicle(&a.vehicle)?;
+    let vehicle = load_vehicle_with(&a.vehicle, &a.ggv)?;
     let path = match (&a.path, &a.offsets) {
         (Some(p), _) => {
             if !p.exists() {
@@ -538,28 +574,7 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
             .map_err(|e| format!("--plot {}: cannot make the folder: {e}", dir.display()))?;
     }
     let track = load_track(&a.track)?;
-    let mut vehicle = load_vehicle(&a.vehicle)?;
-    if let (Some(ggv), Some(machines)) = (&a.ggv, &a.ax_max_machines) {
-        let read = |p: &PathBuf, flag: &str| {
-            std::fs::read_to_string(p).map_err(|e| format!("{flag} {}: {e}", p.display()))
-        };
-        let (v, fit) = vehicle
-            .with_ggv(&read(ggv, "--ggv")?, &read(machines, "--ax-max-machines")?)
-            .map_err(|e| match e.field {
-                "ggv" => format!("--ggv {}: a row of three non-negative numbers (v_mps, ax_max_mps2, ay_max_mps2), at least two rows", ggv.display()),
-                "ax_max_machines" => format!("--ax-max-machines {}: a row of two non-negative numbers (v_mps, ax_max_machines_mps2), at least two rows", machines.display()),
-                _ => e.to_string(),
-            })?;
-        eprintln!(
-            "ggv vehicle: {}; worst error up to {:.1} m/s ax {:.3}, ay {:.3}, machine {:.3} m/s^2",
-            v.source.as_deref().unwrap_or_default(),
-            fit.top_speed_mps,
-            fit.ax_error_mps2,
-            fit.ay_error_mps2,
-            fit.machine_error_mps2
-        );
-        vehicle = v;
-    }
+    let vehicle = load_vehicle_with(&a.vehicle, &a.ggv)?;
     let acquisitions = parse_acquisitions(&a.acquisition)?;
     let options = OptimizeOptions {
         method: a.method.unwrap_or(if a.trials.is_some() {

@@ -518,3 +518,62 @@ fn with_stdout(args: &[&str], stdout: std::process::Stdio, close: bool) -> std::
     }
     child.wait_with_output().expect("wait for raceline")
 }
+
+/// `laptime` takes a team's ggv car as `optimize` does (`--ggv`,
+/// `--ax-max-machines`), so that a line is re-timed under the limits it was
+/// optimised for: a constant ggv of 12 m/s^2 (more than the car's own
+/// mu g = 9.81) makes the same line faster, the report names the ggv source
+/// and the method that answered; one of the two files alone is refused.
+#[test]
+fn laptime_times_a_line_with_a_ggv_car() {
+    let car = tmp(
+        "ggv_car.json",
+        r#"{"name": "car", "mass": 1250, "lf": 1.4, "lr": 1.6}"#,
+    );
+    let ggv = tmp("ggv.csv", "0,12,12\n90,12,12\n");
+    let machines = tmp("ax_max_machines.csv", "0,6\n90,6\n");
+    let track = concat!(env!("CARGO_MANIFEST_DIR"), "/tracks/tumftm/Norisring.csv");
+    let base = [
+        "laptime",
+        "--track",
+        track,
+        "--vehicle",
+        car.to_str().unwrap(),
+        "--lap",
+        "flying",
+        "--points",
+        "2000",
+    ];
+    let (code, out, err) = raceline(&base);
+    assert_eq!(code, 0, "{err}");
+    let plain: Value = serde_json::from_str(&out).unwrap();
+    let mut args = base.to_vec();
+    args.extend([
+        "--ggv",
+        ggv.to_str().unwrap(),
+        "--ax-max-machines",
+        machines.to_str().unwrap(),
+    ]);
+    let (code, out, err) = raceline(&args);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("ggv vehicle"), "{err}");
+    let with_ggv: Value = serde_json::from_str(&out).unwrap();
+    let (t_plain, t_ggv) = (
+        plain["lap_time_s"].as_f64().unwrap(),
+        with_ggv["lap_time_s"].as_f64().unwrap(),
+    );
+    assert!(t_ggv < 0.97 * t_plain, "{t_ggv} against {t_plain}");
+    assert!(
+        with_ggv["vehicle"]["source"]
+            .as_str()
+            .is_some_and(|s| s.contains("ggv")),
+        "{}",
+        with_ggv["vehicle"]
+    );
+    assert_eq!(with_ggv["solver"], "reduced");
+    let mut alone = base.to_vec();
+    alone.extend(["--ggv", ggv.to_str().unwrap()]);
+    let (code, _, err) = raceline(&alone);
+    assert_ne!(code, 0);
+    assert!(err.contains("--ax-max-machines"), "{err}");
+}
