@@ -30,8 +30,7 @@ use criterion::{BenchmarkId, Criterion};
 use raceline::candidate::CandidateSpace;
 use raceline::geometry::Point;
 use raceline::laptime::{
-    banded_fallbacks, min_lap_time, min_lap_time_with, reduced_fallbacks, LapMode, SolverSettings,
-    SpeedProfile,
+    min_lap_time, min_lap_time_with, reduced_fallbacks, LapMode, SolverSettings, SpeedProfile,
 };
 use raceline::track::Track;
 use raceline::vehicle::Vehicle;
@@ -119,10 +118,17 @@ fn vehicle_terms(c: &mut Criterion) {
     group.finish();
 }
 
-/// The solver of `LAPTIME_SOLVER` (`banded`, `clarabel`, `crossover`,
-/// `windows`, or the default).
+/// The solver of `LAPTIME_SOLVER` (`reduced` or unset: the default;
+/// `banded`, `clarabel`, `crossover`, `windows`).
 fn case_settings() -> SolverSettings {
     let solver = std::env::var("LAPTIME_SOLVER").unwrap_or_default();
+    assert!(
+        matches!(
+            solver.as_str(),
+            "" | "reduced" | "banded" | "clarabel" | "crossover" | "windows"
+        ),
+        "LAPTIME_SOLVER is reduced (the default), banded, clarabel, crossover or windows, got {solver}"
+    );
     SolverSettings {
         banded: solver != "clarabel",
         reduced: !matches!(solver.as_str(), "banded" | "clarabel"),
@@ -205,7 +211,7 @@ fn compare() {
             cases.push((case, path.clone(), vehicle, LapMode::Flying));
         }
     }
-    println!("| case | lap, Clarabel (s) | lap, default (s) | relative difference | iterations Clarabel / default | ms per solve Clarabel / default | speed-up | fallbacks |");
+    println!("| case | lap, Clarabel (s) | lap, default (s) | relative difference | iterations Clarabel / default | ms per solve Clarabel / default | speed-up | reduced fallbacks |");
     println!("|---|---|---|---|---|---|---|---|");
     for (name, path, vehicle, mode) in &cases {
         let timed = |settings: &SolverSettings| {
@@ -219,9 +225,9 @@ fn compare() {
             (p, t0.elapsed().as_secs_f64() * 1e3 / f64::from(repeat))
         };
         let (pc, tc) = timed(&clarabel);
-        let before = reduced_fallbacks() + banded_fallbacks();
+        let before = reduced_fallbacks();
         let (pb, tb) = timed(&default);
-        let fallbacks = reduced_fallbacks() + banded_fallbacks() - before;
+        let fallbacks = reduced_fallbacks() - before;
         println!(
             "| {name} | {:.7} | {:.7} | {:.1e} | {} / {} | {tc:.2} / {tb:.2} | {:.1}x | {fallbacks} |",
             pc.lap_time_s,

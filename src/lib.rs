@@ -11,8 +11,9 @@
 //! - [`vehicle`]: mass, axle distances, friction.
 //! - [`candidate`]: lateral offsets w at the nodes -> a spline path.
 //! - [`laptime`]: Algorithm 1, the minimum time on a fixed path (a
-//!   second-order cone program, after Lipp & Boyd 2014, solved by a banded
-//!   interior-point method, Clarabel the reference and the fallback).
+//!   second-order cone program, after Lipp & Boyd 2014, solved in the
+//!   squared speeds alone by a certified interior-point method, the
+//!   conic program's banded method and Clarabel the fallbacks).
 //! - [`offset`]: offset lines p(s) = c(s) + d(s) n(s) on a reference frame,
 //!   the candidate space for any track.
 //! - [`optimize`]: Algorithm 2 (Bayesian optimisation), minimum curvature

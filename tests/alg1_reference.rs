@@ -152,7 +152,8 @@ fn the_banded_and_default_solvers_agree_with_clarabel_on_every_reference_path() 
     };
     let clarabel = SolverSettings::clarabel(1e-8);
     let before = banded_fallbacks();
-    for (name, settings) in [("banded", &banded), ("default", &default)] {
+    // The gradients' bounds: measured 4.2e-4 (banded) and 5.2e-4 (default).
+    for (name, settings, grad_bound) in [("banded", &banded, 5e-4), ("default", &default, 6e-4)] {
         let (mut worst_time, mut worst_speed, mut worst_grad) = (0.0f64, 0.0f64, 0.0f64);
         for case in cases() {
             let track = Track::builtin(case["track"].as_str().unwrap()).unwrap();
@@ -160,6 +161,14 @@ fn the_banded_and_default_solvers_agree_with_clarabel_on_every_reference_path() 
             let veh = vehicle(case["vehicle"].as_str().unwrap());
             for mode in [LapMode::Standing, LapMode::Flying] {
                 let (a, ga) = min_lap_time_with_gradient(&path, &veh, mode, settings).unwrap();
+                if name == "default" {
+                    assert_eq!(
+                        a.solver,
+                        raceline::laptime::SolverMethod::Reduced,
+                        "{} {mode:?}: the default's own method answers",
+                        case["track"]
+                    );
+                }
                 let (b, gb) = min_lap_time_with_gradient(&path, &veh, mode, &clarabel).unwrap();
                 assert!(a.status.is_optimal() && b.status.is_optimal());
                 worst_time = worst_time.max(rel(a.lap_time_s, b.lap_time_s));
@@ -196,7 +205,7 @@ fn the_banded_and_default_solvers_agree_with_clarabel_on_every_reference_path() 
         // the reduced method's gradient is the conic program's to 1e-6:
         // tests/laptime_properties.rs).
         assert!(
-            worst_grad < 1e-3,
+            worst_grad < grad_bound,
             "{name}: gradients differ by {worst_grad:e}"
         );
     }

@@ -6,7 +6,7 @@ use raceline::candidate::CandidateSpace;
 use raceline::geometry::Point;
 use raceline::laptime::{
     active_set_fallbacks, min_lap_time, min_lap_time_with, min_lap_time_with_gradient,
-    window_fallbacks, LapMode, LaptimeError, SolverSettings, SpeedProfile,
+    window_fallbacks, LapMode, LaptimeError, SolverMethod, SolverSettings, SpeedProfile,
 };
 use raceline::track::Track;
 use raceline::vehicle::Vehicle;
@@ -370,7 +370,7 @@ fn the_default_solver_agrees_with_clarabel_on_random_laps_and_cars() {
         .unwrap_or(40);
     let mut rng = ChaCha8Rng::seed_from_u64(2026);
     let presets = ["orca", "f110", "gt", "fs"];
-    let mut worst = 0.0f64;
+    let (mut worst, mut reduced, mut solved) = (0.0f64, 0, 0);
     for case in 0..cases {
         let n = rng.random_range(20..4000);
         let path = random_loop(&mut rng, n);
@@ -395,6 +395,8 @@ fn the_default_solver_agrees_with_clarabel_on_random_laps_and_cars() {
                     a.status.is_optimal() && b.status.is_optimal(),
                     "case {case}"
                 );
+                solved += 1;
+                reduced += usize::from(a.solver == SolverMethod::Reduced);
                 let d = (a.lap_time_s - b.lap_time_s).abs() / b.lap_time_s;
                 worst = worst.max(d);
                 assert!(
@@ -413,5 +415,13 @@ fn the_default_solver_agrees_with_clarabel_on_random_laps_and_cars() {
             ),
         }
     }
-    println!("{cases} random laps: worst relative difference {worst:.1e}");
+    println!(
+        "{cases} random laps: worst relative difference {worst:.1e}, {reduced} of {solved} by the reduced method"
+    );
+    // The default's own method answers (a fallback on every solve would
+    // pass the comparison above).
+    assert!(
+        10 * reduced >= 9 * solved,
+        "{reduced} of {solved} solves by the reduced method"
+    );
 }

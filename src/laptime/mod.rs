@@ -1,9 +1,11 @@
 //! Algorithm 1: the minimum time to traverse a fixed path with a point-mass
 //! car on a friction circle (or ellipse) and a rear-drive cap, with the
 //! optional top speed, drag, downforce, engine and brake limits of
-//! the `dynamics` module, as a second-order cone program (Lipp & Boyd 2014) solved by
-//! a banded interior-point method (Clarabel the reference and the fallback);
-//! with a power limit, a short sequence of them.
+//! the `dynamics` module, as a second-order cone program (Lipp & Boyd 2014),
+//! solved in the squared speeds alone by the reduced interior-point method
+//! (`reduced`, its answer certified), the conic program's banded
+//! interior-point method and Clarabel the fallbacks (and Clarabel the
+//! tests' reference); with a power limit, a short sequence of them.
 //!
 //! The path S(theta), theta in [0, 1], is given by N points; b_j is the square
 //! of d theta / dt at point j, a_j = d b / (2 d theta) and the force u_j =
@@ -101,13 +103,10 @@ pub struct SpeedProfile {
     pub convex_solves: u32,
     /// The method that gave the (last) convex solve's answer: `reduced`
     /// (the default), or `banded` / `clarabel` where the methods before it
-    /// gave no certified answer (None in records written before it was
-    /// reported).
-    #[serde(default)]
-    pub solver: Option<SolverMethod>,
-    /// Convex solves whose first method gave no certified answer (solved by
-    /// a later one instead).
-    #[serde(default)]
+    /// gave no certified answer.
+    pub solver: SolverMethod,
+    /// Convex solves whose first method gave no answer (solved by a later
+    /// one instead; `iterations` counts the answering method's only).
     pub solver_fallbacks: u32,
     /// Standing start or flying lap.
     pub mode: LapMode,
@@ -270,7 +269,7 @@ fn profile(
         status: sol.status,
         iterations: sol.iterations,
         convex_solves: sol.solves,
-        solver: Some(sol.method),
+        solver: sol.method,
         solver_fallbacks: sol.fallbacks,
         mode,
         s_m,

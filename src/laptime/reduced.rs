@@ -686,9 +686,11 @@ impl Program {
             // 22: the Newton matrix's entries at 1e18 of its right-hand
             // side, steps of 1e-3 to 1e-10 until the limit), and the
             // caller's fallback is cheaper than the iterations left.
-            if gap <= tolerance * v && alpha < JAM_STEP {
+            // (Not where the crossover is on: its tries at smaller gaps are
+            // what such an end-game is for.)
+            if iter > 0 && gap <= tolerance * v && alpha < JAM_STEP {
                 stalled += 1;
-                if stalled >= JAM_ITERATIONS && matches!(stop, Stop::Certify { .. }) {
+                if stalled >= JAM_ITERATIONS && matches!(stop, Stop::Certify { crossover: None }) {
                     return None;
                 }
             } else {

@@ -138,10 +138,12 @@ mod tests {
         c: usize,
         h: f64,
     ) -> f64 {
+        // The conic program's lap times: the reference.
         let settings = SolverSettings {
             tolerance: 1e-11,
             power_tolerance: 1e-12,
             max_power_iterations: 200,
+            reduced: false,
             ..SolverSettings::default()
         };
         let mut p = path.to_vec();
@@ -163,10 +165,13 @@ mod tests {
     /// The gradient against central differences at eight points:
     /// |fd - exact| <= tol.0 * max |gradient| + tol.1 * |fd|.
     fn check_with_tolerance(path: &[Point], veh: &Vehicle, mode: LapMode, h: f64, tol: (f64, f64)) {
+        // The conic program's gradient (the reduced method's is checked
+        // by check_solver's callers and tests/laptime_properties.rs).
         let settings = SolverSettings {
             tolerance: 1e-11,
             power_tolerance: 1e-12,
             max_power_iterations: 200,
+            reduced: false,
             ..SolverSettings::default()
         };
         check_solver(path, veh, mode, h, tol, &settings);

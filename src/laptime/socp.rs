@@ -81,10 +81,11 @@ pub fn banded_fallbacks() -> u64 {
     BANDED_FALLBACKS.load(Ordering::Relaxed)
 }
 
-/// Settings of the conic solve.
+/// Settings of Algorithm 1's solve.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SolverSettings {
-    /// Iteration limit (default 200).
+    /// Iteration limit of the conic methods (default 200; the reduced
+    /// method has its own, 80).
     pub max_iter: u32,
     /// Relative and absolute gap and feasibility tolerance (default 1e-7: lap
     /// times within ~1e-8 relative of a 1e-10 solve, half an iteration less
@@ -108,14 +109,15 @@ pub struct SolverSettings {
     /// With a power limit: at most this many tangent solves after the first
     /// (default 30).
     pub max_power_iterations: u32,
-    /// Solve with the banded interior-point method (`src/laptime/ipm.rs`)
-    /// (default on); Clarabel where that does not converge, and always
-    /// when off.
+    /// Solve the conic program with the banded interior-point method
+    /// (`src/laptime/ipm/`) where the reduced method gives no answer or is
+    /// off (default on); Clarabel where that does not converge too, and
+    /// as the conic method when off.
     pub banded: bool,
     /// Solve first with the reduced method in b alone
     /// (`src/laptime/reduced.rs`) to `tolerance`, keeping its answer where
     /// its KKT certificate holds; the conic methods otherwise (default
-    /// on: the same lap times within the tolerance at a seventh to a tenth
+    /// on: the same lap times within the tolerance at a sixth to a tenth
     /// of the banded method's time, N = 1000 to 80 000, where it
     /// certifies; on flying laps at N >= 60 000 it may not, and stops at
     /// its jam for the banded method: `docs/benchmarks.md`, "The reduced
@@ -622,6 +624,9 @@ fn solve_once(
     let method = if banded.is_some() {
         SolverMethod::Banded
     } else {
+        if settings.banded {
+            fallbacks = 1;
+        }
         SolverMethod::Clarabel
     };
     let (x, z, status, iterations) = match banded {

@@ -51,9 +51,12 @@ fn circle_flying_lap_runs_at_friction_limit_speed() {
 fn a_reused_solver_gives_the_same_profile_as_a_fresh_one() {
     use crate::candidate::CandidateSpace;
     use crate::track::Track;
+    // Clarabel's solver is the one reused (the banded and reduced methods
+    // keep nothing between solves).
+    let reused = SolverSettings::clarabel(1e-7);
     let fresh = SolverSettings {
         reuse_solver: false,
-        ..SolverSettings::default()
+        ..reused.clone()
     };
     // Alternate tracks and vehicles of the same size so that each solve
     // reuses a solver set up for different data.
@@ -69,7 +72,7 @@ fn a_reused_solver_gives_the_same_profile_as_a_fresh_one() {
                 .line(&vec![0.0; cs.dim()], 100, LapMode::Standing)
                 .unwrap()
                 .path();
-            let a = min_lap_time(&path, &veh, LapMode::Standing).unwrap();
+            let a = min_lap_time_with(&path, &veh, LapMode::Standing, &reused).unwrap();
             let b = min_lap_time_with(&path, &veh, LapMode::Standing, &fresh).unwrap();
             assert!(
                 (a.lap_time_s - b.lap_time_s).abs() < 1e-9 * b.lap_time_s,
@@ -105,8 +108,10 @@ fn assert_same_optimal_lap(a: &SpeedProfile, b: &SpeedProfile, case: &str) {
 fn scaling_the_standing_start_leaves_the_lap_time_and_its_gradient_unchanged() {
     use crate::candidate::CandidateSpace;
     use crate::track::Track;
+    // The conic program's scales (the reduced method has none).
     let tight = SolverSettings {
         tolerance: 1e-10,
+        reduced: false,
         ..SolverSettings::default()
     };
     let one_scale = SolverSettings {
@@ -147,6 +152,7 @@ fn scaling_the_standing_start_leaves_every_presets_lap_time_unchanged_on_random_
         tolerance: 1e-10,
         power_tolerance: 1e-12,
         max_power_iterations: 200,
+        reduced: false,
         ..SolverSettings::default()
     };
     let one_scale = SolverSettings {
@@ -289,7 +295,7 @@ fn the_profile_names_the_method_that_answered() {
         let mut laps = Vec::new();
         for (s, method) in settings {
             let p = min_lap_time_with(&track.center_line, &vehicle, mode, &s).unwrap();
-            assert_eq!(p.solver, Some(method), "{mode:?}");
+            assert_eq!(p.solver, method, "{mode:?}");
             assert_eq!(p.solver_fallbacks, 0, "{mode:?} {method:?}");
             laps.push(p.lap_time_s);
         }

@@ -213,7 +213,8 @@ impl OptimizeResult {
 }
 
 /// Most points of the check of the reported lap time on a 4x finer grid
-/// (the banded solver takes about 1.5 s at 80 000 points here): 4x the
+/// (a solve takes 0.2-2 s at 80 000 points here, 2 s where the reduced
+/// method falls back to the banded one): 4x the
 /// largest `fine_points`, and on the circuits room for the returned line
 /// at 16 000-20 000 points where 5 000 are not within 0.1 % of 4x
 /// (Hockenheim, 0.104 % with a cap of 40 000).

@@ -127,12 +127,13 @@ impl<'a> Evaluator<'a> {
             edges: TrackEdges::new(track),
             space,
             options: options.clone(),
-            // The banded interior-point method, as every other method: it
-            // agrees with Clarabel to 1e-9 and takes a third to a
-            // half of its time.
-            // (The search path of a Bayesian optimisation turns on such
-            // digits, so the paper benchmark's runs differ from Clarabel's;
-            // their means over 20 seeds stay within the 95 % bands.)
+            // The default solver, as every other method (the reduced
+            // method, certified; the conic methods its fallback): it agrees
+            // with Clarabel to 1e-8 at a sixth to a tenth of the banded
+            // method's time. (The search path of a Bayesian optimisation
+            // turns on such digits, so the paper benchmark's runs differ
+            // with the solver; their means over 20 seeds stay within the
+            // 95 % bands: docs/benchmarks.md.)
             solver: SolverSettings::default(),
         })
     }
