@@ -121,20 +121,22 @@ fn vehicle_terms(c: &mut Criterion) {
 /// The solver of `LAPTIME_SOLVER` (`reduced` or unset: the default;
 /// `banded`, `clarabel`, `crossover`, `windows`).
 fn case_settings() -> SolverSettings {
-    let solver = std::env::var("LAPTIME_SOLVER").unwrap_or_default();
-    assert!(
-        matches!(
-            solver.as_str(),
-            "" | "reduced" | "banded" | "clarabel" | "crossover" | "windows"
+    let default = SolverSettings::default();
+    match std::env::var("LAPTIME_SOLVER").unwrap_or_default().as_str() {
+        "" | "reduced" => default,
+        "banded" => SolverSettings {
+            reduced: false,
+            ..default
+        },
+        "clarabel" => SolverSettings::clarabel(default.tolerance),
+        "crossover" => SolverSettings::reporting(),
+        "windows" => SolverSettings {
+            windows: true,
+            ..default
+        },
+        other => panic!(
+            "LAPTIME_SOLVER is reduced (the default), banded, clarabel, crossover or windows, got {other}"
         ),
-        "LAPTIME_SOLVER is reduced (the default), banded, clarabel, crossover or windows, got {solver}"
-    );
-    SolverSettings {
-        banded: solver != "clarabel",
-        reduced: !matches!(solver.as_str(), "banded" | "clarabel"),
-        active_set: solver == "crossover",
-        windows: solver == "windows",
-        ..SolverSettings::default()
     }
 }
 

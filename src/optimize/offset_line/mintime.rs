@@ -97,14 +97,9 @@ pub fn min_time_penalised(
     penalty: Option<&RoomPenalty>,
     observer: &mut dyn FnMut(usize, &[f64], f64) -> bool,
 ) -> BoxMinimum {
-    // The reduced method (tridiagonal Newton steps) at the descent's
-    // tolerance: the same lap times within it at a third to a quarter of
-    // the banded method's instructions on the descent's paths, the run's lap
-    // times within the spread that the tolerance itself gives
-    // (`docs/benchmarks.md`, "The descent's solves").
+    // The default solver (the reduced method) at the descent's tolerance.
     let settings = SolverSettings {
         tolerance: DESCENT_TOLERANCE,
-        reduced: true,
         ..SolverSettings::default()
     };
     minimize_box_observed(
