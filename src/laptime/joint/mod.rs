@@ -219,8 +219,8 @@ struct Evaluation {
 }
 
 /// The minimum-time line of `problem` for `vehicle` from the control values
-/// z0 (inside the room or not: its rows start with a slack), at most `max_iterations` Newton steps, `stop`
-/// asked before each (a cancel). None where z0 cannot be timed, the
+/// z0 (inside the room or not: its rows start with a slack), at most
+/// `max_iterations` Newton steps, `stop` asked before each (a cancel). None where z0 cannot be timed, the
 /// method failed at its first step, or `stop` said so. A power limit is
 /// held by its tangents at z0's speeds and a top speed at z0's speed
 /// scales (the program is then not Algorithm 1's exactly: re-time the
