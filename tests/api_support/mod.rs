@@ -100,13 +100,17 @@ pub fn wait_evaluations(s: &Server, id: &str, n: u64, timeout: Duration) {
     }
 }
 
-/// A job that runs until it is cancelled, for any test here: 903 random
-/// lines of 1000 points (the server's limit is 1000 evaluations a job),
-/// 15-30 s on this machine. At the paper's 100 points it once ended in
-/// 4.9 s, before a test that waited for 3 evaluations could cancel it.
+/// A job that runs until it is cancelled, for any test here: 903 lines of
+/// 1000 points chosen by expected improvement (the server's limit is 1000
+/// evaluations a job), about 20 s on this machine, most of it the Gaussian
+/// process of the later steps (each early step takes milliseconds, so a
+/// cancel still lands within an evaluation). Random lines of the same size
+/// took 15-30 s until the reduced method made Algorithm 1 faster; then
+/// 2.5-3 s, and a job ended before a test on a loaded machine could cancel
+/// it.
 pub fn long_job(seed: u64) -> Value {
     json!({"track": "UCB", "vehicle": "f110",
-           "options": {"method": "bo", "acquisition": "random", "initial": 3, "iterations": 900, "seed": seed, "points": 1000, "fine_points": 1000}})
+           "options": {"method": "bo", "acquisition": "ei", "initial": 3, "iterations": 900, "seed": seed, "points": 1000, "fine_points": 1000}})
 }
 
 /// A running server under test.
