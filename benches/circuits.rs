@@ -161,8 +161,9 @@ fn main() {
     }
     let mean = ratios.iter().sum::<f64>() / ratios.len() as f64;
     println!(
-        "\nmean ours / TUM at 4M points: {mean:.4} ({:+.2} %); solves the reduced method gave to the conic methods: {}, the banded method to Clarabel: {}",
+        "\nmean ours / TUM at 4M points: {mean:.4} ({:+.2} %); reduced solves whose warm start missed: {}; solves the reduced method gave to the conic methods: {}, the banded method to Clarabel: {}",
         100.0 * (mean - 1.0),
+        raceline::laptime::reduced_warm_misses(),
         raceline::laptime::reduced_fallbacks(),
         raceline::laptime::banded_fallbacks()
     );

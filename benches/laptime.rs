@@ -30,7 +30,8 @@ use criterion::{BenchmarkId, Criterion};
 use raceline::candidate::CandidateSpace;
 use raceline::geometry::Point;
 use raceline::laptime::{
-    min_lap_time, min_lap_time_with, reduced_fallbacks, LapMode, SolverSettings, SpeedProfile,
+    min_lap_time, min_lap_time_with, reduced_fallbacks, reduced_warm_misses, LapMode,
+    SolverSettings, SpeedProfile,
 };
 use raceline::track::Track;
 use raceline::vehicle::Vehicle;
@@ -213,7 +214,7 @@ fn compare() {
             cases.push((case, path.clone(), vehicle, LapMode::Flying));
         }
     }
-    println!("| case | lap, Clarabel (s) | lap, default (s) | relative difference | iterations Clarabel / default | ms per solve Clarabel / default | speed-up | reduced fallbacks |");
+    println!("| case | lap, Clarabel (s) | lap, default (s) | relative difference | iterations Clarabel / default | ms per solve Clarabel / default | speed-up | reduced fallbacks / warm misses |");
     println!("|---|---|---|---|---|---|---|---|");
     for (name, path, vehicle, mode) in &cases {
         let timed = |settings: &SolverSettings| {
@@ -227,11 +228,12 @@ fn compare() {
             (p, t0.elapsed().as_secs_f64() * 1e3 / f64::from(repeat))
         };
         let (pc, tc) = timed(&clarabel);
-        let before = reduced_fallbacks();
+        let before = (reduced_fallbacks(), reduced_warm_misses());
         let (pb, tb) = timed(&default);
-        let fallbacks = reduced_fallbacks() - before;
+        let fallbacks = reduced_fallbacks() - before.0;
+        let misses = reduced_warm_misses() - before.1;
         println!(
-            "| {name} | {:.7} | {:.7} | {:.1e} | {} / {} | {tc:.2} / {tb:.2} | {:.1}x | {fallbacks} |",
+            "| {name} | {:.7} | {:.7} | {:.1e} | {} / {} | {tc:.2} / {tb:.2} | {:.1}x | {fallbacks} / {misses} |",
             pc.lap_time_s,
             pb.lap_time_s,
             (pb.lap_time_s - pc.lap_time_s).abs() / pc.lap_time_s,

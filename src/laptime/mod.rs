@@ -36,8 +36,8 @@ pub use dynamics::{ActiveLimit, ACTIVE_TOLERANCE};
 pub use joint::{min_time_line, JointLine, JointProblem, JointSample};
 pub use sensitivity::min_lap_time_with_gradient;
 pub use socp::{
-    active_set_fallbacks, banded_fallbacks, reduced_fallbacks, window_fallbacks, SolverMethod,
-    SolverSettings,
+    active_set_fallbacks, banded_fallbacks, reduced_fallbacks, reduced_warm_misses,
+    window_fallbacks, SolverMethod, SolverSettings,
 };
 
 /// How a lap starts and ends.

@@ -39,6 +39,7 @@ use super::active_set;
 use super::dynamics::{self, LinearRow, SegmentForces};
 use super::PathDerivatives;
 use crate::vehicle::Vehicle;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 /// The Newton steps of one active-set finish (`crossover`).
 const CROSSOVER_STEPS: u32 = 4;
@@ -59,6 +60,33 @@ const START_GAP: f64 = 1.0;
 /// iterations ([`Program::iterate`]).
 const JAM_STEP: f64 = 1e-2;
 const JAM_ITERATIONS: u32 = 2;
+
+/// The warm start's back-off of the sweep's profile, relative to it.
+const WARM_BACK_OFF: f64 = 1e-3;
+
+/// The warm start's complementarity gap, relative to V.
+const WARM_GAP: f64 = 0.3;
+
+/// A row the sweep holds within this much of its size is tight (for the
+/// warm start's multipliers).
+const WARM_TIGHT: f64 = 1e-9;
+
+/// The warm start's iteration limit; the cold start follows where it
+/// gives no certificate.
+const WARM_MAX_ITER: u32 = 40;
+
+/// Warm starts that gave no certificate (the cold start followed).
+static WARM_MISSES: AtomicU64 = AtomicU64::new(0);
+
+/// Warm starts of the reduced method that gave no certificate, so far in
+/// this process (the cold start answered or the caller fell back).
+pub(super) fn warm_misses() -> u64 {
+    WARM_MISSES.load(Ordering::Relaxed)
+}
+
+/// Every row's slack and multiplier, an interior-point iterate's besides
+/// its profile.
+type SlacksAndMultipliers = (Vec<f64>, Vec<f64>);
 
 /// The fraction of the step to the boundary taken per iteration.
 const STEP_FRACTION: f64 = 0.99;
@@ -427,25 +455,39 @@ impl Program {
         v
     }
 
-    /// The most b~ that segment j's rows allow at a steady speed
-    /// (b~_j = b~_{j+1}), at most `cap`: the rows hold on the whole diagonal
-    /// up to it, since they hold at 0 (no force) and are convex.
-    fn steady_most(&self, j: usize, cap: f64) -> f64 {
-        let mut m = cap;
-        for r in &self.linear[j * self.nlin..(j + 1) * self.nlin] {
-            let c = r[0] + r[1];
+    /// The most b~ that segment j's rows allow at its two ends (b~_j,
+    /// b~_{j+1}) without a longitudinal force, where the lateral force can
+    /// take the whole ellipse: on the ray b~_{j+1} = r b~_j on which the
+    /// ellipse's longitudinal form is zero, at most `cap` at either end.
+    /// (b~ is the square of the speed per unit of the path's parameter, so
+    /// that a steady b~, b~_j = b~_{j+1}, is no steady speed where the
+    /// parameter's speed changes along the segment: its longitudinal term
+    /// took a share of the ellipse, and the sweep capped points up to 40 %
+    /// below the optimum, ETHZ at N = 10 000.) Where the form is zero on no
+    /// ray into the positive quadrant, the steady diagonal. The rows hold
+    /// on the whole ray up to the point, since they hold at 0 (no force)
+    /// and are convex.
+    fn coasting_most(&self, j: usize, cap: f64) -> (f64, f64) {
+        let e = &self.ellipse[j];
+        let r = if e[1] > 0.0 && e[0] < 0.0 {
+            -e[0] / e[1]
+        } else {
+            1.0
+        };
+        let mut m = cap.min(cap / r);
+        for row in &self.linear[j * self.nlin..(j + 1) * self.nlin] {
+            let c = row[0] + r * row[1];
             if c > 0.0 {
-                m = m.min(r[2] / c);
+                m = m.min(row[2] / c);
             }
         }
-        let e = &self.ellipse[j];
-        let (ul, ua) = (e[0] + e[1], e[2] + e[3]);
+        let (ul, ua) = (e[0] + r * e[1], e[2] + r * e[3]);
         let u = (ul * ul + ua * ua).sqrt();
-        let n = e[4] + e[5];
+        let n = e[4] + r * e[5];
         if u > n {
             m = m.min(1.0 / (u - n));
         }
-        m
+        (m, r * m)
     }
 
     /// The most b~ at one end of segment j that its rows allow with `other`
@@ -499,10 +541,10 @@ impl Program {
         let ff = self.first_free();
         let mut most = vec![cap; n];
         for j in 0..self.nseg() {
-            let m = self.steady_most(j, cap);
+            let (m0, m1) = self.coasting_most(j, cap);
             let (p0, p1) = self.ends(j);
-            most[p0] = most[p0].min(m);
-            most[p1] = most[p1].min(m);
+            most[p0] = most[p0].min(m0);
+            most[p1] = most[p1].min(m1);
         }
         let steady = most.clone();
         for (i, &c) in self.top.iter().enumerate() {
@@ -576,50 +618,43 @@ impl Program {
         max_iter: u32,
         crossover: Option<f64>,
     ) -> Option<Answer> {
-        match self.iterate(
-            self.sweep(),
-            tolerance,
-            max_iter,
-            Stop::Certify { crossover },
-        )? {
+        let sweep = self.sweep();
+        let stop = Stop::Certify { crossover };
+        if let Some((x, warm)) = self.warm_start(&sweep) {
+            if let Some(Outcome::Certified(answer)) =
+                self.iterate_from(x, Some(warm), tolerance, WARM_MAX_ITER.min(max_iter), stop)
+            {
+                return Some(answer);
+            }
+            WARM_MISSES.fetch_add(1, Ordering::Relaxed);
+        }
+        match self.iterate(sweep, tolerance, max_iter, stop)? {
             Outcome::Certified(answer) => Some(answer),
             Outcome::Iterate { .. } => None,
         }
     }
 
-    /// The interior-point iterations from the profile `x` (its fixed
-    /// points as they are, the free ones backed off into the interior),
-    /// until `stop` says.
-    pub(super) fn iterate(
-        &self,
-        mut x: Vec<f64>,
-        tolerance: f64,
-        max_iter: u32,
-        stop: Stop,
-    ) -> Option<Outcome> {
+    /// The cold start: the profile `x` (the sweep's) backed off into the
+    /// interior, slacks of at least 1 and lambda = mu / s with the mu
+    /// closest to stationarity (least squares), but a complementarity gap
+    /// of at least START_GAP V: about as few iterations as any start of
+    /// this kind tried (slacks of 1e-3 to 1, mu 0.1 to 10 times that), on
+    /// ETHZ and Monza; [`Program::warm_start`] is tried first.
+    fn cold_start(&self, x: &mut [f64]) -> SlacksAndMultipliers {
         let n = self.npts;
         let m = self.nrows();
         let nseg = self.nseg();
         let ff = self.first_free();
-        let nvar = self.nvar();
-        if nvar < 3 {
-            return None;
-        }
-        // Back off the sweep's profile into the interior; slacks of at
-        // least 1 and lambda = mu / s with the mu closest to stationarity
-        // (least squares), but a complementarity gap of at least
-        // START_GAP V: about as few iterations as any warm start tried
-        // (slacks of 1e-3 to 1, mu 0.1 to 10 times that), on ETHZ and Monza.
         for v in x.iter_mut().skip(ff) {
             *v = (*v * 0.99).max(1e-12);
         }
         let mut rows = vec![Row::default(); m];
-        self.rows(&x, &mut rows, None);
+        self.rows(x, &mut rows, None);
         let s: Vec<f64> = rows.iter().map(|r| (-r.value).max(1.0)).collect();
         let lambda = {
             let mut grad_v = vec![0.0; n];
             let mut hess = vec![[0.0; 3]; nseg];
-            let v0 = self.objective(&x, &mut grad_v, &mut hess);
+            let v0 = self.objective(x, &mut grad_v, &mut hess);
             let mut jt = vec![0.0; n];
             for (i, r) in rows.iter().enumerate() {
                 let (p0, p1) = self.row_points(i);
@@ -633,6 +668,147 @@ impl Program {
             let mu = (-num / den).max(START_GAP * v0 / m as f64);
             s.iter().map(|s| mu / s).collect::<Vec<f64>>()
         };
+        (s, lambda)
+    }
+
+    /// The warm start from the sweep's profile (module docs): the profile
+    /// backed off by [`WARM_BACK_OFF`], every row's slack at it, and the
+    /// multipliers of the rows the sweep holds tight (the tightest of a
+    /// segment's) closest to stationarity, grad V + J_A' lambda = 0 in
+    /// least squares (the normal equations J_A J_A' are tridiagonal, with a
+    /// corner on a flying lap), a tight top speed's from what its point
+    /// leaves; every multiplier at least mu / s with the gap
+    /// [`WARM_GAP`] V. `None` where the sweep has no positive profile or
+    /// the normal equations are singular.
+    fn warm_start(&self, sweep: &[f64]) -> Option<(Vec<f64>, SlacksAndMultipliers)> {
+        let n = self.npts;
+        let m = self.nrows();
+        let nseg = self.nseg();
+        let ff = self.first_free();
+        if nseg < 3 || sweep[ff..].iter().any(|&b| !(b > 0.0 && b.is_finite())) {
+            return None;
+        }
+        let mut rows = vec![Row::default(); m];
+        self.rows(sweep, &mut rows, None);
+        let mut grad_v = vec![0.0; n];
+        let mut hess = vec![[0.0; 3]; nseg];
+        self.objective(sweep, &mut grad_v, &mut hess);
+        let per = self.nlin + 1;
+        let tightness = |i: usize| rows[i].value / self.row_scale(i, &rows[i], sweep);
+        // The tightest tight row of every segment (usize::MAX: none) and
+        // its gradient, a fixed point's entry zero.
+        let mut pick = vec![usize::MAX; nseg];
+        let mut grad = vec![[0.0; 2]; nseg];
+        for j in 0..nseg {
+            let mut best = -WARM_TIGHT;
+            for i in j * per..(j + 1) * per {
+                let t = tightness(i);
+                if t >= best {
+                    best = t;
+                    pick[j] = i;
+                }
+            }
+            if pick[j] != usize::MAX {
+                let (p0, p1) = self.ends(j);
+                let g = rows[pick[j]].grad;
+                grad[j] = [
+                    if p0 >= ff { g[0] } else { 0.0 },
+                    if p1 >= ff { g[1] } else { 0.0 },
+                ];
+            }
+        }
+        let base = nseg * per;
+        let top_tight: Vec<bool> = (0..self.top.len())
+            .map(|k| tightness(base + k) >= -WARM_TIGHT)
+            .collect();
+        let mut normal = Tridiagonal::new(nseg, self.closed);
+        let mut rhs = vec![0.0; nseg];
+        for j in 0..nseg {
+            let (p0, p1) = self.ends(j);
+            if pick[j] == usize::MAX {
+                normal.diag[j] = 1.0;
+                continue;
+            }
+            let [g0, g1] = grad[j];
+            normal.diag[j] = g0 * g0 + g1 * g1;
+            rhs[j] = -(g0 * grad_v[p0] + g1 * grad_v[p1]);
+            let k = j + 1;
+            if k < nseg {
+                normal.off[j] = g1 * grad[k][0];
+            } else if self.closed {
+                normal.corner = grad[0][0] * g1;
+            }
+        }
+        if !normal.factor() {
+            return None;
+        }
+        let mut lambda_seg = vec![0.0; nseg];
+        normal.solve(&rhs, &mut lambda_seg);
+        let mut x = sweep.to_vec();
+        for v in x.iter_mut().skip(ff) {
+            *v *= 1.0 - WARM_BACK_OFF;
+        }
+        let v0 = self.objective(&x, &mut grad_v, &mut hess);
+        self.rows(&x, &mut rows, None);
+        let mu = WARM_GAP * v0 / m as f64;
+        let slack: Vec<f64> = rows
+            .iter()
+            .map(|r| (-r.value).max(f64::MIN_POSITIVE))
+            .collect();
+        let mut lambda: Vec<f64> = slack.iter().map(|s| mu / s).collect();
+        // What the segments' multipliers leave of every point's gradient.
+        let mut left = grad_v;
+        for j in 0..nseg {
+            if pick[j] != usize::MAX {
+                let (p0, p1) = self.ends(j);
+                lambda[pick[j]] = lambda[pick[j]].max(lambda_seg[j]);
+                left[p0] += lambda_seg[j] * grad[j][0];
+                left[p1] += lambda_seg[j] * grad[j][1];
+            }
+        }
+        for (k, &c) in self.top.iter().enumerate() {
+            let (i, p) = (base + k, ff + k);
+            if top_tight[k] && c > 0.0 {
+                lambda[i] = lambda[i].max(-left[p] / c);
+            }
+        }
+        Some((x, (slack, lambda)))
+    }
+
+    /// The interior-point iterations from the profile `x` (its fixed
+    /// points as they are, the free ones backed off into the interior),
+    /// until `stop` says.
+    pub(super) fn iterate(
+        &self,
+        x: Vec<f64>,
+        tolerance: f64,
+        max_iter: u32,
+        stop: Stop,
+    ) -> Option<Outcome> {
+        self.iterate_from(x, None, tolerance, max_iter, stop)
+    }
+
+    /// [`Program::iterate`] from the slacks and multipliers `warm` where
+    /// given (x as it is).
+    pub(super) fn iterate_from(
+        &self,
+        mut x: Vec<f64>,
+        warm: Option<SlacksAndMultipliers>,
+        tolerance: f64,
+        max_iter: u32,
+        stop: Stop,
+    ) -> Option<Outcome> {
+        let n = self.npts;
+        let m = self.nrows();
+        let ff = self.first_free();
+        let nvar = self.nvar();
+        if nvar < 3 {
+            return None;
+        }
+        let (s, lambda) = match warm {
+            Some(w) => w,
+            None => self.cold_start(&mut x),
+        };
         let mut state: Vec<RowState> = s
             .iter()
             .zip(&lambda)
@@ -642,7 +818,7 @@ impl Program {
                 ..RowState::default()
             })
             .collect();
-        drop((s, lambda, rows));
+        drop((s, lambda));
         let mut work = PointWork::new(n);
         let mut system = Tridiagonal::new(nvar, self.closed);
         let mut crossover_gap = match stop {

@@ -46,6 +46,13 @@ pub fn reduced_fallbacks() -> u64 {
     REDUCED_FALLBACKS.load(Ordering::Relaxed)
 }
 
+/// How many of the reduced method's solves found no certificate from the
+/// warm start at the sweep's profile and its multipliers, and started
+/// again from the cold start (`src/laptime/reduced.rs`), in this process.
+pub fn reduced_warm_misses() -> u64 {
+    reduced::warm_misses()
+}
+
 /// Solves the reduced method with the active-set crossover gave back to
 /// the conic methods, in this process.
 static ACTIVE_SET_FALLBACKS: AtomicU64 = AtomicU64::new(0);
