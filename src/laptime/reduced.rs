@@ -73,7 +73,7 @@ const WARM_TIGHT: f64 = 1e-9;
 
 /// The warm start's iteration limit; the cold start follows where it
 /// gives no certificate.
-const WARM_MAX_ITER: u32 = 40;
+const WARM_MAX_ITER: u32 = 20;
 
 /// Warm starts that gave no certificate (the cold start followed).
 static WARM_MISSES: AtomicU64 = AtomicU64::new(0);
@@ -490,6 +490,27 @@ impl Program {
         (m, r * m)
     }
 
+    /// The most b~ that segment j's rows allow at a steady b~ (b~_j =
+    /// b~_{j+1}), at most `cap`: the rows hold on the whole diagonal up to
+    /// it, since they hold at 0 (no force) and are convex.
+    fn steady_most(&self, j: usize, cap: f64) -> f64 {
+        let mut m = cap;
+        for r in &self.linear[j * self.nlin..(j + 1) * self.nlin] {
+            let c = r[0] + r[1];
+            if c > 0.0 {
+                m = m.min(r[2] / c);
+            }
+        }
+        let e = &self.ellipse[j];
+        let (ul, ua) = (e[0] + e[1], e[2] + e[3]);
+        let u = (ul * ul + ua * ua).sqrt();
+        let n = e[4] + e[5];
+        if u > n {
+            m = m.min(1.0 / (u - n));
+        }
+        m
+    }
+
     /// The most b~ at one end of segment j that its rows allow with `other`
     /// at the other end (`forward`: the end j + 1 given b~_j), at most `cap`.
     fn most_at_end(&self, j: usize, other: f64, forward: bool, cap: f64) -> f64 {
@@ -536,12 +557,26 @@ impl Program {
 
     /// The sweep's profile and every point's caps.
     pub(super) fn sweep_with_caps(&self) -> Sweep {
+        self.sweep_capped(true)
+    }
+
+    /// The sweep with every point capped at its segments' coasting speed
+    /// ([`Program::coasting_most`]: the warm start's) or, `coasting` false,
+    /// at their steady b~ (the cold start's: the one its iterations were
+    /// tuned on; from the coasting sweep the cold start jams on ETHZ's
+    /// standing start at N = 80 000, from this one it does not).
+    fn sweep_capped(&self, coasting: bool) -> Sweep {
         let cap = 1e6;
         let n = self.npts;
         let ff = self.first_free();
         let mut most = vec![cap; n];
         for j in 0..self.nseg() {
-            let (m0, m1) = self.coasting_most(j, cap);
+            let (m0, m1) = if coasting {
+                self.coasting_most(j, cap)
+            } else {
+                let m = self.steady_most(j, cap);
+                (m, m)
+            };
             let (p0, p1) = self.ends(j);
             most[p0] = most[p0].min(m0);
             most[p1] = most[p1].min(m1);
@@ -628,7 +663,8 @@ impl Program {
             }
             WARM_MISSES.fetch_add(1, Ordering::Relaxed);
         }
-        match self.iterate(sweep, tolerance, max_iter, stop)? {
+        let cold = self.sweep_capped(false).x;
+        match self.iterate(cold, tolerance, max_iter, stop)? {
             Outcome::Certified(answer) => Some(answer),
             Outcome::Iterate { .. } => None,
         }
