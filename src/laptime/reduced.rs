@@ -1473,6 +1473,115 @@ mod tests {
         }
     }
 
+    /// The program of a track's center line at `n` points.
+    fn center_line_program(name: &str, vehicle: &Vehicle, n: usize, mode: LapMode) -> Program {
+        let track = Track::builtin(name).unwrap();
+        let cs = CandidateSpace::for_track(&track).unwrap();
+        let path = cs.line(&vec![0.0; cs.dim()], n, mode).unwrap().path();
+        let der = PathDerivatives::new(&path, mode).unwrap();
+        let forces: Vec<_> = (0..der.segments())
+            .map(|j| dynamics::forces(vehicle, &der.segment(j)))
+            .collect();
+        Program::new(&der, vehicle, &forces, 1.0, None)
+    }
+
+    fn objective_at(program: &Program, x: &[f64]) -> f64 {
+        let mut grad = vec![0.0; x.len()];
+        let mut hess = vec![[0.0; 3]; program.nseg()];
+        program.objective(x, &mut grad, &mut hess)
+    }
+
+    #[test]
+    fn the_coasting_sweep_is_feasible_and_within_the_discretisations_error_of_the_optimum() {
+        // The optimum by the certified solve (KKT checked on the answer,
+        // to 1e-10); a feasible profile is never faster. The issue's own
+        // sweep was 7e-5 to 4e-3 slow at N = 1000 and 4e-7 to 1e-5 at
+        // N = 10 000; the steady-capped sweep, 1.1 % at both on ETHZ.
+        for (name, vehicle, mode) in [
+            ("ETHZ", Vehicle::orca(), LapMode::Standing),
+            ("ETHZ", Vehicle::orca(), LapMode::Flying),
+            ("Monza", Vehicle::preset("gt").unwrap(), LapMode::Flying),
+            ("UCB", Vehicle::f110(), LapMode::Standing),
+        ] {
+            for (n, bound) in [(1000, 4e-3), (10_000, 2e-5)] {
+                let program = center_line_program(name, &vehicle, n, mode);
+                let sweep = program.sweep();
+                let mut rows = vec![super::Row::default(); program.nrows()];
+                program.rows(&sweep, &mut rows, None);
+                for (i, r) in rows.iter().enumerate() {
+                    assert!(
+                        r.value <= 1e-9 * program.row_scale(i, r, &sweep),
+                        "{name} {n} {mode:?}: row {i} broken by {}",
+                        r.value
+                    );
+                }
+                let best = program.solve(1e-10, 200, Some(1e-5)).expect("certified");
+                let (vs, vo) = (
+                    objective_at(&program, &sweep),
+                    objective_at(&program, &best.x),
+                );
+                let gap = vs / vo - 1.0;
+                assert!(
+                    (-1e-9..=bound).contains(&gap),
+                    "{name} {n} {mode:?}: the sweep is {gap:e} off the optimum"
+                );
+                if name == "ETHZ" {
+                    let steady = program.sweep_capped(false).x;
+                    let old = objective_at(&program, &steady) / vo - 1.0;
+                    assert!(old > 5e-3, "{name} {n}: the steady caps' sweep {old:e}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_warm_start_certifies_the_cold_starts_optimum_in_fewer_iterations() {
+        use super::{Outcome, Stop};
+        let stop = Stop::Certify { crossover: None };
+        let (mut warm_total, mut cold_total, mut cold_misses) = (0, 0, 0);
+        for vehicle in Vehicle::presets() {
+            for name in ["ETHZ", "UCB", "Monza", "Norisring"] {
+                for mode in [LapMode::Standing, LapMode::Flying] {
+                    let program = center_line_program(name, &vehicle, 2000, mode);
+                    let case = format!("{name} {} {mode:?}", vehicle.name);
+                    let sweep = program.sweep();
+                    let (x, start) = program.warm_start(&sweep).expect("a warm start");
+                    let Some(Outcome::Certified(warm)) =
+                        program.iterate_from(x, Some(start), 1e-7, 40, stop)
+                    else {
+                        panic!("{case}: no certificate from the warm start");
+                    };
+                    // (The cold start can jam, where the caller's fallback
+                    // answers: at 1e-9 on the GT car's flying lap of the
+                    // 1:10 UCB track; at 1e-7 on none of these 40 cases,
+                    // which took 279 iterations warm and 573 cold.)
+                    let cold_sweep = program.sweep_capped(false).x;
+                    let Some(Outcome::Certified(cold)) =
+                        program.iterate(cold_sweep, 1e-7, 80, stop)
+                    else {
+                        cold_misses += 1;
+                        continue;
+                    };
+                    let (vw, vc) = (
+                        objective_at(&program, &warm.x),
+                        objective_at(&program, &cold.x),
+                    );
+                    assert!((vw - vc).abs() <= 2e-7 * vc, "{case}: {vw} against {vc}");
+                    warm_total += warm.iterations;
+                    cold_total += cold.iterations;
+                }
+            }
+        }
+        assert!(
+            cold_misses <= 4,
+            "{cold_misses} cold starts without a certificate"
+        );
+        assert!(
+            10 * warm_total <= 7 * cold_total,
+            "warm {warm_total} against cold {cold_total} iterations"
+        );
+    }
+
     #[test]
     fn the_sweeps_early_stop_gives_both_full_rounds_bit_for_bit() {
         for (name, vehicle) in [
