@@ -533,7 +533,15 @@ impl Program {
         let qb = 2.0 * (lf * l + af * a - nf * t);
         let qc = l * l + a * a - t * t;
         if qa > 0.0 {
-            let disc = qb * qb - 4.0 * qa * qc;
+            let mut disc = qb * qb - 4.0 * qa * qc;
+            // At a segment's coasting cap the interval of the other end is
+            // one point, and at large N the rounding of qb^2 - 4 qa qc
+            // (terms of order N^2 that cancel) can make it empty: a
+            // difference within rounding is that point (ETHZ's flying lap
+            // at N = 80 000 got a zero from it, and the warm start none).
+            if disc < 0.0 && -disc <= 1e-12 * qb * qb {
+                disc = 0.0;
+            }
             if disc < 0.0 {
                 return 0.0;
             }
