@@ -61,6 +61,9 @@ const START_GAP: f64 = 1.0;
 const JAM_STEP: f64 = 1e-2;
 const JAM_ITERATIONS: u32 = 2;
 
+/// The coasting caps' inset, relative to them ([`Program::coasting_most`]).
+const COASTING_INSET: f64 = 1e-9;
+
 /// The warm start's back-off of the sweep's profile, relative to it.
 const WARM_BACK_OFF: f64 = 1e-3;
 
@@ -487,6 +490,11 @@ impl Program {
         if u > n {
             m = m.min(1.0 / (u - n));
         }
+        // Just inside: at the point itself the other end's interval is one
+        // value, and at large N the rounding of the sweep's quadratic
+        // (terms of order N^2 that cancel) can make it empty (ETHZ's flying
+        // lap at N = 80 000 got b = 0 from it, and so no warm start).
+        let m = m * (1.0 - COASTING_INSET);
         (m, r * m)
     }
 
@@ -533,15 +541,7 @@ impl Program {
         let qb = 2.0 * (lf * l + af * a - nf * t);
         let qc = l * l + a * a - t * t;
         if qa > 0.0 {
-            let mut disc = qb * qb - 4.0 * qa * qc;
-            // At a segment's coasting cap the interval of the other end is
-            // one point, and at large N the rounding of qb^2 - 4 qa qc
-            // (terms of order N^2 that cancel) can make it empty: a
-            // difference within rounding is that point (ETHZ's flying lap
-            // at N = 80 000 got a zero from it, and the warm start none).
-            if disc < 0.0 && -disc <= 1e-12 * qb * qb {
-                disc = 0.0;
-            }
+            let disc = qb * qb - 4.0 * qa * qc;
             if disc < 0.0 {
                 return 0.0;
             }
