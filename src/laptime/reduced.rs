@@ -23,6 +23,14 @@
 //! nonlinear programs with slacks, g(b~) + s = 0, s, lambda >= 0 (J. Nocedal
 //! and S. J. Wright, *Numerical Optimization*, 2nd ed., 2006, ch. 19).
 //!
+//! It starts warm ([`Program::warm_start`]): from the forward-backward
+//! sweep, every point capped at its segments' coasting speed (5e-4 of the
+//! optimum's time at N = 1000, 5e-7 at N = 10 000), backed off into the
+//! interior, with the least-squares multipliers of the rows the sweep holds
+//! tight; 6-12 iterations where the cold start took 10-31 (Monza at
+//! N = 20 000: 7 against 27). Where that gives no certificate the cold
+//! start follows ([`Program::cold_start`]).
+//!
 //! The answer is checked before it is used (a KKT certificate on the
 //! returned point itself, not on the iterates' slacks): primal feasibility
 //! of every row, lambda >= 0, the stationarity residual and the
