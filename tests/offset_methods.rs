@@ -117,7 +117,11 @@ fn on_a_circle_the_minimum_time_line_is_the_inner_edge_at_the_margin() {
     let result = line_of(&track, &car(), &options(Method::Mintime, 200, margin));
     // The descent ends on its own, well inside its budget.
     assert_eq!(result.stop_reason, StopReason::Converged);
-    assert!(result.history.len() < 200);
+    assert!(
+        result.history.len() < 200,
+        "{} iterations",
+        result.history.len()
+    );
     let inner = r - (w - margin);
     for p in line_points(&result) {
         let radius = p[0].hypot(p[1]);

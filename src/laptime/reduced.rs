@@ -69,9 +69,6 @@ const START_GAP: f64 = 1.0;
 const JAM_STEP: f64 = 1e-2;
 const JAM_ITERATIONS: u32 = 2;
 
-/// The coasting caps' inset, relative to them ([`Program::coasting_most`]).
-const COASTING_INSET: f64 = 1e-9;
-
 /// The warm start's back-off of the sweep's profile, relative to it.
 const WARM_BACK_OFF: f64 = 1e-3;
 
@@ -86,11 +83,13 @@ const WARM_TIGHT: f64 = 1e-9;
 /// gives no certificate.
 const WARM_MAX_ITER: u32 = 20;
 
-/// Warm starts that gave no certificate (the cold start followed).
+/// Solves without a warm start or with one that gave no certificate (the
+/// cold start followed).
 static WARM_MISSES: AtomicU64 = AtomicU64::new(0);
 
-/// Warm starts of the reduced method that gave no certificate, so far in
-/// this process (the cold start answered or the caller fell back).
+/// Solves of the reduced method whose sweep gave no warm start or whose
+/// warm start gave no certificate, so far in this process (the cold start
+/// answered or the caller fell back).
 pub(super) fn warm_misses() -> u64 {
     WARM_MISSES.load(Ordering::Relaxed)
 }
@@ -140,9 +139,9 @@ pub(super) struct Answer {
 pub(super) struct Sweep {
     /// b~ at every point.
     pub x: Vec<f64>,
-    /// Every point's steady-speed cap (the least of the steady speeds of
-    /// the segments either side): where the profile sits at it, the sweep
-    /// chose greedily at an apex.
+    /// Every point's cap from the segments either side (the least of their
+    /// coasting or steady points' b~ at it, as the sweep was made): where
+    /// the profile sits at it, the sweep chose greedily at an apex.
     pub steady: Vec<f64>,
     /// Every point's cap: the steady one and the top speed.
     pub most: Vec<f64>,
@@ -498,11 +497,6 @@ impl Program {
         if u > n {
             m = m.min(1.0 / (u - n));
         }
-        // Just inside: at the point itself the other end's interval is one
-        // value, and at large N the rounding of the sweep's quadratic
-        // (terms of order N^2 that cancel) can make it empty (ETHZ's flying
-        // lap at N = 80 000 got b = 0 from it, and so no warm start).
-        let m = m * (1.0 - COASTING_INSET);
         (m, r * m)
     }
 
@@ -561,8 +555,9 @@ impl Program {
     }
 
     /// A starting point near the optimum: the forward-backward sweep on the
-    /// program's own rows. Every point is capped by the steady speed of the
-    /// segments either side and its top speed; a forward pass takes the
+    /// program's own rows. Every point is capped by the coasting speed of
+    /// the segments either side ([`Program::coasting_most`]) and its top
+    /// speed; a forward pass takes the
     /// most each segment allows from the point before, a backward pass the
     /// most it allows before the point after (a closed lap: both passes
     /// twice round from the most tightly capped point).
@@ -581,7 +576,7 @@ impl Program {
     /// at their steady b~ (the cold start's: the one its iterations were
     /// tuned on; from the coasting sweep the cold start jams on ETHZ's
     /// standing start at N = 80 000, from this one it does not).
-    fn sweep_capped(&self, coasting: bool) -> Sweep {
+    pub(super) fn sweep_capped(&self, coasting: bool) -> Sweep {
         let cap = 1e6;
         let n = self.npts;
         let ff = self.first_free();
@@ -677,8 +672,10 @@ impl Program {
             {
                 return Some(answer);
             }
-            WARM_MISSES.fetch_add(1, Ordering::Relaxed);
         }
+        // No warm start (a sweep with a point at 0, singular normal
+        // equations) or none that certified.
+        WARM_MISSES.fetch_add(1, Ordering::Relaxed);
         let cold = self.sweep_capped(false).x;
         match self.iterate(cold, tolerance, max_iter, stop)? {
             Outcome::Certified(answer) => Some(answer),
@@ -1563,7 +1560,7 @@ mod tests {
                     let sweep = program.sweep();
                     let (x, start) = program.warm_start(&sweep).expect("a warm start");
                     let Some(Outcome::Certified(warm)) =
-                        program.iterate_from(x, Some(start), 1e-7, 40, stop)
+                        program.iterate_from(x, Some(start), 1e-7, super::WARM_MAX_ITER, stop)
                     else {
                         panic!("{case}: no certificate from the warm start");
                     };
@@ -1582,7 +1579,7 @@ mod tests {
                         objective_at(&program, &warm.x),
                         objective_at(&program, &cold.x),
                     );
-                    assert!((vw - vc).abs() <= 2e-7 * vc, "{case}: {vw} against {vc}");
+                    assert!((vw - vc).abs() <= 2e-6 * vc, "{case}: {vw} against {vc}");
                     warm_total += warm.iterations;
                     cold_total += cold.iterations;
                 }

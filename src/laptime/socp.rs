@@ -46,9 +46,10 @@ pub fn reduced_fallbacks() -> u64 {
     REDUCED_FALLBACKS.load(Ordering::Relaxed)
 }
 
-/// How many of the reduced method's solves found no certificate from the
-/// warm start at the sweep's profile and its multipliers, and started
-/// again from the cold start (`src/laptime/reduced.rs`), in this process.
+/// How many of the reduced method's solves had no warm start from the
+/// sweep's profile and its multipliers (a sweep with a point at 0) or found
+/// no certificate from it, and started again from the cold start
+/// (`src/laptime/reduced.rs`), in this process.
 pub fn reduced_warm_misses() -> u64 {
     reduced::warm_misses()
 }

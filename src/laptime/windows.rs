@@ -73,7 +73,7 @@ pub(super) fn solve(program: &Program, tolerance: f64) -> Option<Answer> {
         x: sweep,
         steady,
         most,
-    } = program.sweep_with_caps();
+    } = program.sweep_capped(false);
     if sweep[ff..].iter().any(|&b| !(b > 0.0 && b.is_finite())) {
         return None;
     }
