@@ -183,7 +183,7 @@ fn single_case(case: &str) {
             );
         }
         eprintln!(
-            "{case}: {:.3} ms per solve; reduced warm starts without a certificate so far: {}",
+            "{case}: {:.3} ms per solve; reduced solves without a warm start or its certificate so far: {}",
             t0.elapsed().as_secs_f64() * 1e3 / k as f64,
             reduced_warm_misses()
         );

@@ -142,8 +142,8 @@ pub(super) struct Sweep {
     /// Every point's cap from the segments either side (the least of their
     /// coasting or steady points' b~ at it, as the sweep was made): where
     /// the profile sits at it, the sweep chose greedily at an apex.
-    pub steady: Vec<f64>,
-    /// Every point's cap: the steady one and the top speed.
+    pub segment_caps: Vec<f64>,
+    /// Every point's cap: its segments' and the top speed.
     pub most: Vec<f64>,
 }
 
@@ -557,25 +557,21 @@ impl Program {
     /// A starting point near the optimum: the forward-backward sweep on the
     /// program's own rows. Every point is capped by the coasting speed of
     /// the segments either side ([`Program::coasting_most`]) and its top
-    /// speed; a forward pass takes the
-    /// most each segment allows from the point before, a backward pass the
-    /// most it allows before the point after (a closed lap: both passes
-    /// twice round from the most tightly capped point).
+    /// speed; a forward pass takes the most each segment allows from the
+    /// point before, a backward pass the most it allows before the point
+    /// after (a closed lap: both passes twice round from the most tightly
+    /// capped point).
     #[inline(never)]
     pub(super) fn sweep(&self) -> Vec<f64> {
-        self.sweep_with_caps().x
+        self.sweep_capped(true).x
     }
 
-    /// The sweep's profile and every point's caps.
-    pub(super) fn sweep_with_caps(&self) -> Sweep {
-        self.sweep_capped(true)
-    }
-
-    /// The sweep with every point capped at its segments' coasting speed
-    /// ([`Program::coasting_most`]: the warm start's) or, `coasting` false,
-    /// at their steady b~ (the cold start's: the one its iterations were
-    /// tuned on; from the coasting sweep the cold start jams on ETHZ's
-    /// standing start at N = 80 000, from this one it does not).
+    /// The sweep's profile and every point's caps, every point capped at
+    /// its segments' coasting speed ([`Program::coasting_most`]: the warm
+    /// start's) or, `coasting` false, at their steady b~ (the cold start's:
+    /// the one its iterations were tuned on; from the coasting sweep the
+    /// cold start jams on ETHZ's standing start at N = 80 000, from this one
+    /// it does not).
     pub(super) fn sweep_capped(&self, coasting: bool) -> Sweep {
         let cap = 1e6;
         let n = self.npts;
@@ -592,13 +588,17 @@ impl Program {
             most[p0] = most[p0].min(m0);
             most[p1] = most[p1].min(m1);
         }
-        let steady = most.clone();
+        let segment_caps = most.clone();
         for (i, &c) in self.top.iter().enumerate() {
             most[ff + i] = most[ff + i].min(1.0 / c);
         }
         let mut x = most.clone();
         self.passes(&mut x, &most, None);
-        Sweep { x, steady, most }
+        Sweep {
+            x,
+            segment_caps,
+            most,
+        }
     }
 
     /// The sweep's forward and backward passes over `x` (which starts at
@@ -1614,7 +1614,7 @@ mod tests {
                     .map(|j| dynamics::forces(&vehicle, &der.segment(j)))
                     .collect();
                 let program = Program::new(&der, &vehicle, &forces, 1.0, None);
-                let sweep = program.sweep_with_caps();
+                let sweep = program.sweep_capped(true);
                 let most = &sweep.most;
                 // The sweep itself, and the passes from a standstill pinned
                 // just before the point they start from (caps of 1e6, the

@@ -71,7 +71,7 @@ pub(super) fn solve(program: &Program, tolerance: f64) -> Option<Answer> {
     let ff = program.first_free();
     let super::reduced::Sweep {
         x: sweep,
-        steady,
+        segment_caps: steady,
         most,
     } = program.sweep_capped(false);
     if sweep[ff..].iter().any(|&b| !(b > 0.0 && b.is_finite())) {
