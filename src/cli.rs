@@ -508,7 +508,7 @@ fn laptime(a: LaptimeArgs) -> Result<(), String> {
     })?;
     say!(
         "{}",
-        serde_json::to_string_pretty(&request.report(&answer)).map_err(|e| e.to_string())?
+        crate::report_json::to_string(&request.report(&answer)).map_err(|e| e.to_string())?
     );
     Ok(())
 }
@@ -674,7 +674,7 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
         if let Some(out) = &a.out {
             write_file(
                 out,
-                &serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?,
+                &crate::report_json::to_string(&report).map_err(|e| e.to_string())?,
             )?;
         }
         if let Some(csv) = &a.csv {
@@ -731,7 +731,7 @@ fn optimize_cmd(a: OptimizeArgs) -> Result<(), String> {
             .insert("warnings".into(), json!(warnings));
         write_file(
             out,
-            &serde_json::to_string_pretty(&v).map_err(|e| e.to_string())?,
+            &crate::report_json::to_string(&v).map_err(|e| e.to_string())?,
         )?;
     }
     if let Some(csv) = &a.csv {

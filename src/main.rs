@@ -1,6 +1,7 @@
 //! The `raceline` command: `laptime`, `optimize`, `tracks`, `serve`, `worker`.
 
 mod cli;
+mod report_json;
 
 use clap::Parser;
 

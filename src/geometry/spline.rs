@@ -83,9 +83,23 @@ impl Spline1 {
         }
     }
 
+    /// [`Spline1::interval`] of s, for an s at or past the one whose
+    /// interval `from` is (walked on from it; updated).
+    fn interval_after(&self, s: f64, from: &mut usize) -> usize {
+        let last = self.t.len() - 2;
+        while *from < last && self.t[*from + 1] <= s {
+            *from += 1;
+        }
+        *from
+    }
+
     /// Value, first and second derivative at s.
     fn eval(&self, s: f64) -> (f64, f64, f64) {
-        let i = self.interval(s);
+        self.eval_in(s, self.interval(s))
+    }
+
+    /// [`Spline1::eval`] in knot interval i.
+    fn eval_in(&self, s: f64, i: usize) -> (f64, f64, f64) {
         let h = self.t[i + 1] - self.t[i];
         let (y0, y1, m0, m1) = (self.y[i], self.y[i + 1], self.m[i], self.m[i + 1]);
         let a = self.t[i + 1] - s;
@@ -263,18 +277,36 @@ impl Spline2 {
     /// as its code does, stopping a millimetre short of the end.
     pub fn resample_open(&self, n: usize) -> Vec<SplinePoint> {
         let end = self.length() - 1e-3;
-        (0..n)
-            .map(|i| self.eval(end * i as f64 / (n - 1) as f64))
-            .collect()
+        self.eval_rising((0..n).map(|i| end * i as f64 / (n - 1) as f64))
     }
 
     /// n equally spaced points around a closed spline, starting at s = 0; the
     /// point after the last is the first again.
     pub fn resample_closed(&self, n: usize) -> Vec<SplinePoint> {
         let len = self.length();
-        (0..n)
-            .map(|i| self.eval(len * i as f64 / n as f64))
-            .collect()
+        self.eval_rising((0..n).map(|i| len * i as f64 / n as f64))
+    }
+
+    /// [`Spline2::eval`] at arc lengths that do not fall, in [0, length]
+    /// on a closed spline: the same points, each knot interval found by
+    /// walking on from the last one's instead of a search from the start.
+    fn eval_rising(&self, s: impl Iterator<Item = f64>) -> Vec<SplinePoint> {
+        let mut k = 0;
+        s.map(|s| {
+            if self.periodic && !(0.0..self.length()).contains(&s) {
+                return self.eval(s);
+            }
+            // x and y share their knots (the chord lengths).
+            let i = self.x.interval_after(s, &mut k);
+            let (x, dx, ddx) = self.x.eval_in(s, i);
+            let (y, dy, ddy) = self.y.eval_in(s, i);
+            SplinePoint {
+                pos: [x, y],
+                d1: [dx, dy],
+                d2: [ddx, ddy],
+            }
+        })
+        .collect()
     }
 
     /// Where the points of [`Spline2::resample_closed`] lie among the

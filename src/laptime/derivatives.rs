@@ -95,12 +95,14 @@ impl PathDerivatives {
             let ji = j as isize;
             d1.push(lin(&[(-1.0, p(ji)), (1.0, p(ji + 1))], 1.0 / d));
             let (offsets, coeffs, scale) = second_difference_stencil(j, n, mode);
-            let terms: Vec<(f64, Point)> = offsets
-                .iter()
-                .zip(coeffs)
-                .map(|(&o, &c)| (c, p(ji + o)))
-                .collect();
-            d2.push(lin(&terms, scale * inv_d2));
+            let mut sum = [0.0, 0.0];
+            for (&o, &c) in offsets.iter().zip(coeffs) {
+                let q = p(ji + o);
+                sum[0] += c * q[0];
+                sum[1] += c * q[1];
+            }
+            let scale = scale * inv_d2;
+            d2.push([sum[0] * scale, sum[1] * scale]);
         }
         let mut speed_scale = Vec::with_capacity(nseg);
         let mut tangent = Vec::with_capacity(nseg);

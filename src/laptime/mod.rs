@@ -233,7 +233,6 @@ fn profile(
     let mut segment_speed_mps = Vec::with_capacity(nseg);
     let mut segment_curvature_radpm = Vec::with_capacity(nseg);
     let mut active_limit = Vec::with_capacity(n);
-    let mut segment_forces = Vec::with_capacity(nseg);
     for j in 0..nseg {
         let (b0, b1) = (bn(j), bn(j + 1));
         let dt = 2.0 * d / (b0.sqrt() + b1.sqrt());
@@ -242,18 +241,17 @@ fn profile(
         segment_time_s.push(dt);
         s_m.push(s);
         time_s.push(t);
-        let f = dynamics::forces(vehicle, &der.segment(j));
+        let f = &sol.forces[j];
         force_long_n.push(f.force_long.at(b0, b1));
         force_lat_n.push(f.force_lat.at(b0, b1));
         accel_long_mps2.push(f.accel_long.at(b0, b1));
         accel_lat_mps2.push(f.accel_lat.at(b0, b1));
         segment_speed_mps.push(f.speed2.at(b0, b1).sqrt());
         segment_curvature_radpm.push(der.curvature(j));
-        segment_forces.push(f);
     }
     // Speed at a point: |S'| from the segments either side (one at an open end).
     let speed_mps: Vec<f64> = (0..n).map(|j| der.point_scale(j) * b[j].sqrt()).collect();
-    for (j, f) in segment_forces.iter().enumerate() {
+    for (j, f) in sol.forces.iter().enumerate() {
         let ends = [speed_mps[j], speed_mps[(j + 1) % n]];
         active_limit.push(dynamics::classify(vehicle, f, (bn(j), bn(j + 1)), ends));
     }

@@ -230,6 +230,9 @@ pub(super) struct Solution {
     pub fallbacks: u32,
     /// The method that answered (the last solve's, with a power limit).
     pub method: SolverMethod,
+    /// The forces of every segment as linear forms in b (the program's
+    /// rows were made from them; the profile's forces are read from them).
+    pub forces: Vec<SegmentForces<f64>>,
 }
 
 /// Triplets of a sparse matrix under construction.
@@ -367,8 +370,12 @@ pub(super) fn solve(
                 .into(),
         ));
     }
-    let mut sol = solve_once(der, vehicle, settings, None)?;
+    let forces: Vec<SegmentForces<f64>> = (0..nseg)
+        .map(|j| dynamics::forces(vehicle, &der.segment(j)))
+        .collect();
+    let mut sol = solve_once(der, vehicle, &forces, settings, None)?;
     if vehicle.power_max.is_none() {
+        sol.forces = forces;
         return Ok(sol);
     }
     let mut previous = f64::INFINITY;
@@ -378,7 +385,7 @@ pub(super) fn solve(
         let tangent: Vec<f64> = (0..nseg)
             .map(|j| (0.5 * (sol.b[j] + sol.b[(j + 1) % sol.b.len()])).max(floor))
             .collect();
-        sol = solve_once(der, vehicle, settings, Some(tangent))?;
+        sol = solve_once(der, vehicle, &forces, settings, Some(tangent))?;
         iterations += sol.iterations;
         solves += 1;
         fallbacks += sol.fallbacks;
@@ -392,6 +399,7 @@ pub(super) fn solve(
     sol.iterations = iterations;
     sol.solves = solves;
     sol.fallbacks = fallbacks;
+    sol.forces = forces;
     Ok(sol)
 }
 
@@ -399,6 +407,7 @@ pub(super) fn solve(
 fn solve_once(
     der: &PathDerivatives,
     vehicle: &Vehicle,
+    forces: &[SegmentForces<f64>],
     settings: &SolverSettings,
     power_tangent: Option<Vec<f64>>,
 ) -> Result<Solution, LaptimeError> {
@@ -428,12 +437,9 @@ fn solve_once(
         settings.scale_variables && settings.scale_standing_start,
     );
     let sb = |p: usize| scale[p % npts];
-    let forces: Vec<SegmentForces<f64>> = (0..nseg)
-        .map(|j| dynamics::forces(vehicle, &der.segment(j)))
-        .collect();
     let mut fallbacks = 0;
     if settings.reduced || settings.active_set || settings.windows {
-        let program = reduced::Program::new(der, vehicle, &forces, beta, power_tangent.as_deref());
+        let program = reduced::Program::new(der, vehicle, forces, beta, power_tangent.as_deref());
         let mut answer = None;
         if settings.windows {
             answer = windows::solve(&program, REDUCED_TOLERANCE);
@@ -476,6 +482,7 @@ fn solve_once(
                     beta,
                     fallbacks,
                     method: SolverMethod::Reduced,
+                    forces: Vec::new(),
                 });
             }
             None => fallbacks = 1,
@@ -686,6 +693,7 @@ fn solve_once(
         beta,
         fallbacks,
         method,
+        forces: Vec::new(),
     })
 }
 
