@@ -152,8 +152,12 @@ fn the_banded_and_default_solvers_agree_with_clarabel_on_every_reference_path() 
     };
     let clarabel = SolverSettings::clarabel(1e-8);
     let before = banded_fallbacks();
-    // The gradients' bounds: measured 4.2e-4 (banded) and 5.2e-4 (default).
-    for (name, settings, grad_bound) in [("banded", &banded, 5e-4), ("default", &default, 6e-4)] {
+    // The gradients' bounds: measured 4.2e-4 (banded) and 6.1e-4 (default;
+    // 5.2e-4 before its full last steps, issue 28's ninth session). The
+    // worst, UCB's center line standing with the F110 car, is Clarabel's
+    // own: against Clarabel at 1e-11 the default's gradient is 2.8e-4 off,
+    // Clarabel's at 1e-8 8.4e-4.
+    for (name, settings, grad_bound) in [("banded", &banded, 5e-4), ("default", &default, 7e-4)] {
         let (mut worst_time, mut worst_speed, mut worst_grad) = (0.0f64, 0.0f64, 0.0f64);
         for case in cases() {
             let track = Track::builtin(case["track"].as_str().unwrap()).unwrap();

@@ -69,11 +69,35 @@ const START_GAP: f64 = 1.0;
 const JAM_STEP: f64 = 1e-2;
 const JAM_ITERATIONS: u32 = 2;
 
-/// The warm start's back-off of the sweep's profile, relative to it.
+/// The warm start's back-off of the sweep's profile, relative to it, at
+/// N = 1000 points and below ([`warm_back_off`]).
 const WARM_BACK_OFF: f64 = 1e-3;
 
-/// The warm start's complementarity gap, relative to V.
+/// The warm start's back-off at `n` points: [`WARM_BACK_OFF`] (1000 / n)^1.5,
+/// at least 1e-6. The sweep comes closer to the optimum the finer the path
+/// (its gap falls as N^-2), and a back-off larger than it costs
+/// iterations: over 84 solves (7 tracks x ORCA, GT x 1000 / 5000 / 20 000
+/// points x standing, flying) the best fixed back-off was 1e-3 at 1000
+/// points (455 iterations), 1e-4 at 5000 (396), 1e-5 at 20 000 (390
+/// against 686 at 1e-3); this rule 455 / 394 / 386, exponents 1 and 2
+/// 1270 and 1256 in all against its 1235.
+fn warm_back_off(n: usize) -> f64 {
+    (WARM_BACK_OFF * (1000.0 / n as f64).powf(1.5)).clamp(1e-6, WARM_BACK_OFF)
+}
+
+/// The warm start's complementarity gap, relative to V, at N = 1000
+/// points and below ([`warm_gap`]).
 const WARM_GAP: f64 = 0.3;
+
+/// The warm start's gap at `n` points: [`WARM_GAP`] min(1, 1000 / n). The
+/// finer the path, the closer the sweep's start, and the less gap it
+/// needs: over the 84 solves of [`warm_back_off`] (with it) 1116
+/// iterations at 0.3 throughout, 1063 with this rule ((1000 / n)^0.5 and
+/// ^1.5: 1080, 1070); a fixed 0.03 took 304 at 20 000 points against 340,
+/// but 507 at 1000 against 429.
+fn warm_gap(n: usize) -> f64 {
+    WARM_GAP * (1000.0 / n as f64).min(1.0)
+}
 
 /// A row the sweep holds within this much of its size is tight (for the
 /// warm start's multipliers).
@@ -326,7 +350,9 @@ impl Program {
 
     /// The points (indices into x over all points) of segment j's two ends.
     pub(super) fn ends(&self, j: usize) -> (usize, usize) {
-        (j, (j + 1) % self.npts)
+        // (j + 1) mod npts without the division (j < npts).
+        let next = j + 1;
+        (j, if next == self.npts { 0 } else { next })
     }
 
     /// Every row's value and gradient at x (over all points); with `lambda`,
@@ -794,12 +820,13 @@ impl Program {
         let mut lambda_seg = vec![0.0; nseg];
         normal.solve(&rhs, &mut lambda_seg);
         let mut x = sweep.to_vec();
+        let back_off = warm_back_off(n);
         for v in x.iter_mut().skip(ff) {
-            *v *= 1.0 - WARM_BACK_OFF;
+            *v *= 1.0 - back_off;
         }
         let v0 = self.objective(&x, &mut grad_v, &mut hess);
         self.rows(&x, &mut rows, None);
-        let mu = WARM_GAP * v0 / m as f64;
+        let mu = warm_gap(n) * v0 / m as f64;
         let slack: Vec<f64> = rows
             .iter()
             .map(|r| (-r.value).max(f64::MIN_POSITIVE))
@@ -897,9 +924,17 @@ impl Program {
                 && self.primal_residual(&x, &state) <= tolerance
                 && self.stationarity(&x, &work.rd, v) <= 10.0 * tolerance
             {
-                let (_, lambda) = slacks_and_multipliers(&state);
+                // The rows, V and rd were evaluated at x itself.
+                let row = |i: usize| {
+                    let r = &state[i];
+                    let row = Row {
+                        value: r.value,
+                        grad: r.g,
+                    };
+                    (row, r.lambda)
+                };
                 return self
-                    .certify(&x, &lambda, tolerance, iter)
+                    .certified(&x, row, &work.rd, v, tolerance, iter)
                     .map(Outcome::Certified);
             }
             if !(v.is_finite() && gap.is_finite()) {
@@ -944,7 +979,14 @@ impl Program {
             let mu = gap / m as f64;
             let (a, _) = self.direction::<false>(&x, &mut state, &mut work, &system, sigma * mu);
             // The step itself is taken by the next evaluation.
-            alpha = (STEP_FRACTION * a).min(1.0);
+            // The fraction to the boundary, 1 - gap / V but at most
+            // STEP_FRACTION short of it (J. Nocedal and S. J. Wright, 2006,
+            // eq. 19.9, tau = max(tau_min, 1 - mu)): at 0.99 throughout,
+            // every residual fell by at most 100 a step (the headline
+            // solve's stationarity 1.9e4 -> 9e-8 in six steps), one step
+            // fewer in many solves (module docs).
+            let tau = (1.0 - gap / v).max(STEP_FRACTION);
+            alpha = (tau * a).min(1.0);
         }
         None
     }
@@ -994,6 +1036,7 @@ impl Program {
             r.s += alpha * r.ds;
             r.lambda += alpha * r.dl;
             let [g0, g1] = row.grad;
+            r.value = row.value;
             r.g = row.grad;
             r.rp = row.value + r.s;
             r.inv_s = 1.0 / r.s;
@@ -1243,26 +1286,45 @@ impl Program {
     ) -> Option<Answer> {
         let n = self.npts;
         let m = self.nrows();
-        let ff = self.first_free();
         let mut rows = vec![Row::default(); m];
         let mut grad_v = vec![0.0; n];
         let mut hess = vec![[0.0; 3]; self.nseg()];
         let v = self.objective(x, &mut grad_v, &mut hess);
         self.rows(x, &mut rows, None);
-        let mut rd = grad_v.clone();
-        let mut gap = 0.0;
+        let mut rd = grad_v;
         for (i, r) in rows.iter().enumerate() {
-            if r.value > tolerance * self.row_scale(i, r, x) || lambda[i] < 0.0 {
-                return None;
-            }
-            gap += lambda[i] * (-r.value).max(0.0);
             let (p0, p1) = self.row_points(i);
             rd[p0] += lambda[i] * r.grad[0];
             if p1 != p0 {
                 rd[p1] += lambda[i] * r.grad[1];
             }
         }
-        let stationarity = self.stationarity(x, &rd, v);
+        self.certified(x, |i| (rows[i], lambda[i]), &rd, v, tolerance, iter)
+    }
+
+    /// [`Program::certify`] from every row's value, gradient and
+    /// multiplier at x (`row`), the dual residual rd = grad V + J' lambda
+    /// and V there.
+    fn certified(
+        &self,
+        x: &[f64],
+        row: impl Fn(usize) -> (Row, f64),
+        rd: &[f64],
+        v: f64,
+        tolerance: f64,
+        iter: u32,
+    ) -> Option<Answer> {
+        let m = self.nrows();
+        let ff = self.first_free();
+        let mut gap = 0.0;
+        for i in 0..m {
+            let (r, lambda) = row(i);
+            if r.value > tolerance * self.row_scale(i, &r, x) || lambda < 0.0 {
+                return None;
+            }
+            gap += lambda * (-r.value).max(0.0);
+        }
+        let stationarity = self.stationarity(x, rd, v);
         if !(gap <= 10.0 * tolerance * v && stationarity <= 10.0 * tolerance) {
             return None;
         }
@@ -1278,9 +1340,13 @@ impl Program {
         let nb = self.nvar();
         let mut z = vec![0.0; nlin * nseg + ntop + 3 * nseg + 3 * nb + 3 * nseg];
         for j in 0..nseg {
-            z[nlin * j..nlin * (j + 1)].copy_from_slice(&lambda[j * per..j * per + nlin]);
+            for k in 0..nlin {
+                z[nlin * j + k] = row(j * per + k).1;
+            }
         }
-        z[nlin * nseg..nlin * nseg + ntop].copy_from_slice(&lambda[nseg * per..]);
+        for k in 0..ntop {
+            z[nlin * nseg + k] = row(nseg * per + k).1;
+        }
         let base = nlin * nseg + ntop;
         for j in 0..nseg {
             let (p0, p1) = self.ends(j);
@@ -1288,7 +1354,7 @@ impl Program {
             let t = 1.0 + e[4] * x[p0] + e[5] * x[p1];
             let ql = (e[0] * x[p0] + e[1] * x[p1]) / t;
             let qa = (e[2] * x[p0] + e[3] * x[p1]) / t;
-            let l = lambda[j * per + nlin];
+            let l = row(j * per + nlin).1;
             z[base + 3 * j] = l * (ql * ql + qa * qa + 1.0);
             z[base + 3 * j + 1] = -2.0 * l * ql;
             z[base + 3 * j + 2] = -2.0 * l * qa;
@@ -1308,6 +1374,8 @@ struct RowState {
     s: f64,
     /// The multiplier.
     lambda: f64,
+    /// The row's value at the iterate.
+    value: f64,
     /// The gradient in the row's two points (the second 0 for a point's row).
     g: [f64; 2],
     /// The primal residual g + s.
