@@ -26,10 +26,12 @@
 //! It starts warm ([`Program::warm_start`]): from the forward-backward
 //! sweep, every point capped at its segments' coasting speed (5e-4 of the
 //! optimum's time at N = 1000, 5e-7 at N = 10 000), backed off into the
-//! interior, with the least-squares multipliers of the rows the sweep holds
-//! tight; 6-12 iterations where the cold start took 10-31 (Monza at
-//! N = 20 000: 7 against 27). Where that gives no certificate the cold
-//! start follows ([`Program::cold_start`]).
+//! interior by less the finer the path ([`warm_back_off`]), every row's
+//! multiplier mu / s at a gap that falls with N as well ([`warm_gap`]);
+//! the fraction to the boundary goes to 1 with the gap. Monza's center
+//! line at N = 20 000 (flying, ORCA): 4 iterations, where the cold start
+//! took 27. Where that gives no certificate the cold start follows
+//! ([`Program::cold_start`]).
 //!
 //! The answer is checked before it is used (a KKT certificate on the
 //! returned point itself, not on the iterates' slacks): primal feasibility
@@ -98,10 +100,6 @@ const WARM_GAP: f64 = 0.3;
 fn warm_gap(n: usize) -> f64 {
     WARM_GAP * (1000.0 / n as f64).min(1.0)
 }
-
-/// A row the sweep holds within this much of its size is tight (for the
-/// warm start's multipliers).
-const WARM_TIGHT: f64 = 1e-9;
 
 /// The warm start's iteration limit; the cold start follows where it
 /// gives no certificate.
@@ -265,12 +263,20 @@ impl Program {
 
     /// The program with its table of the points every row touches.
     fn with_row_points(mut self) -> Program {
-        self.row_points = (0..self.nrows())
-            .map(|i| {
-                let (p0, p1) = self.points_of_row(i);
-                [p0, p1]
-            })
-            .collect();
+        // Segment by segment (what points_of_row gives, without its
+        // division per row).
+        let mut table = Vec::with_capacity(self.nrows());
+        for j in 0..self.nseg() {
+            let (p0, p1) = self.ends(j);
+            table.extend(std::iter::repeat_n([p0, p1], self.nlin + 1));
+        }
+        let ff = self.first_free();
+        table.extend((0..self.top.len()).map(|k| [ff + k, ff + k]));
+        debug_assert!((0..self.nrows()).all(|i| {
+            let (p0, p1) = self.points_of_row(i);
+            table[i] == [p0, p1]
+        }));
+        self.row_points = table;
         self
     }
 
@@ -377,16 +383,17 @@ impl Program {
                     grad: [r[0], r[1]],
                 };
             }
-            let lambda_e = hess
-                .as_ref()
-                .map_or(0.0, |(lambda, _)| lambda[j * per + self.nlin]);
-            let (row, curvature) = self.ellipse_at(j, x0, x1, lambda_e);
-            out[j * per + self.nlin] = row;
-            if let Some((_, h)) = hess.as_mut() {
-                for (h, c) in h[j].iter_mut().zip(curvature) {
-                    *h += c;
+            out[j * per + self.nlin] = match hess.as_mut() {
+                Some((lambda, h)) => {
+                    let lambda_e = lambda[j * per + self.nlin];
+                    let (row, curvature) = self.ellipse_at(j, x0, x1, lambda_e);
+                    for (h, c) in h[j].iter_mut().zip(curvature) {
+                        *h += c;
+                    }
+                    row
                 }
-            }
+                None => self.ellipse_row(j, x0, x1).0,
+            };
         }
         let base = self.nseg() * per;
         let ff = self.first_free();
@@ -402,6 +409,24 @@ impl Program {
     /// its Hessian (d00, d01, d11).
     #[inline(always)]
     fn ellipse_at(&self, j: usize, x0: f64, x1: f64, lambda: f64) -> (Row, [f64; 3]) {
+        let (row, [ql, qa, inv_t]) = self.ellipse_row(j, x0, x1);
+        let e = &self.ellipse[j];
+        // Hessian (2 / t) (wl wl' + wa wa'), w = du - (u / t) dt.
+        let c = 2.0 * lambda * inv_t;
+        let wl = [e[0] - ql * e[4], e[1] - ql * e[5]];
+        let wa = [e[2] - qa * e[4], e[3] - qa * e[5]];
+        let curvature = [
+            c * (wl[0] * wl[0] + wa[0] * wa[0]),
+            c * (wl[0] * wl[1] + wa[0] * wa[1]),
+            c * (wl[1] * wl[1] + wa[1] * wa[1]),
+        ];
+        (row, curvature)
+    }
+
+    /// Segment j's friction-ellipse row at (x0, x1), and the (long / t,
+    /// lat / t, 1 / t) it was made of.
+    #[inline(always)]
+    fn ellipse_row(&self, j: usize, x0: f64, x1: f64) -> (Row, [f64; 3]) {
         let e = &self.ellipse[j];
         let long = e[0] * x0 + e[1] * x1;
         let lat = e[2] * x0 + e[3] * x1;
@@ -418,29 +443,25 @@ impl Program {
                 2.0 * (ql * e[1] + qa * e[3]) - dt * e[5],
             ],
         };
-        // Hessian (2 / t) (wl wl' + wa wa'), w = du - (u / t) dt.
-        let c = 2.0 * lambda * inv_t;
-        let wl = [e[0] - ql * e[4], e[1] - ql * e[5]];
-        let wa = [e[2] - qa * e[4], e[3] - qa * e[5]];
-        let curvature = [
-            c * (wl[0] * wl[0] + wa[0] * wa[0]),
-            c * (wl[0] * wl[1] + wa[0] * wa[1]),
-            c * (wl[1] * wl[1] + wa[1] * wa[1]),
-        ];
-        (row, curvature)
+        (row, [ql, qa, inv_t])
     }
 
     /// The size of row i's terms at x, 1 + |grad| . |x| (the rows' right-hand
     /// sides are of order 1): primal residuals are relative to it, since
     /// the rows' coefficients grow with N (the acceleration's 1 / (2 d)).
     pub(super) fn row_scale(&self, i: usize, r: &Row, x: &[f64]) -> f64 {
+        self.row_scale_of(i, r.grad, x)
+    }
+
+    /// [`Program::row_scale`] of row i with gradient `grad`.
+    fn row_scale_of(&self, i: usize, grad: [f64; 2], x: &[f64]) -> f64 {
         let [p0, p1] = self.row_points[i];
         let second = if p1 != p0 {
-            (r.grad[1] * x[p1]).abs()
+            (grad[1] * x[p1]).abs()
         } else {
             0.0
         };
-        1.0 + (r.grad[0] * x[p0]).abs() + second
+        1.0 + (grad[0] * x[p0]).abs() + second
     }
 
     /// The points row i touches (from the table).
@@ -464,29 +485,57 @@ impl Program {
 
     /// V, its gradient (over all points) and its Hessian per segment.
     pub(super) fn objective(&self, x: &[f64], grad: &mut [f64], hess: &mut [[f64; 3]]) -> f64 {
+        self.objective_with::<true>(x, grad, hess)
+    }
+
+    /// V and its gradient (over all points).
+    fn value_and_gradient(&self, x: &[f64], grad: &mut [f64]) -> f64 {
+        self.objective_with::<false>(x, grad, &mut [])
+    }
+
+    /// V alone.
+    fn value(&self, x: &[f64]) -> f64 {
+        (0..self.nseg())
+            .map(|j| {
+                let (p0, p1) = self.ends(j);
+                1.0 / (x[p0].sqrt() + x[p1].sqrt())
+            })
+            .sum()
+    }
+
+    /// V, its gradient and (with `HESS`) its Hessian per segment.
+    fn objective_with<const HESS: bool>(
+        &self,
+        x: &[f64],
+        grad: &mut [f64],
+        hess: &mut [[f64; 3]],
+    ) -> f64 {
         grad.iter_mut().for_each(|g| *g = 0.0);
         let mut v = 0.0;
         let ff = self.first_free();
-        for (j, hess_j) in hess.iter_mut().enumerate() {
+        #[allow(clippy::needless_range_loop)] // hess is empty without HESS
+        for j in 0..self.nseg() {
             let (p0, p1) = self.ends(j);
             let (r0, r1) = (x[p0].sqrt(), x[p1].sqrt());
             let sum = r0 + r1;
             let h = 1.0 / sum;
             v += h;
             let h2 = h * h;
-            let h3 = h2 * h;
             // d/dx of 1 / (r0 + r1) = -h^2 / (2 r).
-            let mut hj = [0.0; 3];
             if p0 >= ff {
                 grad[p0] -= 0.5 * h2 / r0;
-                hj[0] = 0.5 * h3 / x[p0] + 0.25 * h2 / (x[p0] * r0);
             }
             grad[p1] -= 0.5 * h2 / r1;
-            hj[2] = 0.5 * h3 / x[p1] + 0.25 * h2 / (x[p1] * r1);
-            if p0 >= ff {
-                hj[1] = 0.5 * h3 / (r0 * r1);
+            if HESS {
+                let h3 = h2 * h;
+                let mut hj = [0.0; 3];
+                if p0 >= ff {
+                    hj[0] = 0.5 * h3 / x[p0] + 0.25 * h2 / (x[p0] * r0);
+                    hj[1] = 0.5 * h3 / (r0 * r1);
+                }
+                hj[2] = 0.5 * h3 / x[p1] + 0.25 * h2 / (x[p1] * r1);
+                hess[j] = hj;
             }
-            *hess_j = hj;
         }
         v
     }
@@ -692,15 +741,15 @@ impl Program {
     ) -> Option<Answer> {
         let sweep = self.sweep();
         let stop = Stop::Certify { crossover };
-        if let Some((x, warm)) = self.warm_start(&sweep) {
+        if let Some((x, mu)) = self.warm_start(&sweep) {
             if let Some(Outcome::Certified(answer)) =
-                self.iterate_from(x, Some(warm), tolerance, WARM_MAX_ITER.min(max_iter), stop)
+                self.iterate_warm(x, mu, tolerance, WARM_MAX_ITER.min(max_iter), stop)
             {
                 return Some(answer);
             }
         }
-        // No warm start (a sweep with a point at 0, singular normal
-        // equations) or none that certified.
+        // No warm start (a sweep with a point at 0) or none that
+        // certified.
         WARM_MISSES.fetch_add(1, Ordering::Relaxed);
         let cold = self.sweep_capped(false).x;
         match self.iterate(cold, tolerance, max_iter, stop)? {
@@ -747,108 +796,35 @@ impl Program {
     }
 
     /// The warm start from the sweep's profile (module docs): the profile
-    /// backed off by [`WARM_BACK_OFF`], every row's slack at it, and the
-    /// multipliers of the rows the sweep holds tight (the tightest of a
-    /// segment's) closest to stationarity, grad V + J_A' lambda = 0 in
-    /// least squares (the normal equations J_A J_A' are tridiagonal, with a
-    /// corner on a flying lap), a tight top speed's from what its point
-    /// leaves; every multiplier at least mu / s with the gap
-    /// [`WARM_GAP`] V. `None` where the sweep has no positive profile or
-    /// the normal equations are singular.
-    fn warm_start(&self, sweep: &[f64]) -> Option<(Vec<f64>, SlacksAndMultipliers)> {
+    /// backed off by [`warm_back_off`], every row's slack s its value's
+    /// there (taken by the first evaluation) and its multiplier mu / s,
+    /// mu the gap [`warm_gap`] of V at the sweep per row: a point on the
+    /// central path's complementarity, whatever its stationarity. `None`
+    /// where the sweep has no positive profile.
+    ///
+    /// Until the ninth session the multipliers of the rows the sweep holds
+    /// tight came from least squares (grad V + J_A' lambda = 0, the normal
+    /// equations tridiagonal), a tight top speed's from what its point
+    /// left, each at least mu / s; over the 84 solves of [`warm_back_off`]
+    /// none came out above mu / s but a top speed's on one (its lap time
+    /// the same to 1e-12, the iterations the same in all 84), so they went,
+    /// and with them a pass over the rows at the sweep and the normal
+    /// equations (6 M of the headline solve's 91 M instructions).
+    fn warm_start(&self, sweep: &[f64]) -> Option<(Vec<f64>, f64)> {
         let n = self.npts;
-        let m = self.nrows();
-        let nseg = self.nseg();
         let ff = self.first_free();
-        if nseg < 3 || sweep[ff..].iter().any(|&b| !(b > 0.0 && b.is_finite())) {
+        if self.nseg() < 3 || sweep[ff..].iter().any(|&b| !(b > 0.0 && b.is_finite())) {
             return None;
         }
-        let mut rows = vec![Row::default(); m];
-        self.rows(sweep, &mut rows, None);
-        let mut grad_v = vec![0.0; n];
-        let mut hess = vec![[0.0; 3]; nseg];
-        self.objective(sweep, &mut grad_v, &mut hess);
-        let per = self.nlin + 1;
-        let tightness = |i: usize| rows[i].value / self.row_scale(i, &rows[i], sweep);
-        // The tightest tight row of every segment (usize::MAX: none) and
-        // its gradient, a fixed point's entry zero.
-        let mut pick = vec![usize::MAX; nseg];
-        let mut grad = vec![[0.0; 2]; nseg];
-        for j in 0..nseg {
-            let mut best = -WARM_TIGHT;
-            for i in j * per..(j + 1) * per {
-                let t = tightness(i);
-                if t >= best {
-                    best = t;
-                    pick[j] = i;
-                }
-            }
-            if pick[j] != usize::MAX {
-                let (p0, p1) = self.ends(j);
-                let g = rows[pick[j]].grad;
-                grad[j] = [
-                    if p0 >= ff { g[0] } else { 0.0 },
-                    if p1 >= ff { g[1] } else { 0.0 },
-                ];
-            }
-        }
-        let base = nseg * per;
-        let top_tight: Vec<bool> = (0..self.top.len())
-            .map(|k| tightness(base + k) >= -WARM_TIGHT)
-            .collect();
-        let mut normal = Tridiagonal::new(nseg, self.closed);
-        let mut rhs = vec![0.0; nseg];
-        for j in 0..nseg {
-            let (p0, p1) = self.ends(j);
-            if pick[j] == usize::MAX {
-                normal.diag[j] = 1.0;
-                continue;
-            }
-            let [g0, g1] = grad[j];
-            normal.diag[j] = g0 * g0 + g1 * g1;
-            rhs[j] = -(g0 * grad_v[p0] + g1 * grad_v[p1]);
-            let k = j + 1;
-            if k < nseg {
-                normal.off[j] = g1 * grad[k][0];
-            } else if self.closed {
-                normal.corner = grad[0][0] * g1;
-            }
-        }
-        if !normal.factor() {
-            return None;
-        }
-        let mut lambda_seg = vec![0.0; nseg];
-        normal.solve(&rhs, &mut lambda_seg);
-        let mut x = sweep.to_vec();
+        // V at the sweep, not at x: they differ by the back-off (1e-3 at
+        // most).
+        let mu = warm_gap(n) * self.value(sweep) / self.nrows() as f64;
         let back_off = warm_back_off(n);
+        let mut x = sweep.to_vec();
         for v in x.iter_mut().skip(ff) {
             *v *= 1.0 - back_off;
         }
-        let v0 = self.objective(&x, &mut grad_v, &mut hess);
-        self.rows(&x, &mut rows, None);
-        let mu = warm_gap(n) * v0 / m as f64;
-        let slack: Vec<f64> = rows
-            .iter()
-            .map(|r| (-r.value).max(f64::MIN_POSITIVE))
-            .collect();
-        let mut lambda: Vec<f64> = slack.iter().map(|s| mu / s).collect();
-        // What the segments' multipliers leave of every point's gradient.
-        let mut left = grad_v;
-        for j in 0..nseg {
-            if pick[j] != usize::MAX {
-                let (p0, p1) = self.ends(j);
-                lambda[pick[j]] = lambda[pick[j]].max(lambda_seg[j]);
-                left[p0] += lambda_seg[j] * grad[j][0];
-                left[p1] += lambda_seg[j] * grad[j][1];
-            }
-        }
-        for (k, &c) in self.top.iter().enumerate() {
-            let (i, p) = (base + k, ff + k);
-            if top_tight[k] && c > 0.0 {
-                lambda[i] = lambda[i].max(-left[p] / c);
-            }
-        }
-        Some((x, (slack, lambda)))
+        Some((x, mu))
     }
 
     /// The interior-point iterations from the profile `x` (its fixed
@@ -861,15 +837,39 @@ impl Program {
         max_iter: u32,
         stop: Stop,
     ) -> Option<Outcome> {
-        self.iterate_from(x, None, tolerance, max_iter, stop)
+        let mut x = x;
+        if self.nvar() < 3 {
+            return None;
+        }
+        let start = self.cold_start(&mut x);
+        self.run(x, start, None, tolerance, max_iter, stop)
     }
 
-    /// [`Program::iterate`] from the slacks and multipliers `warm` where
-    /// given (x as it is).
-    pub(super) fn iterate_from(
+    /// [`Program::iterate`] from the warm start of [`Program::warm_start`]:
+    /// x as it is, the rows' slacks their values' there and their
+    /// multipliers mu / s.
+    pub(super) fn iterate_warm(
+        &self,
+        x: Vec<f64>,
+        mu: f64,
+        tolerance: f64,
+        max_iter: u32,
+        stop: Stop,
+    ) -> Option<Outcome> {
+        // (Placeholders: the first evaluation sets both.)
+        let m = self.nrows();
+        let start = (vec![f64::NAN; m], vec![0.0; m]);
+        self.run(x, start, Some(mu), tolerance, max_iter, stop)
+    }
+
+    /// The iterations from x, the rows' slacks and multipliers `start`;
+    /// with `first_mu`, the slacks are the rows' values at x (the first
+    /// evaluation's) and the multipliers first_mu / s.
+    fn run(
         &self,
         mut x: Vec<f64>,
-        warm: Option<SlacksAndMultipliers>,
+        (s, lambda): SlacksAndMultipliers,
+        first_mu: Option<f64>,
         tolerance: f64,
         max_iter: u32,
         stop: Stop,
@@ -881,10 +881,6 @@ impl Program {
         if nvar < 3 {
             return None;
         }
-        let (s, lambda) = match warm {
-            Some(w) => w,
-            None => self.cold_start(&mut x),
-        };
         let mut state: Vec<RowState> = s
             .iter()
             .zip(&lambda)
@@ -904,7 +900,12 @@ impl Program {
         let mut alpha = 0.0;
         let mut stalled = 0;
         for iter in 0..max_iter {
-            let (v, gap) = self.evaluate(&mut x, alpha, &mut state, &mut work, &mut system);
+            let (v, gap) = match first_mu {
+                Some(mu) if iter == 0 => {
+                    self.evaluate::<true>(&mut x, mu, &mut state, &mut work, &mut system)
+                }
+                _ => self.evaluate::<false>(&mut x, alpha, &mut state, &mut work, &mut system),
+            };
             if let Stop::Iterate { gap: target } = stop {
                 let gscale = work.grad_v[ff..].iter().fold(0.0f64, |a, g| a.max(g.abs()));
                 let rd_max = work.rd[ff..].iter().fold(0.0f64, |a, g| a.max(g.abs()));
@@ -925,16 +926,8 @@ impl Program {
                 && self.stationarity(&x, &work.rd, v) <= 10.0 * tolerance
             {
                 // The rows, V and rd were evaluated at x itself.
-                let row = |i: usize| {
-                    let r = &state[i];
-                    let row = Row {
-                        value: r.value,
-                        grad: r.g,
-                    };
-                    (row, r.lambda)
-                };
                 return self
-                    .certified(&x, row, &work.rd, v, tolerance, iter)
+                    .certified(x, &state, &work.rd, v, tolerance, iter)
                     .map(Outcome::Certified);
             }
             if !(v.is_finite() && gap.is_finite()) {
@@ -1001,10 +994,10 @@ impl Program {
     /// J, into `system`. Returns V and the complementarity gap s' lambda.
     /// A point's sums are carried from the segment ending there to the one
     /// starting there and written once (point 0's at the end).
-    fn evaluate(
+    fn evaluate<const FIRST: bool>(
         &self,
         x: &mut [f64],
-        alpha: f64,
+        alpha_or_mu: f64,
         state: &mut [RowState],
         work: &mut PointWork,
         system: &mut Tridiagonal,
@@ -1012,6 +1005,12 @@ impl Program {
         let n = self.npts;
         let ff = self.first_free();
         let per = self.nlin + 1;
+        // The step (none on the first evaluation), or the start's gap.
+        let (alpha, mu) = if FIRST {
+            (0.0, alpha_or_mu)
+        } else {
+            (alpha_or_mu, 0.0)
+        };
         let PointWork {
             grad_v,
             rd,
@@ -1033,8 +1032,13 @@ impl Program {
         // A row's share of rd, the right-hand side, the Newton matrix and
         // the gap.
         let mut take = |r: &mut RowState, row: Row, sums: &mut [f64; 7]| {
-            r.s += alpha * r.ds;
-            r.lambda += alpha * r.dl;
+            if FIRST {
+                r.s = (-row.value).max(f64::MIN_POSITIVE);
+                r.lambda = mu / r.s;
+            } else {
+                r.s += alpha * r.ds;
+                r.lambda += alpha * r.dl;
+            }
             let [g0, g1] = row.grad;
             r.value = row.value;
             r.g = row.grad;
@@ -1095,8 +1099,16 @@ impl Program {
                 };
                 take(r, row, &mut sums);
             }
-            let lambda_e = ellipse.lambda + alpha * ellipse.dl;
-            let (row, curvature) = self.ellipse_at(j, x0, x1, lambda_e);
+            let (row, curvature) = if FIRST {
+                // The multiplier comes with the slack at x (the curvature
+                // is linear in it).
+                let (row, unit) = self.ellipse_at(j, x0, x1, 1.0);
+                let lambda_e = mu / (-row.value).max(f64::MIN_POSITIVE);
+                (row, unit.map(|c| lambda_e * c))
+            } else {
+                let lambda_e = ellipse.lambda + alpha * ellipse.dl;
+                self.ellipse_at(j, x0, x1, lambda_e)
+            };
             for (b, c) in sums.iter_mut().zip(curvature) {
                 *b += c;
             }
@@ -1288,8 +1300,7 @@ impl Program {
         let m = self.nrows();
         let mut rows = vec![Row::default(); m];
         let mut grad_v = vec![0.0; n];
-        let mut hess = vec![[0.0; 3]; self.nseg()];
-        let v = self.objective(x, &mut grad_v, &mut hess);
+        let v = self.value_and_gradient(x, &mut grad_v);
         self.rows(x, &mut rows, None);
         let mut rd = grad_v;
         for (i, r) in rows.iter().enumerate() {
@@ -1299,36 +1310,46 @@ impl Program {
                 rd[p1] += lambda[i] * r.grad[1];
             }
         }
-        self.certified(x, |i| (rows[i], lambda[i]), &rd, v, tolerance, iter)
+        let state: Vec<RowState> = rows
+            .iter()
+            .zip(lambda)
+            .map(|(r, &lambda)| RowState {
+                value: r.value,
+                g: r.grad,
+                lambda,
+                ..RowState::default()
+            })
+            .collect();
+        self.certified(x.to_vec(), &state, &rd, v, tolerance, iter)
     }
 
     /// [`Program::certify`] from every row's value, gradient and
-    /// multiplier at x (`row`), the dual residual rd = grad V + J' lambda
-    /// and V there.
+    /// multiplier at x (in `state`), the dual residual rd = grad V + J'
+    /// lambda and V there.
     fn certified(
         &self,
-        x: &[f64],
-        row: impl Fn(usize) -> (Row, f64),
+        x: Vec<f64>,
+        state: &[RowState],
         rd: &[f64],
         v: f64,
         tolerance: f64,
         iter: u32,
     ) -> Option<Answer> {
-        let m = self.nrows();
         let ff = self.first_free();
         let mut gap = 0.0;
-        for i in 0..m {
-            let (r, lambda) = row(i);
-            if r.value > tolerance * self.row_scale(i, &r, x) || lambda < 0.0 {
+        for (i, r) in state.iter().enumerate() {
+            let scale = self.row_scale_of(i, r.g, &x);
+            if r.value > tolerance * scale || r.lambda < 0.0 {
                 return None;
             }
-            gap += lambda * (-r.value).max(0.0);
+            gap += r.lambda * (-r.value).max(0.0);
         }
-        let stationarity = self.stationarity(x, rd, v);
+        let stationarity = self.stationarity(&x, rd, v);
         if !(gap <= 10.0 * tolerance * v && stationarity <= 10.0 * tolerance) {
             return None;
         }
-        if x[ff..].iter().any(|&b| !(b.is_finite() && b > 0.0)) {
+        // (b > 0 and finite: NaN fails both comparisons.)
+        if !x[ff..].iter().all(|&b| b > 0.0 && b <= f64::MAX) {
             return None;
         }
         // The conic layout: linear rows of every segment, top speeds, then
@@ -1341,11 +1362,11 @@ impl Program {
         let mut z = vec![0.0; nlin * nseg + ntop + 3 * nseg + 3 * nb + 3 * nseg];
         for j in 0..nseg {
             for k in 0..nlin {
-                z[nlin * j + k] = row(j * per + k).1;
+                z[nlin * j + k] = state[j * per + k].lambda;
             }
         }
         for k in 0..ntop {
-            z[nlin * nseg + k] = row(nseg * per + k).1;
+            z[nlin * nseg + k] = state[nseg * per + k].lambda;
         }
         let base = nlin * nseg + ntop;
         for j in 0..nseg {
@@ -1354,13 +1375,13 @@ impl Program {
             let t = 1.0 + e[4] * x[p0] + e[5] * x[p1];
             let ql = (e[0] * x[p0] + e[1] * x[p1]) / t;
             let qa = (e[2] * x[p0] + e[3] * x[p1]) / t;
-            let l = row(j * per + nlin).1;
+            let l = state[j * per + nlin].lambda;
             z[base + 3 * j] = l * (ql * ql + qa * qa + 1.0);
             z[base + 3 * j + 1] = -2.0 * l * ql;
             z[base + 3 * j + 2] = -2.0 * l * qa;
         }
         Some(Answer {
-            x: x.to_vec(),
+            x,
             z,
             iterations: iter,
         })
@@ -1626,9 +1647,9 @@ mod tests {
                     let program = center_line_program(name, &vehicle, 2000, mode);
                     let case = format!("{name} {} {mode:?}", vehicle.name);
                     let sweep = program.sweep();
-                    let (x, start) = program.warm_start(&sweep).expect("a warm start");
+                    let (x, mu) = program.warm_start(&sweep).expect("a warm start");
                     let Some(Outcome::Certified(warm)) =
-                        program.iterate_from(x, Some(start), 1e-7, super::WARM_MAX_ITER, stop)
+                        program.iterate_warm(x, mu, 1e-7, super::WARM_MAX_ITER, stop)
                     else {
                         panic!("{case}: no certificate from the warm start");
                     };
