@@ -120,7 +120,8 @@ pub(super) fn warm_misses() -> u64 {
 /// its profile.
 type SlacksAndMultipliers = (Vec<f64>, Vec<f64>);
 
-/// The fraction of the step to the boundary taken per iteration.
+/// The least fraction of the step to the boundary taken per iteration
+/// (more as the gap closes: max(STEP_FRACTION, 1 - gap / V)).
 const STEP_FRACTION: f64 = 0.99;
 
 /// The program: the rows of every segment and point, in b~ = b / beta.
