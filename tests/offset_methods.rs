@@ -115,7 +115,10 @@ fn on_a_circle_the_minimum_time_line_is_the_inner_edge_at_the_margin() {
     let (r, w, margin) = (60.0, 6.0, 0.5);
     let track = circle_track(r, w);
     let result = line_of(&track, &car(), &options(Method::Mintime, 200, margin));
-    // The descent ends on its own, well inside its budget.
+    // The descent ends converged, inside its budget. (Its evaluations
+    // follow the budget rather than a fixed count: 196-199 at 200 over the
+    // sessions, 405 at 400 in issue 28's ninth; so this bound moves with
+    // the solves' last digits.)
     assert_eq!(result.stop_reason, StopReason::Converged);
     assert!(
         result.history.len() < 200,

@@ -360,6 +360,36 @@ mod tests {
     }
 
     #[test]
+    fn resampling_gives_the_points_of_eval_at_the_same_arc_lengths() {
+        // Uneven waypoints, so that several samples share a knot interval
+        // and some intervals hold none: the walked interval must be the
+        // searched one at every sample.
+        let pts: Vec<Point> = (0..13)
+            .map(|i| {
+                let a = std::f64::consts::TAU * (i as f64 + 0.4 * (i % 3) as f64) / 13.0;
+                [(3.0 + a.sin()) * a.cos(), 2.0 * a.sin()]
+            })
+            .collect();
+        for n in [7, 50, 401] {
+            let closed = Spline2::periodic(&pts);
+            let len = closed.length();
+            for (i, p) in closed.resample_closed(n).iter().enumerate() {
+                assert_eq!(
+                    *p,
+                    closed.eval(len * i as f64 / n as f64),
+                    "closed, n {n}, {i}"
+                );
+            }
+            let open = Spline2::natural(&pts);
+            let end = open.length() - 1e-3;
+            for (i, p) in open.resample_open(n).iter().enumerate() {
+                let s = end * i as f64 / (n - 1) as f64;
+                assert_eq!(*p, open.eval(s), "open, n {n}, {i}");
+            }
+        }
+    }
+
+    #[test]
     fn periodic_spline_through_a_regular_polygon_is_nearly_a_circle() {
         let r = 2.0;
         let n = 24;

@@ -264,8 +264,8 @@ impl Program {
 
     /// The program with its table of the points every row touches.
     fn with_row_points(mut self) -> Program {
-        // Segment by segment (what points_of_row gives, without its
-        // division per row).
+        // Segment by segment: its rows touch its two ends; then one row per
+        // free point.
         let mut table = Vec::with_capacity(self.nrows());
         for j in 0..self.nseg() {
             let (p0, p1) = self.ends(j);
@@ -273,10 +273,6 @@ impl Program {
         }
         let ff = self.first_free();
         table.extend((0..self.top.len()).map(|k| [ff + k, ff + k]));
-        debug_assert!((0..self.nrows()).all(|i| {
-            let (p0, p1) = self.points_of_row(i);
-            table[i] == [p0, p1]
-        }));
         self.row_points = table;
         self
     }
@@ -470,18 +466,6 @@ impl Program {
     pub(super) fn row_points(&self, i: usize) -> (usize, usize) {
         let [p0, p1] = self.row_points[i];
         (p0, p1)
-    }
-
-    /// The points a row touches: its segment's two ends, or its point.
-    fn points_of_row(&self, i: usize) -> (usize, usize) {
-        let per = self.nlin + 1;
-        let base = self.nseg() * per;
-        if i < base {
-            self.ends(i / per)
-        } else {
-            let p = self.first_free() + i - base;
-            (p, p)
-        }
     }
 
     /// V, its gradient (over all points) and its Hessian per segment.
@@ -833,12 +817,11 @@ impl Program {
     /// until `stop` says.
     pub(super) fn iterate(
         &self,
-        x: Vec<f64>,
+        mut x: Vec<f64>,
         tolerance: f64,
         max_iter: u32,
         stop: Stop,
     ) -> Option<Outcome> {
-        let mut x = x;
         if self.nvar() < 3 {
             return None;
         }

@@ -47,8 +47,8 @@ pub fn reduced_fallbacks() -> u64 {
 }
 
 /// How many of the reduced method's solves had no warm start from the
-/// sweep's profile and its multipliers (a sweep with a point at 0) or found
-/// no certificate from it, and started again from the cold start
+/// sweep's profile (a sweep with a point at 0) or found no certificate
+/// from it, and started again from the cold start
 /// (`src/laptime/reduced.rs`), in this process.
 pub fn reduced_warm_misses() -> u64 {
     reduced::warm_misses()
